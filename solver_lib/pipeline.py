@@ -1,0 +1,210 @@
+"""End-to-end frame field computation: mesh -> optimized field -> singular structure.
+
+``solve`` composes the optimizers by method name (``"mmbo+rtr"`` = modified MBO, then Riemannian
+trust-region refinement) and returns a :class:`FieldResult`; ``save_npz`` writes it in the
+format the CLI and the Blender add-on exchange.
+"""
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._validation import check_choice
+
+__all__ = ["METHODS", "VARIETIES", "FieldResult", "solve", "solve_surface", "save_npz",
+           "load_npz", "summary", "format_summary", "Cancelled"]
+
+METHODS = ("rtr", "mbo", "mmbo", "mbo+rtr", "mmbo+rtr", "hybrid-mbo", "ray", "ray+rtr")
+VARIETIES = ("octahedral", "odeco")
+DEFAULT_MAX_ITERATIONS = 200
+DEFAULT_CREASE_ANGLE = 35.0
+
+
+class Cancelled(Exception):
+    """Raised by a progress callback to stop a run."""
+
+
+@dataclass
+class FieldResult:
+    """A computed frame field on the vertices of a tet mesh.
+
+    vertices (n, 3), tets (m, 4) 0-based, boundary (n,) bool (boundary vertices), normals (n, 3)
+    (outward, zero inside), constrained (n,) bool (vertices held aligned), coeffs (n, 9) octahedral or
+    (n, 15) odeco, rotations (n, 3, 3) (columns = frame axes), scales (n, 3) (odeco axis weights,
+    ones for octahedral), energy_density (n,), energy (Dirichlet energy 1/2 tr(q^T L q)),
+    history (list of dicts: stage, iteration, energy, grad_norm, tau, seconds), stage_seconds,
+    singular (``singularities.SingularStructure`` or None).
+    """
+
+    vertices: np.ndarray
+    tets: np.ndarray
+    boundary: np.ndarray
+    normals: np.ndarray
+    constrained: np.ndarray
+    variety: str
+    method: str
+    seed: int
+    coeffs: np.ndarray
+    rotations: np.ndarray
+    scales: np.ndarray
+    energy_density: np.ndarray
+    energy: float
+    history: list = field(default_factory=list)
+    stage_seconds: dict = field(default_factory=dict)
+    singular: object = None
+
+    @property
+    def iterations(self):
+        counts = {}
+        for h in self.history:
+            counts[h["stage"]] = counts.get(h["stage"], 0) + 1
+        return counts
+
+
+def _stages(method):
+    if method == "ray":
+        return ["ray"]
+    if method == "ray+rtr":
+        return ["ray", "rtr"]
+    if method == "rtr":
+        return ["init", "rtr"]
+    first, _, second = method.partition("+")
+    first = {"hybrid-mbo": "hybrid"}.get(first, first)
+    return ["init", first] + ([second] if second else [])
+
+
+def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=DEFAULT_MAX_ITERATIONS,
+          progress=None, singularities=True, crease_mode="exclude", crease_angle_deg=DEFAULT_CREASE_ANGLE):
+    """Compute a smooth boundary-aligned frame field on ``mesh`` (a ``tetmesh.TetMesh``).
+
+    progress(stage, iteration, energy, tau) is called once per iteration; raising (e.g.
+    :class:`Cancelled`) stops the run and propagates.
+    """
+    from . import fem, initialization, mbo, ray_baseline, rtr
+    from .field_problem import FieldProblem
+
+    check_choice(variety, "variety", VARIETIES)
+    check_choice(method, "method", METHODS)
+    check_choice(crease_mode, "crease mode", ("exclude", "tangent", "none"))
+    if int(max_iterations) < 1:
+        raise ValueError(f"max_iterations must be at least 1, got {max_iterations}")
+    if variety == "odeco" and method.startswith("ray"):
+        raise ValueError("the Ray et al. baseline supports only the octahedral variety")
+
+    stage_seconds = {}
+    history = []
+
+    def timed(name, fn):
+        t0 = time.perf_counter()
+        out = fn()
+        stage_seconds[name] = stage_seconds.get(name, 0.0) + time.perf_counter() - t0
+        return out
+
+    problem = timed("operators", lambda: FieldProblem(
+        mesh, variety=variety, crease_mode=crease_mode, crease_angle_deg=crease_angle_deg))
+    q = None
+    for stage in _stages(method):
+        if progress is not None:
+            progress(stage, 0, None, None)
+        if stage == "init":
+            q = timed("init", lambda: initialization.random_initialization(problem, seed))
+            continue
+        if stage == "ray":
+            out = timed("ray", lambda: ray_baseline.run_ray(
+                problem, seed=seed, laplacian="geometric", max_iterations=max_iterations, progress=progress))
+        elif stage == "rtr":
+            out = timed("rtr", lambda: rtr.run_rtr(problem, q, max_iterations=max_iterations, progress=progress))
+        else:
+            out = timed(stage, lambda: mbo.run_mbo(
+                problem, q, variant=stage, max_iterations=max_iterations, progress=progress))
+        q = out.coeffs
+        history.extend({"stage": stage, **h} for h in out.history)
+
+    rotations, scales = problem.frames(q)
+    L = problem.L
+    energy = float(fem.dirichlet_energy(L, q))
+    density = fem.energy_density(L, q, problem.M)
+    structure = None
+    if singularities:
+        from .singularities import extract_singularities
+
+        structure = timed("singularities", lambda: extract_singularities(
+            mesh.vertices, mesh.tets, rotations, faces=mesh.faces, face_tets=mesh.face_tets))
+    return FieldResult(
+        vertices=mesh.vertices, tets=mesh.tets, boundary=mesh.boundary_vertices,
+        normals=mesh.vertex_normals, constrained=problem.constrained, variety=variety, method=method,
+        seed=int(seed), coeffs=q, rotations=rotations, scales=scales, energy_density=density,
+        energy=energy, history=history, stage_seconds=stage_seconds, singular=structure,
+    )
+
+
+def solve_surface(vertices, triangles, edge_length_fac=0.05, progress=None, **options):
+    """Tetrahedralize a closed triangle surface with pytetwild, then :func:`solve`.
+
+    vertices (k, 3), triangles (t, 3). The stage ``tetrahedralize`` is reported to ``progress``.
+    """
+    from .mesh_io import tetrahedralize
+
+    if progress is not None:
+        progress("tetrahedralize", 0, None, None)
+    t0 = time.perf_counter()
+    mesh = tetrahedralize(vertices, triangles, edge_length_fac=edge_length_fac)
+    seconds = time.perf_counter() - t0
+    result = solve(mesh, progress=progress, **options)
+    result.stage_seconds = {"tetrahedralize": seconds, **result.stage_seconds}
+    return result
+
+
+def save_npz(result, path):
+    """Write a FieldResult as .npz: vertices, tets, rotations, scales, coeffs, boundary, energy, ...
+
+    Singular curves are stored flat: ``singular_curve_points`` (P, 3), ``singular_curve_offsets``
+    (C + 1,), ``singular_curve_types`` (C,).
+    """
+    arrays = {
+        "vertices": result.vertices, "tets": result.tets.astype(np.int64), "rotations": result.rotations,
+        "scales": result.scales, "coeffs": result.coeffs, "boundary": result.boundary,
+        "constrained": result.constrained, "normals": result.normals,
+        "energy_density": result.energy_density, "energy": np.float64(result.energy),
+        "variety": np.str_(result.variety), "method": np.str_(result.method), "seed": np.int64(result.seed),
+        "history_energy": np.array([np.nan if h.get("energy") is None else h["energy"] for h in result.history]),
+        "history_stage": np.array([h["stage"] for h in result.history], dtype=str),
+    }
+    if result.singular is not None:
+        from .singularities import to_flat
+
+        arrays.update(to_flat(result.singular))
+    np.savez_compressed(path, **arrays)
+
+
+def load_npz(path):
+    """Read an .npz written by :func:`save_npz` into a dict of arrays."""
+    with np.load(path, allow_pickle=False) as data:
+        return {k: data[k] for k in data.files}
+
+
+def summary(result):
+    """JSON-ready summary: sizes, energy, iterations and seconds per stage, singular structure."""
+    out = {
+        "vertices": int(len(result.vertices)), "tets": int(len(result.tets)),
+        "boundary_vertices": int(np.count_nonzero(result.boundary)),
+        "constrained_vertices": int(np.count_nonzero(result.constrained)),
+        "variety": result.variety, "method": result.method, "seed": result.seed,
+        "energy": result.energy, "iterations": result.iterations,
+        "seconds": {k: round(v, 4) for k, v in result.stage_seconds.items()},
+    }
+    if result.singular is not None:
+        out["singularities"] = result.singular.summary()
+    return out
+
+
+def format_summary(s):
+    """Short human-readable text of a :func:`summary` dict."""
+    lines = [f"{s['vertices']} vertices, {s['tets']} tets; {s['variety']} {s['method']}: energy {s['energy']:.6g}",
+             "seconds: " + ", ".join(f"{k} {v:.2f}" for k, v in s["seconds"].items())]
+    if "singularities" in s:
+        g = s["singularities"]
+        lines.append(f"singular curves: {g['curves']} (valence3 {g['valence3_curves']}, valence5 "
+                     f"{g['valence5_curves']}, irregular {g['irregular_curves']}), junctions {g['junctions']}")
+    return "\n".join(lines)
