@@ -18,7 +18,7 @@ __all__ = ["METHODS", "VARIETIES", "FieldResult", "solve", "solve_surface", "sav
 METHODS = ("rtr", "mbo", "mmbo", "mbo+rtr", "mmbo+rtr", "hybrid-mbo", "ray", "ray+rtr")
 VARIETIES = ("octahedral", "odeco")
 DEFAULT_MAX_ITERATIONS = 200
-DEFAULT_CREASE_ANGLE = 35.0
+DEFAULT_CREASE_ANGLE = 45.0
 
 
 class Cancelled(Exception):
