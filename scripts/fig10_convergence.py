@@ -1,0 +1,68 @@
+"""Paper Fig. 10: energy vs iteration of MBO (several tau), mMBO and RTR on one model (PNG).
+
+Usage: python scripts/fig10_convergence.py [MESH] [--out figures/fig10_convergence.png] [--seed 0]
+Progress is printed to stderr.
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from solver_lib.field_problem import FieldProblem  # noqa: E402
+from solver_lib.initialization import random_initialization  # noqa: E402
+from solver_lib.mbo import run_mbo  # noqa: E402
+from solver_lib.mesh_io import load_mesh  # noqa: E402
+from solver_lib.rtr import run_rtr  # noqa: E402
+
+DEFAULT = "/work/shared/data/arff/spheres/sphere_r0.12.mesh"
+
+
+def progress(stage, k, energy, tau):
+    print(f"{stage} {k} E={energy:.6g}" + (f" tau={tau:.3g}" if tau else ""), file=sys.stderr, flush=True)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("mesh", nargs="?", default=DEFAULT)
+    ap.add_argument("--out", type=Path, default=Path("figures/fig10_convergence.png"))
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--iterations", type=int, default=100)
+    args = ap.parse_args(argv)
+    problem = FieldProblem(load_mesh(args.mesh), "octahedral")
+    q0 = random_initialization(problem, args.seed)
+    runs = {}
+    for mult in (0.1, 1.0, 10.0):
+        r = run_mbo(problem, q0, "mbo", tau_mult=mult, max_iterations=args.iterations, tol=0.0, progress=progress)
+        runs[f"MBO tau={mult:g}/lambda_1"] = r.history
+    runs["mMBO"] = run_mbo(problem, q0, "mmbo", max_iterations=args.iterations, tol=0.0, progress=progress).history
+    rtr = run_rtr(problem, q0, max_iterations=args.iterations, progress=progress)
+    runs["RTR"] = rtr.history
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    for label, hist in runs.items():
+        ax.plot([h["iteration"] for h in hist], [h["energy"] for h in hist], label=label)
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("Dirichlet energy")
+    ax.set_yscale("log")
+    ax.set_title(f"{Path(args.mesh).name} ({problem.n_vertices} vertices)")
+    ax.legend()
+    ax2.semilogy([h["iteration"] for h in rtr.history], [h["grad_norm"] for h in rtr.history], "k.-")
+    ax2.set_xlabel("RTR iteration")
+    ax2.set_ylabel("Riemannian gradient norm")
+    ax2.set_title("RTR from random init")
+    fig.tight_layout()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.out, dpi=120)
+    print(f"wrote {args.out}")
+    for label, hist in runs.items():
+        print(f"{label:22s} final E = {hist[-1]['energy']:.6g} after {hist[-1]['iteration']} iterations")
+
+
+if __name__ == "__main__":
+    main()

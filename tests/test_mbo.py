@@ -1,0 +1,141 @@
+"""MBO / mMBO / hybrid MBO (solver_lib.mbo)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from solver_lib import mbo
+from solver_lib.field_problem import FieldProblem
+from solver_lib.initialization import random_initialization
+from solver_lib.mesh_io import load_mesh
+
+SPHERE = Path(__file__).parent / "data" / "arff" / "sphere_r0.17.mesh"
+
+
+@pytest.fixture(scope="module")
+def mesh():
+    return load_mesh(SPHERE)
+
+
+@pytest.fixture(scope="module")
+def problems(mesh):
+    return {v: FieldProblem(mesh, v) for v in ("octahedral", "odeco")}
+
+
+@pytest.mark.parametrize("variety,mult", [("octahedral", 50.0), ("octahedral", 1.0), ("octahedral", 0.01),
+                                          ("odeco", 50.0)])
+def test_fast_solve_matches_direct(problems, variety, mult):
+    p = problems[variety]
+    q_prev = random_initialization(p, seed=2)
+    step = mbo.DiffusionStep(p, mult / p.lambda_1)
+    q_direct, _ = step.solve(q_prev, method="direct")
+    q_fast, info = step.solve(q_prev, method="fast")
+    assert np.abs(q_fast - q_direct).max() < 1e-8 * np.abs(q_direct).max()
+    assert info["cg_iterations"] > 0
+
+
+def test_direct_solve_is_constrained_minimizer(problems):
+    # q = argmin |q - q_prev|_M^2 + tau q^T L q over the aligned affine span
+    p = problems["octahedral"]
+    q_prev = random_initialization(p, seed=4)
+    tau = 3.0 / p.lambda_1
+    step = mbo.DiffusionStep(p, tau)
+    q, _ = step.solve(q_prev, method="direct")
+    _, residual = p.reduced_coordinates(q)
+    assert residual.max() < 1e-12
+
+    def objective(z):
+        d = z - q_prev
+        return float(np.sum(d * (p.M @ d)) + tau * np.sum(z * (p.L @ z)))
+
+    rng = np.random.default_rng(0)
+    f0 = objective(q)
+    for _ in range(3):
+        xi = rng.standard_normal((p.n_interior, 9)) * 1e-3
+        s = rng.standard_normal((p.n_boundary, 2)) * 1e-3
+        d = np.zeros_like(q)
+        d[p.interior] = xi
+        d[p.boundary] = np.einsum("bdk,bk->bd", p.boundary_basis, s)
+        assert objective(q + d) > f0 and objective(q - d) > f0
+        # stationarity: the first-order change vanishes
+        assert abs(objective(q + d) - objective(q - d)) < 1e-8 * abs(objective(q + d) - f0)
+
+
+def test_no_constraints_is_plain_implicit_diffusion(mesh):
+    p = FieldProblem(mesh, constrained=np.zeros(mesh.n_vertices, bool), directions=np.zeros((mesh.n_vertices, 3)))
+    q_prev = random_initialization(p, seed=0)
+    step = mbo.DiffusionStep(p, 2.0 / p.lambda_1)
+    q, _ = step.solve(q_prev)
+    np.testing.assert_allclose(step.K @ q, p.M @ q_prev, atol=1e-10)
+
+
+def test_tau_schedule():
+    assert mbo.tau_schedule(1, 8.0, "decreasing") == 8.0
+    assert mbo.tau_schedule(2, 8.0, "decreasing") == 8.0
+    assert mbo.tau_schedule(3, 8.0, "decreasing") == 1.0
+    assert mbo.tau_schedule(5, 8.0, "constant") == 8.0
+
+
+@pytest.mark.parametrize("variant,variety", [("mbo", "octahedral"), ("mmbo", "octahedral"),
+                                             ("hybrid", "octahedral"), ("mmbo", "odeco")])
+def test_reduces_energy_and_keeps_alignment(problems, variant, variety):
+    p = problems[variety]
+    q0 = random_initialization(p, seed=0)
+    seen = []
+
+    def callback(k, q):
+        seen.append(k)
+        assert np.all(p.module.is_aligned(q[p.boundary], p.normals, tol=1e-9))
+
+    calls = []
+    result = mbo.run_mbo(p, q0, variant=variant, max_iterations=8,
+                         progress=lambda *a: calls.append(a), callback=callback)
+    hist = result.history
+    assert hist[0]["iteration"] == 0 and hist[0]["energy"] == pytest.approx(p.energy(q0))
+    assert result.energy < 0.5 * hist[0]["energy"]
+    assert all(h["alignment_residual"] < 1e-9 for h in hist)
+    assert seen == list(range(1, len(hist)))
+    assert [c[1] for c in calls] == seen and calls[0][0] == variant
+    assert all(h["seconds"] >= 0 for h in hist)
+    taus = [h["tau"] for h in hist[1:]]
+    if variant == "mmbo":
+        assert taus[0] == pytest.approx(50.0 / p.lambda_1) and taus[2] == pytest.approx(taus[0] / 8)
+    else:
+        assert taus[0] == pytest.approx(1.0 / p.lambda_1) and len(set(taus)) == 1
+    # the result lies on the variety
+    R, scales = p.frames(result.coeffs)
+    np.testing.assert_allclose(p.coeffs_from_frames(R, scales), result.coeffs, atol=1e-7)
+
+
+def test_deterministic(problems):
+    p = problems["octahedral"]
+    a = mbo.run_mbo(p, random_initialization(p, seed=5), "mmbo", max_iterations=4)
+    b = mbo.run_mbo(p, random_initialization(p, seed=5), "mmbo", max_iterations=4)
+    np.testing.assert_array_equal(a.coeffs, b.coeffs)
+
+
+def test_stops_on_tolerance(problems):
+    p = problems["octahedral"]
+    r = mbo.run_mbo(p, random_initialization(p, seed=0), "mmbo", max_iterations=300, tol=1e-3)
+    assert r.converged and len(r.history) < 300
+    last = r.history[-1]
+    prev = r.history[-2]
+    assert (abs(last["energy"] - prev["energy"]) / prev["energy"] < 1e-3) or last["relative_change"] < 1e-3
+
+
+def test_bad_inputs(problems):
+    p = problems["octahedral"]
+    q0 = random_initialization(p, seed=0)
+    with pytest.raises(ValueError, match="variant"):
+        mbo.run_mbo(p, q0, variant="fast")
+    with pytest.raises(ValueError, match="shape"):
+        mbo.run_mbo(p, q0[:, :5])
+    with pytest.raises(ValueError, match="shape"):
+        mbo.run_mbo(problems["odeco"], q0)
+    with pytest.raises(ValueError, match="tau_mult"):
+        mbo.run_mbo(p, q0, tau_mult=-1)
+    with pytest.raises(ValueError, match="linear solver"):
+        mbo.run_mbo(p, q0, linear_solver="cholmod")
+    with pytest.raises(ValueError, match="tau"):
+        mbo.DiffusionStep(p, 0.0)

@@ -1,0 +1,122 @@
+"""Riemannian trust region (solver_lib.rtr): derivatives, convergence, constant field on a box."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from solver_lib import mbo, rtr
+from solver_lib.field_problem import FieldProblem
+from solver_lib.initialization import random_initialization
+from solver_lib.mesh_io import load_mesh
+from solver_lib.tetmesh import TetMesh
+
+SPHERE = Path(__file__).parent / "data" / "arff" / "sphere_r0.17.mesh"
+
+
+def box_mesh(nx=4, ny=3, nz=3, size=(1.0, 0.8, 0.7)):
+    """Axis-aligned box: structured grid, each cube split into 6 tets (Kuhn)."""
+    g = np.stack(np.meshgrid(*(np.linspace(0, s, m + 1) for s, m in zip(size, (nx, ny, nz))), indexing="ij"), -1)
+    vertices = g.reshape(-1, 3)
+    index = np.arange(len(vertices)).reshape(nx + 1, ny + 1, nz + 1)
+    corner = index[:-1, :-1, :-1].reshape(-1)
+    steps = np.array([(nz + 1) * (ny + 1), nz + 1, 1])  # index offsets of +x, +y, +z
+    tets = []
+    for perm in ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0)):
+        a = corner
+        b = a + steps[perm[0]]
+        c = b + steps[perm[1]]
+        d = c + steps[perm[2]]
+        tets.append(np.stack([a, b, c, d], axis=1))
+    return TetMesh.from_arrays(vertices, np.concatenate(tets))
+
+
+@pytest.fixture(scope="module")
+def mesh():
+    return load_mesh(SPHERE)
+
+
+@pytest.fixture(scope="module")
+def problems(mesh):
+    return {v: FieldProblem(mesh, v) for v in ("octahedral", "odeco")}
+
+
+@pytest.mark.parametrize("variety", ["octahedral", "odeco"])
+def test_gradient_and_hessian_match_finite_differences(problems, variety):
+    p = problems[variety]
+    man = rtr.make_manifold(p)
+    state = man.initial_state(random_initialization(p, seed=1))
+    np.testing.assert_allclose(man.coeffs(state), random_initialization(p, seed=1), atol=1e-10)
+    model = rtr._Model(p, man, state)
+    rng = np.random.default_rng(0)
+    u, v = (man.project(rng.standard_normal((p.n_vertices, man.width))) for _ in range(2))
+
+    def f(t, s=0.0):
+        return p.energy(man.coeffs(man.retract(state, t * v + s * u)))
+
+    h = 1e-4
+    grad_fd = (f(h) - f(-h)) / (2 * h)
+    assert rtr._dot(model.grad, v) == pytest.approx(grad_fd, rel=1e-6)
+    hess_fd = (f(h) - 2 * f(0) + f(-h)) / h ** 2
+    assert rtr._dot(v, model.hessian(v)) == pytest.approx(hess_fd, rel=1e-5)
+    mixed_fd = (f(h, h) - f(h, -h) - f(-h, h) + f(-h, -h)) / (4 * h * h)
+    assert rtr._dot(u, model.hessian(v)) == pytest.approx(mixed_fd, rel=1e-4)
+    assert rtr._dot(u, model.hessian(v)) == pytest.approx(rtr._dot(v, model.hessian(u)), rel=1e-12)
+    # retraction keeps the constrained vertices aligned
+    moved = man.coeffs(man.retract(state, 0.7 * v))
+    assert p.alignment_residual(moved) < 1e-10
+
+
+@pytest.mark.parametrize("variety", ["octahedral", "odeco"])
+def test_superlinear_convergence_after_mmbo(problems, variety):
+    p = problems[variety]
+    start = mbo.run_mbo(p, random_initialization(p, seed=0), "mmbo", max_iterations=15).coeffs
+    result = rtr.run_rtr(p, start, max_iterations=200, grad_tol=1e-10)
+    g = np.array([h["grad_norm"] for h in result.history])
+    e = np.array([h["energy"] for h in result.history])
+    assert result.converged and g[-1] <= 1e-10 * g[0]
+    assert e[-1] <= e[0] and np.all(np.diff(e) <= 1e-12 * e[0])  # accepted steps never increase E
+    # superlinear: the last three iterations gain many orders of magnitude
+    assert g[-1] <= 1e-5 * g[-4]
+    assert p.alignment_residual(result.coeffs) < 1e-9
+    R, scales = p.frames(result.coeffs)
+    np.testing.assert_allclose(p.coeffs_from_frames(R, scales), result.coeffs, atol=1e-7)
+
+
+def test_reduces_energy_from_random_init(problems):
+    p = problems["octahedral"]
+    q0 = random_initialization(p, seed=2)
+    calls = []
+    result = rtr.run_rtr(p, q0, max_iterations=25, progress=lambda *a: calls.append(a))
+    assert result.energy < 0.5 * p.energy(q0)
+    assert len(calls) == len(result.history) - 1 and calls[0][0] == "rtr" and calls[0][3] is None
+    keys = {"iteration", "energy", "grad_norm", "tau", "seconds"}
+    assert all(keys <= set(h) for h in result.history)
+
+
+@pytest.mark.parametrize("variety", ["octahedral", "odeco"])
+def test_box_reaches_constant_field(variety):
+    mesh = box_mesh()
+    p = FieldProblem(mesh, variety, crease_mode="exclude")
+    # flat faces: aligned to axes; edges and corners unconstrained
+    assert p.n_boundary > 0
+    np.testing.assert_allclose(np.sort(np.abs(p.normals), axis=1), np.broadcast_to([0, 0, 1], p.normals.shape), atol=1e-12)
+    q0 = random_initialization(p, seed=0)
+    q = mbo.run_mbo(p, q0, "mmbo", max_iterations=30).coeffs
+    result = rtr.run_rtr(p, q, max_iterations=200, grad_tol=1e-12)
+    assert result.energy < 1e-8 * p.energy(q0)
+    R, scales = p.frames(result.coeffs)
+    # every frame is (a cube-symmetric copy of) the identity
+    assert np.allclose(np.sort(np.abs(R), axis=2)[:, :, -1], 1.0, atol=1e-4)
+    np.testing.assert_allclose(scales, 1.0, atol=1e-4)
+
+
+def test_bad_inputs(problems):
+    p = problems["octahedral"]
+    q0 = random_initialization(p, seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        rtr.run_rtr(p, q0[:-1])
+    with pytest.raises(ValueError, match="max_iterations"):
+        rtr.run_rtr(p, q0, max_iterations=-1)
+    with pytest.raises(ValueError, match="grad_tol"):
+        rtr.run_rtr(p, q0, grad_tol=-1.0)
