@@ -15,6 +15,7 @@ import bpy
 import numpy as np
 
 from .solver_lib.rotations import quaternions_from_rotations
+from .solver_lib.singularities import smooth_polyline
 
 COLLECTION_PREFIX = "FrameField "
 NODE_GROUP_NAME = "FrameField Glyphs"
@@ -295,12 +296,13 @@ def _curve_objects(source_name, data, diagonal):
     for kind, polylines in curves_by_type(data).items():
         curve = bpy.data.curves.new(f"FrameField {kind} {source_name}", 'CURVE')
         curve.dimensions = '3D'
-        curve.bevel_depth = 0.006 * diagonal
+        curve.bevel_depth = 0.01 * diagonal
         curve.bevel_resolution = 2
         curve.use_fill_caps = True
         for line in polylines:
             if len(line) < 2:
                 continue
+            line = smooth_polyline(line)
             spline = curve.splines.new('POLY')
             spline.points.add(len(line) - 1)
             co = np.ones((len(line), 4), dtype=np.float32)

@@ -63,7 +63,7 @@ from .rotations import check_rotations, cube_group, log_so3
 __all__ = [
     "FACE_TYPE_NAMES", "CURVE_TYPES", "END_KINDS", "SingularStructure",
     "tet_faces", "face_edges", "edge_matchings", "matchings", "face_holonomies", "classify_faces",
-    "extract_singularities", "assemble_curves", "to_flat", "write_obj", "anisotropy", "field_report",
+    "extract_singularities", "assemble_curves", "to_flat", "write_obj", "smooth_polyline", "anisotropy", "field_report",
 ]
 
 #: Face type codes used internally: index into this tuple.
@@ -445,6 +445,27 @@ def to_flat(structure):
         "singular_face_types": np.asarray(structure.face_types, dtype="<U9").reshape(-1),
         "singular_junctions": np.asarray(structure.junctions, dtype=np.float64).reshape(-1, 3),
     }
+
+
+def smooth_polyline(points, iterations=10, weight=0.5):
+    """Laplacian-smoothed copy of a polyline (p, 3) for display; endpoints stay fixed.
+
+    A closed loop (first point repeated at the end) is smoothed cyclically. The raw polyline
+    alternates face and tet centroids, which zigzags at the scale of one tet.
+    """
+    pts = np.array(points, dtype=np.float64)
+    if len(pts) < 3:
+        return pts
+    closed = np.allclose(pts[0], pts[-1])
+    core = pts[:-1] if closed else pts
+    for _ in range(int(iterations)):
+        if closed:
+            mean = 0.5 * (np.roll(core, 1, axis=0) + np.roll(core, -1, axis=0))
+            core = core + weight * (mean - core)
+        else:
+            mean = 0.5 * (core[:-2] + core[2:])
+            core[1:-1] += weight * (mean - core[1:-1])
+    return np.vstack([core, core[:1]]) if closed else core
 
 
 def write_obj(path, polylines):

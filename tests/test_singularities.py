@@ -360,3 +360,17 @@ def test_malformed_inputs_raise():
         S.extract_singularities(V, T, R, faces=np.zeros((1, 3), int))
     with pytest.raises(ValueError, match="more than two"):
         S.extract_singularities(V, np.vstack([T, T[:1]]), R)
+
+
+def test_smooth_polyline_keeps_endpoints_and_straightens_zigzag():
+    from solver_lib.singularities import smooth_polyline
+
+    t = np.linspace(0, 1, 21)
+    zigzag = np.column_stack([0.05 * (-1) ** np.arange(21), np.zeros(21), t])
+    smooth = smooth_polyline(zigzag, iterations=20)
+    np.testing.assert_allclose(smooth[[0, -1]], zigzag[[0, -1]])
+    assert np.abs(smooth[5:-5, 0]).max() < 0.2 * np.abs(zigzag[:, 0]).max()  # away from the fixed ends
+    theta = np.linspace(0, 2 * np.pi, 13)
+    loop = np.column_stack([np.cos(theta), np.sin(theta), np.zeros(13)])
+    smoothed_loop = smooth_polyline(loop, iterations=3)
+    np.testing.assert_allclose(smoothed_loop[0], smoothed_loop[-1])
