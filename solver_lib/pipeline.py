@@ -19,6 +19,11 @@ METHODS = ("rtr", "mbo", "mmbo", "mbo+rtr", "mmbo+rtr", "hybrid-mbo", "ray", "ra
 VARIETIES = ("octahedral", "odeco")
 DEFAULT_MAX_ITERATIONS = 200
 DEFAULT_CREASE_ANGLE = 45.0
+#: MBO stopping tolerance when it runs alone (the paper's 1e-5) and when RTR refines its result.
+MBO_TOL = 1e-5
+MBO_TOL_BEFORE_RTR = 1e-3
+#: iteration cap of an MBO stage followed by RTR (RTR converges from there; see README)
+MBO_ITERATIONS_BEFORE_RTR = 30
 
 
 class Cancelled(Exception):
@@ -75,11 +80,16 @@ def _stages(method):
 
 
 def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=DEFAULT_MAX_ITERATIONS,
-          progress=None, singularities=True, crease_mode="exclude", crease_angle_deg=DEFAULT_CREASE_ANGLE):
+          progress=None, singularities=True, crease_mode="exclude", crease_angle_deg=DEFAULT_CREASE_ANGLE,
+          mbo_tol=None, mbo_max_iterations=None):
     """Compute a smooth boundary-aligned frame field on ``mesh`` (a ``tetmesh.TetMesh``).
 
     progress(stage, iteration, energy, tau) is called once per iteration; raising (e.g.
     :class:`Cancelled`) stops the run and propagates.
+
+    An MBO stage stops at relative change ``mbo_tol`` or after ``mbo_max_iterations``; by default
+    1e-5 and ``max_iterations`` when it is the last stage, and 1e-3 and 30 when RTR follows it
+    (RTR then converges quadratically to the same minimum; measured on the sphere meshes).
     """
     from . import fem, initialization, mbo, ray_baseline, rtr
     from .field_problem import FieldProblem
@@ -104,7 +114,13 @@ def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=
     problem = timed("operators", lambda: FieldProblem(
         mesh, variety=variety, crease_mode=crease_mode, crease_angle_deg=crease_angle_deg))
     q = None
-    for stage in _stages(method):
+    stages = _stages(method)
+    refined = stages[-1] == "rtr"
+    if mbo_tol is None:
+        mbo_tol = MBO_TOL_BEFORE_RTR if refined else MBO_TOL
+    if mbo_max_iterations is None:
+        mbo_max_iterations = min(MBO_ITERATIONS_BEFORE_RTR, max_iterations) if refined else max_iterations
+    for stage in stages:
         if progress is not None:
             progress(stage, 0, None, None)
         if stage == "init":
@@ -117,7 +133,7 @@ def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=
             out = timed("rtr", lambda: rtr.run_rtr(problem, q, max_iterations=max_iterations, progress=progress))
         else:
             out = timed(stage, lambda: mbo.run_mbo(
-                problem, q, variant=stage, max_iterations=max_iterations, progress=progress))
+                problem, q, variant=stage, max_iterations=mbo_max_iterations, tol=mbo_tol, progress=progress))
         q = out.coeffs
         history.extend({"stage": stage, **h} for h in out.history)
 

@@ -153,16 +153,17 @@ def quartic_coefficients(func, bands=(0, 2, 4)):
 @functools.lru_cache(maxsize=None)
 def _sampling_pinv(bands):
     # rho(R) = pinv(B) A with B[p] = Y(x_p), A[p] = Y(R^T x_p); exact because rotation preserves bands.
-    pts = fibonacci_sphere(40)
+    pts = fibonacci_sphere(24)  # well-conditioned for 9 functions (checked in tests to 1e-13)
     B = basis(pts, bands)
     return pts, np.linalg.pinv(B)
 
 
 def _wigner_bands(R, bands):
     pts, pinv = _sampling_pinv(bands)
-    rotated = np.einsum("...ji,pj->...pi", R, pts)  # R^T x_p
-    A = basis(rotated, bands)
-    return np.einsum("kp,...pj->...kj", pinv, A)
+    rotated = pts @ R  # row p is R^T x_p, batched over the leading axes of R
+    A = basis(rotated, bands)  # (..., P, d)
+    # one BLAS product over the whole batch instead of many small matmuls
+    return np.moveaxis(np.tensordot(pinv, A, axes=([1], [-2])), 0, -2)
 
 
 def wigner(R, band=4):
