@@ -1,0 +1,384 @@
+"""Projection onto the octahedral / odeco varieties: fast vs SDP reference, aligned, Ray, bad input.
+
+SDP solves cost ~5 ms (octahedral) to ~50 ms (odeco) each, so only a few dozen per test.
+Tolerance for fast vs SDP distances: 1e-9 (the polished SDP reference is accurate to ~1e-12).
+"""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from solver_lib import octahedral as oc
+from solver_lib import odeco as od
+from solver_lib import projection, projection_fast, projection_ray
+from solver_lib import quadrics
+from solver_lib import spherical_harmonics as sh
+from solver_lib.rotations import cube_group, exp_so3, random_rotations
+
+MODULES = {"octahedral": oc, "odeco": od}
+DIM = {"octahedral": 9, "odeco": 15}
+
+
+def _dist(q, y):
+    return np.linalg.norm(q - y, axis=-1)
+
+
+def _residual(variety, q):
+    """Max |quadric residual| of points q, relative to |q|^2 for the (conic) odeco variety."""
+    if variety == "octahedral":
+        x = np.column_stack([np.ones(len(q)), q])
+        return np.abs(quadrics.evaluate_quadrics(quadrics.octahedral_quadrics(), x)).max(axis=1)
+    scale = np.maximum(np.sum(q * q, axis=1), 1e-300)
+    return np.abs(quadrics.evaluate_quadrics(quadrics.odeco_quadrics(), q)).max(axis=1) / scale
+
+
+def positive_quartics(count, rng, terms=3):
+    """Odeco-scaled coefficients of p(x) = sum_j (x^T A_j x)^2 with random symmetric A_j, unit norm."""
+    A = rng.standard_normal((count, terms, 3, 3))
+    A = A + np.swapaxes(A, -1, -2)
+    out = []
+    for Ai in A:
+        c = sh.quartic_coefficients(lambda p, Ai=Ai: (np.einsum("pi,jik,pk->pj", p, Ai, p) ** 2).sum(axis=1))
+        out.append(c / oc.BAND4_SCALE)
+    out = np.array(out)
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+def random_odeco(count, rng, signed=True):
+    lam = rng.standard_normal((count, 3)) if signed else rng.uniform(0.2, 2.0, (count, 3))
+    return od.coeffs_from_frames(random_rotations(count, rng), lam)
+
+
+# ------------------------------------------------------------------ algebra behind the fast path
+
+
+def test_funk_hecke_frame_coefficients_match_the_frame_modules():
+    rng = np.random.default_rng(0)
+    R = random_rotations(50, rng)
+    lam = rng.standard_normal((50, 3))
+    np.testing.assert_allclose(projection_fast.frame_coeffs(R), oc.coeffs_from_rotations(R), atol=1e-13)
+    np.testing.assert_allclose(projection_fast.frame_coeffs(R, lam), od.coeffs_from_frames(R, lam), atol=1e-13)
+    # Gram matrix of the three axes is the same for every frame
+    for Ri in R[:5]:
+        C = np.stack([projection_fast.frame_coeffs(Ri[None], np.eye(3)[k][None])[0] for k in range(3)], 1)
+        np.testing.assert_allclose(C.T @ C, projection_fast.ODECO_GRAM, atol=1e-13)
+
+
+@pytest.mark.parametrize("variety", ["octahedral", "odeco"])
+def test_objective_value_gradient_hessian(variety):
+    rng = np.random.default_rng(1)
+    y = rng.standard_normal((6, DIM[variety]))
+    y /= np.linalg.norm(y, axis=1, keepdims=True)
+    R = random_rotations(6, rng)
+    F, g, H, b = projection_fast.objective(variety, y, R)
+    if variety == "octahedral":
+        np.testing.assert_allclose(F, np.sum(oc.coeffs_from_rotations(R) * y, axis=1), atol=1e-13)
+    else:
+        q = od.coeffs_from_frames(R, b @ np.linalg.inv(projection_fast.ODECO_GRAM))
+        np.testing.assert_allclose(F, np.sum(y * y, 1) - np.sum((q - y) ** 2, 1), atol=1e-13)
+    f = lambda w: projection_fast.objective(variety, y, exp_so3(w) @ R)[0]  # noqa: E731
+    h = 1e-4
+    E = np.eye(3) * h
+    g_num = np.stack([(f(np.tile(E[k], (6, 1))) - f(np.tile(-E[k], (6, 1)))) / (2 * h) for k in range(3)], 1)
+    np.testing.assert_allclose(g, g_num, atol=1e-7)
+    H_num = np.empty((6, 3, 3))
+    for k in range(3):
+        for l in range(3):
+            ek, el = np.tile(E[k], (6, 1)), np.tile(E[l], (6, 1))
+            H_num[:, k, l] = (f(ek + el) - f(ek - el) - f(el - ek) + f(-ek - el)) / (4 * h * h)
+    np.testing.assert_allclose(H, H_num, atol=2e-6)
+
+
+def test_seed_rotations_are_distinct_modulo_the_cube_group():
+    S = projection_fast.seed_rotations(240)
+    np.testing.assert_allclose(S[0], np.eye(3))
+    q = oc.coeffs_from_rotations(S)
+    d = np.linalg.norm(q[:, None] - q[None], axis=2) + 10 * np.eye(len(q))
+    assert d.min() > 0.1  # well spread: no two seeds are the same frame
+
+
+# ------------------------------------------------------------------ fast vs SDP reference
+
+
+@pytest.fixture(scope="module")
+def octahedral_sdp_case():
+    rng = np.random.default_rng(10)
+    y = np.concatenate([
+        rng.standard_normal((30, 9)),  # general Gaussian points
+        0.2 * rng.standard_normal((6, 9)),  # near the origin
+        oc.coeffs_from_rotations(random_rotations(6, rng)) + 0.3 * rng.standard_normal((6, 9)),  # near V
+    ])
+    q, cert = oc.project(y, method="sdp", return_certificate=True)
+    return y, q, cert
+
+
+def test_octahedral_sdp_is_exact_on_the_variety_and_certified(octahedral_sdp_case):
+    y, q, cert = octahedral_sdp_case
+    assert cert.exact.all() and cert.ratio.max() < 1e-6
+    assert _residual("octahedral", q).max() < 1e-10
+    # the SDP value is a lower bound on the squared distance, attained by the polished frame
+    np.testing.assert_allclose(_dist(q, y) ** 2, cert.objective, atol=1e-7)
+
+
+def test_octahedral_fast_matches_sdp(octahedral_sdp_case):
+    y, q_sdp, _ = octahedral_sdp_case
+    q = oc.project(y)
+    gap = _dist(q, y) - _dist(q_sdp, y)
+    assert gap.max() <= 1e-9
+    assert gap.min() >= -1e-9  # the certified SDP frame is the global minimum
+    assert _residual("octahedral", q).max() < 1e-10
+
+
+@pytest.fixture(scope="module")
+def odeco_sdp_case():
+    rng = np.random.default_rng(11)
+    y = np.concatenate([rng.standard_normal((16, 15)), positive_quartics(10, rng)])
+    q, cert = od.project(y, method="sdp", return_certificate=True)
+    return y, q, cert
+
+
+def test_odeco_fast_matches_sdp(odeco_sdp_case):
+    y, q_sdp, cert = odeco_sdp_case
+    assert cert.exact.mean() > 0.9  # exactness is typical (paper: 60 of 10^5 Gaussian points fail)
+    assert cert.exact[16:].all()  # positive quartics
+    q = od.project(y)
+    gap = _dist(q, y) - _dist(q_sdp, y)
+    assert gap[cert.exact].max() <= 1e-9
+    assert gap[cert.exact].min() >= -1e-9
+    assert _residual("odeco", q).max() < 1e-10
+    assert _residual("odeco", q_sdp).max() < 1e-10
+
+
+def test_certify_accepts_the_fast_projection_and_rejects_a_wrong_one():
+    rng = np.random.default_rng(12)
+    y = rng.standard_normal((6, 9))
+    q = oc.project(y)
+    report = projection.certify("octahedral", y, q)
+    assert report.all_ok and np.all(np.abs(report.gap) < 1e-9)
+    wrong = q.copy()
+    wrong[2] = oc.Q0 if _dist(oc.Q0, y[2]) > _dist(q[2], y[2]) + 1e-3 else oc.coeffs_from_rotations(exp_so3([0.4, 0, 0]))
+    report = projection.certify("octahedral", y, wrong, sample=6)
+    assert not report.ok[2] and report.ok[[0, 1, 3, 4, 5]].all()
+    sampled = projection.certify("octahedral", y, q, sample=3, rng=0)
+    assert len(sampled.indices) == 3 and sampled.all_ok
+
+
+def test_non_exact_sdp_frames_are_reported_never_silent():
+    y = np.random.default_rng(13).standard_normal((3, 9))
+    # a threshold below the solver accuracy makes every certificate fail: must warn with the count
+    with pytest.warns(projection.NonExactProjectionWarning, match="3 of 3"):
+        oc.project(y, method="sdp", threshold=1e-16)
+    q, cert = oc.project(y, method="sdp", threshold=1e-16, return_certificate=True)
+    assert not cert.exact.any() and cert.n_not_exact == 3
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", projection.NonExactProjectionWarning)
+        oc.project(y, method="sdp")  # exact: no warning
+
+
+# ------------------------------------------------------------------ properties of the fast path
+
+
+@pytest.mark.parametrize("variety", ["octahedral", "odeco"])
+def test_fast_projection_is_never_beaten_by_a_dense_seed_search(variety):
+    rng = np.random.default_rng(14)
+    y = rng.standard_normal((400, DIM[variety]))
+    q = MODULES[variety].project(y)
+    q_ref = MODULES[variety].project(y, seeds=1000, candidates=24, keep=24, iterations=10)
+    assert (_dist(q, y) - _dist(q_ref, y)).max() <= 1e-9
+
+
+def test_octahedral_idempotent_including_far_rotations():
+    rng = np.random.default_rng(15)
+    R = np.concatenate([random_rotations(200, rng), cube_group(),
+                        exp_so3(np.pi * np.array([[1, 0, 0], [0, 1, 1], [1, 1, 1]]) / np.sqrt([[1], [2], [3]]))])
+    q = oc.coeffs_from_rotations(R)
+    for method in ("fast", "ray"):
+        np.testing.assert_allclose(oc.project(q, method=method), q, atol=1e-10)
+    np.testing.assert_allclose(oc.project(q[:5], method="sdp"), q[:5], atol=1e-9)
+
+
+def test_odeco_idempotent_including_far_rotations_and_signed_weights():
+    rng = np.random.default_rng(16)
+    q = np.concatenate([random_odeco(100, rng), random_odeco(50, rng, signed=False),
+                        od.coeffs_from_frames(exp_so3(np.array([[np.pi - 1e-3, 0, 0]])), np.array([[3.0, -1.0, 0.5]]))])
+    np.testing.assert_allclose(od.project(q), q, atol=1e-10)
+    np.testing.assert_allclose(od.project(q[:4], method="sdp"), q[:4], atol=1e-9)
+
+
+@pytest.mark.parametrize("variety", ["octahedral", "odeco"])
+def test_fast_projection_is_rotation_equivariant(variety):
+    rng = np.random.default_rng(17)
+    y = rng.standard_normal((50, DIM[variety]))
+    R = random_rotations(50, rng)
+    rho = sh.wigner(R, 4) if variety == "octahedral" else sh.wigner_odeco(R)
+    proj = MODULES[variety].project
+    rotated = proj(np.einsum("nij,nj->ni", rho, y))
+    # compare distances (the nearest point can be non-unique on measure-zero sets)
+    np.testing.assert_allclose(_dist(rotated, np.einsum("nij,nj->ni", rho, y)), _dist(proj(y), y), atol=1e-10)
+
+
+def test_scaling():
+    rng = np.random.default_rng(18)
+    y = rng.standard_normal((40, 9))
+    np.testing.assert_allclose(oc.project(3.5 * y), oc.project(y), atol=1e-10)  # argmax of <q, y>
+    y = rng.standard_normal((40, 15))
+    # cone: the nearest point scales with y (compared by distance: near-degenerate frames have
+    # flat directions along which q itself is only determined to ~1e-7)
+    np.testing.assert_allclose(_dist(od.project(3.5 * y), 3.5 * y), 3.5 * _dist(od.project(y), y), atol=1e-9)
+
+
+def test_single_vector_and_empty_batch():
+    y = np.random.default_rng(19).standard_normal(9)
+    q = oc.project(y)
+    assert q.shape == (9,)
+    np.testing.assert_allclose(q, oc.project(y[None])[0])
+    assert oc.project(np.zeros((0, 9))).shape == (0, 9)
+    q, cert = od.project(np.random.default_rng(20).standard_normal(15), method="sdp", return_certificate=True)
+    assert q.shape == (15,) and cert.exact.shape == (1,)
+
+
+def test_zero_target_returns_a_valid_frame():
+    for method in ("fast", "sdp", "ray"):
+        q = oc.project(np.zeros((2, 9)), method=method)
+        np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
+        assert _residual("octahedral", q).max() < 1e-10
+        q = od.project(np.zeros((2, 15)), method=method)  # the odeco cone contains 0: nearest point
+        np.testing.assert_allclose(q, 0.0, atol=1e-12)
+        R, lam = od.frames_from_coeffs(q)
+        assert np.all(np.isfinite(R))
+
+
+# ------------------------------------------------------------------ Ray et al. baseline
+
+
+@pytest.mark.parametrize("variety", ["octahedral", "odeco"])
+def test_ray_is_on_the_variety_and_never_better_than_exact(variety):
+    rng = np.random.default_rng(21)
+    y = rng.standard_normal((500, DIM[variety]))
+    q_ray = MODULES[variety].project(y, method="ray")
+    q = MODULES[variety].project(y)
+    assert _residual(variety, q_ray).max() < 1e-10
+    gap = _dist(q_ray, y) - _dist(q, y)
+    assert gap.min() >= -1e-10
+    if variety == "octahedral":
+        assert np.median(gap) < 1e-6  # usually it does find the optimum
+
+
+def test_ray_uses_five_seed_rotations_and_step_one_eighth():
+    assert projection_ray.SEED_COUNT == 5 and projection_ray.STEP == 1 / 8
+    S = projection_ray.seed_rotations()
+    assert S.shape == (5, 3, 3)
+    np.testing.assert_allclose(S @ np.swapaxes(S, 1, 2), np.broadcast_to(np.eye(3), (5, 3, 3)), atol=1e-12)
+
+
+# ------------------------------------------------------------------ boundary-aligned projections
+
+
+def _unit(v):
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def test_octahedral_aligned_closed_form_is_aligned_and_optimal():
+    rng = np.random.default_rng(22)
+    N = 40
+    n = _unit(rng.standard_normal((N, 3)))
+    n[0] = [0, 0, -1.0]  # the special case of rotations_z_to
+    y = rng.standard_normal((N, 9))
+    q = oc.project_aligned(y, n)
+    assert oc.is_aligned(q, n).all()
+    angles = np.linspace(0, np.pi / 2, 1441, endpoint=False)
+    dense = oc.aligned_coeffs(np.repeat(n, len(angles), 0), np.tile(angles, N)).reshape(N, len(angles), 9)
+    best = _dist(dense, y[:, None]).min(axis=1)
+    assert np.all(_dist(q, y) <= best + 1e-12)
+    assert np.all(_dist(q, y) >= best - 1e-5)  # grid resolution
+    # idempotent on aligned frames; no in-plane part -> still a valid aligned frame
+    np.testing.assert_allclose(oc.project_aligned(dense[:, 100], n), dense[:, 100], atol=1e-12)
+    q_flat = oc.project_aligned(np.zeros((N, 9)), n)
+    assert oc.is_aligned(q_flat, n).all()
+
+
+def _dense_aligned_odeco(y, n, count=721):
+    """Brute force: angle grid, the two in-plane weights by least squares per angle."""
+    best = np.full(len(y), np.inf)
+    for a in np.linspace(0, np.pi / 2, count, endpoint=False):
+        a = np.full(len(y), a)
+        base = od.aligned_coeffs(n, a, np.zeros((len(y), 2)))
+        B = np.stack([od.aligned_coeffs(n, a, np.tile(w, (len(y), 1))) - base for w in ([1.0, 0], [0, 1.0])], -1)
+        w = np.einsum("nij,nj->ni", np.linalg.pinv(B), y - base)
+        best = np.minimum(best, _dist(base + np.einsum("nij,nj->ni", B, w), y))
+    return best
+
+
+def test_odeco_aligned_fast_is_aligned_optimal_and_matches_sdp():
+    rng = np.random.default_rng(23)
+    N = 20
+    n = _unit(rng.standard_normal((N, 3)))
+    y = rng.standard_normal((N, 15))
+    q = od.project_aligned(y, n)
+    assert od.is_aligned(q, n).all()
+    assert _residual("odeco", q).max() < 1e-10
+    best = _dense_aligned_odeco(y, n)
+    assert np.all(_dist(q, y) <= best + 1e-12) and np.all(_dist(q, y) >= best - 1e-4)
+    q_sdp, cert = od.project_aligned(y, n, method="sdp", return_certificate=True)
+    assert cert.exact.all()
+    assert od.is_aligned(q_sdp, n).all()
+    assert np.abs(_dist(q, y) - _dist(q_sdp, y)).max() <= 1e-9
+
+
+def test_odeco_aligned_idempotent():
+    rng = np.random.default_rng(24)
+    N = 30
+    n = _unit(rng.standard_normal((N, 3)))
+    q = od.aligned_coeffs(n, rng.uniform(0, 2 * np.pi, N), rng.standard_normal((N, 2)))
+    np.testing.assert_allclose(od.project_aligned(q, n), q, atol=1e-10)
+
+
+def test_reduced_odeco_projection_quadrics_vanish():
+    rng = np.random.default_rng(25)
+    t = rng.standard_normal((50, 5))
+    s, angles, weights = projection_fast.project_reduced_odeco(t)
+    P = quadrics.odeco_aligned_quadrics()
+    assert np.abs(quadrics.evaluate_quadrics(P, s)).max() < 1e-10
+    # s is the binary quartic with those axes and weights
+    n = np.tile([0.0, 0, 1], (50, 1))
+    np.testing.assert_allclose(od.Q_Z + s @ od.B_Z.T, od.aligned_coeffs(n, angles, weights), atol=1e-12)
+
+
+# ------------------------------------------------------------------ bad input
+
+
+@pytest.mark.parametrize("bad, match", [
+    (np.full((2, 9), np.nan), "NaN"),
+    (np.array([[np.inf] + [0.0] * 8]), "NaN or infinite"),
+    (np.zeros((2, 8)), "shape"),
+    (np.zeros((2, 3, 9)), "shape"),
+    ("abc", "numeric"),
+])
+def test_bad_targets_raise_value_error(bad, match):
+    with pytest.raises(ValueError, match=match):
+        oc.project(bad)
+
+
+def test_bad_arguments_raise_value_error():
+    y = np.zeros((2, 9))
+    with pytest.raises(ValueError, match="method"):
+        oc.project(y, method="newton")
+    with pytest.raises(ValueError, match="variety"):
+        projection.project("tetrahedral", y)
+    with pytest.raises(ValueError, match="option"):
+        oc.project(y, return_certificate=True)  # sdp-only option on the fast path
+    with pytest.raises(ValueError, match="shape"):
+        od.project(y)  # 9 entries for odeco
+    with pytest.raises(ValueError, match="normals"):
+        oc.project_aligned(y, np.zeros((3, 3)) + 1)
+    with pytest.raises(ValueError, match="zero"):
+        oc.project_aligned(y, np.zeros((2, 3)))
+    with pytest.raises(ValueError, match="NaN"):
+        od.project_aligned(np.zeros((1, 15)), np.array([[np.nan, 0, 1]]))
+    with pytest.raises(ValueError, match="aligned method"):
+        oc.project_aligned(y, np.eye(3)[:2], method="sdp")
+    with pytest.raises(ValueError, match="solver"):
+        oc.project(y, method="sdp", solver="MOSEK-ish")
+    with pytest.raises(ValueError, match="shape"):
+        projection.certify("octahedral", y, np.zeros((3, 9)))
