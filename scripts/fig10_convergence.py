@@ -21,7 +21,7 @@ from solver_lib.mbo import run_mbo  # noqa: E402
 from solver_lib.mesh_io import load_mesh  # noqa: E402
 from solver_lib.rtr import run_rtr  # noqa: E402
 
-DEFAULT = "/work/shared/data/arff/spheres/sphere_r0.12.mesh"
+DEFAULT = str(Path(__file__).resolve().parents[2] / "shared" / "data" / "arff" / "spheres" / "sphere_r0.12.mesh")
 
 
 def progress(stage, k, energy, tau):

@@ -15,13 +15,10 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from solver_lib.field_problem import FieldProblem  # noqa: E402
-from solver_lib.initialization import random_initialization  # noqa: E402
-from solver_lib.mbo import run_mbo  # noqa: E402
+from solver_lib import pipeline  # noqa: E402
 from solver_lib.mesh_io import load_mesh  # noqa: E402
-from solver_lib.rtr import run_rtr  # noqa: E402
 
-SPHERES = Path("/work/shared/data/arff/spheres")
+SPHERES = Path(__file__).resolve().parents[2] / "shared" / "data" / "arff" / "spheres"  # ../shared
 
 
 def main(argv=None):
@@ -38,9 +35,8 @@ def main(argv=None):
         mesh = load_mesh(path)
         energies = {}
         for variety in ("octahedral", "odeco"):
-            p = FieldProblem(mesh, variety)
-            m = run_mbo(p, random_initialization(p, args.seed), "mmbo", max_iterations=30, tol=1e-3)
-            energies[variety] = run_rtr(p, m.coeffs).energy
+            energies[variety] = pipeline.solve(mesh, variety=variety, method="mmbo+rtr", seed=args.seed,
+                                               singularities=False).energy
         rows.append((mesh.n_vertices, energies["octahedral"], energies["odeco"]))
         print(f"{path.name:18s} {mesh.n_vertices:7d} {energies['octahedral']:13.6g} {energies['odeco']:13.6g}", flush=True)
     n, e_oct, e_odeco = zip(*rows)

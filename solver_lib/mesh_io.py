@@ -12,7 +12,10 @@ Supported inputs for :func:`load_mesh`:
   tetrahedralized with fTetWild (pytetwild).
 """
 
+import contextlib
+import os
 import re
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -221,6 +224,19 @@ def _fan_triangulate(polygons):
 
 
 # ------------------------------------------------------------------------------------------ fTetWild
+@contextlib.contextmanager
+def _scratch_working_directory():
+    """Run inside a temporary working directory: fTetWild writes ``__tracked_surface.stl`` to the
+    current directory, which must not litter the user's folder (or a Blender project's)."""
+    previous = os.getcwd()
+    with tempfile.TemporaryDirectory(prefix="framefield-tetwild-") as scratch:
+        os.chdir(scratch)
+        try:
+            yield
+        finally:
+            os.chdir(previous)
+
+
 def tetrahedralize(vertices, triangles, edge_length_fac=0.05, optimize=True):
     """Tetrahedralize the volume enclosed by a triangle surface with fTetWild (pytetwild).
 
@@ -263,13 +279,14 @@ def tetrahedralize(vertices, triangles, edge_length_fac=0.05, optimize=True):
         raise ValueError("surface is flat (all vertices coplanar or collinear): it encloses no volume")
 
     # The binding only accepts writeable C-contiguous arrays (TetMesh arrays are read-only).
-    out_vertices, out_tets = pytetwild.tetrahedralize(
-        np.array(vertices, dtype=np.float64, order="C"),
-        np.array(triangles, dtype=np.int32, order="C"),
-        edge_length_fac=edge_length_fac,
-        optimize=optimize,
-        quiet=True,
-    )
+    with _scratch_working_directory():
+        out_vertices, out_tets = pytetwild.tetrahedralize(
+            np.array(vertices, dtype=np.float64, order="C"),
+            np.array(triangles, dtype=np.int32, order="C"),
+            edge_length_fac=edge_length_fac,
+            optimize=optimize,
+            quiet=True,
+        )
     out_vertices = np.asarray(out_vertices, dtype=np.float64)
     out_tets = np.asarray(out_tets, dtype=np.int64)
     if len(out_tets) == 0:

@@ -24,6 +24,8 @@ MBO_TOL = 1e-5
 MBO_TOL_BEFORE_RTR = 1e-3
 #: iteration cap of an MBO stage followed by RTR (RTR converges from there; see README)
 MBO_ITERATIONS_BEFORE_RTR = 30
+#: L-BFGS iteration cap of the Ray et al. baseline (its iterations are cheap; it needs hundreds)
+RAY_MAX_ITERATIONS = 2000
 
 
 class Cancelled(Exception):
@@ -81,7 +83,7 @@ def _stages(method):
 
 def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=DEFAULT_MAX_ITERATIONS,
           progress=None, singularities=True, crease_mode="exclude", crease_angle_deg=DEFAULT_CREASE_ANGLE,
-          mbo_tol=None, mbo_max_iterations=None):
+          mbo_tol=None, mbo_max_iterations=None, ray_max_iterations=RAY_MAX_ITERATIONS):
     """Compute a smooth boundary-aligned frame field on ``mesh`` (a ``tetmesh.TetMesh``).
 
     progress(stage, iteration, energy, tau) is called once per iteration; raising (e.g.
@@ -90,6 +92,7 @@ def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=
     An MBO stage stops at relative change ``mbo_tol`` or after ``mbo_max_iterations``; by default
     1e-5 and ``max_iterations`` when it is the last stage, and 1e-3 and 30 when RTR follows it
     (RTR then converges quadratically to the same minimum; measured on the sphere meshes).
+    The Ray et al. baseline runs L-BFGS for at most ``ray_max_iterations``.
     """
     from . import fem, initialization, mbo, ray_baseline, rtr
     from .field_problem import FieldProblem
@@ -128,7 +131,7 @@ def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=
             continue
         if stage == "ray":
             out = timed("ray", lambda: ray_baseline.run_ray(
-                problem, seed=seed, laplacian="geometric", max_iterations=max_iterations, progress=progress))
+                problem, seed=seed, laplacian="geometric", max_iterations=ray_max_iterations, progress=progress))
         elif stage == "rtr":
             out = timed("rtr", lambda: rtr.run_rtr(problem, q, max_iterations=max_iterations, progress=progress))
         else:

@@ -1,4 +1,3 @@
-import time
 from pathlib import Path
 
 import meshio
@@ -174,12 +173,15 @@ def test_surface_input_errors():
 # fTetWild on the cube surface: measured 0.4-0.6 s without optimization (2 cores), ~1.5 s with it.
 @pytest.fixture(scope="module")
 def tetwild_cube():
-    start = time.perf_counter()
-    mesh = tetrahedralize(CUBE_VERTICES, CUBE_TRIANGLES, edge_length_fac=0.1, optimize=False)
-    seconds = time.perf_counter() - start
-    if seconds > 10:
-        pytest.skip(f"fTetWild took {seconds:.1f} s here; run the slow tests instead")
-    return mesh
+    return tetrahedralize(CUBE_VERTICES, CUBE_TRIANGLES, edge_length_fac=0.1, optimize=False)
+
+
+def test_tetrahedralize_leaves_no_files_in_working_directory(tmp_path, monkeypatch):
+    # fTetWild writes __tracked_surface.stl to the current directory; we run it in a scratch dir
+    monkeypatch.chdir(tmp_path)
+    tetrahedralize(CUBE_VERTICES, CUBE_TRIANGLES, edge_length_fac=0.2, optimize=False)
+    assert list(tmp_path.iterdir()) == []
+    assert Path.cwd() == tmp_path
 
 
 def test_tetwild_cube_volume(tetwild_cube):
