@@ -46,6 +46,8 @@ def build_parser():
     solve.add_argument("--out", default="field.npz", help="output .npz (default field.npz)")
     solve.add_argument("--summary", help="write a JSON summary (sizes, energy, iterations, seconds per stage)")
     solve.add_argument("--curves-obj", help="write the singular curves as a Wavefront .obj of polylines")
+    solve.add_argument("--streamlines-obj",
+                       help="write integral curves of the frame axes, seeded near the singular curves, as .obj polylines")
     solve.add_argument("--no-singularities", action="store_true", help="skip singular curve extraction")
     solve.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     return parser
@@ -61,6 +63,17 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
+
+
+def _write_streamlines(path, result):
+    from .singularities import write_obj
+    from .streamlines import frame_streamlines, seeds_near_curves
+
+    if result.singular is None or not result.singular.curves:
+        raise ValueError("--streamlines-obj needs singular curves to seed from (none were found or extraction was skipped)")
+    seeds = seeds_near_curves(result.singular.curves, vertices=result.vertices, tets=result.tets)
+    lines = frame_streamlines(result.vertices, result.tets, result.rotations, seeds)
+    write_obj(path, lines.polylines)
 
 
 def _solve(args):
@@ -90,6 +103,8 @@ def _solve(args):
         from .singularities import write_obj
 
         write_obj(args.curves_obj, result.singular.curves)
+    if args.streamlines_obj:
+        _write_streamlines(args.streamlines_obj, result)
     if not args.quiet:
         print(pipeline.format_summary(summary), file=sys.stderr)
     return 0

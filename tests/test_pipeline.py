@@ -112,7 +112,8 @@ def test_cli_end_to_end(tmp_path):
     out, summary, curves = tmp_path / "f.npz", tmp_path / "s.json", tmp_path / "c.obj"
     proc = subprocess.run(
         [sys.executable, "-m", "solver_lib", "solve", str(SPHERE), "--method", "mbo+rtr", "--seed", "1",
-         "--out", str(out), "--summary", str(summary), "--curves-obj", str(curves)],
+         "--out", str(out), "--summary", str(summary), "--curves-obj", str(curves),
+         "--streamlines-obj", str(tmp_path / "stream.obj")],
         cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "[mbo] iteration" in proc.stderr and "[rtr] iteration" in proc.stderr
@@ -120,6 +121,8 @@ def test_cli_end_to_end(tmp_path):
     assert s["method"] == "mbo+rtr" and s["seconds"]["load"] >= 0
     assert np.load(out)["coeffs"].shape == (s["vertices"], 9)
     assert curves.read_text().startswith("#")
+    stream = (tmp_path / "stream.obj").read_text().splitlines()
+    assert sum(line.startswith("l ") for line in stream) > 0
 
 
 @pytest.mark.parametrize("args, message", [
