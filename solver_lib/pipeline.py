@@ -190,6 +190,10 @@ def save_npz(result, path):
         "history_energy": np.array([np.nan if h.get("energy") is None else h["energy"] for h in result.history]),
         "history_stage": np.array([h["stage"] for h in result.history], dtype=str),
     }
+    if result.variety == "odeco":
+        from .odeco import anisotropy
+
+        arrays["anisotropy"] = anisotropy(result.coeffs)
     if result.singular is not None:
         from .singularities import to_flat
 
@@ -213,8 +217,15 @@ def summary(result):
         "energy": result.energy, "iterations": result.iterations,
         "seconds": {k: round(v, 4) for k, v in result.stage_seconds.items()},
     }
+    from .singularities import field_report
+
+    # counts and lengths per curve type, junctions, energy-density and (odeco) anisotropy statistics
+    report = field_report(result.singular, energy_density=result.energy_density, coeffs=result.coeffs)
+    out["energy_density"] = report.pop("energy_density")
+    if "anisotropy" in report:
+        out["anisotropy"] = report.pop("anisotropy")
     if result.singular is not None:
-        out["singularities"] = result.singular.summary()
+        out["singularities"] = report
     return out
 
 

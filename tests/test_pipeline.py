@@ -106,6 +106,9 @@ def test_npz_and_summary(tmp_path, sphere_result):
     s = pipeline.summary(sphere_result)
     json.dumps(s)
     assert s["vertices"] == len(sphere_result.vertices) and s["iterations"]["rtr"] >= 1
+    assert s["energy_density"]["max"] >= s["energy_density"]["mean"] >= s["energy_density"]["min"]
+    assert s["singularities"]["curves"] == len(sphere_result.singular.curves)
+    assert "anisotropy" not in s  # octahedral frames have none
 
 
 def test_cli_end_to_end(tmp_path):
