@@ -16,7 +16,8 @@ fi
 stamp=.venv/.framefield-requirements
 want="$(cat requirements.txt requirements-dev.txt requirements-lock.txt | sha256sum | cut -d' ' -f1)"
 if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
-  .venv/bin/python -m pip install --quiet --disable-pip-version-check --upgrade pip
-  .venv/bin/python -m pip install --quiet --disable-pip-version-check -r requirements-dev.txt -c requirements-lock.txt
+  # --no-compile: byte-compiling bpy's bundled scripts costs more set-up time than it saves later
+  .venv/bin/python -m pip install --quiet --disable-pip-version-check --no-compile \
+    -r requirements-dev.txt -c requirements-lock.txt
   echo "$want" > "$stamp"
 fi
