@@ -16,7 +16,7 @@ fi
 stamp=.venv/.framefield-requirements
 want="$(cat requirements.txt requirements-dev.txt requirements-lock.txt | sha256sum | cut -d' ' -f1)"
 if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
-  # --no-compile: byte-compiling bpy's bundled scripts costs more set-up time than it saves later
+  # --no-compile: Python compiles modules on first import instead of all of them at install time
   .venv/bin/python -m pip install --quiet --disable-pip-version-check --no-compile \
     -r requirements-dev.txt -c requirements-lock.txt
   echo "$want" > "$stamp"
