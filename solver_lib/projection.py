@@ -22,6 +22,7 @@ import dataclasses
 import numpy as np
 
 from ._validation import as_float_array, check_choice
+from .rotations import check_rotations
 from .projection_sdp import DEFAULT_THRESHOLD, NonExactProjectionWarning, SDPCertificate
 
 __all__ = ["VARIETIES", "METHODS", "project", "project_aligned", "certify", "CertificationReport",
@@ -30,7 +31,7 @@ __all__ = ["VARIETIES", "METHODS", "project", "project_aligned", "certify", "Cer
 VARIETIES = {"octahedral": 9, "odeco": 15}
 METHODS = ("fast", "sdp", "ray")
 ALIGNED_METHODS = {"octahedral": ("fast",), "odeco": ("fast", "sdp")}
-_FAST_OPTIONS = {"seeds", "candidates", "keep", "iterations", "prune_after", "workers"}
+_FAST_OPTIONS = {"seeds", "candidates", "keep", "iterations", "prune_after", "workers", "adaptive", "initial"}
 _SDP_OPTIONS = {"return_certificate", "threshold", "progress", "polish", "solver", "solver_options"}
 _RAY_OPTIONS = {"iterations", "step", "seeds"}
 
@@ -74,7 +75,9 @@ def _unbatch(result, single):
 def project(variety, y, method="fast", **options):
     """Nearest point of ``variety`` ("octahedral" | "odeco") to each row of y (N, d) or (d,).
 
-    Options: fast -> seeds, candidates, keep, iterations, prune_after, workers;
+    Options: fast -> seeds, candidates, keep, iterations, prune_after, workers, adaptive (False:
+    exhaustive search on every frame), initial (warm-start rotations (N, 3, 3) or (3, 3), e.g. the
+    previous iterate's frames: polished as extra candidates, never replacing the seed search);
     sdp -> return_certificate, threshold (default 1e-6), progress (True for stderr, or a
     callable(done, total)), polish, solver_options; ray -> iterations, step, seeds.
     """
@@ -84,6 +87,11 @@ def project(variety, y, method="fast", **options):
         from . import projection_fast as pf
 
         _check_options(method, options, _FAST_OPTIONS)
+        if options.get("initial") is not None:
+            initial = check_rotations(options["initial"], "initial").reshape(-1, 3, 3)
+            if len(initial) != len(y):
+                raise ValueError(f"initial must hold one rotation per target ({len(y)}), got {len(initial)}")
+            options["initial"] = initial
         fn = pf.project_octahedral if variety == "octahedral" else pf.project_odeco
         result = fn(y, **options)
     elif method == "sdp":
@@ -99,22 +107,36 @@ def project(variety, y, method="fast", **options):
     return _unbatch(result, single)
 
 
-def project_aligned(variety, y, normals, method="fast", **options):
+def project_aligned(variety, y, normals, method="fast", frames=None, **options):
     """Nearest frame with an axis along the unit normal (odeco: that axis of weight 1).
 
     y (N, d) or (d,), normals (N, 3) or (3,) (normalized here). octahedral: closed form (eq. 12),
     method "fast" only; odeco: "fast" (1-D angle search, weights in closed form, Newton polish) or
     "sdp" (6x6 relaxation; options as for ``project``).
+
+    frames (method "fast" only): optional precomputed matrices rho(r_n) with
+    r_n = ``rotations.rotations_z_to(normals)``: ``spherical_harmonics.wigner(r_n, 4)`` (N, 9, 9)
+    for octahedral, ``spherical_harmonics.wigner_odeco(r_n)`` (N, 15, 15) for odeco. Callers that
+    project the same boundary vertices every iteration pass them to skip recomputing the Wigner
+    matrices; the result is the same as without them (normals are then only validated).
     """
     y, single = _check_targets(variety, y)
     normals = _check_normals(normals, len(y))
     check_choice(method, "aligned method", ALIGNED_METHODS[variety])
+    if frames is not None:
+        if method != "fast":
+            raise ValueError("frames is only supported by the aligned method 'fast'")
+        d = VARIETIES[variety]
+        frames = as_float_array(frames, "frames", (d, d))
+        frames = frames.reshape(-1, d, d)
+        if len(frames) != len(y):
+            raise ValueError(f"frames must have shape ({len(y)}, {d}, {d}) to match y, got {frames.shape}")
     if method == "fast":
         from . import projection_fast as pf
 
         _check_options(method, options, set())
         fn = pf.project_aligned_octahedral if variety == "octahedral" else pf.project_aligned_odeco
-        result = fn(y, normals)
+        result = fn(y, normals, frames=frames)
     else:
         from . import projection_sdp
 

@@ -13,16 +13,23 @@ By Funk-Hecke, the frame with axes r_1, r_2, r_3 (columns of R) has coefficients
   maximizes ``F(R) = b^T G^-1 b`` (|q - y|^2 = |y|^2 - F).
 
 Both F are invariant under the cube group acting on the right. We score a fixed, well-spread set of
-seed rotations covering SO(3)/O with one matrix product, keep the best few per frame and polish
-them with safeguarded Newton steps in angular-velocity coordinates (R -> exp(hat w) R). Value,
-gradient and Hessian are exact and cheap: for a point c and target y they are c . (O_j y) with
-fixed operators O_j built from the generators L_k (g_k = <L_k c, y>, H_kl = <(L_k L_l + L_l L_k)
-c, y> / 2), and c(r) is linear in the 15 quartic monomials of the axis r, so per candidate the
-work is a monomial evaluation and a (15 x 10) product. Everything is vectorized over frames and
-candidates (component-major arrays); chunks of frames bound memory and run on two threads.
+seed rotations covering SO(3)/O with one matrix product and Newton-polish the best seed
+(safeguarded Newton in angular-velocity coordinates, Cayley retraction R -> cay(hat w) R). Value,
+gradient and Hessian are exact and cheap: c(r) is linear in the 15 quartic monomials of the axis
+r, and the pullbacks of <c, y> are c . (O_j y) with fixed operators O_j built from the generators
+L_k (g_k = <L_k c, y>, H_kl = <(L_k L_l + L_l L_k) c, y> / 2), so per candidate the work is a
+monomial evaluation and one (15 x 10) product with a per-frame matrix (no 9 x 9 algebra). A local
+maximum exceeds the best seed of its basin by at most ~ curvature x covering radius^2 / 2, so
+further basins are polished, one seed at a time, only on the frames where an unexplored seed
+scores within a calibrated margin of the best value found (a few percent of frames); frames still
+open after a few rounds, or whose polish wandered or did not converge, get the exhaustive search
+(6 diverse seeds per frame). Everything is vectorized over frames (component-major arrays);
+chunks of frames bound memory and can run on two threads.
 
 Measured (scripts/check_projection_exactness.py, scripts/bench_projection.py): never more than
-1e-9 farther than the certified SDP projection on 10^4 Gaussian / positive-quartic targets.
+1e-9 farther than the certified SDP projection on 10^4 Gaussian / positive-quartic targets, and
+never farther than a dense exhaustive search on 2 x 10^5 (octahedral) / 10^5 (odeco) Gaussian
+targets.
 """
 
 import functools
@@ -49,15 +56,25 @@ AXIS_WEIGHTS.setflags(write=False)
 #: Gram matrix <c(r_k), c(r_l)> of the three axes of any frame (rotation invariant), (3, 3)
 ODECO_GRAM = AXIS_COEFFS.T @ AXIS_COEFFS
 _ODECO_GRAM_INV = np.linalg.inv(ODECO_GRAM)
+_GRAM_INV_R = float(_ODECO_GRAM_INV[0, 1])  # G^-1 = p I + r 1 1^T (the three axes are interchangeable)
+_GRAM_INV_P = float(_ODECO_GRAM_INV[0, 0] - _GRAM_INV_R)
 _BAND4 = slice(6, 15)
 _CHUNK = 4096
 _SHIFT = 1e-6
 _MU_FACTOR = 2.5
 _RADIUS = 0.2
 _GRAD_TOL = 1e-9
+_STOP_TOL = 1e-12
 _NEIGHBOUR_RADIUS = 0.7
 _POOL = 16
 _EXTRA_ITERATIONS = 12
+_SINGLE_ITERATIONS = 10
+#: (margin, seed count it was calibrated for): the largest margin needed on 2 x 10^5 octahedral /
+#: 10^5 odeco Gaussian targets was 0.044 / 0.016; fewer seeds scale it by (covering radius)^2
+_MARGIN = {"octahedral": (0.08, 240), "odeco": (0.025, 480)}
+_TRAVEL_LIMIT = 0.25
+_ROUNDS = 3
+_FOUND_RADIUS = _NEIGHBOUR_RADIUS  # 1.0 already lets an odeco frame miss its optimum
 
 
 def frame_coeffs(R, weights=None):
@@ -169,16 +186,20 @@ def _evaluate(variety, Zm, R, k):
 
 def _combine_odeco(b, g, h_axes):
     """F = b^T G^-1 b and its derivatives from axis values b (3, M), axis gradients g (3 comp, 3 axes,
-    M) and axis Hessian entries h_axes (6, 3 axes, M)."""
-    K = _ODECO_GRAM_INV
-    u = np.tensordot(K, b, 1)  # optimal weights (3, M)
-    F = (u * b).sum(axis=0)
-    grad = 2.0 * (g * u).sum(axis=1)
-    v = np.tensordot(g, K, axes=([1], [1])).transpose(0, 2, 1)  # v[j, a] = sum_b K[a, b] g[j, b]
+    M) and axis Hessian entries h_axes (6, 3 axes, M).
+
+    The axes are interchangeable, so G^-1 = p I + r 1 1^T and the weights are u = p b + r (sum b).
+    """
+    p, r = _GRAM_INV_P, _GRAM_INV_R
+    s = b[0] + b[1] + b[2]
+    u = p * b + r * s
+    F = p * (b * b).sum(axis=0) + r * s * s
+    grad = 2.0 * (g[:, 0] * u[0] + g[:, 1] * u[1] + g[:, 2] * u[2])
+    gs = g[:, 0] + g[:, 1] + g[:, 2]  # (3, M)
     hess = np.empty((6,) + b.shape[1:])
     for e, (i, j) in enumerate(_HESS_PAIRS):
-        hess[e] = 2.0 * (g[i] * v[j]).sum(axis=0)
-    hess += 2.0 * (h_axes * u).sum(axis=1)
+        hess[e] = 2.0 * (p * (g[i, 0] * g[j, 0] + g[i, 1] * g[j, 1] + g[i, 2] * g[j, 2]) + r * gs[i] * gs[j]
+                         + h_axes[e, 0] * u[0] + h_axes[e, 1] * u[1] + h_axes[e, 2] * u[2])
     return F, grad, hess, b
 
 
@@ -297,6 +318,86 @@ def polish(variety, Zm, R, k, start=None, iterations=5, radius=None, keep=None, 
     return R, F, b, k, grad
 
 
+def _cayley(w, R):
+    """cay(hat w) @ R for w (3, M), R (3, 3, M): (I - W/2)^-1 (I + W/2), exactly orthogonal and
+    equal to exp(hat w) up to O(|w|^3), so Newton keeps its quadratic convergence; no sin/cos."""
+    x, y, z = 0.5 * w[0], 0.5 * w[1], 0.5 * w[2]
+    s = 2.0 / (1.0 + x * x + y * y + z * z)
+    xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
+    E = ((1.0 - s * (yy + zz), s * (xy - z), s * (xz + y)),
+         (s * (xy + z), 1.0 - s * (xx + zz), s * (yz - x)),
+         (s * (xz - y), s * (yz + x), 1.0 - s * (xx + yy)))
+    out = np.empty_like(R)
+    for i in range(3):
+        out[i] = E[i][0] * R[0] + E[i][1] * R[1] + E[i][2] * R[2]
+    return out
+
+
+def _evaluate_single(variety, Zm, R):
+    """:func:`_evaluate` for one candidate per frame (M = n): one small GEMV per frame, which numpy
+    runs several times faster than the (k x 15) @ (15 x 10) products of the batched version."""
+    mono = _monomials(R[0], R[1], R[2])  # (15, 3 axes, n)
+    if variety == "octahedral":
+        msum = mono[:, 0] + mono[:, 1] + mono[:, 2]  # (15, n)
+        out = np.matmul(msum.T[:, None, :], Zm)[:, 0].T  # (10, n)
+        return out[0], out[1:4], out[4:], None
+    out = np.stack([np.matmul(mono[:, a].T[:, None, :], Zm)[:, 0].T for a in range(3)], axis=1)  # (10, 3, n)
+    return _combine_odeco(out[0], out[1:4], out[4:])
+
+
+def _newton_ascent(variety, Zm, R, state, iterations, radius):
+    """Safeguarded Newton ascent of one candidate per frame (R (3, 3, n), ``state`` = (F, grad,
+    hess, b) at R), as in :func:`polish` with k = 1.
+
+    Frames whose gradient is below ``_STOP_TOL`` stop (well below ``_GRAD_TOL``: one more step at
+    quadratic convergence pins flat directions of near-degenerate maxima); the working arrays are compacted to the still
+    moving frames whenever those are fewer than half (so gathers are rare). Returns
+    (R, F, grad, b, travelled) with ``travelled`` (n,) the summed accepted step lengths (an upper
+    bound of the rotation angle between start and end).
+    """
+    F, grad, hess, b = state
+    n = F.shape[0]
+    out = [R.copy(), F.copy(), grad.copy(), None if b is None else b.copy(), np.zeros(n)]
+    ids = np.arange(n)  # frames in the working arrays
+    work = [R, F, grad, hess, b, np.full(n, float(radius)), np.zeros(n), Zm]
+
+    def write_back():
+        R_w, F_w, g_w, _, b_w, _, t_w, _ = work
+        out[0][:, :, ids], out[1][ids], out[2][:, ids], out[4][ids] = R_w, F_w, g_w, t_w
+        if b_w is not None:
+            out[3][:, ids] = b_w
+
+    for _ in range(iterations):
+        R_w, F_w, g_w, h_w, b_w, rad, trav, Z_w = work
+        moving = (g_w * g_w).sum(axis=0) > _STOP_TOL**2
+        count = int(np.count_nonzero(moving))
+        if count == 0:
+            break
+        if count < len(ids) // 2:
+            write_back()
+            ids = ids[moving]
+            work = [None if a is None else a[..., moving] for a in work[:7]] + [Z_w[moving]]
+            R_w, F_w, g_w, h_w, b_w, rad, trav, Z_w = work
+        mu = np.maximum(0.0, _MU_FACTOR * _max_eigenvalue(h_w)) + _SHIFT * (np.abs(h_w).max(axis=0) + 1e-300)
+        w = _newton_step(h_w, g_w, mu)
+        norm = np.sqrt((w * w).sum(axis=0))
+        step = np.minimum(norm, rad)
+        w *= step / np.maximum(norm, 1e-300)
+        R_new = _cayley(w, R_w)
+        F_new, g_new, h_new, b_new = _evaluate_single(variety, Z_w, R_new)
+        ok = F_new >= F_w - 1e-15 * np.abs(F_w)
+        bad = np.flatnonzero(~ok)  # usually few: restore those
+        if len(bad):
+            R_new[:, :, bad], F_new[bad], g_new[:, bad], h_new[:, bad] = R_w[:, :, bad], F_w[bad], g_w[:, bad], h_w[:, bad]
+            if b_new is not None:
+                b_new[:, bad] = b_w[:, bad]
+            step[bad] = 0.0
+        rad = np.where(ok, np.maximum(rad, 2.0 * step), 0.25 * rad)
+        work = [R_new, F_new, g_new, h_new, b_new, rad, trav + step, Z_w]
+    write_back()
+    return tuple(out)
+
+
 @functools.lru_cache(maxsize=None)
 def seed_rotations(count=240, pool=20000, seed=12345):
     """``count`` rotations spread over SO(3)/O by greedy farthest-point sampling, identity first.
@@ -368,15 +469,30 @@ def _normalize(y):
     return y / np.where(zero, 1.0, norms)[:, None], norms, zero
 
 
-def _search_chunk(variety, y, seeds, candidates, keep, iterations, prune_after):
-    """Unit targets y (n, D) -> best rotations (n, 3, 3) and axis values b (n, 3) or None."""
+@functools.lru_cache(maxsize=None)
+def _odeco_score_matrix(count):
+    """(15, 3 S) matrix P with F_s = |y @ P[:, a S + s]|^2 summed over a = 0, 1, 2: b^T G^-1 b with
+    G^-1 = L L^T, so the odeco seed scores are one GEMM, squares and two adds."""
+    C = _seed_features(count)[1]  # (S, 3 axes, 15)
+    L = np.linalg.cholesky(_ODECO_GRAM_INV)
+    P = np.ascontiguousarray(np.einsum("ba,sbc->cas", L, C).reshape(15, 3 * count))
+    P.setflags(write=False)
+    return P
+
+
+def _seed_scores(variety, y, seeds):
+    """Search objective at every seed rotation, unit targets y (n, D) -> (n, S): one BLAS product."""
+    if variety == "octahedral":
+        return y @ _seed_features(seeds)[2].T  # <rho(R_s) q0, y>
+    v = y @ _odeco_score_matrix(seeds)
+    v *= v
+    return v[:, :seeds] + v[:, seeds:2 * seeds] + v[:, 2 * seeds:]
+
+
+def _exhaustive_chunk(variety, y, scores, seeds, candidates, keep, iterations, prune_after):
+    """Polish the ``candidates`` best diverse seeds of every frame -> (R (3, 3, n), F (n,), b | None)."""
     R_seed, C_seed, Q_seed = _seed_features(seeds)
     n = len(y)
-    if variety == "octahedral":
-        scores = y @ Q_seed.T  # (n, S) = <rho(R_s) q0, y>
-    else:
-        bs = (y @ C_seed.reshape(-1, 15).T).reshape(n, -1, 3)
-        scores = ((bs @ _ODECO_GRAM_INV) * bs).sum(axis=-1)
     k = min(candidates, seeds)
     top = _diverse_top(scores, k, seeds, _NEIGHBOUR_RADIUS, _POOL).reshape(-1)  # frame-major candidates
     # value, gradient and Hessian at the seeds from their precomputed coefficients
@@ -402,24 +518,122 @@ def _search_chunk(variety, y, seeds, candidates, keep, iterations, prune_after):
         R_s, F_s, b_s, _, _ = polish(variety, Zm[slow], R[:, :, slow], 1, iterations=_EXTRA_ITERATIONS, radius=0.05)
         better = F_s >= F[slow]
         R[:, :, slow[better]] = R_s[:, :, better]
+        F[slow[better]] = F_s[better]
         if b is not None:
             b[:, slow[better]] = b_s[:, better]
+    return R, F, b
+
+
+@functools.lru_cache(maxsize=None)
+def _seed_neighbour_lists(count, radius):
+    """(S, K) indices of the seeds within ``radius`` of each seed (itself included; rows padded
+    by repeating the seed itself)."""
+    near = _seed_neighbours(count, radius)
+    K = int(near.sum(axis=1).max())
+    out = np.tile(np.arange(count)[:, None], (1, K))
+    for s in range(count):  # once per seed set, cached
+        idx = np.flatnonzero(near[s])
+        out[s, :len(idx)] = idx
+    out.setflags(write=False)
+    return out
+
+
+def _merge(R, F, b, idx, R_new, F_new, b_new):
+    """Replace frames idx of (R, F, b) by the new results where those are better (in place)."""
+    better = F_new > F[idx]
+    sel = idx[better]
+    R[:, :, sel] = R_new[:, :, better]
+    F[sel] = F_new[better]
+    if b is not None:
+        b[:, sel] = b_new[:, better]
+    return better
+
+
+def _search_chunk(variety, y, seeds, candidates, keep, iterations, prune_after, adaptive=True, initial=None):
+    """Unit targets y (n, D) (and optional warm-start rotations (n, 3, 3)) -> best rotations
+    (n, 3, 3) and axis values b (n, 3) or None.
+
+    adaptive: Newton from the single best seed, then the exhaustive search only on the frames where
+    another basin might still be higher, i.e. where a seed outside the top seed's neighbourhood
+    scores within ``margin`` of the polished value (a local maximum exceeds the best seed
+    of its basin by at most ~ curvature x covering radius^2 / 2), where the polish wandered off the
+    top seed's neighbourhood, or where it has not converged.
+    """
+    n = len(y)
+    scores = _seed_scores(variety, y, seeds)
+    margin = _MARGIN[variety][0] * max(1.0, (_MARGIN[variety][1] / seeds) ** (2.0 / 3.0))
+    if not adaptive:
+        R, F, b = _exhaustive_chunk(variety, y, scores, seeds, candidates, keep, iterations, prune_after)
+    else:
+        R_seed = _seed_features(seeds)[0]
+        rows = np.arange(n)
+        top = np.argmax(scores, axis=1)
+        Zm = _monomial_operators(variety, y)
+        R0 = np.ascontiguousarray(np.moveaxis(R_seed[top], 0, -1))
+        R, F, grad, b, travelled = _newton_ascent(variety, Zm, R0, _evaluate_single(variety, Zm, R0),
+                                                  _SINGLE_ITERATIONS, _RADIUS)
+        unconverged = np.sqrt((grad * grad).sum(axis=0)) > _GRAD_TOL
+        if initial is not None:
+            R_w = np.ascontiguousarray(np.moveaxis(initial, 0, -1))
+            R_w, F_w, g_w, b_w, _ = _newton_ascent(variety, Zm, R_w, _evaluate_single(variety, Zm, R_w),
+                                                   _SINGLE_ITERATIONS, _RADIUS)
+            better = _merge(R, F, b, rows, R_w, F_w, b_w)
+            unconverged[better] = np.sqrt((g_w[:, better] ** 2).sum(axis=0)) > _GRAD_TOL
+        nb = _seed_neighbour_lists(seeds, _NEIGHBOUR_RADIUS)
+        # further basins, one seed at a time, on the frames where one might still be higher. A seed
+        # counts as explored once it is within the neighbour radius of a polished local maximum, or
+        # of a start seed whose polish stayed in its neighbourhood.
+        Q_seed = _seed_features(seeds)[2]
+        cos_near = 1.0 - 0.5 * _FOUND_RADIUS**2  # |q - Q_s| < radius for unit q, Q_s
+        exhaustive = (travelled > _TRAVEL_LIMIT) | unconverged
+        scores[rows[:, None], nb[top]] = -np.inf
+        open_ = ~exhaustive & (scores.max(axis=1) > F - margin)
+        idx, masked, R_found = rows[open_], scores[open_], R[:, :, open_]
+        for round_ in range(_ROUNDS + 1):
+            if len(idx) == 0:
+                break
+            near_found = frame_coeffs(np.moveaxis(R_found, -1, 0)) @ Q_seed.T > cos_near
+            masked[near_found] = -np.inf
+            open_ = masked.max(axis=1) > F[idx] - margin
+            idx, masked = idx[open_], masked[open_]
+            if round_ == _ROUNDS or len(idx) == 0:
+                exhaustive[idx] = True
+                break
+            sub_rows = np.arange(len(idx))
+            seed = np.argmax(masked, axis=1)
+            Z_i = Zm[idx]
+            R_s = np.ascontiguousarray(np.moveaxis(R_seed[seed], 0, -1))
+            R_found, F_s, g_s, b_s, t_s = _newton_ascent(variety, Z_i, R_s, _evaluate_single(variety, Z_i, R_s),
+                                                         _SINGLE_ITERATIONS, _RADIUS)
+            _merge(R, F, b, idx, R_found, F_s, b_s)
+            exhaustive[idx] |= np.sqrt((g_s * g_s).sum(axis=0)) > _GRAD_TOL
+            stayed = t_s <= _TRAVEL_LIMIT
+            masked[sub_rows[stayed, None], nb[seed[stayed]]] = -np.inf
+            masked[sub_rows, seed] = -np.inf
+        flagged = np.flatnonzero(exhaustive)
+        if len(flagged):
+            sub = y[flagged]
+            R_x, F_x, b_x = _exhaustive_chunk(variety, sub, _seed_scores(variety, sub, seeds), seeds,
+                                              candidates, keep, iterations, prune_after)
+            _merge(R, F, b, flagged, R_x, F_x, b_x)
     return np.moveaxis(R, -1, 0), None if b is None else b.T
 
 
-def _search(variety, y, seeds, candidates, keep, iterations, workers, prune_after):
+def _search(variety, y, seeds, candidates, keep, iterations, workers, prune_after, adaptive=True, initial=None):
     N = len(y)
     R_out = np.empty((N, 3, 3))
     b_out = np.empty((N, 3))
     _seed_features(seeds)  # build the caches before threads start
-    if _NEIGHBOUR_RADIUS > 0:
-        _seed_neighbours(seeds, _NEIGHBOUR_RADIUS)
+    _seed_neighbours(seeds, _NEIGHBOUR_RADIUS)
+    _seed_neighbour_lists(seeds, _NEIGHBOUR_RADIUS)
 
     def run(start):
-        R, b = _search_chunk(variety, y[start:start + _CHUNK], seeds, candidates, keep, iterations, prune_after)
-        R_out[start:start + len(R)] = R
+        stop = min(start + _CHUNK, N)
+        R, b = _search_chunk(variety, y[start:stop], seeds, candidates, keep, iterations, prune_after,
+                             adaptive, None if initial is None else initial[start:stop])
+        R_out[start:stop] = R
         if b is not None:
-            b_out[start:start + len(R)] = b
+            b_out[start:stop] = b
 
     starts = range(0, N, _CHUNK)
     if workers > 1 and N > _CHUNK:
@@ -437,30 +651,35 @@ _DEFAULT_WORKERS = min(2, os.cpu_count() or 1)
 
 
 def project_octahedral(y, seeds=240, candidates=6, keep=6, iterations=5, prune_after=4,
-                       workers=_DEFAULT_WORKERS, return_rotations=False):
+                       workers=_DEFAULT_WORKERS, return_rotations=False, adaptive=True, initial=None):
     """Nearest octahedral frames to y (N, 9) -> q (N, 9) (and rotations (N, 3, 3) if asked).
 
-    Scores ``seeds`` seed rotations with one matrix product, Newton-polishes the ``candidates``
-    best for ``prune_after`` steps and the best ``keep`` of those for the remaining ``iterations``;
-    frames whose best candidate is still not stationary (near-degenerate maxima) get extra steps. y = 0 gives the identity frame q0.
+    Scores ``seeds`` seed rotations with one matrix product and Newton-polishes the best seed.
+    Frames where another basin might be higher (see :func:`_search_chunk`), and every frame if
+    ``adaptive`` is False, get the exhaustive search: the ``candidates`` best diverse seeds polished
+    for ``prune_after`` steps, the best ``keep`` of those for the remaining ``iterations``, extra
+    steps where still not stationary. ``initial`` (N, 3, 3) rotations (e.g. the previous iterate's
+    frames) are polished as additional candidates; they never replace the seed search, so the
+    result is never worse than without them. y = 0 gives the identity frame q0.
     """
     u, _, zero = _normalize(y)
-    R, _ = _search("octahedral", u, seeds, candidates, keep, iterations, workers, prune_after)
+    R, _ = _search("octahedral", u, seeds, candidates, keep, iterations, workers, prune_after, adaptive, initial)
     R[zero] = np.eye(3)
     q = frame_coeffs(R)
     return (q, R) if return_rotations else q
 
 
-def project_odeco(y, seeds=240, candidates=6, keep=6, iterations=5, prune_after=4,
-                  workers=_DEFAULT_WORKERS, return_frames=False):
+def project_odeco(y, seeds=480, candidates=6, keep=6, iterations=5, prune_after=4,
+                  workers=_DEFAULT_WORKERS, return_frames=False, adaptive=True, initial=None):
     """Nearest odeco frames to y (N, 15) -> q (N, 15) (and (R, weights) if asked).
 
-    Same search as :func:`project_octahedral` on F(R) = b^T G^-1 b. The variety is a cone, so y
+    Same search as :func:`project_octahedral` on F(R) = b^T G^-1 b (``initial``: rotations
+    (N, 3, 3) of warm-start frames, weights are recomputed). The variety is a cone, so y
     is normalized for the search and the weights scaled back; y = 0 gives q = 0 (weights zero),
     which lies on the variety.
     """
     u, norms, zero = _normalize(y)
-    R, b = _search("odeco", u, seeds, candidates, keep, iterations, workers, prune_after)
+    R, b = _search("odeco", u, seeds, candidates, keep, iterations, workers, prune_after, adaptive, initial)
     lam = (b @ _ODECO_GRAM_INV) * norms[:, None]
     R[zero] = np.eye(3)
     lam[zero] = 0.0
@@ -489,12 +708,16 @@ def polish_rotations(variety, R, y, iterations=8, radius=0.05):
 # ---------------------------------------------------------------- boundary-aligned projections
 
 
-def project_aligned_octahedral(y, normals):
-    """Closed form (eq. 12): nearest frame with an axis along the unit normal, y (N, 9)."""
+def project_aligned_octahedral(y, normals, frames=None):
+    """Closed form (eq. 12): nearest frame with an axis along the unit normal, y (N, 9).
+
+    frames: optional precomputed rho(r_n) = ``sh.wigner(rotations_z_to(normals), 4)`` (N, 9, 9)
+    (normals are then not used), for callers projecting the same vertices repeatedly.
+    """
     from .octahedral import B_Z, Q_Z
     from .rotations import rotations_z_to
 
-    rho = sh.wigner(rotations_z_to(normals), 4)
+    rho = sh.wigner(rotations_z_to(normals), 4) if frames is None else frames
     local = np.einsum("nji,nj->ni", rho, y)  # rho(r_n)^T y
     s = local @ B_Z
     norm = np.linalg.norm(s, axis=1)
@@ -609,12 +832,15 @@ def polish_reduced_odeco(t, s_start, iterations=8):
     return _reduced_result(*_reduced_newton(t @ fourier.T, a0, 0.02, iterations))[0]
 
 
-def project_aligned_odeco(y, normals):
-    """Nearest odeco frame with axis n of weight 1 to y (N, 15) (fast path of eq. 13)."""
+def project_aligned_odeco(y, normals, frames=None):
+    """Nearest odeco frame with axis n of weight 1 to y (N, 15) (fast path of eq. 13).
+
+    frames: optional precomputed rho(r_n) = ``sh.wigner_odeco(rotations_z_to(normals))`` (N, 15, 15).
+    """
     from .odeco import B_Z, Q_Z
     from .rotations import rotations_z_to
 
-    rho = sh.wigner_odeco(rotations_z_to(normals))
+    rho = sh.wigner_odeco(rotations_z_to(normals)) if frames is None else frames
     local = np.einsum("nji,nj->ni", rho, y)
     t = (local - Q_Z) @ B_Z  # B_Z orthonormal: |Q_Z + B_Z s - local|^2 = |s - t|^2 + const
     s = project_reduced_odeco(t)[0]

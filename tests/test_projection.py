@@ -184,8 +184,78 @@ def test_fast_projection_is_never_beaten_by_a_dense_seed_search(variety):
     rng = np.random.default_rng(14)
     y = rng.standard_normal((400, DIM[variety]))
     q = MODULES[variety].project(y)
-    q_ref = MODULES[variety].project(y, seeds=1000, candidates=24, keep=24, iterations=10)
+    q_ref = MODULES[variety].project(y, seeds=1000, candidates=24, keep=24, iterations=10, adaptive=False)
     assert (_dist(q, y) - _dist(q_ref, y)).max() <= 1e-9
+
+
+@pytest.mark.parametrize("variety", ["octahedral", "odeco"])
+def test_adaptive_search_matches_the_exhaustive_one(variety):
+    # the adaptive search polishes only the best seed unless another basin may be higher; the
+    # exhaustive one polishes six diverse seeds on every frame
+    rng = np.random.default_rng(26)
+    y = rng.standard_normal((3000, DIM[variety]))
+    q = MODULES[variety].project(y)
+    q_ref = MODULES[variety].project(y, adaptive=False)
+    gap = _dist(q, y) - _dist(q_ref, y)
+    assert gap.max() <= 1e-9 and gap.min() >= -1e-9
+
+
+@pytest.mark.parametrize("variety", ["octahedral", "odeco"])
+def test_single_candidate_evaluation_and_newton_ascent(variety):
+    rng = np.random.default_rng(27)
+    y = rng.standard_normal((40, DIM[variety]))
+    y /= np.linalg.norm(y, axis=1, keepdims=True)
+    R = random_rotations(40, rng)
+    Zm = projection_fast._monomial_operators(variety, y)
+    Rc = np.ascontiguousarray(np.moveaxis(R, 0, -1))
+    single = projection_fast._evaluate_single(variety, Zm, Rc)
+    batched = projection_fast._evaluate(variety, Zm, Rc, 1)  # checked against finite differences above
+    for a, b in zip(single, batched):
+        if a is not None:
+            np.testing.assert_allclose(a, b, atol=1e-13)
+    R_end, F_end, g_end, _, travelled = projection_fast._newton_ascent(variety, Zm, Rc, single, 30, 0.2)
+    assert np.all(F_end >= single[0] - 1e-15)  # ascent
+    assert np.sqrt((g_end**2).sum(axis=0)).max() <= 1e-9  # stationary
+    R_end = np.moveaxis(R_end, -1, 0)
+    np.testing.assert_allclose(R_end @ np.swapaxes(R_end, 1, 2), np.broadcast_to(np.eye(3), (40, 3, 3)), atol=1e-12)
+    F_chk, g_chk, H_chk, _ = projection_fast.objective(variety, y, R_end)
+    np.testing.assert_allclose(F_chk, F_end, atol=1e-13)
+    assert np.linalg.eigvalsh(H_chk).max() <= 1e-9  # a local maximum, not a saddle
+    # travelled bounds the rotation angle from the start (up to the cube symmetry: use <= directly)
+    angle = np.arccos(np.clip((np.trace(np.swapaxes(R, 1, 2) @ R_end, axis1=1, axis2=2) - 1) / 2, -1, 1))
+    assert np.all(angle <= travelled + 1e-9)
+
+
+def test_cayley_retraction_is_orthogonal_and_second_order():
+    rng = np.random.default_rng(28)
+    R = random_rotations(20, rng)
+    for scale in (1e-2, 1e-3):
+        w = scale * rng.standard_normal((20, 3))
+        out = np.moveaxis(projection_fast._cayley(w.T, np.ascontiguousarray(np.moveaxis(R, 0, -1))), -1, 0)
+        np.testing.assert_allclose(out @ np.swapaxes(out, 1, 2), np.broadcast_to(np.eye(3), (20, 3, 3)), atol=1e-14)
+        err = np.abs(out - exp_so3(w) @ R).max()
+        assert err <= 0.5 * (3 * scale) ** 3  # cay(W) = exp(W) + W^3 / 12 + O(|W|^4)
+
+
+@pytest.mark.parametrize("variety", ["octahedral", "odeco"])
+def test_warm_start_is_never_worse_and_keeps_the_global_search(variety):
+    rng = np.random.default_rng(29)
+    y = rng.standard_normal((300, DIM[variety]))
+    q = MODULES[variety].project(y)
+    # previous iterate: the exact frames slightly rotated, or random frames (a bad warm start)
+    if variety == "octahedral":
+        _, R = projection_fast.project_octahedral(y, return_rotations=True)
+    else:
+        _, (R, _) = projection_fast.project_odeco(y, return_frames=True)
+    near = exp_so3(0.05 * rng.standard_normal((300, 3))) @ R
+    for initial in (near, random_rotations(300, rng)):
+        q_warm = MODULES[variety].project(y, initial=initial)
+        assert (_dist(q_warm, y) - _dist(q, y)).max() <= 1e-12
+        assert (_dist(q, y) - _dist(q_warm, y)).max() <= 1e-9  # same optimum
+    with pytest.raises(ValueError, match="initial"):
+        MODULES[variety].project(y, initial=R[:10])
+    with pytest.raises(ValueError, match="initial"):
+        MODULES[variety].project(y, initial=2 * R)
 
 
 def test_octahedral_idempotent_including_far_rotations():
@@ -324,6 +394,27 @@ def test_odeco_aligned_fast_is_aligned_optimal_and_matches_sdp():
     assert cert.exact.all()
     assert od.is_aligned(q_sdp, n).all()
     assert np.abs(_dist(q, y) - _dist(q_sdp, y)).max() <= 1e-9
+
+
+@pytest.mark.parametrize("variety", ["octahedral", "odeco"])
+def test_aligned_with_precomputed_frames_is_identical(variety):
+    from solver_lib.rotations import rotations_z_to
+
+    rng = np.random.default_rng(30)
+    N = 25
+    n = _unit(rng.standard_normal((N, 3)))
+    n[0] = [0, 0, -1.0]
+    y = rng.standard_normal((N, DIM[variety]))
+    r_n = rotations_z_to(n)
+    frames = sh.wigner(r_n, 4) if variety == "octahedral" else sh.wigner_odeco(r_n)
+    module = MODULES[variety]
+    np.testing.assert_array_equal(module.project_aligned(y, n, frames=frames), module.project_aligned(y, n))
+    # single vector (Wigner matrices of one rotation may round differently from a batch's)
+    np.testing.assert_allclose(module.project_aligned(y[3], n[3], frames=frames[3]), module.project_aligned(y[3], n[3]), atol=1e-14)
+    with pytest.raises(ValueError, match="frames"):
+        module.project_aligned(y, n, frames=frames[:3])
+    with pytest.raises(ValueError, match="frames"):
+        module.project_aligned(y, n, frames=frames[..., :5])
 
 
 def test_odeco_aligned_idempotent():
