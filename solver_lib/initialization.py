@@ -8,6 +8,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from . import octahedral, odeco
+from ._validation import check_choice
 from .rotations import rotation_about_z, rotations_z_to
 
 __all__ = ["random_initialization", "laplace_initialization"]
@@ -39,7 +40,7 @@ def random_initialization(problem, seed=0):
     return q
 
 
-def laplace_initialization(problem, L=None, penalty=100.0):
+def laplace_initialization(problem, L=None, penalty=100.0, method="cg"):
     """Ray et al. 2016 initialization: a harmonic field softly tied to the aligned boundary span.
 
     Minimizes ``0.5 tr(q^T L q) + w sum_j |q_j - (offset_j + basis_j s_j)|^2`` over q (n, d) and the
@@ -47,7 +48,12 @@ def laplace_initialization(problem, L=None, penalty=100.0):
     ``w = penalty * mean(diag L)``. Eliminating s gives per constrained vertex the penalty
     ``w |(I - Pi_j)(q_j - offset_j)|^2``, Pi_j the projector onto span(basis_j); solved by a direct
     sparse solve. Returns the unprojected (n, d) field. Needs at least one constrained vertex.
+
+    method: "cg" (default) solves with conjugate gradients preconditioned by one scalar LU of
+    L + 2w D_boundary shared by the d channels; "direct" factors the coupled (n d) system (the
+    reference; much slower on real meshes because the boundary blocks couple the channels).
     """
+    check_choice(method, "Laplace initialization method", ("cg", "direct"))
     L = problem.L if L is None else sp.csr_matrix(L)
     if problem.n_boundary == 0:
         raise ValueError("Laplace initialization needs constrained (boundary) vertices")
@@ -63,5 +69,15 @@ def laplace_initialization(problem, L=None, penalty=100.0):
     A = (sp.kron(L, sp.identity(d), format="csr") + P).tocsc()
     rhs = np.zeros((n, d))
     rhs[problem.boundary] = np.einsum("bij,bj->bi", blocks, problem.boundary_offset)
-    lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-    return lu.solve(rhs.ravel()).reshape(n, d)
+    if method == "direct":
+        lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+        return lu.solve(rhs.ravel()).reshape(n, d)
+    boundary_weight = np.zeros(n)
+    boundary_weight[problem.boundary] = 2.0 * w
+    scalar = spla.splu((L + sp.diags(boundary_weight)).tocsc(), permc_spec="MMD_AT_PLUS_A",
+                       diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+    precondition = spla.LinearOperator(A.shape, matvec=lambda r: scalar.solve(r.reshape(n, d)).ravel())
+    x, info = spla.cg(A, rhs.ravel(), M=precondition, rtol=1e-12, atol=0.0, maxiter=5000)
+    if info != 0:
+        raise RuntimeError(f"Laplace initialization: CG did not converge ({info} iterations)")
+    return x.reshape(n, d)

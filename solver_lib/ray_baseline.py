@@ -21,6 +21,7 @@ from . import spherical_harmonics as sh
 from ._validation import check_choice
 from .field_problem import OptimizationResult
 from .initialization import laplace_initialization
+from .rotations import exp_so3
 
 __all__ = ["run_ray", "EulerParametrization", "euler_zyz_from_rotations"]
 
@@ -52,8 +53,22 @@ class EulerParametrization:
         self.generators = sh.generators(4)
         self.Lz = self.generators[2]
         self.Ly = self.generators[1]
+        # About z the band-4 action is a rotation by m*angle in each (m, -m) pair:
+        # rho(Rz(t)) v = cos(|m| t) v + sin(|m| t) / |m| L_z v, since L_z^2 = -m^2 on each pair.
+        self._m = np.abs(np.arange(-4, 5)).astype(np.float64)
+        # Ry(t) = X Rz(t) X^T with X = Rx(-pi/2) taking e_z to e_y, so rho(Ry(t)) = W Z(t) W^T.
+        self._W = sh.wigner(exp_so3(np.array([-np.pi / 2, 0.0, 0.0])), 4)
+
+    def _rotate_z(self, angle, v):
+        t = np.asarray(angle)[:, None] * self._m
+        sinc = np.where(self._m > 0, np.sin(t) / np.where(self._m > 0, self._m, 1.0), 0.0)
+        return np.cos(t) * v + sinc * (v @ self.Lz.T)
 
     def _exp(self, axis, angle, v):
+        if axis == 2:
+            return self._rotate_z(angle, v)
+        if axis == 1:
+            return self._rotate_z(angle, v @ self._W) @ self._W.T
         w = np.zeros((len(angle), 3))
         w[:, axis] = angle
         return octahedral.expm_generator_action(w, v, self.generators)

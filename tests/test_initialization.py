@@ -114,3 +114,12 @@ def test_bad_inputs(mesh):
         p.check_coeffs(np.zeros((n, 15)))
     with pytest.raises(ValueError, match="NaN"):
         p.check_coeffs(np.full((n, 9), np.nan))
+
+
+def test_laplace_initialization_cg_matches_direct_solve(mesh):
+    p = FieldProblem(mesh, "octahedral")
+    fast = laplace_initialization(p, method="cg")
+    exact = laplace_initialization(p, method="direct")
+    np.testing.assert_allclose(fast, exact, atol=1e-8 * np.abs(exact).max())
+    with pytest.raises(ValueError, match="Laplace initialization method"):
+        laplace_initialization(p, method="qr")

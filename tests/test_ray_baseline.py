@@ -81,3 +81,19 @@ def test_bad_inputs(problem):
         ray_baseline.run_ray(problem, laplacian="cotan")
     with pytest.raises(ValueError, match="max_iterations"):
         ray_baseline.run_ray(problem, max_iterations=-2)
+
+
+def test_closed_form_axis_rotations_match_the_exponential():
+    from solver_lib import octahedral, spherical_harmonics as sh
+    from solver_lib.ray_baseline import EulerParametrization
+
+    param = EulerParametrization.__new__(EulerParametrization)
+    EulerParametrization.__init__(param, problem=None)
+    rng = np.random.default_rng(0)
+    v = rng.standard_normal((50, 9))
+    t = rng.uniform(-7, 7, 50)
+    for axis in (1, 2):
+        w = np.zeros((50, 3))
+        w[:, axis] = t
+        np.testing.assert_allclose(param._exp(axis, t, v), octahedral.expm_generator_action(w, v, sh.generators(4)),
+                                   atol=1e-12)
