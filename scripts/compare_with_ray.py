@@ -18,7 +18,7 @@ from solver_lib import pipeline  # noqa: E402
 from solver_lib.mesh_io import load_mesh  # noqa: E402
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "arff"  # ../shared from the project root
-SPHERES = {f"sphere_r{r:.2f}": f"spheres/sphere_r{r:.2f}.mesh" for r in (0.17, 0.14, 0.12, 0.10, 0.08, 0.06)}
+SPHERES = {f"sphere_r{r / 100:.2f}": f"spheres/sphere_r{r / 100:.2f}.mesh" for r in range(17, 5, -1)}
 MESHES = {**SPHERES, "prism": "prism/prism.node", "gear": "78322_gear.2.mesh", "genus3": "genus3.mesh",
           "hilbert": "53754_hilbert.mesh"}
 QUICK = ["sphere_r0.17", "sphere_r0.12", "gear"]
