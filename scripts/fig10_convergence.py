@@ -41,9 +41,15 @@ def main(argv=None):
     for mult in (0.1, 1.0, 10.0):
         r = run_mbo(problem, q0, "mbo", tau_mult=mult, max_iterations=args.iterations, tol=0.0, progress=progress)
         runs[f"MBO tau={mult:g}/lambda_1"] = r.history
-    runs["mMBO"] = run_mbo(problem, q0, "mmbo", max_iterations=args.iterations, tol=0.0, progress=progress).history
+    mmbo = run_mbo(problem, q0, "mmbo", max_iterations=args.iterations, tol=0.0, progress=progress)
+    runs["mMBO"] = mmbo.history
     rtr = run_rtr(problem, q0, max_iterations=args.iterations, progress=progress)
     runs["RTR"] = rtr.history
+    # RTR refining a short mMBO run (the default mmbo+rtr): superlinear convergence at the end
+    short = run_mbo(problem, q0, "mmbo", max_iterations=30, tol=1e-3, progress=progress)
+    polish = run_rtr(problem, short.coeffs, max_iterations=args.iterations, progress=progress)
+    offset = short.history[-1]["iteration"]
+    runs["mMBO+RTR"] = short.history + [{**h, "iteration": h["iteration"] + offset} for h in polish.history[1:]]
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4))
     for label, hist in runs.items():
         ax.plot([h["iteration"] for h in hist], [h["energy"] for h in hist], label=label)
@@ -52,10 +58,14 @@ def main(argv=None):
     ax.set_yscale("log")
     ax.set_title(f"{Path(args.mesh).name} ({problem.n_vertices} vertices)")
     ax.legend()
-    ax2.semilogy([h["iteration"] for h in rtr.history], [h["grad_norm"] for h in rtr.history], "k.-")
+    ax2.semilogy([h["iteration"] for h in rtr.history], [h["grad_norm"] for h in rtr.history], ".-",
+                 label="RTR from random init")
+    ax2.semilogy([h["iteration"] for h in polish.history], [h["grad_norm"] for h in polish.history], "k.-",
+                 label=f"RTR after {offset} mMBO iterations")
     ax2.set_xlabel("RTR iteration")
     ax2.set_ylabel("Riemannian gradient norm")
-    ax2.set_title("RTR from random init")
+    ax2.set_title("RTR gradient norm")
+    ax2.legend()
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=120)
