@@ -1,7 +1,13 @@
-"""Benchmark mmbo+rtr on one mesh with a stage breakdown (load, operators, lambda_1, init, mmbo, rtr).
+"""Benchmark the product entry point ``pipeline.solve`` on one mesh, with a stage breakdown.
 
-Usage: python scripts/bench_solver.py [MESH] [--variety octahedral|odeco|both] [--seed 0]
-       [--mbo-iterations 30] [--mbo-tol 1e-3]
+Prints, per variety: load time, ``result.stage_seconds`` (operators, init, mmbo, rtr, singularities,
+...), the total, and per optimizer stage the iteration count, energy, mean seconds per iteration,
+CG iterations (MBO stages) and the final gradient norm (RTR).
+
+Usage: python scripts/bench_solver.py [--mesh PATH] [--variety octahedral|odeco|both]
+       [--method mmbo+rtr] [--seed 0] [--mbo-tol TOL] [--mbo-iterations N] [--no-singularities]
+       [--quiet]
+(``--mbo-tol`` / ``--mbo-iterations`` default to the pipeline's own choices.)
 """
 
 import argparse
@@ -11,66 +17,84 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from solver_lib import fem  # noqa: E402
-from solver_lib.field_problem import FieldProblem  # noqa: E402
-from solver_lib.initialization import random_initialization  # noqa: E402
-from solver_lib.mbo import run_mbo  # noqa: E402
+from solver_lib import pipeline  # noqa: E402
 from solver_lib.mesh_io import load_mesh  # noqa: E402
-from solver_lib.rtr import run_rtr  # noqa: E402
 
 DEFAULT_MESH = "/work/shared/data/arff/53754_hilbert.mesh"
 
 
-def bench(path, variety, seed, mbo_iterations, mbo_tol, quiet=False):
+def stage_report(history):
+    """Per stage (in order): dict with iterations, energy, seconds/iteration, CG iterations, |grad|."""
     stages = {}
+    for h in history:
+        stages.setdefault(h["stage"], []).append(h)
+    out = {}
+    for name, entries in stages.items():
+        steps = [h for h in entries if h.get("iteration", 0) > 0]
+        seconds = [h["seconds"] for h in entries if h.get("seconds") is not None]
+        grads = [h["grad_norm"] for h in entries if h.get("grad_norm") is not None]
+        cg = [h["cg_iterations"] for h in steps if h.get("cg_iterations") is not None]
+        out[name] = {
+            "iterations": len(steps),
+            "energy": entries[-1].get("energy"),
+            "seconds_per_iteration": (seconds[-1] - seconds[0]) / len(steps) if steps and len(seconds) > 1 else None,
+            "cg_iterations": (min(cg), sum(cg) / len(cg), max(cg)) if cg else None,
+            "grad_norm": (grads[0], grads[-1]) if grads else None,
+        }
+    return out
+
+
+def bench(path, variety, method, seed, mbo_tol, mbo_iterations, singularities, quiet):
     t = time.perf_counter()
     mesh = load_mesh(path)
-    stages["load"] = time.perf_counter() - t
-    t = time.perf_counter()
-    L = fem.stiffness_matrix(mesh)
-    M = fem.mass_matrix(mesh)
-    problem = FieldProblem(mesh, variety, L=L, M=M)
-    stages["operators"] = time.perf_counter() - t
-    t = time.perf_counter()
-    problem.lambda_1
-    stages["lambda_1"] = time.perf_counter() - t
-    t = time.perf_counter()
-    q0 = random_initialization(problem, seed)
-    stages["init"] = time.perf_counter() - t
+    load_seconds = time.perf_counter() - t
 
     def progress(stage, k, energy, tau):
-        if not quiet:
+        if not quiet and energy is not None:
             print(f"  {stage} {k:4d} E={energy:.6g}" + (f" tau={tau:.3g}" if tau else ""), file=sys.stderr)
 
     t = time.perf_counter()
-    m = run_mbo(problem, q0, "mmbo", max_iterations=mbo_iterations, tol=mbo_tol, progress=progress)
-    stages["mmbo"] = time.perf_counter() - t
-    t = time.perf_counter()
-    r = run_rtr(problem, m.coeffs, progress=progress)
-    stages["rtr"] = time.perf_counter() - t
-    return problem, stages, m, r
+    result = pipeline.solve(mesh, variety=variety, method=method, seed=seed, progress=progress,
+                            singularities=singularities, mbo_tol=mbo_tol, mbo_max_iterations=mbo_iterations)
+    solve_seconds = time.perf_counter() - t
+    return mesh, load_seconds, solve_seconds, result
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("mesh", nargs="?", default=DEFAULT_MESH)
+    ap.add_argument("--mesh", default=DEFAULT_MESH)
     ap.add_argument("--variety", default="both", choices=["octahedral", "odeco", "both"])
+    ap.add_argument("--method", default="mmbo+rtr", choices=list(pipeline.METHODS))
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--mbo-iterations", type=int, default=30)
-    ap.add_argument("--mbo-tol", type=float, default=1e-3)
+    ap.add_argument("--mbo-tol", type=float, default=None)
+    ap.add_argument("--mbo-iterations", type=int, default=None)
+    ap.add_argument("--no-singularities", action="store_true")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     varieties = ["octahedral", "odeco"] if args.variety == "both" else [args.variety]
     for variety in varieties:
-        problem, stages, m, r = bench(args.mesh, variety, args.seed, args.mbo_iterations, args.mbo_tol, args.quiet)
-        total = sum(stages.values())
-        print(f"{Path(args.mesh).name}  {variety}  n={problem.n_vertices}  tets={problem.mesh.n_tets}")
-        for k, v in stages.items():
-            print(f"  {k:10s} {v:8.2f} s")
-        print(f"  {'total':10s} {total:8.2f} s")
-        print(f"  mmbo: {len(m.history) - 1} iterations, E {m.history[0]['energy']:.6g} -> {m.energy:.6g}")
-        print(f"  rtr : {len(r.history) - 1} iterations, E -> {r.energy:.6g}, |grad| "
-              f"{r.history[0]['grad_norm']:.3g} -> {r.history[-1]['grad_norm']:.3g}, converged={r.converged}")
+        mesh, load_seconds, solve_seconds, result = bench(
+            args.mesh, variety, args.method, args.seed, args.mbo_tol, args.mbo_iterations,
+            not args.no_singularities, args.quiet)
+        print(f"{Path(args.mesh).name}  {variety}  {args.method}  n={mesh.n_vertices}  tets={mesh.n_tets}  "
+              f"constrained={int(result.constrained.sum())}")
+        print(f"  {'load':14s} {load_seconds:8.2f} s")
+        for name, seconds in result.stage_seconds.items():
+            print(f"  {name:14s} {seconds:8.2f} s")
+        print(f"  {'solve total':14s} {solve_seconds:8.2f} s   (+ load {load_seconds + solve_seconds:.2f} s)")
+        for name, r in stage_report(result.history).items():
+            if name == "init":
+                continue
+            line = f"  {name}: {r['iterations']} iterations, E {r['energy']:.6g}"
+            if r["seconds_per_iteration"] is not None:
+                line += f", {r['seconds_per_iteration']:.3f} s/iteration"
+            if r["cg_iterations"] is not None:
+                lo, mean, hi = r["cg_iterations"]
+                line += f", CG {lo}/{mean:.1f}/{hi} (min/mean/max)"
+            if r["grad_norm"] is not None:
+                line += f", |grad| {r['grad_norm'][0]:.3g} -> {r['grad_norm'][1]:.3g}"
+            print(line)
+        print(f"  final energy {result.energy:.6g}")
 
 
 if __name__ == "__main__":

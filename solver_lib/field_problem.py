@@ -205,7 +205,9 @@ class FieldProblem:
         if self.n_interior:
             q[self.interior] = self.module.project(y[self.interior], method=method, **options)
         if self.n_boundary:
-            q[self.boundary] = self.module.project_aligned(y[self.boundary], self.normals)
+            # the cached rho(r_n) skip recomputing the boundary Wigner matrices every iteration
+            q[self.boundary] = self.module.project_aligned(y[self.boundary], self.normals,
+                                                           frames=self.normal_wigner)
         return q
 
     def frames(self, q):

@@ -35,6 +35,31 @@ def test_fast_solve_matches_direct(problems, variety, mult):
     assert info["cg_iterations"] > 0
 
 
+def test_reused_preconditioner_keeps_the_solution(problems):
+    # the boundary preconditioner of a 4x larger tau only changes the CG path, not the solution
+    p = problems["odeco"]
+    q_prev = random_initialization(p, seed=3)
+    tau = 0.5 / p.lambda_1
+    reference = mbo.DiffusionStep(p, 4 * tau).boundary_preconditioner
+    assert reference[0] == pytest.approx(4 * tau)
+    step = mbo.DiffusionStep(p, tau, preconditioner=reference)
+    q_fast, info = step.solve(q_prev, method="fast")
+    q_direct, _ = step.solve(q_prev, method="direct")
+    assert info["preconditioner_tau"] == reference[0]
+    assert np.abs(q_fast - q_direct).max() < 1e-8 * np.abs(q_direct).max()
+
+
+def test_run_fast_matches_direct(problems):
+    # mMBO's 4th step (tau_0 / 27) reuses the preconditioner of tau_0 / 8
+    p = problems["octahedral"]
+    q0 = random_initialization(p, seed=1)
+    fast = mbo.run_mbo(p, q0, "mmbo", max_iterations=4, tol=0, cg_rtol=1e-11)
+    direct = mbo.run_mbo(p, q0, "mmbo", max_iterations=4, tol=0, linear_solver="direct")
+    assert len(fast.history) == 5
+    np.testing.assert_allclose(fast.coeffs, direct.coeffs, atol=1e-7)
+    assert fast.energy == pytest.approx(direct.energy, rel=1e-9)
+
+
 def test_direct_solve_is_constrained_minimizer(problems):
     # q = argmin |q - q_prev|_M^2 + tau q^T L q over the aligned affine span
     p = problems["octahedral"]
@@ -139,3 +164,7 @@ def test_bad_inputs(problems):
         mbo.run_mbo(p, q0, linear_solver="cholmod")
     with pytest.raises(ValueError, match="tau"):
         mbo.DiffusionStep(p, 0.0)
+    with pytest.raises(ValueError, match="cg_rtol"):
+        mbo.run_mbo(p, q0, cg_rtol=0.0)
+    with pytest.raises(ValueError, match="preconditioner"):
+        mbo.DiffusionStep(p, 1.0, preconditioner=mbo.DiffusionStep(problems["odeco"], 1.0).boundary_preconditioner)
