@@ -23,7 +23,7 @@ DEFAULT_CREASE_ANGLE = 45.0
 MBO_TOL = 1e-5
 MBO_TOL_BEFORE_RTR = 1e-3
 #: iteration cap of an MBO stage followed by RTR (RTR converges from there; see README)
-MBO_ITERATIONS_BEFORE_RTR = 30
+MBO_ITERATIONS_BEFORE_RTR = 60
 #: L-BFGS iteration cap of the Ray et al. baseline (its iterations are cheap; it needs hundreds)
 RAY_MAX_ITERATIONS = 2000
 
@@ -90,7 +90,7 @@ def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=
     :class:`Cancelled`) stops the run and propagates.
 
     An MBO stage stops at relative change ``mbo_tol`` or after ``mbo_max_iterations``; by default
-    1e-5 and ``max_iterations`` when it is the last stage, and 1e-3 and 30 when RTR follows it
+    1e-5 and ``max_iterations`` when it is the last stage, and 1e-3 and 60 when RTR follows it
     (RTR then converges quadratically to the same minimum; measured on the sphere meshes).
     The Ray et al. baseline runs L-BFGS for at most ``ray_max_iterations``.
     """
