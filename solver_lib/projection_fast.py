@@ -59,7 +59,10 @@ _ODECO_GRAM_INV = np.linalg.inv(ODECO_GRAM)
 _GRAM_INV_R = float(_ODECO_GRAM_INV[0, 1])  # G^-1 = p I + r 1 1^T (the three axes are interchangeable)
 _GRAM_INV_P = float(_ODECO_GRAM_INV[0, 0] - _GRAM_INV_R)
 _BAND4 = slice(6, 15)
-_CHUNK = 4096
+# Frames per chunk: at least _CHUNK_MIN, at most _CHUNK_MAX, else about two chunks per worker
+# (large chunks amortize numpy's per-call overhead; measured 93k -> 130k frames/s at 10^5 frames).
+_CHUNK_MIN = 4096
+_CHUNK_MAX = 25000
 _SHIFT = 1e-6
 _MU_FACTOR = 2.5
 _RADIUS = 0.2
@@ -627,16 +630,18 @@ def _search(variety, y, seeds, candidates, keep, iterations, workers, prune_afte
     _seed_neighbours(seeds, _NEIGHBOUR_RADIUS)
     _seed_neighbour_lists(seeds, _NEIGHBOUR_RADIUS)
 
+    chunk = int(min(_CHUNK_MAX, max(_CHUNK_MIN, -(-N // (2 * max(workers, 1))))))
+
     def run(start):
-        stop = min(start + _CHUNK, N)
+        stop = min(start + chunk, N)
         R, b = _search_chunk(variety, y[start:stop], seeds, candidates, keep, iterations, prune_after,
                              adaptive, None if initial is None else initial[start:stop])
         R_out[start:stop] = R
         if b is not None:
             b_out[start:stop] = b
 
-    starts = range(0, N, _CHUNK)
-    if workers > 1 and N > _CHUNK:
+    starts = range(0, N, chunk)
+    if workers > 1 and N > chunk:
         from concurrent.futures import ThreadPoolExecutor
 
         with ThreadPoolExecutor(workers) as pool:  # numpy releases the GIL in its array loops
