@@ -60,6 +60,22 @@ def write_polylines_obj(path, groups):
                 count += len(line)
 
 
+def _exact_curves(npz_path):
+    """Singular polylines by type as extracted by the solver (not the smoothed display curves)."""
+    with np.load(npz_path, allow_pickle=False) as field:
+        if "singular_curve_points" not in field.files:
+            return None
+        points = field["singular_curve_points"].reshape(-1, 3)
+        offsets = field["singular_curve_offsets"]
+        types = [str(t) for t in field["singular_curve_types"]]
+    groups = {}
+    for i, kind in enumerate(types):
+        line = points[offsets[i]:offsets[i + 1]]
+        if len(line) >= 2:
+            groups.setdefault(kind, []).append(line)
+    return groups
+
+
 def export_results(source_name, directory, basename=None):
     """Write <base>_field.npz, <base>_frames.txt, <base>_singular.obj into directory.
 
@@ -83,9 +99,11 @@ def export_results(source_name, directory, basename=None):
     frames_path = os.path.join(directory, f"{base}_frames.txt")
     np.savetxt(frames_path, arrays["coeffs"], fmt="%.9g",
                header=f"{arrays['coeffs'].shape[1]} coefficients per frame, one frame per line")
-    groups = {}
-    for obj in results.result_objects(source_name, "singular_curves"):
-        groups.setdefault(obj["singularity_type"], []).extend(curve_polylines(obj))
+    groups = _exact_curves(cached) if cached and os.path.exists(cached) else None
+    if groups is None:  # field file gone: fall back to the (display-smoothed) curve objects
+        groups = {}
+        for obj in results.result_objects(source_name, "singular_curves"):
+            groups.setdefault(obj["singularity_type"], []).extend(curve_polylines(obj))
     obj_path = os.path.join(directory, f"{base}_singular.obj")
     write_polylines_obj(obj_path, groups)
     return [npz_path, frames_path, obj_path]
