@@ -97,7 +97,7 @@ def render_preview(bpy, obj, coll, path, engine, resolution):
     cam_data.lens = 50
     camera = bpy.data.objects.new("FrameField Preview Camera", cam_data)
     scene.collection.objects.link(camera)
-    direction = Vector((1.0, -1.5, 0.6)).normalized()
+    direction = Vector((0.45, -1.0, 0.75)).normalized()
     fov = 2 * math.atan(cam_data.sensor_width / (2 * cam_data.lens))
     camera.location = Vector(center) + direction * (0.6 * diagonal / math.tan(fov / 2) + 0.5 * diagonal)
     _look_at(camera, center)
