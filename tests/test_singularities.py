@@ -5,23 +5,13 @@ import pytest
 
 from solver_lib import singularities as S
 from solver_lib.rotations import cube_group, exp_so3, log_so3, random_rotations, rotation_about_z, rotations_z_to
+from solver_lib.tetmesh import box_mesh
 
 
 def grid_mesh(shape, lo, hi):
-    """Box [lo, hi] split into shape cells, each cut into 6 tets around its main diagonal
-    (Kuhn split, conforming); tets positively oriented."""
-    nx, ny, nz = shape
-    xs = [np.linspace(lo[i], hi[i], n + 1) for i, n in enumerate(shape)]
-    X, Y, Z = np.meshgrid(*xs, indexing="ij")
-    V = np.stack([X.ravel(), Y.ravel(), Z.ravel()], 1)
-    idx = np.arange(len(V)).reshape(nx + 1, ny + 1, nz + 1)
-    corners = [(0, 0, 0), (1, 0, 0), (0, 1, 0), (1, 1, 0), (0, 0, 1), (1, 0, 1), (0, 1, 1), (1, 1, 1)]
-    c = np.stack([idx[i:i + nx, j:j + ny, k:k + nz].ravel() for i, j, k in corners], 1)
-    T = np.concatenate([c[:, [0, a, b, 7]] for a, b in [(1, 3), (1, 5), (2, 3), (2, 6), (4, 5), (4, 6)]])
-    P = V[T]
-    vol = np.einsum("ij,ij->i", np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]), P[:, 3] - P[:, 0])
-    T[vol < 0] = T[vol < 0][:, [1, 0, 2, 3]]
-    return V, T
+    """Box [lo, hi] split into shape cells of 6 Kuhn tets: (vertices, tets) arrays."""
+    mesh = box_mesh(shape, lo, hi)
+    return np.array(mesh.vertices), np.array(mesh.tets)
 
 
 def drop_tets(V, T, keep):
