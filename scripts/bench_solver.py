@@ -20,7 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from solver_lib import pipeline  # noqa: E402
 from solver_lib.mesh_io import load_mesh  # noqa: E402
 
-DEFAULT_MESH = "/work/shared/data/arff/53754_hilbert.mesh"
+DEFAULT_MESH = str(Path(__file__).resolve().parents[2] / "shared" / "data" / "arff" / "53754_hilbert.mesh")  # ../shared from the project root
 
 
 def stage_report(history):
