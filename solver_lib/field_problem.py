@@ -185,11 +185,7 @@ class FieldProblem:
             return 0.0
         qb = np.asarray(q)[self.boundary]
         if self.variety == "octahedral":
-            local = np.einsum("bji,bj->bi", self.normal_wigner, qb)
-            s = local @ octahedral.B_Z / np.sum(octahedral.B_Z ** 2, axis=0)
-            s_norm = np.linalg.norm(s, axis=1, keepdims=True)
-            s_unit = s / np.where(s_norm > 0, s_norm, 1.0)
-            return float(np.linalg.norm(local - (octahedral.Q_Z + s_unit @ octahedral.B_Z.T), axis=1).max())
+            return float(octahedral.alignment_residuals(qb, self.normals, frames=self.normal_wigner).max())
         _, residual = self.reduced_coordinates(q)
         return float(residual.max())
 

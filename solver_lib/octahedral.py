@@ -21,7 +21,7 @@ from .rotations import check_rotations, exp_so3, rotations_z_to
 __all__ = [
     "Q0", "ALPHA", "canonical_frame", "coeffs_from_rotations", "rotations_from_coeffs",
     "exp_map", "expm_generator_action", "tangent_vectors", "Q_Z", "B_Z", "aligned_coeffs",
-    "aligned_angles", "project", "project_aligned", "is_aligned",
+    "aligned_angles", "alignment_residuals", "project", "project_aligned", "is_aligned",
 ]
 
 
@@ -179,20 +179,34 @@ def aligned_coeffs(normals, angles):
     return np.einsum("nij,nj->ni", sh.wigner(rotations_z_to(normals), 4), local)
 
 
+def _aligned_local(q, normals, frames=None):
+    """rho(r_n)^T q and its in-plane coordinates s with local ~ Q_Z + B_Z s (frames = rho(r_n))."""
+    if frames is None:
+        frames = sh.wigner(rotations_z_to(normals), 4)
+    local = np.einsum("nji,nj->ni", frames, q)
+    return local, local @ B_Z / np.sum(B_Z**2, axis=0)
+
+
 def aligned_angles(q, normals):
     """Inverse of :func:`aligned_coeffs` for aligned q: the angle in [0, pi/2)."""
-    local = np.einsum("nji,nj->ni", sh.wigner(rotations_z_to(normals), 4), q)
-    s = local @ B_Z / np.sum(B_Z**2, axis=0)
+    _, s = _aligned_local(q, normals)
     return np.mod(np.arctan2(s[:, 1], s[:, 0]) / 4.0, np.pi / 2)
+
+
+def alignment_residuals(q, normals, frames=None):
+    """Distance of each frame q (N, 9) from the frames with an axis along ``normals`` (N, 3).
+
+    ``frames`` optionally gives the precomputed rho(r_n) (N, 9, 9), r_n = rotations_z_to(normals).
+    """
+    local, s = _aligned_local(q, normals, frames)
+    s_norm = np.linalg.norm(s, axis=1, keepdims=True)
+    s_unit = s / np.where(s_norm > 0, s_norm, 1.0)
+    return np.linalg.norm(local - (Q_Z + s_unit @ B_Z.T), axis=1)
 
 
 def is_aligned(q, normals, tol=1e-8):
     """Whether each frame q (N, 9) has an axis equal to the unit normal (N, 3) (residual <= tol)."""
-    local = np.einsum("nji,nj->ni", sh.wigner(rotations_z_to(normals), 4), q)
-    s = local @ B_Z / np.sum(B_Z**2, axis=0)
-    s_norm = np.linalg.norm(s, axis=1, keepdims=True)
-    s_unit = s / np.where(s_norm > 0, s_norm, 1.0)
-    return np.linalg.norm(local - (Q_Z + s_unit @ B_Z.T), axis=1) <= tol
+    return alignment_residuals(q, normals) <= tol
 
 
 def project(y, method="fast", **options):
