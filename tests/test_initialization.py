@@ -1,6 +1,5 @@
 """Random and Laplace initializations (solver_lib.initialization) and FieldProblem conversions."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,14 +8,7 @@ import scipy.sparse as sp
 from solver_lib import octahedral, odeco
 from solver_lib.field_problem import FieldProblem
 from solver_lib.initialization import laplace_initialization, random_initialization
-from solver_lib.mesh_io import load_mesh
 
-SPHERE = Path(__file__).parent / "data" / "arff" / "sphere_r0.17.mesh"
-
-
-@pytest.fixture(scope="module")
-def mesh():
-    return load_mesh(SPHERE)
 
 
 @pytest.fixture(scope="module", params=["octahedral", "odeco"])

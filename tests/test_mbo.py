@@ -1,6 +1,5 @@
 """MBO / mMBO / hybrid MBO (solver_lib.mbo)."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -8,19 +7,7 @@ import pytest
 from solver_lib import mbo
 from solver_lib.field_problem import FieldProblem
 from solver_lib.initialization import random_initialization
-from solver_lib.mesh_io import load_mesh
 
-SPHERE = Path(__file__).parent / "data" / "arff" / "sphere_r0.17.mesh"
-
-
-@pytest.fixture(scope="module")
-def mesh():
-    return load_mesh(SPHERE)
-
-
-@pytest.fixture(scope="module")
-def problems(mesh):
-    return {v: FieldProblem(mesh, v) for v in ("octahedral", "odeco")}
 
 
 @pytest.mark.parametrize("variety,mult", [("octahedral", 50.0), ("octahedral", 1.0), ("octahedral", 0.01),

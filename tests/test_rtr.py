@@ -1,6 +1,5 @@
 """Riemannian trust region (solver_lib.rtr): derivatives, convergence, constant field on a box."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -8,10 +7,8 @@ import pytest
 from solver_lib import mbo, rtr
 from solver_lib.field_problem import FieldProblem
 from solver_lib.initialization import random_initialization
-from solver_lib.mesh_io import load_mesh
 from solver_lib.tetmesh import TetMesh
 
-SPHERE = Path(__file__).parent / "data" / "arff" / "sphere_r0.17.mesh"
 
 
 def box_mesh(nx=4, ny=3, nz=3, size=(1.0, 0.8, 0.7)):
@@ -29,16 +26,6 @@ def box_mesh(nx=4, ny=3, nz=3, size=(1.0, 0.8, 0.7)):
         d = c + steps[perm[2]]
         tets.append(np.stack([a, b, c, d], axis=1))
     return TetMesh.from_arrays(vertices, np.concatenate(tets))
-
-
-@pytest.fixture(scope="module")
-def mesh():
-    return load_mesh(SPHERE)
-
-
-@pytest.fixture(scope="module")
-def problems(mesh):
-    return {v: FieldProblem(mesh, v) for v in ("octahedral", "odeco")}
 
 
 @pytest.mark.parametrize("variety", ["octahedral", "odeco"])
