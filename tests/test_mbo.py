@@ -1,13 +1,11 @@
 """MBO / mMBO / hybrid MBO (solver_lib.mbo)."""
 
-
 import numpy as np
 import pytest
 
 from solver_lib import mbo
 from solver_lib.field_problem import FieldProblem
 from solver_lib.initialization import random_initialization
-
 
 
 @pytest.mark.parametrize("variety,mult", [("octahedral", 50.0), ("octahedral", 1.0), ("octahedral", 0.01),

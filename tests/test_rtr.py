@@ -1,6 +1,5 @@
 """Riemannian trust region (solver_lib.rtr): derivatives, convergence, constant field on a box."""
 
-
 import numpy as np
 import pytest
 
@@ -8,7 +7,6 @@ from solver_lib import mbo, rtr
 from solver_lib.field_problem import FieldProblem
 from solver_lib.initialization import random_initialization
 from solver_lib.tetmesh import TetMesh
-
 
 
 def box_mesh(nx=4, ny=3, nz=3, size=(1.0, 0.8, 0.7)):
