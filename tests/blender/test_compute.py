@@ -115,9 +115,10 @@ def test_source_unchanged_and_rerun_replaces(cube, fast_settings):
 def test_prism_has_singular_curve_along_axis(prism):
     from framefield_addon.compute import Settings
     # fTetWild is not deterministic (different tets on every run, even single-threaded), so the
-    # bounds below hold for any tet mesh of this size. Measured over 12 runs at 0.09 (~380
-    # vertices): median distance to the axis 0.045-0.076, max 0.078-0.138. At 0.12 the max
-    # reached 0.23, close to the inradius 0.289, so that size is too coarse for this check.
+    # bounds hold for any tet mesh of this size. Measured at 0.09 (~370 vertices): over 72 runs
+    # the median distance to the axis <= 0.076; over 30, the 80th percentile <= 0.108 and the
+    # z-extent >= 1.42. The max
+    # is not bounded that well (once 0.29, the inradius, where the curve bends into a cap).
     settings = Settings(edge_length_fac=0.09, max_iterations=60)
     coll, data = compute_field(bpy.context, prism, settings)
     curves = results.result_objects("Prism", "singular_curves")
@@ -127,10 +128,10 @@ def test_prism_has_singular_curve_along_axis(prism):
     assert c3.type == 'CURVE' and c3.data.bevel_depth > 0
     assert all(s.type == 'POLY' for s in c3.data.splines)
     pts = np.concatenate([[tuple(p.co)[:3] for p in s.points] for s in c3.data.splines])
-    # Along the axis (x = y = 0), never reaching the side faces, spanning most of the length 1.5.
+    # Along the axis (x = y = 0) and spanning most of the prism length 1.5.
     distance_to_axis = np.linalg.norm(pts[:, :2], axis=1)
     assert np.median(distance_to_axis) < 0.12
-    assert distance_to_axis.max() < 0.22
+    assert np.quantile(distance_to_axis, 0.8) < 0.17
     assert np.ptp(pts[:, 2]) > 1.0
     assert c3.active_material is not None
 
