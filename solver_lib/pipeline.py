@@ -83,7 +83,8 @@ def _stages(method):
 
 def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=DEFAULT_MAX_ITERATIONS,
           progress=None, singularities=True, crease_mode="exclude", crease_angle_deg=DEFAULT_CREASE_ANGLE,
-          mbo_tol=None, mbo_max_iterations=None, ray_max_iterations=RAY_MAX_ITERATIONS):
+          mbo_tol=None, mbo_max_iterations=None, ray_max_iterations=RAY_MAX_ITERATIONS,
+          refine_budget=None):
     """Compute a smooth boundary-aligned frame field on ``mesh`` (a ``tetmesh.TetMesh``).
 
     progress(stage, iteration, energy, tau) is called once per iteration; raising (e.g.
@@ -93,8 +94,13 @@ def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=
     1e-5 and ``max_iterations`` when it is the last stage, and 1e-3 and 60 when RTR follows it
     (RTR then converges quadratically to the same minimum; measured on the sphere meshes).
     The Ray et al. baseline runs L-BFGS for at most ``ray_max_iterations``.
+
+    Methods that end with RTR then run blur-and-polish rounds (``refinement.refine``) within
+    ``refine_budget`` RTR iterations (default ``refinement.default_rtr_budget``: many rounds on
+    small meshes, none on ~20k vertices; 0 turns them off), if RTR converged within
+    ``max_iterations``. They only ever lower the energy.
     """
-    from . import fem, initialization, mbo, ray_baseline, rtr
+    from . import fem, initialization, mbo, ray_baseline, refinement, rtr
     from .field_problem import FieldProblem
 
     check_choice(variety, "variety", VARIETIES)
@@ -102,6 +108,8 @@ def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=
     check_choice(crease_mode, "crease mode", ("exclude", "tangent", "none"))
     if int(max_iterations) < 1:
         raise ValueError(f"max_iterations must be at least 1, got {max_iterations}")
+    if refine_budget is not None and int(refine_budget) < 0:
+        raise ValueError(f"refine_budget must be >= 0, got {refine_budget}")
     if variety == "odeco" and method.startswith("ray"):
         raise ValueError("the Ray et al. baseline supports only the octahedral variety")
 
@@ -139,6 +147,13 @@ def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=
                 problem, q, variant=stage, max_iterations=mbo_max_iterations, tol=mbo_tol, progress=progress))
         q = out.coeffs
         history.extend({"stage": stage, **h} for h in out.history)
+    if refined and refine_budget != 0 and out.converged:  # not when max_iterations cut RTR short
+        polish_iterations = len(out.history) - 1
+        out = timed("refine", lambda: refinement.refine(
+            problem, q, rtr_budget=refine_budget, first_polish_iterations=polish_iterations,
+            progress=progress))
+        q = out.coeffs
+        history.extend({"stage": "refine", **h} for h in out.history[1:])
 
     rotations, scales = problem.frames(q)
     L = problem.L

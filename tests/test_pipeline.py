@@ -38,7 +38,7 @@ def test_result_is_consistent(sphere, sphere_result):
     assert r.constrained.sum() == r.boundary.sum()
     assert np.all(octahedral.is_aligned(r.coeffs[r.constrained], r.normals[r.constrained], tol=1e-8))
     stages = [h["stage"] for h in r.history]
-    assert stages[0] == "mmbo" and stages[-1] == "rtr"
+    assert stages[0] == "mmbo" and "rtr" in stages and stages[-1] == "refine"
     # RTR ends at a critical point far below the initial gradient
     grads = [h["grad_norm"] for h in r.history if h["stage"] == "rtr"]
     assert grads[-1] < 1e-8 * grads[0]
