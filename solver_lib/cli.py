@@ -37,6 +37,9 @@ def build_parser():
     solve.add_argument("--seed", type=int, default=0)
     solve.add_argument("--max-iterations", type=int, default=pipeline.DEFAULT_MAX_ITERATIONS,
                        help="iteration cap per optimization stage")
+    solve.add_argument("--refine-budget", type=int, default=None,
+                       help="RTR iterations for the blur-and-polish rounds after RTR (0: none; "
+                            "default: scaled to the mesh size)")
     solve.add_argument("--tet-size", type=float, default=0.05,
                        help="target tet edge length for surfaces, relative to the bounding-box diagonal")
     solve.add_argument("--crease-mode", choices=("exclude", "tangent", "none"), default="exclude",
@@ -81,6 +84,8 @@ def _solve(args):
 
     if args.max_iterations < 1:
         raise ValueError("--max-iterations must be at least 1")
+    if args.refine_budget is not None and args.refine_budget < 0:
+        raise ValueError("--refine-budget must be >= 0")
     if not 0 < args.tet_size < 1:
         raise ValueError("--tet-size must be between 0 and 1 (a fraction of the bounding-box diagonal)")
     progress = None if args.quiet else _progress_printer(sys.stderr)
@@ -91,7 +96,7 @@ def _solve(args):
         mesh, variety=args.variety, method=args.method, seed=args.seed,
         max_iterations=args.max_iterations, progress=progress,
         singularities=not args.no_singularities, crease_mode=args.crease_mode,
-        crease_angle_deg=args.crease_angle,
+        crease_angle_deg=args.crease_angle, refine_budget=args.refine_budget,
     )
     result.stage_seconds = {"load": load_seconds, **result.stage_seconds}
     pipeline.save_npz(result, args.out)
