@@ -120,7 +120,9 @@ def test_cli_end_to_end(tmp_path):
         cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "[mbo] iteration" in proc.stderr and "[rtr] iteration" in proc.stderr
+    assert "[refine] iteration" in proc.stderr
     s = json.loads(summary.read_text())
+    assert s["iterations"]["refine"] >= 1
     assert s["method"] == "mbo+rtr" and s["seconds"]["load"] >= 0
     assert np.load(out)["coeffs"].shape == (s["vertices"], 9)
     assert curves.read_text().startswith("#")
@@ -132,6 +134,7 @@ def test_cli_end_to_end(tmp_path):
     (["solve", "missing.mesh"], "error: "),
     (["solve", str(SPHERE), "--max-iterations", "0"], "error: --max-iterations"),
     (["solve", str(SPHERE), "--tet-size", "2"], "error: --tet-size"),
+    (["solve", str(SPHERE), "--refine-budget", "-1"], "error: --refine-budget"),
 ])
 def test_cli_errors_are_one_line(args, message, capsys):
     assert cli.main(args) == 2
