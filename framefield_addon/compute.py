@@ -23,6 +23,7 @@ class Settings:
     edge_length_fac: float = 0.05
     seed: int = 0
     max_iterations: int = 200
+    refine: bool = True
     glyph_size: float = 0.03
     display_density: float = 1.0
     slice_axis: str = "Z"
@@ -36,7 +37,8 @@ class Settings:
 
     def solver_options(self):
         return {"variety": self.variety, "method": self.method, "seed": self.seed,
-                "edge_length_fac": self.edge_length_fac, "max_iterations": self.max_iterations}
+                "edge_length_fac": self.edge_length_fac, "max_iterations": self.max_iterations,
+                "refine": self.refine}
 
 
 def _cancelled(cancel):

@@ -44,7 +44,8 @@ class WorkerJob:
     """One solver run in a child process.
 
     vertices (n,3) float, triangles (m,3) int: closed surface in world space.
-    options: dict with variety, method, seed, edge_length_fac, max_iterations.
+    options: dict with variety, method, seed, edge_length_fac, max_iterations and optionally
+    refine (default True).
     """
 
     def __init__(self, vertices, triangles, options, python=None):
@@ -73,7 +74,7 @@ class WorkerJob:
             "--variety", str(o["variety"]), "--method", str(o["method"]),
             "--seed", str(int(o["seed"])), "--edge-length-fac", repr(float(o["edge_length_fac"])),
             "--max-iterations", str(int(o["max_iterations"])),
-        ]
+        ] + ([] if o.get("refine", True) else ["--no-refine"])
         try:
             self.process = subprocess.Popen(
                 command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,

@@ -189,6 +189,7 @@ class VIEW3D_PT_framefield(bpy.types.Panel):
         col.prop(props, "edge_length_fac")
         col.prop(props, "seed")
         col.prop(props, "max_iterations")
+        col.prop(props, "refine")
         col.operator(FRAMEFIELD_OT_compute.bl_idname, text="Compute", icon='PLAY')
         row = col.row(align=True)
         row.operator(FRAMEFIELD_OT_clear.bl_idname, text="Clear", icon='TRASH')

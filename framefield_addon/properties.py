@@ -34,6 +34,10 @@ class FrameFieldSettings(bpy.types.PropertyGroup):
         description="Target tetrahedron edge length relative to the bounding box diagonal")
     seed: bpy.props.IntProperty(name="Seed", default=0, min=0)
     max_iterations: bpy.props.IntProperty(name="Iteration Cap", default=200, min=1, max=100000)
+    refine: bpy.props.BoolProperty(
+        name="Refine", default=True,
+        description="After RTR, try blur-and-polish rounds that move to lower nearby minima "
+                    "(many on small meshes, none on large ones)")
     glyph_size: bpy.props.FloatProperty(
         name="Glyph Size", default=0.03, min=0.0, soft_max=0.2, precision=3, update=_display_changed,
         description="Glyph length relative to the bounding box diagonal")

@@ -4,7 +4,7 @@ Never imports bpy. Invoked by the add-on as::
 
     python worker.py --solver-parent DIR --input in.npz --output out.npz --field field.npz
                      [--variety octahedral] [--method mmbo+rtr] [--seed 0]
-                     [--edge-length-fac 0.05] [--max-iterations 200]
+                     [--edge-length-fac 0.05] [--max-iterations 200] [--no-refine]
 
 ``DIR`` is the directory that contains the ``solver_lib`` package (the add-on directory);
 it is put first on ``sys.path`` so the vendored copy is imported as a top-level package
@@ -47,6 +47,7 @@ def _parse_args(argv):
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--edge-length-fac", type=float, default=0.05)
     parser.add_argument("--max-iterations", type=int, default=200)
+    parser.add_argument("--no-refine", action="store_true", help="skip the refinement rounds after RTR")
     return parser.parse_args(argv)
 
 
@@ -89,7 +90,7 @@ def main(argv=None):
     result = pipeline.solve_surface(
         vertices, triangles, edge_length_fac=args.edge_length_fac, variety=args.variety,
         method=args.method, seed=args.seed, max_iterations=args.max_iterations,
-        progress=progress, singularities=True)
+        progress=progress, singularities=True, refine_budget=0 if args.no_refine else None)
     seconds = time.perf_counter() - started
 
     pipeline.save_npz(result, args.field)

@@ -33,6 +33,7 @@ def parse_args(argv):
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--tet-size", type=float, default=0.05, help="edge length relative to bbox diagonal")
     parser.add_argument("--max-iterations", type=int, default=200)
+    parser.add_argument("--no-refine", action="store_true", help="skip the refinement rounds after RTR")
     parser.add_argument("--glyph-size", type=float, default=0.03)
     parser.add_argument("--density", type=float, default=1.0, help="fraction of glyphs shown")
     parser.add_argument("--output", help="write the resulting .blend here")
@@ -175,7 +176,7 @@ def run(argv):
 
     settings = compute.Settings(variety=args.variety, method=args.method, seed=args.seed,
                                 edge_length_fac=args.tet_size, max_iterations=args.max_iterations,
-                                glyph_size=args.glyph_size, display_density=args.density)
+                                refine=not args.no_refine, glyph_size=args.glyph_size, display_density=args.density)
     started = time.perf_counter()
     coll, data = compute.compute_field(bpy.context, obj, settings)
     seconds = time.perf_counter() - started

@@ -169,3 +169,14 @@ def test_odeco_scales_and_progress_lines(cube, fast_settings):
     glyph_size = fast_settings.glyph_size * glyphs["framefield_diagonal"]
     np.testing.assert_allclose(np.linalg.norm(parts, axis=1), np.asarray(data["scales"])[index] * glyph_size,
                                rtol=1e-4, atol=1e-7)
+
+
+def test_refine_setting_reaches_the_solver(prism):
+    from framefield_addon.compute import Settings
+    # RTR converges well within the cap on this coarse prism, so refinement runs unless turned off.
+    _, refined = compute_field(bpy.context, prism, Settings(edge_length_fac=0.2, max_iterations=200))
+    assert "refine" in [str(s) for s in refined["stage_names"]]
+    _, plain = compute_field(bpy.context, prism, Settings(edge_length_fac=0.2, max_iterations=200,
+                                                          refine=False))
+    assert "refine" not in [str(s) for s in plain["stage_names"]]
+    assert "rtr" in [str(s) for s in plain["stage_names"]]
