@@ -43,13 +43,13 @@ def main(argv=None):
     ap.add_argument("--data", type=Path, default=DATA)
     args = ap.parse_args(argv)
     names = args.meshes or (QUICK if args.quick else list(MESHES))
-    print(f"{'mesh':14s} {'n':>7s} {'E_ray':>12s} {'E_mmbo+rtr':>12s} {'ratio':>7s} {'t_ray s':>8s} {'t_ours s':>8s}")
+    print(f"{'mesh':14s} {'n':>7s} {'E_ray':>14s} {'E_mmbo+rtr':>14s} {'ratio':>9s} {'t_ray s':>8s} {'t_ours s':>8s}")
     worse = 0
     for name in names:
         mesh, e, t = compare(args.data / MESHES[name], args.seed)
         flag = "" if e["mmbo+rtr"] <= e["ray"] else "  <-- worse"
         worse += bool(flag)
-        print(f"{name:14s} {mesh.n_vertices:7d} {e['ray']:12.6g} {e['mmbo+rtr']:12.6g} {e['mmbo+rtr'] / e['ray']:7.4f} "
+        print(f"{name:14s} {mesh.n_vertices:7d} {e['ray']:14.9g} {e['mmbo+rtr']:14.9g} {e['mmbo+rtr'] / e['ray']:9.6f} "
               f"{t['ray']:8.1f} {t['mmbo+rtr']:8.1f}{flag}", flush=True)
     print(f"mmbo+rtr no higher than ray on {len(names) - worse} of {len(names)} meshes")
 
