@@ -27,7 +27,7 @@ import numpy as np
 from . import octahedral, odeco
 from . import spherical_harmonics as sh
 from .field_problem import OptimizationResult
-from .rotations import rotation_about_z
+from .rotations import exp_so3, rotation_about_z
 
 __all__ = ["run_rtr", "OctahedralManifold", "OdecoManifold", "make_manifold"]
 
@@ -136,11 +136,9 @@ class OdecoManifold:
         return S
 
     def retract(self, state, v):
-        D = state["D"]
-        n = D.shape[0]
-        w = np.repeat(v[:, :3], 3, axis=0)
-        cols = np.swapaxes(D, 1, 2).reshape(3 * n, 15)
-        D_new = np.swapaxes(octahedral.expm_generator_action(w, cols, self.generators).reshape(n, 3, 15), 1, 2)
+        # expm(sum_k w_k G_k) = rho(exp(w)) (checked in the tests); one (15, 15) Wigner matrix per
+        # vertex moves its three axis columns, ~2x faster than the closed-form action on each.
+        D_new = np.matmul(sh.wigner_odeco(exp_so3(v[:, :3])), state["D"])
         return {"D": D_new, "lam": state["lam"] + v[:, 3:]}
 
 

@@ -86,6 +86,13 @@ def test_generators_commutation_and_exponential(band):
     np.testing.assert_allclose(np.einsum("kij,kjl->il", L, L), -band * (band + 1) * np.eye(2 * band + 1), atol=1e-11)
 
 
+def test_odeco_generators_exponentiate_to_the_odeco_wigner_matrix():
+    # the odeco RTR retraction relies on expm(sum_k w_k G_k) = wigner_odeco(exp(w))
+    G = sh.generators_odeco()
+    for wi in np.random.default_rng(7).standard_normal((4, 3)) * 2.0:
+        np.testing.assert_allclose(expm(np.einsum("k,kij->ij", wi, G)), sh.wigner_odeco(exp_so3(wi)), atol=1e-11)
+
+
 def test_bad_input():
     with pytest.raises(ValueError, match="9 .* or 15"):
         sh.evaluate(np.zeros(7), np.ones((2, 3)))
