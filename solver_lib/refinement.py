@@ -36,6 +36,8 @@ DEFAULT_MBO_STEPS = 5
 DEFAULT_WORK = 6.0e6
 #: a polished field replaces the best one only if lower by more than this fraction
 RELATIVE_IMPROVEMENT = 1e-9
+#: a blur that moves the field by less than this (relative M-norm) left it where it was
+FIXED_POINT_RTOL = 1e-10
 
 
 def mean_edge_length(mesh):
@@ -104,11 +106,17 @@ def refine(problem, q, rtr_budget=None, scales=DEFAULT_SCALES, mbo_steps=DEFAULT
             lambda stage, iteration, energy, _tau, r=round_index, t=tau: progress("refine", r, energy, t))
         blurred = mbo.run_mbo(problem, best_q, variant="mbo", tau_mult=tau * problem.lambda_1,
                               max_iterations=int(mbo_steps), tol=0.0, progress=inner)
-        polished = rtr.run_rtr(problem, blurred.coeffs, max_iterations=remaining, progress=inner,
-                               **rtr_options)
+        if problem.m_norm(blurred.coeffs - best_q) <= FIXED_POINT_RTOL * problem.m_norm(best_q):
+            # A fixed point of the blur (e.g. a constant field): nothing to polish, and RTR from a
+            # critical point could not meet a gradient tolerance relative to its own start.
+            polished = OptimizationResult(best_q, [{"energy": best, "grad_norm": None}], converged=False)
+        else:
+            polished = rtr.run_rtr(problem, blurred.coeffs, max_iterations=remaining, progress=inner,
+                                   **rtr_options)
         used = len(polished.history) - 1
         remaining -= used
-        polish_counts.append(used)
+        if used:
+            polish_counts.append(used)
         candidate = polished.energy
         accepted = bool(polished.converged and candidate < best * (1.0 - RELATIVE_IMPROVEMENT))
         if accepted:

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from solver_lib import octahedral, odeco, pipeline, refinement
+from solver_lib.tetmesh import box_mesh
 
 
 @pytest.fixture(scope="module")
@@ -114,3 +115,13 @@ def test_bad_arguments(mesh, problems, local_minimum):
         refinement.refine(p, q, mbo_steps=0)
     with pytest.raises(ValueError, match="refine_budget"):
         pipeline.solve(mesh, refine_budget=-5)
+
+
+def test_constant_field_is_a_fixed_point_and_costs_no_rtr():
+    # RTR from a critical point could never meet a tolerance relative to its own initial gradient
+    mesh = box_mesh((4, 3, 3), (0, 0, 0), (1.0, 0.8, 0.6))
+    r = pipeline.solve(mesh, method="mmbo+rtr", seed=3, singularities=False)
+    rounds = [e for e in r.history if e["stage"] == "refine"]
+    assert len(rounds) == len(refinement.DEFAULT_SCALES)
+    assert all(e["rtr_iterations"] == 0 and not e["accepted"] for e in rounds)
+    assert r.energy < 1e-8
