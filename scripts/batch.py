@@ -176,7 +176,8 @@ def run(argv):
 
     settings = compute.Settings(variety=args.variety, method=args.method, seed=args.seed,
                                 edge_length_fac=args.tet_size, max_iterations=args.max_iterations,
-                                refine=not args.no_refine, glyph_size=args.glyph_size, display_density=args.density)
+                                refine=not args.no_refine, glyph_size=args.glyph_size,
+                                display_density=args.density)
     started = time.perf_counter()
     coll, data = compute.compute_field(bpy.context, obj, settings)
     seconds = time.perf_counter() - started
