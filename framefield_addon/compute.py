@@ -1,6 +1,8 @@
 """compute_field: surface -> worker process -> result objects. Shared by the modal operator,
 the batch script and the tests (which run without a window, where modal operators can't)."""
 
+import hashlib
+import os
 from dataclasses import dataclass, fields
 
 from . import results
@@ -49,19 +51,50 @@ def _cancelled(cancel):
     return bool(cancel.is_set())
 
 
+def surface_key(vertices, triangles, edge_length_fac):
+    """Hex digest identifying a world-space surface and tet size (when a tet mesh can be reused)."""
+    digest = hashlib.sha1()
+    for array in (vertices, triangles):
+        digest.update(str(array.dtype).encode() + str(array.shape).encode())
+        digest.update(array.tobytes())
+    digest.update(repr(float(edge_length_fac)).encode())
+    return digest.hexdigest()
+
+
+def reusable_tet_mesh(obj_name, key):
+    """Path of the field npz of obj's current result if it was solved on the surface ``key``."""
+    coll = results.find_results(obj_name)
+    if coll is None or coll.get("framefield_surface_key") != key:
+        return ""
+    path = coll.get("framefield_field_npz", "")
+    return path if path and os.path.exists(path) else ""
+
+
 def start_job(context, obj, settings):
-    """Check obj and start a worker on its evaluated world-space surface. -> WorkerJob"""
+    """Check obj and start a worker on its evaluated world-space surface. -> WorkerJob
+
+    If obj's current result was computed on the same world-space surface with the same tet size,
+    the worker reuses its tet mesh (fTetWild would give different tets for the same surface).
+    """
     vertices, triangles = surface_from_object(context, obj)
     if settings.variety not in VARIETIES:
         raise InputError(f"unknown variety {settings.variety!r}")
-    return WorkerJob(vertices, triangles, settings.solver_options()).start()
+    key = surface_key(vertices, triangles, settings.edge_length_fac)
+    options = settings.solver_options()
+    options["tet_mesh_npz"] = reusable_tet_mesh(obj.name, key)
+    job = WorkerJob(vertices, triangles, options)
+    job.surface_key = key
+    return job.start()
 
 
 def finish_job(context, obj, job, settings):
     """Collect a finished job (WorkerError on failure) and build the result collection."""
     try:
         data = job.collect()
-        return results.build_results(context, obj.name, data, settings), data
+        data["tet_mesh_reused"] = bool(job.options.get("tet_mesh_npz"))
+        coll = results.build_results(context, obj.name, data, settings)
+        coll["framefield_surface_key"] = job.surface_key
+        return coll, data
     finally:
         job.cleanup()
 
@@ -97,7 +130,8 @@ def summary(data):
     per_type = {kind: len(lines) for kind, lines in results.curves_by_type(data).items()}
     return {"frames": int(len(data["vertices"])), "tets": int(len(data["tets"])),
             "curves": per_type, "energy": float(data["energy"]),
-            "seconds": float(data.get("total_seconds", float("nan")))}
+            "seconds": float(data.get("total_seconds", float("nan"))),
+            "tet_mesh_reused": bool(data.get("tet_mesh_reused", False))}
 
 
 def format_summary(info, wall_seconds=None):
@@ -106,6 +140,8 @@ def format_summary(info, wall_seconds=None):
             f"energy {info['energy']:.6g}, solver {info['seconds']:.1f} s")
     if wall_seconds is not None:
         text += f", total {wall_seconds:.1f} s"
+    if info.get("tet_mesh_reused"):
+        text += " (tet mesh of the previous result reused)"
     return text
 
 

@@ -45,7 +45,8 @@ class WorkerJob:
 
     vertices (n,3) float, triangles (m,3) int: closed surface in world space.
     options: dict with variety, method, seed, edge_length_fac, max_iterations and optionally
-    refine (default True).
+    refine (default True) and tet_mesh_npz (an earlier field npz whose tet mesh is reused; it
+    is copied into the job's directory, so clearing the earlier result cannot pull it away).
     """
 
     def __init__(self, vertices, triangles, options, python=None):
@@ -59,6 +60,7 @@ class WorkerJob:
         self._stderr = []
         self._threads = []
         self.last_progress = None
+        self.surface_key = ""  # compute.surface_key of the input, stored with the result
 
     # -- lifecycle -----------------------------------------------------------------------
     def start(self):
@@ -76,6 +78,9 @@ class WorkerJob:
             "--max-iterations", str(int(o["max_iterations"])),
         ] + ([] if o.get("refine", True) else ["--no-refine"])
         try:
+            if o.get("tet_mesh_npz"):
+                shutil.copyfile(o["tet_mesh_npz"], self.path("tet_mesh.npz"))
+                command += ["--tet-mesh", self.path("tet_mesh.npz")]
             self.process = subprocess.Popen(
                 command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
                 text=True, env=child_environment(), cwd=self.temp_dir)

@@ -5,12 +5,15 @@ Never imports bpy. Invoked by the add-on as::
     python worker.py --solver-parent DIR --input in.npz --output out.npz --field field.npz
                      [--variety octahedral] [--method mmbo+rtr] [--seed 0]
                      [--edge-length-fac 0.05] [--max-iterations 200] [--no-refine]
+                     [--tet-mesh earlier_field.npz]
 
 ``DIR`` is the directory that contains the ``solver_lib`` package (the add-on directory);
 it is put first on ``sys.path`` so the vendored copy is imported as a top-level package
 (solver_lib only uses relative imports, and importing it through the add-on package would
 import bpy). ``in.npz`` holds ``vertices`` (n,3) float64 and ``triangles`` (m,3) int32 in
-world space. Outputs:
+world space. ``--tet-mesh`` solves on the ``vertices``/``tets`` of an earlier field npz instead of
+tetrahedralizing the surface (fTetWild is not deterministic, so a rerun on the same surface would
+otherwise get different tets). Outputs:
 
 * ``field.npz``: written by ``pipeline.save_npz`` (the file the Export operator copies).
 * ``out.npz``: the arrays the add-on displays: vertices, tets, boundary, rotations (n,3,3,
@@ -48,6 +51,7 @@ def _parse_args(argv):
     parser.add_argument("--edge-length-fac", type=float, default=0.05)
     parser.add_argument("--max-iterations", type=int, default=200)
     parser.add_argument("--no-refine", action="store_true", help="skip the refinement rounds after RTR")
+    parser.add_argument("--tet-mesh", help="solve on the tet mesh of this earlier field npz")
     return parser.parse_args(argv)
 
 
@@ -87,10 +91,18 @@ def main(argv=None):
                "tau": None if tau is None else float(tau)})
 
     started = time.perf_counter()
-    result = pipeline.solve_surface(
-        vertices, triangles, edge_length_fac=args.edge_length_fac, variety=args.variety,
-        method=args.method, seed=args.seed, max_iterations=args.max_iterations,
-        progress=progress, singularities=True, refine_budget=0 if args.no_refine else None)
+    options = dict(variety=args.variety, method=args.method, seed=args.seed,
+                   max_iterations=args.max_iterations, progress=progress, singularities=True,
+                   refine_budget=0 if args.no_refine else None)
+    if args.tet_mesh:
+        from solver_lib.tetmesh import TetMesh
+
+        earlier = pipeline.load_npz(args.tet_mesh)
+        mesh = TetMesh.from_arrays(earlier["vertices"], earlier["tets"])
+        result = pipeline.solve(mesh, **options)
+    else:
+        result = pipeline.solve_surface(vertices, triangles, edge_length_fac=args.edge_length_fac,
+                                        **options)
     seconds = time.perf_counter() - started
 
     pipeline.save_npz(result, args.field)

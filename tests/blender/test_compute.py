@@ -180,3 +180,27 @@ def test_refine_setting_reaches_the_solver(prism):
                                                           refine=False))
     assert "refine" not in [str(s) for s in plain["stage_names"]]
     assert "rtr" in [str(s) for s in plain["stage_names"]]
+
+
+def test_rerun_on_the_same_surface_reuses_the_tet_mesh(cube, fast_settings):
+    from framefield_addon.compute import format_summary, summary
+    _, first = compute_field(bpy.context, cube, fast_settings)
+    assert not first["tet_mesh_reused"]
+    # Another seed and method on the same surface and tet size: the same tets (fTetWild would
+    # give different ones), so the two fields can be compared vertex by vertex.
+    fast_settings.seed, fast_settings.method = 4, "rtr"
+    _, second = compute_field(bpy.context, cube, fast_settings)
+    assert second["tet_mesh_reused"]
+    np.testing.assert_array_equal(second["tets"], first["tets"])
+    np.testing.assert_array_equal(second["vertices"], first["vertices"])
+    assert "tet mesh of the previous result reused" in format_summary(summary(second))
+    # A new tet size, or an edited surface, is tetrahedralized afresh.
+    fast_settings.edge_length_fac = 0.3
+    _, third = compute_field(bpy.context, cube, fast_settings)
+    assert not third["tet_mesh_reused"]
+    _, fourth = compute_field(bpy.context, cube, fast_settings)
+    assert fourth["tet_mesh_reused"]
+    cube.data.vertices[0].co.x += 0.1
+    cube.data.update()
+    _, fifth = compute_field(bpy.context, cube, fast_settings)
+    assert not fifth["tet_mesh_reused"]
