@@ -115,10 +115,10 @@ def test_source_unchanged_and_rerun_replaces(cube, fast_settings):
 def test_prism_has_singular_curve_along_axis(prism):
     from framefield_addon.compute import Settings
     # fTetWild is not deterministic (different tets on every run, even single-threaded), so the
-    # bounds hold for any tet mesh of this size. Measured at 0.09 (~370 vertices): over 72 runs
-    # the median distance to the axis <= 0.076; over 30, the 80th percentile <= 0.108 and the
-    # z-extent >= 1.42. The max is not bounded that well (once 0.29, the inradius, where the
-    # curve bends into a cap).
+    # bounds hold for any tet mesh of this size. Measured at 0.09 (~370 vertices), 24 of the runs
+    # with refinement: over 96 runs the median distance to the axis <= 0.082; over 54, the 80th
+    # percentile <= 0.111 and the z-extent >= 1.42. The max is not bounded that well (once 0.29,
+    # the inradius, where the curve bends into a cap).
     settings = Settings(edge_length_fac=0.09, max_iterations=60)
     coll, data = compute_field(bpy.context, prism, settings)
     curves = results.result_objects("Prism", "singular_curves")
