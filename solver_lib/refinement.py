@@ -52,7 +52,7 @@ def default_rtr_budget(problem, work=DEFAULT_WORK):
 
 
 def refine(problem, q, rtr_budget=None, scales=DEFAULT_SCALES, mbo_steps=DEFAULT_MBO_STEPS,
-           first_polish_iterations=None, rtr_options=None, progress=None):
+           first_polish_iterations=None, progress=None):
     """Improve a local minimum ``q`` (n, d) by blur-and-polish rounds (module docstring).
 
     Parameters
@@ -64,7 +64,6 @@ def refine(problem, q, rtr_budget=None, scales=DEFAULT_SCALES, mbo_steps=DEFAULT
     mbo_steps : MBO steps per blur.
     first_polish_iterations : cost estimate of one polish before any has run (e.g. the iterations
         the RTR that produced ``q`` took); default ``rtr_budget`` (the first round always runs).
-    rtr_options : extra keyword arguments for ``rtr.run_rtr`` (e.g. ``grad_tol``).
     progress : ``progress("refine", round, energy, tau)`` during every round (the current energy
         of its blur or polish) and after it (the best energy); raising stops the search.
 
@@ -84,7 +83,6 @@ def refine(problem, q, rtr_budget=None, scales=DEFAULT_SCALES, mbo_steps=DEFAULT
     budget = default_rtr_budget(problem) if rtr_budget is None else int(rtr_budget)
     if budget < 0:
         raise ValueError(f"rtr_budget must be >= 0, got {rtr_budget}")
-    rtr_options = dict(rtr_options or {})
     start = time.perf_counter()
     h2 = mean_edge_length(problem.mesh) ** 2
     best_q, best = q, problem.energy(q)
@@ -111,8 +109,7 @@ def refine(problem, q, rtr_budget=None, scales=DEFAULT_SCALES, mbo_steps=DEFAULT
             # critical point could not meet a gradient tolerance relative to its own start.
             polished = OptimizationResult(best_q, [{"energy": best, "grad_norm": None}], converged=False)
         else:
-            polished = rtr.run_rtr(problem, blurred.coeffs, max_iterations=remaining, progress=inner,
-                                   **rtr_options)
+            polished = rtr.run_rtr(problem, blurred.coeffs, max_iterations=remaining, progress=inner)
         used = len(polished.history) - 1
         remaining -= used
         if used:
