@@ -41,7 +41,8 @@ FIXED_POINT_RTOL = 1e-10
 
 
 def mean_edge_length(mesh):
-    """Mean length of the tet mesh's edges."""
+    """Mean length of the tet mesh's edges, each counted once (``streamlines.mean_edge_length``
+    instead averages the 6 edges of every tet, weighting interior edges by their tet count)."""
     e = mesh.edges
     return float(np.linalg.norm(mesh.vertices[e[:, 1]] - mesh.vertices[e[:, 0]], axis=1).mean())
 
