@@ -1,0 +1,45 @@
+"""Atomic file output: write beside the target, then rename into place.
+
+An interrupted or failed write never leaves a truncated file, and never touches an existing one.
+"""
+
+import contextlib
+import os
+import tempfile
+
+__all__ = ["atomic_path", "atomic_open"]
+
+
+@contextlib.contextmanager
+def atomic_path(path):
+    """Yield a temporary path in ``path``'s directory that replaces ``path`` when the block succeeds.
+
+    The temporary name keeps ``path``'s suffix, so writers that choose a format by extension
+    (meshio, numpy's ``.npz`` rule) behave as for ``path``. On an exception, including
+    KeyboardInterrupt, the temporary file is removed and ``path`` is left as it was.
+    """
+    path = os.fspath(path)
+    directory = os.path.dirname(os.path.abspath(path))
+    base = os.path.basename(path)
+    stem, suffix = os.path.splitext(base)
+    fd, tmp = tempfile.mkstemp(prefix=f".{stem}.", suffix=f".part{suffix}", dir=directory)
+    os.close(fd)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.remove(tmp)
+        raise
+
+
+@contextlib.contextmanager
+def atomic_open(path, mode="w", **kwargs):
+    """``open`` for writing whose file appears at ``path`` only once the block succeeds."""
+    if not any(c in mode for c in "wx"):
+        raise ValueError(f"atomic_open writes files; mode must contain 'w' or 'x', got {mode!r}")
+    with atomic_path(path) as tmp:
+        with open(tmp, mode.replace("x", "w"), **kwargs) as fh:
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())

@@ -1,0 +1,46 @@
+import os
+
+import numpy as np
+import pytest
+
+from solver_lib.atomic_files import atomic_open, atomic_path
+
+
+def test_atomic_open_replaces_only_on_success(tmp_path):
+    target = tmp_path / "out.txt"
+    target.write_text("old")
+    with pytest.raises(RuntimeError):
+        with atomic_open(target) as fh:
+            fh.write("half")
+            raise RuntimeError("interrupted")
+    assert target.read_text() == "old"
+    assert sorted(os.listdir(tmp_path)) == ["out.txt"]
+    with atomic_open(target) as fh:
+        fh.write("new")
+    assert target.read_text() == "new"
+    assert sorted(os.listdir(tmp_path)) == ["out.txt"]
+
+
+def test_atomic_path_keeps_suffix_for_numpy(tmp_path):
+    target = tmp_path / "field.npz"
+    with atomic_path(target) as tmp:
+        assert tmp.endswith(".npz") and os.path.dirname(tmp) == str(tmp_path)
+        np.savez(tmp, a=np.arange(3))
+    with np.load(target) as data:
+        assert data["a"].tolist() == [0, 1, 2]
+    assert sorted(os.listdir(tmp_path)) == ["field.npz"]
+
+
+def test_atomic_path_cleans_up_on_keyboard_interrupt(tmp_path):
+    target = tmp_path / "mesh.vtk"
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_path(target) as tmp:
+            open(tmp, "w").write("partial")
+            raise KeyboardInterrupt
+    assert os.listdir(tmp_path) == []
+
+
+def test_atomic_open_refuses_read_mode(tmp_path):
+    with pytest.raises(ValueError, match="mode"):
+        with atomic_open(tmp_path / "x", "r"):
+            pass
