@@ -96,8 +96,24 @@ def _exit_when_orphaned(parent_pid):
             os._exit(1)
 
 
-def _child_main(parent_pid, options):
+def _die_with_parent(parent_pid):
+    # fTetWild holds the GIL, so a watchdog thread cannot run during it; on Linux the kernel
+    # delivers SIGKILL when the parent dies (PR_SET_PDEATHSIG). Elsewhere the thread checks
+    # between fTetWild's returns to Python, which is the best available there.
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # 1 = PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent_pid:
+        os._exit(1)
     threading.Thread(target=_exit_when_orphaned, args=(parent_pid,), daemon=True).start()
+
+
+def _child_main(parent_pid, options):
+    _die_with_parent(parent_pid)
     try:
         import pytetwild
 

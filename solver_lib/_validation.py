@@ -29,8 +29,10 @@ def as_float_array(values, name, trailing_shape=None, *, allow_single=True):
         if not allow_single and arr.ndim == k:
             raise ValueError(f"{name} must have a batch axis: shape (N, {', '.join(map(str, trailing_shape))})")
     if not np.all(np.isfinite(arr)):
-        bad = int(np.count_nonzero(~np.isfinite(arr)))
-        raise ValueError(f"{name} contains {bad} NaN or infinite value(s)")
+        bad = ~np.isfinite(arr)
+        first = tuple(int(i) for i in np.argwhere(bad)[0])
+        where = f" (first at index {first[0] if len(first) == 1 else first})" if arr.ndim else ""
+        raise ValueError(f"{name} contains {int(np.count_nonzero(bad))} NaN or infinite value(s){where}")
     return arr
 
 

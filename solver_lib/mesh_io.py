@@ -50,7 +50,8 @@ WELD_TOL_FAC = 1e-9
 WINDING_SAMPLE_WORK = 2e7
 
 # A keyword is a token starting with a letter (digits inside numbers such as 1e-5 do not qualify).
-_KEYWORD = re.compile(r"(?<![\w.+\-])[A-Za-z]\w*")
+# nor do the float spellings nan / inf / infinity, which are values to report, not section names.
+_KEYWORD = re.compile(r"(?<![\w.+\-])(?!(?:nan|inf|infinity)(?![\w.]))[A-Za-z]\w*", re.IGNORECASE)
 _COMMENT = re.compile(r"#[^\n]*")
 
 
@@ -156,9 +157,21 @@ def read_medit(path):
             raise ValueError(f"{path}: only Dimension 3 is supported, got {sections['dimension'].strip()!r}")
     vertices = _medit_block(sections["vertices"], dim + 1, "Vertices", path)[:, :dim]
     tets = _medit_block(sections["tetrahedra"], 5, "Tetrahedra", path)[:, :4]
+    _check_finite_rows(vertices, "Vertices", "vertex", path)
+    _check_finite_rows(tets, "Tetrahedra", "tetrahedron", path)
     if np.any(tets != np.round(tets)):
         raise ValueError(f"{path}: non-integer vertex index in Tetrahedra")
     return vertices, tets.astype(np.int64) - 1
+
+
+def _check_finite_rows(rows, section, row_name, path):
+    bad = ~np.all(np.isfinite(rows), axis=1)
+    if np.any(bad):
+        where = np.flatnonzero(bad)
+        first = ", ".join(str(i + 1) for i in where[:5]) + (", ..." if len(where) > 5 else "")
+        kinds = sorted({"NaN" if np.isnan(x) else "infinite" for x in rows[bad].reshape(-1) if not np.isfinite(x)})
+        raise ValueError(f"{path}: {section} section has {' and '.join(kinds)} values in "
+                         f"{len(where)} {row_name}{'s' if len(where) > 1 else ''} (number {first}, 1-based)")
 
 
 def _medit_block(section, width, what, path):
@@ -283,7 +296,7 @@ def _fan_triangulate(polygons):
 
 # ------------------------------------------------------------------------------------------ welding
 def weld_vertices(vertices, cells, *, tol_fac=WELD_TOL_FAC):
-    """Merge vertices closer than ``tol_fac`` times the bounding-box diagonal.
+    """Merge vertices used by ``cells`` closer than ``tol_fac`` times their bounding-box diagonal.
 
     Parameters
     ----------
@@ -305,8 +318,10 @@ def weld_vertices(vertices, cells, *, tol_fac=WELD_TOL_FAC):
     cells = np.asarray(cells, dtype=np.int64)
     if len(vertices) < 2:
         return vertices, cells, 0
-    diag = float(np.linalg.norm(vertices.max(0) - vertices.min(0)))
-    pairs = cKDTree(vertices).query_pairs(tol_fac * diag, output_type="ndarray")
+    used = np.unique(cells)  # unreferenced vertices are neither merged nor counted
+    points = vertices[used]
+    diag = float(np.linalg.norm(points.max(0) - points.min(0))) if len(points) else 0.0
+    pairs = used[cKDTree(points).query_pairs(tol_fac * diag, output_type="ndarray")] if len(points) > 1 else []
     if len(pairs) == 0:
         return vertices, cells, 0
     n = len(vertices)

@@ -127,7 +127,7 @@ def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=
         stage_seconds[name] = stage_seconds.get(name, 0.0) + time.perf_counter() - t0
         return out
 
-    work, scale = _working_mesh(mesh)
+    work, scale, offset = _working_mesh(mesh)
     user_progress = progress
     if user_progress is not None and scale != 1.0:
         def progress(stage, iteration, energy, tau):
@@ -185,7 +185,9 @@ def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=
         if progress is not None:
             progress("singularities", 0, None, None)
         structure = timed("singularities", lambda: extract_singularities(
-            mesh.vertices, mesh.tets, rotations, faces=mesh.faces, face_tets=mesh.face_tets))
+            work.vertices, work.tets, rotations, faces=work.faces, face_tets=work.face_tets))
+        if work is not mesh:
+            structure = _map_back(structure, scale, offset)
     return FieldResult(
         vertices=mesh.vertices, tets=mesh.tets, boundary=mesh.boundary_vertices,
         normals=work.vertex_normals, constrained=problem.constrained, variety=variety, method=method,
@@ -195,7 +197,8 @@ def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=
 
 
 def _working_mesh(mesh):
-    """``(mesh or a similar copy, scale)``: coordinates of moderate size for the operators."""
+    """``(work, scale, offset)``: ``mesh`` itself (scale 1, offset 0) or its similar copy with
+    coordinates ``(vertices - offset) * scale`` of moderate size, for the operators."""
     lo, hi = mesh.vertices.min(0), mesh.vertices.max(0)
     diag = float(np.linalg.norm(hi - lo))
     center = 0.5 * (lo + hi)
@@ -203,9 +206,20 @@ def _working_mesh(mesh):
     if not UNSCALED_DIAGONAL[0] <= diag <= UNSCALED_DIAGONAL[1]:
         scale = float(2.0 ** -np.round(np.log2(diag)))
     shifted = float(np.max(np.abs(center))) > OFFSET_LIMIT * diag
+    offset = center if shifted else np.zeros(3)
     if scale == 1.0 and not shifted:
-        return mesh, 1.0
-    return mesh.similar(scale, center if shifted else np.zeros(3)), scale
+        return mesh, 1.0, offset
+    return mesh.similar(scale, offset), scale, offset
+
+
+def _map_back(structure, scale, offset):
+    """A singular structure found on the working copy, in the input mesh's coordinates."""
+    import dataclasses
+
+    return dataclasses.replace(
+        structure, curves=[np.asarray(c) / scale + offset for c in structure.curves],
+        curve_lengths=np.asarray(structure.curve_lengths) / scale,
+        junctions=np.asarray(structure.junctions).reshape(-1, 3) / scale + offset)
 
 
 def solve_surface(vertices, triangles, *, edge_length_fac=0.05, max_tets=None, epsilon=None,
@@ -234,8 +248,15 @@ def save_npz(result, path):
     """Write a FieldResult as .npz: vertices, tets, rotations, scales, coeffs, boundary, energy, ...
 
     Singular curves are stored flat: ``singular_curve_points`` (P, 3), ``singular_curve_offsets``
-    (C + 1,), ``singular_curve_types`` (C,).
+    (C + 1,), ``singular_curve_types`` (C,). The file is written atomically (it appears complete or
+    not at all; an existing file is replaced only on success); ``path`` must end in ``.npz``.
     """
+    import os
+
+    from .atomic_files import atomic_path
+
+    if not os.fspath(path).lower().endswith(".npz"):
+        raise ValueError(f"{path}: an .npz file name is needed (numpy would append .npz silently)")
     arrays = {
         "vertices": result.vertices, "tets": result.tets.astype(np.int64), "rotations": result.rotations,
         "scales": result.scales, "coeffs": result.coeffs, "boundary": result.boundary,
@@ -253,7 +274,8 @@ def save_npz(result, path):
         from .singularities import to_flat
 
         arrays.update(to_flat(result.singular))
-    np.savez_compressed(path, **arrays)
+    with atomic_path(path) as tmp:
+        np.savez_compressed(tmp, **arrays)
 
 
 def load_npz(path):

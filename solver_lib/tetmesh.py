@@ -33,10 +33,10 @@ FLAT_TET_RTOL = 1e-12
 # operators); a mesh that is mostly slivers is refused.
 SLIVER_ANGLE_DEG = 1.0
 SLIVER_REFUSE_FRACTION = 0.5
-# The mesh's extent must keep edge^3 * 1e6 and edge^3 * 1e-9 normal float64 numbers (volumes,
-# areas and their products in the operators); inside the range pipeline.solve works at any scale.
-MIN_EXTENT = 6e-100
-MAX_EXTENT = 5e100
+# Volumes (extent^3) must stay normal float64 numbers, with five decades to spare below for
+# small tets; inside this range pipeline.solve works at any scale (it rescales internally).
+MIN_EXTENT = 1e-101
+MAX_EXTENT = 1e102
 # 45 deg: fTetWild/TetGen tessellations of smooth parts stay below it on the sample meshes,
 # while machined edges (90 deg and more) are found.
 DEFAULT_CREASE_ANGLE_DEG = 45.0
@@ -153,7 +153,8 @@ class TetMesh:
         tets = new_index[tets]
 
         lo, hi = vertices.min(0), vertices.max(0)
-        diag = float(np.linalg.norm(hi - lo))
+        widest = float(np.max(hi - lo))
+        diag = widest * float(np.linalg.norm((hi - lo) / widest)) if 0 < widest < np.inf else widest
         if not MIN_EXTENT <= diag <= MAX_EXTENT:
             raise ValueError(
                 f"mesh coordinates span {diag:.3g} (bounding-box diagonal): outside "

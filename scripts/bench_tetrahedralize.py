@@ -1,0 +1,103 @@
+"""fTetWild's envelope against time and accuracy: tetrahedralize surfaces at several envelopes.
+
+For each surface (the boundary of a shared tet mesh, by path) and envelope epsilon (fraction of the
+bounding-box diagonal) prints the seconds of ``mesh_io.tetrahedralize``, the tet count, the
+volume error against the surface's divergence volume and a two-sided Hausdorff distance between the
+input surface and the result's boundary (both densely sampled), as fractions of the diagonal.
+
+    python scripts/bench_tetrahedralize.py /work/shared/data/arff/78322_gear.2.mesh --tet-size 0.05 \
+        --epsilon 1e-3 2e-3 5e-3 1e-2
+"""
+
+import argparse
+import os
+import sys
+import time
+import warnings
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+from solver_lib import mesh_io  # noqa: E402
+
+# barycentric sample points per triangle: corners, edge midpoints, centre and the inner points
+_BARY = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [.5, .5, 0], [0, .5, .5], [.5, 0, .5], [1 / 3, 1 / 3, 1 / 3],
+                  [2 / 3, 1 / 6, 1 / 6], [1 / 6, 2 / 3, 1 / 6], [1 / 6, 1 / 6, 2 / 3]])
+
+
+def _segment_distance(p, a, b):
+    ab = b - a
+    t = np.clip(np.einsum("...i,...i->...", p - a, ab) / np.maximum(np.einsum("...i,...i->...", ab, ab), 1e-300), 0, 1)
+    return np.linalg.norm(p - (a + t[..., None] * ab), axis=-1)
+
+
+def point_triangle_distance(p, a, b, c):
+    """Exact distance from points p (..., 3) to triangles (a, b, c) (..., 3)."""
+    n = np.cross(b - a, c - a)
+    nn = np.maximum(np.einsum("...i,...i->...", n, n), 1e-300)
+    d = np.einsum("...i,...i->...", p - a, n) / nn
+    q = p - d[..., None] * n  # projection onto the plane
+    # inside test by barycentric signs
+    inside = np.ones(np.broadcast_shapes(p.shape, a.shape)[:-1], dtype=bool)
+    for u, v in ((a, b), (b, c), (c, a)):
+        inside &= np.einsum("...i,...i->...", np.cross(v - u, q - u), n) >= 0
+    plane = np.abs(d) * np.sqrt(nn)
+    edges = np.minimum(np.minimum(_segment_distance(p, a, b), _segment_distance(p, b, c)), _segment_distance(p, c, a))
+    return np.where(inside, plane, edges)
+
+
+def distance_to_surface(points, vertices, triangles, k=24):
+    """Distance from each point to the surface: exact against the k triangles with nearest centroids."""
+    tri = vertices[triangles]
+    _, idx = cKDTree(tri.mean(1)).query(points, k=min(k, len(triangles)))
+    idx = idx.reshape(len(points), -1)
+    t = tri[idx]  # (p, k, 3, 3)
+    return point_triangle_distance(points[:, None], t[:, :, 0], t[:, :, 1], t[:, :, 2]).min(1)
+
+
+def surface_samples(vertices, triangles):
+    return np.einsum("sk,tkd->tsd", _BARY, vertices[triangles]).reshape(-1, 3)
+
+
+def hausdorff(a_vertices, a_triangles, b_vertices, b_triangles):
+    """Two-sided: samples of each surface against the other surface's triangles."""
+    ab = distance_to_surface(surface_samples(a_vertices, a_triangles), b_vertices, b_triangles).max()
+    ba = distance_to_surface(surface_samples(b_vertices, b_triangles), a_vertices, a_triangles).max()
+    return max(ab, ba)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("meshes", nargs="+", help="tet meshes whose boundary surfaces are tetrahedralized")
+    parser.add_argument("--tet-size", type=float, nargs="+", default=[0.05])
+    parser.add_argument("--epsilon", type=float, nargs="+", default=[1e-3, 2e-3, 5e-3, 1e-2])
+    args = parser.parse_args()
+    print(f"{'surface':<22}{'triangles':>10}{'tet size':>9}{'epsilon':>9}{'seconds':>9}{'tets':>9}"
+          f"{'volume err':>11}{'hausdorff':>10}", flush=True)
+    for path in args.meshes:
+        source = mesh_io.load_mesh(path)
+        v, f = np.array(source.vertices), np.array(source.boundary_faces)
+        diag = float(np.linalg.norm(v.max(0) - v.min(0)))
+        volume = mesh_io.enclosed_volume(v, f)
+        name = os.path.basename(path)
+        for size in args.tet_size:
+            for eps in args.epsilon:
+                t0 = time.perf_counter()
+                try:
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore", mesh_io.MeshWarning)
+                        mesh = mesh_io.tetrahedralize(v, f, edge_length_fac=size, epsilon=eps)
+                except ValueError as exc:
+                    print(f"{name:<22}{len(f):>10}{size:>9g}{eps:>9g}  refused: {exc}", flush=True)
+                    continue
+                seconds = time.perf_counter() - t0
+                err = mesh.total_volume / volume - 1
+                h = hausdorff(v, f, mesh.vertices, mesh.boundary_faces) / diag
+                print(f"{name:<22}{len(f):>10}{size:>9g}{eps:>9g}{seconds:>9.1f}{mesh.n_tets:>9}"
+                      f"{err * 100:>10.2f}%{h:>10.2e}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
