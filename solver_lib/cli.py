@@ -8,6 +8,7 @@ lines (stage, iteration, energy, tau) go to stderr unless ``--quiet``.
 """
 
 import argparse
+import contextlib
 import json
 import sys
 import time
@@ -30,7 +31,7 @@ def _progress_printer(stream, min_interval=0.25):
     return report
 
 
-SEED_MAX = 2 ** 32 - 1
+SEED_MAX = pipeline.SEED_MAX
 
 
 def add_solve_options(parser):
@@ -130,18 +131,41 @@ def build_parser():
     return parser
 
 
-def _print_warning(message, category, filename, lineno, file=None, line=None):
-    print(f"warning: {message}", file=sys.stderr, flush=True)
+@contextlib.contextmanager
+def _terminate_as_interrupt():
+    """SIGTERM (a killed job) cleans up like Ctrl-C: temporary files and fTetWild's child go too."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "SIGTERM"):
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def main(argv=None):
     import warnings
 
     args = build_parser().parse_args(argv)
+    args.warnings = []  # MeshWarnings, also listed in the --summary
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        print(f"warning: {message}", file=sys.stderr, flush=True)
+        if issubclass(category, mesh_io.MeshWarning):
+            args.warnings.append(str(message))
+
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), _terminate_as_interrupt():
             warnings.simplefilter("always", mesh_io.MeshWarning)
-            warnings.showwarning = _print_warning
+            warnings.showwarning = show
             return _solve(args)
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -183,8 +207,6 @@ def _streamlines(result):
 
 
 def _solve(args):
-    import contextlib
-
     from .atomic_files import atomic_path
 
     options = solve_options(args)
@@ -210,6 +232,7 @@ def _solve(args):
     result.stage_seconds = {**seconds, **result.stage_seconds}
     streamlines = _streamlines(result) if args.streamlines_obj else None
     summary = pipeline.summary(result)
+    summary["warnings"] = list(getattr(args, "warnings", []))
 
     # Every file appears only once all of them have been written (a failure leaves none).
     from .singularities import write_obj

@@ -19,6 +19,8 @@ METHODS = ("rtr", "mbo", "mmbo", "mbo+rtr", "mmbo+rtr", "hybrid-mbo", "ray", "ra
 VARIETIES = ("octahedral", "odeco")
 DEFAULT_MAX_ITERATIONS = 200
 DEFAULT_CREASE_ANGLE = 45.0
+#: seeds are stored as int64 and feed numpy's generators: 32 bits, as in most tools
+SEED_MAX = 2 ** 32 - 1
 #: pipeline.solve works on a copy scaled by a power of two (exact) when the bounding-box diagonal
 #: is outside this range, and centred when the mesh sits farther than OFFSET_LIMIT diagonals away
 #: from the origin; results are mapped back (energies x scale^-1).
@@ -113,6 +115,8 @@ def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=
     check_choice(crease_mode, "crease mode", ("exclude", "tangent", "none"))
     if int(max_iterations) < 1:
         raise ValueError(f"max_iterations must be at least 1, got {max_iterations}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) <= SEED_MAX:
+        raise ValueError(f"seed must be an integer in [0, {SEED_MAX}], got {seed!r}")
     if refine_budget is not None and int(refine_budget) < 0:
         raise ValueError(f"refine_budget must be >= 0, got {refine_budget}")
     if variety == "odeco" and method.startswith("ray"):

@@ -5,6 +5,7 @@ CLI cases run ``cli.main`` in-process (exit code = its return value) unless they
 signal; fTetWild runs are kept few and coarse.
 """
 
+import json
 import os
 import signal
 import subprocess
@@ -397,3 +398,42 @@ def test_ctrl_c_in_every_stage(tmp_path, ball, stage, input_kind):
     assert out.read_bytes() == OLD
     assert_only(tmp_path, path.name, "tmp", "f.npz") if input_kind == "surface" else assert_only(tmp_path, "tmp", "f.npz")
     assert_only(scratch)
+
+
+# ----------------------------------------------------------------------------------- warnings
+def test_warnings_printed_and_listed_in_summary(tmp_path, capsys, ball):
+    cracked_vertices = ball.vertices[ball.tets].reshape(-1, 3)
+    path = tmp_path / "cracked.vtu"
+    meshio.write(path, meshio.Mesh(cracked_vertices, [("tetra", np.arange(len(cracked_vertices)).reshape(-1, 4))]))
+    code, err = run_cli(["solve", path, "--method", "mmbo", "--max-iterations", "3", "--no-singularities",
+                         "--out", tmp_path / "f.npz", "--summary", tmp_path / "s.json", "--quiet"], capsys)
+    assert code == 0, err
+    note = f"welded {len(cracked_vertices) - ball.n_vertices} coincident vertices"
+    assert err.startswith(f"warning: {note}")
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert len(summary["warnings"]) == 1 and summary["warnings"][0].startswith(note)
+    assert summary["boundary_vertices"] == ball.boundary_vertices.sum()
+
+
+def test_open_surface_filled_with_a_warning(tmp_path, capsys):
+    # a cube without its top face: fTetWild's winding number fills it (as the add-on does)
+    cube = box_mesh(1)
+    faces = cube.boundary_faces
+    top = np.all(cube.vertices[faces][:, :, 2] == 1.0, axis=1)
+    path = tmp_path / "open_box.obj"
+    _write_surface(path, cube.vertices, faces[~top])
+    code, err = run_cli(["solve", path, "--tet-size", "0.2", "--method", "mmbo", "--max-iterations", "3",
+                         "--out", tmp_path / "f.npz", "--quiet"], capsys)
+    assert code == 0, err
+    assert "warning: surface is open (4 boundary edges): it is filled by fTetWild's winding number" in err
+    data = pipeline.load_npz(tmp_path / "f.npz")
+    assert TetMesh.from_arrays(data["vertices"], data["tets"]).total_volume == pytest.approx(1.0, rel=0.03)
+
+
+def test_open_sheet_still_refused(tmp_path, capsys):
+    sheet = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0.3], [0, 1, 0]], float)
+    path = tmp_path / "sheet.obj"
+    _write_surface(path, sheet, [[0, 1, 2], [0, 2, 3]])
+    code, err = run_cli(["solve", path, "--tet-size", "0.2", "--out", tmp_path / "f.npz", "--quiet"], capsys)
+    assert code == 2 and "error: surface is open and encloses no volume: its tetrahedralization is only a sheet" in err
+    assert_only(tmp_path, "sheet.obj")
