@@ -68,17 +68,32 @@ def hausdorff(a_vertices, a_triangles, b_vertices, b_triangles):
     return max(ab, ba)
 
 
+def subdivide(vertices, triangles):
+    """Split every triangle into four at its edge midpoints (same surface, 4x the triangles)."""
+    edges = np.sort(triangles[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2), axis=1)
+    unique, inverse = np.unique(edges, axis=0, return_inverse=True)
+    mid = len(vertices) + inverse.reshape(-1, 3)
+    vertices = np.vstack([vertices, vertices[unique].mean(1)])
+    a, b, c = triangles.T
+    ab, bc, ca = mid.T
+    return vertices, np.concatenate([np.stack(t, 1) for t in ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))])
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("meshes", nargs="+", help="tet meshes whose boundary surfaces are tetrahedralized")
     parser.add_argument("--tet-size", type=float, nargs="+", default=[0.05])
     parser.add_argument("--epsilon", type=float, nargs="+", default=[1e-3, 2e-3, 5e-3, 1e-2])
+    parser.add_argument("--subdivide", type=int, default=0,
+                        help="split each triangle into 4 this many times first (a denser tessellation)")
     args = parser.parse_args()
     print(f"{'surface':<22}{'triangles':>10}{'tet size':>9}{'epsilon':>9}{'seconds':>9}{'tets':>9}"
           f"{'volume err':>11}{'hausdorff':>10}", flush=True)
     for path in args.meshes:
         source = mesh_io.load_mesh(path)
         v, f = np.array(source.vertices), np.array(source.boundary_faces)
+        for _ in range(args.subdivide):
+            v, f = subdivide(v, f)
         diag = float(np.linalg.norm(v.max(0) - v.min(0)))
         volume = mesh_io.enclosed_volume(v, f)
         name = os.path.basename(path)

@@ -36,8 +36,8 @@ DEFAULT_MAX_TETS = 2_000_000
 #: fTetWild's count against the enclosed volume over a regular tet's volume (calibrated, README).
 TET_COUNT_FACTOR = 1.0
 #: Peak memory model of fTetWild plus the solver (calibrated, README).
-MEMORY_BASE_BYTES = 300 * 2 ** 20
-MEMORY_BYTES_PER_TET = 4000
+MEMORY_BASE_BYTES = 100 * 2 ** 20
+MEMORY_BYTES_PER_TET = 5000
 #: fTetWild's envelope as a fraction of the target edge length, and its bounds (README).
 ENVELOPE_PER_EDGE = 0.1
 MIN_ENVELOPE = 1e-4
@@ -410,13 +410,18 @@ def estimate_tet_count(vertices, triangles, *, edge_length_fac):
     if diag == 0.0:
         return 0
     unit = (vertices - vertices.min(0)) / diag
-    edge = float(edge_length_fac)
-    regular_tet = edge ** 3 / (6.0 * np.sqrt(2.0))
-    return int(np.ceil(TET_COUNT_FACTOR * enclosed_volume(unit, triangles) / regular_tet))
+    return _tet_count(enclosed_volume(unit, triangles), float(edge_length_fac))
+
+
+def _tet_count(volume, edge):
+    return int(np.ceil(TET_COUNT_FACTOR * volume / (edge ** 3 / (6.0 * np.sqrt(2.0)))))
 
 
 def estimate_memory_bytes(n_tets):
-    """Estimated peak memory of tetrahedralizing into ``n_tets`` tets and solving on them."""
+    """Estimated peak resident memory of solving on ``n_tets`` tets (fTetWild's own peak is lower).
+
+    Linear fit to the CLI's peak with the direct solver on balls of 3.6k to 83k tets (README).
+    """
     return int(MEMORY_BASE_BYTES + MEMORY_BYTES_PER_TET * int(n_tets))
 
 
@@ -507,7 +512,7 @@ def tetrahedralize(vertices, triangles, *, edge_length_fac=0.05, max_tets=DEFAUL
     if not closed:
         warnings.warn(_open_surface_message(topo), MeshWarning, stacklevel=2)
     volume_in = abs(_divergence_volume(unit, triangles)) if closed else _winding_number_volume(unit, triangles)
-    estimate = int(np.ceil(TET_COUNT_FACTOR * volume_in / (edge_length_fac * diag) ** 3 * 6.0 * np.sqrt(2.0)))
+    estimate = _tet_count(volume_in, edge_length_fac * diag)
     if max_tets is not None and estimate > int(max_tets):
         raise ValueError(
             f"tet size {edge_length_fac:g} of the diagonal would make about {estimate:,} tets "
