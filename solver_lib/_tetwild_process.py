@@ -97,9 +97,8 @@ def _exit_when_orphaned(parent_pid):
 
 
 def _die_with_parent(parent_pid):
-    # fTetWild holds the GIL, so a watchdog thread cannot run during it; on Linux the kernel
-    # delivers SIGKILL when the parent dies (PR_SET_PDEATHSIG). Elsewhere the thread checks
-    # between fTetWild's returns to Python, which is the best available there.
+    # On Linux the kernel sends SIGKILL the moment the parent dies (PR_SET_PDEATHSIG); the thread
+    # is the portable fallback, checking twice a second.
     if sys.platform.startswith("linux"):
         import ctypes
 

@@ -9,7 +9,10 @@ Supported inputs for :func:`load_mesh`:
 * ``.vtk``, ``.vtu``, ``.msh`` through meshio (``tetra`` cells; a file holding only surface
   triangles is tetrahedralized like a surface).
 * Surfaces ``.obj``, ``.stl``, ``.ply``, ``.off`` through meshio (polygons are fan-triangulated),
-  tetrahedralized with fTetWild (pytetwild).
+  tetrahedralized with fTetWild (pytetwild) by :func:`tetrahedralize`: normalized to a unit box,
+  budgeted (:func:`estimate_tet_count`), run in a child process, checked against the surface.
+
+Non-fatal findings (holes filled, vertices welded, sliver tets) are :class:`MeshWarning` warnings.
 """
 
 import re
@@ -553,8 +556,13 @@ def _open_surface_message(topo):
         parts.append(f"non-manifold ({topo['nonmanifold_edges']} edges on more than two triangles)")
     if topo["shells"] > 1:
         parts.append(f"made of {topo['shells']} separate shells")
+    effects = []
+    if topo["boundary_edges"] or topo["nonmanifold_edges"]:
+        effects.append("closes its holes")
+    if topo["shells"] > 1:
+        effects.append("merges overlapping shells")
     return ("surface is " + " and ".join(parts) + ": it is filled by fTetWild's winding number, "
-            "so the result closes its holes and merges overlapping shells")
+            "so the result " + " and ".join(effects))
 
 
 def _check_against_surface(mesh, surface_points, volume_in, closed, envelope, extent, edge_length_fac):

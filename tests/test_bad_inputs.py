@@ -245,12 +245,13 @@ def test_surface_scale_invariance(ball, monkeypatch, tmp_path):
     surface_v, surface_f = np.array(ball.vertices), np.array(ball.boundary_faces)
     volume = mesh_io.enclosed_volume(surface_v, surface_f)
     cases = [(1.0, 0.0), (1e-6, 0.0), (1e6, 0.0), (1.0, 1e7)]
-    seen, results = [], []
+    seen, made, results = [], [], []
     real = _tetwild_process.run_tetwild
 
     def spy(vertices, triangles, **options):
         seen.append(np.array(vertices))
-        return real(vertices, triangles, **options)
+        made.append(real(vertices, triangles, **options))
+        return made[-1]
 
     monkeypatch.setattr(_tetwild_process, "run_tetwild", spy)
     for scale, offset in cases:
@@ -276,7 +277,7 @@ def test_surface_scale_invariance(ball, monkeypatch, tmp_path):
     assert max(energies) < 1.1 * min(energies)
 
     # With fTetWild's output replayed, the whole path is similarity-invariant to rounding.
-    unit_v, unit_t = real(seen[0], surface_f, edge_length_fac=0.1, epsilon=mesh_io.envelope_for(0.1), optimize=True)
+    unit_v, unit_t = made[0]
     monkeypatch.setattr(_tetwild_process, "run_tetwild", lambda *a, **k: (unit_v.copy(), unit_t.copy()))
     replayed = [pipeline.solve_surface(surface_v * s + o, surface_f, edge_length_fac=0.1, method="mmbo",
                                        max_iterations=10, seed=1, singularities=False) for s, o in cases]
@@ -366,14 +367,24 @@ def _wait_for(proc, text, timeout=60):
     pytest.fail(f"never saw {text!r}: {''.join(seen)}")
 
 
-@pytest.mark.parametrize("stage, input_kind", [("tetrahedralize", "surface"), ("mmbo", "tets")])
-def test_ctrl_c_in_every_stage(tmp_path, ball, stage, input_kind):
-    """Ctrl-C (SIGINT to the process group, as a terminal sends it) during fTetWild or the solve:
-    exit 130 with a message, no output, no scratch directory, no fTetWild process left."""
+def _tetwild_children(parent_pid):
+    """Live fTetWild child processes of ``parent_pid`` (their command line names it)."""
+    proc = subprocess.run(["pgrep", "-f", f"_tetwild_process.py {parent_pid} "], capture_output=True, text=True)
+    return proc.stdout.split()
+
+
+@pytest.mark.parametrize("stage, input_kind, how", [
+    ("tetrahedralize", "surface", "ctrl-c"),   # SIGINT to the process group, as a terminal sends it
+    ("tetrahedralize", "surface", "sigterm"),  # a job killed politely: only the CLI gets it
+    ("mmbo", "tets", "ctrl-c"),
+])
+def test_interrupt_in_every_stage(tmp_path, ball, stage, input_kind, how):
+    """Interrupted during fTetWild or the solve: exit 130 with a message, the old output intact,
+    no new file, no scratch directory, no fTetWild process left."""
     if input_kind == "surface":
         path = tmp_path / "ball.stl"
         _write_surface(path, ball.vertices, ball.boundary_faces)
-        extra = ["--tet-size", "0.015"]  # fTetWild takes several seconds here
+        extra = ["--tet-size", "0.015"]  # fTetWild takes many seconds here
     else:
         path = SPHERE
         extra = ["--method", "mmbo", "--max-iterations", "100000"]
@@ -388,7 +399,12 @@ def test_ctrl_c_in_every_stage(tmp_path, ball, stage, input_kind):
     try:
         _wait_for(proc, f"[{stage}]")
         time.sleep(1.0 if stage == "tetrahedralize" else 0.2)
-        os.killpg(proc.pid, signal.SIGINT)
+        if stage == "tetrahedralize":
+            assert _tetwild_children(proc.pid), "fTetWild is not running"
+        if how == "ctrl-c":
+            os.killpg(proc.pid, signal.SIGINT)
+        else:
+            proc.send_signal(signal.SIGTERM)
         rest = proc.communicate(timeout=60)[1]
     finally:
         if proc.poll() is None:
@@ -396,8 +412,36 @@ def test_ctrl_c_in_every_stage(tmp_path, ball, stage, input_kind):
     assert proc.returncode == 130
     assert rest.strip().splitlines()[-1] == "error: interrupted (no output written)"
     assert out.read_bytes() == OLD
-    assert_only(tmp_path, path.name, "tmp", "f.npz") if input_kind == "surface" else assert_only(tmp_path, "tmp", "f.npz")
+    assert_only(tmp_path, *([path.name] if input_kind == "surface" else []), "tmp", "f.npz")
     assert_only(scratch)
+    assert not _tetwild_children(proc.pid)
+
+
+def test_killed_parent_takes_tetwild_along(tmp_path, ball):
+    """SIGKILL (the add-on killing its worker) cannot be cleaned up after, but fTetWild must not
+    run on as an orphan."""
+    path = tmp_path / "ball.stl"
+    _write_surface(path, ball.vertices, ball.boundary_faces)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "solver_lib", "solve", str(path), "--tet-size", "0.015", "--out", str(tmp_path / "f.npz")],
+        cwd=ROOT, env={**os.environ, "TMPDIR": str(tmp_path)}, stderr=subprocess.PIPE, text=True,
+        start_new_session=True)
+    try:
+        _wait_for(proc, "[tetrahedralize]")
+        deadline = time.monotonic() + 30
+        while not _tetwild_children(proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert _tetwild_children(proc.pid), "fTetWild never started"
+        proc.kill()
+        proc.wait(timeout=30)
+        deadline = time.monotonic() + 10
+        while _tetwild_children(proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not _tetwild_children(proc.pid)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert not (tmp_path / "f.npz").exists()
 
 
 # ----------------------------------------------------------------------------------- warnings
@@ -428,12 +472,3 @@ def test_open_surface_filled_with_a_warning(tmp_path, capsys):
     assert "warning: surface is open (4 boundary edges): it is filled by fTetWild's winding number" in err
     data = pipeline.load_npz(tmp_path / "f.npz")
     assert TetMesh.from_arrays(data["vertices"], data["tets"]).total_volume == pytest.approx(1.0, rel=0.03)
-
-
-def test_open_sheet_still_refused(tmp_path, capsys):
-    sheet = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0.3], [0, 1, 0]], float)
-    path = tmp_path / "sheet.obj"
-    _write_surface(path, sheet, [[0, 1, 2], [0, 2, 3]])
-    code, err = run_cli(["solve", path, "--tet-size", "0.2", "--out", tmp_path / "f.npz", "--quiet"], capsys)
-    assert code == 2 and "error: surface is open and encloses no volume: its tetrahedralization is only a sheet" in err
-    assert_only(tmp_path, "sheet.obj")

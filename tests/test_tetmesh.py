@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from solver_lib.mesh_io import read_medit
-from solver_lib.tetmesh import LOCAL_FACES, TetMesh, box_mesh
+from solver_lib.tetmesh import LOCAL_EDGES, LOCAL_FACES, TetMesh, box_mesh, flat_tets, min_dihedral_angles_deg
 
 SPHERE = Path(__file__).parent / "data" / "arff" / "sphere_r0.17.mesh"
 
@@ -215,3 +215,48 @@ def test_box_mesh():
     assert len(mesh.boundary_faces) == 2 * 2 * (2 * 3 + 2 * 1 + 3 * 1)
     with pytest.raises(ValueError, match="divisions"):
         box_mesh(0)
+
+
+def _dihedral_reference(p):
+    """Smallest dihedral angle of one tet (4, 3), edge by edge: the angle between the other two
+    corners seen along the edge (projected onto the plane normal to it)."""
+    angles = []
+    for a, b in LOCAL_EDGES:
+        c, d = [k for k in range(4) if k not in (a, b)]
+        axis = (p[b] - p[a]) / np.linalg.norm(p[b] - p[a])
+        u, v = (p[k] - p[a] for k in (c, d))
+        u, v = u - (u @ axis) * axis, v - (v @ axis) * axis
+        angles.append(np.degrees(np.arccos(np.clip(u @ v / np.linalg.norm(u) / np.linalg.norm(v), -1, 1))))
+    return min(angles)
+
+
+def test_min_dihedral_angles_against_reference():
+    rng = np.random.default_rng(4)
+    p = rng.normal(size=(50, 4, 3))
+    vertices, tets = p.reshape(-1, 3), np.arange(200).reshape(-1, 4)
+    fast = min_dihedral_angles_deg(vertices, tets)
+    np.testing.assert_allclose(fast, [_dihedral_reference(q) for q in p], atol=1e-9)
+    corner = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
+    assert min_dihedral_angles_deg(corner, [[0, 1, 2, 3]])[0] == pytest.approx(np.degrees(np.arccos(1 / np.sqrt(3))))
+    regular = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]], float)
+    assert min_dihedral_angles_deg(regular, [[0, 2, 1, 3]])[0] == pytest.approx(np.degrees(np.arccos(1 / 3)))
+
+
+def test_flat_tets_judged_by_own_size():
+    tiny = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float) * 1e-8
+    assert not flat_tets(tiny, [[0, 1, 2, 3]])[0]  # small, but a perfectly good tet
+    flat = tiny.copy()
+    flat[3] = [3e-9, 3e-9, 1e-21]
+    assert flat_tets(flat, [[0, 1, 2, 3]])[0]
+
+
+def test_similar_copy_shares_connectivity():
+    mesh = box_mesh((2, 1, 1))
+    copy = mesh.similar(4.0, (1.0, 0.0, -2.0))
+    np.testing.assert_allclose(copy.vertices, (mesh.vertices - [1, 0, -2]) * 4)
+    np.testing.assert_allclose(copy.volumes, mesh.volumes * 64)
+    assert copy.faces is mesh.faces and copy.tets is mesh.tets
+    np.testing.assert_allclose(copy.vertex_normals, mesh.vertex_normals)
+    np.testing.assert_array_equal(copy.crease_edges(), mesh.crease_edges())
+    with pytest.raises(ValueError, match="scale must be positive"):
+        mesh.similar(0.0)
