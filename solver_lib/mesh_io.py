@@ -36,8 +36,10 @@ SUPPORTED = (".mesh", ".node", ".ele") + MESHIO_VOLUME_SUFFIXES + SURFACE_SUFFIX
 
 #: Refuse to tetrahedralize when the estimated tet count exceeds this (``max_tets``).
 DEFAULT_MAX_TETS = 2_000_000
-#: fTetWild's count against the enclosed volume over a regular tet's volume (calibrated, README).
-TET_COUNT_FACTOR = 1.0
+#: fTetWild's tet count ~ a V / (regular tet volume) + b A / (equilateral triangle area) at the
+#: target edge: least-squares fit over 5 shapes and tet sizes 0.05-0.015 (README).
+TET_COUNT_PER_VOLUME = 1.04
+TET_COUNT_PER_AREA = 0.375
 #: Peak memory model of fTetWild plus the solver (calibrated, README).
 MEMORY_BASE_BYTES = 100 * 2 ** 20
 MEMORY_BYTES_PER_TET = 5000
@@ -403,21 +405,29 @@ def enclosed_volume(vertices, triangles):
 def estimate_tet_count(vertices, triangles, *, edge_length_fac):
     """Estimated number of tets fTetWild makes from a surface at a target edge length.
 
-    Enclosed volume (:func:`enclosed_volume`) over the volume of a regular tet whose edge is
-    ``edge_length_fac`` times the bounding-box diagonal. See the README for how it compares with
-    fTetWild's counts (fTetWild keeps the input's own resolution at coarse sizes, so it makes
-    more tets than this there).
+    A fit in the enclosed volume (:func:`enclosed_volume`) over the volume of a regular tet whose
+    edge is ``edge_length_fac`` times the bounding-box diagonal, plus the surface area over an
+    equilateral triangle's. fTetWild made 0.75 to 1.9 times this on the measured shapes (README);
+    it refines in steps, and more around thin features.
     """
     vertices = np.asarray(vertices, dtype=np.float64)
+    triangles = np.asarray(triangles, dtype=np.int64)
     diag = float(np.linalg.norm(vertices.max(0) - vertices.min(0)))
     if diag == 0.0:
         return 0
     unit = (vertices - vertices.min(0)) / diag
-    return _tet_count(enclosed_volume(unit, triangles), float(edge_length_fac))
+    return _tet_count(enclosed_volume(unit, triangles), _surface_area(unit, triangles), float(edge_length_fac))
 
 
-def _tet_count(volume, edge):
-    return int(np.ceil(TET_COUNT_FACTOR * volume / (edge ** 3 / (6.0 * np.sqrt(2.0)))))
+def _surface_area(vertices, triangles):
+    p = vertices[triangles]
+    return float(0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1).sum())
+
+
+def _tet_count(volume, area, edge):
+    regular_tet = edge ** 3 / (6.0 * np.sqrt(2.0))
+    triangle = np.sqrt(3.0) / 4.0 * edge ** 2
+    return int(np.ceil(TET_COUNT_PER_VOLUME * volume / regular_tet + TET_COUNT_PER_AREA * area / triangle))
 
 
 def estimate_memory_bytes(n_tets):
@@ -515,7 +525,7 @@ def tetrahedralize(vertices, triangles, *, edge_length_fac=0.05, max_tets=DEFAUL
     if not closed:
         warnings.warn(_open_surface_message(topo), MeshWarning, stacklevel=2)
     volume_in = abs(_divergence_volume(unit, triangles)) if closed else _winding_number_volume(unit, triangles)
-    estimate = _tet_count(volume_in, edge_length_fac * diag)
+    estimate = _tet_count(volume_in, _surface_area(unit, triangles), edge_length_fac * diag)
     if max_tets is not None and estimate > int(max_tets):
         raise ValueError(
             f"tet size {edge_length_fac:g} of the diagonal would make about {estimate:,} tets "

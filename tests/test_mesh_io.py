@@ -253,8 +253,11 @@ def test_enclosed_volume_closed_and_open():
 
 def test_estimate_is_similarity_invariant():
     n = mesh_io.estimate_tet_count(CUBE_VERTICES, CUBE_TRIANGLES, edge_length_fac=0.05)
-    # unit cube, edge 0.05 * sqrt(3): volume over a regular tet's
-    assert n == int(np.ceil(1.0 / ((0.05 * np.sqrt(3)) ** 3 / (6 * np.sqrt(2)))))
+    # unit cube, edge 0.05 * sqrt(3): volume over a regular tet's, area over an equilateral triangle's
+    edge = 0.05 * np.sqrt(3)
+    expected = (mesh_io.TET_COUNT_PER_VOLUME / (edge ** 3 / (6 * np.sqrt(2)))
+                + mesh_io.TET_COUNT_PER_AREA * 6.0 / (np.sqrt(3) / 4 * edge ** 2))
+    assert n == int(np.ceil(expected))
     assert mesh_io.estimate_tet_count(CUBE_VERTICES * 1e-6 + 3, CUBE_TRIANGLES, edge_length_fac=0.05) == n
 
 
@@ -263,7 +266,7 @@ def test_tet_budget_refused_before_tetwild(monkeypatch):
         raise AssertionError("fTetWild must not run")
 
     monkeypatch.setattr(_tetwild_process, "run_tetwild", never)
-    with pytest.raises(ValueError, match=r"tet size 0.005 of the diagonal would make about 13,063,946 tets "
+    with pytest.raises(ValueError, match=r"tet size 0.005 of the diagonal would make about 13,655,786 tets "
                                          r"\(about .* GiB\), above the limit of 2,000,000: .*--max-tets"):
         tetrahedralize(CUBE_VERTICES, CUBE_TRIANGLES, edge_length_fac=0.005)
     with pytest.raises(ValueError, match="above the limit of 100"):
