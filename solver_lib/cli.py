@@ -10,8 +10,13 @@ lines (stage, iteration, energy, tau) go to stderr unless ``--quiet``.
 import argparse
 import contextlib
 import json
+import os
+import signal
 import sys
+import tempfile
+import threading
 import time
+import warnings
 
 from . import mesh_io, pipeline
 
@@ -95,9 +100,6 @@ def tetrahedralize_options(args):
 def check_output_path(path, option, suffixes):
     """Raise ValueError unless ``path`` can be written: right extension, an existing writable
     directory, not a directory itself. Nothing is created or changed."""
-    import os
-    import tempfile
-
     suffixes = (suffixes,) if isinstance(suffixes, str) else tuple(suffixes)
     if os.path.isdir(path):
         raise ValueError(f"{option} {path}: is a directory; give a file name ending in {' or '.join(suffixes)}")
@@ -119,7 +121,7 @@ def check_output_path(path, option, suffixes):
 def build_parser():
     parser = argparse.ArgumentParser(prog="python -m solver_lib", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    solve = sub.add_parser("solve", help="compute a frame field on a tet mesh or a closed surface")
+    solve = sub.add_parser("solve", help="compute a frame field on a tet mesh or a surface")
     solve.add_argument("input", help="tet mesh (.mesh, .node/.ele, .vtk, .vtu, .msh) or surface (.obj, .stl, .ply, .off)")
     add_solve_options(solve)
     solve.add_argument("--out", default="field.npz", help="output .npz (default field.npz)")
@@ -134,9 +136,6 @@ def build_parser():
 @contextlib.contextmanager
 def _terminate_as_interrupt():
     """SIGTERM (a killed job) cleans up like Ctrl-C: temporary files and fTetWild's child go too."""
-    import signal
-    import threading
-
     if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "SIGTERM"):
         yield
         return
@@ -152,8 +151,6 @@ def _terminate_as_interrupt():
 
 
 def main(argv=None):
-    import warnings
-
     args = build_parser().parse_args(argv)
     args.warnings = []  # MeshWarnings, also listed in the --summary
 
@@ -186,8 +183,6 @@ def check_outputs(args):
     for option in ("--curves-obj", "--streamlines-obj"):
         if args.no_singularities and getattr(args, option[2:].replace("-", "_")) is not None:
             raise ValueError(f"{option} needs the singular curves, which --no-singularities skips: drop one of them")
-    import os
-
     seen = {}
     for option, path, suffix in outputs:
         check_output_path(path, option, suffix)

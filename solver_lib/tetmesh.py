@@ -43,8 +43,7 @@ DEFAULT_CREASE_ANGLE_DEG = 45.0
 
 
 def _signed_volumes(vertices, tets):
-    p = vertices[tets]
-    return np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0]) / 6.0
+    return _signed_volumes_points(vertices[tets])
 
 
 def _longest_edges(p):
