@@ -106,6 +106,12 @@ def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=
     ``refine_budget`` RTR iterations (default ``refinement.default_rtr_budget``: many rounds on
     small meshes, none on ~20k vertices; 0 turns them off), if RTR converged within
     ``max_iterations``. They only ever lower the energy.
+
+    Any scale and offset give the same field: a mesh whose bounding-box diagonal is outside
+    ``UNSCALED_DIAGONAL`` is solved on a copy scaled by a power of two, one farther than
+    ``OFFSET_LIMIT`` diagonals from the origin on a centred copy; energies, densities, history and
+    curves are reported in the input's units. Progress reports the stages "operators", then the
+    optimizer stages, then "singularities", each with iteration 0 at its start.
     """
     from . import fem, initialization, mbo, ray_baseline, refinement, rtr
     from .field_problem import FieldProblem
