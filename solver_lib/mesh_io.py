@@ -195,9 +195,12 @@ def _medit_block(section, width, what, path):
 
 
 def save_medit(mesh, path):
-    """Write ``mesh`` (TetMesh) as ASCII Medit: Vertices, boundary Triangles, Tetrahedra (1-based, ref 0)."""
-    path = Path(path)
-    with open(path, "w") as f:
+    """Write ``mesh`` (TetMesh) as ASCII Medit: Vertices, boundary Triangles, Tetrahedra (1-based, ref 0).
+
+    Written atomically: the file appears complete or not at all."""
+    from .atomic_files import atomic_open
+
+    with atomic_open(Path(path), "w") as f:
         f.write("MeshVersionFormatted 1\nDimension 3\n")
         f.write(f"Vertices\n{mesh.n_vertices}\n")
         np.savetxt(f, np.column_stack([mesh.vertices, np.zeros(mesh.n_vertices)]), fmt="%.17g %.17g %.17g %d")
