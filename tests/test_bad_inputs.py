@@ -373,6 +373,14 @@ def _tetwild_children(parent_pid):
     return proc.stdout.split()
 
 
+def _wait_for_tetwild(parent_pid, timeout=30):
+    deadline = time.monotonic() + timeout
+    while not _tetwild_children(parent_pid):
+        if time.monotonic() > deadline:
+            pytest.fail("fTetWild never started")
+        time.sleep(0.1)
+
+
 @pytest.mark.parametrize("stage, input_kind, how", [
     ("tetrahedralize", "surface", "ctrl-c"),   # SIGINT to the process group, as a terminal sends it
     ("tetrahedralize", "surface", "sigterm"),  # a job killed politely: only the CLI gets it
@@ -398,9 +406,9 @@ def test_interrupt_in_every_stage(tmp_path, ball, stage, input_kind, how):
         start_new_session=True)
     try:
         _wait_for(proc, f"[{stage}]")
-        time.sleep(1.0 if stage == "tetrahedralize" else 0.2)
         if stage == "tetrahedralize":
-            assert _tetwild_children(proc.pid), "fTetWild is not running"
+            _wait_for_tetwild(proc.pid)
+        time.sleep(0.2)
         if how == "ctrl-c":
             os.killpg(proc.pid, signal.SIGINT)
         else:
@@ -428,10 +436,7 @@ def test_killed_parent_takes_tetwild_along(tmp_path, ball):
         start_new_session=True)
     try:
         _wait_for(proc, "[tetrahedralize]")
-        deadline = time.monotonic() + 30
-        while not _tetwild_children(proc.pid) and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert _tetwild_children(proc.pid), "fTetWild never started"
+        _wait_for_tetwild(proc.pid)
         proc.kill()
         proc.wait(timeout=30)
         deadline = time.monotonic() + 10
