@@ -223,6 +223,7 @@ def test_open_sheet_rejected():
 
 
 @pytest.mark.parametrize("suffix", [".obj", ".stl", ".ply", ".off"])
+@pytest.mark.filterwarnings("ignore::solver_lib.mesh_io.MeshWarning")  # unoptimized fTetWild: a few slivers
 def test_surface_file_tetrahedralized(tmp_path, suffix):
     path = tmp_path / f"cube{suffix}"
     # Quads for .obj exercise the fan triangulation.
