@@ -212,6 +212,7 @@ def test_tetwild_cube_creases(tetwild_cube):
     np.testing.assert_allclose(np.abs(directions[edge]), axis[edge].astype(float), atol=1e-3)
 
 
+@pytest.mark.filterwarnings("ignore:.*slivers:solver_lib.mesh_io.MeshWarning")  # unoptimized fTetWild
 def test_open_sheet_rejected():
     folded = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0.3], [0, 1, 0]], float)
     with pytest.raises(ValueError, match="open and encloses no volume"), pytest.warns(MeshWarning):
