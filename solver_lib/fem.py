@@ -135,6 +135,9 @@ def smallest_nonzero_eigenvalue(L, M=None):
     # Any sigma < 0 keeps L - sigma M positive definite; the nearest eigenvalues are then the smallest.
     sigma = -1e-6 * float(L.diagonal().sum() / M.diagonal().sum())
     k = n_components + 1
-    values = spla.eigsh(sp.csc_matrix(L), k=k, M=sp.csc_matrix(M), sigma=sigma, which="LM",
+    # a seeded start vector: ARPACK's own comes from a generator whose state carries over between
+    # calls, so lambda_1 (and every field after it) would depend on what the process solved before
+    v0 = np.random.default_rng(0).standard_normal(n)
+    values = spla.eigsh(sp.csc_matrix(L), k=k, M=sp.csc_matrix(M), sigma=sigma, which="LM", v0=v0,
                         return_eigenvectors=False)
     return float(np.sort(values)[n_components])
