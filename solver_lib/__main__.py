@@ -1,5 +1,11 @@
+import os
 import sys
 
-from .cli import main
+# One BLAS thread, set before numpy loads: threaded BLAS reductions change the last bits of a
+# field, and the same options must give the same field serially and in batch workers.
+for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_name] = "1"
+
+from .cli import main  # noqa: E402
 
 sys.exit(main())
