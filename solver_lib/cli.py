@@ -72,11 +72,18 @@ def build_parser():
     solve.add_argument("--streamlines-obj",
                        help="write integral curves of the frame axes, seeded near the singular curves, as .obj polylines")
     solve.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    from .batch import add_batch_parser
+
+    add_batch_parser(sub)
     return parser
 
 
 def main(argv=None):
     args = build_parser().parse_args(argv)
+    if args.command == "batch":
+        from .batch import run_command
+
+        return run_command(args)
     try:
         return _solve(args)
     except (ValueError, OSError) as exc:
