@@ -14,7 +14,7 @@ if [ ! -x .venv/bin/python ]; then
   "$python_bin" -m venv .venv
 fi
 stamp=.venv/.framefield-requirements
-want="$(cat requirements.txt requirements-dev.txt requirements-lock.txt | sha256sum | cut -d' ' -f1)"
+want="$(cat requirements.txt requirements-cli.txt requirements-dev.txt requirements-lock.txt | sha256sum | cut -d' ' -f1)"
 if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
   # --no-compile: Python compiles modules on first import instead of all of them at install time
   .venv/bin/python -m pip install --quiet --disable-pip-version-check --no-compile \
