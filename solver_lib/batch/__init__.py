@@ -68,6 +68,9 @@ def run_command(args):
     except ImportError as exc:
         print(f"error: the batch command needs Dask ({exc}); install requirements-cli.txt", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"\ninterrupted; the report of what finished: {Path(args.out_dir) / 'report.csv'}", file=sys.stderr)
+        return 130
     statuses = [r["status"] for r in rows]
     counts = ", ".join(f"{statuses.count(s)} {s}" for s in ("ok", "failed", "cancelled") if statuses.count(s))
     skipped = sum(1 for r in rows if r["skipped"])
