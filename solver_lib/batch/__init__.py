@@ -27,6 +27,7 @@ __all__ = ["add_batch_parser", "run_command", "run_batch"]
 WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
               "MALLOC_TRIM_THRESHOLD_": "65536"}
 
+
 def add_batch_parser(subparsers):
     """Register the ``batch`` command (same solve options as ``solve``) on ``subparsers``."""
     p = subparsers.add_parser(
