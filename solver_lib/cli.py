@@ -130,6 +130,9 @@ def build_parser():
     solve.add_argument("--streamlines-obj",
                        help="write integral curves of the frame axes, seeded near the singular curves, as .obj polylines")
     solve.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    from .batch import add_batch_parser
+
+    add_batch_parser(sub)
     return parser
 
 
@@ -152,6 +155,10 @@ def _terminate_as_interrupt():
 
 def main(argv=None):
     args = build_parser().parse_args(argv)
+    if args.command == "batch":
+        from .batch import run_command
+
+        return run_command(args)
     args.warnings = []  # MeshWarnings, also listed in the --summary
 
     def show(message, category, filename, lineno, file=None, line=None):
