@@ -2,6 +2,7 @@
 
 import importlib.util
 import os
+import re
 import subprocess
 import sys
 import tomllib
@@ -13,6 +14,14 @@ import pytest
 from conftest import REPO_ROOT
 
 
+def _build_module():
+    spec = importlib.util.spec_from_file_location(
+        "build_extension", os.path.join(REPO_ROOT, "scripts", "build_extension.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 @pytest.fixture
 def built_zip(tmp_path_factory):
     out = tmp_path_factory.mktemp("dist")
@@ -22,7 +31,7 @@ def built_zip(tmp_path_factory):
     return path
 
 
-def test_zip_layout(built_zip):
+def test_zip_layout_and_validator(built_zip):
     with zipfile.ZipFile(built_zip) as archive:
         names = set(archive.namelist())
         manifest = archive.read("blender_manifest.toml").decode()
@@ -35,21 +44,71 @@ def test_zip_layout(built_zip):
     assert parsed["license"] == ["SPDX:MIT"] and parsed["blender_version_min"] == "4.2.0"
     assert "wheels" not in parsed  # --no-wheels build
     assert not any(n.startswith("wheels/") for n in names)
+    # The build already validated it; check again here so a skipped validation cannot pass.
+    _build_module().validate(built_zip)
 
 
-def test_manifest_wheels_list_is_written_at_top_level():
-    spec = importlib.util.spec_from_file_location(
-        "build_extension", os.path.join(REPO_ROOT, "scripts", "build_extension.py"))
-    build = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(build)
-    with open(os.path.join(REPO_ROOT, "blender_manifest.toml"), encoding="utf-8") as f:
-        text = f.read()
-    wheels = ["scipy-1.15.3-cp311-cp311-manylinux_2_17_x86_64.manylinux2014_x86_64.whl"]
-    parsed = tomllib.loads(build.manifest_with(text, wheels, ["linux-x64"]))
-    assert parsed["wheels"] == ["./wheels/" + wheels[0]]
-    assert parsed["platforms"] == ["linux-x64"]
-    assert set(parsed["permissions"]) == {"files"}
-    assert not any(r.startswith("numpy") for r in build.REQUIREMENTS)
+def _fake_wheel(folder, filename):
+    """A minimal wheel file (name-version.dist-info/METADATA + WHEEL) with the given file name."""
+    name, version = filename.split("-")[:2]
+    info = f"{name}-{version}.dist-info"
+    with zipfile.ZipFile(folder / filename, "w") as archive:
+        archive.writestr(f"{name}/__init__.py", "")
+        archive.writestr(f"{info}/METADATA", f"Metadata-Version: 2.1\nName: {name}\nVersion: {version}\n")
+        archive.writestr(f"{info}/WHEEL", "Wheel-Version: 1.0\nRoot-Is-Purelib: true\nTag: py3-none-any\n")
+        archive.writestr(f"{info}/RECORD", "")
+    return folder / filename
+
+
+def test_split_platform_build_validates_with_wheels(tmp_path):
+    build = _build_module()
+    wheels = tmp_path / "wheels"
+    wheels.mkdir()
+    pure = _fake_wheel(wheels, "tinypure-1.0-py3-none-any.whl")
+    linux = _fake_wheel(wheels, "tinyplat-1.0-cp311-cp311-manylinux_2_28_x86_64.whl")
+    win = _fake_wheel(wheels, "tinyplat-1.0-cp311-cp311-win_amd64.whl")
+    zips = build.build(["linux-x64", "windows-x64"], str(tmp_path / "out"), [pure, linux, win])
+    assert sorted(os.path.basename(z) for z in zips) == ["framefield-0.1.0-linux_x64.zip",
+                                                          "framefield-0.1.0-windows_x64.zip"]
+    for path, own, other in ((zips[0], linux, win), (zips[1], win, linux)):
+        with zipfile.ZipFile(path) as archive:
+            names = set(archive.namelist())
+            parsed = tomllib.loads(archive.read("blender_manifest.toml").decode())
+        assert f"wheels/{own.name}" in names and f"wheels/{pure.name}" in names
+        assert f"wheels/{other.name}" not in names
+        # Blender's split build records each package's own wheels and platform in [build.generated].
+        generated = parsed["build"]["generated"]
+        assert sorted(generated["wheels"]) == sorted(["./wheels/" + own.name, "./wheels/" + pure.name])
+        assert generated["platforms"] == [("linux-x64", "windows-x64")[zips.index(path)]]
+        build.validate(path)
+
+
+def test_validator_rejects_an_overlong_permission(built_zip, tmp_path):
+    build = _build_module()
+    bad = tmp_path / "bad.zip"
+    with zipfile.ZipFile(built_zip) as source, zipfile.ZipFile(bad, "w") as target:
+        for item in source.infolist():
+            data = source.read(item)
+            if item.filename == "blender_manifest.toml":
+                data = re.sub(rb'^files = ".*"$', b'files = "' + b"x" * 80 + b'"', data, flags=re.M)
+            target.writestr(item, data)
+    with pytest.raises(build.BuildError, match="64"):
+        build.validate(bad)
+
+
+def test_bundled_wheels_come_from_requirements_and_lock():
+    build = _build_module()
+    pins = build.locked_versions()
+    bundled = dict(r.split("==") for r in build.bundled_requirements())
+    assert "numpy" not in bundled
+    for name in build.requirement_names():
+        assert name == "numpy" or bundled[name] == pins[name]
+    assert bundled["markupsafe"] == pins["markupsafe"]  # transitive: cvxpy -> osqp -> jinja2 -> markupsafe
+    assert all(pins[name] == version for name, version in bundled.items())
+    # A CLI-only requirements file is never read: only requirements.txt names are bundled roots.
+    assert not {"dask", "pytest", "bpy", "matplotlib"} & set(bundled)
+    with pytest.raises(build.BuildError, match="not pinned"):
+        build.bundled_requirements(["scipy"], pins={})
 
 
 def test_zip_installs_enables_and_runs(built_zip, tmp_path):
