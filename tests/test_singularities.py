@@ -364,3 +364,36 @@ def test_smooth_polyline_keeps_endpoints_and_straightens_zigzag():
     loop = np.column_stack([np.cos(theta), np.sin(theta), np.zeros(13)])
     smoothed_loop = smooth_polyline(loop, iterations=3)
     np.testing.assert_allclose(smoothed_loop[0], smoothed_loop[-1])
+
+
+def test_smoothed_twist_curve_is_close_to_the_axis_length():
+    # The raw curve alternates face and tet centroids, so it zigzags around the z axis; the
+    # display curve is near the true length 1 and stays within one cell of the axis.
+    V, T = BOX
+    jitter = np.random.default_rng(5).uniform(-0.06, 0.06, V.shape) * [1, 1, 0]
+    inner = (np.abs(V[:, 2] - 0.5) < 0.49)
+    V = V + jitter * inner[:, None]
+    s = S.extract_singularities(V, T, twist_field(V, 0.25))
+    (raw,) = s.curves
+    smooth = S.smooth_polyline(raw)
+    assert S.polyline_length(raw) > 1.15
+    assert abs(S.polyline_length(smooth) - 1.0) < 0.04
+    np.testing.assert_allclose(smooth[[0, -1]], raw[[0, -1]])
+    assert np.hypot(smooth[:, 0], smooth[:, 1]).max() <= np.hypot(raw[:, 0], raw[:, 1]).max()
+    # Resampling alone keeps the polyline (uniform spacing, same endpoints and length up to chords).
+    resampled = S.resample_polyline(raw, 0.01)
+    assert S.polyline_length(resampled) <= S.polyline_length(raw) + 1e-12
+    assert S.polyline_length(resampled) > 0.97 * S.polyline_length(raw)
+
+
+def test_smoothing_keeps_a_circle_round():
+    t = np.linspace(0.0, 2 * np.pi, 200)
+    noisy = np.stack([np.cos(t), np.sin(t), 0 * t], axis=1)
+    noisy[:-1] += 0.01 * np.random.default_rng(1).standard_normal((199, 3))
+    noisy[-1] = noisy[0]
+    smooth = S.smooth_polyline(noisy)
+    np.testing.assert_allclose(smooth[0], smooth[-1])  # still closed
+    # Laplacian smoothing pulls a circle in by about width^2 / (2 radius): ~2% here.
+    radius = np.linalg.norm(smooth[:, :2], axis=1)
+    assert abs(np.median(radius) - 1.0) < 0.025 and np.ptp(radius) < 0.02
+    assert abs(S.polyline_length(smooth) - 2 * np.pi) < 0.2
