@@ -38,3 +38,11 @@ def check_choice(value, name, choices):
     if value not in choices:
         raise ValueError(f"unknown {name} {value!r}; choose one of {', '.join(map(repr, choices))}")
     return value
+
+
+class MeshWarning(UserWarning):
+    """A non-fatal finding about an input mesh (holes filled, vertices welded, sliver tets, ...).
+
+    Issued with ``warnings.warn(message, MeshWarning)``; the message is one sentence with numbers.
+    The CLI prints these as ``warning: ...`` lines; the add-on's worker records and shows them.
+    """

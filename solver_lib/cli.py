@@ -9,7 +9,7 @@ import json
 import sys
 import time
 
-from . import pipeline
+from . import mesh_io, pipeline
 
 
 def _progress_printer(stream, min_interval=0.25):
@@ -39,6 +39,9 @@ def add_solve_options(parser):
                              "default: scaled to the mesh size)")
     parser.add_argument("--tet-size", type=float, default=0.05,
                         help="target tet edge length for surfaces, relative to the bounding-box diagonal")
+    parser.add_argument("--max-tets", type=int, default=mesh_io.DEFAULT_MAX_TETS,
+                        help="refuse surfaces whose estimated tet count at --tet-size exceeds this "
+                             f"(default {mesh_io.DEFAULT_MAX_TETS:,})")
     parser.add_argument("--crease-mode", choices=("exclude", "tangent", "none"), default="exclude",
                         help="boundary vertices on sharp creases: exclude from alignment, align to the crease tangent, or treat like any boundary vertex")
     parser.add_argument("--crease-angle", type=float, default=pipeline.DEFAULT_CREASE_ANGLE,
@@ -54,6 +57,8 @@ def solve_options(args):
         raise ValueError("--refine-budget must be >= 0")
     if not 0 < args.tet_size < 1:
         raise ValueError("--tet-size must be between 0 and 1 (a fraction of the bounding-box diagonal)")
+    if args.max_tets < 1:
+        raise ValueError("--max-tets must be at least 1")
     return {"variety": args.variety, "method": args.method, "seed": args.seed,
             "max_iterations": args.max_iterations, "singularities": not args.no_singularities,
             "crease_mode": args.crease_mode, "crease_angle_deg": args.crease_angle,
@@ -75,10 +80,19 @@ def build_parser():
     return parser
 
 
+def _print_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"warning: {message}", file=sys.stderr, flush=True)
+
+
 def main(argv=None):
+    import warnings
+
     args = build_parser().parse_args(argv)
     try:
-        return _solve(args)
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", mesh_io.MeshWarning)
+            warnings.showwarning = _print_warning
+            return _solve(args)
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -99,12 +113,10 @@ def _write_streamlines(path, result):
 
 
 def _solve(args):
-    from . import mesh_io
-
     options = solve_options(args)
     progress = None if args.quiet else _progress_printer(sys.stderr)
     t0 = time.perf_counter()
-    mesh = mesh_io.load_mesh(args.input, edge_length_fac=args.tet_size)
+    mesh = mesh_io.load_mesh(args.input, edge_length_fac=args.tet_size, max_tets=args.max_tets)
     load_seconds = time.perf_counter() - t0
     result = pipeline.solve(mesh, progress=progress, **options)
     result.stage_seconds = {"load": load_seconds, **result.stage_seconds}

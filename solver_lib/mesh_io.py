@@ -12,18 +12,18 @@ Supported inputs for :func:`load_mesh`:
   tetrahedralized with fTetWild (pytetwild).
 """
 
-import contextlib
-import os
 import re
-import tempfile
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from ._validation import as_float_array
-from .tetmesh import ZERO_VOLUME_RTOL, TetMesh
+from ._validation import MeshWarning, as_float_array
+from .tetmesh import TetMesh, flat_tets
 
-__all__ = ["load_mesh", "tetrahedralize", "save_medit", "read_medit", "read_tetgen", "read_meshio"]
+__all__ = ["load_mesh", "read_input", "tetrahedralize", "save_medit", "read_medit", "read_tetgen",
+           "read_meshio", "MeshWarning", "weld_vertices", "surface_topology", "enclosed_volume",
+           "estimate_tet_count", "estimate_memory_bytes", "envelope_for", "tet_mesh", "DEFAULT_MAX_TETS"]
 
 MESHIO_VOLUME_SUFFIXES = (".vtk", ".vtu", ".msh")
 SURFACE_SUFFIXES = (".obj", ".stl", ".ply", ".off")
@@ -31,39 +31,97 @@ SURFACE_SUFFIXES = (".obj", ".stl", ".ply", ".off")
 OPEN_SHEET_THICKNESS_FAC = 0.05
 SUPPORTED = (".mesh", ".node", ".ele") + MESHIO_VOLUME_SUFFIXES + SURFACE_SUFFIXES
 
+#: Refuse to tetrahedralize when the estimated tet count exceeds this (``max_tets``).
+DEFAULT_MAX_TETS = 2_000_000
+#: fTetWild's count against the enclosed volume over a regular tet's volume (calibrated, README).
+TET_COUNT_FACTOR = 1.0
+#: Peak memory model of fTetWild plus the solver (calibrated, README).
+MEMORY_BASE_BYTES = 300 * 2 ** 20
+MEMORY_BYTES_PER_TET = 4000
+#: fTetWild's envelope as a fraction of the target edge length, and its bounds (README).
+ENVELOPE_PER_EDGE = 0.1
+MIN_ENVELOPE = 1e-4
+MAX_ENVELOPE = 5e-3
+#: A closed surface's tetrahedralization may differ in volume by this fraction plus the envelope.
+VOLUME_RTOL = 0.02
+#: Vertices closer than this fraction of the bbox diagonal are the same vertex.
+WELD_TOL_FAC = 1e-9
+#: Sample points times triangles for the winding-number volume of open surfaces.
+WINDING_SAMPLE_WORK = 2e7
+
 # A keyword is a token starting with a letter (digits inside numbers such as 1e-5 do not qualify).
 _KEYWORD = re.compile(r"(?<![\w.+\-])[A-Za-z]\w*")
 _COMMENT = re.compile(r"#[^\n]*")
 
 
-def load_mesh(path, edge_length_fac=0.05, optimize=True):
-    """Load a tetrahedral mesh (or tetrahedralize a surface) from ``path`` into a TetMesh.
+def read_input(path):
+    """Read a mesh file without building anything: ``(vertices (n, 3), cells, kind)``.
 
-    ``edge_length_fac`` (target edge length / bounding-box diagonal) and ``optimize`` are only used
-    for surface inputs. Raises ValueError for a missing file, an unknown extension or a malformed file.
+    ``kind`` is ``"tets"`` (cells (m, 4), 0-based) or ``"surface"`` (cells (k, 3) triangles).
+    Raises ValueError for a missing file, an unknown extension or a malformed file.
     """
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix in (".node", ".ele") or (suffix == "" and path.with_suffix(".node").exists()):
         vertices, tets = read_tetgen(path)
-        return TetMesh.from_arrays(vertices, tets)
+        return vertices, tets, "tets"
     if not path.exists():
         raise ValueError(f"mesh file not found: {path}")
     if not path.is_file():
         raise ValueError(f"not a file: {path}")
     if suffix == ".mesh":
         vertices, tets = read_medit(path)
-        return TetMesh.from_arrays(vertices, tets)
+        return vertices, tets, "tets"
     if suffix in MESHIO_VOLUME_SUFFIXES or suffix in SURFACE_SUFFIXES:
         vertices, tets, triangles = read_meshio(path)
         if len(tets):
-            return TetMesh.from_arrays(vertices, tets)
+            return vertices, tets, "tets"
         if len(triangles):
-            return tetrahedralize(vertices, triangles, edge_length_fac=edge_length_fac, optimize=optimize)
+            return vertices, triangles, "surface"
         raise ValueError(f"{path} contains neither tetrahedra nor surface polygons")
     raise ValueError(
         f"unsupported mesh format {suffix or '(no extension)'!r} for {path}; supported: {', '.join(SUPPORTED)}"
     )
+
+
+def load_mesh(path, *, edge_length_fac=0.05, optimize=True, max_tets=DEFAULT_MAX_TETS, epsilon=None,
+              weld=True):
+    """Load a tetrahedral mesh (or tetrahedralize a surface) from ``path`` into a TetMesh.
+
+    Tet meshes go through :func:`tet_mesh` (coincident vertices welded); surfaces through
+    :func:`tetrahedralize` with ``edge_length_fac``, ``optimize``, ``max_tets`` and ``epsilon``.
+    Raises ValueError for a missing file, an unknown extension or a malformed file.
+    """
+    vertices, cells, kind = read_input(path)
+    if kind == "surface":
+        return tetrahedralize(vertices, cells, edge_length_fac=edge_length_fac, optimize=optimize,
+                              max_tets=max_tets, epsilon=epsilon, weld=weld)
+    return tet_mesh(vertices, cells, weld=weld)
+
+
+def tet_mesh(vertices, tets, *, weld=True):
+    """:meth:`TetMesh.from_arrays` after merging coincident vertices (a :class:`MeshWarning` says so).
+
+    An unwelded ("cracked") mesh has every face on the boundary, so every vertex would be held
+    to a boundary normal. Tets that welding collapses (a repeated vertex) are dropped, with a warning.
+    """
+    vertices = as_float_array(vertices, "vertices", (3,), allow_single=False)
+    if weld and vertices.ndim == 2:
+        tets = np.asarray(tets)
+        if tets.ndim == 2 and tets.shape[1] == 4 and len(tets) and tets.dtype.kind in "iu" \
+                and tets.min() >= 0 and tets.max() < len(vertices):
+            vertices, tets, n_merged = weld_vertices(vertices, tets)
+            if n_merged:
+                s = np.sort(tets, axis=1)
+                collapsed = np.any(s[:, 1:] == s[:, :-1], axis=1)
+                dropped = int(np.count_nonzero(collapsed))
+                tets = tets[~collapsed]
+                warnings.warn(
+                    f"welded {n_merged} coincident vertices (closer than {WELD_TOL_FAC:g} of the "
+                    "bounding-box diagonal) so that tets sharing them are connected"
+                    + (f"; dropped {dropped} tets that collapsed" if dropped else ""),
+                    MeshWarning, stacklevel=2)
+    return TetMesh.from_arrays(vertices, tets)
 
 
 # ------------------------------------------------------------------------------------------ Medit
@@ -223,22 +281,142 @@ def _fan_triangulate(polygons):
     return tris.reshape(-1, 3)
 
 
+# ------------------------------------------------------------------------------------------ welding
+def weld_vertices(vertices, cells, *, tol_fac=WELD_TOL_FAC):
+    """Merge vertices closer than ``tol_fac`` times the bounding-box diagonal.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    cells : (m, k) int, 0-based (triangles or tets)
+    tol_fac : float
+
+    Returns
+    -------
+    vertices : (n', 3) float64, the first vertex of every group kept
+    cells : (m, k) int64, renumbered (cells may now repeat a vertex)
+    n_merged : int, number of input vertices merged into another
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    vertices = np.asarray(vertices, dtype=np.float64)
+    cells = np.asarray(cells, dtype=np.int64)
+    if len(vertices) < 2:
+        return vertices, cells, 0
+    diag = float(np.linalg.norm(vertices.max(0) - vertices.min(0)))
+    pairs = cKDTree(vertices).query_pairs(tol_fac * diag, output_type="ndarray")
+    if len(pairs) == 0:
+        return vertices, cells, 0
+    n = len(vertices)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    n_groups, labels = connected_components(graph, directed=False)
+    first = np.full(n_groups, n, dtype=np.int64)
+    np.minimum.at(first, labels, np.arange(n))
+    order = np.argsort(first)  # groups numbered by their first vertex keep the input order
+    rank = np.empty(n_groups, dtype=np.int64)
+    rank[order] = np.arange(n_groups)
+    return vertices[first[order]], rank[labels][cells], n - n_groups
+
+
+# ------------------------------------------------------------------------------------------ surfaces
+def surface_topology(triangles, n_vertices):
+    """Counts that say whether a triangle surface bounds a volume on its own.
+
+    Returns a dict: ``boundary_edges`` (edges on one triangle), ``nonmanifold_edges`` (on more
+    than two), ``shells`` (connected components of triangles sharing a vertex).
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    triangles = np.asarray(triangles, dtype=np.int64)
+    edges = np.sort(triangles[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2), axis=1)
+    _, counts = np.unique(edges[:, 0] * n_vertices + edges[:, 1], return_counts=True)
+    k = len(triangles)
+    tri = np.repeat(np.arange(k), 3)
+    incidence = coo_matrix((np.ones(3 * k), (tri, triangles.reshape(-1))), shape=(k, n_vertices)).tocsr()
+    n_shells, _ = connected_components(incidence @ incidence.T, directed=False)
+    return {"boundary_edges": int(np.count_nonzero(counts == 1)),
+            "nonmanifold_edges": int(np.count_nonzero(counts > 2)), "shells": int(n_shells)}
+
+
+def _divergence_volume(vertices, triangles):
+    p = vertices[triangles]
+    c = p.reshape(-1, 3).mean(0)  # about the centroid: no cancellation far from the origin
+    p = p - c
+    return float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0)
+
+
+def _winding_number_volume(vertices, triangles, max_work=WINDING_SAMPLE_WORK):
+    """Volume where the generalized winding number exceeds 1/2, sampled on a grid in the bbox."""
+    lo, hi = vertices.min(0), vertices.max(0)
+    per_axis = int(np.clip(round((max_work / len(triangles)) ** (1 / 3)), 6, 24))
+    axes = [lo[d] + (np.arange(per_axis) + 0.5) / per_axis * (hi[d] - lo[d]) for d in range(3)]
+    points = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    tri = vertices[triangles]
+    winding = np.zeros(len(points))
+    chunk = max(1, int(4e6 // len(triangles)))
+    for start in range(0, len(points), chunk):
+        a, b, c = (tri[None, :, j] - points[start:start + chunk, None] for j in range(3))
+        la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
+        det = np.einsum("pti,pti->pt", a, np.cross(b, c))
+        den = (la * lb * lc + np.einsum("pti,pti->pt", a, b) * lc + np.einsum("pti,pti->pt", b, c) * la
+               + np.einsum("pti,pti->pt", c, a) * lb)
+        winding[start:start + chunk] = np.arctan2(det, den).sum(1) / (2 * np.pi)
+    return float(np.count_nonzero(np.abs(winding) > 0.5) / len(points) * np.prod(hi - lo))
+
+
+def enclosed_volume(vertices, triangles):
+    """Volume enclosed by a triangle surface, as fTetWild fills it.
+
+    A closed single-shell manifold surface gives its exact divergence-theorem volume; an open,
+    non-manifold or multi-shell one the generalized-winding-number volume sampled on a grid
+    (a few percent accurate).
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    triangles = np.asarray(triangles, dtype=np.int64)
+    topo = surface_topology(triangles, len(vertices))
+    if topo["boundary_edges"] == 0 and topo["nonmanifold_edges"] == 0 and topo["shells"] == 1:
+        return abs(_divergence_volume(vertices, triangles))
+    return _winding_number_volume(vertices, triangles)
+
+
+def estimate_tet_count(vertices, triangles, *, edge_length_fac):
+    """Estimated number of tets fTetWild makes from a surface at a target edge length.
+
+    Enclosed volume (:func:`enclosed_volume`) over the volume of a regular tet whose edge is
+    ``edge_length_fac`` times the bounding-box diagonal. See the README for how it compares with
+    fTetWild's counts (fTetWild keeps the input's own resolution at coarse sizes, so it makes
+    more tets than this there).
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    diag = float(np.linalg.norm(vertices.max(0) - vertices.min(0)))
+    if diag == 0.0:
+        return 0
+    unit = (vertices - vertices.min(0)) / diag
+    edge = float(edge_length_fac)
+    regular_tet = edge ** 3 / (6.0 * np.sqrt(2.0))
+    return int(np.ceil(TET_COUNT_FACTOR * enclosed_volume(unit, triangles) / regular_tet))
+
+
+def estimate_memory_bytes(n_tets):
+    """Estimated peak memory of tetrahedralizing into ``n_tets`` tets and solving on them."""
+    return int(MEMORY_BASE_BYTES + MEMORY_BYTES_PER_TET * int(n_tets))
+
+
 # ------------------------------------------------------------------------------------------ fTetWild
-@contextlib.contextmanager
-def _scratch_working_directory():
-    """Run inside a temporary working directory: fTetWild writes ``__tracked_surface.stl`` to the
-    current directory, which must not litter the user's folder (or a Blender project's)."""
-    previous = os.getcwd()
-    with tempfile.TemporaryDirectory(prefix="framefield-tetwild-") as scratch:
-        os.chdir(scratch)
-        try:
-            yield
-        finally:
-            os.chdir(previous)
+def envelope_for(edge_length_fac):
+    """fTetWild's envelope (fraction of the bbox diagonal) for a target edge length fraction."""
+    return float(np.clip(ENVELOPE_PER_EDGE * edge_length_fac, MIN_ENVELOPE, MAX_ENVELOPE))
 
 
-def tetrahedralize(vertices, triangles, edge_length_fac=0.05, optimize=True):
+def tetrahedralize(vertices, triangles, *, edge_length_fac=0.05, max_tets=DEFAULT_MAX_TETS,
+                   optimize=True, epsilon=None, weld=True):
     """Tetrahedralize the volume enclosed by a triangle surface with fTetWild (pytetwild).
+
+    The surface is centred and scaled to a unit box for fTetWild and the result mapped back, so
+    any finite scale and offset give the same mesh up to similarity.
 
     Parameters
     ----------
@@ -246,17 +424,27 @@ def tetrahedralize(vertices, triangles, edge_length_fac=0.05, optimize=True):
     triangles : (k, 3) int, 0-based
     edge_length_fac : float
         Target edge length as a fraction of the bounding-box diagonal.
+    max_tets : int or None
+        Refuse (ValueError, before fTetWild allocates anything) when :func:`estimate_tet_count`
+        exceeds it; None for no limit.
     optimize : bool
         Run fTetWild's quality optimization (slower, better tets).
+    epsilon : float or None
+        fTetWild's envelope: the result's boundary stays within ``epsilon`` times the bbox
+        diagonal of the input surface. Default :func:`envelope_for` ``(edge_length_fac)``.
+    weld : bool
+        Merge coincident vertices first (with a :class:`MeshWarning`).
 
-    Raises ValueError for empty input, bad indices, a flat surface, a result with no tets, or an
-    open surface whose result is only a thin sheet (mean thickness below max(edge_length_fac, 0.05)
-    times the bounding-box diagonal: it encloses no volume). Open surfaces that do bound a region
-    (a closed shape with holes) are accepted, as fTetWild fills them by winding number; bowl-like
-    surfaces are ambiguous and may go either way.
+    Returns
+    -------
+    TetMesh
+
+    Open, non-manifold or multi-shell surfaces are filled by fTetWild's winding number, with a
+    :class:`MeshWarning`; a result that is only a thin sheet (mean thickness below
+    max(edge_length_fac, 0.05) times the diagonal) is refused. Raises ValueError for empty input,
+    bad indices, a flat surface, a result with no tets or that disagrees with the input's volume
+    or bounding box, and when fTetWild crashes; MemoryError when it runs out of memory.
     """
-    import pytetwild
-
     vertices = as_float_array(vertices, "surface vertices", (3,), allow_single=False)
     triangles = np.asarray(triangles)
     if vertices.ndim != 2 or len(vertices) == 0:
@@ -271,53 +459,119 @@ def tetrahedralize(vertices, triangles, edge_length_fac=0.05, optimize=True):
     edge_length_fac = float(edge_length_fac)
     if not 0.0 < edge_length_fac <= 1.0:
         raise ValueError(f"edge_length_fac must be in (0, 1], got {edge_length_fac}")
+    if max_tets is not None and int(max_tets) < 1:
+        raise ValueError(f"max_tets must be at least 1, got {max_tets}")
+    epsilon = envelope_for(edge_length_fac) if epsilon is None else float(epsilon)
+    if not 0.0 < epsilon < 0.5:
+        raise ValueError(f"epsilon (fTetWild's envelope) must be in (0, 0.5), got {epsilon}")
 
-    used = vertices[np.unique(triangles)]
-    centered = used - used.mean(0)
+    # Unit box: fTetWild's absolute tolerances break at very small or very offset coordinates.
+    used = np.unique(triangles)
+    lo, hi = vertices[used].min(0), vertices[used].max(0)
+    center, extent = 0.5 * (lo + hi), float(np.max(hi - lo))
+    if extent == 0.0:
+        raise ValueError("surface is flat (all vertices coplanar or collinear): it encloses no volume")
+    unit = (vertices - center) / extent
+    triangles = triangles.astype(np.int64)
+    if weld:
+        unit, triangles, n_merged = weld_vertices(unit, triangles)
+        if n_merged:
+            warnings.warn(f"welded {n_merged} coincident surface vertices (closer than "
+                          f"{WELD_TOL_FAC:g} of the bounding-box diagonal)", MeshWarning, stacklevel=2)
+        collapsed = (triangles[:, 0] == triangles[:, 1]) | (triangles[:, 1] == triangles[:, 2]) | (triangles[:, 2] == triangles[:, 0])
+        triangles = triangles[~collapsed]
+    used = np.unique(triangles)
+    centered = unit[used] - unit[used].mean(0)
     singular = np.linalg.svd(centered, compute_uv=False)
     if singular[0] == 0 or singular[-1] <= 1e-9 * singular[0]:
         raise ValueError("surface is flat (all vertices coplanar or collinear): it encloses no volume")
+    diag = float(np.linalg.norm(unit[used].max(0) - unit[used].min(0)))
 
-    # The binding only accepts writeable C-contiguous arrays (TetMesh arrays are read-only).
-    with _scratch_working_directory():
-        out_vertices, out_tets = pytetwild.tetrahedralize(
-            np.array(vertices, dtype=np.float64, order="C"),
-            np.array(triangles, dtype=np.int32, order="C"),
-            edge_length_fac=edge_length_fac,
-            optimize=optimize,
-            quiet=True,
-        )
-    out_vertices = np.asarray(out_vertices, dtype=np.float64)
-    out_tets = np.asarray(out_tets, dtype=np.int64)
+    topo = surface_topology(triangles, len(unit))
+    closed = topo["boundary_edges"] == 0 and topo["nonmanifold_edges"] == 0 and topo["shells"] == 1
+    if not closed:
+        warnings.warn(_open_surface_message(topo), MeshWarning, stacklevel=2)
+    volume_in = abs(_divergence_volume(unit, triangles)) if closed else _winding_number_volume(unit, triangles)
+    estimate = int(np.ceil(TET_COUNT_FACTOR * volume_in / (edge_length_fac * diag) ** 3 * 6.0 * np.sqrt(2.0)))
+    if max_tets is not None and estimate > int(max_tets):
+        raise ValueError(
+            f"tet size {edge_length_fac:g} of the diagonal would make about {estimate:,} tets "
+            f"(about {estimate_memory_bytes(estimate) / 2 ** 30:.1f} GiB), above the limit of "
+            f"{int(max_tets):,}: choose a larger tet size, or raise the limit (--max-tets)")
+
+    out_vertices, out_tets = _run_tetwild(unit, triangles, edge_length_fac=edge_length_fac, epsilon=epsilon,
+                                          optimize=optimize, estimate=estimate)
     if len(out_tets) == 0:
         raise ValueError("tetrahedralization produced no tets: the surface encloses no volume (open or flat?)")
     # fTetWild works in exact rationals and may round a sliver to zero volume; such tets carry no
     # volume and would only break the FE operators, so they are dropped.
-    p = out_vertices[out_tets]
-    vol = np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0]) / 6.0
-    diag = np.linalg.norm(out_vertices.max(0) - out_vertices.min(0))
-    keep = np.abs(vol) > ZERO_VOLUME_RTOL * diag ** 3
+    keep = ~flat_tets(out_vertices, out_tets)
     if not np.any(keep):
         raise ValueError("tetrahedralization produced only zero-volume tets: the surface encloses no volume")
-    mesh = TetMesh.from_arrays(out_vertices, out_tets[keep])
-    if _is_open(triangles, len(vertices)):
+    out_tets = out_tets[keep]
+    unit_mesh = TetMesh.from_arrays(out_vertices, out_tets)
+    if not closed:
         # fTetWild thickens an open sheet into a slab (measured ~2.6% of the bbox diagonal thick,
         # whatever the edge length); a closed shape with holes (winding number still ~1 inside)
         # gives a result far thicker. Mean thickness: 3 V / A (= 1.5 t for a slab of thickness t).
-        area = float(np.linalg.norm(mesh.boundary_area_normals, axis=1).sum())
-        mean_thickness = 3.0 * mesh.total_volume / area
-        diag = float(np.linalg.norm(used.max(0) - used.min(0)))
+        area = float(np.linalg.norm(unit_mesh.boundary_area_normals, axis=1).sum())
+        mean_thickness = 3.0 * unit_mesh.total_volume / area
         limit = max(edge_length_fac, OPEN_SHEET_THICKNESS_FAC) * diag
         if mean_thickness < limit:
             raise ValueError(
                 "surface is open and encloses no volume: its tetrahedralization is only a sheet "
-                f"(mean thickness {mean_thickness:.3g} < {limit:.3g}); close the surface's holes"
-            )
-    return mesh
+                f"(mean thickness {mean_thickness * extent:.3g} < {limit * extent:.3g}); close the surface's holes")
+    _check_against_surface(unit_mesh, unit[used], volume_in, closed, epsilon * diag, extent, edge_length_fac)
+    return unit_mesh.similar(extent, -center / extent)
 
 
-def _is_open(triangles, n_vertices):
-    """True if some undirected edge is used by exactly one triangle."""
-    edges = np.sort(triangles[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2), axis=1).astype(np.int64)
-    _, counts = np.unique(edges[:, 0] * n_vertices + edges[:, 1], return_counts=True)
-    return bool(np.any(counts == 1))
+def _open_surface_message(topo):
+    parts = []
+    if topo["boundary_edges"]:
+        parts.append(f"open ({topo['boundary_edges']} boundary edges)")
+    if topo["nonmanifold_edges"]:
+        parts.append(f"non-manifold ({topo['nonmanifold_edges']} edges on more than two triangles)")
+    if topo["shells"] > 1:
+        parts.append(f"made of {topo['shells']} separate shells")
+    return ("surface is " + " and ".join(parts) + ": it is filled by fTetWild's winding number, "
+            "so the result closes its holes and merges overlapping shells")
+
+
+def _check_against_surface(mesh, surface_points, volume_in, closed, envelope, extent, edge_length_fac):
+    """Refuse a tetrahedralization whose bbox (or, for closed surfaces, volume) strays from the input."""
+    lo, hi = surface_points.min(0), surface_points.max(0)
+    out_lo, out_hi = mesh.vertices.min(0), mesh.vertices.max(0)
+    # fTetWild thickens the sheets of an open surface by a few percent of the diagonal, and fills
+    # holes to within about a tet
+    open_slack = max(edge_length_fac, OPEN_SHEET_THICKNESS_FAC) * float(np.linalg.norm(hi - lo))
+    slack = 2.0 * envelope + 1e-9 + (0.0 if closed else open_slack)
+    grew = max(float(np.max(lo - out_lo)), float(np.max(out_hi - hi)))
+    shrank = max(float(np.max(out_lo - lo)), float(np.max(hi - out_hi)))
+    if grew > slack or (closed and shrank > slack):
+        raise ValueError(
+            f"tetrahedralization does not match the surface: its bounding box is off by up to "
+            f"{max(grew, shrank) * extent:.3g} (allowed {slack * extent:.3g}); try a smaller tet size "
+            "or a tighter envelope")
+    if closed:
+        area = float(np.linalg.norm(mesh.boundary_area_normals, axis=1).sum())
+        allowed = VOLUME_RTOL * volume_in + 2.0 * envelope * area
+        if abs(mesh.total_volume - volume_in) > allowed:
+            raise ValueError(
+                f"tetrahedralization does not match the surface: volume {mesh.total_volume * extent ** 3:.4g} "
+                f"against the surface's {volume_in * extent ** 3:.4g} ({(mesh.total_volume / volume_in - 1) * 100:+.1f}%); "
+                "try a smaller tet size or a tighter envelope")
+
+
+def _run_tetwild(unit_vertices, triangles, *, edge_length_fac, epsilon, optimize, estimate):
+    from ._tetwild_process import run_tetwild
+
+    try:
+        return run_tetwild(unit_vertices, triangles, edge_length_fac=edge_length_fac, epsilon=epsilon,
+                           optimize=optimize)
+    except MemoryError:
+        raise MemoryError(
+            f"fTetWild ran out of memory tetrahedralizing {len(triangles):,} triangles at tet size "
+            f"{edge_length_fac:g} (about {estimate:,} tets): choose a larger tet size") from None
+    except ValueError as exc:
+        raise ValueError(f"{exc} on a surface of {len(triangles):,} triangles at tet size "
+                         f"{edge_length_fac:g}; try another tet size, or repair the surface") from None

@@ -19,6 +19,11 @@ METHODS = ("rtr", "mbo", "mmbo", "mbo+rtr", "mmbo+rtr", "hybrid-mbo", "ray", "ra
 VARIETIES = ("octahedral", "odeco")
 DEFAULT_MAX_ITERATIONS = 200
 DEFAULT_CREASE_ANGLE = 45.0
+#: pipeline.solve works on a copy scaled by a power of two (exact) when the bounding-box diagonal
+#: is outside this range, and centred when the mesh sits farther than OFFSET_LIMIT diagonals away
+#: from the origin; results are mapped back (energies x scale^-1).
+UNSCALED_DIAGONAL = (1e-3, 1e3)
+OFFSET_LIMIT = 1e3
 #: MBO stopping tolerance when it runs alone (the paper's 1e-5) and when RTR refines its result.
 MBO_TOL = 1e-5
 MBO_TOL_BEFORE_RTR = 1e-3
@@ -122,8 +127,16 @@ def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=
         stage_seconds[name] = stage_seconds.get(name, 0.0) + time.perf_counter() - t0
         return out
 
+    work, scale = _working_mesh(mesh)
+    user_progress = progress
+    if user_progress is not None and scale != 1.0:
+        def progress(stage, iteration, energy, tau):
+            return user_progress(stage, iteration, None if energy is None else energy / scale,
+                                 None if tau is None else tau / scale ** 2)
+    if progress is not None:
+        progress("operators", 0, None, None)
     problem = timed("operators", lambda: FieldProblem(
-        mesh, variety=variety, crease_mode=crease_mode, crease_angle_deg=crease_angle_deg))
+        work, variety=variety, crease_mode=crease_mode, crease_angle_deg=crease_angle_deg))
     q = None
     stages = _stages(method)
     refined = stages[-1] == "rtr"
@@ -157,33 +170,60 @@ def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=
 
     rotations, scales = problem.frames(q)
     L = problem.L
-    energy = float(fem.dirichlet_energy(L, q))
-    density = fem.energy_density(L, q, problem.M)
+    energy = float(fem.dirichlet_energy(L, q)) / scale
+    density = fem.energy_density(L, q, problem.M) * scale ** 2
+    if scale != 1.0:
+        for h in history:
+            if h.get("energy") is not None:
+                h["energy"] = h["energy"] / scale
+            if h.get("tau") is not None:
+                h["tau"] = h["tau"] / scale ** 2
     structure = None
     if singularities:
         from .singularities import extract_singularities
 
+        if progress is not None:
+            progress("singularities", 0, None, None)
         structure = timed("singularities", lambda: extract_singularities(
             mesh.vertices, mesh.tets, rotations, faces=mesh.faces, face_tets=mesh.face_tets))
     return FieldResult(
         vertices=mesh.vertices, tets=mesh.tets, boundary=mesh.boundary_vertices,
-        normals=mesh.vertex_normals, constrained=problem.constrained, variety=variety, method=method,
+        normals=work.vertex_normals, constrained=problem.constrained, variety=variety, method=method,
         seed=int(seed), coeffs=q, rotations=rotations, scales=scales, energy_density=density,
         energy=energy, history=history, stage_seconds=stage_seconds, singular=structure,
     )
 
 
-def solve_surface(vertices, triangles, edge_length_fac=0.05, progress=None, **options):
-    """Tetrahedralize a closed triangle surface with pytetwild, then :func:`solve`.
+def _working_mesh(mesh):
+    """``(mesh or a similar copy, scale)``: coordinates of moderate size for the operators."""
+    lo, hi = mesh.vertices.min(0), mesh.vertices.max(0)
+    diag = float(np.linalg.norm(hi - lo))
+    center = 0.5 * (lo + hi)
+    scale = 1.0
+    if not UNSCALED_DIAGONAL[0] <= diag <= UNSCALED_DIAGONAL[1]:
+        scale = float(2.0 ** -np.round(np.log2(diag)))
+    shifted = float(np.max(np.abs(center))) > OFFSET_LIMIT * diag
+    if scale == 1.0 and not shifted:
+        return mesh, 1.0
+    return mesh.similar(scale, center if shifted else np.zeros(3)), scale
 
-    vertices (k, 3), triangles (t, 3). The stage ``tetrahedralize`` is reported to ``progress``.
+
+def solve_surface(vertices, triangles, *, edge_length_fac=0.05, max_tets=None, epsilon=None,
+                  optimize=True, progress=None, **options):
+    """Tetrahedralize a triangle surface with fTetWild (``mesh_io.tetrahedralize``), then :func:`solve`.
+
+    vertices (k, 3), triangles (t, 3). ``edge_length_fac``, ``max_tets`` (default
+    ``mesh_io.DEFAULT_MAX_TETS``), ``epsilon`` and ``optimize`` go to ``mesh_io.tetrahedralize``;
+    the stage ``tetrahedralize`` is reported to ``progress`` and timed in ``stage_seconds``.
     """
-    from .mesh_io import tetrahedralize
+    from .mesh_io import DEFAULT_MAX_TETS, tetrahedralize
 
     if progress is not None:
         progress("tetrahedralize", 0, None, None)
     t0 = time.perf_counter()
-    mesh = tetrahedralize(vertices, triangles, edge_length_fac=edge_length_fac)
+    mesh = tetrahedralize(vertices, triangles, edge_length_fac=edge_length_fac,
+                          max_tets=DEFAULT_MAX_TETS if max_tets is None else max_tets,
+                          epsilon=epsilon, optimize=optimize)
     seconds = time.perf_counter() - t0
     result = solve(mesh, progress=progress, **options)
     result.stage_seconds = {"tetrahedralize": seconds, **result.stage_seconds}

@@ -13,20 +13,30 @@ Conventions
 from functools import cached_property
 
 import itertools
+import warnings
 
 import numpy as np
 import scipy.sparse as sp
 
-from ._validation import as_float_array, check_choice
+from ._validation import MeshWarning, as_float_array, check_choice
 
-__all__ = ["TetMesh", "box_mesh", "LOCAL_FACES", "LOCAL_EDGES"]
+__all__ = ["TetMesh", "box_mesh", "flat_tets", "min_dihedral_angles_deg", "LOCAL_FACES", "LOCAL_EDGES"]
 
 # Face i is opposite vertex i and outward-oriented for a positively oriented tet.
 LOCAL_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
 LOCAL_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]])
 
-# Tets with |volume| below this fraction of bbox_diagonal**3 count as degenerate.
-ZERO_VOLUME_RTOL = 1e-12
+# A tet with |volume| <= FLAT_TET_RTOL * (its longest edge)**3 is flat to rounding: its FE gradients
+# are meaningless. Judged by the tet's own size, so small well-shaped tets next to large ones pass.
+FLAT_TET_RTOL = 1e-12
+# Tets whose smallest dihedral angle is below this are slivers (warned about: they distort the
+# operators); a mesh that is mostly slivers is refused.
+SLIVER_ANGLE_DEG = 1.0
+SLIVER_REFUSE_FRACTION = 0.5
+# The mesh's extent must keep edge^3 * 1e6 and edge^3 * 1e-9 normal float64 numbers (volumes,
+# areas and their products in the operators); inside the range pipeline.solve works at any scale.
+MIN_EXTENT = 6e-100
+MAX_EXTENT = 5e100
 # 45 deg: fTetWild/TetGen tessellations of smooth parts stay below it on the sample meshes,
 # while machined edges (90 deg and more) are found.
 DEFAULT_CREASE_ANGLE_DEG = 45.0
@@ -35,6 +45,40 @@ DEFAULT_CREASE_ANGLE_DEG = 45.0
 def _signed_volumes(vertices, tets):
     p = vertices[tets]
     return np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0]) / 6.0
+
+
+def _longest_edges(p):
+    """(m,) longest edge of tets with corner points p (m, 4, 3)."""
+    d = p[:, LOCAL_EDGES[:, 1]] - p[:, LOCAL_EDGES[:, 0]]
+    return np.sqrt(np.einsum("mei,mei->me", d, d).max(1))
+
+
+def flat_tets(vertices, tets):
+    """(m,) bool: tets whose volume is zero to rounding against their own longest edge cubed."""
+    vertices = np.asarray(vertices, dtype=np.float64)
+    p = vertices[np.asarray(tets)]
+    p = p - p.mean(1, keepdims=True)  # per tet: no cancellation far from the origin
+    return np.abs(_signed_volumes_points(p)) <= FLAT_TET_RTOL * _longest_edges(p) ** 3
+
+
+def _signed_volumes_points(p):
+    return np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0]) / 6.0
+
+
+def min_dihedral_angles_deg(vertices, tets):
+    """(m,) smallest of the six interior dihedral angles of each tet, in degrees (70.53 regular)."""
+    p = np.asarray(vertices, dtype=np.float64)[np.asarray(tets)]
+    p = p - p.mean(1, keepdims=True)
+    q = p[:, LOCAL_FACES]  # (m, 4 faces, 3 corners, 3)
+    n = np.cross(q[:, :, 1] - q[:, :, 0], q[:, :, 2] - q[:, :, 0])
+    norm = np.linalg.norm(n, axis=-1, keepdims=True)
+    n = np.divide(n, norm, out=np.zeros_like(n), where=norm > 0)
+    i, j = np.triu_indices(4, 1)
+    # faces i and j meet at the edge between the other two corners; the interior angle there is
+    # pi - angle(n_i, n_j) (outward normals; an inverted tet flips both, which changes nothing)
+    cos = np.einsum("mki,mki->mk", n[:, i], n[:, j])
+    angles = np.pi - np.arccos(np.clip(cos, -1.0, 1.0))
+    return np.degrees(angles.min(1))
 
 
 def _unique_rows(sorted_rows, n_vertices):
@@ -108,14 +152,32 @@ class TetMesh:
         vertices = vertices[vertex_map]
         tets = new_index[tets]
 
-        diag = float(np.linalg.norm(vertices.max(0) - vertices.min(0)))
-        vol = _signed_volumes(vertices, tets)
-        degenerate = np.abs(vol) <= ZERO_VOLUME_RTOL * diag ** 3
-        if np.any(degenerate):
+        lo, hi = vertices.min(0), vertices.max(0)
+        diag = float(np.linalg.norm(hi - lo))
+        if not MIN_EXTENT <= diag <= MAX_EXTENT:
             raise ValueError(
-                f"{int(np.count_nonzero(degenerate))} tets have zero volume "
-                f"(|volume| <= {ZERO_VOLUME_RTOL:g} * bbox_diagonal^3)"
-            )
+                f"mesh coordinates span {diag:.3g} (bounding-box diagonal): outside "
+                f"[{MIN_EXTENT:g}, {MAX_EXTENT:g}], where volumes and areas overflow; rescale the mesh")
+        # Shape checks in a unit-size copy: independent of the scale and offset of the input.
+        unit = (vertices - 0.5 * (lo + hi)) / diag
+        vol_unit = _signed_volumes(unit, tets)
+        flat = flat_tets(unit, tets)
+        if np.any(flat):
+            raise ValueError(
+                f"{int(np.count_nonzero(flat))} of {len(tets)} tets are flat (volume <= "
+                f"{FLAT_TET_RTOL:g} x longest edge^3): the operators are undefined on them; "
+                "remesh or remove them")
+        angles = min_dihedral_angles_deg(unit, tets)
+        slivers = angles < SLIVER_ANGLE_DEG
+        n_slivers = int(np.count_nonzero(slivers))
+        if n_slivers:
+            text = (f"{n_slivers} of {len(tets)} tets are slivers (smallest dihedral angle below "
+                    f"{SLIVER_ANGLE_DEG:g} deg, worst {angles.min():.3g} deg)")
+            if n_slivers >= SLIVER_REFUSE_FRACTION * len(tets):
+                raise ValueError(f"{text}: the operators would be meaningless on such a mesh; remesh it")
+            warnings.warn(f"{text}: they distort the operators and raise the energy; remesh to remove them",
+                          MeshWarning, stacklevel=3)
+        vol = vol_unit * diag ** 3
         inverted = vol < 0
         tets[inverted] = tets[inverted][:, [0, 1, 3, 2]]
 
@@ -145,6 +207,26 @@ class TetMesh:
             f"TetMesh({self.n_vertices} vertices, {self.n_tets} tets, "
             f"{len(self.boundary_faces)} boundary faces, volume {self.volumes.sum():.4g})"
         )
+
+    def similar(self, scale, offset=(0.0, 0.0, 0.0)):
+        """The same mesh with vertices ``(vertices - offset) * scale`` (scale > 0).
+
+        Connectivity (faces, edges, boundary) is shared, not rebuilt; geometry is recomputed.
+        """
+        scale = float(scale)
+        if not scale > 0.0:
+            raise ValueError(f"scale must be positive, got {scale}")
+        new = object.__new__(TetMesh)
+        for key in ("tets", "vertex_map", "n_flipped", "_face_data", "_edge_data", "boundary_vertices",
+                    "connected_components", "_boundary_edge_data"):
+            if key in self.__dict__:
+                new.__dict__[key] = self.__dict__[key]
+        new.vertices = (self.vertices - np.asarray(offset, dtype=np.float64)) * scale
+        new.volumes = np.abs(_signed_volumes(new.vertices, self.tets))
+        new.bbox_diagonal = self.bbox_diagonal * scale
+        for arr in (new.vertices, new.volumes):
+            arr.flags.writeable = False
+        return new
 
     @property
     def n_vertices(self):

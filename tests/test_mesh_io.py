@@ -4,7 +4,8 @@ import meshio
 import numpy as np
 import pytest
 
-from solver_lib.mesh_io import load_mesh, read_medit, read_tetgen, save_medit, tetrahedralize
+from solver_lib import _tetwild_process, mesh_io
+from solver_lib.mesh_io import MeshWarning, load_mesh, read_medit, read_tetgen, save_medit, tetrahedralize
 from solver_lib.tetmesh import box_mesh
 
 SPHERE = Path(__file__).parent / "data" / "arff" / "sphere_r0.17.mesh"
@@ -213,10 +214,11 @@ def test_tetwild_cube_creases(tetwild_cube):
 
 def test_open_sheet_rejected():
     folded = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0.3], [0, 1, 0]], float)
-    with pytest.raises(ValueError, match="open and encloses no volume"):
+    with pytest.raises(ValueError, match="open and encloses no volume"), pytest.warns(MeshWarning):
         tetrahedralize(folded, [[0, 1, 2], [0, 2, 3]], optimize=False)
-    # A cube with one face missing still bounds the cube (winding number): accepted.
-    holed = tetrahedralize(CUBE_VERTICES, CUBE_TRIANGLES[2:], edge_length_fac=0.2, optimize=False)
+    # A cube with one face missing still bounds the cube (winding number): accepted, with a warning.
+    with pytest.warns(MeshWarning, match=r"surface is open \(4 boundary edges\): it is filled by fTetWild's winding number"):
+        holed = tetrahedralize(CUBE_VERTICES, CUBE_TRIANGLES[2:], edge_length_fac=0.2, optimize=False)
     assert holed.total_volume == pytest.approx(1.0, rel=0.02)
 
 
@@ -236,4 +238,33 @@ def test_tetwild_optimized_sphere_surface():
     sphere = load_mesh(SPHERE)
     mesh = tetrahedralize(sphere.vertices, sphere.boundary_faces, edge_length_fac=0.05, optimize=True)
     assert mesh.total_volume == pytest.approx(sphere.total_volume, rel=1e-2)
+    estimate = mesh_io.estimate_tet_count(sphere.vertices, sphere.boundary_faces, edge_length_fac=0.05)
+    assert 0.6 < estimate / mesh.n_tets < 1.6
     assert np.all(np.einsum("ij,ij->i", mesh.vertex_normals, mesh.vertices)[mesh.boundary_vertices] > 0)
+
+
+def test_enclosed_volume_closed_and_open():
+    assert mesh_io.enclosed_volume(CUBE_VERTICES + 1e7, CUBE_TRIANGLES) == pytest.approx(1.0, rel=1e-9)
+    # the winding-number volume of the cube without its top face is still (about) the cube
+    assert mesh_io.enclosed_volume(CUBE_VERTICES, CUBE_TRIANGLES[2:]) == pytest.approx(1.0, rel=0.05)
+    topo = mesh_io.surface_topology(np.vstack([CUBE_TRIANGLES, CUBE_TRIANGLES + 8]), 16)
+    assert topo == {"boundary_edges": 0, "nonmanifold_edges": 0, "shells": 2}
+
+
+def test_estimate_is_similarity_invariant():
+    n = mesh_io.estimate_tet_count(CUBE_VERTICES, CUBE_TRIANGLES, edge_length_fac=0.05)
+    # unit cube, edge 0.05 * sqrt(3): volume over a regular tet's
+    assert n == int(np.ceil(1.0 / ((0.05 * np.sqrt(3)) ** 3 / (6 * np.sqrt(2)))))
+    assert mesh_io.estimate_tet_count(CUBE_VERTICES * 1e-6 + 3, CUBE_TRIANGLES, edge_length_fac=0.05) == n
+
+
+def test_tet_budget_refused_before_tetwild(monkeypatch):
+    def never(*args, **kwargs):
+        raise AssertionError("fTetWild must not run")
+
+    monkeypatch.setattr(_tetwild_process, "run_tetwild", never)
+    with pytest.raises(ValueError, match=r"tet size 0.005 of the diagonal would make about 13,063,946 tets "
+                                         r"\(about .* GiB\), above the limit of 2,000,000: .*--max-tets"):
+        tetrahedralize(CUBE_VERTICES, CUBE_TRIANGLES, edge_length_fac=0.005)
+    with pytest.raises(ValueError, match="above the limit of 100"):
+        tetrahedralize(CUBE_VERTICES, CUBE_TRIANGLES, edge_length_fac=0.2, max_tets=100)

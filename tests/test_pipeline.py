@@ -89,7 +89,16 @@ def test_progress_can_cancel(sphere):
 
     with pytest.raises(pipeline.Cancelled):
         pipeline.solve(sphere, progress=progress)
-    assert seen[0] == "init"
+    assert seen[:2] == ["operators", "init"]
+
+
+def test_stages_reported_and_timed(sphere):
+    seen = []
+    r = pipeline.solve(sphere, method="mmbo", max_iterations=3,
+                       progress=lambda stage, iteration, energy, tau: seen.append((stage, iteration)))
+    starts = [stage for stage, iteration in seen if iteration == 0]
+    assert starts == ["operators", "init", "mmbo", "singularities"]
+    assert set(r.stage_seconds) == {"operators", "init", "mmbo", "singularities"}
 
 
 def test_npz_and_summary(tmp_path, sphere_result):

@@ -64,7 +64,7 @@ def test_unreferenced_vertices_dropped_with_vertex_map():
         (UNIT_TET, [[0, 1, 2, 4], [0, 1, 2, -1]], "2 vertex indices outside [0, 4)"),
         (UNIT_TET, np.zeros((0, 4), int), "no tetrahedra"),
         (UNIT_TET, [[0, 1, 1, 3], [0, 1, 2, 3]], "1 tets repeat a vertex"),
-        (np.vstack([UNIT_TET, [0.5, 0.5, 0]]), [[0, 1, 2, 3], [0, 1, 2, 4]], "1 tets have zero volume"),
+        (np.vstack([UNIT_TET, [0.5, 0.5, 0]]), [[0, 1, 2, 3], [0, 1, 2, 4]], "1 of 2 tets are flat (volume <= 1e-12 x longest edge^3)"),
     ],
 )
 def test_bad_input_messages(vertices, tets, message):
