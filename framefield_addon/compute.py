@@ -2,8 +2,10 @@
 the batch script and the tests (which run without a window, where modal operators can't)."""
 
 import hashlib
-import os
+import time
 from dataclasses import dataclass, fields
+
+import numpy as np
 
 from . import results
 from .geometry import InputError, surface_from_object
@@ -11,6 +13,12 @@ from .job import WorkerError, WorkerJob
 
 VARIETIES = ("octahedral", "odeco")
 METHODS = ("rtr", "mbo", "mmbo", "mbo+rtr", "mmbo+rtr", "hybrid-mbo", "ray", "ray+rtr")
+METHOD_LABELS = {
+    "rtr": "RTR", "mbo": "MBO", "mmbo": "mMBO", "mbo+rtr": "MBO + RTR", "mmbo+rtr": "mMBO + RTR",
+    "hybrid-mbo": "Hybrid MBO", "ray": "Ray et al.", "ray+rtr": "Ray et al. + RTR",
+}
+#: Above this estimated tet count the Compute operator asks before starting.
+CONFIRM_TETS = 1_000_000
 
 
 class ComputeCancelled(Exception):
@@ -19,19 +27,13 @@ class ComputeCancelled(Exception):
 
 @dataclass
 class Settings:
-    """Solver and display options (mirrors the scene property group FrameFieldSettings)."""
+    """Solver options (mirrors the scene property group FrameFieldSettings)."""
     variety: str = "octahedral"
     method: str = "mmbo+rtr"
     edge_length_fac: float = 0.05
     seed: int = 0
     max_iterations: int = 200
     refine: bool = True
-    glyph_size: float = 0.03
-    display_density: float = 1.0
-    slice_axis: str = "Z"
-    slice_offset: float = 0.0
-    slice_thickness: float = 0.0
-    show_tet_mesh: bool = False
 
     @classmethod
     def from_properties(cls, props):
@@ -61,54 +63,78 @@ def surface_key(vertices, triangles, edge_length_fac):
     return digest.hexdigest()
 
 
-def reusable_tet_mesh(obj_name, key):
-    """Path of the field npz of obj's current result if it was solved on the surface ``key``."""
-    coll = results.find_results(obj_name)
-    if coll is None or coll.get("framefield_surface_key") != key:
-        return ""
-    path = coll.get("framefield_field_npz", "")
-    return path if path and os.path.exists(path) else ""
+def reusable_tet_mesh(source, key):
+    """(vertices, tets) of source's current result if it was solved on the surface ``key``."""
+    field = results.field_object(source)
+    if field is None or field.get("framefield_surface_key") != key:
+        return None
+    arrays = results.unpack_field(field)
+    if arrays is None or "tets" not in arrays:
+        return None
+    return arrays["vertices"], arrays["tets"]
 
 
-def start_job(context, obj, settings):
+def estimate_tets(context, obj, settings):
+    """Estimated tet count of obj's surface at the settings' tet size (mesh_io's estimate)."""
+    from .solver_lib import mesh_io
+
+    vertices, triangles = surface_from_object(context, obj)
+    return int(mesh_io.estimate_tet_count(vertices, triangles, edge_length_fac=settings.edge_length_fac))
+
+
+def start_job(context, obj, settings, max_tets=None):
     """Check obj and start a worker on its evaluated world-space surface. -> WorkerJob
 
     If obj's current result was computed on the same world-space surface with the same tet size,
     the worker reuses its tet mesh (fTetWild would give different tets for the same surface).
+    max_tets: tet budget passed to the solver (None: the solver's default limit).
     """
     vertices, triangles = surface_from_object(context, obj)
     if settings.variety not in VARIETIES:
         raise InputError(f"unknown variety {settings.variety!r}")
     key = surface_key(vertices, triangles, settings.edge_length_fac)
     options = settings.solver_options()
-    options["tet_mesh_npz"] = reusable_tet_mesh(obj.name, key)
-    job = WorkerJob(vertices, triangles, options)
+    if max_tets is not None:
+        options["max_tets"] = int(max_tets)
+    job = WorkerJob(vertices, triangles, options, tet_mesh=reusable_tet_mesh(obj, key))
     job.surface_key = key
     return job.start()
 
 
-def finish_job(context, obj, job, settings):
+def finish_job(context, obj, job, settings, display=None):
     """Collect a finished job (WorkerError on failure) and build the result collection."""
     try:
         data = job.collect()
-        data["tet_mesh_reused"] = bool(job.options.get("tet_mesh_npz"))
-        coll = results.build_results(context, obj.name, data, settings)
-        coll["framefield_surface_key"] = job.surface_key
+        data["tet_mesh_reused"] = job.tet_mesh is not None
+        started = time.perf_counter()
+        coll = results.build_results(context, obj, _field_arrays(data), display=display)
+        field = results.field_object(obj)
+        field["framefield_surface_key"] = job.surface_key
+        data["stage_seconds"]["build"] = time.perf_counter() - started
+        field["framefield_report"] = format_summary(summary(data))
+        if data["warnings"]:
+            field["framefield_warnings"] = list(data["warnings"])
         return coll, data
     finally:
         job.cleanup()
 
 
-def compute_field(context, obj, settings, progress=None, cancel_event=None, poll_seconds=0.05):
+def _field_arrays(data):
+    """The save_npz arrays of a collected job (without the run's bookkeeping)."""
+    return {k: v for k, v in data.items() if isinstance(v, np.ndarray)}
+
+
+def compute_field(context, obj, settings, progress=None, cancel_event=None, poll_seconds=0.05,
+                  max_tets=None, display=None):
     """Solve the field inside obj synchronously (the solver still runs in a worker process).
 
     progress(message: dict) gets every JSON line of the worker ({"stage", "iteration",
-    "energy", "tau"} or {"done": True}). cancel_event: threading.Event or a callable returning
-    True to cancel; it is checked after every batch of progress lines.
+    "energy", "tau"}, {"warning"} or {"done": True, ...}). cancel_event: threading.Event or a
+    callable returning True to cancel; it is checked after every batch of progress lines.
     Returns (collection, data dict). Raises InputError (bad object), WorkerError (solver
     failed) or ComputeCancelled; in all three cases no object was created.
     """
-    job = start_job(context, obj, settings)
+    job = start_job(context, obj, settings, max_tets=max_tets)
     try:
         while True:
             messages = job.poll(timeout=poll_seconds)
@@ -122,15 +148,17 @@ def compute_field(context, obj, settings, progress=None, cancel_event=None, poll
     except BaseException:
         job.cancel()
         raise
-    return finish_job(context, obj, job, settings)
+    return finish_job(context, obj, job, settings, display)
 
 
 def summary(data):
-    """Short dict describing a result: frames, curves per type, energy, seconds."""
+    """Short dict describing a result: frames, curves per type, energy, seconds per stage."""
     per_type = {kind: len(lines) for kind, lines in results.curves_by_type(data).items()}
     return {"frames": int(len(data["vertices"])), "tets": int(len(data["tets"])),
             "curves": per_type, "energy": float(data["energy"]),
-            "seconds": float(data.get("total_seconds", float("nan"))),
+            "seconds": float(data.get("seconds", float("nan"))),
+            "stage_seconds": dict(data.get("stage_seconds", {})),
+            "warnings": list(data.get("warnings", [])),
             "tet_mesh_reused": bool(data.get("tet_mesh_reused", False))}
 
 
@@ -140,10 +168,14 @@ def format_summary(info, wall_seconds=None):
             f"energy {info['energy']:.6g}, solver {info['seconds']:.1f} s")
     if wall_seconds is not None:
         text += f", total {wall_seconds:.1f} s"
+    stages = info.get("stage_seconds") or {}
+    if stages:
+        text += " [" + ", ".join(f"{k} {v:.1f} s" for k, v in stages.items()) + "]"
     if info.get("tet_mesh_reused"):
         text += " (tet mesh of the previous result reused)"
     return text
 
 
-__all__ = ["Settings", "compute_field", "start_job", "finish_job", "ComputeCancelled",
-           "InputError", "WorkerError", "summary", "format_summary", "VARIETIES", "METHODS"]
+__all__ = ["Settings", "compute_field", "start_job", "finish_job", "estimate_tets", "ComputeCancelled",
+           "InputError", "WorkerError", "summary", "format_summary", "VARIETIES", "METHODS",
+           "METHOD_LABELS", "CONFIRM_TETS"]

@@ -1,54 +1,18 @@
-"""Export a computed field: npz (solver format), frames as text, singular curves as .obj."""
+"""Export a computed field: npz (the solver's save_npz arrays), frames as text, singular curves
+as .obj. The arrays come from the result's field object (packed in the .blend), so Export works
+after the file was saved and reopened."""
 
 import os
-import shutil
 
-import bpy
 import numpy as np
 
 from . import results
-from .solver_lib.rotations import rotations_from_quaternions
-
-
-def _attribute(mesh, name, width):
-    attr = mesh.attributes[name]
-    field = {"QUATERNION": "value", "FLOAT_VECTOR": "vector", "FLOAT": "value", "BOOLEAN": "value"}[attr.data_type]
-    values = np.empty(len(mesh.vertices) * width, dtype=bool if attr.data_type == "BOOLEAN" else np.float32)
-    attr.data.foreach_get(field, values)
-    return values.reshape(-1, width) if width > 1 else values
-
-
-def field_arrays(glyph_obj):
-    """Arrays stored with the glyph object: vertices, rotations, scales, coeffs, ... (dict)."""
-    mesh = glyph_obj.data
-    vertices = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
-    mesh.vertices.foreach_get("co", vertices)
-    k = int(glyph_obj["framefield_coeff_count"])
-    return {
-        "vertices": vertices.reshape(-1, 3).astype(np.float64),
-        "rotations": rotations_from_quaternions(_attribute(mesh, "frame_rotation", 4).astype(np.float64)),
-        "scales": _attribute(mesh, "frame_scale", 3).astype(np.float64),
-        "energy_density": _attribute(mesh, "energy_density", 1).astype(np.float64),
-        "boundary": _attribute(mesh, "is_boundary", 1),
-        "coeffs": np.asarray(glyph_obj["framefield_coeffs"], dtype=np.float64).reshape(-1, k),
-    }
-
-
-def curve_polylines(curve_obj):
-    """List of (k,3) world-space polylines of a curve object's POLY splines."""
-    lines = []
-    matrix = np.array(curve_obj.matrix_world)
-    for spline in curve_obj.data.splines:
-        co = np.empty(len(spline.points) * 4, dtype=np.float32)
-        spline.points.foreach_get("co", co)
-        pts = co.reshape(-1, 4)[:, :3].astype(np.float64)
-        lines.append(pts @ matrix[:3, :3].T + matrix[:3, 3])
-    return lines
+from .solver_lib.atomic_files import atomic_open, atomic_path
 
 
 def write_polylines_obj(path, groups):
     """Wavefront .obj with one `o` block per group name and `v`/`l` lines for each polyline."""
-    with open(path, "w", encoding="utf-8") as out:
+    with atomic_open(path, "w", encoding="utf-8") as out:
         out.write("# FrameField singular curves\n")
         count = 0
         for name, lines in groups.items():
@@ -60,50 +24,47 @@ def write_polylines_obj(path, groups):
                 count += len(line)
 
 
-def _exact_curves(npz_path):
-    """Singular polylines by type as extracted by the solver (not the smoothed display curves)."""
-    with np.load(npz_path, allow_pickle=False) as field:
-        if "singular_curve_points" not in field.files:
-            return None
-        points = field["singular_curve_points"].reshape(-1, 3)
-        offsets = field["singular_curve_offsets"]
-        types = [str(t) for t in field["singular_curve_types"]]
-    groups = {}
-    for i, kind in enumerate(types):
-        line = points[offsets[i]:offsets[i + 1]]
-        if len(line) >= 2:
-            groups.setdefault(kind, []).append(line)
-    return groups
+def export_paths(npz_path):
+    """(field npz, frames txt, curves obj) paths for the chosen npz path."""
+    stem = npz_path[:-4] if npz_path.lower().endswith(".npz") else npz_path
+    return stem + ".npz", stem + "_frames.txt", stem + "_singular.obj"
 
 
-def export_results(source_name, directory, basename=None):
-    """Write <base>_field.npz, <base>_frames.txt, <base>_singular.obj into directory.
+def check_export_path(npz_path):
+    """Raise ValueError unless the three files can be written (before any work)."""
+    if not npz_path:
+        raise ValueError("no export file given")
+    if not npz_path.lower().endswith(".npz"):
+        raise ValueError(f"export file must end in .npz: {npz_path}")
+    directory = os.path.dirname(os.path.abspath(npz_path))
+    if not os.path.isdir(directory):
+        raise ValueError(f"export directory does not exist: {directory}")
+    if not os.access(directory, os.W_OK):
+        raise ValueError(f"export directory is not writable: {directory}")
+    for path in export_paths(npz_path):
+        if os.path.isdir(path):
+            raise ValueError(f"export target is a directory: {path}")
 
-    Returns the list of written paths. Raises ValueError when there is nothing to export.
+
+def export_results(source, npz_path):
+    """Write the field npz at npz_path plus <stem>_frames.txt and <stem>_singular.obj.
+
+    Returns the list of written paths. Raises ValueError when there is nothing to export or a
+    path cannot be written; each file appears complete or not at all.
     """
-    coll = results.find_results(source_name)
-    glyphs = results.result_objects(source_name, "glyphs")
-    if coll is None or not glyphs:
-        raise ValueError(f"no computed field for '{source_name}': run Compute first")
-    directory = bpy.path.abspath(directory) if directory.startswith("//") else directory
-    os.makedirs(directory, exist_ok=True)
-    base = bpy.path.clean_name(basename or source_name)
-    arrays = field_arrays(glyphs[0])
-
-    npz_path = os.path.join(directory, f"{base}_field.npz")
-    cached = coll.get("framefield_field_npz", "")
-    if cached and os.path.exists(cached):
-        shutil.copyfile(cached, npz_path)  # written by pipeline.save_npz in the worker
-    else:
-        np.savez(npz_path, **arrays)
-    frames_path = os.path.join(directory, f"{base}_frames.txt")
-    np.savetxt(frames_path, arrays["coeffs"], fmt="%.9g",
-               header=f"{arrays['coeffs'].shape[1]} coefficients per frame, one frame per line")
-    groups = _exact_curves(cached) if cached and os.path.exists(cached) else None
-    if groups is None:  # field file gone: fall back to the (display-smoothed) curve objects
-        groups = {}
-        for obj in results.result_objects(source_name, "singular_curves"):
-            groups.setdefault(obj["singularity_type"], []).extend(curve_polylines(obj))
-    obj_path = os.path.join(directory, f"{base}_singular.obj")
-    write_polylines_obj(obj_path, groups)
-    return [npz_path, frames_path, obj_path]
+    field = results.field_object(source)
+    arrays = results.unpack_field(field) if field is not None else None
+    if arrays is None:
+        name = source.name if source is not None else "the active object"
+        raise ValueError(f"no computed field for '{name}': run Compute first")
+    check_export_path(npz_path)
+    npz, frames, curves = export_paths(npz_path)
+    with atomic_path(npz) as tmp:
+        np.savez_compressed(tmp, **arrays)
+    coeffs = np.asarray(arrays["coeffs"])
+    with atomic_path(frames) as tmp:
+        np.savetxt(tmp, coeffs, fmt="%.9g", header=f"{coeffs.shape[1]} coefficients per frame, one frame per line")
+    groups = {kind: [line for line in lines if len(line) >= 2]
+              for kind, lines in results.curves_by_type(arrays).items()}
+    write_polylines_obj(curves, groups)
+    return [npz, frames, curves]

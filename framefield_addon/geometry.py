@@ -1,4 +1,9 @@
-"""Surface extraction from Blender objects and the checks done before solving."""
+"""Surface extraction from Blender objects.
+
+Open, non-manifold or multi-shell surfaces are passed on as they are: the solver fills them by
+fTetWild's winding number and says so with a MeshWarning, or refuses a surface that encloses no
+volume (flat, or an open sheet) with a message.
+"""
 
 import numpy as np
 
@@ -14,9 +19,11 @@ def surface_from_object(context, obj):
     the evaluated copy is converted with to_mesh and freed again.
     """
     if obj is None:
-        raise InputError("No active object: select a closed mesh object")
+        raise InputError("No active object: select a mesh object")
     if obj.type != 'MESH':
-        raise InputError(f"'{obj.name}' is a {obj.type.lower()} object, not a mesh")
+        kind = obj.type.lower()
+        article = "an" if kind[0] in "aeiou" else "a"
+        raise InputError(f"'{obj.name}' is {article} {kind} object, not a mesh")
     depsgraph = context.evaluated_depsgraph_get()
     evaluated = obj.evaluated_get(depsgraph)
     mesh = evaluated.to_mesh()
@@ -34,24 +41,7 @@ def surface_from_object(context, obj):
         raise InputError(f"'{obj.name}' has no faces")
     matrix = np.array(obj.matrix_world, dtype=np.float64)
     vertices = local.reshape(-1, 3) @ matrix[:3, :3].T + matrix[:3, 3]
-    triangles = triangles.reshape(-1, 3)
-    check_closed_surface(vertices, triangles, obj.name)
-    return vertices, triangles
-
-
-def check_closed_surface(vertices, triangles, name="mesh"):
-    """Raise InputError unless the triangles form a closed surface enclosing a volume."""
-    edges = np.sort(np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]), axis=1)
-    _, counts = np.unique(edges, axis=0, return_counts=True)
-    open_edges = int(np.count_nonzero(counts == 1))
-    if open_edges:
-        raise InputError(f"'{name}' is an open surface ({open_edges} boundary edges): "
-                         "it must be closed to enclose a volume")
-    a, b, c = (vertices[triangles[:, k]] for k in range(3))
-    volume = abs(np.einsum("ij,ij->i", a, np.cross(b, c)).sum()) / 6.0
-    diagonal = float(np.linalg.norm(vertices.max(0) - vertices.min(0)))
-    if diagonal == 0.0 or volume < 1e-6 * diagonal ** 3:
-        raise InputError(f"'{name}' encloses no volume (flat or degenerate surface)")
+    return vertices, triangles.reshape(-1, 3)
 
 
 def bounding_diagonal(vertices):

@@ -3,21 +3,28 @@
 The parent writes the surface to ``input.npz`` in a fresh temporary directory, starts
 ``sys.executable worker.py ...`` with the parent's ``sys.path`` as PYTHONPATH (so wheels
 installed for the extension are found), reads the JSON progress lines from the child's stdout
-on a reader thread and, when the child exited with 0, loads ``output.npz``.
+on a reader thread and, when the child exited with 0, loads ``field.npz`` (written by
+``pipeline.save_npz``). :class:`StageClock` turns the progress lines into per-stage elapsed
+times and progress for the UI.
 """
 
 import json
 import os
 import queue
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
 import threading
+import time
 
 import numpy as np
 
 WORKER_SCRIPT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "worker.py")
+
+#: Stages that report one progress line per iteration (their iteration cap is the run's).
+ITERATIVE_STAGES = ("mbo", "mmbo", "hybrid", "rtr", "refine", "ray")
 
 
 class WorkerError(RuntimeError):
@@ -40,19 +47,94 @@ def child_environment():
     return env
 
 
+class StageClock:
+    """Elapsed time and progress per stage from the worker's progress lines (parent's clock).
+
+    ``update(message)`` takes one progress dict. Stages met again later (refinement runs MBO
+    and RTR steps) add to their earlier time, like ``FieldResult.stage_seconds``.
+    """
+
+    def __init__(self, iteration_cap, clock=time.perf_counter):
+        self.iteration_cap = max(1, int(iteration_cap))
+        self.clock = clock
+        self.started = clock()
+        self.seconds = {}  # stage -> seconds of its finished spans
+        self.current = None  # (stage, span start, iteration)
+
+    def update(self, message):
+        stage = message.get("stage")
+        if not stage or stage in ("start", "log"):
+            return
+        now = self.clock()
+        if self.current is None or self.current[0] != stage:
+            self._close(now)
+            self.current = (stage, now, 0)
+        self.current = (stage, self.current[1], int(message.get("iteration") or 0))
+
+    def _close(self, now):
+        if self.current is not None:
+            name, since, _ = self.current
+            self.seconds[name] = self.seconds.get(name, 0.0) + now - since
+
+    def stage_seconds(self, stage):
+        total = self.seconds.get(stage, 0.0)
+        if self.current is not None and self.current[0] == stage:
+            total += self.clock() - self.current[1]
+        return total
+
+    def fraction(self):
+        """Progress in [0, 1] of the current stage, or None if it does not report iterations."""
+        if self.current is None or self.current[0] not in ITERATIVE_STAGES or self.current[0] == "refine":
+            return None
+        return min(1.0, self.current[2] / self.iteration_cap)
+
+    def text(self):
+        """One line: current stage, its iteration and elapsed time, and the total."""
+        total = self.clock() - self.started
+        if self.current is None:
+            return f"starting solver ({total:.0f} s)"
+        name, _, iteration = self.current
+        part = name
+        if name in ITERATIVE_STAGES:
+            part += f" {iteration}" + ("" if name == "refine" else f"/{self.iteration_cap}")
+        return f"{part}, {self.stage_seconds(name):.1f} s (total {total:.0f} s)"
+
+
+def describe_exit(code, stage):
+    """Reason for a worker that died without writing its own error line."""
+    if code is not None and code < 0:
+        try:
+            name = signal.Signals(-code).name
+        except ValueError:
+            name = f"signal {-code}"
+        if stage == "tetrahedralize":
+            return (f"the tetrahedralizer (fTetWild) crashed ({name}); try a larger Tet Size, or "
+                    "Make Solid to remesh the surface first")
+        if name == "SIGKILL":
+            return f"the solver process was killed during '{stage or 'start'}' (out of memory?)"
+        return f"the solver process crashed ({name}) during '{stage or 'start'}'"
+    return f"the solver process exited with code {code} during '{stage or 'start'}'"
+
+
 class WorkerJob:
     """One solver run in a child process.
 
-    vertices (n,3) float, triangles (m,3) int: closed surface in world space.
+    vertices (n,3) float, triangles (m,3) int: surface in world space.
     options: dict with variety, method, seed, edge_length_fac, max_iterations and optionally
-    refine (default True) and tet_mesh_npz (an earlier field npz whose tet mesh is reused; it
-    is copied into the job's directory, so clearing the earlier result cannot pull it away).
+    refine (default True) and max_tets (the tet budget; default: the solver's).
+    tet_mesh: optional (vertices (n,3), tets (m,4)) of an earlier result to solve on instead of
+    tetrahedralizing the surface.
+    ``warnings`` collects the worker's MeshWarning texts, ``clock`` times the stages.
     """
 
-    def __init__(self, vertices, triangles, options, python=None):
+    def __init__(self, vertices, triangles, options, tet_mesh=None, python=None):
         self.vertices = np.asarray(vertices, dtype=np.float64)
         self.triangles = np.asarray(triangles, dtype=np.int32)
         self.options = dict(options)
+        self.tet_mesh = tet_mesh
+        self.warnings = []
+        self.done = None  # the worker's final {"done": ...} line
+        self.clock = StageClock(self.options.get("max_iterations", 1))
         self.python = python or sys.executable
         self.temp_dir = None
         self.process = None
@@ -60,7 +142,6 @@ class WorkerJob:
         self._stderr = []
         self._threads = []
         self.last_progress = None
-        self.surface_key = ""  # compute.surface_key of the input, stored with the result
 
     # -- lifecycle -----------------------------------------------------------------------
     def start(self):
@@ -71,15 +152,17 @@ class WorkerJob:
         command = [
             self.python, WORKER_SCRIPT,
             "--solver-parent", solver_parent_directory(),
-            "--input", input_path, "--output", self.path("output.npz"),
-            "--field", self.path("field.npz"),
+            "--input", input_path, "--field", self.path("field.npz"),
             "--variety", str(o["variety"]), "--method", str(o["method"]),
             "--seed", str(int(o["seed"])), "--edge-length-fac", repr(float(o["edge_length_fac"])),
             "--max-iterations", str(int(o["max_iterations"])),
         ] + ([] if o.get("refine", True) else ["--no-refine"])
+        if o.get("max_tets") is not None:
+            command += ["--max-tets", str(int(o["max_tets"]))]
         try:
-            if o.get("tet_mesh_npz"):
-                shutil.copyfile(o["tet_mesh_npz"], self.path("tet_mesh.npz"))
+            if self.tet_mesh is not None:
+                np.savez(self.path("tet_mesh.npz"), vertices=np.asarray(self.tet_mesh[0], dtype=np.float64),
+                         tets=np.asarray(self.tet_mesh[1], dtype=np.int64))
                 command += ["--tet-mesh", self.path("tet_mesh.npz")]
             self.process = subprocess.Popen(
                 command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
@@ -121,9 +204,14 @@ class WorkerJob:
                 messages.append(self._lines.get_nowait())
         except queue.Empty:
             pass
-        progress = [m for m in messages if "stage" in m and m.get("stage") != "log"]
-        if progress:
-            self.last_progress = progress[-1]
+        for message in messages:
+            if "warning" in message:
+                self.warnings.append(str(message["warning"]))
+            elif message.get("done"):
+                self.done = message
+            elif "stage" in message and message.get("stage") != "log":
+                self.last_progress = message
+                self.clock.update(message)
         return messages
 
     @property
@@ -138,23 +226,29 @@ class WorkerJob:
         for line in reversed(self._stderr):
             if line.startswith("FRAMEFIELD_WORKER_ERROR:"):
                 return line[len("FRAMEFIELD_WORKER_ERROR:"):].strip()
-        tail = [line for line in self._stderr if line.strip()]
         code = self.process.returncode if self.process else None
-        return tail[-1].strip() if tail else f"solver process exited with code {code}"
+        stage = self.last_progress.get("stage") if self.last_progress else None
+        return describe_exit(code, stage)
 
     def collect(self):
-        """Dict of arrays from output.npz plus the path of field.npz; raises WorkerError on failure."""
+        """Arrays of field.npz (pipeline.save_npz) plus stage_seconds, seconds and warnings.
+
+        Raises WorkerError on failure.
+        """
         for t in self._threads:
             t.join(timeout=5)
+        self.poll()
         code = self.process.returncode
         if code != 0:
-            raise WorkerError(f"solver failed (exit code {code}): {self.error_message()}")
-        output = self.path("output.npz")
-        if not os.path.exists(output):
+            raise WorkerError(f"solver failed: {self.error_message()}")
+        output = self.path("field.npz")
+        if not os.path.exists(output) or self.done is None:
             raise WorkerError("solver exited without writing its result")
         with np.load(output, allow_pickle=False) as data:
             result = {k: data[k] for k in data.files}
-        result["field_npz_path"] = self.path("field.npz")
+        result["stage_seconds"] = dict(self.done.get("stage_seconds", {}))
+        result["seconds"] = float(self.done.get("seconds", float("nan")))
+        result["warnings"] = list(self.warnings)
         return result
 
     def cancel(self):

@@ -1,71 +1,115 @@
-"""Compute / Clear / Export operators and the sidebar panel."""
+"""Operators: Compute, Clear, Export, Make Solid."""
 
 import time
 
 import bpy
+from bpy_extras.io_utils import ExportHelper
 
 from . import results
-from .compute import (ComputeCancelled, InputError, Settings, WorkerError, compute_field,
-                      finish_job, format_summary, start_job, summary)
+from .compute import (CONFIRM_TETS, ComputeCancelled, InputError, Settings, WorkerError, compute_field,
+                      estimate_tets, finish_job, format_summary, start_job, summary)
 from .export import export_results
+from .properties import apply_preference_defaults
 
 
-def _source_object(context):
-    obj = context.active_object
-    if obj is not None and "framefield_source" in obj:
-        obj = bpy.data.objects.get(obj["framefield_source"])
-    return obj
+def source_object(context):
+    """The object the operators act on: the active object, or the source of an active result."""
+    return results.source_of(context.active_object)
 
 
-def _progress_text(message):
-    parts = [str(message.get("stage", ""))]
-    if message.get("iteration") is not None:
-        parts.append(f"iteration {message['iteration']}")
-    if message.get("energy") is not None:
-        parts.append(f"energy {message['energy']:.6g}")
-    if message.get("tau") is not None:
-        parts.append(f"tau {message['tau']:.3g}")
-    return "FrameField: " + ", ".join(parts) + "  (Esc to cancel)"
+def _poll_mesh(cls, context):
+    obj = source_object(context)
+    if obj is None:
+        cls.poll_message_set("Select a mesh object")
+        return False
+    if obj.type != 'MESH':
+        cls.poll_message_set(f"'{obj.name}' is not a mesh object")
+        return False
+    return True
+
+
+def _poll_result(cls, context):
+    obj = source_object(context)
+    if results.find_results(obj) is None:
+        cls.poll_message_set("The active object has no frame field: run Compute first")
+        return False
+    return True
 
 
 class FRAMEFIELD_OT_compute(bpy.types.Operator):
-    """Compute a boundary-aligned frame field inside the active mesh (runs in a separate process)"""
+    """Compute a smooth boundary-aligned frame field inside the active mesh (in a separate process; Esc cancels)"""
     bl_idname = "framefield.compute"
     bl_label = "Compute Frame Field"
     bl_options = {'REGISTER', 'UNDO'}
+
+    max_tets: bpy.props.IntProperty(
+        name="Tet Budget", default=0, min=0, options={'HIDDEN', 'SKIP_SAVE'},
+        description="Largest tet count the solver may create (0: the solver's default limit)")
 
     _running = False  # one computation at a time per Blender session
 
     @classmethod
     def poll(cls, context):
-        return not cls._running
+        if cls._running:
+            cls.poll_message_set("A frame field computation is running (Esc cancels it)")
+            return False
+        return _poll_mesh(cls, context)
 
-    def execute(self, context):
-        """Synchronous run (background mode, scripts, redo)."""
-        obj = _source_object(context)
-        settings = Settings.from_properties(context.scene.framefield)
-        started = time.perf_counter()
-        try:
-            _, data = compute_field(context, obj, settings)
-        except (InputError, WorkerError, ComputeCancelled) as exc:
-            self.report({'ERROR'}, str(exc))
-            return {'CANCELLED'}
-        self.report({'INFO'}, format_summary(summary(data), time.perf_counter() - started))
-        return {'FINISHED'}
+    def _settings(self, context):
+        apply_preference_defaults(context, context.scene)
+        return Settings.from_properties(context.scene.framefield)
 
     def invoke(self, context, event):
         if bpy.app.background or context.window is None:
             return self.execute(context)
-        obj = _source_object(context)
-        self._settings = Settings.from_properties(context.scene.framefield)
+        obj = source_object(context)
         try:
-            self._job = start_job(context, obj, self._settings)
+            estimate = estimate_tets(context, obj, self._settings(context))
+        except (InputError, ValueError) as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        if estimate > CONFIRM_TETS:
+            from .solver_lib.mesh_io import DEFAULT_MAX_TETS
+
+            self.max_tets = max(DEFAULT_MAX_TETS, int(1.5 * estimate))
+            return context.window_manager.invoke_confirm(
+                self, event, title="Large tet mesh",
+                message=f"About {estimate / 1e6:.1f} million tets at this Tet Size: this can take long "
+                        "and use many GB of memory. Compute anyway?",
+                confirm_text="Compute", icon='WARNING')
+        return self.execute(context)
+
+    def execute(self, context):
+        settings = self._settings(context)
+        obj = source_object(context)
+        max_tets = self.max_tets or None
+        if not bpy.app.background and context.window is not None:
+            return self._start_modal(context, obj, settings, max_tets)
+        started = time.perf_counter()
+        try:
+            _, data = compute_field(context, obj, settings, max_tets=max_tets)
+        except (InputError, WorkerError, ComputeCancelled) as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        self._report_result(data, time.perf_counter() - started)
+        return {'FINISHED'}
+
+    def _report_result(self, data, seconds):
+        for warning in data.get("warnings", []):
+            self.report({'WARNING'}, warning)
+        self.report({'INFO'}, format_summary(summary(data), seconds))
+
+    # -- modal run (UI) ---------------------------------------------------------------------
+    def _start_modal(self, context, obj, settings, max_tets):
+        try:
+            self._job = start_job(context, obj, settings, max_tets=max_tets)
         except (InputError, WorkerError) as exc:
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
-        self._source_name = obj.name
+        self._settings_used = settings
+        self._source = obj
+        self._warned = 0
         self._started = time.perf_counter()
-        self._iterations = max(1, self._settings.max_iterations)
         wm = context.window_manager
         self._timer = wm.event_timer_add(0.2, window=context.window)
         wm.progress_begin(0, 100)
@@ -93,7 +137,7 @@ class FRAMEFIELD_OT_compute(bpy.types.Operator):
             return {'CANCELLED'}
 
     def _modal(self, context, event):
-        if event.type in {'ESC', 'RIGHTMOUSE'} and event.value == 'PRESS':
+        if event.type == 'ESC' and event.value == 'PRESS':
             self._job.cancel()
             self._end(context)
             self.report({'WARNING'}, "Frame field computation cancelled")
@@ -101,25 +145,30 @@ class FRAMEFIELD_OT_compute(bpy.types.Operator):
         if event.type != 'TIMER':
             return {'PASS_THROUGH'}
         self._job.poll()
-        last = self._job.last_progress
-        if last is not None:
-            context.workspace.status_text_set(_progress_text(last))
-            fraction = min(1.0, (last.get("iteration") or 0) / self._iterations)
-            context.window_manager.progress_update(int(100 * fraction))
+        for warning in self._job.warnings[self._warned:]:
+            self.report({'WARNING'}, warning)
+        self._warned = len(self._job.warnings)
+        clock = self._job.clock
+        context.workspace.status_text_set(f"FrameField: {clock.text()}  (Esc to cancel)")
+        fraction = clock.fraction()
+        context.window_manager.progress_update(int(100 * fraction) if fraction is not None else 0)
         if not self._job.finished:
             return {'RUNNING_MODAL'}
         self._end(context)
-        obj = bpy.data.objects.get(self._source_name)
-        if obj is None:
+        try:
+            obj = self._source
+            obj.name  # raises ReferenceError if the source was deleted meanwhile
+        except ReferenceError:
             self._job.cleanup()
             self.report({'ERROR'}, "The source object was removed during the computation")
             return {'CANCELLED'}
         try:
-            _, data = finish_job(context, obj, self._job, self._settings)
+            _, data = finish_job(context, obj, self._job, self._settings_used)
         except (WorkerError, OSError, ValueError) as exc:
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
-        self.report({'INFO'}, format_summary(summary(data), time.perf_counter() - self._started))
+        data["warnings"] = []  # already reported while running
+        self._report_result(data, time.perf_counter() - self._started)
         return {'FINISHED'}
 
     def cancel(self, context):
@@ -129,42 +178,44 @@ class FRAMEFIELD_OT_compute(bpy.types.Operator):
 
 
 class FRAMEFIELD_OT_clear(bpy.types.Operator):
-    """Remove the frame field objects of the active object"""
+    """Remove the frame field result of the active object"""
     bl_idname = "framefield.clear"
     bl_label = "Clear Frame Field"
     bl_options = {'REGISTER', 'UNDO'}
 
+    @classmethod
+    def poll(cls, context):
+        return _poll_result(cls, context)
+
     def execute(self, context):
-        name = results.source_name_of(context.active_object)
-        if name is None or not results.clear_results(name):
+        if not results.clear_results(source_object(context)):
             self.report({'WARNING'}, "No frame field to clear")
             return {'CANCELLED'}
         return {'FINISHED'}
 
 
-class FRAMEFIELD_OT_export(bpy.types.Operator):
-    """Export the field (npz), the frames (text, one frame per line) and the singular curves (.obj)"""
+class FRAMEFIELD_OT_export(bpy.types.Operator, ExportHelper):
+    """Export the active object's frame field: the field (.npz), frames as text and singular curves (.obj)"""
     bl_idname = "framefield.export"
     bl_label = "Export Frame Field"
+    bl_options = {'PRESET'}
 
-    directory: bpy.props.StringProperty(name="Directory", subtype='DIR_PATH')
-    basename: bpy.props.StringProperty(name="File Name Base", default="",
-                                       description="Prefix of the exported files (default: object name)")
+    filename_ext = ".npz"
+    filter_glob: bpy.props.StringProperty(default="*.npz", options={'HIDDEN'})
+
+    @classmethod
+    def poll(cls, context):
+        return _poll_result(cls, context)
 
     def invoke(self, context, event):
-        context.window_manager.fileselect_add(self)
-        return {'RUNNING_MODAL'}
+        obj = source_object(context)
+        if not self.filepath and obj is not None:
+            self.filepath = bpy.path.clean_name(obj.name) + "_field.npz"
+        return ExportHelper.invoke(self, context, event)
 
     def execute(self, context):
-        name = results.source_name_of(context.active_object)
-        if name is None:
-            self.report({'ERROR'}, "No active object")
-            return {'CANCELLED'}
-        if not self.directory:
-            self.report({'ERROR'}, "No export directory given")
-            return {'CANCELLED'}
         try:
-            paths = export_results(name, self.directory, self.basename or None)
+            paths = export_results(source_object(context), bpy.path.abspath(self.filepath))
         except (ValueError, OSError) as exc:
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
@@ -172,41 +223,44 @@ class FRAMEFIELD_OT_export(bpy.types.Operator):
         return {'FINISHED'}
 
 
-class VIEW3D_PT_framefield(bpy.types.Panel):
-    bl_label = "Frame Field"
-    bl_space_type = 'VIEW_3D'
-    bl_region_type = 'UI'
-    bl_category = "FrameField"
+class FRAMEFIELD_OT_make_solid(bpy.types.Operator):
+    """Add a closed copy of the active mesh, voxel-remeshed at the tet size (the source stays as it is)"""
+    bl_idname = "framefield.make_solid"
+    bl_label = "Make Solid Copy"
+    bl_options = {'REGISTER', 'UNDO'}
 
-    def draw(self, context):
-        layout = self.layout
-        props = context.scene.framefield
-        col = layout.column()
-        col.use_property_split = True
-        col.use_property_decorate = False
-        col.prop(props, "variety")
-        col.prop(props, "method")
-        col.prop(props, "edge_length_fac")
-        col.prop(props, "seed")
-        col.prop(props, "max_iterations")
-        col.prop(props, "refine")
-        col.operator(FRAMEFIELD_OT_compute.bl_idname, text="Compute", icon='PLAY')
-        row = col.row(align=True)
-        row.operator(FRAMEFIELD_OT_clear.bl_idname, text="Clear", icon='TRASH')
-        row.operator(FRAMEFIELD_OT_export.bl_idname, text="Export", icon='EXPORT')
-        box = layout.box()
-        box.label(text="Display")
-        sub = box.column()
-        sub.use_property_split = True
-        sub.use_property_decorate = False
-        sub.prop(props, "glyph_size")
-        sub.prop(props, "display_density")
-        sub.prop(props, "slice_axis")
-        sub.prop(props, "slice_offset")
-        sub.prop(props, "slice_thickness")
-        sub.prop(props, "show_tet_mesh")
-        name = results.source_name_of(context.active_object)
-        glyphs = results.result_objects(name, "glyphs") if name else []
-        if glyphs:
-            g = glyphs[0]
-            box.label(text=f"{len(g.data.vertices)} frames, energy {g.get('framefield_energy', 0.0):.4g}")
+    @classmethod
+    def poll(cls, context):
+        return _poll_mesh(cls, context)
+
+    def execute(self, context):
+        source = source_object(context)
+        settings = self._settings(context)
+        depsgraph = context.evaluated_depsgraph_get()
+        mesh = bpy.data.meshes.new_from_object(source.evaluated_get(depsgraph))
+        solid = bpy.data.objects.new(f"{source.name} Solid", mesh)
+        solid.matrix_world = source.matrix_world.copy()
+        for coll in source.users_collection:
+            coll.objects.link(solid)
+        diagonal = max(solid.dimensions.length, 1e-12)
+        remesh = solid.modifiers.new("Make Solid", 'REMESH')
+        remesh.mode = 'VOXEL'
+        scale = max(max(solid.scale), 1e-12)
+        remesh.voxel_size = 0.5 * settings.edge_length_fac * diagonal / scale
+        with context.temp_override(object=solid, active_object=solid):
+            bpy.ops.object.modifier_apply(modifier=remesh.name)
+        if len(solid.data.polygons) == 0:
+            bpy.data.objects.remove(solid)
+            bpy.data.meshes.remove(mesh)
+            self.report({'ERROR'}, f"Voxel remesh of '{source.name}' gave an empty mesh")
+            return {'CANCELLED'}
+        for obj in context.selected_objects:
+            obj.select_set(False)
+        solid.select_set(True)
+        context.view_layer.objects.active = solid
+        self.report({'INFO'}, f"Added '{solid.name}' ({len(solid.data.polygons)} faces); '{source.name}' is unchanged")
+        return {'FINISHED'}
+
+    def _settings(self, context):
+        apply_preference_defaults(context, context.scene)
+        return Settings.from_properties(context.scene.framefield)

@@ -1,59 +1,94 @@
-"""Scene settings of the add-on (bpy.types.Scene.framefield)."""
+"""Properties of the add-on: scene solver settings, the source/result links on objects, and the
+add-on preferences (defaults for new scenes)."""
 
 import bpy
 
-from . import results
-from .compute import METHODS
+from .compute import METHOD_LABELS, METHODS
 
-_METHOD_DESCRIPTIONS = {
+METHOD_DESCRIPTIONS = {
     "rtr": "Riemannian trust region from a random start",
-    "mbo": "MBO diffusion-projection",
-    "mmbo": "Modified MBO",
-    "mbo+rtr": "MBO then Riemannian trust region",
-    "mmbo+rtr": "Modified MBO then Riemannian trust region (default)",
-    "hybrid-mbo": "Hybrid MBO",
-    "ray": "Ray et al. 2016 (L-BFGS over Euler angles)",
-    "ray+rtr": "Ray et al. 2016 then Riemannian trust region",
+    "mbo": "MBO: alternate diffusion and projection onto the frame variety",
+    "mmbo": "Modified MBO: MBO with a shrinking time step (robust, the usual first stage)",
+    "mbo+rtr": "MBO, then Riemannian trust region to a local minimum",
+    "mmbo+rtr": "Modified MBO, then Riemannian trust region to a local minimum (default)",
+    "hybrid-mbo": "MBO steps interleaved with exact projections",
+    "ray": "Ray et al. 2016: L-BFGS over Euler angles (octahedral only; for comparison)",
+    "ray+rtr": "Ray et al. 2016, then Riemannian trust region",
 }
+VARIETY_ITEMS = [
+    ("octahedral", "Octahedral", "Cube-like frames: three orthogonal unit axes (hex meshing)"),
+    ("odeco", "Odeco", "Orthogonal frames with a scale per axis (anisotropic; bars show the scales)"),
+]
+SOLVER_SETTINGS = ("variety", "method", "edge_length_fac", "seed", "max_iterations", "refine")
 
 
-def _display_changed(self, context):
-    results.apply_display_settings(context.scene, self)
+def _solver_properties():
+    """Annotations shared by the scene settings and the preferences (same names and tooltips)."""
+    return {
+        "variety": bpy.props.EnumProperty(
+            name="Variety", default="octahedral", items=VARIETY_ITEMS,
+            description="Kind of frame: octahedral (cube symmetry) or odeco (with scales)"),
+        "method": bpy.props.EnumProperty(
+            name="Method", default="mmbo+rtr",
+            description="Optimisation method for the field energy",
+            items=[(m, METHOD_LABELS[m], METHOD_DESCRIPTIONS[m]) for m in METHODS]),
+        "edge_length_fac": bpy.props.FloatProperty(
+            name="Tet Size", default=0.05, min=0.005, max=0.5, precision=3,
+            description="Target tetrahedron edge length relative to the bounding box diagonal "
+                        "(halving it gives about 8x more tets)"),
+        "seed": bpy.props.IntProperty(
+            name="Seed", default=0, min=0, max=2 ** 31 - 1,
+            description="Random seed of the initial field (same seed and tets: same result)"),
+        "max_iterations": bpy.props.IntProperty(
+            name="Iteration Cap", default=200, min=1, max=100000,
+            description="Maximum iterations of each optimisation stage (MBO, RTR)"),
+        "refine": bpy.props.BoolProperty(
+            name="Refine", default=True,
+            description="After RTR, try blur-and-polish rounds that move to lower nearby minima "
+                        "(many on small meshes, none on large ones)"),
+    }
 
 
-class FrameFieldSettings(bpy.types.PropertyGroup):
-    variety: bpy.props.EnumProperty(
-        name="Variety", default="octahedral",
-        items=[("octahedral", "Octahedral", "Unit-scale cube frames (R^9)"),
-               ("odeco", "Odeco", "Orthogonally decomposable frames with scales (R^15)")])
-    method: bpy.props.EnumProperty(
-        name="Method", default="mmbo+rtr",
-        items=[(m, m, _METHOD_DESCRIPTIONS[m]) for m in METHODS])
-    edge_length_fac: bpy.props.FloatProperty(
-        name="Tet Size", default=0.05, min=0.005, max=0.5, precision=3,
-        description="Target tetrahedron edge length relative to the bounding box diagonal")
-    seed: bpy.props.IntProperty(name="Seed", default=0, min=0)
-    max_iterations: bpy.props.IntProperty(name="Iteration Cap", default=200, min=1, max=100000)
-    refine: bpy.props.BoolProperty(
-        name="Refine", default=True,
-        description="After RTR, try blur-and-polish rounds that move to lower nearby minima "
-                    "(many on small meshes, none on large ones)")
-    glyph_size: bpy.props.FloatProperty(
-        name="Glyph Size", default=0.03, min=0.0, soft_max=0.2, precision=3, update=_display_changed,
-        description="Glyph length relative to the bounding box diagonal")
-    display_density: bpy.props.FloatProperty(
-        name="Display Density", default=1.0, min=0.0, max=1.0, subtype='FACTOR', update=_display_changed,
-        description="Fraction of frames shown (fixed random subset)")
-    slice_axis: bpy.props.EnumProperty(
-        name="Slice Axis", default="Z", update=_display_changed,
-        items=[("X", "X", ""), ("Y", "Y", ""), ("Z", "Z", "")])
-    slice_offset: bpy.props.FloatProperty(
-        name="Slice Offset", default=0.0, subtype='DISTANCE', update=_display_changed,
-        description="World coordinate of the slice plane along the slice axis")
-    slice_thickness: bpy.props.FloatProperty(
-        name="Slice Thickness", default=0.0, min=0.0, subtype='DISTANCE', update=_display_changed,
-        description="Show only frames within this slab (0 = show all)")
-    show_tet_mesh: bpy.props.BoolProperty(
-        name="Show Tet Mesh", default=False, update=_display_changed)
+FrameFieldSettings = type("FrameFieldSettings", (bpy.types.PropertyGroup,), {
+    "__annotations__": _solver_properties(),
+    "__doc__": "Solver settings of the scene (Scene.framefield)",
+})
 
 
+class FrameFieldObjectLink(bpy.types.PropertyGroup):
+    """Object.framefield: a source points at its result collection, a result at its source."""
+    source: bpy.props.PointerProperty(
+        type=bpy.types.Object, name="Source",
+        description="Object whose frame field this result object shows")
+    results: bpy.props.PointerProperty(
+        type=bpy.types.Collection, name="Frame Field",
+        description="Collection with this object's frame field result")
+
+
+class FrameFieldPreferences(bpy.types.AddonPreferences):
+    bl_idname = __package__
+    __annotations__ = _solver_properties()
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.label(text="Defaults for scenes that have not set their own solver settings:")
+        for name in SOLVER_SETTINGS:
+            layout.prop(self, name)
+
+
+def preferences(context):
+    """The add-on preferences, or None when the add-on was registered without being enabled."""
+    addon = context.preferences.addons.get(__package__)
+    return addon.preferences if addon is not None else None
+
+
+def apply_preference_defaults(context, scene):
+    """Copy the preferences into the scene's solver settings the user has not set."""
+    prefs = preferences(context)
+    if prefs is None:
+        return
+    props = scene.framefield
+    for name in SOLVER_SETTINGS:
+        if not props.is_property_set(name):
+            setattr(props, name, getattr(prefs, name))

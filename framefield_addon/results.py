@@ -1,320 +1,148 @@
-"""Blender objects that show a computed field: glyph points, singular curves, tet mesh.
+"""Blender objects that show a computed field, tied to their source object.
 
-Everything for source object ``S`` lives in the collection ``"FrameField S"`` (a child of the
-scene collection). Objects carry ``framefield_role`` ("glyphs", "singular_curves", "tets") and
-``framefield_source`` custom properties. Node group and materials are shared, tagged with
-``framefield_asset``; they are removed together with the last result that uses them.
+A result of source object ``S`` is a collection (created by the add-on, referenced from
+``S.framefield.results``; never found or adopted by name) holding, all parented to ``S``:
+
+* the field object ("FrameField S", role "field"): one point per tet-mesh vertex with the frame
+  attributes, drawn by the "FrameField" Geometry Nodes modifier (glyph_nodes.py) whose inputs
+  are this result's display settings; the solver's arrays are packed into its custom property
+  ``framefield_field`` so they are saved with the .blend (Export and a rerun read them there);
+* one curve object per singular-curve type (role "singular_curves", hidden: the modifier draws
+  them as tubes), holding the smoothed display polylines;
+* the tet mesh as wire edges (role "tets", hidden unless Show Tet Mesh).
+
+Each result object has ``framefield.source`` pointing at ``S`` and a ``framefield_role``
+custom property. The objects keep the world-space positions the solver used: their parent
+inverse is the source's world matrix at compute time, so moving the source moves them.
 """
-
-import os
-import shutil
-import tempfile
-import uuid
 
 import bpy
 import numpy as np
 
+from . import glyph_nodes
 from .solver_lib.rotations import quaternions_from_rotations
-from .solver_lib.singularities import smooth_polyline
+from .solver_lib.singularities import polyline_length, smooth_polyline
 
-COLLECTION_PREFIX = "FrameField "
-NODE_GROUP_NAME = "FrameField Glyphs"
-NODE_GROUP_VERSION = 1
-CURVE_TYPES = ("valence3", "valence5", "irregular")
-AXIS_COLORS = {"X": (0.85, 0.1, 0.1, 1.0), "Y": (0.1, 0.75, 0.1, 1.0), "Z": (0.1, 0.25, 0.9, 1.0)}
-CURVE_COLORS = {"valence3": (1.0, 0.45, 0.0, 1.0), "valence5": (0.6, 0.0, 0.9, 1.0),
-                "irregular": (1.0, 0.9, 0.0, 1.0)}
-OTHER_CURVE_COLOR = (0.5, 0.5, 0.5, 1.0)
-DENSITY_SEED = 12345
-
-# Modifier input name -> (socket type, default, min, max)
-GLYPH_INPUTS = {
-    "Glyph Size": ("NodeSocketFloat", 0.05, 0.0, 1e6),
-    "Density": ("NodeSocketFloat", 1.0, 0.0, 1.0),
-    "Slice Axis": ("NodeSocketInt", 2, 0, 2),
-    "Slice Offset": ("NodeSocketFloat", 0.0, -1e6, 1e6),
-    "Slice Thickness": ("NodeSocketFloat", 0.0, 0.0, 1e6),
+CURVE_TYPES = glyph_nodes.CURVE_TYPES
+CURVE_LABELS = {"valence3": "Valence 3", "valence5": "Valence 5", "irregular": "Irregular"}
+CURVE_EXPLANATIONS = {
+    "valence3": "3 hexahedra around the edge: the frame turns +90 deg around it",
+    "valence5": "5 hexahedra around the edge: the frame turns -90 deg around it",
+    "irregular": "any other turn (e.g. 180 deg) or junction pieces: not a hex-mesh edge",
 }
+DENSITY_SEED = 12345
+DEFAULT_GLYPH_COUNT = 1500
+PACKED = "framefield_field"
 
 
-def collection_name(source_name):
-    return COLLECTION_PREFIX + source_name
-
-
-def source_name_of(obj):
-    """Name of the source object that obj belongs to (itself unless obj is a result object)."""
+# -- lookup ------------------------------------------------------------------------------------
+def source_of(obj):
+    """The source object obj belongs to (itself unless obj is a result object)."""
     if obj is None:
         return None
-    return obj.get("framefield_source", obj.name)
+    link = getattr(obj, "framefield", None)
+    if link is not None and link.source is not None and "framefield_role" in obj:
+        return link.source
+    return obj
 
 
-def find_results(source_name):
-    """The result collection of the source object name, or None."""
-    coll = bpy.data.collections.get(collection_name(source_name))
-    if coll is not None and coll.get("framefield_source") == source_name:
-        return coll
-    return None
+def find_results(source):
+    """The result collection of the source object, or None."""
+    if source is None or getattr(source, "framefield", None) is None:
+        return None
+    coll = source.framefield.results
+    if coll is None or coll.get("framefield_source") != source:
+        return None  # e.g. a duplicate of the source: it copied the reference, not the result
+    return coll
 
 
-def result_objects(source_name, role=None):
-    coll = find_results(source_name)
+def result_objects(source, role=None):
+    coll = find_results(source)
     if coll is None:
         return []
-    return [o for o in coll.objects if role is None or o.get("framefield_role") == role]
+    return [o for o in coll.objects if "framefield_role" in o and (role is None or o["framefield_role"] == role)]
 
 
-# -- materials and node group ---------------------------------------------------------------
-def _material(name, color):
-    mat = bpy.data.materials.get(name)
-    if mat is None or mat.get("framefield_asset") != 1:
-        mat = bpy.data.materials.new(name)
-        mat["framefield_asset"] = 1
-    mat.diffuse_color = color
-    if getattr(mat, "node_tree", None) is None and hasattr(mat, "use_nodes"):
-        mat.use_nodes = True
-    if mat.node_tree is not None:
-        for node in mat.node_tree.nodes:
-            if node.type == 'BSDF_PRINCIPLED':
-                node.inputs["Base Color"].default_value = color
-    return mat
+def field_object(source):
+    objects = result_objects(source, "field")
+    return objects[0] if objects else None
 
 
-def _glyph_node_group():
-    """Geometry Nodes group instancing a three-bar glyph on every selected point."""
-    ng = bpy.data.node_groups.get(NODE_GROUP_NAME)
-    if ng is not None and ng.get("framefield_asset") == NODE_GROUP_VERSION:
-        return ng
-    ng = bpy.data.node_groups.new(NODE_GROUP_NAME, "GeometryNodeTree")
-    ng["framefield_asset"] = NODE_GROUP_VERSION
-    iface = ng.interface
-    iface.new_socket("Geometry", in_out='INPUT', socket_type="NodeSocketGeometry")
-    for name, (socket_type, default, lo, hi) in GLYPH_INPUTS.items():
-        sock = iface.new_socket(name, in_out='INPUT', socket_type=socket_type)
-        sock.default_value, sock.min_value, sock.max_value = default, lo, hi
-    iface.new_socket("Geometry", in_out='OUTPUT', socket_type="NodeSocketGeometry")
-
-    nodes, links = ng.nodes, ng.links
-    gin = nodes.new("NodeGroupInput")
-    gout = nodes.new("NodeGroupOutput")
-    new = nodes.new
-
-    def link(a, b):
-        links.new(a, b)
-
-    def compare(data_type, operation):
-        node = new("FunctionNodeCompare")
-        node.data_type, node.operation = data_type, operation
-        return node
-
-    def math(operation):
-        node = new("ShaderNodeMath")
-        node.operation = operation
-        return node
-
-    # Glyph: one bar per frame axis, centred on the point, each with its own material.
-    join = new("GeometryNodeJoinGeometry")
-    thickness = 0.12
-    for axis, size in (("X", (1.0, thickness, thickness)), ("Y", (thickness, 1.0, thickness)),
-                       ("Z", (thickness, thickness, 1.0))):
-        cube = new("GeometryNodeMeshCube")
-        cube.inputs["Size"].default_value = size
-        setmat = new("GeometryNodeSetMaterial")
-        setmat.inputs["Material"].default_value = _material(f"FrameField Axis {axis}", AXIS_COLORS[axis])
-        link(cube.outputs["Mesh"], setmat.inputs["Geometry"])
-        link(setmat.outputs["Geometry"], join.inputs["Geometry"])
-
-    # Density: points whose precomputed rank in [0,1) is below Density are shown.
-    rank = new("GeometryNodeInputNamedAttribute")
-    rank.data_type = 'FLOAT'
-    rank.inputs["Name"].default_value = "frame_rank"
-    keep = compare('FLOAT', 'LESS_THAN')
-    link(rank.outputs["Attribute"], keep.inputs[0])
-    link(gin.outputs["Density"], keep.inputs[1])
-
-    # Slice: |position . e_axis - offset| <= thickness / 2, or thickness <= 0 (off).
-    axis_vector = new("ShaderNodeCombineXYZ")
-    for k, comp in enumerate("XYZ"):
-        eq = compare('INT', 'EQUAL')
-        link(gin.outputs["Slice Axis"], eq.inputs[2])
-        eq.inputs[3].default_value = k
-        link(eq.outputs["Result"], axis_vector.inputs[comp])
-    position = new("GeometryNodeInputPosition")
-    dot = new("ShaderNodeVectorMath")
-    dot.operation = 'DOT_PRODUCT'
-    link(position.outputs["Position"], dot.inputs[0])
-    link(axis_vector.outputs["Vector"], dot.inputs[1])
-    minus = math('SUBTRACT')
-    link(dot.outputs["Value"], minus.inputs[0])
-    link(gin.outputs["Slice Offset"], minus.inputs[1])
-    dist = math('ABSOLUTE')
-    link(minus.outputs["Value"], dist.inputs[0])
-    half = math('MULTIPLY')
-    link(gin.outputs["Slice Thickness"], half.inputs[0])
-    half.inputs[1].default_value = 0.5
-    inside = compare('FLOAT', 'LESS_EQUAL')
-    link(dist.outputs["Value"], inside.inputs[0])
-    link(half.outputs["Value"], inside.inputs[1])
-    off = compare('FLOAT', 'LESS_EQUAL')
-    link(gin.outputs["Slice Thickness"], off.inputs[0])
-    off.inputs[1].default_value = 0.0
-    slice_ok = new("FunctionNodeBooleanMath")
-    slice_ok.operation = 'OR'
-    link(inside.outputs["Result"], slice_ok.inputs[0])
-    link(off.outputs["Result"], slice_ok.inputs[1])
-    selected = new("FunctionNodeBooleanMath")
-    selected.operation = 'AND'
-    link(keep.outputs["Result"], selected.inputs[0])
-    link(slice_ok.outputs["Boolean"], selected.inputs[1])
-
-    # Orientation and size from the per-point frame attributes.
-    rotation = new("GeometryNodeInputNamedAttribute")
-    rotation.data_type = 'QUATERNION'
-    rotation.inputs["Name"].default_value = "frame_rotation"
-    scale_attr = new("GeometryNodeInputNamedAttribute")
-    scale_attr.data_type = 'FLOAT_VECTOR'
-    scale_attr.inputs["Name"].default_value = "frame_scale"
-    scaled = new("ShaderNodeVectorMath")
-    scaled.operation = 'SCALE'
-    link(scale_attr.outputs["Attribute"], scaled.inputs[0])
-    link(gin.outputs["Glyph Size"], scaled.inputs["Scale"])
-
-    instancer = new("GeometryNodeInstanceOnPoints")
-    link(gin.outputs["Geometry"], instancer.inputs["Points"])
-    link(selected.outputs["Boolean"], instancer.inputs["Selection"])
-    link(join.outputs["Geometry"], instancer.inputs["Instance"])
-    link(rotation.outputs["Attribute"], instancer.inputs["Rotation"])
-    link(scaled.outputs["Vector"], instancer.inputs["Scale"])
-    link(instancer.outputs["Instances"], gout.inputs["Geometry"])
-    return ng
+# -- packed solver arrays ---------------------------------------------------------------------
+def pack_field(obj, arrays):
+    """Store numeric/string arrays (a save_npz dict) in obj[PACKED]; shapes kept beside them."""
+    group = {}
+    for name, value in arrays.items():
+        value = np.asarray(value)
+        if value.dtype.kind in "US":
+            group[name] = [str(v) for v in value.ravel()]
+        elif value.dtype.kind == "b":
+            group[name] = value.astype(np.int32).ravel()
+        elif value.dtype.kind in "iu":
+            group[name] = value.astype(np.int32).ravel()  # IDProperty integers are 32-bit
+        else:
+            group[name] = value.astype(np.float64).ravel()
+        group[name + ".shape"] = list(value.shape) or [0]
+        group[name + ".dtype"] = value.dtype.kind + ("0" if value.ndim == 0 else "")
+    obj[PACKED] = group
 
 
-def glyph_input_identifiers(node_group):
-    """Modifier input name -> socket identifier (the key used in modifier[...])."""
-    return {item.name: item.identifier for item in node_group.interface.items_tree
-            if item.item_type == 'SOCKET' and item.in_out == 'INPUT' and item.name in GLYPH_INPUTS}
+def unpack_field(obj):
+    """Arrays stored by pack_field -> dict (shapes and bool/str kinds restored)."""
+    group = obj.get(PACKED)
+    if group is None:
+        return None
+    out = {}
+    for name in group.keys():
+        if name.endswith((".shape", ".dtype")):
+            continue
+        kind = group[name + ".dtype"]
+        raw = group[name]
+        if kind[0] in "US":
+            value = np.array(list(raw), dtype=str)
+        else:
+            value = np.array(raw)
+        if kind.endswith("0"):
+            value = value.reshape(())
+        else:
+            value = value.reshape(tuple(group[name + ".shape"]))
+        if kind[0] == "b":
+            value = value.astype(bool)
+        elif kind[0] in "iu":
+            value = value.astype(np.int64)
+        out[name] = value
+    return out
 
 
-def set_glyph_inputs(obj, values):
-    """Set modifier inputs (by name, see GLYPH_INPUTS) on a glyph object."""
-    mod = obj.modifiers.get("FrameField Glyphs")
-    if mod is None or mod.node_group is None:
-        return
-    ids = glyph_input_identifiers(mod.node_group)
+# -- display settings (the modifier inputs) --------------------------------------------------
+def display_modifier(obj):
+    mod = obj.modifiers.get(glyph_nodes.MODIFIER_NAME) if obj is not None else None
+    return mod if mod is not None and mod.node_group is not None else None
+
+
+def set_display(obj, values):
+    """Set display inputs of a field object by name (menus by item label or index)."""
+    mod = display_modifier(obj)
+    ids = glyph_nodes.input_identifiers(mod.node_group)
     for name, value in values.items():
-        if name in ids:
-            mod[ids[name]] = int(value) if GLYPH_INPUTS[name][0] == "NodeSocketInt" else float(value)
+        mod[ids[name]] = glyph_nodes.encode(name, value)
     obj.update_tag()
 
 
-def glyph_inputs(obj):
-    mod = obj.modifiers.get("FrameField Glyphs")
-    ids = glyph_input_identifiers(mod.node_group)
-    return {name: mod[ident] for name, ident in ids.items()}
-
-
-def display_values(settings, diagonal):
-    """Modifier input values from the add-on settings; glyph size is relative to diagonal."""
-    return {
-        "Glyph Size": settings.glyph_size * diagonal,
-        "Density": settings.display_density,
-        "Slice Axis": "XYZ".index(settings.slice_axis),
-        "Slice Offset": settings.slice_offset,
-        "Slice Thickness": settings.slice_thickness,
-    }
-
-
-def apply_display_settings(scene, settings):
-    """Push display settings into every FrameField result object of the scene."""
-    for obj in scene.objects:
-        role = obj.get("framefield_role")
-        if role == "glyphs":
-            set_glyph_inputs(obj, display_values(settings, obj.get("framefield_diagonal", 1.0)))
-        elif role == "tets":
-            obj.hide_viewport = not settings.show_tet_mesh
+def display_settings(obj):
+    """Display inputs of a field object by name (menus as item labels)."""
+    mod = display_modifier(obj)
+    ids = glyph_nodes.input_identifiers(mod.node_group)
+    return {name: glyph_nodes.decode(name, mod[ident]) for name, ident in ids.items()}
 
 
 # -- building ---------------------------------------------------------------------------------
-def _tag(obj, source_name, role):
-    obj["framefield_source"] = source_name
-    obj["framefield_role"] = role
-
-
 def density_ranks(n, seed=DENSITY_SEED):
     """(n,) floats (k + 0.5)/n in a fixed random order: Density d shows the points with rank < d."""
     order = np.random.default_rng(seed).permutation(n)
     ranks = np.empty(n, dtype=np.float64)
     ranks[order] = (np.arange(n) + 0.5) / max(n, 1)
     return ranks
-
-
-def _glyph_object(source_name, data, settings, diagonal):
-    vertices = np.asarray(data["vertices"], dtype=np.float64)
-    n = len(vertices)
-    mesh = bpy.data.meshes.new(f"FrameField Frames {source_name}")
-    mesh.vertices.add(n)
-    mesh.vertices.foreach_set("co", vertices.astype(np.float32).ravel())
-    quats = quaternions_from_rotations(np.asarray(data["rotations"], dtype=np.float64))
-    attributes = (
-        ("frame_rotation", 'QUATERNION', "value", quats),
-        ("frame_scale", 'FLOAT_VECTOR', "vector", np.asarray(data["scales"], dtype=np.float64)),
-        ("energy_density", 'FLOAT', "value", np.asarray(data["energy_density"], dtype=np.float64)),
-        ("is_boundary", 'BOOLEAN', "value", np.asarray(data["boundary"], dtype=bool)),
-        ("frame_rank", 'FLOAT', "value", density_ranks(n)),
-    )
-    for name, kind, field, values in attributes:
-        attr = mesh.attributes.new(name, kind, 'POINT')
-        flat = values.ravel() if values.dtype == bool else values.astype(np.float32).ravel()
-        attr.data.foreach_set(field, flat)
-    mesh.update()
-    obj = bpy.data.objects.new(f"FrameField Glyphs {source_name}", mesh)
-    _tag(obj, source_name, "glyphs")
-    obj["framefield_diagonal"] = diagonal
-    obj["framefield_variety"] = "odeco" if data["coeffs"].shape[1] == 15 else "octahedral"
-    obj["framefield_energy"] = float(data["energy"])
-    # Coefficients stay with the blend file so Export works after reopening it.
-    obj["framefield_coeffs"] = np.asarray(data["coeffs"], dtype=np.float64).ravel().tolist()
-    obj["framefield_coeff_count"] = int(data["coeffs"].shape[1])
-    mod = obj.modifiers.new("FrameField Glyphs", 'NODES')
-    mod.node_group = _glyph_node_group()
-    set_glyph_inputs(obj, display_values(settings, diagonal))
-    return obj
-
-
-def curves_by_type(data):
-    """dict curve type -> list of (k,3) polylines, from the worker's packed arrays."""
-    points = np.asarray(data["curve_points"], dtype=np.float64).reshape(-1, 3)
-    offsets = np.asarray(data["curve_offsets"], dtype=np.int64)
-    types = [str(t) for t in data["curve_types"]]
-    grouped = {}
-    for i, kind in enumerate(types):
-        grouped.setdefault(kind, []).append(points[offsets[i]:offsets[i + 1]])
-    return grouped
-
-
-def _curve_objects(source_name, data, diagonal):
-    objects = []
-    for kind, polylines in curves_by_type(data).items():
-        curve = bpy.data.curves.new(f"FrameField {kind} {source_name}", 'CURVE')
-        curve.dimensions = '3D'
-        curve.bevel_depth = 0.01 * diagonal
-        curve.bevel_resolution = 2
-        curve.use_fill_caps = True
-        for line in polylines:
-            if len(line) < 2:
-                continue
-            line = smooth_polyline(line)
-            spline = curve.splines.new('POLY')
-            spline.points.add(len(line) - 1)
-            co = np.ones((len(line), 4), dtype=np.float32)
-            co[:, :3] = line
-            spline.points.foreach_set("co", co.ravel())
-        curve.materials.append(_material(f"FrameField Singular {kind}", CURVE_COLORS.get(kind, OTHER_CURVE_COLOR)))
-        obj = bpy.data.objects.new(f"FrameField {kind} {source_name}", curve)
-        _tag(obj, source_name, "singular_curves")
-        obj["singularity_type"] = kind
-        obj["curve_count"] = len(polylines)
-        objects.append(obj)
-    return objects
 
 
 def tet_edges(tets):
@@ -324,17 +152,151 @@ def tet_edges(tets):
     return np.unique(np.sort(pairs, axis=1), axis=0)
 
 
-def _tet_object(source_name, data, show):
+def local_spacing(vertices, edges):
+    """(n,) mean length of the tet edges at each vertex."""
+    lengths = np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1)
+    total = np.bincount(edges.ravel(), weights=np.repeat(lengths, 2), minlength=len(vertices))
+    count = np.bincount(edges.ravel(), minlength=len(vertices))
+    return np.where(count > 0, total / np.maximum(count, 1), lengths.mean() if len(lengths) else 1.0)
+
+
+def ramp(values):
+    """(n,) values in [0, 1] -> (n, 4) colours of a dark-blue / teal / yellow ramp."""
+    stops = np.array([[0.08, 0.05, 0.35], [0.1, 0.35, 0.6], [0.15, 0.6, 0.5], [0.55, 0.8, 0.25],
+                      [0.98, 0.9, 0.15]])
+    t = np.clip(np.asarray(values, dtype=np.float64), 0.0, 1.0) * (len(stops) - 1)
+    i = np.minimum(t.astype(int), len(stops) - 2)
+    w = (t - i)[:, None]
+    rgb = (1 - w) * stops[i] + w * stops[i + 1]
+    return np.hstack([rgb, np.ones((len(rgb), 1))])
+
+
+def log_ramp(values):
+    """Colours for non-negative values on a log scale spanning 4 decades below the maximum."""
+    values = np.asarray(values, dtype=np.float64)
+    top = float(values.max()) if len(values) and values.max() > 0 else 1.0
+    logs = np.log10(np.maximum(values, top * 1e-4) / top)
+    return ramp(1.0 + logs / 4.0)
+
+
+def direction_colors(rotations):
+    """(n,3,4) RGBA per frame axis: |world direction| as RGB; (n,3) index of the closest world axis."""
+    absolute = np.abs(np.asarray(rotations, dtype=np.float64))  # [:, world component, axis]
+    colors = np.concatenate([np.transpose(absolute, (0, 2, 1)), np.ones(absolute.shape[:1] + (3, 1))], axis=2)
+    return colors, absolute.argmax(axis=1)
+
+
+def default_density(vertices, slab_width, axis=2, target=DEFAULT_GLYPH_COUNT):
+    """Density showing about ``target`` glyphs in the centred slab of slab_width (1 if fewer)."""
+    along = vertices[:, axis]
+    plane = 0.5 * (along.min() + along.max())
+    in_slab = np.count_nonzero(np.abs(along - plane) <= 0.5 * slab_width)
+    return float(min(1.0, target / max(in_slab, 1)))
+
+
+def _parent_to(obj, source):
+    obj.parent = source
+    obj.matrix_parent_inverse = source.matrix_world.inverted()
+
+
+def _tag(obj, source, role):
+    obj["framefield_role"] = role
+    obj.framefield.source = source
+
+
+def _field_object(source, data, edges, tet_edge):
     vertices = np.asarray(data["vertices"], dtype=np.float64)
-    edges = tet_edges(data["tets"])
-    mesh = bpy.data.meshes.new(f"FrameField Tets {source_name}")
+    rotations = np.asarray(data["rotations"], dtype=np.float64)
+    n = len(vertices)
+    mesh = bpy.data.meshes.new(f"FrameField {source.name}")
+    mesh.vertices.add(n)
+    mesh.vertices.foreach_set("co", vertices.astype(np.float32).ravel())
+    spacing = local_spacing(vertices, edges)
+    colors, closest = direction_colors(rotations)
+    density = np.asarray(data["energy_density"], dtype=np.float64)
+    if "anisotropy" in data:
+        aniso = np.asarray(data["anisotropy"], dtype=np.float64)
+        aniso_color = ramp((aniso - aniso.min()) / max(np.ptp(aniso), 1e-12))
+    else:
+        aniso_color = ramp(np.zeros(n))
+    attributes = [
+        ("frame_rotation", 'QUATERNION', "value", quaternions_from_rotations(rotations)),
+        ("frame_scale", 'FLOAT_VECTOR', "vector", np.asarray(data["scales"], dtype=np.float64)),
+        ("energy_density", 'FLOAT', "value", density),
+        ("is_boundary", 'BOOLEAN', "value", np.asarray(data["boundary"], dtype=bool)),
+        ("frame_rank", 'FLOAT', "value", density_ranks(n)),
+        ("local_spacing", 'FLOAT', "value", spacing),
+        ("anisotropy_color", 'FLOAT_COLOR', "color", aniso_color),
+        ("energy_color", 'FLOAT_COLOR', "color", log_ramp(density)),
+    ]
+    for k in range(3):
+        attributes.append((f"axis_color_{k}", 'FLOAT_COLOR', "color", colors[:, k]))
+        attributes.append((f"axis_class_{k}", 'INT', "value", closest[:, k].astype(np.int32)))
+    for name, kind, field, values in attributes:
+        attr = mesh.attributes.new(name, kind, 'POINT')
+        if values.dtype == bool or values.dtype.kind == "i":
+            flat = values.ravel()
+        else:
+            flat = values.astype(np.float32).ravel()
+        attr.data.foreach_set(field, flat)
+    mesh.update()
+    obj = bpy.data.objects.new(f"FrameField {source.name}", mesh)
+    _tag(obj, source, "field")
+    obj["framefield_variety"] = str(data.get("variety", "odeco" if data["coeffs"].shape[1] == 15 else "octahedral"))
+    obj["framefield_energy"] = float(data["energy"])
+    obj["framefield_tet_edge"] = tet_edge
+    mod = obj.modifiers.new(glyph_nodes.MODIFIER_NAME, 'NODES')
+    mod.node_group = glyph_nodes.display_node_group()
+    slab = glyph_nodes.INPUTS["Slice Thickness"][1] * tet_edge
+    return obj, default_density(vertices, slab, axis=glyph_nodes.INPUTS["Slice Axis"][1])
+
+
+def curves_by_type(data):
+    """dict curve type -> list of (k,3) raw polylines, from save_npz's singular_curve_* arrays."""
+    if "singular_curve_points" not in data:
+        return {}
+    points = np.asarray(data["singular_curve_points"], dtype=np.float64).reshape(-1, 3)
+    offsets = np.asarray(data["singular_curve_offsets"], dtype=np.int64)
+    types = [str(t) for t in np.asarray(data["singular_curve_types"]).reshape(-1)]
+    grouped = {}
+    for i, kind in enumerate(types):
+        grouped.setdefault(kind, []).append(points[offsets[i]:offsets[i + 1]])
+    return grouped
+
+
+def _curve_object(source, kind, polylines, tet_edge):
+    curve = bpy.data.curves.new(f"FrameField {CURVE_LABELS.get(kind, kind)} {source.name}", 'CURVE')
+    curve.dimensions = '3D'
+    lengths = []
+    for line in polylines:
+        if len(line) < 2:
+            continue
+        line = smooth_polyline(line)
+        lengths.append(polyline_length(line))
+        spline = curve.splines.new('POLY')
+        spline.points.add(len(line) - 1)
+        co = np.ones((len(line), 4), dtype=np.float32)
+        co[:, :3] = line
+        spline.points.foreach_set("co", co.ravel())
+    obj = bpy.data.objects.new(curve.name, curve)
+    _tag(obj, source, "singular_curves")
+    obj["singularity_type"] = kind
+    obj["curve_lengths"] = np.asarray(lengths, dtype=np.float64)
+    obj.hide_viewport = True  # drawn as tubes by the field object's modifier
+    obj.hide_render = True
+    return obj
+
+
+def _tet_object(source, data, edges, show):
+    vertices = np.asarray(data["vertices"], dtype=np.float64)
+    mesh = bpy.data.meshes.new(f"FrameField Tets {source.name}")
     mesh.vertices.add(len(vertices))
     mesh.vertices.foreach_set("co", vertices.astype(np.float32).ravel())
     mesh.edges.add(len(edges))
     mesh.edges.foreach_set("vertices", edges.astype(np.int32).ravel())
     mesh.update()
-    obj = bpy.data.objects.new(f"FrameField Tets {source_name}", mesh)
-    _tag(obj, source_name, "tets")
+    obj = bpy.data.objects.new(f"FrameField Tets {source.name}", mesh)
+    _tag(obj, source, "tets")
     obj["tet_count"] = int(len(data["tets"]))
     obj.display_type = 'WIRE'
     obj.hide_viewport = not show
@@ -342,50 +304,79 @@ def _tet_object(source_name, data, show):
     return obj
 
 
-def _persist_field_file(path):
-    """Copy the worker's field npz out of its temp dir; returns the new path or ''."""
-    if not path or not os.path.exists(path):
-        return ""
-    folder = os.path.join(tempfile.gettempdir(), "framefield_results")
-    os.makedirs(folder, exist_ok=True)
-    target = os.path.join(folder, f"{uuid.uuid4().hex}.npz")
-    shutil.copyfile(path, target)
-    return target
+def build_results(context, source, data, show_tet_mesh=False, display=None):
+    """Replace the result of ``source`` by one built from a save_npz dict. -> collection.
 
-
-def build_results(context, source_name, data, settings):
-    """Replace the result collection of source_name by one built from the worker's data."""
-    clear_results(source_name)
+    display: optional display inputs by name (see glyph_nodes.INPUTS) applied over the
+    defaults; by default a centred Z slab with Density giving about DEFAULT_GLYPH_COUNT glyphs.
+    """
+    clear_results(source)
     vertices = np.asarray(data["vertices"], dtype=np.float64)
-    diagonal = float(np.linalg.norm(vertices.max(0) - vertices.min(0))) if len(vertices) else 1.0
-    coll = bpy.data.collections.new(collection_name(source_name))
-    coll["framefield_source"] = source_name
-    coll["framefield_field_npz"] = _persist_field_file(data.get("field_npz_path"))
+    edges = tet_edges(data["tets"])
+    tet_edge = float(np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1).mean())
+    coll = bpy.data.collections.new(f"FrameField {source.name}")
+    coll["framefield_source"] = source
     context.scene.collection.children.link(coll)
-    objects = [_glyph_object(source_name, data, settings, diagonal)]
-    objects += _curve_objects(source_name, data, diagonal)
-    objects.append(_tet_object(source_name, data, settings.show_tet_mesh))
+    field, density = _field_object(source, data, edges, tet_edge)
+    pack_field(field, data)
+    objects = [field]
+    grouped = curves_by_type(data)
+    curve_objects = {kind: _curve_object(source, kind, grouped.get(kind, []), tet_edge) for kind in CURVE_TYPES}
+    objects += list(curve_objects.values())
+    objects.append(_tet_object(source, data, edges, show_tet_mesh))
     for obj in objects:
         coll.objects.link(obj)
+        _parent_to(obj, source)
+    source.framefield.results = coll
+    values = {"Tet Edge": tet_edge, "Density": density}
+    values.update({glyph_nodes.CURVE_INPUTS[k]: o for k, o in curve_objects.items()})
+    values.update(display or {})
+    set_display(field, values)
     return coll
 
 
+def curve_legend(source):
+    """[(type, count, total length)] of the curves the modifier draws (at least Curve Min Length)."""
+    field = field_object(source)
+    if field is None:
+        return []
+    settings = display_settings(field)
+    min_length = settings["Curve Min Length"] * settings["Tet Edge"]
+    rows = []
+    for obj in result_objects(source, "singular_curves"):
+        lengths = np.asarray(obj.get("curve_lengths", []), dtype=np.float64)
+        shown = lengths[lengths >= min_length]
+        rows.append((obj["singularity_type"], int(len(shown)), float(shown.sum())))
+    order = {kind: i for i, kind in enumerate(CURVE_TYPES)}
+    return sorted(rows, key=lambda row: order.get(row[0], len(order)))
+
+
+def set_tet_mesh_visible(source, show):
+    for obj in result_objects(source, "tets"):
+        obj.hide_viewport = not show
+
+
 # -- clearing -----------------------------------------------------------------------------------
-def _remove_unused_assets():
-    for ng in list(bpy.data.node_groups):
-        if ng.get("framefield_asset") is not None and ng.users == 0:
-            bpy.data.node_groups.remove(ng)
+def remove_unused_assets():
+    for tree in list(bpy.data.node_groups):
+        if tree.get("framefield_asset") is not None and tree.users == 0:
+            bpy.data.node_groups.remove(tree)
     for mat in list(bpy.data.materials):
         if mat.get("framefield_asset") is not None and mat.users == 0:
             bpy.data.materials.remove(mat)
 
 
-def clear_results(source_name):
-    """Remove the result collection of source_name with its objects and their data. -> bool"""
-    coll = find_results(source_name)
+def clear_results(source):
+    """Remove the result of source (collection, objects and their data). -> bool"""
+    coll = find_results(source)
     if coll is None:
         return False
-    field_file = coll.get("framefield_field_npz", "")
+    _remove_collection(coll)
+    source.framefield.results = None
+    return True
+
+
+def _remove_collection(coll):
     for obj in list(coll.objects):
         data = obj.data
         bpy.data.objects.remove(obj, do_unlink=True)
@@ -395,10 +386,9 @@ def clear_results(source_name):
             elif isinstance(data, bpy.types.Curve):
                 bpy.data.curves.remove(data)
     bpy.data.collections.remove(coll)
-    _remove_unused_assets()
-    if field_file and os.path.exists(field_file):
-        try:
-            os.remove(field_file)
-        except OSError:
-            pass
-    return True
+    remove_unused_assets()
+
+
+def all_result_collections():
+    """Result collections of the file (collections whose framefield_source is an object)."""
+    return [c for c in bpy.data.collections if isinstance(c.get("framefield_source"), bpy.types.Object)]

@@ -9,8 +9,10 @@ With the bpy module:
 Without --input (and without a .blend opened by Blender) a triangular prism is used; its
 octahedral field has one valence-3 singular curve along the prism axis.
 Options: --variety, --method, --seed, --tet-size (edge length / bbox diagonal),
---max-iterations, --render-engine WORKBENCH|CYCLES, --resolution W H.
-Prints a short summary; on error prints one line and exits with a non-zero code.
+--max-iterations, --max-tets, --glyph-size (bar length / local tet spacing), --density,
+--slice-axis, --render-engine WORKBENCH|CYCLES, --resolution W H.
+Output paths are checked before any work and written atomically. Prints a short summary; on
+error prints one line and exits with a non-zero code.
 """
 
 import argparse
@@ -22,6 +24,41 @@ import time
 REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
+def _positive_float(text):
+    value = float(text)
+    if not value > 0 or not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def _fraction(text):
+    value = float(text)
+    if not 0.0 < value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be in (0, 1], got {text}")
+    return value
+
+
+def _pixels(text):
+    value = int(text)
+    if not 16 <= value <= 16384:
+        raise argparse.ArgumentTypeError(f"must be between 16 and 16384 pixels, got {text}")
+    return value
+
+
+def _count(text):
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
+    return value
+
+
+def _seed(text):
+    value = int(text)
+    if not 0 <= value <= 2 ** 31 - 1:
+        raise argparse.ArgumentTypeError(f"must be an integer in 0..{2 ** 31 - 1}, got {text}")
+    return value
+
+
 def parse_args(argv):
     from framefield_addon.compute import METHODS, VARIETIES
 
@@ -30,17 +67,35 @@ def parse_args(argv):
     parser.add_argument("--object", help="name of the mesh object (default: the only/active mesh)")
     parser.add_argument("--variety", default="octahedral", choices=VARIETIES)
     parser.add_argument("--method", default="mmbo+rtr", choices=METHODS)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--tet-size", type=float, default=0.05, help="edge length relative to bbox diagonal")
-    parser.add_argument("--max-iterations", type=int, default=200)
+    parser.add_argument("--seed", type=_seed, default=0)
+    parser.add_argument("--tet-size", type=_positive_float, default=0.05, help="edge length relative to bbox diagonal")
+    parser.add_argument("--max-iterations", type=_count, default=200)
+    parser.add_argument("--max-tets", type=_count, help="tet budget (default: the solver's limit)")
     parser.add_argument("--no-refine", action="store_true", help="skip the refinement rounds after RTR")
-    parser.add_argument("--glyph-size", type=float, default=0.03)
-    parser.add_argument("--density", type=float, default=1.0, help="fraction of glyphs shown")
+    parser.add_argument("--glyph-size", type=_positive_float, help="bar length relative to the local tet spacing")
+    parser.add_argument("--density", type=_fraction, help="fraction of the slice's glyphs shown (default: ~1500 glyphs)")
+    parser.add_argument("--slice-axis", choices=("X", "Y", "Z"), help="world axis of the glyph slice (default Z)")
     parser.add_argument("--output", help="write the resulting .blend here")
     parser.add_argument("--render", help="write a preview PNG here")
     parser.add_argument("--render-engine", default="WORKBENCH", choices=("WORKBENCH", "CYCLES"))
-    parser.add_argument("--resolution", type=int, nargs=2, default=(640, 480), metavar=("W", "H"))
-    return parser.parse_args(argv)
+    parser.add_argument("--resolution", type=_pixels, nargs=2, default=(1280, 960), metavar=("W", "H"))
+    args = parser.parse_args(argv)
+    if args.tet_size > 0.5:
+        parser.error(f"argument --tet-size: must be at most 0.5, got {args.tet_size}")
+    return args
+
+
+def check_output_path(path, extension):
+    """Raise ValueError unless path has the extension and its directory exists and is writable."""
+    if not path.lower().endswith(extension):
+        raise ValueError(f"{path}: the file name must end in {extension}")
+    directory = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(directory):
+        raise ValueError(f"{path}: directory {directory} does not exist")
+    if not os.access(directory, os.W_OK):
+        raise ValueError(f"{path}: directory {directory} is not writable")
+    if os.path.isdir(path):
+        raise ValueError(f"{path} is a directory")
 
 
 def _script_argv():
@@ -74,79 +129,103 @@ def pick_object(bpy, name):
     if active is not None and active.type == 'MESH' and "framefield_role" not in active:
         return active
     meshes = [o for o in bpy.context.scene.objects if o.type == 'MESH' and "framefield_role" not in o]
-    if len(meshes) != 1:
+    if not meshes:
+        raise ValueError("the scene has no mesh object to compute a field in")
+    if len(meshes) > 1:
         raise ValueError(f"{len(meshes)} mesh objects in the scene: choose one with --object")
     return meshes[0]
 
 
-def _look_at(camera, target):
+def _frame_camera(bpy, camera, points, margin=1.08):
+    """Aim the camera along its current rotation so the points fill the frame (with a margin)."""
     from mathutils import Vector
-    direction = Vector(target) - camera.location
-    camera.rotation_euler = direction.to_track_quat('-Z', 'Y').to_euler()
+
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    location, _ = camera.camera_fit_coords(depsgraph, [c for p in points for c in p])
+    center = sum((Vector(p) for p in points), Vector()) / len(points)
+    camera.location = center + (Vector(location) - center) * margin
 
 
-def render_preview(bpy, obj, coll, path, engine, resolution):
-    """Camera framing obj, source as wireframe, glyphs and curves visible; writes a PNG."""
+def render_preview(bpy, obj, path, engine, resolution):
+    """Camera framing obj over a ghosted copy of it; glyphs and curves as computed; writes a PNG.
+
+    The source itself is only hidden from the render while rendering; the helper objects
+    (camera, light, ghost) are removed afterwards.
+    """
     import numpy as np
     from mathutils import Vector
 
+    from framefield_addon.solver_lib.atomic_files import atomic_path
+
     scene = bpy.context.scene
-    corners = np.array([obj.matrix_world @ Vector(c) for c in obj.bound_box])
-    lo, hi = corners.min(0), corners.max(0)
-    center, diagonal = (lo + hi) / 2, float(np.linalg.norm(hi - lo))
+    corners = [obj.matrix_world @ Vector(c) for c in obj.bound_box]
     cam_data = bpy.data.cameras.new("FrameField Preview Camera")
-    cam_data.lens = 50
+    cam_data.lens = 60
     camera = bpy.data.objects.new("FrameField Preview Camera", cam_data)
     scene.collection.objects.link(camera)
-    direction = Vector((0.45, -1.0, 0.75)).normalized()
-    fov = 2 * math.atan(cam_data.sensor_width / (2 * cam_data.lens))
-    camera.location = Vector(center) + direction * (0.6 * diagonal / math.tan(fov / 2) + 0.5 * diagonal)
-    _look_at(camera, center)
+    camera.rotation_euler = Vector((0.55, -1.0, 0.8)).normalized().to_track_quat('Z', 'Y').to_euler()
     scene.camera = camera
-    if not any(o.type == 'LIGHT' for o in scene.objects):
+    scene.render.resolution_x, scene.render.resolution_y = resolution
+    scene.render.resolution_percentage = 100
+    _frame_camera(bpy, camera, corners)
+    helpers = [camera]
+
+    ghost_mesh = bpy.data.meshes.new_from_object(obj.evaluated_get(bpy.context.evaluated_depsgraph_get()))
+    ghost = bpy.data.objects.new("FrameField Preview Ghost", ghost_mesh)
+    ghost.matrix_world = obj.matrix_world
+    ghost_mat = bpy.data.materials.new("FrameField Preview Ghost")
+    ghost_mat.diffuse_color = (0.55, 0.6, 0.7, 0.12)
+    ghost_mat.surface_render_method = 'BLENDED'
+    ghost_mat.use_nodes = True
+    bsdf = ghost_mat.node_tree.nodes.get("Principled BSDF")
+    if bsdf is not None:
+        bsdf.inputs["Base Color"].default_value = (0.55, 0.6, 0.7, 1.0)
+        bsdf.inputs["Alpha"].default_value = 0.12
+    ghost_mesh.materials.clear()
+    ghost_mesh.materials.append(ghost_mat)
+    scene.collection.objects.link(ghost)
+    helpers.append(ghost)
+    if engine == "CYCLES":
         light_data = bpy.data.lights.new("FrameField Preview Light", 'SUN')
-        light_data.energy = 3.0
+        light_data.energy = 4.0
         light = bpy.data.objects.new("FrameField Preview Light", light_data)
         light.rotation_euler = (0.6, 0.2, 0.8)
         scene.collection.objects.link(light)
+        helpers.append(light)
 
-    # The source is shown as a thin wireframe copy; the source object itself is only hidden
-    # from the render while rendering.
-    wire_mesh = bpy.data.meshes.new_from_object(obj.evaluated_get(bpy.context.evaluated_depsgraph_get()))
-    wire = bpy.data.objects.new("FrameField Preview Wire", wire_mesh)
-    wire.matrix_world = obj.matrix_world
-    mod = wire.modifiers.new("Wireframe", 'WIREFRAME')
-    mod.thickness = 0.008 * diagonal
-    wire_mat = bpy.data.materials.new("FrameField Preview Wire")
-    wire_mat.diffuse_color = (0.15, 0.15, 0.15, 1.0)
-    wire_mesh.materials.clear()
-    wire_mesh.materials.append(wire_mat)
-    scene.collection.objects.link(wire)
     was_hidden = obj.hide_render
     obj.hide_render = True
-    scene.render.resolution_x, scene.render.resolution_y = resolution
-    scene.render.resolution_percentage = 100
     scene.render.image_settings.file_format = 'PNG'
-    scene.render.filepath = os.path.abspath(path)
+    world = scene.world or bpy.data.worlds.new("FrameField Preview World")
+    scene.world = world
+    world.color = (1.0, 1.0, 1.0)
     if engine == "CYCLES":
         scene.render.engine = 'CYCLES'
         scene.cycles.device = 'CPU'
-        scene.cycles.samples = 16
+        scene.cycles.samples = 32
+        scene.cycles.use_denoising = False
     else:
         scene.render.engine = 'BLENDER_WORKBENCH'
         shading = scene.display.shading
         shading.light = 'STUDIO'
         shading.color_type = 'MATERIAL'
         shading.show_object_outline = False
-    if scene.world is None:
-        scene.world = bpy.data.worlds.new("World")
+        shading.show_cavity = False
+        scene.display.render_aa = '8'
+    scene.view_settings.view_transform = 'Standard'
     try:
-        bpy.ops.render.render(write_still=True)
+        with atomic_path(os.path.abspath(path)) as tmp:
+            scene.render.filepath = tmp
+            bpy.ops.render.render(write_still=True)
     finally:
         obj.hide_render = was_hidden
-        bpy.data.objects.remove(wire)
-        bpy.data.meshes.remove(wire_mesh)
-        bpy.data.materials.remove(wire_mat)
+        for helper in helpers:
+            data = helper.data
+            bpy.data.objects.remove(helper)
+            for collection in (bpy.data.meshes, bpy.data.cameras, bpy.data.lights):
+                if data is not None and data in collection.values():
+                    collection.remove(data)
+        bpy.data.materials.remove(ghost_mat)
     return path
 
 
@@ -156,9 +235,14 @@ def run(argv):
     import bpy
 
     import framefield_addon
-    from framefield_addon import compute, demo
+    from framefield_addon import compute, demo, results
+    from framefield_addon.solver_lib.atomic_files import atomic_path
 
     args = parse_args(argv)
+    if args.output:
+        check_output_path(args.output, ".blend")
+    if args.render:
+        check_output_path(args.render, ".png")
     if args.input:
         if not args.input.lower().endswith(".blend"):
             bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -176,29 +260,33 @@ def run(argv):
 
     settings = compute.Settings(variety=args.variety, method=args.method, seed=args.seed,
                                 edge_length_fac=args.tet_size, max_iterations=args.max_iterations,
-                                refine=not args.no_refine, glyph_size=args.glyph_size,
-                                display_density=args.density)
+                                refine=not args.no_refine)
+    display = {}
+    if args.glyph_size is not None:
+        display["Glyph Size"] = args.glyph_size
+    if args.density is not None:
+        display["Density"] = args.density
+    if args.slice_axis is not None:
+        display["Slice Axis"] = args.slice_axis
     started = time.perf_counter()
-    coll, data = compute.compute_field(bpy.context, obj, settings)
+    coll, data = compute.compute_field(bpy.context, obj, settings, max_tets=args.max_tets, display=display)
     seconds = time.perf_counter() - started
-    info = compute.summary(data)
-    # The cached solver npz (for Export inside a session) is not needed past this process.
-    cached = coll.get("framefield_field_npz", "")
-    if cached and os.path.exists(cached):
-        os.remove(cached)
-    coll["framefield_field_npz"] = ""
-    print(f"FrameField '{obj.name}': " + compute.format_summary(info, seconds))
-    for path in (args.output, args.render):
-        if path:
-            os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    for warning in data["warnings"]:
+        print(f"warning: {warning}")
+    print(f"FrameField '{obj.name}': " + compute.format_summary(compute.summary(data), seconds))
+    legend = results.curve_legend(obj)
+    print("singular curves shown: " + ", ".join(f"{kind} {count} (length {length:.3g})"
+                                                for kind, count, length in legend))
     if args.output:
-        bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(args.output))
+        with atomic_path(os.path.abspath(args.output)) as tmp:
+            os.remove(tmp)  # an existing file would make Blender keep a .blend1 backup of it
+            bpy.ops.wm.save_as_mainfile(filepath=tmp, copy=True)
         print(f"saved {args.output}")
     if args.render:
         t0 = time.perf_counter()
-        render_preview(bpy, obj, coll, args.render, args.render_engine, tuple(args.resolution))
+        render_preview(bpy, obj, args.render, args.render_engine, tuple(args.resolution))
         print(f"rendered {args.render} ({time.perf_counter() - t0:.1f} s)")
-    return info
+    return data
 
 
 def main():

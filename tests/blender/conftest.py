@@ -20,10 +20,6 @@ def blender():
     bpy.ops.wm.read_factory_settings(use_empty=True)
     framefield_addon.register()
     yield bpy.context
-    from framefield_addon import results
-    for coll in list(bpy.data.collections):  # also deletes the cached field files
-        if "framefield_source" in coll:
-            results.clear_results(coll["framefield_source"])
     if hasattr(bpy.types.Scene, "framefield"):
         framefield_addon.unregister()
 
@@ -48,11 +44,40 @@ def prism(blender):
     return add_triangular_prism(blender)
 
 
-def glyph_instances(glyph_obj):
-    """(translations (k,3), 3x3 parts (k,3,3)) of the evaluated glyph instances of glyph_obj."""
+def glyph_bars(field_obj):
+    """Bars drawn by a field object's modifier, in world space.
+
+    Returns (centres (k,3), unit directions (k,3), lengths (k,), widths (k,), colours (k,4)).
+    The modifier realizes one cube (eight vertices, in order) per bar.
+    """
     import numpy as np
     depsgraph = bpy.context.evaluated_depsgraph_get()
-    mats = [np.array(inst.matrix_world) for inst in depsgraph.object_instances
-            if inst.is_instance and inst.parent is not None and inst.parent.original == glyph_obj]
-    mats = np.array(mats).reshape(-1, 4, 4)
-    return mats[:, :3, 3], mats[:, :3, :3]
+    evaluated = field_obj.evaluated_get(depsgraph)
+    mesh = evaluated.data
+    n = len(mesh.vertices)
+    co = np.empty(n * 3)
+    mesh.vertices.foreach_get("co", co)
+    matrix = np.array(field_obj.matrix_world)
+    co = co.reshape(-1, 3) @ matrix[:3, :3].T + matrix[:3, 3]
+    colors = np.zeros(n * 4, dtype=np.float32)
+    if "glyph_color" in mesh.attributes:
+        mesh.attributes["glyph_color"].data.foreach_get("color", colors)
+    colors = colors.reshape(-1, 4)
+    # Glyph cubes have 8 vertices each, in order; curve tubes have glyph_color 0.
+    is_bar = np.any(colors[:, :3] > 0, axis=1)
+    bars = int(np.count_nonzero(is_bar)) // 8
+    cubes = co[is_bar].reshape(bars, 8, 3)
+    centres = cubes.mean(axis=1)
+    offsets = cubes - centres[:, None]
+    _, s, vt = np.linalg.svd(offsets)
+    # A cube's 8 corners: singular values 2*sqrt(2)*half-extent along each principal axis.
+    extents = s / np.sqrt(2.0)
+    return centres, vt[:, 0, :], extents[:, 0], extents[:, 2], colors[is_bar][::8]
+
+
+def bar_axes(directions, rotations):
+    """(k,) index of the frame axis (column of rotations (k,3,3)) each bar direction lies along,
+    and (k,) |cos| of the angle to it."""
+    import numpy as np
+    cosines = np.abs(np.einsum("ki,kij->kj", directions, rotations))
+    return cosines.argmax(axis=1), cosines.max(axis=1)

@@ -27,11 +27,18 @@ def test_batch_default_model_saves_and_renders(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "FrameField 'Prism'" in proc.stdout and "frames" in proc.stdout
     assert out_png.stat().st_size > 1000 and out_png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "singular curves shown: valence3" in proc.stdout
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary files left
     bpy.ops.wm.open_mainfile(filepath=str(out_blend))
+    prism = bpy.data.objects["Prism"]
     coll = bpy.data.collections["FrameField Prism"]
+    assert coll["framefield_source"] == prism
     roles = sorted(o["framefield_role"] for o in coll.objects)
-    assert roles.count("glyphs") == 1 and roles.count("tets") == 1
-    assert "FrameField Preview Wire" not in bpy.data.objects
+    assert roles.count("field") == 1 and roles.count("tets") == 1
+    assert all(o.parent == prism for o in coll.objects)
+    assert not [o for o in bpy.data.objects if o.name.startswith("FrameField Preview")]
+    # The solver arrays travel inside the .blend.
+    assert "framefield_field" in bpy.data.objects["FrameField Prism"]
     bpy.ops.wm.read_factory_settings(use_empty=True)
 
 
@@ -51,4 +58,43 @@ def test_batch_errors_are_one_line(tmp_path):
     plane.write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n")
     proc = _run("--input", str(plane), cwd=tmp_path)
     assert proc.returncode == 1
-    assert "open surface" in proc.stderr.strip().splitlines()[-1]
+    assert "flat" in proc.stderr.strip().splitlines()[-1]
+
+
+def test_batch_refuses_bad_arguments_before_any_work(tmp_path):
+    cases = [
+        (["--glyph-size", "-1"], "--glyph-size: must be a positive number"),
+        (["--density", "5"], "--density: must be in (0, 1]"),
+        (["--resolution", "0", "0"], "--resolution: must be between 16 and 16384"),
+        (["--seed", "-1"], "--seed: must be an integer in 0.."),
+        (["--render", str(tmp_path / "nodir" / "x.png")], "does not exist"),
+        (["--output", str(tmp_path / "x.txt")], "must end in .blend"),
+        (["--render", str(tmp_path)], "must end in .png"),
+    ]
+    for args, message in cases:
+        proc = _run(*args, cwd=tmp_path)
+        assert proc.returncode != 0, args
+        assert message in proc.stderr, (args, proc.stderr[-500:])
+        assert "Traceback" not in proc.stderr
+        assert "FrameField '" not in proc.stdout  # refused before computing
+    existing = tmp_path / "keep.blend"
+    existing.write_bytes(b"old")
+    proc = _run("--output", str(existing), "--render", str(tmp_path / "nodir" / "x.png"), cwd=tmp_path)
+    assert proc.returncode != 0 and existing.read_bytes() == b"old"
+
+
+def test_batch_object_messages(tmp_path):
+    script = tmp_path / "scene.py"
+    script.write_text(
+        "import sys, bpy\n"
+        f"sys.path.insert(0, {os.path.join(REPO_ROOT, 'scripts')!r})\n"
+        f"sys.path.insert(0, {REPO_ROOT!r})\n"
+        "import batch\n"
+        "bpy.ops.wm.read_factory_settings(use_empty=True)\n"
+        "try:\n    batch.pick_object(bpy, None)\nexcept ValueError as e:\n    print('A', e)\n"
+        "bpy.ops.object.empty_add()\n"
+        "from framefield_addon.geometry import surface_from_object, InputError\n"
+        "try:\n    surface_from_object(bpy.context, bpy.context.active_object)\nexcept InputError as e:\n    print('B', e)\n")
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
+    assert "A the scene has no mesh object" in proc.stdout, proc.stderr[-1000:]
+    assert "B 'Empty' is an empty object, not a mesh" in proc.stdout

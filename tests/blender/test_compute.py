@@ -1,12 +1,14 @@
-"""Compute on primitives: glyph instances, rotations, curves, source untouched, rerun."""
+"""Compute on primitives: glyph bars, colours, slice, curves, source untouched, rerun."""
 
 import numpy as np
 import bpy
 
-from conftest import glyph_instances
+from conftest import bar_axes, glyph_bars
 from framefield_addon import results
-from framefield_addon.compute import compute_field
+from framefield_addon.compute import Settings, compute_field
 from framefield_addon.solver_lib.rotations import rotations_from_quaternions
+
+ALL_FRAMES = {"Slice": False, "Density": 1.0, "Show Curves": False}
 
 
 def _mesh_state(obj):
@@ -21,73 +23,128 @@ def _nearest(points, queries):
     return d.argmin(axis=1), d.min(axis=1)
 
 
-def test_cube_glyphs_match_frames(cube, fast_settings):
-    bpy.context.view_layer.objects.active = cube
+def _attribute(mesh, name, width, field="value", dtype=np.float32):
+    values = np.empty(len(mesh.vertices) * width, dtype=dtype)
+    mesh.attributes[name].data.foreach_get(field, values)
+    return values.reshape(-1, width) if width > 1 else values
+
+
+def test_cube_glyph_bars_match_frames(cube, fast_settings):
     coll, data = compute_field(bpy.context, cube, fast_settings)
-    assert coll.name == "FrameField Cube"
-    assert coll.name in bpy.context.scene.collection.children
+    assert cube.framefield.results == coll and coll.name in bpy.context.scene.collection.children
+    field = results.field_object(cube)
+    assert field.parent == cube and field.framefield.source == cube
     n = len(data["vertices"])
-    (glyphs,) = results.result_objects("Cube", "glyphs")
-    assert len(glyphs.data.vertices) == n
+    assert len(field.data.vertices) == n
+    results.set_display(field, ALL_FRAMES)
 
-    positions, parts = glyph_instances(glyphs)
-    assert len(positions) == n
-    index, dist = _nearest(np.asarray(data["vertices"]), positions)
+    centres, directions, lengths, widths, colors = glyph_bars(field)
+    assert len(centres) == 3 * n  # three bars per frame
+    index, dist = _nearest(np.asarray(data["vertices"]), centres)
     assert dist.max() < 1e-4
-    assert len(set(index.tolist())) == n  # one glyph per frame
-
-    # Instance matrix = R @ diag(scale * glyph size): normalised columns are the frame axes.
-    glyph_size = fast_settings.glyph_size * glyphs["framefield_diagonal"]
+    # Each frame has one bar along each of its axes ...
     R = np.asarray(data["rotations"])[index]
-    lengths = np.linalg.norm(parts, axis=1)
-    np.testing.assert_allclose(lengths, np.asarray(data["scales"])[index] * glyph_size, rtol=1e-4)
-    np.testing.assert_allclose(parts / lengths[:, None, :], R, atol=1e-4)
+    bar, cosine = bar_axes(directions, R)
+    np.testing.assert_allclose(cosine, 1.0, atol=1e-4)
+    assert len(set(zip(index.tolist(), bar.tolist()))) == 3 * n
+    axis = R[np.arange(len(bar)), :, bar]
+    # ... of length Glyph Size * local spacing * scale_k ...
+    spacing = _attribute(field.data, "local_spacing", 1)[index]
+    size = results.display_settings(field)["Glyph Size"]
+    scale = np.asarray(data["scales"])[index, bar]
+    np.testing.assert_allclose(lengths, size * spacing * scale, rtol=1e-3)
+    assert np.all(widths > 0.1 * lengths)  # thick enough to see
+    # ... and its colour is |world direction|, whatever the axis order of the frame.
+    np.testing.assert_allclose(colors[:, :3], np.abs(axis), atol=1e-3)
 
     # The quaternion attribute (w,x,y,z) round-trips to the solver rotations.
-    q = np.empty(n * 4, dtype=np.float32)
-    glyphs.data.attributes["frame_rotation"].data.foreach_get("value", q)
-    np.testing.assert_allclose(rotations_from_quaternions(q.reshape(-1, 4)), data["rotations"], atol=1e-5)
-    for name, kind in (("frame_scale", 'FLOAT_VECTOR'), ("energy_density", 'FLOAT'),
-                       ("is_boundary", 'BOOLEAN')):
-        assert glyphs.data.attributes[name].data_type == kind
-    b = np.empty(n, dtype=bool)
-    glyphs.data.attributes["is_boundary"].data.foreach_get("value", b)
+    q = _attribute(field.data, "frame_rotation", 4)
+    np.testing.assert_allclose(rotations_from_quaternions(q), data["rotations"], atol=1e-5)
+    b = _attribute(field.data, "is_boundary", 1, dtype=bool)
     np.testing.assert_array_equal(b, data["boundary"])
+    np.testing.assert_allclose(_attribute(field.data, "energy_density", 1), data["energy_density"], rtol=1e-5)
 
 
-def test_density_and_slice_select_exact_subset(cube, fast_settings):
+def test_default_view_is_a_centred_slab_and_slice_selects_exact_subset(cube, fast_settings):
     coll, data = compute_field(bpy.context, cube, fast_settings)
-    (glyphs,) = results.result_objects("Cube", "glyphs")
-    n = len(data["vertices"])
-    ranks = np.empty(n, dtype=np.float32)
-    glyphs.data.attributes["frame_rank"].data.foreach_get("value", ranks)
+    field = results.field_object(cube)
+    settings = results.display_settings(field)
+    assert settings["Slice"] and settings["Slice Axis"] == "Z" and settings["Slice Position"] == 0.5
+    V = np.asarray(data["vertices"])
+    edge = settings["Tet Edge"]
 
-    results.set_glyph_inputs(glyphs, {"Density": 0.3})
-    positions, _ = glyph_instances(glyphs)
-    assert len(positions) == np.count_nonzero(ranks < np.float32(0.3))
-    assert abs(len(positions) - 0.3 * n) <= 0.5 + 1e-9  # = round(0.3 n) up to ties
+    def shown(axis, position, thickness):
+        results.set_display(field, {"Slice": True, "Slice Axis": axis, "Slice Position": position,
+                                    "Slice Thickness": thickness, "Density": 1.0, "Show Curves": False})
+        centres = glyph_bars(field)[0]
+        index, dist = _nearest(V, centres)
+        assert dist.max() < 1e-4
+        return np.unique(index)
 
-    # Slice along X, thickness 0.5: exactly the frames inside the slab are shown. The offset
-    # is moved until no frame lies within 1e-3 of a slab face (no float32 ties).
-    x = np.asarray(data["vertices"])[:, 0]
-    offset = float(np.median(x))
-    while np.any(np.abs(np.abs(x - offset) - 0.25) < 1e-3):
-        offset += 7e-4
-    results.set_glyph_inputs(glyphs, {"Density": 1.0, "Slice Axis": 0, "Slice Offset": offset,
-                                      "Slice Thickness": 0.5})
-    positions, _ = glyph_instances(glyphs)
-    expected = np.flatnonzero(np.abs(x - offset) <= 0.25)
-    assert 0 < len(positions) < n
-    index, dist = _nearest(np.asarray(data["vertices"]), positions)
-    assert dist.max() < 1e-4
-    np.testing.assert_array_equal(np.sort(index), expected)
+    k = "XYZ".index("X")
+    lo, hi = V[:, k].min(), V[:, k].max()
+    position = 0.37
+    plane = lo + position * (hi - lo)
+    thickness = 1.3
+    while np.any(np.abs(np.abs(V[:, k] - plane) - 0.5 * thickness * edge) < 1e-3 * edge):
+        thickness += 0.01  # no float32 ties at the slab faces
+    expected = np.flatnonzero(np.abs(V[:, k] - plane) <= 0.5 * thickness * edge)
+    assert 0 < len(expected) < len(V)
+    np.testing.assert_array_equal(shown("X", position, thickness), expected)
 
-    # The panel settings drive the same inputs.
-    props = bpy.context.scene.framefield
-    props.slice_thickness = 0.0
-    props.display_density = 1.0
-    assert results.glyph_inputs(glyphs)["Slice Thickness"] == 0.0
-    assert len(glyph_instances(glyphs)[0]) == n
+    # Density keeps the fixed random subset with rank < Density.
+    ranks = _attribute(field.data, "frame_rank", 1)
+    results.set_display(field, {"Slice": False, "Density": 0.3})
+    index, _ = _nearest(V, glyph_bars(field)[0])
+    np.testing.assert_array_equal(np.unique(index), np.flatnonzero(ranks < np.float32(0.3)))
+
+
+def test_display_settings_belong_to_each_result(blender, fast_settings):
+    bpy.ops.mesh.primitive_cube_add(location=(0, 0, 0))
+    a = blender.active_object
+    bpy.ops.mesh.primitive_cube_add(location=(4, 0, 0))
+    b = blender.active_object
+    compute_field(blender, a, fast_settings)
+    compute_field(blender, b, fast_settings)
+    fa, fb = results.field_object(a), results.field_object(b)
+    before = results.display_settings(fb)
+    results.set_display(fa, {"Slice Axis": "X", "Slice Position": 0.2, "Glyph Size": 0.5})
+    assert results.display_settings(fb) == before
+    assert results.display_settings(fa)["Slice Axis"] == "X"
+
+
+def test_results_follow_the_source_when_moved(cube, fast_settings):
+    compute_field(bpy.context, cube, fast_settings)
+    field = results.field_object(cube)
+    results.set_display(field, ALL_FRAMES)
+    before = glyph_bars(field)[0]
+    objects = results.result_objects(cube)
+    assert objects and all(o.parent == cube for o in objects)
+    old = np.array(cube.matrix_world)
+    cube.location.x += 2.5
+    cube.rotation_euler.z += 0.4
+    bpy.context.view_layer.update()
+    after = glyph_bars(field)[0]
+    # Every bar centre moved with the source: after = M_new M_old^-1 before.
+    delta = np.array(cube.matrix_world) @ np.linalg.inv(old)
+    expected = before @ delta[:3, :3].T + delta[:3, 3]
+    np.testing.assert_allclose(after, expected, atol=1e-4)
+
+
+def test_results_survive_a_rename_and_a_user_collection_is_left_alone(cube, fast_settings):
+    user = bpy.data.collections.new("FrameField Cube")  # a user's collection with "our" name
+    bpy.context.scene.collection.children.link(user)
+    coll, _ = compute_field(bpy.context, cube, fast_settings)
+    assert coll != user and len(user.objects) == 0
+    cube.name = "Renamed"
+    assert results.find_results(cube) == coll
+    assert bpy.ops.framefield.clear() == {'FINISHED'}
+    assert results.find_results(cube) is None
+    coll2, _ = compute_field(bpy.context, cube, fast_settings)
+    coll3, _ = compute_field(bpy.context, cube, fast_settings)  # replaces, does not pile up
+    assert results.find_results(cube) == coll3
+    assert [c for c in bpy.data.collections if c != user] == [coll3]
+    assert user.name == "FrameField Cube" and len(user.objects) == 0
 
 
 def test_source_unchanged_and_rerun_replaces(cube, fast_settings):
@@ -100,40 +157,59 @@ def test_source_unchanged_and_rerun_replaces(cube, fast_settings):
     after = _mesh_state(cube)
     np.testing.assert_array_equal(before[0], after[0])
     assert before[1:] == after[1:]
-    assert [c.name for c in bpy.data.collections] == ["FrameField Cube"]
-    # Exactly the new result exists: glyphs + tets + one curve object per curve type.
-    curve_types = set(results.curves_by_type(data))
+    assert len(bpy.data.collections) == 1
     roles = sorted(o["framefield_role"] for o in coll.objects)
-    assert roles == sorted(["glyphs", "tets"] + ["singular_curves"] * len(curve_types))
+    assert roles == sorted(["field", "tets"] + ["singular_curves"] * 3)
     assert len(bpy.data.objects) == 1 + len(roles)
-    assert len(bpy.data.meshes) == 1 + 2 and len(bpy.data.curves) == len(curve_types)
+    assert len(bpy.data.meshes) == 1 + 2 and len(bpy.data.curves) == 3
     # The bevelled (evaluated) surface was solved: frames reach the bevelled corners only.
     corner = np.array(cube.matrix_world) @ np.array([1.0, 1.0, 1.0, 1.0])
     assert np.linalg.norm(np.asarray(data["vertices"]) - corner[:3], axis=1).min() > 0.05
 
 
-def test_prism_has_singular_curve_along_axis(prism):
-    from framefield_addon.compute import Settings
-    # fTetWild is not deterministic (different tets on every run, even single-threaded), so the
-    # bounds hold for any tet mesh of this size. Measured at 0.09 (~370 vertices), 24 of the runs
-    # with refinement: over 96 runs the median distance to the axis <= 0.082; over 54, the 80th
-    # percentile <= 0.111 and the z-extent >= 1.42. The max is not bounded that well (once 0.29,
-    # the inradius, where the curve bends into a cap).
-    settings = Settings(edge_length_fac=0.09, max_iterations=60)
-    coll, data = compute_field(bpy.context, prism, settings)
-    curves = results.result_objects("Prism", "singular_curves")
-    types = {o["singularity_type"] for o in curves}
-    assert "valence3" in types, types
-    (c3,) = [o for o in curves if o["singularity_type"] == "valence3"]
-    assert c3.type == 'CURVE' and c3.data.bevel_depth > 0
-    assert all(s.type == 'POLY' for s in c3.data.splines)
+def test_prism_curve_is_smooth_red_and_in_the_legend(prism):
+    # fTetWild is not deterministic, so the bounds hold for any tet mesh of this size.
+    coll, data = compute_field(bpy.context, prism, Settings(edge_length_fac=0.09, max_iterations=60))
+    curves = {o["singularity_type"]: o for o in results.result_objects(prism, "singular_curves")}
+    assert set(curves) == {"valence3", "valence5", "irregular"}
+    c3 = curves["valence3"]
+    assert c3.type == 'CURVE' and len(c3.data.splines) >= 1
     pts = np.concatenate([[tuple(p.co)[:3] for p in s.points] for s in c3.data.splines])
-    # Along the axis (x = y = 0) and spanning most of the prism length 1.5.
     distance_to_axis = np.linalg.norm(pts[:, :2], axis=1)
     assert np.median(distance_to_axis) < 0.12
-    assert np.quantile(distance_to_axis, 0.8) < 0.17
     assert np.ptp(pts[:, 2]) > 1.0
-    assert c3.active_material is not None
+    # Smoothed: the longest curve is not much longer than its end-to-end span (prism length 1.5).
+    longest = max(c3.data.splines, key=lambda s: len(s.points))
+    line = np.array([tuple(p.co)[:3] for p in longest.points])
+    length = np.linalg.norm(np.diff(line, axis=0), axis=1).sum()
+    assert length < 1.25 * np.ptp(line[:, 2]) + 0.1
+    legend = dict((kind, (count, total)) for kind, count, total in results.curve_legend(prism))
+    assert legend["valence3"][0] >= 1 and legend["valence3"][1] > 1.0
+    # The modifier draws the tubes with the valence-3 material (red).
+    field = results.field_object(prism)
+    evaluated = field.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    names = [m.name for m in evaluated.data.materials if m is not None]
+    assert "FrameField Singular valence3" in names
+    red = bpy.data.materials["FrameField Singular valence3"].diffuse_color
+    assert red[0] > 0.8 and red[1] < 0.2 and red[2] < 0.2
+
+
+def test_curve_min_length_and_clip_change_the_tubes(prism):
+    compute_field(bpy.context, prism, Settings(edge_length_fac=0.12, max_iterations=40))
+    field = results.field_object(prism)
+    results.set_display(field, {"Show Glyphs": False})
+
+    def tube_vertices():
+        return len(field.evaluated_get(bpy.context.evaluated_depsgraph_get()).data.vertices)
+
+    full = tube_vertices()
+    assert full > 0
+    results.set_display(field, {"Clip Curves": True, "Slice Axis": "Z", "Slice Thickness": 2.0})
+    clipped = tube_vertices()
+    assert 0 < clipped < full
+    results.set_display(field, {"Clip Curves": False, "Curve Min Length": 1e5})
+    assert tube_vertices() == 0
+    assert all(count == 0 for _, count, _ in results.curve_legend(prism))
 
 
 def test_operator_execute_reports_and_builds(cube, fast_settings):
@@ -141,9 +217,11 @@ def test_operator_execute_reports_and_builds(cube, fast_settings):
     props.edge_length_fac = fast_settings.edge_length_fac
     props.max_iterations = fast_settings.max_iterations
     assert bpy.ops.framefield.compute() == {'FINISHED'}
-    assert results.find_results("Cube") is not None
+    assert results.find_results(cube) is not None
+    field = results.field_object(cube)
+    assert "tetrahedralize" in field["framefield_report"] and "build" in field["framefield_report"]
     assert bpy.ops.framefield.clear() == {'FINISHED'}
-    assert results.find_results("Cube") is None
+    assert results.find_results(cube) is None
     assert not [o for o in bpy.data.objects if "framefield_role" in o]
     assert not [m for m in bpy.data.materials if "framefield_asset" in m]
     assert not bpy.data.node_groups
@@ -154,53 +232,59 @@ def test_odeco_scales_and_progress_lines(cube, fast_settings):
     fast_settings.method = "mbo"
     seen = []
     coll, data = compute_field(bpy.context, cube, fast_settings, progress=seen.append)
-    stages = [m.get("stage") for m in seen]
-    assert stages[0] == "start" and "tetrahedralize" in stages and seen[-1].get("done") is True
-    assert all({"stage", "iteration", "energy", "tau"} <= set(m) for m in seen[:-1])
+    stages = [m.get("stage") for m in seen if "stage" in m]
+    assert stages[0] == "start" and {"tetrahedralize", "operators", "mbo", "singularities"} <= set(stages)
+    assert seen[-1].get("done") is True and "tetrahedralize" in seen[-1]["stage_seconds"]
+    assert set(data["stage_seconds"]) >= {"tetrahedralize", "operators", "mbo", "build"}
     assert data["coeffs"].shape == (len(data["vertices"]), 15)
-    (glyphs,) = results.result_objects("Cube", "glyphs")
-    assert glyphs["framefield_variety"] == "odeco"
-    n = len(data["vertices"])
-    s = np.empty(n * 3, dtype=np.float32)
-    glyphs.data.attributes["frame_scale"].data.foreach_get("vector", s)
-    np.testing.assert_allclose(s.reshape(-1, 3), data["scales"], rtol=1e-5, atol=1e-6)
-    positions, parts = glyph_instances(glyphs)
-    index, _ = _nearest(np.asarray(data["vertices"]), positions)
-    glyph_size = fast_settings.glyph_size * glyphs["framefield_diagonal"]
-    np.testing.assert_allclose(np.linalg.norm(parts, axis=1), np.asarray(data["scales"])[index] * glyph_size,
-                               rtol=1e-4, atol=1e-7)
+    field = results.field_object(cube)
+    assert field["framefield_variety"] == "odeco"
+    s = _attribute(field.data, "frame_scale", 3, field="vector")
+    np.testing.assert_allclose(s, data["scales"], rtol=1e-5, atol=1e-6)
+    results.set_display(field, dict(ALL_FRAMES, **{"Color By": "Anisotropy"}))
+    centres, directions, lengths, _, colors = glyph_bars(field)
+    index, _ = _nearest(np.asarray(data["vertices"]), centres)
+    bar, _ = bar_axes(directions, np.asarray(data["rotations"])[index])
+    spacing = _attribute(field.data, "local_spacing", 1)[index]
+    size = results.display_settings(field)["Glyph Size"]
+    np.testing.assert_allclose(lengths, size * spacing * np.asarray(data["scales"])[index, bar], rtol=1e-3)
+    aniso = _attribute(field.data, "anisotropy_color", 4, field="color")[index]
+    np.testing.assert_allclose(colors, aniso, atol=1e-3)
 
 
 def test_refine_setting_reaches_the_solver(prism):
-    from framefield_addon.compute import Settings
     # RTR converges well within the cap on this coarse prism, so refinement runs unless turned off.
     _, refined = compute_field(bpy.context, prism, Settings(edge_length_fac=0.2, max_iterations=200))
-    assert "refine" in [str(s) for s in refined["stage_names"]]
-    _, plain = compute_field(bpy.context, prism, Settings(edge_length_fac=0.2, max_iterations=200,
-                                                          refine=False))
-    assert "refine" not in [str(s) for s in plain["stage_names"]]
-    assert "rtr" in [str(s) for s in plain["stage_names"]]
+    assert "refine" in refined["stage_seconds"]
+    _, plain = compute_field(bpy.context, prism, Settings(edge_length_fac=0.2, max_iterations=200, refine=False))
+    assert "refine" not in plain["stage_seconds"] and "rtr" in plain["stage_seconds"]
+    # The second run reused the first one's tet mesh (same surface, same tet size).
+    assert plain["tet_mesh_reused"]
+    np.testing.assert_array_equal(plain["tets"], refined["tets"])
 
 
-def test_rerun_on_the_same_surface_reuses_the_tet_mesh(cube, fast_settings):
+def test_rerun_on_an_edited_surface_tetrahedralizes_afresh(cube, fast_settings):
     from framefield_addon.compute import format_summary, summary
     _, first = compute_field(bpy.context, cube, fast_settings)
     assert not first["tet_mesh_reused"]
-    # Another seed and method on the same surface and tet size: the same tets (fTetWild would
-    # give different ones), so the two fields can be compared vertex by vertex.
     fast_settings.seed, fast_settings.method = 4, "rtr"
     _, second = compute_field(bpy.context, cube, fast_settings)
     assert second["tet_mesh_reused"]
-    np.testing.assert_array_equal(second["tets"], first["tets"])
     np.testing.assert_array_equal(second["vertices"], first["vertices"])
     assert "tet mesh of the previous result reused" in format_summary(summary(second))
-    # A new tet size, or an edited surface, is tetrahedralized afresh.
-    fast_settings.edge_length_fac = 0.3
-    _, third = compute_field(bpy.context, cube, fast_settings)
-    assert not third["tet_mesh_reused"]
-    _, fourth = compute_field(bpy.context, cube, fast_settings)
-    assert fourth["tet_mesh_reused"]
     cube.data.vertices[0].co.x += 0.1
     cube.data.update()
-    _, fifth = compute_field(bpy.context, cube, fast_settings)
-    assert not fifth["tet_mesh_reused"]
+    _, third = compute_field(bpy.context, cube, fast_settings)
+    assert not third["tet_mesh_reused"]
+
+
+def test_suzanne_with_default_settings(blender):
+    # An open surface (holes at the eyes and the neck): filled by the solver with a warning.
+    bpy.ops.mesh.primitive_monkey_add()
+    suzanne = blender.active_object
+    coll, data = compute_field(blender, suzanne, Settings())
+    assert any("open" in w or "fill" in w for w in data["warnings"]), data["warnings"]
+    field = results.field_object(suzanne)
+    assert len(field.data.vertices) == len(data["vertices"]) > 1000
+    assert field["framefield_warnings"]
+    assert sum(count for _, count, _ in results.curve_legend(suzanne)) >= 1

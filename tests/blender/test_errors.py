@@ -22,7 +22,7 @@ def _datablock_counts():
 
 def _assert_nothing_made(before_counts, before_dirs):
     assert _datablock_counts() == before_counts
-    assert _framefield_temp_dirs() - before_dirs <= {os.path.join(tempfile.gettempdir(), "framefield_results")}
+    assert _framefield_temp_dirs() == before_dirs
 
 
 def _run_operator_expect_error(capsys=None):
@@ -34,8 +34,9 @@ def _run_operator_expect_error(capsys=None):
 def test_no_active_object(blender):
     blender.view_layer.objects.active = None
     before = _datablock_counts()
-    message = _run_operator_expect_error()
-    assert "No active object" in message
+    with pytest.raises(InputError, match="No active object"):
+        compute_field(blender, None, __import__("framefield_addon.compute").compute.Settings())
+    assert not bpy.ops.framefield.compute.poll()  # the button is greyed out
     assert _datablock_counts() == before
 
 
@@ -46,8 +47,9 @@ def test_non_mesh_object(blender, kind):
     else:
         bpy.ops.object.camera_add()
     before = _datablock_counts()
-    message = _run_operator_expect_error()
-    assert "not a mesh" in message
+    assert not bpy.ops.framefield.compute.poll()
+    with pytest.raises(InputError, match=f"is an? {kind} object, not a mesh"):
+        compute_field(blender, blender.active_object, __import__("framefield_addon.compute").compute.Settings())
     assert _datablock_counts() == before
 
 
@@ -63,19 +65,29 @@ def test_empty_mesh(blender):
 
 def test_flat_plane(blender):
     bpy.ops.mesh.primitive_plane_add()
-    before = _datablock_counts()
-    assert "open surface" in _run_operator_expect_error()
-    assert _datablock_counts() == before
+    before, dirs = _datablock_counts(), _framefield_temp_dirs()
+    message = _run_operator_expect_error()
+    assert "flat" in message and "no volume" in message
+    _assert_nothing_made(before, dirs)
 
 
-def test_closed_but_flat_surface(blender):
-    # Two coincident, oppositely oriented quads: closed, but enclosing no volume.
-    mesh = bpy.data.meshes.new("Flat")
-    mesh.from_pydata([(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)], [], [(0, 1, 2, 3), (3, 2, 1, 0)])
-    obj = bpy.data.objects.new("Flat", mesh)
-    blender.scene.collection.objects.link(obj)
-    with pytest.raises(InputError, match="encloses no volume"):
-        compute_field(blender, obj, __import__("framefield_addon.compute").compute.Settings())
+def test_open_sheet_is_refused_with_a_reason(blender):
+    # A curved open sheet: fTetWild's winding-number fill gives only a thin slab.
+    bpy.ops.mesh.primitive_uv_sphere_add(segments=16, ring_count=8)
+    sphere = blender.active_object
+    bpy.ops.object.mode_set(mode='EDIT')
+    bpy.ops.mesh.select_all(action='DESELECT')
+    bpy.ops.object.mode_set(mode='OBJECT')
+    for v in sphere.data.vertices:
+        v.select = v.co.z > -0.2
+    bpy.ops.object.mode_set(mode='EDIT')
+    bpy.ops.mesh.delete(type='VERT')
+    bpy.ops.object.mode_set(mode='OBJECT')
+    before, dirs = _datablock_counts(), _framefield_temp_dirs()
+    from framefield_addon.compute import Settings
+    with pytest.raises(WorkerError, match="encloses no volume"):
+        compute_field(blender, sphere, Settings(edge_length_fac=0.2))
+    _assert_nothing_made(before, dirs)
 
 
 def test_cancel_after_first_progress_line(cube, fast_settings):
@@ -85,12 +97,12 @@ def test_cancel_after_first_progress_line(cube, fast_settings):
         compute_field(bpy.context, cube, fast_settings, progress=seen.append, cancel_event=lambda: bool(seen))
     assert seen and seen[0]["stage"] == "start"
     _assert_nothing_made(before, dirs)
-    assert results.find_results("Cube") is None
+    assert results.find_results(cube) is None
 
 
 def test_cancel_keeps_previous_result(cube, fast_settings):
     compute_field(bpy.context, cube, fast_settings)
-    names = sorted(o.name for o in results.result_objects("Cube"))
+    names = sorted(o.name for o in results.result_objects(cube))
     before, dirs = _datablock_counts(), _framefield_temp_dirs()
     import threading
     event = threading.Event()
@@ -98,7 +110,7 @@ def test_cancel_keeps_previous_result(cube, fast_settings):
     with pytest.raises(ComputeCancelled):
         compute_field(bpy.context, cube, fast_settings, cancel_event=event)
     _assert_nothing_made(before, dirs)
-    assert sorted(o.name for o in results.result_objects("Cube")) == names
+    assert sorted(o.name for o in results.result_objects(cube)) == names
 
 
 def test_worker_crash_is_an_error(cube, fast_settings, monkeypatch):
@@ -112,9 +124,40 @@ def test_worker_crash_is_an_error(cube, fast_settings, monkeypatch):
     _assert_nothing_made(before, dirs)
 
 
+def test_killing_the_worker_mid_solve_is_reported(cube, fast_settings, monkeypatch):
+    import signal
+    monkeypatch.setenv("FRAMEFIELD_WORKER_TEST_HANG", "1")
+    before, dirs = _datablock_counts(), _framefield_temp_dirs()
+
+    def kill_once_started(message):
+        if message.get("stage") == "start":
+            os.kill(job_pids[-1], signal.SIGKILL)
+
+    from framefield_addon import job as job_module
+    job_pids = []
+    original = job_module.WorkerJob.start
+
+    def start(self):
+        out = original(self)
+        job_pids.append(self.process.pid)
+        return out
+
+    monkeypatch.setattr(job_module.WorkerJob, "start", start)
+    with pytest.raises(WorkerError, match="killed during 'start'"):
+        compute_field(bpy.context, cube, fast_settings, progress=kill_once_started)
+    _assert_nothing_made(before, dirs)
+    assert results.find_results(cube) is None
+
+
+def test_describe_exit_names_the_tetrahedralizer():
+    from framefield_addon.job import describe_exit
+    assert "fTetWild" in describe_exit(-11, "tetrahedralize") and "SIGSEGV" in describe_exit(-11, "tetrahedralize")
+    assert "exit code" not in describe_exit(-11, "rtr")
+
+
 def test_solver_rejecting_arguments_is_an_error(cube, fast_settings):
     fast_settings.method = "no-such-method"
     before, dirs = _datablock_counts(), _framefield_temp_dirs()
-    with pytest.raises(WorkerError, match="exit code 1"):
+    with pytest.raises(WorkerError, match="no-such-method"):
         compute_field(bpy.context, cube, fast_settings)
     _assert_nothing_made(before, dirs)

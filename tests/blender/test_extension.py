@@ -131,7 +131,7 @@ def test_zip_installs_enables_and_runs(built_zip, tmp_path):
         props.edge_length_fac, props.max_iterations = 0.3, 10
         assert bpy.ops.framefield.compute() == {'FINISHED'}
         assert "FrameField Cube" in bpy.data.collections
-        assert bpy.data.objects["FrameField Glyphs Cube"].modifiers["FrameField Glyphs"].node_group
+        assert bpy.data.objects["FrameField Cube"].modifiers["FrameField"].node_group
         assert bpy.ops.framefield.clear() == {'FINISHED'}
 
         assert bpy.ops.extensions.package_uninstall(

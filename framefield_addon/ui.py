@@ -1,0 +1,128 @@
+"""Sidebar panels (View3D > Sidebar > FrameField) and menu entries."""
+
+import bpy
+
+from . import glyph_nodes, results
+from .operators import (FRAMEFIELD_OT_clear, FRAMEFIELD_OT_compute, FRAMEFIELD_OT_export,
+                        FRAMEFIELD_OT_make_solid, source_object)
+from .properties import SOLVER_SETTINGS
+
+
+class _Sidebar:
+    bl_space_type = 'VIEW_3D'
+    bl_region_type = 'UI'
+    bl_category = "FrameField"
+
+
+class VIEW3D_PT_framefield(_Sidebar, bpy.types.Panel):
+    bl_label = "Frame Field"
+
+    def draw(self, context):
+        layout = self.layout
+        source = source_object(context)
+        layout.operator(FRAMEFIELD_OT_compute.bl_idname, text="Compute", icon='PLAY')
+        row = layout.row(align=True)
+        row.operator(FRAMEFIELD_OT_clear.bl_idname, text="Clear", icon='TRASH')
+        row.operator(FRAMEFIELD_OT_export.bl_idname, text="Export", icon='EXPORT')
+        field = results.field_object(source)
+        if field is None:
+            if source is not None:
+                layout.label(text=f"'{source.name}': no frame field yet", icon='INFO')
+            return
+        col = layout.column(align=True)
+        col.label(text=f"{field['framefield_variety'].title()} field of '{source.name}'", icon='OUTLINER_OB_POINTCLOUD')
+        col.label(text=f"{len(field.data.vertices)} frames, energy {field.get('framefield_energy', 0.0):.4g}")
+        for warning in field.get("framefield_warnings", []):
+            col.label(text=warning, icon='ERROR')
+
+
+class VIEW3D_PT_framefield_solver(_Sidebar, bpy.types.Panel):
+    bl_label = "Solver"
+    bl_parent_id = "VIEW3D_PT_framefield"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        props = context.scene.framefield
+        for name in SOLVER_SETTINGS:
+            layout.prop(props, name)
+        layout.operator(FRAMEFIELD_OT_make_solid.bl_idname, icon='MOD_REMESH')
+
+
+class VIEW3D_PT_framefield_display(_Sidebar, bpy.types.Panel):
+    """Display settings of the active object's result: the inputs of its FrameField modifier."""
+    bl_label = "Display"
+    bl_parent_id = "VIEW3D_PT_framefield"
+
+    @classmethod
+    def poll(cls, context):
+        return results.field_object(source_object(context)) is not None
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        source = source_object(context)
+        field = results.field_object(source)
+        mod = results.display_modifier(field)
+        if mod is None:
+            layout.label(text="The FrameField modifier was removed", icon='ERROR')
+            return
+        ids = glyph_nodes.input_identifiers(mod.node_group)
+        col = layout.column()
+        for name in glyph_nodes.PANEL_INPUTS:
+            if name == "Slice":
+                col.separator()
+            if name == "Show Curves":
+                col.separator()
+            if name in ids:
+                col.prop(mod, f'["{ids[name]}"]', text=name)
+        tets = results.result_objects(source, "tets")
+        if tets:
+            col.separator()
+            col.prop(tets[0], "hide_viewport", text="Show Tet Mesh", invert_checkbox=True)
+
+
+class VIEW3D_PT_framefield_curves(_Sidebar, bpy.types.Panel):
+    """Legend of the singular curves: colour, count and length per type."""
+    bl_label = "Singular Curves"
+    bl_parent_id = "VIEW3D_PT_framefield"
+
+    @classmethod
+    def poll(cls, context):
+        return results.field_object(source_object(context)) is not None
+
+    def draw(self, context):
+        layout = self.layout
+        source = source_object(context)
+        legend = results.curve_legend(source)
+        icons = {"valence3": 'SEQUENCE_COLOR_01', "valence5": 'SEQUENCE_COLOR_05', "irregular": 'SEQUENCE_COLOR_09'}
+        for kind, count, length in legend:
+            box = layout.box()
+            row = box.row()
+            row.label(text=f"{results.CURVE_LABELS.get(kind, kind)} ({'red' if kind == 'valence3' else 'blue' if kind == 'valence5' else 'grey'})",
+                      icon=icons.get(kind, 'DOT'))
+            row.label(text=f"{count} curves, length {length:.3g}")
+            box.label(text=results.CURVE_EXPLANATIONS.get(kind, ""))
+        field = results.field_object(source)
+        if field is not None:
+            settings = results.display_settings(field)
+            layout.label(text=f"Curves shorter than {settings['Curve Min Length']:g} tet edges are hidden")
+
+
+def draw_object_menu(self, context):
+    layout = self.layout
+    layout.separator()
+    layout.operator(FRAMEFIELD_OT_compute.bl_idname, icon='PLAY')
+    layout.operator(FRAMEFIELD_OT_clear.bl_idname, icon='TRASH')
+
+
+def draw_export_menu(self, context):
+    self.layout.operator(FRAMEFIELD_OT_export.bl_idname, text="Frame Field (.npz, .txt, .obj)")
+
+
+PANELS = (VIEW3D_PT_framefield, VIEW3D_PT_framefield_solver, VIEW3D_PT_framefield_display,
+          VIEW3D_PT_framefield_curves)
+MENUS = ((bpy.types.VIEW3D_MT_object, draw_object_menu), (bpy.types.TOPBAR_MT_file_export, draw_export_menu))
