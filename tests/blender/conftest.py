@@ -34,8 +34,41 @@ def fast_settings():
 @pytest.fixture
 def cube(blender):
     """Active 2x2x2 cube mesh object, rotated and moved so world space differs from local."""
-    bpy.ops.mesh.primitive_cube_add(size=2.0, location=(0.5, -0.25, 1.0), rotation=(0.3, 0.2, 0.1))
-    return blender.active_object
+    return _add_cube()
+
+
+def _add_cube(location=(0.5, -0.25, 1.0)):
+    bpy.ops.mesh.primitive_cube_add(size=2.0, location=location, rotation=(0.3, 0.2, 0.1))
+    return bpy.context.active_object
+
+
+@pytest.fixture(scope="session")
+def computed_cubes_file(tmp_path_factory):
+    """A .blend with two computed cubes ("Cube", "Cube.001"), made once per session."""
+    from framefield_addon.compute import Settings, compute_field
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    framefield_addon.register()
+    try:
+        for location in ((0.5, -0.25, 1.0), (4.0, 0.0, 0.0)):
+            compute_field(bpy.context, _add_cube(location), Settings(edge_length_fac=0.25, max_iterations=15))
+        path = tmp_path_factory.mktemp("computed") / "cubes.blend"
+        bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    finally:
+        framefield_addon.unregister()
+    return path
+
+
+@pytest.fixture
+def computed_cube(blender, computed_cubes_file):
+    """The computed "Cube" of computed_cubes_file, opened afresh (results included)."""
+    bpy.ops.wm.open_mainfile(filepath=str(computed_cubes_file))
+    return bpy.data.objects["Cube"]
+
+
+def solved_arrays(source):
+    """The solver arrays packed in source's result (what compute_field returned as data)."""
+    from framefield_addon import results
+    return results.unpack_field(results.field_object(source))
 
 
 @pytest.fixture

@@ -3,7 +3,7 @@
 import numpy as np
 import bpy
 
-from conftest import bar_axes, glyph_bars
+from conftest import bar_axes, glyph_bars, solved_arrays
 from framefield_addon import results
 from framefield_addon.compute import Settings, compute_field
 from framefield_addon.solver_lib.rotations import rotations_from_quaternions
@@ -29,8 +29,10 @@ def _attribute(mesh, name, width, field="value", dtype=np.float32):
     return values.reshape(-1, width) if width > 1 else values
 
 
-def test_cube_glyph_bars_match_frames(cube, fast_settings):
-    coll, data = compute_field(bpy.context, cube, fast_settings)
+def test_cube_glyph_bars_match_frames(computed_cube):
+    cube = computed_cube
+    data = solved_arrays(cube)
+    coll = results.find_results(cube)
     assert cube.framefield.results == coll and coll.name in bpy.context.scene.collection.children
     field = results.field_object(cube)
     assert field.parent == cube and field.framefield.source == cube
@@ -65,9 +67,9 @@ def test_cube_glyph_bars_match_frames(cube, fast_settings):
     np.testing.assert_allclose(_attribute(field.data, "energy_density", 1), data["energy_density"], rtol=1e-5)
 
 
-def test_default_view_is_a_centred_slab_and_slice_selects_exact_subset(cube, fast_settings):
-    coll, data = compute_field(bpy.context, cube, fast_settings)
-    field = results.field_object(cube)
+def test_default_view_is_a_centred_slab_and_slice_selects_exact_subset(computed_cube):
+    data = solved_arrays(computed_cube)
+    field = results.field_object(computed_cube)
     settings = results.display_settings(field)
     assert settings["Slice"] and settings["Slice Axis"] == "Z" and settings["Slice Position"] == 0.5
     V = np.asarray(data["vertices"])
@@ -99,13 +101,8 @@ def test_default_view_is_a_centred_slab_and_slice_selects_exact_subset(cube, fas
     np.testing.assert_array_equal(np.unique(index), np.flatnonzero(ranks < np.float32(0.3)))
 
 
-def test_display_settings_belong_to_each_result(blender, fast_settings):
-    bpy.ops.mesh.primitive_cube_add(location=(0, 0, 0))
-    a = blender.active_object
-    bpy.ops.mesh.primitive_cube_add(location=(4, 0, 0))
-    b = blender.active_object
-    compute_field(blender, a, fast_settings)
-    compute_field(blender, b, fast_settings)
+def test_display_settings_belong_to_each_result(computed_cube):
+    a, b = computed_cube, bpy.data.objects["Cube.001"]
     fa, fb = results.field_object(a), results.field_object(b)
     before = results.display_settings(fb)
     results.set_display(fa, {"Slice Axis": "X", "Slice Position": 0.2, "Glyph Size": 0.5})
@@ -113,8 +110,8 @@ def test_display_settings_belong_to_each_result(blender, fast_settings):
     assert results.display_settings(fa)["Slice Axis"] == "X"
 
 
-def test_results_follow_the_source_when_moved(cube, fast_settings):
-    compute_field(bpy.context, cube, fast_settings)
+def test_results_follow_the_source_when_moved(computed_cube):
+    cube = computed_cube
     field = results.field_object(cube)
     results.set_display(field, ALL_FRAMES)
     before = glyph_bars(field)[0]
@@ -131,27 +128,44 @@ def test_results_follow_the_source_when_moved(cube, fast_settings):
     np.testing.assert_allclose(after, expected, atol=1e-4)
 
 
-def test_results_survive_a_rename_and_a_user_collection_is_left_alone(cube, fast_settings):
+def test_results_survive_a_rename(computed_cube):
+    cube = computed_cube
+    coll = results.find_results(cube)
+    cube.name = "Renamed"
+    coll.name = "Someone renamed this too"
+    assert results.find_results(cube) == coll
+    bpy.context.view_layer.objects.active = results.field_object(cube)  # a result selects its source
+    assert bpy.ops.framefield.clear() == {'FINISHED'}
+    assert results.find_results(cube) is None and "Someone renamed this too" not in bpy.data.collections
+    assert results.find_results(bpy.data.objects["Cube.001"]) is not None  # the other result stays
+
+
+def test_operator_builds_and_a_user_collection_is_left_alone(cube, fast_settings):
     user = bpy.data.collections.new("FrameField Cube")  # a user's collection with "our" name
     bpy.context.scene.collection.children.link(user)
-    coll, _ = compute_field(bpy.context, cube, fast_settings)
-    assert coll != user and len(user.objects) == 0
-    cube.name = "Renamed"
-    assert results.find_results(cube) == coll
+    props = bpy.context.scene.framefield
+    props.edge_length_fac = fast_settings.edge_length_fac
+    props.max_iterations = fast_settings.max_iterations
+    assert bpy.ops.framefield.compute() == {'FINISHED'}
+    coll = results.find_results(cube)
+    assert coll is not None and coll != user and len(user.objects) == 0
+    field = results.field_object(cube)
+    assert "tetrahedralize" in field["framefield_report"] and "build" in field["framefield_report"]
     assert bpy.ops.framefield.clear() == {'FINISHED'}
     assert results.find_results(cube) is None
-    coll2, _ = compute_field(bpy.context, cube, fast_settings)
-    coll3, _ = compute_field(bpy.context, cube, fast_settings)  # replaces, does not pile up
-    assert results.find_results(cube) == coll3
-    assert [c for c in bpy.data.collections if c != user] == [coll3]
-    assert user.name == "FrameField Cube" and len(user.objects) == 0
+    assert not [o for o in bpy.data.objects if "framefield_role" in o]
+    assert not [m for m in bpy.data.materials if "framefield_asset" in m]
+    assert not bpy.data.node_groups
+    assert list(bpy.data.collections) == [user] and user.name == "FrameField Cube"
 
 
-def test_source_unchanged_and_rerun_replaces(cube, fast_settings):
+def test_source_unchanged_rerun_replaces_and_reuses_the_tet_mesh(cube, fast_settings):
+    from framefield_addon.compute import format_summary, summary
     mod = cube.modifiers.new("Bevel", 'BEVEL')
     mod.width = 0.2
     before = _mesh_state(cube)
-    compute_field(bpy.context, cube, fast_settings)
+    _, first = compute_field(bpy.context, cube, fast_settings)
+    assert not first["tet_mesh_reused"]
     fast_settings.seed = 3
     coll, data = compute_field(bpy.context, cube, fast_settings)
     after = _mesh_state(cube)
@@ -165,6 +179,16 @@ def test_source_unchanged_and_rerun_replaces(cube, fast_settings):
     # The bevelled (evaluated) surface was solved: frames reach the bevelled corners only.
     corner = np.array(cube.matrix_world) @ np.array([1.0, 1.0, 1.0, 1.0])
     assert np.linalg.norm(np.asarray(data["vertices"]) - corner[:3], axis=1).min() > 0.05
+    # Same surface and tet size: the tets of the previous result were reused (fTetWild would
+    # give different ones), so the two fields can be compared vertex by vertex.
+    assert data["tet_mesh_reused"]
+    np.testing.assert_array_equal(data["vertices"], first["vertices"])
+    assert "tet mesh of the previous result reused" in format_summary(summary(data))
+    # An edited surface is tetrahedralized afresh.
+    cube.data.vertices[0].co.x += 0.1
+    cube.data.update()
+    _, third = compute_field(bpy.context, cube, fast_settings)
+    assert not third["tet_mesh_reused"]
 
 
 def test_prism_curve_is_smooth_red_and_in_the_legend(prism):
@@ -193,10 +217,7 @@ def test_prism_curve_is_smooth_red_and_in_the_legend(prism):
     red = bpy.data.materials["FrameField Singular valence3"].diffuse_color
     assert red[0] > 0.8 and red[1] < 0.2 and red[2] < 0.2
 
-
-def test_curve_min_length_and_clip_change_the_tubes(prism):
-    compute_field(bpy.context, prism, Settings(edge_length_fac=0.12, max_iterations=40))
-    field = results.field_object(prism)
+    # Curve Min Length and Clip Curves change the tubes the modifier draws.
     results.set_display(field, {"Show Glyphs": False})
 
     def tube_vertices():
@@ -210,21 +231,6 @@ def test_curve_min_length_and_clip_change_the_tubes(prism):
     results.set_display(field, {"Clip Curves": False, "Curve Min Length": 1e5})
     assert tube_vertices() == 0
     assert all(count == 0 for _, count, _ in results.curve_legend(prism))
-
-
-def test_operator_execute_reports_and_builds(cube, fast_settings):
-    props = bpy.context.scene.framefield
-    props.edge_length_fac = fast_settings.edge_length_fac
-    props.max_iterations = fast_settings.max_iterations
-    assert bpy.ops.framefield.compute() == {'FINISHED'}
-    assert results.find_results(cube) is not None
-    field = results.field_object(cube)
-    assert "tetrahedralize" in field["framefield_report"] and "build" in field["framefield_report"]
-    assert bpy.ops.framefield.clear() == {'FINISHED'}
-    assert results.find_results(cube) is None
-    assert not [o for o in bpy.data.objects if "framefield_role" in o]
-    assert not [m for m in bpy.data.materials if "framefield_asset" in m]
-    assert not bpy.data.node_groups
 
 
 def test_odeco_scales_and_progress_lines(cube, fast_settings):
@@ -261,21 +267,6 @@ def test_refine_setting_reaches_the_solver(prism):
     # The second run reused the first one's tet mesh (same surface, same tet size).
     assert plain["tet_mesh_reused"]
     np.testing.assert_array_equal(plain["tets"], refined["tets"])
-
-
-def test_rerun_on_an_edited_surface_tetrahedralizes_afresh(cube, fast_settings):
-    from framefield_addon.compute import format_summary, summary
-    _, first = compute_field(bpy.context, cube, fast_settings)
-    assert not first["tet_mesh_reused"]
-    fast_settings.seed, fast_settings.method = 4, "rtr"
-    _, second = compute_field(bpy.context, cube, fast_settings)
-    assert second["tet_mesh_reused"]
-    np.testing.assert_array_equal(second["vertices"], first["vertices"])
-    assert "tet mesh of the previous result reused" in format_summary(summary(second))
-    cube.data.vertices[0].co.x += 0.1
-    cube.data.update()
-    _, third = compute_field(bpy.context, cube, fast_settings)
-    assert not third["tet_mesh_reused"]
 
 
 def test_suzanne_with_default_settings(blender):

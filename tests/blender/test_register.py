@@ -3,7 +3,6 @@
 import bpy
 
 import framefield_addon
-from framefield_addon.compute import compute_field
 
 
 def _handler_count():
@@ -71,10 +70,9 @@ def test_every_property_has_a_tooltip(blender):
     assert sum(n.type == 'FRAME' for n in tree.nodes) >= 3
 
 
-def test_results_stay_as_user_data_after_unregister(cube, fast_settings):
-    coll, data = compute_field(bpy.context, cube, fast_settings)
+def test_results_stay_as_user_data_after_unregister(computed_cube):
     framefield_addon.unregister()
-    assert coll.name in bpy.data.collections
+    assert "framefield_source" in bpy.data.collections["FrameField Cube"]
     field = bpy.data.objects["FrameField Cube"]
     mod = field.modifiers["FrameField"]
     assert mod.node_group is not None and mod.node_group.users >= 1
