@@ -50,7 +50,7 @@ INPUTS = {
     "Clip Curves": ("NodeSocketBool", False, None, None, "Draw only the part of the curves inside the slab"),
     "Curve Min Length": ("NodeSocketFloat", 2.0, 0.0, 1e6,
                          "Hide singular curves shorter than this many mean tet edges"),
-    "Curve Radius": ("NodeSocketFloat", 0.15, 0.0, 100.0,
+    "Curve Radius": ("NodeSocketFloat", 0.2, 0.0, 100.0,
                      "Tube radius in mean tet edges (irregular curves: half)"),
     "Tet Edge": ("NodeSocketFloat", 1.0, 0.0, 1e12, "Mean tet edge length of this result: the unit of the sizes"),
     "Valence 3 Curves": ("NodeSocketObject", None, None, None, "Curve object with the valence 3 singular curves"),

@@ -6,8 +6,9 @@ With the bpy module:
     python scripts/batch.py [--input model.obj|.stl|.ply|.blend] [--object NAME] [options]
                             [--output out.blend] [--render out.png]
 
-Without --input (and without a .blend opened by Blender) a triangular prism is used; its
-octahedral field has one valence-3 singular curve along the prism axis.
+Without --input (and without a .blend opened by Blender) a built-in model is used (--model): a
+triangular prism, whose octahedral field has one valence-3 singular curve along the prism axis,
+a triangular and a pentagonal prism side by side (valence 3 and valence 5), or Suzanne.
 Options: --variety, --method, --seed, --tet-size (edge length / bbox diagonal),
 --max-iterations, --max-tets, --glyph-size (bar length / local tet spacing), --density,
 --slice-axis, --render-engine WORKBENCH|CYCLES, --resolution W H.
@@ -65,6 +66,10 @@ def parse_args(argv):
     parser = argparse.ArgumentParser(prog="batch.py", description="FrameField batch computation")
     parser.add_argument("--input", help="mesh (.obj/.stl/.ply) or .blend to load")
     parser.add_argument("--object", help="name of the mesh object (default: the only/active mesh)")
+    parser.add_argument("--model", choices=("prism", "prisms", "suzanne"), default="prism",
+                        help="built-in model used without --input: a triangular prism (one valence-3 "
+                             "curve), a triangular and a pentagonal prism (valence 3 and 5), or "
+                             "Blender's Suzanne (an open surface, filled by the solver)")
     parser.add_argument("--variety", default="octahedral", choices=VARIETIES)
     parser.add_argument("--method", default="mmbo+rtr", choices=METHODS)
     parser.add_argument("--seed", type=_seed, default=0)
@@ -136,14 +141,23 @@ def pick_object(bpy, name):
     return meshes[0]
 
 
-def _frame_camera(bpy, camera, points, margin=1.08):
-    """Aim the camera along its current rotation so the points fill the frame (with a margin)."""
+def _frame_camera(camera, points, aspect, margin=1.06):
+    """Place the camera (keeping its rotation) so the points fill the frame with a small margin."""
+    import numpy as np
     from mathutils import Vector
 
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    location, _ = camera.camera_fit_coords(depsgraph, [c for p in points for c in p])
-    center = sum((Vector(p) for p in points), Vector()) / len(points)
-    camera.location = center + (Vector(location) - center) * margin
+    rotation = np.array(camera.rotation_euler.to_matrix())
+    right, up, back = rotation[:, 0], rotation[:, 1], rotation[:, 2]
+    pts = np.asarray([tuple(p) for p in points], dtype=np.float64)
+    x, y = pts @ right, pts @ up
+    centre = pts.mean(axis=0)
+    centre += right * (0.5 * (x.max() + x.min()) - centre @ right) + up * (0.5 * (y.max() + y.min()) - centre @ up)
+    rel = pts - centre
+    x, y, z = rel @ right, rel @ up, rel @ back
+    half = camera.data.angle / 2  # the angle of the larger image side (sensor fit AUTO)
+    tx, ty = (np.tan(half), np.tan(half) / aspect) if aspect >= 1 else (np.tan(half) * aspect, np.tan(half))
+    distance = max(np.max(np.abs(x) / tx + z), np.max(np.abs(y) / ty + z)) * margin
+    camera.location = Vector(centre + back * distance)
 
 
 def render_preview(bpy, obj, path, engine, resolution):
@@ -158,16 +172,19 @@ def render_preview(bpy, obj, path, engine, resolution):
     from framefield_addon.solver_lib.atomic_files import atomic_path
 
     scene = bpy.context.scene
-    corners = [obj.matrix_world @ Vector(c) for c in obj.bound_box]
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    evaluated = obj.evaluated_get(depsgraph)
+    corners = [evaluated.matrix_world @ v.co for v in evaluated.data.vertices] or \
+        [obj.matrix_world @ Vector(c) for c in obj.bound_box]
     cam_data = bpy.data.cameras.new("FrameField Preview Camera")
-    cam_data.lens = 60
+    cam_data.lens = 85
     camera = bpy.data.objects.new("FrameField Preview Camera", cam_data)
     scene.collection.objects.link(camera)
-    camera.rotation_euler = Vector((0.55, -1.0, 0.8)).normalized().to_track_quat('Z', 'Y').to_euler()
+    camera.rotation_euler = Vector((0.35, -1.0, 1.0)).normalized().to_track_quat('Z', 'Y').to_euler()
     scene.camera = camera
     scene.render.resolution_x, scene.render.resolution_y = resolution
     scene.render.resolution_percentage = 100
-    _frame_camera(bpy, camera, corners)
+    _frame_camera(camera, corners, resolution[0] / resolution[1])
     helpers = [camera]
 
     ghost_mesh = bpy.data.meshes.new_from_object(obj.evaluated_get(bpy.context.evaluated_depsgraph_get()))
@@ -176,7 +193,8 @@ def render_preview(bpy, obj, path, engine, resolution):
     ghost_mat = bpy.data.materials.new("FrameField Preview Ghost")
     ghost_mat.diffuse_color = (0.55, 0.6, 0.7, 0.12)
     ghost_mat.surface_render_method = 'BLENDED'
-    ghost_mat.use_nodes = True
+    if ghost_mat.node_tree is None:
+        ghost_mat.use_nodes = True
     bsdf = ghost_mat.node_tree.nodes.get("Principled BSDF")
     if bsdf is not None:
         bsdf.inputs["Base Color"].default_value = (0.55, 0.6, 0.7, 1.0)
@@ -185,6 +203,18 @@ def render_preview(bpy, obj, path, engine, resolution):
     ghost_mesh.materials.append(ghost_mat)
     scene.collection.objects.link(ghost)
     helpers.append(ghost)
+    # Its edges, thin and dark, so the shape reads through the transparency.
+    outline = bpy.data.objects.new("FrameField Preview Outline", ghost_mesh)
+    outline.matrix_world = obj.matrix_world
+    wire = outline.modifiers.new("Edges", 'WIREFRAME')
+    wire.thickness = 0.003 * max(obj.dimensions.length, 1e-9) / max(max(obj.scale), 1e-12)
+    wire.use_replace = True
+    wire.material_offset = 1
+    outline_mat = bpy.data.materials.new("FrameField Preview Outline")
+    outline_mat.diffuse_color = (0.25, 0.27, 0.3, 1.0)
+    ghost_mesh.materials.append(outline_mat)
+    scene.collection.objects.link(outline)
+    helpers.append(outline)
     if engine == "CYCLES":
         light_data = bpy.data.lights.new("FrameField Preview Light", 'SUN')
         light_data.energy = 4.0
@@ -219,13 +249,15 @@ def render_preview(bpy, obj, path, engine, resolution):
             bpy.ops.render.render(write_still=True)
     finally:
         obj.hide_render = was_hidden
+        datablocks = {h.data.name: h.data for h in helpers if h.data is not None}
         for helper in helpers:
-            data = helper.data
             bpy.data.objects.remove(helper)
+        for data in datablocks.values():
             for collection in (bpy.data.meshes, bpy.data.cameras, bpy.data.lights):
-                if data is not None and data in collection.values():
+                if data in collection.values():
                     collection.remove(data)
         bpy.data.materials.remove(ghost_mat)
+        bpy.data.materials.remove(outline_mat)
     return path
 
 
@@ -254,7 +286,12 @@ def run(argv):
         framefield_addon.register()
 
     if not args.input and not args.object and not bpy.data.filepath:
-        demo.add_triangular_prism(bpy.context)
+        if args.model == "suzanne":
+            bpy.ops.mesh.primitive_monkey_add()
+        elif args.model == "prisms":
+            demo.add_prism_pair(bpy.context)
+        else:
+            demo.add_triangular_prism(bpy.context)
     obj = pick_object(bpy, args.object)
     bpy.context.view_layer.objects.active = obj
 

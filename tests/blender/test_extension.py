@@ -127,9 +127,14 @@ def test_zip_installs_enables_and_runs(built_zip, tmp_path):
         assert module.job.solver_parent_directory() == str(installed)  # its own solver copy
 
         bpy.ops.mesh.primitive_cube_add()
+        # Scene settings the user has not set come from the add-on preferences.
+        prefs = bpy.context.preferences.addons["bl_ext.ff_test_repo.framefield"].preferences
+        prefs.edge_length_fac, prefs.max_iterations, prefs.method = 0.3, 10, "rtr"
         props = bpy.context.scene.framefield
-        props.edge_length_fac, props.max_iterations = 0.3, 10
+        props.seed = 2
         assert bpy.ops.framefield.compute() == {'FINISHED'}
+        assert (props.edge_length_fac, props.max_iterations, props.method, props.seed) == (
+            pytest.approx(0.3), 10, "rtr", 2)
         assert "FrameField Cube" in bpy.data.collections
         assert bpy.data.objects["FrameField Cube"].modifiers["FrameField"].node_group
         assert bpy.ops.framefield.clear() == {'FINISHED'}

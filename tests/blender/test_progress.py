@@ -1,0 +1,45 @@
+"""Per-stage progress from the worker's progress lines (job.StageClock), with a fake clock."""
+
+from framefield_addon.job import StageClock
+
+
+class FakeClock:
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self):
+        return self.now
+
+
+def _line(stage, iteration=0):
+    return {"stage": stage, "iteration": iteration, "energy": None, "tau": None}
+
+
+def test_each_stage_has_its_own_time_and_progress():
+    clock = FakeClock()
+    stages = StageClock(iteration_cap=100, clock=clock)
+    assert stages.fraction() is None and "starting" in stages.text()
+    stages.update(_line("start"))
+    clock.now = 1.0
+    stages.update(_line("tetrahedralize"))
+    assert stages.fraction() is None  # no iterations: no bar, only its elapsed time
+    clock.now = 31.0
+    assert stages.text().startswith("tetrahedralize, 30.0 s")
+    stages.update(_line("operators"))
+    clock.now = 32.0
+    stages.update(_line("mmbo", 0))
+    clock.now = 35.0
+    stages.update(_line("mmbo", 25))
+    assert stages.fraction() == 0.25 and stages.text().startswith("mmbo 25/100, 3.0 s")
+    stages.update(_line("rtr", 5))
+    assert stages.fraction() == 0.05  # a new stage starts its own bar instead of jumping back
+    clock.now = 40.0
+    stages.update(_line("refine", 3))
+    assert stages.fraction() is None and stages.text().startswith("refine 3,")
+    stages.update(_line("rtr", 7))  # refinement rounds run RTR again: time adds up
+    clock.now = 42.0
+    assert stages.stage_seconds("tetrahedralize") == 30.0
+    assert stages.stage_seconds("mmbo") == 3.0
+    assert stages.stage_seconds("rtr") == 5.0 + 2.0
+    assert stages.stage_seconds("refine") == 0.0
+    assert "total 42 s" in stages.text()
