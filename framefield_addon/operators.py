@@ -198,7 +198,6 @@ class FRAMEFIELD_OT_export(bpy.types.Operator, ExportHelper):
     """Export the active object's frame field: the field (.npz), frames as text and singular curves (.obj)"""
     bl_idname = "framefield.export"
     bl_label = "Export Frame Field"
-    bl_options = {'PRESET'}
 
     filename_ext = ".npz"
     filter_glob: bpy.props.StringProperty(default="*.npz", options={'HIDDEN'})

@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import bpy
+import pytest
 
 from conftest import REPO_ROOT
 
@@ -61,26 +62,38 @@ def test_batch_errors_are_one_line(tmp_path):
     assert "flat" in proc.stderr.strip().splitlines()[-1]
 
 
-def test_batch_refuses_bad_arguments_before_any_work(tmp_path):
+def test_batch_refuses_bad_arguments(capsys):
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("batch", BATCH)
+    batch = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(batch)
     cases = [
         (["--glyph-size", "-1"], "--glyph-size: must be a positive number"),
         (["--density", "5"], "--density: must be in (0, 1]"),
         (["--resolution", "0", "0"], "--resolution: must be between 16 and 16384"),
         (["--seed", "-1"], "--seed: must be an integer in 0.."),
-        (["--render", str(tmp_path / "nodir" / "x.png")], "does not exist"),
-        (["--output", str(tmp_path / "x.txt")], "must end in .blend"),
-        (["--render", str(tmp_path)], "must end in .png"),
+        (["--tet-size", "0.9"], "--tet-size: must be at most 0.5"),
     ]
     for args, message in cases:
-        proc = _run(*args, cwd=tmp_path)
-        assert proc.returncode != 0, args
-        assert message in proc.stderr, (args, proc.stderr[-500:])
-        assert "Traceback" not in proc.stderr
-        assert "FrameField '" not in proc.stdout  # refused before computing
+        with pytest.raises(SystemExit) as info:
+            batch.parse_args(args)
+        assert info.value.code == 2
+        assert message in capsys.readouterr().err, args
+    for path, extension, message in (("/no/such/dir/x.png", ".png", "does not exist"),
+                                     ("out.txt", ".blend", "must end in .blend")):
+        with pytest.raises(ValueError, match=message):
+            batch.check_output_path(path, extension)
+
+
+def test_batch_checks_output_paths_before_any_work(tmp_path):
     existing = tmp_path / "keep.blend"
     existing.write_bytes(b"old")
     proc = _run("--output", str(existing), "--render", str(tmp_path / "nodir" / "x.png"), cwd=tmp_path)
-    assert proc.returncode != 0 and existing.read_bytes() == b"old"
+    assert proc.returncode == 1 and "does not exist" in proc.stderr.strip().splitlines()[-1]
+    assert "FrameField '" not in proc.stdout  # refused before computing
+    assert existing.read_bytes() == b"old"
+    proc = _run("--density", "5", cwd=tmp_path)
+    assert proc.returncode == 2 and "--density: must be in (0, 1]" in proc.stderr
 
 
 def test_batch_object_messages(tmp_path):

@@ -11,8 +11,19 @@ from framefield_addon import results
 from framefield_addon.compute import ComputeCancelled, InputError, WorkerError, compute_field
 
 
+@pytest.fixture(autouse=True)
+def private_temp_dir(tmp_path, monkeypatch):
+    """Temporary files of this process and its workers go to tmp_path (other processes on the
+    machine may create and remove framefield_* directories in /tmp meanwhile)."""
+    folder = tmp_path / "tmp"
+    folder.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(folder))
+    monkeypatch.setenv("TMPDIR", str(folder))
+    return folder
+
+
 def _framefield_temp_dirs():
-    return set(glob.glob(os.path.join(tempfile.gettempdir(), "framefield_*")))
+    return set(glob.glob(os.path.join(tempfile.gettempdir(), "framefield*")))
 
 
 def _datablock_counts():
@@ -161,3 +172,32 @@ def test_solver_rejecting_arguments_is_an_error(cube, fast_settings):
     with pytest.raises(WorkerError, match="no-such-method"):
         compute_field(bpy.context, cube, fast_settings)
     _assert_nothing_made(before, dirs)
+
+
+def test_make_solid_adds_a_closed_copy_and_keeps_the_source(blender):
+    import numpy as np
+    bpy.ops.mesh.primitive_monkey_add()
+    suzanne = blender.active_object
+    before = np.empty(len(suzanne.data.vertices) * 3)
+    suzanne.data.vertices.foreach_get("co", before)
+    blender.scene.framefield.edge_length_fac = 0.05
+    assert bpy.ops.framefield.make_solid() == {'FINISHED'}
+    solid = blender.active_object
+    assert solid != suzanne and solid.name == "Suzanne Solid"
+    after = np.empty(len(suzanne.data.vertices) * 3)
+    suzanne.data.vertices.foreach_get("co", after)
+    np.testing.assert_array_equal(before, after)
+    assert not suzanne.modifiers and not solid.modifiers
+    # The copy is closed: every edge has two faces.
+    import bmesh
+    bm = bmesh.new()
+    bm.from_mesh(solid.data)
+    assert all(edge.is_manifold for edge in bm.edges)
+    bm.free()
+
+
+def test_tet_count_estimate_grows_with_the_cube_of_the_inverse_tet_size(cube):
+    from framefield_addon.compute import Settings, estimate_tets
+    coarse = estimate_tets(bpy.context, cube, Settings(edge_length_fac=0.1))
+    fine = estimate_tets(bpy.context, cube, Settings(edge_length_fac=0.05))
+    assert coarse > 0 and 7.0 < fine / coarse < 9.0
