@@ -306,7 +306,16 @@ def run(argv):
     if args.slice_axis is not None:
         display["Slice Axis"] = args.slice_axis
     started = time.perf_counter()
-    coll, data = compute.compute_field(bpy.context, obj, settings, max_tets=args.max_tets, display=display)
+    stages = []
+
+    def progress(message):  # one line per stage, as it starts
+        stage = message.get("stage")
+        if stage and stage not in ("start", "log") and (not stages or stages[-1] != stage):
+            stages.append(stage)
+            print(f"  {time.perf_counter() - started:6.1f} s  {stage}", flush=True)
+
+    coll, data = compute.compute_field(bpy.context, obj, settings, progress=progress,
+                                       max_tets=args.max_tets, display=display)
     seconds = time.perf_counter() - started
     for warning in data["warnings"]:
         print(f"warning: {warning}")
