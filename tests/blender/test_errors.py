@@ -201,3 +201,10 @@ def test_tet_count_estimate_grows_with_the_cube_of_the_inverse_tet_size(cube):
     coarse = estimate_tets(bpy.context, cube, Settings(edge_length_fac=0.1))
     fine = estimate_tets(bpy.context, cube, Settings(edge_length_fac=0.05))
     assert coarse > 0 and 7.0 < fine / coarse < 9.0
+
+
+def test_tet_budget_reaches_the_solver(cube, fast_settings):
+    before, dirs = _datablock_counts(), _framefield_temp_dirs()
+    with pytest.raises(WorkerError, match="tets"):
+        compute_field(bpy.context, cube, fast_settings, max_tets=10)
+    _assert_nothing_made(before, dirs)

@@ -43,3 +43,15 @@ def test_each_stage_has_its_own_time_and_progress():
     assert stages.stage_seconds("rtr") == 5.0 + 2.0
     assert stages.stage_seconds("refine") == 0.0
     assert "total 42 s" in stages.text()
+
+
+def test_energy_colours_are_a_log_ramp_over_four_decades():
+    import numpy as np
+    from framefield_addon.results import log_ramp, ramp
+    values = np.array([0.0, 1e-6, 1e-4, 1e-3, 1e-2, 1e-1, 1.0]) * 250.0
+    colors = log_ramp(values)
+    np.testing.assert_allclose(colors[[0, 1, 2]], np.repeat(ramp([0.0]), 3, axis=0))  # below 1e-4 x max
+    np.testing.assert_allclose(colors[-1], ramp([1.0])[0])
+    np.testing.assert_allclose(colors[4], ramp([0.5])[0])  # 1e-2 x max: half-way on the log scale
+    brightness = colors[:, :3].sum(axis=1)
+    assert np.all(np.diff(brightness[2:]) > 0)
