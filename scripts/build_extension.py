@@ -154,11 +154,19 @@ def download_wheels(platforms, requirements, target):
             parts = name.split("-")
             if name.endswith(".whl") and canonical(parts[0]) + "-" + parts[1] in wanted:
                 paths.add(os.path.join(folder, name))
-    # A pure-Python wheel downloaded for several platforms is bundled once.
+    return unique_wheels(paths), missing
+
+
+def unique_wheels(paths):
+    """Wheel paths with each file name once and no macOS single-architecture wheel of a release
+    that also has a universal2 wheel (both would land in the macos-x64 package)."""
     unique = {}
     for path in sorted(paths):
         unique.setdefault(os.path.basename(path), path)
-    return sorted(unique.values()), missing
+    universal = {tuple(name.split("-")[:2]) for name in unique if "universal2" in name}
+    return sorted(path for name, path in unique.items()
+                  if not (tuple(name.split("-")[:2]) in universal and "macosx" in name
+                          and "universal2" not in name))
 
 
 def blender_ext_script():

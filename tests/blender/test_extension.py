@@ -83,6 +83,17 @@ def test_split_platform_build_validates_with_wheels(tmp_path):
         build.validate(path)
 
 
+def test_one_wheel_per_release_and_platform():
+    build = _build_module()
+    paths = ["/a/linux-x64/pkg-1.0-py3-none-any.whl", "/a/windows-x64/pkg-1.0-py3-none-any.whl",
+             "/a/macos-arm64/cv-1.7-cp311-cp311-macosx_10_9_universal2.whl",
+             "/a/macos-x64/cv-1.7-cp311-cp311-macosx_10_9_x86_64.whl",
+             "/a/linux-x64/cv-1.7-cp311-cp311-manylinux_2_17_x86_64.whl"]
+    names = [os.path.basename(p) for p in build.unique_wheels(paths)]
+    assert sorted(names) == ["cv-1.7-cp311-cp311-macosx_10_9_universal2.whl",
+                             "cv-1.7-cp311-cp311-manylinux_2_17_x86_64.whl", "pkg-1.0-py3-none-any.whl"]
+
+
 def test_validator_rejects_an_overlong_permission(built_zip, tmp_path):
     build = _build_module()
     bad = tmp_path / "bad.zip"
