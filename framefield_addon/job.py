@@ -142,6 +142,7 @@ class WorkerJob:
         self._stderr = []
         self._threads = []
         self.last_progress = None
+        self.surface_key = ""  # compute.surface_key of the input, stored with the result
 
     # -- lifecycle -----------------------------------------------------------------------
     def start(self):
