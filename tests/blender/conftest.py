@@ -20,10 +20,6 @@ def blender():
     bpy.ops.wm.read_factory_settings(use_empty=True)
     framefield_addon.register()
     yield bpy.context
-    from framefield_addon import results
-    for coll in list(bpy.data.collections):  # also deletes the cached field files
-        if "framefield_source" in coll:
-            results.clear_results(coll["framefield_source"])
     if hasattr(bpy.types.Scene, "framefield"):
         framefield_addon.unregister()
 
@@ -38,8 +34,41 @@ def fast_settings():
 @pytest.fixture
 def cube(blender):
     """Active 2x2x2 cube mesh object, rotated and moved so world space differs from local."""
-    bpy.ops.mesh.primitive_cube_add(size=2.0, location=(0.5, -0.25, 1.0), rotation=(0.3, 0.2, 0.1))
-    return blender.active_object
+    return _add_cube()
+
+
+def _add_cube(location=(0.5, -0.25, 1.0)):
+    bpy.ops.mesh.primitive_cube_add(size=2.0, location=location, rotation=(0.3, 0.2, 0.1))
+    return bpy.context.active_object
+
+
+@pytest.fixture(scope="session")
+def computed_cubes_file(tmp_path_factory):
+    """A .blend with two computed cubes ("Cube", "Cube.001"), made once per session."""
+    from framefield_addon.compute import Settings, compute_field
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    framefield_addon.register()
+    try:
+        for location in ((0.5, -0.25, 1.0), (4.0, 0.0, 0.0)):
+            compute_field(bpy.context, _add_cube(location), Settings(edge_length_fac=0.25, max_iterations=15))
+        path = tmp_path_factory.mktemp("computed") / "cubes.blend"
+        bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    finally:
+        framefield_addon.unregister()
+    return path
+
+
+@pytest.fixture
+def computed_cube(blender, computed_cubes_file):
+    """The computed "Cube" of computed_cubes_file, opened afresh (results included)."""
+    bpy.ops.wm.open_mainfile(filepath=str(computed_cubes_file))
+    return bpy.data.objects["Cube"]
+
+
+def solved_arrays(source):
+    """The solver arrays packed in source's result (what compute_field returned as data)."""
+    from framefield_addon import results
+    return results.unpack_field(results.field_object(source))
 
 
 @pytest.fixture
@@ -48,11 +77,40 @@ def prism(blender):
     return add_triangular_prism(blender)
 
 
-def glyph_instances(glyph_obj):
-    """(translations (k,3), 3x3 parts (k,3,3)) of the evaluated glyph instances of glyph_obj."""
+def glyph_bars(field_obj):
+    """Bars drawn by a field object's modifier, in world space.
+
+    Returns (centres (k,3), unit directions (k,3), lengths (k,), widths (k,), colours (k,4)).
+    The modifier realizes one cube (eight vertices, in order) per bar.
+    """
     import numpy as np
     depsgraph = bpy.context.evaluated_depsgraph_get()
-    mats = [np.array(inst.matrix_world) for inst in depsgraph.object_instances
-            if inst.is_instance and inst.parent is not None and inst.parent.original == glyph_obj]
-    mats = np.array(mats).reshape(-1, 4, 4)
-    return mats[:, :3, 3], mats[:, :3, :3]
+    evaluated = field_obj.evaluated_get(depsgraph)
+    mesh = evaluated.data
+    n = len(mesh.vertices)
+    co = np.empty(n * 3)
+    mesh.vertices.foreach_get("co", co)
+    matrix = np.array(field_obj.matrix_world)
+    co = co.reshape(-1, 3) @ matrix[:3, :3].T + matrix[:3, 3]
+    colors = np.zeros(n * 4, dtype=np.float32)
+    if "glyph_color" in mesh.attributes:
+        mesh.attributes["glyph_color"].data.foreach_get("color", colors)
+    colors = colors.reshape(-1, 4)
+    # Glyph cubes have 8 vertices each, in order; curve tubes have glyph_color 0.
+    is_bar = np.any(colors[:, :3] > 0, axis=1)
+    bars = int(np.count_nonzero(is_bar)) // 8
+    cubes = co[is_bar].reshape(bars, 8, 3)
+    centres = cubes.mean(axis=1)
+    offsets = cubes - centres[:, None]
+    _, s, vt = np.linalg.svd(offsets)
+    # A cube's 8 corners: singular values 2*sqrt(2)*half-extent along each principal axis.
+    extents = s / np.sqrt(2.0)
+    return centres, vt[:, 0, :], extents[:, 0], extents[:, 2], colors[is_bar][::8]
+
+
+def bar_axes(directions, rotations):
+    """(k,) index of the frame axis (column of rotations (k,3,3)) each bar direction lies along,
+    and (k,) |cos| of the angle to it."""
+    import numpy as np
+    cosines = np.abs(np.einsum("ki,kij->kj", directions, rotations))
+    return cosines.argmax(axis=1), cosines.max(axis=1)
