@@ -1,0 +1,152 @@
+"""Frame field -> hex mesh: per-tet frames, cut, seamless map, rounding, extraction, quality."""
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..rotations import check_rotations
+from . import cut as cut_mod
+from .extract import extract_hexes
+from .parametrization import build_problem
+from .quality import quality_stats, scaled_jacobians
+from .rounding import round_map
+from .tet_frames import (EDGE_TYPE_NAMES, GROUP, classify_edges, edge_holonomy, edge_stars,
+                         face_matchings, tet_frames)
+
+__all__ = ["HexMeshResult", "hex_mesh", "default_hex_size"]
+
+
+@dataclass
+class HexMeshResult:
+    """A hex mesh and how it was made.
+
+    vertices (n, 3), hexes (k, 8) VTK / Medit order, scaled_jacobian (k, 8) per corner,
+    corner_uv (m, 4, 3) the rounded map per tet corner, singular_edges (s, 2) vertex pairs of the
+    tet mesh's singular edges with singular_edge_types (s,) str, report (JSON-ready dict),
+    stage_seconds (dict).
+    """
+
+    vertices: np.ndarray
+    hexes: np.ndarray
+    scaled_jacobian: np.ndarray
+    corner_uv: np.ndarray
+    singular_edges: np.ndarray
+    singular_edge_types: np.ndarray
+    report: dict = field(default_factory=dict)
+    stage_seconds: dict = field(default_factory=dict)
+
+
+def default_hex_size(mesh):
+    """Mean edge length of the tet mesh."""
+    e = mesh.edges
+    return float(np.linalg.norm(mesh.vertices[e[:, 1]] - mesh.vertices[e[:, 0]], axis=1).mean())
+
+
+def _face_edge_ids(mesh):
+    n = mesh.n_vertices
+    keys = mesh.edges[:, 0] * n + mesh.edges[:, 1]
+    f = mesh.faces
+    pairs = np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [0, 2]]], axis=1)
+    return np.searchsorted(keys, pairs[..., 0] * n + pairs[..., 1])
+
+
+def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.25, progress=None):
+    """Hex mesh guided by a vertex frame field.
+
+    Parameters
+    ----------
+    mesh : tetmesh.TetMesh
+    rotations : (n, 3, 3) frame per vertex (columns are axes), e.g. ``FieldResult.rotations``
+    hex_size : float, target hex edge length h (default: :func:`default_hex_size`)
+    batch_fraction : float in (0, 1], share of far-from-integer forms rounded per re-solve
+    progress : callable(stage: str) or None, called as each stage starts (may raise to cancel)
+
+    Returns
+    -------
+    HexMeshResult
+    """
+    rotations = check_rotations(rotations, "rotations")
+    if rotations.shape != (mesh.n_vertices, 3, 3):
+        raise ValueError(f"rotations must have shape ({mesh.n_vertices}, 3, 3), got {rotations.shape}")
+    if hex_size is None:
+        hex_size = default_hex_size(mesh)
+    hex_size = float(hex_size)
+    if not np.isfinite(hex_size) or hex_size <= 0:
+        raise ValueError(f"hex_size must be a positive number, got {hex_size}")
+    if not 0 < batch_fraction <= 1:
+        raise ValueError(f"batch_fraction must be in (0, 1], got {batch_fraction}")
+    if mesh.bbox_diagonal / hex_size > 400:
+        raise ValueError(f"hex_size {hex_size:g} is too small for a domain of diagonal {mesh.bbox_diagonal:g}")
+    seconds = {}
+    report = {"hex_size": hex_size}
+
+    def stage(name):
+        if progress is not None:
+            progress(name)
+        seconds[name] = time.perf_counter()
+
+    def end(name):
+        seconds[name] = time.perf_counter() - seconds[name]
+
+    stage("frames")
+    frames = tet_frames(mesh.tets, rotations)
+    matching = face_matchings(frames, mesh.face_tets)
+    stars = edge_stars(mesh)
+    holonomy = edge_holonomy(stars, mesh.face_tets, matching)
+    end("frames")
+
+    stage("cut")
+    centroids = mesh.vertices[mesh.tets].mean(axis=1)
+    cut = cut_mod.comb(centroids, mesh.face_tets, matching)
+    n_tree_cut = int(cut.cut.sum())
+    cut = cut_mod.reduce_cut(cut, _face_edge_ids(mesh), stars.interior & (holonomy == 0))
+    combed = frames @ GROUP[cut.combing]
+    combed_holonomy = edge_holonomy(stars, mesh.face_tets, cut.matching)
+    types, axis = classify_edges(mesh.vertices, combed, stars, combed_holonomy)
+    singular = np.flatnonzero(types > 0)
+    on_axis = singular[axis[singular] >= 0]
+    sing_rows = np.stack([stars.start_node[on_axis] // 6, stars.edges[on_axis, 0], stars.edges[on_axis, 1],
+                          axis[on_axis]], axis=1)
+    report["cut_faces"] = {"spanning_tree_complement": n_tree_cut, "reduced": int(cut.cut.sum())}
+    report["singular_edges"] = {name: int(np.count_nonzero(types == i)) for i, name in enumerate(EDGE_TYPE_NAMES) if i}
+    report["singular_edges_off_axis"] = int(len(singular) - len(on_axis))
+    end("cut")
+
+    stage("parametrization")
+    problem = build_problem(mesh, combed, cut, hex_size=hex_size, singular_edges=sing_rows)
+    x0, _, res0, it0 = problem.solve()
+    det0 = np.linalg.det(problem.jacobians(x0))
+    report["parametrization"] = {"unknowns": int(problem.A.shape[1]), "constraints": int(problem.C.shape[0]),
+                                 "integer_forms": int(problem.forms.shape[0]), "residual": res0,
+                                 "iterations": int(it0), "flipped_tets": int(np.count_nonzero(det0 <= 0))}
+    end("parametrization")
+
+    stage("rounding")
+    rounded = round_map(problem, x0, batch_fraction=batch_fraction)
+    x = rounded.x
+    det = np.linalg.det(problem.jacobians(x))
+    report["rounding"] = {"rounds": rounded.rounds, "residual": rounded.residual,
+                          "form_error": rounded.form_error, "flipped_tets": int(np.count_nonzero(det <= 0))}
+    end("rounding")
+
+    stage("extraction")
+    F = len(mesh.faces)
+    face_R = np.broadcast_to(np.eye(3), (F, 3, 3)).copy()
+    face_t = np.zeros((F, 3))
+    face_R[problem.cut_faces] = problem.cut_rotation
+    tr = problem.translations(x)
+    snapped = np.abs(tr - np.rint(tr)) <= 1e-6
+    face_t[problem.cut_faces] = np.where(snapped, np.rint(tr), tr)
+    corner_uv = x[problem.groups]
+    ext = extract_hexes(mesh, corner_uv, face_R, face_t)
+    sj = scaled_jacobians(ext.vertices, ext.hexes)
+    report["extraction"] = {"skipped_cells": ext.skipped, "non_manifold_faces": ext.non_manifold_faces,
+                            "non_integer_translations": int(np.count_nonzero(~snapped.all(axis=1)))}
+    report["quality"] = quality_stats(sj)
+    end("extraction")
+    report["seconds"] = {k: round(v, 3) for k, v in seconds.items()}
+    return HexMeshResult(vertices=ext.vertices, hexes=ext.hexes, scaled_jacobian=sj, corner_uv=corner_uv,
+                         singular_edges=stars.edges[singular], singular_edge_types=np.array(
+                             [EDGE_TYPE_NAMES[c] for c in types[singular]], dtype="<U9").reshape(-1),
+                         report=report, stage_seconds=seconds)

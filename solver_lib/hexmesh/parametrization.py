@@ -1,0 +1,240 @@
+"""Seamless parametrization: a map per tet corner guided by the combed frames.
+
+Unknowns are the parameter values ``x`` (N, 3) of corner groups: the corners of one vertex that
+are glued through non-cut faces share a variable (constraints eliminated by identification). The
+map is linear on each tet, ``u_t(p) = sum_k lambda_k(p) x[group[t, k]]``, and minimizes
+
+    sum_t vol_t |grad u_t - F_t^T / h|_F^2
+
+(F_t the combed frame, h the hex size) subject to linear constraints ``C x = d``:
+
+* each cut face f with tets (t0, t1) carries a transition ``u_t1 = R_f u_t0 + t_f`` with ``R_f`` its
+  combed matching; ``t_f`` is eliminated, leaving the rotated edge-vector equations;
+* on each boundary face the coordinate along the frame axis closest to the normal is constant.
+
+Singular edges follow a rotation axis by the transition equations around them. The integer
+conditions (translations, the two transverse coordinates of singular vertices, the boundary
+coordinates) are linear forms ``L x`` handled by :mod:`rounding`.
+
+Constrained least squares with redundant constraints (they are: e.g. a boundary patch repeats its
+plane on every face) is solved by the method of multipliers on one sparse factorization of
+``A^T A + rho C^T C``; it ends with ``|C x - d|_inf`` below a tolerance, so constraints hold
+exactly up to that tolerance, not as a penalty.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.csgraph as csgraph
+import scipy.sparse.linalg as spla
+
+from ..fem import barycentric_gradients
+from .tet_frames import GROUP
+
+__all__ = ["SeamlessProblem", "corner_groups", "build_problem", "FORM_KINDS"]
+
+FORM_KINDS = ("translation", "singular", "boundary")
+
+
+def _local_index(tets, t, v):
+    """Local index (0..3) of global vertex v (k,) in tets t (k,)."""
+    return np.argmax(tets[t] == v[:, None], axis=1)
+
+
+def corner_groups(tets, faces, face_tets, glued):
+    """Group id (m, 4) of each tet corner: corners of a vertex joined through glued faces.
+
+    glued : (F,) bool, interior faces without a transition. Returns (groups, n_groups).
+    """
+    m = len(tets)
+    f = np.flatnonzero(glued)
+    t0, t1 = face_tets[f, 0], face_tets[f, 1]
+    rows, cols = [], []
+    for c in range(3):
+        v = faces[f, c]
+        rows.append(4 * t0 + _local_index(tets, t0, v))
+        cols.append(4 * t1 + _local_index(tets, t1, v))
+    rows, cols = np.concatenate(rows), np.concatenate(cols)
+    graph = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(4 * m, 4 * m))
+    n, labels = csgraph.connected_components(graph, directed=False)
+    return labels.reshape(m, 4).astype(np.int64), int(n)
+
+
+def _signed_permutation(R):
+    """Column index (..., 3) and sign (..., 3) of the single nonzero in each row of signed
+    permutation matrices R (..., 3, 3)."""
+    col = np.argmax(np.abs(R), axis=-1)
+    sign = np.take_along_axis(R, col[..., None], axis=-1)[..., 0]
+    return col, np.rint(sign)
+
+
+@dataclass
+class SeamlessProblem:
+    """The sparse least-squares problem of the seamless map.
+
+    A (9m, 3N), b (9m,): energy rows; C (r, 3N), d (r,): exact constraints;
+    forms (q, 3N): integer forms, form_kind (q,) index into :data:`FORM_KINDS`;
+    groups (m, 4), n_groups; grads (m, 4, 3) barycentric gradients;
+    cut_faces (c,), cut_groups (c, 2, 3) groups of the face vertices in t0 and t1,
+    cut_rotation (c, 3, 3): ``u_t1 = R u_t0 + t``.
+    """
+
+    A: sp.csr_matrix
+    b: np.ndarray
+    C: sp.csr_matrix
+    d: np.ndarray
+    forms: sp.csr_matrix
+    form_kind: np.ndarray
+    groups: np.ndarray
+    n_groups: int
+    grads: np.ndarray
+    cut_faces: np.ndarray
+    cut_groups: np.ndarray
+    cut_rotation: np.ndarray
+
+    def jacobians(self, x):
+        """(m, 3, 3) gradient of the map on each tet, ``J[t, i, j] = d u_i / d p_j``."""
+        return np.einsum("tki,tkj->tij", x[self.groups], self.grads)
+
+    def translations(self, x):
+        """(c, 3) translation ``t_f = x[b0] - R x[a0]`` of every cut face."""
+        a0, b0 = self.cut_groups[:, 0, 0], self.cut_groups[:, 1, 0]
+        return x[b0] - np.einsum("fij,fj->fi", self.cut_rotation, x[a0])
+
+    def solve(self, C=None, d=None, *, lam=None, tol=1e-10, max_iterations=400, rho=1e4):
+        """Minimize ``|A x - b|^2`` subject to ``C x = d`` (default: the problem's own constraints).
+
+        Method of multipliers on one factorization of ``A^T A + rho' C^T C + eps I`` (``rho'`` =
+        ``rho`` times the mean diagonal of ``A^T A``; ``eps`` fixes the translation gauge).
+
+        Returns ``(x (N, 3), lam (r,), residual = |C x - d|_inf, iterations)``.
+        """
+        C = self.C if C is None else C
+        d = self.d if d is None else d
+        H = (self.A.T @ self.A).tocsc()
+        scale = float(H.diagonal().mean())
+        r = rho * scale
+        K = (H + r * (C.T @ C) + 1e-9 * scale * sp.identity(H.shape[0])).tocsc()
+        lu = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+        rhs0 = self.A.T @ self.b
+        lam = np.zeros(C.shape[0]) if lam is None else np.concatenate([lam, np.zeros(C.shape[0] - len(lam))])
+        residual = np.inf
+        it = 0
+        for it in range(1, max_iterations + 1):
+            x = lu.solve(rhs0 + C.T @ (r * d - lam))
+            res = C @ x - d
+            residual = float(np.abs(res).max()) if len(res) else 0.0
+            if residual <= tol:
+                break
+            lam = lam + r * res
+        return x.reshape(-1, 3), lam, residual, it
+
+
+def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None):
+    """Assemble the :class:`SeamlessProblem`.
+
+    Parameters
+    ----------
+    mesh : tetmesh.TetMesh
+    frames : (m, 3, 3) combed tet frames
+    cut : cut.Cut (reduced)
+    hex_size : float, target hex edge length h
+    singular_edges : optional (s, 3) int rows ``(tet, lo, hi, axis)`` -> uses columns
+        (tet, vertex lo, vertex hi, axis index of the holonomy in that tet's frame)
+
+    Returns
+    -------
+    SeamlessProblem
+    """
+    tets, faces, face_tets = mesh.tets, mesh.faces, mesh.face_tets
+    m = len(tets)
+    glued = (face_tets[:, 1] >= 0) & ~cut.cut
+    groups, n_groups = corner_groups(tets, faces, face_tets, glued)
+    grads = barycentric_gradients(mesh)
+    sq = np.sqrt(mesh.volumes)
+    # energy: row 9t + 3i + j, d u_i / d p_j = sum_k x[g(t,k), i] grad_k[j]
+    t_idx, i_idx, j_idx, k_idx = np.meshgrid(np.arange(m), np.arange(3), np.arange(3), np.arange(4), indexing="ij")
+    rows = 9 * t_idx + 3 * i_idx + j_idx
+    cols = 3 * groups[t_idx, k_idx] + i_idx
+    vals = sq[t_idx] * grads[t_idx, k_idx, j_idx]
+    A = sp.csr_matrix((vals.ravel(), (rows.ravel(), cols.ravel())), shape=(9 * m, 3 * n_groups))
+    b = (sq[:, None, None] * np.swapaxes(frames, 1, 2) / hex_size).reshape(-1)
+
+    crow, ccol, cval = [], [], []
+    frow, fcol, fval, fkind = [], [], [], []
+    n_c = [0]
+    n_f = [0]
+
+    def add(rows_, cols_, vals_, store, counter, n_new):
+        store[0].append(rows_ + counter[0])
+        store[1].append(cols_)
+        store[2].append(vals_)
+        counter[0] += n_new
+
+    # cut faces
+    cf = np.flatnonzero(cut.cut)
+    t0, t1 = face_tets[cf, 0], face_tets[cf, 1]
+    ga = np.stack([groups[t0, _local_index(tets, t0, faces[cf, c])] for c in range(3)], axis=1)
+    gb = np.stack([groups[t1, _local_index(tets, t1, faces[cf, c])] for c in range(3)], axis=1)
+    R = GROUP[cut.matching[cf]]
+    col, sign = _signed_permutation(R)  # (c, 3)
+    nc = len(cf)
+    for kk in (1, 2):
+        for i in range(3):
+            r_ = np.arange(nc)
+            cols_ = np.stack([3 * gb[:, kk] + i, 3 * gb[:, 0] + i, 3 * ga[:, kk] + col[:, i], 3 * ga[:, 0] + col[:, i]], 1)
+            vals_ = np.stack([np.ones(nc), -np.ones(nc), -sign[:, i], sign[:, i]], 1)
+            add(np.repeat(r_, 4), cols_.ravel(), vals_.ravel(), (crow, ccol, cval), n_c, nc)
+    for i in range(3):  # translation forms t_i = x[b0, i] - s x[a0, col_i]
+        cols_ = np.stack([3 * gb[:, 0] + i, 3 * ga[:, 0] + col[:, i]], 1)
+        vals_ = np.stack([np.ones(nc), -sign[:, i]], 1)
+        add(np.repeat(np.arange(nc), 2), cols_.ravel(), vals_.ravel(), (frow, fcol, fval), n_f, nc)
+        fkind.append(np.zeros(nc, dtype=np.int8))
+
+    # singular edges: the two coordinates across the edge are integers at both ends
+    if singular_edges is not None and len(singular_edges):
+        se = np.asarray(singular_edges, dtype=np.int64)
+        st, lo, hi, ax = se[:, 0], se[:, 1], se[:, 2], se[:, 3]
+        for v in (lo, hi):
+            g = groups[st, _local_index(tets, st, v)]
+            for off in (1, 2):
+                comp = (ax + off) % 3
+                ns = len(se)
+                add(np.arange(ns), 3 * g + comp, np.ones(ns), (frow, fcol, fval), n_f, ns)
+                fkind.append(np.ones(ns, dtype=np.int8))
+
+    # boundary faces: constant coordinate along the axis nearest the normal
+    bf = mesh.boundary_face_indices
+    tb = face_tets[bf, 0]
+    normals = mesh.boundary_face_normals
+    axis = np.argmax(np.abs(np.einsum("fji,fj->fi", frames[tb], normals)), axis=1)
+    gv = np.stack([groups[tb, _local_index(tets, tb, faces[bf, c])] for c in range(3)], axis=1)
+    nb = len(bf)
+    for kk in (1, 2):
+        cols_ = np.stack([3 * gv[:, kk] + axis, 3 * gv[:, 0] + axis], 1)
+        vals_ = np.stack([np.ones(nb), -np.ones(nb)], 1)
+        add(np.repeat(np.arange(nb), 2), cols_.ravel(), vals_.ravel(), (crow, ccol, cval), n_c, nb)
+    add(np.arange(nb), 3 * gv[:, 0] + axis, np.ones(nb), (frow, fcol, fval), n_f, nb)
+    fkind.append(np.full(nb, 2, dtype=np.int8))
+
+    nvar = 3 * n_groups
+    C = sp.csr_matrix((np.concatenate(cval), (np.concatenate(crow), np.concatenate(ccol))), shape=(n_c[0], nvar))
+    C.sum_duplicates()
+    C.eliminate_zeros()
+    forms = sp.csr_matrix((np.concatenate(fval), (np.concatenate(frow), np.concatenate(fcol))), shape=(n_f[0], nvar))
+    forms.sum_duplicates()
+    forms.eliminate_zeros()
+    C, keep = _drop_empty_rows(C)
+    # forms that vanish identically (t = x - x across a face whose sides share a group) are dropped
+    forms, keep_f = _drop_empty_rows(forms)
+    return SeamlessProblem(
+        A=A, b=b, C=C, d=np.zeros(C.shape[0]), forms=forms, form_kind=np.concatenate(fkind)[keep_f],
+        groups=groups, n_groups=n_groups, grads=grads, cut_faces=cf,
+        cut_groups=np.stack([ga, gb], axis=1), cut_rotation=R,
+    )
+
+
+def _drop_empty_rows(M):
+    keep = np.diff(M.indptr) > 0
+    return M[keep], keep
