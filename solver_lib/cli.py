@@ -10,6 +10,7 @@ import sys
 import time
 
 from . import pipeline
+from .hexmesh import command as hexmesh_command
 
 
 def _progress_printer(stream, min_interval=0.25):
@@ -72,13 +73,14 @@ def build_parser():
     solve.add_argument("--streamlines-obj",
                        help="write integral curves of the frame axes, seeded near the singular curves, as .obj polylines")
     solve.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    hexmesh_command.add_parser(sub)
     return parser
 
 
 def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
-        return _solve(args)
+        return hexmesh_command.run(args) if args.command == "hexmesh" else _solve(args)
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

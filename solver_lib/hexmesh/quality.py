@@ -6,7 +6,7 @@ i.e. parameter offsets (0,0,0) (1,0,0) (1,1,0) (0,1,0) (0,0,1) (1,0,1) (1,1,1) (
 
 import numpy as np
 
-__all__ = ["HEX_CORNER_OFFSETS", "HEX_FACES", "HEX_EDGES", "scaled_jacobians", "quality_stats"]
+__all__ = ["HEX_CORNER_OFFSETS", "HEX_FACES", "HEX_EDGES", "scaled_jacobians", "quality_stats", "hex_edge_valences"]
 
 HEX_CORNER_OFFSETS = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
                                [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], dtype=np.int64)
@@ -43,3 +43,26 @@ def quality_stats(sj):
     return {"hexes": int(len(sj)), "min": float(hmin.min()), "mean_min": float(hmin.mean()),
             "mean": float(sj.mean()), "frac_above_0.5": float(np.mean(hmin > 0.5)),
             "frac_above_0": float(np.mean(hmin > 0))}
+
+
+def hex_edge_valences(hexes):
+    """Unique edges of a hex mesh with the number of hexes around each.
+
+    Returns ``edges`` (E, 2) sorted vertex pairs, ``valence`` (E,) and ``interior`` (E,) bool: no
+    boundary quad (a quad of one hex only) contains the edge. Interior edges of valence != 4 are
+    the irregular edges of the hex mesh.
+    """
+    hexes = np.asarray(hexes, dtype=np.int64)
+    n = int(hexes.max()) + 1 if len(hexes) else 0
+    e = np.sort(hexes[:, HEX_EDGES].reshape(-1, 2), axis=1)
+    keys = e[:, 0] * n + e[:, 1]
+    uniq, inverse, valence = np.unique(keys, return_inverse=True, return_counts=True)
+    edges = np.stack([uniq // max(n, 1), uniq % max(n, 1)], axis=1)
+    quads = np.sort(hexes[:, HEX_FACES].reshape(-1, 4), axis=1)
+    qkeys, qinv, qcount = np.unique(quads, axis=0, return_inverse=True, return_counts=True)
+    boundary_quads = qkeys[qcount == 1]
+    interior = np.ones(len(uniq), dtype=bool)
+    if len(boundary_quads):
+        be = np.sort(boundary_quads[:, [[0, 1], [1, 2], [2, 3], [3, 0]]].reshape(-1, 2), axis=1)
+        interior[np.searchsorted(uniq, be[:, 0] * n + be[:, 1])] = False
+    return edges, valence, interior

@@ -1,0 +1,108 @@
+"""``python -m solver_lib hexmesh FIELD.npz --hex-size H --out mesh.vtk|.mesh``.
+
+Reads a field written by ``python -m solver_lib solve`` (vertices, tets, rotations), builds the
+hex mesh and writes it through meshio (VTK ``hexahedron`` / Medit ``Hexahedra``) atomically, with
+the per-hex minimum scaled Jacobian as cell data. Prints the hex count, quality and degeneracies.
+"""
+
+import json
+import os
+import sys
+
+import numpy as np
+
+__all__ = ["add_parser", "run", "write_hex_mesh", "load_field", "OUTPUT_SUFFIXES", "format_report"]
+
+OUTPUT_SUFFIXES = (".vtk", ".vtu", ".mesh")
+
+
+def add_parser(sub):
+    """Register the ``hexmesh`` subcommand on an argparse subparsers object."""
+    p = sub.add_parser("hexmesh", help="hex mesh from a field .npz (integer-grid map + hex extraction)")
+    p.add_argument("field", help="field .npz written by the solve command")
+    p.add_argument("--hex-size", type=float, default=None,
+                   help="target hex edge length in mesh units (default: the mean tet edge length)")
+    p.add_argument("--out", required=True, help="output hex mesh (.vtk, .vtu or .mesh)")
+    p.add_argument("--report", help="write the JSON report (counts, quality, degeneracies, seconds)")
+    p.add_argument("--quiet", action="store_true", help="no stage lines on stderr")
+    return p
+
+
+def load_field(path):
+    """(TetMesh, rotations (n, 3, 3)) from a field .npz; clear errors for missing arrays."""
+    from ..tetmesh import TetMesh
+
+    if not os.path.isfile(path):
+        raise ValueError(f"field file not found: {path}")
+    try:
+        data = np.load(path, allow_pickle=False)
+    except Exception as exc:
+        raise ValueError(f"cannot read {path} as .npz: {exc}") from exc
+    with data:
+        missing = [k for k in ("vertices", "tets", "rotations") if k not in data.files]
+        if missing:
+            raise ValueError(f"{path} lacks {', '.join(missing)} (write it with the solve command)")
+        vertices, tets, rotations = data["vertices"], data["tets"], data["rotations"]
+    mesh = TetMesh.from_arrays(vertices, tets)
+    if rotations.shape != (len(vertices), 3, 3):
+        raise ValueError(f"rotations have shape {rotations.shape}, expected ({len(vertices)}, 3, 3)")
+    return mesh, rotations[mesh.vertex_map]
+
+
+def write_hex_mesh(path, vertices, hexes, min_scaled_jacobian=None):
+    """Write hexes (k, 8) in VTK order with meshio, atomically; the format follows the suffix."""
+    import meshio
+
+    from ..atomic_files import atomic_path
+
+    cell_data = {} if min_scaled_jacobian is None else {"scaled_jacobian_min": [np.asarray(min_scaled_jacobian, float)]}
+    mesh = meshio.Mesh(np.asarray(vertices, float), [("hexahedron", np.asarray(hexes, np.int64))], cell_data=cell_data)
+    with atomic_path(path) as tmp:
+        mesh.write(tmp, file_format="medit" if path.endswith(".mesh") else None)
+
+
+def format_report(report):
+    """Short text of a :func:`mesher.hex_mesh` report."""
+    q = report["quality"]
+    s = report["singular_edges"]
+    lines = [f"hexes: {q['hexes']} (hex size {report['hex_size']:.4g})"]
+    if q["hexes"]:
+        lines.append(f"scaled Jacobian: min {q['min']:.3f}, mean of per-hex min {q['mean_min']:.3f}, "
+                     f"> 0.5: {100 * q['frac_above_0.5']:.1f}%, > 0: {100 * q['frac_above_0']:.1f}%")
+    lines.append(f"singular edges: valence3 {s['valence3']}, valence5 {s['valence5']}, irregular {s['irregular']}")
+    lines.append(f"flipped tets: {report['parametrization']['flipped_tets']} continuous, "
+                 f"{report['rounding']['flipped_tets']} rounded; rounding residual {report['rounding']['residual']:.2e}")
+    skipped = report["extraction"]["skipped_cells"]
+    lines.append("skipped cells: " + (", ".join(f"{k} {v}" for k, v in skipped.items()) if skipped else "none"))
+    if report["extraction"]["non_manifold_faces"]:
+        lines.append(f"non-manifold quads: {report['extraction']['non_manifold_faces']}")
+    lines.append("seconds: " + ", ".join(f"{k} {v:.2f}" for k, v in report["seconds"].items()))
+    return "\n".join(lines)
+
+
+def run(args):
+    """Run the ``hexmesh`` subcommand; returns the exit status."""
+    from .mesher import hex_mesh
+
+    suffix = os.path.splitext(args.out)[1].lower()
+    if suffix not in OUTPUT_SUFFIXES:
+        raise ValueError(f"--out must end with one of {', '.join(OUTPUT_SUFFIXES)}, got {args.out!r}")
+    for target in filter(None, (args.out, args.report)):
+        directory = os.path.dirname(os.path.abspath(target))
+        if not os.path.isdir(directory):
+            raise ValueError(f"output directory does not exist: {directory}")
+    if args.hex_size is not None and not (np.isfinite(args.hex_size) and args.hex_size > 0):
+        raise ValueError("--hex-size must be a positive number")
+    mesh, rotations = load_field(args.field)
+    progress = None if args.quiet else (lambda stage: print(f"[hexmesh] {stage}", file=sys.stderr, flush=True))
+    result = hex_mesh(mesh, rotations, hex_size=args.hex_size, progress=progress)
+    if len(result.hexes) == 0:
+        raise ValueError("no hex cells were extracted (is --hex-size larger than the domain?)")
+    write_hex_mesh(args.out, result.vertices, result.hexes, result.scaled_jacobian.min(axis=1))
+    if args.report:
+        from ..atomic_files import atomic_open
+
+        with atomic_open(args.report) as fh:
+            json.dump(result.report, fh, indent=2)
+    print(format_report(result.report))
+    return 0
