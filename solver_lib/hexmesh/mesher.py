@@ -11,6 +11,7 @@ from .extract import extract_hexes
 from .parametrization import build_problem
 from .quality import quality_stats, scaled_jacobians
 from .rounding import round_map
+from .straighten import straighten_singular_edges
 from .tet_frames import (EDGE_TYPE_NAMES, GROUP, classify_edges, edge_holonomy, edge_stars,
                          face_matchings, tet_frames)
 
@@ -51,7 +52,7 @@ def _face_edge_ids(mesh):
     return np.searchsorted(keys, pairs[..., 0] * n + pairs[..., 1])
 
 
-def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.25, progress=None):
+def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.25, straighten=True, progress=None):
     """Hex mesh guided by a vertex frame field.
 
     Parameters
@@ -60,6 +61,8 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.25, progress=No
     rotations : (n, 3, 3) frame per vertex (columns are axes), e.g. ``FieldResult.rotations``
     hex_size : float, target hex edge length h (default: :func:`default_hex_size`)
     batch_fraction : float in (0, 1], share of far-from-integer forms rounded per re-solve
+    straighten : bool, re-match faces so singular edges follow straighter edge paths
+        (:mod:`straighten`)
     progress : callable(stage: str) or None, called as each stage starts (may raise to cancel)
 
     Returns
@@ -94,13 +97,18 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.25, progress=No
     matching = face_matchings(frames, mesh.face_tets)
     stars = edge_stars(mesh)
     holonomy = edge_holonomy(stars, mesh.face_tets, matching)
+    face_edges = _face_edge_ids(mesh)
+    n_singular_raw = int(np.count_nonzero(holonomy))
+    if straighten:
+        matching, holonomy, moves = straighten_singular_edges(mesh, frames, stars, matching, holonomy, face_edges)
+        report["straightening"] = {"singular_edges_before": n_singular_raw, "moves": moves}
     end("frames")
 
     stage("cut")
     centroids = mesh.vertices[mesh.tets].mean(axis=1)
     cut = cut_mod.comb(centroids, mesh.face_tets, matching)
     n_tree_cut = int(cut.cut.sum())
-    cut = cut_mod.reduce_cut(cut, _face_edge_ids(mesh), stars.interior & (holonomy == 0))
+    cut = cut_mod.reduce_cut(cut, face_edges, stars.interior & (holonomy == 0))
     combed = frames @ GROUP[cut.combing]
     combed_holonomy = edge_holonomy(stars, mesh.face_tets, cut.matching)
     types, axis = classify_edges(mesh.vertices, combed, stars, combed_holonomy)
@@ -126,7 +134,8 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.25, progress=No
     rounded = round_map(problem, x0, batch_fraction=batch_fraction)
     x = rounded.x
     det = np.linalg.det(problem.jacobians(x))
-    report["rounding"] = {"rounds": rounded.rounds, "residual": rounded.residual,
+    report["rounding"] = {"rounds": rounded.rounds, "solves": rounded.solves, "unrounded": rounded.unrounded,
+                          "residual": rounded.residual,
                           "form_error": rounded.form_error, "flipped_tets": int(np.count_nonzero(det <= 0))}
     end("rounding")
 

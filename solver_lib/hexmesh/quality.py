@@ -58,9 +58,9 @@ def hex_edge_valences(hexes):
     keys = e[:, 0] * n + e[:, 1]
     uniq, inverse, valence = np.unique(keys, return_inverse=True, return_counts=True)
     edges = np.stack([uniq // max(n, 1), uniq % max(n, 1)], axis=1)
-    quads = np.sort(hexes[:, HEX_FACES].reshape(-1, 4), axis=1)
-    qkeys, qinv, qcount = np.unique(quads, axis=0, return_inverse=True, return_counts=True)
-    boundary_quads = qkeys[qcount == 1]
+    quads = hexes[:, HEX_FACES].reshape(-1, 4)
+    _, qinv, qcount = np.unique(np.sort(quads, axis=1), axis=0, return_inverse=True, return_counts=True)
+    boundary_quads = quads[qcount[qinv.reshape(-1)] == 1]
     interior = np.ones(len(uniq), dtype=bool)
     if len(boundary_quads):
         be = np.sort(boundary_quads[:, [[0, 1], [1, 2], [2, 3], [3, 0]]].reshape(-1, 2), axis=1)

@@ -1,11 +1,14 @@
 """Greedy integer rounding of the seamless map (in the manner of CoMISo's mixed-integer solver).
 
-The integer forms of a :class:`parametrization.SeamlessProblem` (cut translations, transverse
-coordinates of singular vertices, boundary plane coordinates) are fixed to integers in rounds:
-after each solve, every form already within ``snap`` of an integer is fixed to it, and of the
-others the ``batch_fraction`` closest to an integer (at least one) are rounded; then the
-constrained problem is solved again. Forms that repeat one quantity (the faces of one boundary
-patch, the faces of one cut sheet) become integral together once one of them is fixed.
+The integer forms of a :class:`parametrization.SeamlessProblem` are fixed to integers in rounds,
+kind by kind: first the transverse coordinates of singular vertices, then the boundary planes,
+then the cut translations (a translation around a singular edge is integral for a singular edge
+at half-integer coordinates too, so fixing translations first could make the singular
+coordinates infeasible). After each solve, every form already within ``snap`` of an integer is
+fixed to it; of the others, those within ``near`` of an integer are all rounded, or else the
+``batch_fraction`` closest. Then the problem is solved again. A batch whose solve cannot meet the
+constraints is halved and retried; a single form that cannot be rounded either way is left free
+and counted in ``unrounded``.
 """
 
 from dataclasses import dataclass
@@ -13,36 +16,41 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["RoundingResult", "round_map"]
+from .parametrization import FORM_KINDS
+
+__all__ = ["RoundingResult", "round_map", "ROUNDING_ORDER"]
+
+#: order in which form kinds are rounded
+ROUNDING_ORDER = ("singular", "boundary", "translation")
 
 
 @dataclass
 class RoundingResult:
-    """x (N, 3) rounded map; fixed (q,) bool; targets (q,) integer values of the forms;
-    residual: ``|C x - d|_inf`` over all constraints with the integer ones;
-    form_error: largest distance of a form from an integer; rounds; solve_iterations (list)."""
+    """x (N, 3) rounded map; fixed (q,) bool; targets (q,) integer values of the fixed forms;
+    residual: ``|C x - d|_inf`` over all constraints with the integer ones; form_error: largest
+    distance of a fixed form from its integer; unrounded: forms left free; rounds; solves."""
 
     x: np.ndarray
     fixed: np.ndarray
     targets: np.ndarray
     residual: float
     form_error: float
+    unrounded: int
     rounds: int
-    solve_iterations: list
+    solves: int
 
 
-def round_map(problem, x0=None, *, batch_fraction=0.25, near=0.1, snap=1e-6, max_rounds=60, tol=1e-10):
+def round_map(problem, x0=None, *, batch_fraction=0.25, near=0.1, snap=1e-6, feasible_tol=1e-7, tol=1e-10):
     """Round the integer forms of ``problem`` greedily, re-solving after each batch.
 
     Parameters
     ----------
     problem : parametrization.SeamlessProblem
     x0 : (N, 3) continuous solution, computed if None
-    batch_fraction : float, share of the unfixed forms rounded per round when none is within
-        ``near`` of an integer (forms within ``near`` are all rounded together: with at most a few
-        forms per relation their rounding errors cannot add up to an inconsistent integer)
-    snap : forms within this of an integer count as integral and are fixed without a choice
-    max_rounds : int, after which every remaining form is rounded at once
+    batch_fraction : float, share of a kind's unfixed forms rounded per round when none is
+        within ``near`` of an integer
+    snap : forms within this of an integer count as integral and are fixed to it
+    feasible_tol : a solve whose constraint residual exceeds this rejects its batch
 
     Returns
     -------
@@ -50,54 +58,76 @@ def round_map(problem, x0=None, *, batch_fraction=0.25, near=0.1, snap=1e-6, max
     """
     L = problem.forms
     q = L.shape[0]
+    kind = np.asarray(problem.form_kind)
+    priority = np.empty(len(FORM_KINDS), dtype=np.int64)
+    for p, name in enumerate(ROUNDING_ORDER):
+        priority[FORM_KINDS.index(name)] = p
+    prio = priority[kind] if q else np.zeros(0, dtype=np.int64)
     fixed = np.zeros(q, dtype=bool)
+    given_up = np.zeros(q, dtype=bool)
     targets = np.zeros(q)
-    lam = None
-    iterations = []
+    solves = 0
     if x0 is None:
-        x0, lam, _, it = problem.solve(tol=tol)
-        iterations.append(it)
+        x0, _, _, _ = problem.solve(tol=tol)
+        solves += 1
     x = x0
     rounds = 0
-    while not fixed.all():
+
+    def attempt(choose, values):
+        C = sp.vstack([problem.C, L[fixed | choose]]).tocsr()
+        t = targets.copy()
+        t[choose] = values[choose]
+        d = np.concatenate([problem.d, t[fixed | choose]])
+        xn, _, residual, _ = problem.solve(C, d, tol=tol)
+        return xn, residual, t
+
+    while not (fixed | given_up).all():
         rounds += 1
         val = L @ x.reshape(-1)
         near_int = np.rint(val)
         dist = np.abs(val - near_int)
-        free = ~fixed
-        choose = free & (dist <= snap)
-        candidates = np.flatnonzero(free & ~choose)
-        if candidates.size:
-            close = candidates[dist[candidates] <= near]
-            if close.size and rounds < max_rounds:
-                choose[close] = True
-            elif rounds < max_rounds:
-                k = max(1, int(np.ceil(batch_fraction * candidates.size)))
-                choose[candidates[np.argsort(dist[candidates], kind="stable")[:k]]] = True
+        open_ = ~fixed & ~given_up
+        level = prio[open_].min()
+        choose = open_ & (dist <= snap)
+        cand = np.flatnonzero(open_ & ~choose & (prio == level))
+        if cand.size:
+            close = cand[dist[cand] <= near]
+            if close.size:
+                pick = close
             else:
-                choose[candidates] = True
-        targets[choose] = near_int[choose]
+                k = max(1, int(np.ceil(batch_fraction * cand.size)))
+                pick = cand[np.argsort(dist[cand], kind="stable")[:k]]
+        else:
+            pick = cand
+        while True:
+            trial = choose.copy()
+            trial[pick] = True
+            xn, residual, t = attempt(trial, near_int)
+            solves += 1
+            if residual <= feasible_tol:
+                break
+            if pick.size > 1:
+                pick = pick[np.argsort(dist[pick], kind="stable")[: pick.size // 2]]
+                continue
+            if pick.size == 1:  # the other side of the nearest integer, else leave it free
+                other = near_int.copy()
+                other[pick] = near_int[pick] + np.where(val[pick] > near_int[pick], 1.0, -1.0)
+                xn, residual, t = attempt(trial, other)
+                solves += 1
+                if residual <= feasible_tol:
+                    break
+                given_up[pick] = True
+                pick = pick[:0]
+                continue
+            break  # only already-integral forms, which cannot fail
         fixed |= choose
-        C = sp.vstack([problem.C, L[fixed]]).tocsr()
-        d = np.concatenate([problem.d, targets[fixed]])
-        if lam is not None and rounds > 1:  # warm start: earlier rows keep their multipliers
-            lam = _carry(lam, problem.C.shape[0], prev_fixed, fixed)
-        x, lam, residual, it = problem.solve(C, d, lam=lam, tol=tol)
-        iterations.append(it)
-        prev_fixed = fixed.copy()
-    val = L @ x.reshape(-1)
+        fixed[pick] = True
+        targets = t
+        x = xn
     C = sp.vstack([problem.C, L[fixed]]).tocsr()
     d = np.concatenate([problem.d, targets[fixed]])
     residual = float(np.abs(C @ x.reshape(-1) - d).max()) if C.shape[0] else 0.0
-    form_error = float(np.abs(val - np.rint(val)).max()) if q else 0.0
+    val = L @ x.reshape(-1)
+    form_error = float(np.abs(val[fixed] - targets[fixed]).max()) if fixed.any() else 0.0
     return RoundingResult(x=x, fixed=fixed, targets=targets, residual=residual, form_error=form_error,
-                          rounds=rounds, solve_iterations=iterations)
-
-
-def _carry(lam, n_base, prev_fixed, fixed):
-    """Multipliers for the new row set: base rows and previously fixed forms keep theirs."""
-    out = np.zeros(n_base + int(fixed.sum()))
-    out[:n_base] = lam[:n_base]
-    pos_new = np.cumsum(fixed) - 1
-    out[n_base + pos_new[prev_fixed]] = lam[n_base:]
-    return out
+                          unrounded=int(given_up.sum()), rounds=rounds, solves=solves)
