@@ -1,0 +1,255 @@
+"""Hex meshes from frame fields: per-tet frames and holonomy, cut, seamless map, rounding,
+extraction, quality, CLI."""
+
+import numpy as np
+import pytest
+
+from solver_lib import pipeline
+from solver_lib.hexmesh import hex_mesh, tet_frames as tf
+from solver_lib.hexmesh import cut as cut_mod
+from solver_lib.hexmesh.mesher import _face_edge_ids
+from solver_lib.hexmesh.parametrization import build_problem
+from solver_lib.hexmesh.quality import hex_edge_valences, scaled_jacobians, HEX_CORNER_OFFSETS
+from solver_lib.rotations import exp_so3, rotation_about_z
+from solver_lib.singularities import extract_singularities
+from solver_lib.tetmesh import TetMesh, box_mesh
+
+
+def prism_mesh(n, nz):
+    """Equilateral triangular prism (corners (-1,0), (1,0), (0,sqrt 3), z in [-1, 1]): the
+    triangle cut into n^2 triangles, nz layers, each prism split into 3 tets by the global vertex
+    order (so the quad diagonals agree between neighbours). n divisible by 3 puts the axis on
+    vertices."""
+    ij = [(i, j) for j in range(n + 1) for i in range(n + 1 - j)]
+    index = {p: k for k, p in enumerate(ij)}
+    ij = np.array(ij, dtype=float)
+    a, b, c = np.array([-1.0, 0.0]), np.array([1.0, 0.0]), np.array([0.0, np.sqrt(3.0)])
+    xy = a + ij[:, :1] / n * (b - a) + ij[:, 1:] / n * (c - a)
+    tris = []
+    for (i, j), k in index.items():
+        if (i + 1, j) in index and (i, j + 1) in index:
+            tris.append((k, index[i + 1, j], index[i, j + 1]))
+        if j > 0 and (i + 1, j - 1) in index and (i + 1, j) in index:
+            tris.append((k, index[i + 1, j - 1], index[i + 1, j]))
+    tris = np.sort(np.array(tris), axis=1)
+    n2 = len(xy)
+    verts = np.concatenate([np.column_stack([xy, np.full(n2, z)]) for z in np.linspace(-1, 1, nz + 1)])
+    tets = []
+    for layer in range(nz):
+        p, q, r = (tris + layer * n2).T
+        tets += [np.stack(t, 1) for t in ((p, q, r, r + n2), (p, q, q + n2, r + n2), (p, p + n2, q + n2, r + n2))]
+    return TetMesh.from_arrays(verts, np.concatenate(tets))
+
+
+def scrambled_identity(n, seed=0):
+    """The constant axis-aligned field, each vertex with a random cube-group representative."""
+    return tf.GROUP[np.random.default_rng(seed).integers(0, 24, n)]
+
+
+@pytest.fixture(scope="module")
+def prism():
+    mesh = prism_mesh(9, 8)
+    field = pipeline.solve(mesh, method="mmbo+rtr")
+    return mesh, field, hex_mesh(mesh, field.rotations, hex_size=0.25)
+
+
+# ------------------------------------------------------------------------------------ quality
+
+def test_scaled_jacobian_of_cubes_and_invariance():
+    cube = HEX_CORNER_OFFSETS.astype(float)
+    hexes = np.arange(8)[None]
+    assert np.allclose(scaled_jacobians(cube, hexes), 1.0)
+    R = exp_so3(np.array([0.3, -0.7, 1.1]))
+    moved = 2.5 * cube @ R.T + [1.0, -2.0, 3.0]
+    sheared = cube + cube[:, 2:3] * [0.5, 0.0, 0.0]
+    assert np.allclose(scaled_jacobians(moved, hexes), 1.0)
+    assert np.allclose(scaled_jacobians(cube * [1, 1, -1], hexes), -1.0)  # mirrored: inverted
+    sj = scaled_jacobians(sheared, hexes)
+    assert np.allclose(sj[0, :4], 1 / np.sqrt(1.25)) and np.allclose(sj[0, 4:], 1 / np.sqrt(1.25))
+
+
+# ------------------------------------------------------------------------------- frames, holonomy
+
+def test_tet_frames_of_a_constant_field_are_that_field():
+    mesh = box_mesh(3)
+    R = exp_so3(np.array([0.2, 0.1, -0.4]))
+    rot = R @ scrambled_identity(mesh.n_vertices)
+    F = tf.tet_frames(mesh.tets, rot)
+    g = tf.face_matchings(F, mesh.face_tets)
+    # every tet frame equals R up to the cube group, so the face matchings carry no rotation
+    M = np.einsum("ji,mjk->mik", R, F)
+    assert np.allclose(np.abs(M).max(axis=2), 1.0)
+    H = tf.edge_holonomy(tf.edge_stars(mesh), mesh.face_tets, g)
+    assert not H.any()
+
+
+def _axis_field(mesh, sign):
+    p = mesh.vertices
+    return rotation_about_z(sign * np.arctan2(p[:, 1], p[:, 0]) / 4)
+
+
+@pytest.mark.parametrize("sign, kind", [(1, "valence3"), (-1, "valence5")])
+def test_singular_edges_agree_with_singularities_module(sign, kind):
+    mesh = box_mesh((6, 6, 3), lower=(-1, -1, 0), upper=(1, 1, 1))
+    rot = _axis_field(mesh, sign)
+    structure = extract_singularities(mesh.vertices, mesh.tets, rot)
+    assert structure.curve_types == [kind]
+    r = hex_mesh(mesh, rot, hex_size=0.25)
+    types = set(r.singular_edge_types.tolist())
+    assert types == {kind}
+    e = mesh.vertices[r.singular_edges]
+    # straightened onto the z axis, from bottom to top, like the singularities module's curve
+    assert np.allclose(e[..., :2], 0.0)
+    assert np.isclose(np.abs(e[:, 1, 2] - e[:, 0, 2]).sum(), 1.0)
+    curve = structure.curves[0]
+    assert np.abs(curve[:, :2]).max() < 1.0 / 3.0  # within one grid cell of the same axis
+
+
+def test_holonomy_is_invariant_under_vertex_representatives():
+    # off-centre, so that no two frames of a tet are exactly 45 deg apart (a tie of matchings)
+    mesh = box_mesh((6, 6, 2), lower=(-1.1, -0.93, 0), upper=(0.9, 1.07, 1))
+    rot = _axis_field(mesh, 1)
+    stars = tf.edge_stars(mesh)
+
+    def singular(rotations):
+        F = tf.tet_frames(mesh.tets, rotations)
+        return tf.edge_holonomy(stars, mesh.face_tets, tf.face_matchings(F, mesh.face_tets)) != 0
+
+    base = singular(rot)
+    assert base.any()
+    for seed in range(3):
+        assert np.array_equal(singular(rot @ scrambled_identity(mesh.n_vertices, seed)), base)
+
+
+def test_combing_makes_tree_faces_identity_and_regular_edges_compose_to_identity(prism):
+    mesh, field, _ = prism
+    F = tf.tet_frames(mesh.tets, field.rotations)
+    g = tf.face_matchings(F, mesh.face_tets)
+    stars = tf.edge_stars(mesh)
+    H = tf.edge_holonomy(stars, mesh.face_tets, g)
+    cut = cut_mod.comb(mesh.vertices[mesh.tets].mean(axis=1), mesh.face_tets, g)
+    assert np.all(cut.matching[cut.tree] == 0)
+    assert cut.tree.sum() == mesh.n_tets - 1  # a spanning tree of the connected dual graph
+    reduced = cut_mod.reduce_cut(cut, _face_edge_ids(mesh), stars.interior & (H == 0))
+    assert reduced.cut.sum() < cut.cut.sum()
+    inner = mesh.face_tets[:, 1] >= 0
+    assert np.all(reduced.matching[inner & ~reduced.cut] == 0)  # glued faces carry no rotation
+    # combing conjugates each holonomy: identity stays identity, quarter turns stay quarter turns
+    Hc = tf.edge_holonomy(stars, mesh.face_tets, reduced.matching)
+    assert np.array_equal(Hc == 0, H == 0)
+    assert np.all(Hc[stars.interior & (H == 0)] == 0)
+
+
+# --------------------------------------------------------------------------- seamless map
+
+def test_continuous_map_has_the_frame_as_gradient_on_a_constant_field():
+    mesh = box_mesh(4)
+    rot = scrambled_identity(mesh.n_vertices, 1)
+    F = tf.tet_frames(mesh.tets, rot)
+    g = tf.face_matchings(F, mesh.face_tets)
+    cut = cut_mod.comb(mesh.vertices[mesh.tets].mean(axis=1), mesh.face_tets, g)
+    stars = tf.edge_stars(mesh)
+    cut = cut_mod.reduce_cut(cut, _face_edge_ids(mesh), stars.interior)
+    assert cut.cut.sum() == 0  # no singularity, simply connected: no transitions
+    combed = F @ tf.GROUP[cut.combing]
+    h = 0.3
+    problem = build_problem(mesh, combed, cut, hex_size=h)
+    x, _, residual, _ = problem.solve()
+    assert residual < 1e-9
+    assert np.allclose(problem.jacobians(x), np.swapaxes(combed, 1, 2) / h, atol=1e-6)
+
+
+# ------------------------------------------------------------------------------ hex meshes
+
+@pytest.mark.parametrize("divisions", [8, 5, 11])
+def test_unit_cube_gives_512_cubes(divisions):
+    mesh = box_mesh(divisions)  # 8: tets aligned with the hex grid; 5, 11: not aligned
+    r = hex_mesh(mesh, scrambled_identity(mesh.n_vertices), hex_size=1 / 8)
+    assert r.hexes.shape == (512, 8)
+    assert r.scaled_jacobian.min() > 0.99
+    assert np.allclose(r.vertices * 8, np.rint(r.vertices * 8), atol=1e-8)
+    assert len(r.vertices) == 9 ** 3
+    assert r.report["extraction"]["skipped_cells"] == {}
+
+
+def test_unit_cube_with_a_computed_field():
+    mesh = box_mesh(6)
+    field = pipeline.solve(mesh, method="mmbo+rtr")
+    r = hex_mesh(mesh, field.rotations, hex_size=1 / 8)
+    assert len(r.hexes) == 512
+    assert r.scaled_jacobian.min() > 0.99
+
+
+def test_prism_hex_mesh_is_valid_with_a_valence3_axis(prism):
+    mesh, field, r = prism
+    rep = r.report
+    assert rep["rounding"]["residual"] < 1e-8 and rep["rounding"]["unrounded"] == 0
+    assert rep["rounding"]["flipped_tets"] == 0
+    assert rep["extraction"]["skipped_cells"] == {} and rep["extraction"]["non_manifold_faces"] == 0
+    assert len(r.hexes) > 100
+    assert r.scaled_jacobian.min(axis=1).min() > 0
+    edges, valence, interior = hex_edge_valences(r.hexes)
+    irregular = interior & (valence != 4)
+    assert irregular.any()
+    assert np.all(valence[irregular] == 3)
+    p = r.vertices[edges[irregular]]
+    d = p[:, 1] - p[:, 0]
+    assert np.all(np.abs(d[:, 2]) > 0.99 * np.linalg.norm(d, axis=1))  # along the axis
+    assert np.allclose(p[..., :2], [0.0, 1 / np.sqrt(3)], atol=0.05)
+    assert np.isclose(np.abs(d[:, 2]).sum(), 2.0)  # the whole height
+    # the hexes fill the prism
+    vol = _hex_volumes(r.vertices, r.hexes)
+    assert np.isclose(vol.sum(), mesh.total_volume, rtol=0.02)
+
+
+def _hex_volumes(v, hexes):
+    """Volume of each hex as 6 tets around its 0-6 diagonal (exact for planar-faced hexes)."""
+    p = v[hexes]
+    tets = [(0, 1, 2, 6), (0, 2, 3, 6), (0, 3, 7, 6), (0, 7, 4, 6), (0, 4, 5, 6), (0, 5, 1, 6)]
+    vol = 0.0
+    for a, b, c, d in tets:
+        vol = vol + np.einsum("ij,ij->i", np.cross(p[:, b] - p[:, a], p[:, c] - p[:, a]), p[:, d] - p[:, a]) / 6
+    return vol
+
+
+def test_bad_inputs_fail_early():
+    mesh = box_mesh(2)
+    rot = scrambled_identity(mesh.n_vertices)
+    with pytest.raises(ValueError, match="hex_size"):
+        hex_mesh(mesh, rot, hex_size=-1.0)
+    with pytest.raises(ValueError, match="shape"):
+        hex_mesh(mesh, rot[:-1], hex_size=0.5)
+
+
+# ---------------------------------------------------------------------------------------- CLI
+
+@pytest.mark.parametrize("suffix", [".vtk", ".mesh"])
+def test_cli_hex_mesh_loads_back_with_positive_jacobians(tmp_path, suffix, capsys):
+    import meshio
+
+    from solver_lib.cli import main
+
+    mesh = box_mesh(4)
+    field = pipeline.solve(mesh, method="mmbo+rtr", max_iterations=50)
+    npz = tmp_path / "field.npz"
+    pipeline.save_npz(field, npz)
+    out = tmp_path / f"hex{suffix}"
+    assert main(["hexmesh", str(npz), "--hex-size", "0.25", "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "hexes: 64" in printed and "scaled Jacobian" in printed and "skipped cells: none" in printed
+    back = meshio.read(out)
+    hexes = back.cells_dict["hexahedron"]
+    assert hexes.shape == (64, 8)
+    assert scaled_jacobians(back.points, hexes).min() > 0.99
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["field.npz", out.name])
+
+
+def test_cli_rejects_bad_output_before_work(tmp_path, capsys):
+    from solver_lib.cli import main
+
+    npz = tmp_path / "missing.npz"
+    assert main(["hexmesh", str(npz), "--out", str(tmp_path / "h.obj")]) == 2
+    assert "--out must end with" in capsys.readouterr().err
+    assert main(["hexmesh", str(npz), "--out", str(tmp_path / "h.vtk")]) == 2
+    assert "not found" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
