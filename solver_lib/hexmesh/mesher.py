@@ -52,7 +52,7 @@ def _face_edge_ids(mesh):
     return np.searchsorted(keys, pairs[..., 0] * n + pairs[..., 1])
 
 
-def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.25, straighten=True, progress=None):
+def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=True, progress=None):
     """Hex mesh guided by a vertex frame field.
 
     Parameters

@@ -1,7 +1,7 @@
 """Greedy integer rounding of the seamless map (in the manner of CoMISo's mixed-integer solver).
 
 The integer forms of a :class:`parametrization.SeamlessProblem` are fixed to integers in rounds,
-kind by kind: first the transverse coordinates of singular vertices, then the boundary planes,
+in two levels: first the transverse coordinates of singular vertices and the boundary planes,
 then the cut translations (a translation around a singular edge is integral for a singular edge
 at half-integer coordinates too, so fixing translations first could make the singular
 coordinates infeasible). After each solve, every form already within ``snap`` of an integer is
@@ -20,8 +20,8 @@ from .parametrization import FORM_KINDS
 
 __all__ = ["RoundingResult", "round_map", "ROUNDING_ORDER"]
 
-#: order in which form kinds are rounded
-ROUNDING_ORDER = ("singular", "boundary", "translation")
+#: rounding levels: each level's forms are all fixed before the next level starts
+ROUNDING_ORDER = (("singular", "boundary"), ("translation",))
 
 
 @dataclass
@@ -40,7 +40,7 @@ class RoundingResult:
     solves: int
 
 
-def round_map(problem, x0=None, *, batch_fraction=0.25, near=0.1, snap=1e-6, feasible_tol=1e-7, tol=1e-10):
+def round_map(problem, x0=None, *, batch_fraction=0.5, near=0.1, snap=1e-6, feasible_tol=1e-7, tol=1e-10):
     """Round the integer forms of ``problem`` greedily, re-solving after each batch.
 
     Parameters
@@ -60,8 +60,9 @@ def round_map(problem, x0=None, *, batch_fraction=0.25, near=0.1, snap=1e-6, fea
     q = L.shape[0]
     kind = np.asarray(problem.form_kind)
     priority = np.empty(len(FORM_KINDS), dtype=np.int64)
-    for p, name in enumerate(ROUNDING_ORDER):
-        priority[FORM_KINDS.index(name)] = p
+    for p, names in enumerate(ROUNDING_ORDER):
+        for name in names:
+            priority[FORM_KINDS.index(name)] = p
     prio = priority[kind] if q else np.zeros(0, dtype=np.int64)
     fixed = np.zeros(q, dtype=bool)
     given_up = np.zeros(q, dtype=bool)
