@@ -10,6 +10,7 @@ from . import cut as cut_mod
 from .extract import extract_hexes
 from .parametrization import build_problem
 from .quality import quality_stats, scaled_jacobians
+from .align import align_singular_vertices
 from .rounding import round_map
 from .straighten import straighten_singular_edges
 from .tet_frames import (EDGE_TYPE_NAMES, GROUP, classify_edges, edge_holonomy, edge_stars,
@@ -52,7 +53,7 @@ def _face_edge_ids(mesh):
     return np.searchsorted(keys, pairs[..., 0] * n + pairs[..., 1])
 
 
-def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=True, progress=None):
+def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=True, align=True, progress=None):
     """Hex mesh guided by a vertex frame field.
 
     Parameters
@@ -63,6 +64,8 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
     batch_fraction : float in (0, 1], share of far-from-integer forms rounded per re-solve
     straighten : bool, re-match faces so singular edges follow straighter edge paths
         (:mod:`straighten`)
+    align : bool, move interior vertices of singular edges towards the edges' rotation axes
+        (:mod:`align`; the hex mesh is interpolated in the moved tet mesh, same domain)
     progress : callable(stage: str) or None, called as each stage starts (may raise to cancel)
 
     Returns
@@ -116,6 +119,16 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
     on_axis = singular[axis[singular] >= 0]
     sing_rows = np.stack([stars.start_node[on_axis] // 6, stars.edges[on_axis, 0], stars.edges[on_axis, 1],
                           axis[on_axis]], axis=1)
+    if align and len(singular):
+        from ..singularities import _AXIS
+        from ..tetmesh import TetMesh
+
+        start_tet = stars.start_node[singular] // 6
+        axes_world = np.einsum("eij,ej->ei", combed[start_tet], _AXIS[combed_holonomy[singular]])
+        moved = align_singular_vertices(mesh.vertices, mesh.tets, stars.edges[singular], axes_world,
+                                        ~mesh.boundary_vertices)
+        report["aligned_vertices"] = int(np.count_nonzero(np.any(moved != mesh.vertices, axis=1)))
+        mesh = TetMesh.from_arrays(moved, mesh.tets)
     report["cut_faces"] = {"spanning_tree_complement": n_tree_cut, "reduced": int(cut.cut.sum())}
     report["singular_edges"] = {name: int(np.count_nonzero(types == i)) for i, name in enumerate(EDGE_TYPE_NAMES) if i}
     report["singular_edges_off_axis"] = int(len(singular) - len(on_axis))

@@ -1,0 +1,74 @@
+"""Moving tet-mesh vertices so that singular edges follow their rotation axes.
+
+A seamless map sends every singular edge along the axis of its holonomy. An edge at an angle to
+that axis (a staircase that re-matching could not straighten, see :mod:`straighten`) is then
+squeezed sideways and the tets around it flip. Moving the interior vertices of the singular
+edges onto lines along the axes removes the squeeze: each such vertex goes, in damped Jacobi
+steps, towards the mean of its projections onto the axis lines through its singular neighbours.
+A step is undone for vertices whose incident tets would lose more than half their volume (or
+invert), so the tet mesh stays valid; boundary vertices never move, so the domain is unchanged.
+"""
+
+import numpy as np
+
+__all__ = ["align_singular_vertices"]
+
+
+def align_singular_vertices(vertices, tets, edges, axes, movable, *, iterations=20, step=0.5,
+                            min_volume_ratio=0.5):
+    """Positions (n, 3) with singular-edge vertices moved towards their edges' axis lines.
+
+    Parameters
+    ----------
+    vertices : (n, 3); tets : (m, 4) positively oriented
+    edges : (s, 2) singular edges; axes : (s, 3) unit world direction of each edge's rotation axis
+    movable : (n,) bool, vertices that may move (interior ones)
+    iterations, step : Jacobi sweeps and damping
+    min_volume_ratio : a vertex's move is undone if an incident tet's volume falls below this
+        fraction of its input volume
+
+    Returns
+    -------
+    vertices (n, 3) new array
+    """
+    v = np.array(vertices, dtype=np.float64)
+    tets = np.asarray(tets, dtype=np.int64)
+    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    if len(edges) == 0:
+        return v
+
+    def volumes(p):
+        q = p[tets]
+        return np.einsum("ij,ij->i", np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]), q[:, 3] - q[:, 0]) / 6.0
+
+    vol0 = volumes(v)
+    n = len(v)
+    a = np.asarray(axes, dtype=np.float64)
+    for _ in range(iterations):
+        target = np.zeros((n, 3))
+        count = np.zeros(n)
+        for me, other in ((0, 1), (1, 0)):
+            i, j = edges[:, me], edges[:, other]
+            d = v[i] - v[j]
+            proj = v[j] + np.einsum("e,ei->ei", np.einsum("ei,ei->e", d, a), a)
+            np.add.at(target, i, proj)
+            np.add.at(count, i, 1.0)
+        moving = (count > 0) & movable
+        if not moving.any():
+            break
+        new = v.copy()
+        new[moving] += step * (target[moving] / count[moving, None] - v[moving])
+        # undo the moves of vertices of tets that would shrink too much, until none does
+        for _ in range(10):
+            bad_tets = volumes(new) < min_volume_ratio * vol0
+            if not bad_tets.any():
+                break
+            bad = np.zeros(n, dtype=bool)
+            bad[tets[bad_tets].ravel()] = True
+            new[bad & moving] = v[bad & moving]
+        else:
+            new = v
+        if np.allclose(new, v):
+            break
+        v = new
+    return v
