@@ -5,7 +5,7 @@ that axis (a staircase that re-matching could not straighten, see :mod:`straight
 squeezed sideways and the tets around it flip. Moving the interior vertices of the singular
 edges onto lines along the axes removes the squeeze: each such vertex goes, in damped Jacobi
 steps, towards the mean of its projections onto the axis lines through its singular neighbours.
-A step is undone for vertices whose incident tets would lose more than half their volume (or
+A step is undone for vertices whose incident tets would keep less than a fifth of their volume (or
 invert), so the tet mesh stays valid; boundary vertices never move, so the domain is unchanged.
 """
 
@@ -15,7 +15,7 @@ __all__ = ["align_singular_vertices"]
 
 
 def align_singular_vertices(vertices, tets, edges, axes, movable, *, iterations=20, step=0.5,
-                            min_volume_ratio=0.5):
+                            min_volume_ratio=0.2):
     """Positions (n, 3) with singular-edge vertices moved towards their edges' axis lines.
 
     Parameters

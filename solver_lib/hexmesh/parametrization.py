@@ -131,7 +131,8 @@ class SeamlessProblem:
         return x.reshape(-1, 3), lam, residual, it
 
 
-def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None):
+def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None, tet_weights=None,
+                  free_boundary_vertices=None):
     """Assemble the :class:`SeamlessProblem`.
 
     Parameters
@@ -140,8 +141,11 @@ def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None):
     frames : (m, 3, 3) combed tet frames
     cut : cut.Cut (reduced)
     hex_size : float, target hex edge length h
-    singular_edges : optional (s, 3) int rows ``(tet, lo, hi, axis)`` -> uses columns
-        (tet, vertex lo, vertex hi, axis index of the holonomy in that tet's frame)
+    singular_edges : optional (s, 4) int rows (tet, vertex lo, vertex hi, axis index of the
+        holonomy in that tet's frame)
+    tet_weights : optional (m,) positive weights multiplying each tet's volume in the energy
+    free_boundary_vertices : optional (n,) bool; boundary faces touching these vertices get no
+        plane constraint
 
     Returns
     -------
@@ -152,7 +156,7 @@ def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None):
     glued = (face_tets[:, 1] >= 0) & ~cut.cut
     groups, n_groups = corner_groups(tets, faces, face_tets, glued)
     grads = barycentric_gradients(mesh)
-    sq = np.sqrt(mesh.volumes)
+    sq = np.sqrt(mesh.volumes if tet_weights is None else mesh.volumes * np.asarray(tet_weights, float))
     # energy: row 9t + 3i + j, d u_i / d p_j = sum_k x[g(t,k), i] grad_k[j]
     t_idx, i_idx, j_idx, k_idx = np.meshgrid(np.arange(m), np.arange(3), np.arange(3), np.arange(4), indexing="ij")
     rows = 9 * t_idx + 3 * i_idx + j_idx
@@ -206,8 +210,10 @@ def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None):
 
     # boundary faces: constant coordinate along the axis nearest the normal
     bf = mesh.boundary_face_indices
+    if free_boundary_vertices is not None:
+        bf = bf[~np.any(np.asarray(free_boundary_vertices)[faces[bf]], axis=1)]
     tb = face_tets[bf, 0]
-    normals = mesh.boundary_face_normals
+    normals = mesh.boundary_face_normals[np.searchsorted(mesh.boundary_face_indices, bf)]
     axis = np.argmax(np.abs(np.einsum("fji,fj->fi", frames[tb], normals)), axis=1)
     gv = np.stack([groups[tb, _local_index(tets, tb, faces[bf, c])] for c in range(3)], axis=1)
     nb = len(bf)
