@@ -5,7 +5,8 @@ fraction of hexes with SJ > 0.5 and > 0, flipped tets of the rounded map, skippe
 seconds per stage; then a side-by-side picture (a slice through each hex mesh coloured by SJ,
 and SJ histograms) in the spirit of the paper's Figs. 15-17.
 
-    python scripts/hex_compare.py [--shapes prism ball ...] [--hex-size-factor 1.0] [--png PATH]
+    python scripts/hex_compare.py [--shapes prism ball ...] [--meshes PATH ...] [--hex-size-factor 1.0]
+                                  [--png PATH] [--json PATH]
 
 Shapes are read by path from ../shared/data/arff (absolute path below); they are not needed by
 the tests.
@@ -110,6 +111,7 @@ def draw(results, path):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--shapes", nargs="+", choices=list(SHAPES), default=list(SHAPES))
+    parser.add_argument("--meshes", nargs="*", default=[], help="further tet meshes by path (e.g. other balls)")
     parser.add_argument("--hex-size-factor", type=float, default=1.0,
                         help="hex size as a multiple of the mean tet edge length")
     parser.add_argument("--png", default="docs/figures/hex_compare.png")
@@ -119,8 +121,10 @@ def main(argv=None):
     header = (f"{'shape':8} {'field':9} {'verts':>6} {'hexes':>6} {'SJmin':>7} {'SJmean':>6} {'>0.5':>6} "
               f"{'>0':>6} {'flip':>5} {'skip':>5} {'field s':>7} {'hex s':>6}  stages (s)")
     print(header, flush=True)
-    for shape in args.shapes:
-        mesh = load_mesh(os.path.join(DATA, SHAPES[shape]))
+    paths = [(s, os.path.join(DATA, SHAPES[s])) for s in args.shapes]
+    paths += [(os.path.splitext(os.path.basename(p))[0].replace("sphere_", "ball_"), p) for p in args.meshes]
+    for shape, path in paths:
+        mesh = load_mesh(path)
         h = args.hex_size_factor * default_hex_size(mesh)
         results[shape] = {}
         for method in METHODS:
