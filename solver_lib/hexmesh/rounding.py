@@ -40,7 +40,8 @@ class RoundingResult:
     solves: int
 
 
-def round_map(problem, x0=None, *, batch_fraction=0.5, near=0.1, snap=1e-6, feasible_tol=1e-7, tol=1e-10):
+def round_map(problem, x0=None, *, batch_fraction=0.5, near=0.1, snap=1e-6, feasible_tol=1e-7, tol=1e-10,
+              max_solves=24):
     """Round the integer forms of ``problem`` greedily, re-solving after each batch.
 
     Parameters
@@ -51,6 +52,8 @@ def round_map(problem, x0=None, *, batch_fraction=0.5, near=0.1, snap=1e-6, feas
         within ``near`` of an integer
     snap : forms within this of an integer count as integral and are fixed to it
     feasible_tol : a solve whose constraint residual exceeds this rejects its batch
+    max_solves : once this many solves are spent, all remaining forms are rounded in one last
+        solve whatever its residual (which is then reported)
 
     Returns
     -------
@@ -100,12 +103,14 @@ def round_map(problem, x0=None, *, batch_fraction=0.5, near=0.1, snap=1e-6, feas
                 pick = cand[np.argsort(dist[cand], kind="stable")[:k]]
         else:
             pick = cand
+        if solves >= max_solves:
+            pick = np.flatnonzero(open_)
         while True:
             trial = choose.copy()
             trial[pick] = True
             xn, residual, t = attempt(trial, near_int)
             solves += 1
-            if residual <= feasible_tol:
+            if residual <= feasible_tol or solves > max_solves:
                 break
             if pick.size > 1:
                 pick = pick[np.argsort(dist[pick], kind="stable")[: pick.size // 2]]
