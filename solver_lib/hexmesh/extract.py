@@ -181,10 +181,9 @@ def extract_hexes(mesh, corner_uv, face_R, face_t):
     skipped = {}
     t, c, lam = _cell_centres(ch)
     centre_world = ch.world(t, lam)
-    labels, first = _merge_points(centre_world, tol)
+    _, first = _merge_points(centre_world, tol)  # a centre on a shared face is found from both sides
     t, c = t[first], c[first]
     n_cells = len(t)
-    # a centre also inside a flipped tet may be a fold: such cells are not trusted either
     corners_q = c[:, None, :] - 0.5 + HEX_CORNER_OFFSETS[None]  # (k, 8, 3)
     tt = np.repeat(t, 8)
     pp = np.repeat(c, 8, axis=0)
