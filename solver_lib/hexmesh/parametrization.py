@@ -132,7 +132,7 @@ class SeamlessProblem:
 
 
 def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None, tet_weights=None,
-                  free_boundary_vertices=None):
+                  free_boundary_vertices=None, min_boundary_alignment=0.9):
     """Assemble the :class:`SeamlessProblem`.
 
     Parameters
@@ -146,6 +146,9 @@ def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None, tet_weigh
     tet_weights : optional (m,) positive weights multiplying each tet's volume in the energy
     free_boundary_vertices : optional (n,) bool; boundary faces touching these vertices get no
         plane constraint
+    min_boundary_alignment : boundary faces whose normal is farther from every frame axis
+        (``max |F^T n|`` below this, e.g. on creases the field is not aligned to) get no plane
+        constraint: a plane across the field would fold the map
 
     Returns
     -------
@@ -214,7 +217,10 @@ def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None, tet_weigh
         bf = bf[~np.any(np.asarray(free_boundary_vertices)[faces[bf]], axis=1)]
     tb = face_tets[bf, 0]
     normals = mesh.boundary_face_normals[np.searchsorted(mesh.boundary_face_indices, bf)]
-    axis = np.argmax(np.abs(np.einsum("fji,fj->fi", frames[tb], normals)), axis=1)
+    alignment = np.abs(np.einsum("fji,fj->fi", frames[tb], normals))
+    aligned = alignment.max(axis=1) >= min_boundary_alignment
+    bf, tb, alignment = bf[aligned], tb[aligned], alignment[aligned]
+    axis = np.argmax(alignment, axis=1)
     gv = np.stack([groups[tb, _local_index(tets, tb, faces[bf, c])] for c in range(3)], axis=1)
     nb = len(bf)
     for kk in (1, 2):
