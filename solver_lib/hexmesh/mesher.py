@@ -54,7 +54,7 @@ def _face_edge_ids(mesh):
 
 
 def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=True, align=True,
-             singular_weight=1.0, free_singular_ends=True, progress=None):
+             free_singular_ends=True, progress=None):
     """Hex mesh guided by a vertex frame field.
 
     Parameters
@@ -67,8 +67,6 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
         (:mod:`straighten`)
     align : bool, move interior vertices of singular edges towards the edges' rotation axes
         (:mod:`align`; the hex mesh is interpolated in the moved tet mesh, same domain)
-    singular_weight : float, energy weight of the tets around singular edges (their frames vary
-        fastest and are the least reliable)
     free_singular_ends : bool, no boundary-plane constraint on the boundary faces around the
         boundary ends of singular edges (where a curve meets the boundary the planes and the
         curve's line over-constrain the map and fold it; the cells there may then leave the
@@ -142,18 +140,13 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
     end("cut")
 
     stage("parametrization")
-    weights = None
-    if singular_weight != 1.0 and len(singular):
-        near = np.zeros(len(stars.edges), dtype=bool)
-        near[singular] = True
-        weights = np.where(np.any(near[mesh.tet_edges], axis=1), singular_weight, 1.0)
     free = None
     if free_singular_ends and len(singular):
         ends = stars.edges[singular].ravel()
         free = np.zeros(mesh.n_vertices, dtype=bool)
         free[ends[mesh.boundary_vertices[ends]]] = True
         report["boundary_vertices_freed"] = int(free.sum())
-    problem = build_problem(mesh, combed, cut, hex_size=hex_size, singular_edges=sing_rows, tet_weights=weights,
+    problem = build_problem(mesh, combed, cut, hex_size=hex_size, singular_edges=sing_rows,
                             free_boundary_vertices=free)
     x0, _, res0, it0 = problem.solve()
     det0 = np.linalg.det(problem.jacobians(x0))
