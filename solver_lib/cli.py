@@ -19,6 +19,7 @@ import time
 import warnings
 
 from . import mesh_io, pipeline
+from .hexmesh import command as hexmesh_command
 
 
 def _progress_printer(stream, min_interval=0.25):
@@ -133,6 +134,7 @@ def build_parser():
     from .batch import add_batch_parser
 
     add_batch_parser(sub)
+    hexmesh_command.add_parser(sub)
     return parser
 
 
@@ -170,7 +172,7 @@ def main(argv=None):
         with warnings.catch_warnings(), _terminate_as_interrupt():
             warnings.simplefilter("always", mesh_io.MeshWarning)
             warnings.showwarning = show
-            return _solve(args)
+            return hexmesh_command.run(args) if args.command == "hexmesh" else _solve(args)
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
