@@ -90,19 +90,6 @@ def parse_args(argv):
     return args
 
 
-def check_output_path(path, extension):
-    """Raise ValueError unless path has the extension and its directory exists and is writable."""
-    if not path.lower().endswith(extension):
-        raise ValueError(f"{path}: the file name must end in {extension}")
-    directory = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(directory):
-        raise ValueError(f"{path}: directory {directory} does not exist")
-    if not os.access(directory, os.W_OK):
-        raise ValueError(f"{path}: directory {directory} is not writable")
-    if os.path.isdir(path):
-        raise ValueError(f"{path} is a directory")
-
-
 def _script_argv():
     """Arguments meant for this script: after '--' inside Blender, else sys.argv[1:]."""
     if "--" in sys.argv:
@@ -268,13 +255,13 @@ def run(argv):
 
     import framefield_addon
     from framefield_addon import compute, demo, results
-    from framefield_addon.solver_lib.atomic_files import atomic_path
+    from framefield_addon.solver_lib.atomic_files import atomic_path, check_output_path
 
     args = parse_args(argv)
     if args.output:
-        check_output_path(args.output, ".blend")
+        check_output_path(args.output, "--output", ".blend")
     if args.render:
-        check_output_path(args.render, ".png")
+        check_output_path(args.render, "--render", ".png")
     if args.input:
         if not args.input.lower().endswith(".blend"):
             bpy.ops.wm.read_factory_settings(use_empty=True)

@@ -7,7 +7,7 @@ import contextlib
 import os
 import tempfile
 
-__all__ = ["atomic_path", "atomic_open"]
+__all__ = ["check_output_path", "atomic_path", "atomic_open"]
 
 
 @contextlib.contextmanager
@@ -43,3 +43,24 @@ def atomic_open(path, mode="w", **kwargs):
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
+
+
+def check_output_path(path, option, suffixes):
+    """Raise ValueError unless ``path`` can be written: right extension, an existing writable
+    directory, not a directory itself. Nothing is created or changed."""
+    suffixes = (suffixes,) if isinstance(suffixes, str) else tuple(suffixes)
+    if os.path.isdir(path):
+        raise ValueError(f"{option} {path}: is a directory; give a file name ending in {' or '.join(suffixes)}")
+    if not path.lower().endswith(suffixes):
+        raise ValueError(f"{option} {path}: the file name must end in {' or '.join(suffixes)}")
+    directory = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(directory):
+        raise ValueError(f"{option} {path}: directory {directory} does not exist")
+    try:  # the one reliable test of writability (access() says yes to root, no to some ACLs)
+        fd, probe = tempfile.mkstemp(prefix=".framefield-probe-", dir=directory)
+    except OSError as exc:
+        raise ValueError(f"{option} {path}: cannot write in {directory} ({exc.strerror})") from None
+    os.close(fd)
+    os.remove(probe)
+    if os.path.exists(path) and not os.access(path, os.W_OK):
+        raise ValueError(f"{option} {path}: the existing file is read-only")

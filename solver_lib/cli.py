@@ -13,12 +13,12 @@ import json
 import os
 import signal
 import sys
-import tempfile
 import threading
 import time
 import warnings
 
 from . import mesh_io, pipeline
+from .atomic_files import check_output_path
 from .hexmesh import command as hexmesh_command
 
 
@@ -96,27 +96,6 @@ def tetrahedralize_options(args):
         raise ValueError(f"--envelope must be between 0 and 0.5 (a fraction of the bounding-box diagonal), "
                          f"got {args.envelope:g}")
     return {"edge_length_fac": args.tet_size, "max_tets": args.max_tets, "epsilon": args.envelope}
-
-
-def check_output_path(path, option, suffixes):
-    """Raise ValueError unless ``path`` can be written: right extension, an existing writable
-    directory, not a directory itself. Nothing is created or changed."""
-    suffixes = (suffixes,) if isinstance(suffixes, str) else tuple(suffixes)
-    if os.path.isdir(path):
-        raise ValueError(f"{option} {path}: is a directory; give a file name ending in {' or '.join(suffixes)}")
-    if not path.lower().endswith(suffixes):
-        raise ValueError(f"{option} {path}: the file name must end in {' or '.join(suffixes)}")
-    directory = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(directory):
-        raise ValueError(f"{option} {path}: directory {directory} does not exist")
-    try:  # the one reliable test of writability (access() says yes to root, no to some ACLs)
-        fd, probe = tempfile.mkstemp(prefix=".framefield-probe-", dir=directory)
-    except OSError as exc:
-        raise ValueError(f"{option} {path}: cannot write in {directory} ({exc.strerror})") from None
-    os.close(fd)
-    os.remove(probe)
-    if os.path.exists(path) and not os.access(path, os.W_OK):
-        raise ValueError(f"{option} {path}: the existing file is read-only")
 
 
 def build_parser():

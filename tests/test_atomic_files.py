@@ -44,3 +44,15 @@ def test_atomic_open_refuses_read_mode(tmp_path):
     with pytest.raises(ValueError, match="mode"):
         with atomic_open(tmp_path / "x", "r"):
             pass
+
+
+def test_check_output_path_refuses_before_writing(tmp_path):
+    from solver_lib.atomic_files import check_output_path
+
+    check_output_path(str(tmp_path / "a.npz"), "--out", ".npz")
+    cases = [(str(tmp_path), "is a directory"), (str(tmp_path / "a.txt"), "must end in .npz"),
+             (str(tmp_path / "missing" / "a.npz"), "does not exist")]
+    for path, message in cases:
+        with pytest.raises(ValueError, match=message):
+            check_output_path(path, "--out", ".npz")
+    assert os.listdir(tmp_path) == []

@@ -8,6 +8,7 @@ import bpy
 import pytest
 
 from conftest import REPO_ROOT
+from solver_lib.atomic_files import check_output_path
 
 BATCH = os.path.join(REPO_ROOT, "scripts", "batch.py")
 
@@ -82,7 +83,7 @@ def test_batch_refuses_bad_arguments(capsys):
     for path, extension, message in (("/no/such/dir/x.png", ".png", "does not exist"),
                                      ("out.txt", ".blend", "must end in .blend")):
         with pytest.raises(ValueError, match=message):
-            batch.check_output_path(path, extension)
+            check_output_path(path, "--output", extension)
 
 
 def test_batch_checks_output_paths_before_any_work(tmp_path):
