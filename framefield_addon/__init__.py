@@ -12,7 +12,7 @@ import bpy
 from bpy.app.handlers import persistent
 
 from .operators import (FRAMEFIELD_OT_clear, FRAMEFIELD_OT_compute, FRAMEFIELD_OT_export,
-                        FRAMEFIELD_OT_make_solid)
+                        FRAMEFIELD_OT_export_hex_mesh, FRAMEFIELD_OT_hex_mesh, FRAMEFIELD_OT_make_solid)
 from .properties import (FrameFieldObjectLink, FrameFieldPreferences, FrameFieldSettings,
                          apply_preference_defaults)
 from .ui import MENUS, PANELS
@@ -22,8 +22,10 @@ classes = (
     FrameFieldSettings,
     FrameFieldObjectLink,
     FRAMEFIELD_OT_compute,
+    FRAMEFIELD_OT_hex_mesh,
     FRAMEFIELD_OT_clear,
     FRAMEFIELD_OT_export,
+    FRAMEFIELD_OT_export_hex_mesh,
     FRAMEFIELD_OT_make_solid,
 ) + PANELS
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from . import results
 from .geometry import InputError, surface_from_object
-from .job import WorkerError, WorkerJob
+from .job import HexMeshJob, WorkerError, WorkerJob
 
 VARIETIES = ("octahedral", "odeco")
 METHODS = ("rtr", "mbo", "mmbo", "mbo+rtr", "mmbo+rtr", "hybrid-mbo", "ray", "ray+rtr")
@@ -135,6 +135,60 @@ def compute_field(context, obj, settings, progress=None, cancel_event=None, poll
     failed) or ComputeCancelled; in all three cases no object was created.
     """
     job = start_job(context, obj, settings, max_tets=max_tets)
+    _wait(job, progress, cancel_event, poll_seconds)
+    return finish_job(context, obj, job, settings, display)
+
+
+def default_hex_size(source):
+    """The mesher's default hex size for source's result: its mean tet edge length (or None)."""
+    field = results.field_object(source)
+    return float(field["framefield_tet_edge"]) if field is not None and "framefield_tet_edge" in field else None
+
+
+def start_hex_job(source, hex_size=None):
+    """Start the hex mesher on source's packed field. -> HexMeshJob (InputError without a field)."""
+    field = results.field_object(source)
+    arrays = results.unpack_field(field) if field is not None else None
+    if arrays is None or "rotations" not in arrays:
+        raise InputError(f"'{source.name}' has no frame field: run Compute first")
+    if hex_size is None or hex_size <= 0:
+        hex_size = default_hex_size(source)
+    if not (hex_size is not None and np.isfinite(hex_size) and hex_size > 0):
+        raise InputError(f"Hex Size must be a positive number, got {hex_size}")
+    diagonal = float(np.linalg.norm(np.ptp(arrays["vertices"], axis=0)))
+    if diagonal / hex_size > 400:
+        raise InputError(f"Hex Size {hex_size:g} is too small for an object of diagonal {diagonal:.3g}")
+    return HexMeshJob(arrays["vertices"], arrays["tets"], arrays["rotations"], hex_size).start()
+
+
+def finish_hex_job(context, source, job):
+    """Collect a finished hex job (WorkerError on failure) and build the hex objects. -> (cells, lines, data)"""
+    from . import hexmesh_results
+
+    try:
+        data = job.collect()
+        if len(data["hexes"]) == 0:
+            raise WorkerError("no hex cells were extracted (is Hex Size larger than the object?)")
+        cells, lines = hexmesh_results.build_hex_objects(context, source, data)
+        return cells, lines, data
+    finally:
+        job.cleanup()
+
+
+def hex_mesh_field(context, source, hex_size=None, progress=None, cancel_event=None, poll_seconds=0.05):
+    """Hex mesh source's field synchronously (the mesher runs in a worker process).
+
+    hex_size: target hex edge length in world units (None or 0: the mean tet edge length).
+    progress and cancel_event as for :func:`compute_field`. Returns (cells object, iso-line
+    object, data dict). Raises InputError, WorkerError or ComputeCancelled; then nothing was
+    created and an earlier hex mesh is kept.
+    """
+    job = start_hex_job(source, hex_size)
+    _wait(job, progress, cancel_event, poll_seconds)
+    return finish_hex_job(context, source, job)
+
+
+def _wait(job, progress, cancel_event, poll_seconds):
     try:
         while True:
             messages = job.poll(timeout=poll_seconds)
@@ -148,7 +202,6 @@ def compute_field(context, obj, settings, progress=None, cancel_event=None, poll
     except BaseException:
         job.cancel()
         raise
-    return finish_job(context, obj, job, settings, display)
 
 
 def summary(data):
@@ -178,4 +231,5 @@ def format_summary(info, wall_seconds=None):
 
 __all__ = ["Settings", "compute_field", "start_job", "finish_job", "estimate_tets", "ComputeCancelled",
            "InputError", "WorkerError", "summary", "format_summary", "VARIETIES", "METHODS",
-           "METHOD_LABELS", "CONFIRM_TETS"]
+           "METHOD_LABELS", "CONFIRM_TETS", "hex_mesh_field", "start_hex_job", "finish_hex_job",
+           "default_hex_size"]

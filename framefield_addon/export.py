@@ -1,12 +1,12 @@
 """Export a computed field: npz (the solver's save_npz arrays), frames as text, singular curves
-as .obj. The arrays come from the result's field object (packed in the .blend), so Export works
-after the file was saved and reopened."""
+as .obj; and a hex mesh as .vtk / .vtu / .mesh (solver_lib's meshio writer). The arrays come from
+the result objects (packed in the .blend), so Export works after the file was saved and reopened."""
 
 import os
 
 import numpy as np
 
-from . import results
+from . import hexmesh_results, results
 from .solver_lib.atomic_files import atomic_open, atomic_path
 
 
@@ -68,3 +68,26 @@ def export_results(source, npz_path):
               for kind, lines in results.curves_by_type(arrays).items()}
     write_polylines_obj(curves, groups)
     return [npz, frames, curves]
+
+
+HEX_SUFFIXES = (".vtk", ".vtu", ".mesh")
+
+
+def export_hex_mesh(source, path):
+    """Write source's hex mesh (world space, VTK order, per-hex min scaled Jacobian) atomically. -> path"""
+    from .solver_lib.hexmesh.command import write_hex_mesh
+
+    arrays = hexmesh_results.hex_arrays(source)
+    if arrays is None:
+        name = source.name if source is not None else "the active object"
+        raise ValueError(f"no hex mesh for '{name}': run Hex Mesh first")
+    if not path or not path.endswith(HEX_SUFFIXES):
+        raise ValueError(f"hex mesh file must end in {', '.join(HEX_SUFFIXES)}: {path}")
+    directory = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(directory):
+        raise ValueError(f"export directory does not exist: {directory}")
+    if os.path.isdir(path):
+        raise ValueError(f"export target is a directory: {path}")
+    vertices, hexes, sj_min = arrays
+    write_hex_mesh(path, vertices, hexes, sj_min)
+    return path

@@ -1,21 +1,23 @@
 """Blender objects of a hex mesh: shrunken hex cells coloured by scaled Jacobian, and the
 integer iso-lines of the parametrization (the hex edges) as curves.
 
-``build_hex_objects`` takes a ``solver_lib.hexmesh.HexMeshResult`` (or any object with
-``vertices`` (n, 3), ``hexes`` (k, 8) in VTK order and ``scaled_jacobian`` (k, 8)) and returns
-the two new objects, tagged like the other results (``framefield_source``, ``framefield_role``
-"hex_mesh" / "hex_isolines"); linking them into a collection is the caller's.
+The objects join the result collection of their source (results.py), parented like the other
+result objects, with roles "hex_mesh" / "hex_isolines"; a new hex mesh replaces the earlier one.
+The hex cells object keeps the mesher's arrays in custom properties (``hex_vertices``,
+``hex_cells``, ``hex_min_scaled_jacobian``) so Export can write the mesh after a reload.
 """
 
 import bpy
 import numpy as np
 
-from .results import _material, _tag
+from . import glyph_nodes, results
 from .solver_lib.hexmesh.quality import HEX_EDGES, HEX_FACES
 
+ROLES = ("hex_mesh", "hex_isolines")
 ATTRIBUTE = "scaled_jacobian"
 COLOR_ATTRIBUTE = "sj_color"
 ISOLINE_COLOR = (0.05, 0.05, 0.05, 1.0)
+DEFAULT_SHRINK = 0.85
 
 
 def sj_colors(sj):
@@ -26,67 +28,127 @@ def sj_colors(sj):
     return np.concatenate([rgb, np.ones((len(rgb), 1))], axis=1)
 
 
-def _hex_material():
-    mat = _material("FrameField Hex Quality", (1.0, 1.0, 1.0, 1.0))
-    tree = mat.node_tree
-    if tree is not None and not any(n.type == 'ATTRIBUTE' for n in tree.nodes):
-        attr = tree.nodes.new("ShaderNodeAttribute")
-        attr.attribute_name = COLOR_ATTRIBUTE
-        bsdf = next(n for n in tree.nodes if n.type == 'BSDF_PRINCIPLED')
-        tree.links.new(attr.outputs["Color"], bsdf.inputs["Base Color"])
-    return mat
+def hex_objects(source):
+    """The hex result objects of source (cells, iso-lines), possibly empty."""
+    return [o for role in ROLES for o in results.result_objects(source, role)]
 
 
-def _hex_cells_object(source_name, result, shrink):
-    v = np.asarray(result.vertices, dtype=np.float64)
-    hexes = np.asarray(result.hexes, dtype=np.int64)
-    sj = np.asarray(result.scaled_jacobian, dtype=np.float64).min(axis=1)
-    corners = v[hexes]  # (k, 8, 3)
+def hex_cells_object(source):
+    objects = results.result_objects(source, "hex_mesh")
+    return objects[0] if objects else None
+
+
+def hex_arrays(source):
+    """(vertices (n,3), hexes (k,8), per-hex min scaled Jacobian (k,)) of source's hex mesh, or None."""
+    obj = hex_cells_object(source)
+    if obj is None or "hex_vertices" not in obj:
+        return None
+    vertices = np.asarray(obj["hex_vertices"], dtype=np.float64).reshape(-1, 3)
+    hexes = np.asarray(obj["hex_cells"], dtype=np.int64).reshape(-1, 8)
+    return vertices, hexes, np.asarray(obj["hex_min_scaled_jacobian"], dtype=np.float64)
+
+
+def clear_hex_objects(source):
+    """Remove source's hex objects and their data. -> number removed"""
+    objects = hex_objects(source)
+    for obj in objects:
+        data = obj.data
+        bpy.data.objects.remove(obj, do_unlink=True)
+        if data is not None and data.users == 0:
+            (bpy.data.meshes if isinstance(data, bpy.types.Mesh) else bpy.data.curves).remove(data)
+    return len(objects)
+
+
+def _hex_cells_mesh(name, vertices, hexes, sj_min, shrink):
+    corners = vertices[hexes]  # (k, 8, 3)
     centre = corners.mean(axis=1, keepdims=True)
     corners = centre + shrink * (corners - centre)
     k = len(hexes)
     faces = (np.arange(k)[:, None, None] * 8 + HEX_FACES[None]).reshape(-1, 4)
-    mesh = bpy.data.meshes.new(f"FrameField Hexes {source_name}")
-    mesh.from_pydata(corners.reshape(-1, 3).tolist(), [], faces.tolist())
-    face_sj = np.repeat(sj, 6)
+    mesh = bpy.data.meshes.new(name)
+    mesh.vertices.add(8 * k)
+    mesh.vertices.foreach_set("co", corners.astype(np.float32).ravel())
+    mesh.loops.add(4 * len(faces))
+    mesh.loops.foreach_set("vertex_index", faces.astype(np.int32).ravel())
+    mesh.polygons.add(len(faces))
+    mesh.polygons.foreach_set("loop_start", np.arange(0, 4 * len(faces), 4, dtype=np.int32))
+    mesh.update(calc_edges=True)
+    face_sj = np.repeat(sj_min, 6)
     attr = mesh.attributes.new(ATTRIBUTE, 'FLOAT', 'FACE')
     attr.data.foreach_set("value", face_sj.astype(np.float32))
     col = mesh.color_attributes.new(COLOR_ATTRIBUTE, 'FLOAT_COLOR', 'CORNER')
     col.data.foreach_set("color", np.repeat(sj_colors(face_sj), 4, axis=0).astype(np.float32).ravel())
-    mesh.materials.append(_hex_material())
-    mesh.update()
-    obj = bpy.data.objects.new(f"FrameField Hexes {source_name}", mesh)
-    _tag(obj, source_name, "hex_mesh")
-    obj["hex_count"] = int(k)
-    obj["min_scaled_jacobian"] = float(sj.min()) if k else 0.0
-    return obj
+    mesh.color_attributes.active_color = col
+    mesh.materials.append(glyph_nodes.material("FrameField Hex Quality", (1.0, 1.0, 1.0, 1.0), COLOR_ATTRIBUTE))
+    return mesh
 
 
-def _isoline_object(source_name, result, diagonal):
-    hexes = np.asarray(result.hexes, dtype=np.int64)
+def _isoline_mesh(name, vertices, hexes):
     edges = np.unique(np.sort(hexes[:, HEX_EDGES].reshape(-1, 2), axis=1), axis=0)
-    v = np.asarray(result.vertices, dtype=np.float64)
-    curve = bpy.data.curves.new(f"FrameField Iso-lines {source_name}", 'CURVE')
-    curve.dimensions = '3D'
-    curve.bevel_depth = 0.002 * diagonal
-    for a, b in edges.tolist():
-        spline = curve.splines.new('POLY')
-        spline.points.add(1)
-        co = np.ones((2, 4), dtype=np.float32)
-        co[:, :3] = v[[a, b]]
-        spline.points.foreach_set("co", co.ravel())
-    curve.materials.append(_material("FrameField Iso-lines", ISOLINE_COLOR))
-    obj = bpy.data.objects.new(f"FrameField Iso-lines {source_name}", curve)
-    _tag(obj, source_name, "hex_isolines")
-    obj["edge_count"] = int(len(edges))
-    return obj
+    mesh = bpy.data.meshes.new(name)
+    mesh.vertices.add(len(vertices))
+    mesh.vertices.foreach_set("co", vertices.astype(np.float32).ravel())
+    mesh.edges.add(len(edges))
+    mesh.edges.foreach_set("vertices", edges.astype(np.int32).ravel())
+    mesh.update()
+    return mesh, len(edges)
 
 
-def build_hex_objects(source_name, result, *, shrink=0.85):
-    """(hex cells object, iso-line curve object) for a hex mesh result; ``shrink`` in (0, 1]
-    scales each cell about its centre so the interior cells can be seen."""
+def build_hex_objects(context, source, hex_result, *, shrink=DEFAULT_SHRINK):
+    """Replace source's hex objects by ones built from a hex result. -> (cells, iso-lines)
+
+    hex_result: dict or object with vertices (n,3), hexes (k,8) VTK order, scaled_jacobian
+    (k,8) and report (dict). ``shrink`` in (0, 1] scales each cell about its centre so the
+    interior can be seen. Needs source's frame field result (the collection they join).
+    """
     if not 0 < shrink <= 1:
         raise ValueError(f"shrink must be in (0, 1], got {shrink}")
-    v = np.asarray(result.vertices, dtype=np.float64)
-    diagonal = float(np.linalg.norm(v.max(0) - v.min(0))) if len(v) else 1.0
-    return _hex_cells_object(source_name, result, shrink), _isoline_object(source_name, result, diagonal)
+    get = hex_result.get if isinstance(hex_result, dict) else lambda key: getattr(hex_result, key)
+    field = results.field_object(source)
+    if field is None:
+        raise ValueError(f"'{source.name}' has no frame field result")
+    vertices = np.asarray(get("vertices"), dtype=np.float64).reshape(-1, 3)
+    hexes = np.asarray(get("hexes"), dtype=np.int64).reshape(-1, 8)
+    sj_min = np.asarray(get("scaled_jacobian"), dtype=np.float64).reshape(-1, 8).min(axis=1)
+    report = get("report") or {}
+    clear_hex_objects(source)
+    coll = results.find_results(source)
+    diagonal = float(np.linalg.norm(np.ptp(vertices, axis=0))) if len(vertices) else 1.0
+
+    cells = bpy.data.objects.new(f"FrameField Hexes {source.name}",
+                                 _hex_cells_mesh(f"FrameField Hexes {source.name}", vertices, hexes, sj_min, shrink))
+    cells["hex_vertices"] = vertices.ravel()
+    cells["hex_cells"] = hexes.astype(np.int32).ravel()
+    cells["hex_min_scaled_jacobian"] = sj_min
+    cells["hex_count"] = int(len(hexes))
+    cells["min_scaled_jacobian"] = float(sj_min.min()) if len(hexes) else 0.0
+    cells["mean_scaled_jacobian"] = float(sj_min.mean()) if len(hexes) else 0.0
+    cells["hex_size"] = float(report.get("hex_size", 0.0))
+    cells["skipped_cells"] = int(sum((report.get("extraction", {}).get("skipped_cells") or {}).values()))
+    cells["flipped_tets"] = int(report.get("rounding", {}).get("flipped_tets", 0))
+    cells.color = (1.0, 1.0, 1.0, 1.0)
+
+    line_mesh, n_edges = _isoline_mesh(f"FrameField Iso-lines {source.name}", vertices, hexes)
+    lines = bpy.data.objects.new(f"FrameField Iso-lines {source.name}", line_mesh)
+    for obj, role in ((cells, "hex_mesh"), (lines, "hex_isolines")):
+        coll.objects.link(obj)
+        obj.parent = source
+        obj.matrix_parent_inverse = field.matrix_parent_inverse.copy()  # same world frame as the field
+        results._tag(obj, source, role)
+    # Edge-only meshes do not render: convert to a bevelled curve (one call, no loop per edge).
+    with context.temp_override(object=lines, active_object=lines, selected_objects=[lines],
+                               selected_editable_objects=[lines]):
+        bpy.ops.object.convert(target='CURVE')
+    lines.data.bevel_depth = 0.0015 * diagonal
+    lines.data.materials.append(glyph_nodes.material("FrameField Iso-lines", ISOLINE_COLOR))
+    lines["edge_count"] = int(n_edges)
+    if line_mesh.users == 0:
+        bpy.data.meshes.remove(line_mesh)
+    return cells, lines
+
+
+def hex_summary(obj):
+    """One line: hex count, min/mean scaled Jacobian, skipped cells, flipped tets."""
+    return (f"{obj['hex_count']} hexes (size {obj['hex_size']:.4g}), scaled Jacobian min "
+            f"{obj['min_scaled_jacobian']:.3f} mean {obj['mean_scaled_jacobian']:.3f}, "
+            f"{obj['skipped_cells']} skipped cells, {obj['flipped_tets']} flipped tets")

@@ -25,6 +25,8 @@ WORKER_SCRIPT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "worker
 
 #: Stages that report one progress line per iteration (their iteration cap is the run's).
 ITERATIVE_STAGES = ("mbo", "mmbo", "hybrid", "rtr", "refine", "ray")
+#: Stages of the hex mesher, in order (progress is the share of stages started before).
+HEX_STAGES = ("frames", "cut", "parametrization", "rounding", "extraction")
 
 
 class WorkerError(RuntimeError):
@@ -83,7 +85,9 @@ class StageClock:
         return total
 
     def fraction(self):
-        """Progress in [0, 1] of the current stage, or None if it does not report iterations."""
+        """Progress in [0, 1] of the current stage (of the hex run), or None if not known."""
+        if self.current is not None and self.current[0] in HEX_STAGES:
+            return HEX_STAGES.index(self.current[0]) / len(HEX_STAGES)
         if self.current is None or self.current[0] not in ITERATIVE_STAGES or self.current[0] == "refine":
             return None
         return min(1.0, self.current[2] / self.iteration_cap)
@@ -145,26 +149,32 @@ class WorkerJob:
         self.surface_key = ""  # compute.surface_key of the input, stored with the result
 
     # -- lifecycle -----------------------------------------------------------------------
-    def start(self):
-        self.temp_dir = tempfile.mkdtemp(prefix="framefield_")
+    output_name = "field.npz"
+
+    def _arguments(self):
+        """Worker arguments after --solver-parent; writes the input files into temp_dir."""
         input_path = self.path("input.npz")
         np.savez(input_path, vertices=self.vertices, triangles=self.triangles)
         o = self.options
-        command = [
-            self.python, WORKER_SCRIPT,
-            "--solver-parent", solver_parent_directory(),
-            "--input", input_path, "--field", self.path("field.npz"),
+        arguments = [
+            "--input", input_path, "--field", self.path(self.output_name),
             "--variety", str(o["variety"]), "--method", str(o["method"]),
             "--seed", str(int(o["seed"])), "--edge-length-fac", repr(float(o["edge_length_fac"])),
             "--max-iterations", str(int(o["max_iterations"])),
         ] + ([] if o.get("refine", True) else ["--no-refine"])
         if o.get("max_tets") is not None:
-            command += ["--max-tets", str(int(o["max_tets"]))]
+            arguments += ["--max-tets", str(int(o["max_tets"]))]
+        if self.tet_mesh is not None:
+            np.savez(self.path("tet_mesh.npz"), vertices=np.asarray(self.tet_mesh[0], dtype=np.float64),
+                     tets=np.asarray(self.tet_mesh[1], dtype=np.int64))
+            arguments += ["--tet-mesh", self.path("tet_mesh.npz")]
+        return arguments
+
+    def start(self):
+        self.temp_dir = tempfile.mkdtemp(prefix="framefield_")
         try:
-            if self.tet_mesh is not None:
-                np.savez(self.path("tet_mesh.npz"), vertices=np.asarray(self.tet_mesh[0], dtype=np.float64),
-                         tets=np.asarray(self.tet_mesh[1], dtype=np.int64))
-                command += ["--tet-mesh", self.path("tet_mesh.npz")]
+            command = [self.python, WORKER_SCRIPT, "--solver-parent", solver_parent_directory()]
+            command += self._arguments()
             self.process = subprocess.Popen(
                 command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
                 text=True, env=child_environment(), cwd=self.temp_dir)
@@ -232,7 +242,7 @@ class WorkerJob:
         return describe_exit(code, stage)
 
     def collect(self):
-        """Arrays of field.npz (pipeline.save_npz) plus stage_seconds, seconds and warnings.
+        """Arrays of the output npz (field.npz: pipeline.save_npz) plus stage_seconds, seconds and warnings.
 
         Raises WorkerError on failure.
         """
@@ -242,7 +252,7 @@ class WorkerJob:
         code = self.process.returncode
         if code != 0:
             raise WorkerError(f"solver failed: {self.error_message()}")
-        output = self.path("field.npz")
+        output = self.path(self.output_name)
         if not os.path.exists(output) or self.done is None:
             raise WorkerError("solver exited without writing its result")
         with np.load(output, allow_pickle=False) as data:
@@ -275,3 +285,31 @@ class WorkerJob:
         if self.temp_dir and os.path.isdir(self.temp_dir):
             shutil.rmtree(self.temp_dir, ignore_errors=True)
         self.temp_dir = None
+
+
+class HexMeshJob(WorkerJob):
+    """One hex meshing run (``worker.py --hexmesh-field``) in a child process.
+
+    vertices (n,3), tets (m,4), rotations (n,3,3): the field arrays of a result; hex_size: the
+    target hex edge length. ``collect()`` gives vertices (k,3), hexes (h,8), scaled_jacobian
+    (h,8) and ``report`` (the mesher's report dict).
+    """
+
+    output_name = "hexes.npz"
+
+    def __init__(self, vertices, tets, rotations, hex_size, python=None):
+        super().__init__(np.zeros((0, 3)), np.zeros((0, 3)), {"max_iterations": 1}, python=python)
+        self.field = {"vertices": np.asarray(vertices, dtype=np.float64), "tets": np.asarray(tets, dtype=np.int64),
+                      "rotations": np.asarray(rotations, dtype=np.float64)}
+        self.hex_size = float(hex_size)
+
+    def _arguments(self):
+        field_path = self.path("field.npz")
+        np.savez(field_path, **self.field)
+        return ["--hexmesh-field", field_path, "--hex-size", repr(self.hex_size),
+                "--output", self.path(self.output_name)]
+
+    def collect(self):
+        result = super().collect()
+        result["report"] = json.loads(str(result.pop("report_json")))
+        return result

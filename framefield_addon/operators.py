@@ -1,15 +1,16 @@
-"""Operators: Compute, Clear, Export, Make Solid."""
+"""Operators: Compute, Hex Mesh, Clear, Export (field, hex mesh), Make Solid."""
 
 import time
 
 import bpy
 from bpy_extras.io_utils import ExportHelper
 
-from . import results
+from . import hexmesh_results, results
 from .compute import (CONFIRM_TETS, ComputeCancelled, InputError, Settings, WorkerError, compute_field,
-                      estimate_tets, finish_job, format_summary, start_job, summary)
-from .export import export_results
-from .properties import apply_preference_defaults
+                      default_hex_size, estimate_tets, finish_hex_job, finish_job, format_summary,
+                      hex_mesh_field, start_hex_job, start_job, summary)
+from .export import export_hex_mesh, export_results
+from .properties import HEX_SIZE_DESCRIPTION, apply_preference_defaults
 
 
 def source_object(context):
@@ -177,6 +178,110 @@ class FRAMEFIELD_OT_compute(bpy.types.Operator):
         self._end(context)
 
 
+class FRAMEFIELD_OT_hex_mesh(bpy.types.Operator):
+    """Build a hex mesh guided by the active object's frame field (in a separate process; Esc cancels)"""
+    bl_idname = "framefield.hex_mesh"
+    bl_label = "Hex Mesh"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    hex_size: bpy.props.FloatProperty(
+        name="Hex Size", default=0.0, min=0.0, precision=4, subtype='DISTANCE', options={'SKIP_SAVE'},
+        description=HEX_SIZE_DESCRIPTION + "; unset: the scene's Hex Size")
+
+    _running = False
+
+    @classmethod
+    def poll(cls, context):
+        if cls._running:
+            cls.poll_message_set("A hex meshing run is in progress (Esc cancels it)")
+            return False
+        return _poll_result(cls, context)
+
+    def _hex_size(self, context):
+        size = self.hex_size if self.properties.is_property_set("hex_size") else context.scene.framefield.hex_size
+        return size if size > 0 else default_hex_size(source_object(context))
+
+    def execute(self, context):
+        source = source_object(context)
+        hex_size = self._hex_size(context)
+        if not bpy.app.background and context.window is not None:
+            return self._start_modal(context, source, hex_size)
+        try:
+            cells, _, _ = hex_mesh_field(context, source, hex_size)
+        except (InputError, WorkerError, ComputeCancelled, ValueError) as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        self.report({'INFO'}, hexmesh_results.hex_summary(cells))
+        return {'FINISHED'}
+
+    def _start_modal(self, context, source, hex_size):
+        try:
+            self._job = start_hex_job(source, hex_size)
+        except (InputError, WorkerError) as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        self._source = source
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(0.2, window=context.window)
+        wm.progress_begin(0, 100)
+        wm.modal_handler_add(self)
+        type(self)._running = True
+        context.workspace.status_text_set("FrameField Hex Mesh: starting  (Esc to cancel)")
+        return {'RUNNING_MODAL'}
+
+    def _end(self, context):
+        if not type(self)._running:
+            return
+        wm = context.window_manager
+        wm.event_timer_remove(self._timer)
+        wm.progress_end()
+        context.workspace.status_text_set(None)
+        type(self)._running = False
+
+    def modal(self, context, event):
+        try:
+            return self._modal(context, event)
+        except Exception as exc:  # noqa: BLE001 - never leave the timer and the worker behind
+            self._job.cancel()
+            self._end(context)
+            self.report({'ERROR'}, f"Hex meshing failed: {exc}")
+            return {'CANCELLED'}
+
+    def _modal(self, context, event):
+        if event.type == 'ESC' and event.value == 'PRESS':
+            self._job.cancel()
+            self._end(context)
+            self.report({'WARNING'}, "Hex meshing cancelled")
+            return {'CANCELLED'}
+        if event.type != 'TIMER':
+            return {'PASS_THROUGH'}
+        self._job.poll()
+        clock = self._job.clock
+        context.workspace.status_text_set(f"FrameField Hex Mesh: {clock.text()}  (Esc to cancel)")
+        fraction = clock.fraction()
+        context.window_manager.progress_update(int(100 * fraction) if fraction is not None else 0)
+        if not self._job.finished:
+            return {'RUNNING_MODAL'}
+        self._end(context)
+        try:
+            self._source.name  # raises ReferenceError if the source was deleted meanwhile
+        except ReferenceError:
+            self._job.cleanup()
+            self.report({'ERROR'}, "The source object was removed during hex meshing")
+            return {'CANCELLED'}
+        try:
+            cells, _, _ = finish_hex_job(context, self._source, self._job)
+        except (WorkerError, OSError, ValueError) as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        self.report({'INFO'}, hexmesh_results.hex_summary(cells))
+        return {'FINISHED'}
+
+    def cancel(self, context):
+        self._job.cancel()
+        self._end(context)
+
+
 class FRAMEFIELD_OT_clear(bpy.types.Operator):
     """Remove the frame field result of the active object"""
     bl_idname = "framefield.clear"
@@ -219,6 +324,46 @@ class FRAMEFIELD_OT_export(bpy.types.Operator, ExportHelper):
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
         self.report({'INFO'}, "Exported " + ", ".join(paths))
+        return {'FINISHED'}
+
+
+class FRAMEFIELD_OT_export_hex_mesh(bpy.types.Operator, ExportHelper):
+    """Export the active object's hex mesh (.vtk, .vtu or Medit .mesh, through meshio) with the per-hex minimum scaled Jacobian"""
+    bl_idname = "framefield.export_hex_mesh"
+    bl_label = "Export Hex Mesh"
+
+    filename_ext = ".vtk"
+    filter_glob: bpy.props.StringProperty(default="*.vtk;*.vtu;*.mesh", options={'HIDDEN'})
+    file_format: bpy.props.EnumProperty(
+        name="Format", default=".vtk", description="File format (the file name's suffix follows it)",
+        items=[(".vtk", "VTK (.vtk)", "Legacy VTK unstructured grid of hexahedra"),
+               (".vtu", "VTK XML (.vtu)", "VTK XML unstructured grid of hexahedra"),
+               (".mesh", "Medit (.mesh)", "Medit mesh with Hexahedra")])
+
+    @classmethod
+    def poll(cls, context):
+        if hexmesh_results.hex_cells_object(source_object(context)) is None:
+            cls.poll_message_set("The active object has no hex mesh: run Hex Mesh first")
+            return False
+        return True
+
+    def check(self, context):
+        self.filename_ext = self.file_format
+        return ExportHelper.check(self, context)
+
+    def invoke(self, context, event):
+        obj = source_object(context)
+        if not self.filepath and obj is not None:
+            self.filepath = bpy.path.clean_name(obj.name) + "_hex" + self.file_format
+        return ExportHelper.invoke(self, context, event)
+
+    def execute(self, context):
+        try:
+            path = export_hex_mesh(source_object(context), bpy.path.abspath(self.filepath))
+        except (ValueError, OSError) as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"Exported {path}")
         return {'FINISHED'}
 
 

@@ -49,8 +49,13 @@ def _solver_properties():
     }
 
 
+HEX_SIZE_DESCRIPTION = ("Target hex edge length in world units (0: the mean tet edge length of the "
+                        "result, the hex mesher's default)")
+
 FrameFieldSettings = type("FrameFieldSettings", (bpy.types.PropertyGroup,), {
-    "__annotations__": _solver_properties(),
+    "__annotations__": dict(_solver_properties(), hex_size=bpy.props.FloatProperty(
+        name="Hex Size", default=0.0, min=0.0, soft_max=10.0, precision=4, subtype='DISTANCE',
+        description=HEX_SIZE_DESCRIPTION)),
     "__doc__": "Solver settings of the scene (Scene.framefield)",
 })
 

@@ -2,9 +2,11 @@
 
 import bpy
 
-from . import glyph_nodes, results
+from . import glyph_nodes, hexmesh_results, results
+from .compute import default_hex_size
 from .operators import (FRAMEFIELD_OT_clear, FRAMEFIELD_OT_compute, FRAMEFIELD_OT_export,
-                        FRAMEFIELD_OT_make_solid, source_object)
+                        FRAMEFIELD_OT_export_hex_mesh, FRAMEFIELD_OT_hex_mesh, FRAMEFIELD_OT_make_solid,
+                        source_object)
 from .properties import SOLVER_SETTINGS
 
 
@@ -112,17 +114,53 @@ class VIEW3D_PT_framefield_curves(_Sidebar, bpy.types.Panel):
             layout.label(text=f"Curves shorter than {settings['Curve Min Length']:g} tet edges are hidden")
 
 
+class VIEW3D_PT_framefield_hex_mesh(_Sidebar, bpy.types.Panel):
+    """Hex mesh of the active object's field: Hex Size, the button and the last run's figures."""
+    bl_label = "Hex Mesh"
+    bl_parent_id = "VIEW3D_PT_framefield"
+
+    @classmethod
+    def poll(cls, context):
+        return results.field_object(source_object(context)) is not None
+
+    def draw(self, context):
+        layout = self.layout
+        source = source_object(context)
+        col = layout.column()
+        col.use_property_split = True
+        col.use_property_decorate = False
+        col.prop(context.scene.framefield, "hex_size")
+        if context.scene.framefield.hex_size <= 0:
+            auto = default_hex_size(source)
+            if auto is not None:
+                col.label(text=f"Auto: mean tet edge {auto:.4g}", icon='INFO')
+        row = layout.row(align=True)
+        row.operator(FRAMEFIELD_OT_hex_mesh.bl_idname, text="Hex Mesh", icon='MESH_CUBE')
+        row.operator(FRAMEFIELD_OT_export_hex_mesh.bl_idname, text="Export", icon='EXPORT')
+        cells = hexmesh_results.hex_cells_object(source)
+        if cells is None:
+            return
+        box = layout.column(align=True)
+        box.label(text=f"{cells['hex_count']} hexes, size {cells['hex_size']:.4g}", icon='MESH_CUBE')
+        box.label(text=f"Scaled Jacobian: min {cells['min_scaled_jacobian']:.3f}, mean {cells['mean_scaled_jacobian']:.3f}")
+        box.label(text=f"Skipped cells: {cells['skipped_cells']}, flipped tets: {cells['flipped_tets']}",
+                  icon='ERROR' if cells['skipped_cells'] or cells['flipped_tets'] else 'CHECKMARK')
+        box.label(text="Colour: red SJ <= 0, yellow 0.5, green 1")
+
+
 def draw_object_menu(self, context):
     layout = self.layout
     layout.separator()
     layout.operator(FRAMEFIELD_OT_compute.bl_idname, icon='PLAY')
+    layout.operator(FRAMEFIELD_OT_hex_mesh.bl_idname, icon='MESH_CUBE')
     layout.operator(FRAMEFIELD_OT_clear.bl_idname, icon='TRASH')
 
 
 def draw_export_menu(self, context):
     self.layout.operator(FRAMEFIELD_OT_export.bl_idname, text="Frame Field (.npz, .txt, .obj)")
+    self.layout.operator(FRAMEFIELD_OT_export_hex_mesh.bl_idname, text="FrameField Hex Mesh (.vtk, .vtu, .mesh)")
 
 
 PANELS = (VIEW3D_PT_framefield, VIEW3D_PT_framefield_solver, VIEW3D_PT_framefield_display,
-          VIEW3D_PT_framefield_curves)
+          VIEW3D_PT_framefield_curves, VIEW3D_PT_framefield_hex_mesh)
 MENUS = ((bpy.types.VIEW3D_MT_object, draw_object_menu), (bpy.types.TOPBAR_MT_file_export, draw_export_menu))

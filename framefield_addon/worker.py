@@ -6,6 +6,7 @@ Never imports bpy. Invoked by the add-on (job.py) as::
                      [--variety octahedral] [--method mmbo+rtr] [--seed 0]
                      [--edge-length-fac 0.05] [--max-iterations 200] [--no-refine]
                      [--max-tets N] [--tet-mesh tets.npz]
+    python worker.py --solver-parent DIR --hexmesh-field field.npz --hex-size H --output hexes.npz
 
 ``DIR`` is the directory that contains the ``solver_lib`` package (the add-on directory);
 it is put first on ``sys.path`` so the vendored copy is imported as a top-level package
@@ -14,6 +15,10 @@ import bpy). ``in.npz`` holds ``vertices`` (n,3) float64 and ``triangles`` (m,3)
 world space. ``--tet-mesh`` solves on the ``vertices``/``tets`` arrays of that npz instead of
 tetrahedralizing the surface (fTetWild is not deterministic, so a rerun on the same surface would
 otherwise get different tets). ``field.npz`` is written by ``pipeline.save_npz``.
+
+``--hexmesh-field`` runs the hex mesher (``solver_lib.hexmesh``) on a field npz (``vertices``,
+``tets``, ``rotations``) and writes ``vertices``, ``hexes`` (VTK order), ``scaled_jacobian``
+and ``report_json`` (the mesher's report) to ``--output``; one progress line per mesher stage.
 
 stdout carries one JSON object per line:
 
@@ -43,8 +48,11 @@ def _emit(message):
 def _parse_args(argv):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--solver-parent", required=True)
-    parser.add_argument("--input", required=True)
-    parser.add_argument("--field", required=True)
+    parser.add_argument("--input")
+    parser.add_argument("--field")
+    parser.add_argument("--hexmesh-field", help="hex mesh this field npz instead of solving")
+    parser.add_argument("--hex-size", type=float, help="target hex edge length (hex mode)")
+    parser.add_argument("--output", help="hex mesh npz (hex mode)")
     parser.add_argument("--variety", default="octahedral")
     parser.add_argument("--method", default="mmbo+rtr")
     parser.add_argument("--seed", type=int, default=0)
@@ -53,7 +61,12 @@ def _parse_args(argv):
     parser.add_argument("--no-refine", action="store_true", help="skip the refinement rounds after RTR")
     parser.add_argument("--max-tets", type=int, help="tet budget (default: the solver's)")
     parser.add_argument("--tet-mesh", help="solve on the vertices/tets of this npz")
-    return parser.parse_args(argv)
+    args = parser.parse_args(argv)
+    needed = ("hex_size", "output") if args.hexmesh_field else ("input", "field")
+    missing = [name for name in needed if getattr(args, name) is None]
+    if missing:
+        parser.error("missing " + ", ".join("--" + name.replace("_", "-") for name in missing))
+    return args
 
 
 def _forward_mesh_warnings(mesh_warning):
@@ -79,6 +92,8 @@ def main(argv=None):
         time.sleep(600)
 
     sys.path.insert(0, os.path.abspath(args.solver_parent))
+    if args.hexmesh_field:
+        return _hex_mesh(args)
     import numpy as np
     from solver_lib import mesh_io, pipeline
 
@@ -110,6 +125,22 @@ def main(argv=None):
     pipeline.save_npz(result, args.field)
     _emit({"done": True, "seconds": time.perf_counter() - started,
            "stage_seconds": {str(k): float(v) for k, v in (result.stage_seconds or {}).items()}})
+    return 0
+
+
+def _hex_mesh(args):
+    import numpy as np
+    from solver_lib.hexmesh.command import load_field
+    from solver_lib.hexmesh.mesher import hex_mesh
+
+    started = time.perf_counter()
+    mesh, rotations = load_field(args.hexmesh_field)
+    result = hex_mesh(mesh, rotations, hex_size=args.hex_size,
+                      progress=lambda stage: _emit({"stage": str(stage), "iteration": 0, "energy": None, "tau": None}))
+    np.savez(args.output, vertices=result.vertices, hexes=result.hexes, scaled_jacobian=result.scaled_jacobian,
+             report_json=np.array(json.dumps(result.report)))
+    _emit({"done": True, "seconds": time.perf_counter() - started,
+           "stage_seconds": {str(k): float(v) for k, v in result.stage_seconds.items()}})
     return 0
 
 
