@@ -73,6 +73,8 @@ def _hex_cells_mesh(name, vertices, hexes, sj_min, shrink):
     mesh.polygons.add(len(faces))
     mesh.polygons.foreach_set("loop_start", np.arange(0, 4 * len(faces), 4, dtype=np.int32))
     mesh.update(calc_edges=True)
+    flat = mesh.attributes.new("sharp_face", 'BOOLEAN', 'FACE')  # flat shading shows the cells' faces
+    flat.data.foreach_set("value", np.ones(len(faces), dtype=bool))
     face_sj = np.repeat(sj_min, 6)
     attr = mesh.attributes.new(ATTRIBUTE, 'FLOAT', 'FACE')
     attr.data.foreach_set("value", face_sj.astype(np.float32))

@@ -59,6 +59,11 @@ def test_hex_mesh_operator_builds_hexes_that_match_the_solver(computed_cube, tmp
     bpy.context.view_layer.update()
     assert _extent_in_cube(cells, cube) == pytest.approx(1 - 0.5 * 0.4 * (1 - shrink), abs=1e-3)
 
+    from test_panels import _draw
+    from framefield_addon import ui
+    labels = [text for kind, text in _draw(ui.VIEW3D_PT_framefield_hex_mesh, bpy.context) if kind == "label"]
+    assert labels[0].startswith("125 hexes") and "Skipped cells: 0, flipped tets: 0" in labels
+
     target = tmp_path / "cube_hex.mesh"
     assert bpy.ops.framefield.export_hex_mesh(filepath=str(target)) == {'FINISHED'}
     import meshio
