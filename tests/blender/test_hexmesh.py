@@ -62,7 +62,8 @@ def test_hex_mesh_operator_builds_hexes_that_match_the_solver(computed_cube, tmp
     from test_panels import _draw
     from framefield_addon import ui
     labels = [text for kind, text in _draw(ui.VIEW3D_PT_framefield_hex_mesh, bpy.context) if kind == "label"]
-    assert labels[0].startswith("125 hexes") and "Skipped cells: 0, flipped tets: 0" in labels
+    assert labels[0].startswith("Auto: mean tet edge")  # scene Hex Size 0: the mesher's default
+    assert labels[1].startswith("125 hexes") and "Skipped cells: 0, flipped tets: 0" in labels
 
     target = tmp_path / "cube_hex.mesh"
     assert bpy.ops.framefield.export_hex_mesh(filepath=str(target)) == {'FINISHED'}
