@@ -137,15 +137,20 @@ def build_hex_objects(context, source, hex_result, *, shrink=DEFAULT_SHRINK):
         obj.parent = source
         obj.matrix_parent_inverse = field.matrix_parent_inverse.copy()  # same world frame as the field
         results._tag(obj, source, role)
-    # Edge-only meshes do not render: convert to a bevelled curve (one call, no loop per edge).
-    with context.temp_override(object=lines, active_object=lines, selected_objects=[lines],
-                               selected_editable_objects=[lines]):
-        bpy.ops.object.convert(target='CURVE')
-    lines.data.bevel_depth = 0.0015 * diagonal
-    lines.data.materials.append(glyph_nodes.material("FrameField Iso-lines", ISOLINE_COLOR))
     lines["edge_count"] = int(n_edges)
-    if line_mesh.users == 0:
-        bpy.data.meshes.remove(line_mesh)
+    material = glyph_nodes.material("FrameField Iso-lines", ISOLINE_COLOR)
+    # Edge-only meshes do not render: convert to a bevelled curve (one call, no loop per edge).
+    try:
+        with context.temp_override(object=lines, active_object=lines, selected_objects=[lines],
+                                   selected_editable_objects=[lines]):
+            bpy.ops.object.convert(target='CURVE')
+    except RuntimeError:
+        pass  # e.g. the result collection is excluded from the view layer: keep the wire mesh
+    if lines.type == 'CURVE':
+        lines.data.bevel_depth = 0.0015 * diagonal
+        if line_mesh.users == 0:
+            bpy.data.meshes.remove(line_mesh)
+    lines.data.materials.append(material)
     return cells, lines
 
 

@@ -45,9 +45,10 @@ def test_hex_mesh_operator_builds_hexes_that_match_the_solver(computed_cube, tmp
     np.testing.assert_array_equal(hexes, reference.hexes)
     assert np.all(sj_min > 0) and cells["min_scaled_jacobian"] > 0
     assert len(cells.data.polygons) == 6 * len(hexes)
-    # Outermost cell corners: the cube's faces pulled in by the shrink of half a hex.
+    # Outermost cell corners: the cube's faces pulled in by the shrink of half a hex (fTetWild
+    # tets differ per run, so the hex corners on the faces only up to a small tolerance).
     shrink = hexmesh_results.DEFAULT_SHRINK
-    assert _extent_in_cube(cells, cube) == pytest.approx(1 - 0.5 * HEX_SIZE * (1 - shrink), abs=1e-3)
+    assert _extent_in_cube(cells, cube) == pytest.approx(1 - 0.5 * HEX_SIZE * (1 - shrink), abs=1e-2)
 
     # A second run replaces the first; on a source moved since, the hexes follow it.
     cube.location.x += 3.0
@@ -57,7 +58,7 @@ def test_hex_mesh_operator_builds_hexes_that_match_the_solver(computed_cube, tmp
     cells = hexmesh_results.hex_cells_object(cube)
     assert cells["hex_count"] == 125
     bpy.context.view_layer.update()
-    assert _extent_in_cube(cells, cube) == pytest.approx(1 - 0.5 * 0.4 * (1 - shrink), abs=1e-3)
+    assert _extent_in_cube(cells, cube) == pytest.approx(1 - 0.5 * 0.4 * (1 - shrink), abs=1e-2)
 
     from test_panels import _draw
     from framefield_addon import ui
@@ -87,6 +88,18 @@ def test_hex_mesh_needs_a_field_and_says_why(cube):
     assert not FRAMEFIELD_OT_hex_mesh.poll(bpy.context)
     with pytest.raises(RuntimeError, match="Compute first"):
         bpy.ops.framefield.hex_mesh()
+
+
+def test_bad_hex_size_is_refused_before_work_and_keeps_the_earlier_hexes(computed_cube):
+    cube = computed_cube
+    bpy.context.view_layer.objects.active = cube
+    assert bpy.ops.framefield.hex_mesh(hex_size=HEX_SIZE) == {'FINISHED'}
+    earlier = [o.name for o in hexmesh_results.hex_objects(cube)]
+    with pytest.raises(RuntimeError, match="too small"):
+        bpy.ops.framefield.hex_mesh(hex_size=1e-4)
+    with pytest.raises(RuntimeError, match="no hex cells"):
+        bpy.ops.framefield.hex_mesh(hex_size=50.0)
+    assert [o.name for o in hexmesh_results.hex_objects(cube)] == earlier
 
 
 def test_cancel_leaves_no_hex_objects(computed_cube):
