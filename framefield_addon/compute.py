@@ -169,7 +169,7 @@ def finish_hex_job(context, source, job):
         data = job.collect()
         if len(data["hexes"]) == 0:
             raise WorkerError("no hex cells were extracted (is Hex Size larger than the object?)")
-        cells, lines = hexmesh_results.build_hex_objects(context, source, data)
+        cells, lines = hexmesh_results.build_hex_objects(source, data)
         return cells, lines, data
     finally:
         job.cleanup()

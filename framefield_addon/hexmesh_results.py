@@ -1,5 +1,6 @@
 """Blender objects of a hex mesh: shrunken hex cells coloured by scaled Jacobian, and the
-integer iso-lines of the parametrization (the hex edges) as curves.
+integer iso-lines of the parametrization (the hex edges) as a Curves object (one two-point curve
+per hex edge, drawn with a small radius).
 
 The objects join the result collection of their source (results.py), parented like the other
 result objects, with roles "hex_mesh" / "hex_isolines"; a new hex mesh replaces the earlier one.
@@ -55,7 +56,7 @@ def clear_hex_objects(source):
         data = obj.data
         bpy.data.objects.remove(obj, do_unlink=True)
         if data is not None and data.users == 0:
-            (bpy.data.meshes if isinstance(data, bpy.types.Mesh) else bpy.data.curves).remove(data)
+            (bpy.data.meshes if isinstance(data, bpy.types.Mesh) else bpy.data.hair_curves).remove(data)
     return len(objects)
 
 
@@ -85,18 +86,19 @@ def _hex_cells_mesh(name, vertices, hexes, sj_min, shrink):
     return mesh
 
 
-def _isoline_mesh(name, vertices, hexes):
+def _isoline_curves(name, vertices, hexes, radius):
+    """Curves data with one two-point curve per unique hex edge (set in bulk, no loop per edge)."""
     edges = np.unique(np.sort(hexes[:, HEX_EDGES].reshape(-1, 2), axis=1), axis=0)
-    mesh = bpy.data.meshes.new(name)
-    mesh.vertices.add(len(vertices))
-    mesh.vertices.foreach_set("co", vertices.astype(np.float32).ravel())
-    mesh.edges.add(len(edges))
-    mesh.edges.foreach_set("vertices", edges.astype(np.int32).ravel())
-    mesh.update()
-    return mesh, len(edges)
+    curves = bpy.data.hair_curves.new(name)
+    if len(edges):
+        curves.add_curves([2] * len(edges))
+        curves.position_data.foreach_set("vector", vertices[edges].astype(np.float32).ravel())
+        width = curves.attributes.get("radius") or curves.attributes.new("radius", 'FLOAT', 'POINT')
+        width.data.foreach_set("value", np.full(2 * len(edges), radius, dtype=np.float32))
+    return curves, len(edges)
 
 
-def build_hex_objects(context, source, hex_result, *, shrink=DEFAULT_SHRINK):
+def build_hex_objects(source, hex_result, *, shrink=DEFAULT_SHRINK):
     """Replace source's hex objects by ones built from a hex result. -> (cells, iso-lines)
 
     hex_result: dict or object with vertices (n,3), hexes (k,8) VTK order, scaled_jacobian
@@ -130,27 +132,16 @@ def build_hex_objects(context, source, hex_result, *, shrink=DEFAULT_SHRINK):
     cells["flipped_tets"] = int(report.get("rounding", {}).get("flipped_tets", 0))
     cells.color = (1.0, 1.0, 1.0, 1.0)
 
-    line_mesh, n_edges = _isoline_mesh(f"FrameField Iso-lines {source.name}", vertices, hexes)
-    lines = bpy.data.objects.new(f"FrameField Iso-lines {source.name}", line_mesh)
+    line_data, n_edges = _isoline_curves(f"FrameField Iso-lines {source.name}", vertices, hexes,
+                                         0.0015 * diagonal)
+    line_data.materials.append(glyph_nodes.material("FrameField Iso-lines", ISOLINE_COLOR))
+    lines = bpy.data.objects.new(f"FrameField Iso-lines {source.name}", line_data)
+    lines["edge_count"] = int(n_edges)
     for obj, role in ((cells, "hex_mesh"), (lines, "hex_isolines")):
         coll.objects.link(obj)
         obj.parent = source
         obj.matrix_parent_inverse = field.matrix_parent_inverse.copy()  # same world frame as the field
         results._tag(obj, source, role)
-    lines["edge_count"] = int(n_edges)
-    material = glyph_nodes.material("FrameField Iso-lines", ISOLINE_COLOR)
-    # Edge-only meshes do not render: convert to a bevelled curve (one call, no loop per edge).
-    try:
-        with context.temp_override(object=lines, active_object=lines, selected_objects=[lines],
-                                   selected_editable_objects=[lines]):
-            bpy.ops.object.convert(target='CURVE')
-    except RuntimeError:
-        pass  # e.g. the result collection is excluded from the view layer: keep the wire mesh
-    if lines.type == 'CURVE':
-        lines.data.bevel_depth = 0.0015 * diagonal
-        if line_mesh.users == 0:
-            bpy.data.meshes.remove(line_mesh)
-    lines.data.materials.append(material)
     return cells, lines
 
 

@@ -385,6 +385,8 @@ def _remove_collection(coll):
                 bpy.data.meshes.remove(data)
             elif isinstance(data, bpy.types.Curve):
                 bpy.data.curves.remove(data)
+            elif isinstance(data, bpy.types.Curves):
+                bpy.data.hair_curves.remove(data)
     bpy.data.collections.remove(coll)
     remove_unused_assets()
 

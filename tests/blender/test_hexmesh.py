@@ -36,7 +36,7 @@ def test_hex_mesh_operator_builds_hexes_that_match_the_solver(computed_cube, tmp
     coll = results.find_results(cube)
     for obj in (cells, lines):
         assert obj.parent == cube and obj.name in coll.objects
-    assert lines.type == 'CURVE' and lines["edge_count"] > 0
+    assert lines.type == 'CURVES' and len(lines.data.curves) == lines["edge_count"] > 0
 
     reference = _reference(cube, HEX_SIZE)
     vertices, hexes, sj_min = hexmesh_results.hex_arrays(cube)

@@ -1,0 +1,63 @@
+"""Time building the Blender hex objects (hexmesh_results.build_hex_objects) for growing hex counts.
+
+Uses structured n^3 grids of unit hexes on a cube with a synthetic field result (no solver run),
+so only the Blender side is timed. Prints hexes, seconds and the log-log slope.
+
+    .venv/bin/python scripts/bench_hex_objects.py [--sizes 10 20 30]
+"""
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def grid_hexes(n):
+    """vertices ((n+1)^3, 3) in [0, 1]^3 and hexes (n^3, 8) in VTK order."""
+    ax = np.linspace(0.0, 1.0, n + 1)
+    vertices = np.stack(np.meshgrid(ax, ax, ax, indexing="ij"), axis=-1).reshape(-1, 3)
+    idx = np.arange((n + 1) ** 3).reshape(n + 1, n + 1, n + 1)
+    i, j, k = np.meshgrid(np.arange(n), np.arange(n), np.arange(n), indexing="ij")
+    corners = [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0, 0, 1), (1, 0, 1), (1, 1, 1), (0, 1, 1)]
+    hexes = np.stack([idx[i + a, j + b, k + c] for a, b, c in corners], axis=-1).reshape(-1, 8)
+    return vertices, hexes
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[10, 20, 30])
+    args = parser.parse_args()
+    import bpy
+
+    import framefield_addon
+    from framefield_addon import hexmesh_results, results
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    framefield_addon.register()
+    bpy.ops.mesh.primitive_cube_add(size=1.0, location=(0.5, 0.5, 0.5))
+    source = bpy.context.active_object
+    v, tets = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]]), np.array([[0, 1, 2, 3]])
+    data = {"vertices": v, "tets": tets, "rotations": np.broadcast_to(np.eye(3), (4, 3, 3)).copy(),
+            "coeffs": np.zeros((4, 9)), "scales": np.ones((4, 3)), "energy_density": np.zeros(4),
+            "boundary": np.ones(4, bool), "energy": np.array(0.0)}
+    results.build_results(bpy.context, source, data)
+    rows = []
+    for n in args.sizes:
+        vertices, hexes = grid_hexes(n)
+        hex_result = {"vertices": vertices, "hexes": hexes, "scaled_jacobian": np.ones((len(hexes), 8)),
+                      "report": {"hex_size": 1.0 / n}}
+        started = time.perf_counter()
+        hexmesh_results.build_hex_objects(source, hex_result)
+        rows.append((len(hexes), time.perf_counter() - started))
+        print(f"{rows[-1][0]:8d} hexes  {rows[-1][1]:7.3f} s", flush=True)
+    if len(rows) > 1:
+        x, y = np.log([r[0] for r in rows]), np.log([r[1] for r in rows])
+        print(f"slope (log seconds / log hexes): {np.polyfit(x, y, 1)[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
