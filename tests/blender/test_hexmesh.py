@@ -100,6 +100,11 @@ def test_bad_hex_size_is_refused_before_work_and_keeps_the_earlier_hexes(compute
     with pytest.raises(RuntimeError, match="no hex cells"):
         bpy.ops.framefield.hex_mesh(hex_size=50.0)
     assert [o.name for o in hexmesh_results.hex_objects(cube)] == earlier
+    # Clear removes the hex objects with the rest of the result, data blocks included.
+    assert bpy.ops.framefield.clear() == {'FINISHED'}
+    assert not any(name in bpy.data.objects for name in earlier)
+    assert not any(c.name.startswith("FrameField Iso-lines") for c in bpy.data.hair_curves)
+    assert not any(m.name.startswith("FrameField Hexes") for m in bpy.data.meshes)
 
 
 def test_cancel_leaves_no_hex_objects(computed_cube):
