@@ -2,12 +2,11 @@
 as .obj; and a hex mesh as .vtk / .vtu / .mesh (solver_lib's meshio writer). The arrays come from
 the result objects (packed in the .blend), so Export works after the file was saved and reopened."""
 
-import os
 
 import numpy as np
 
 from . import hexmesh_results, results
-from .solver_lib.atomic_files import atomic_open, atomic_path
+from .solver_lib.atomic_files import atomic_open, atomic_path, check_output_path
 
 
 def write_polylines_obj(path, groups):
@@ -34,16 +33,9 @@ def check_export_path(npz_path):
     """Raise ValueError unless the three files can be written (before any work)."""
     if not npz_path:
         raise ValueError("no export file given")
-    if not npz_path.lower().endswith(".npz"):
-        raise ValueError(f"export file must end in .npz: {npz_path}")
-    directory = os.path.dirname(os.path.abspath(npz_path))
-    if not os.path.isdir(directory):
-        raise ValueError(f"export directory does not exist: {directory}")
-    if not os.access(directory, os.W_OK):
-        raise ValueError(f"export directory is not writable: {directory}")
-    for path in export_paths(npz_path):
-        if os.path.isdir(path):
-            raise ValueError(f"export target is a directory: {path}")
+    check_output_path(npz_path, "export file", ".npz")
+    for path, suffix in zip(export_paths(npz_path)[1:], (".txt", ".obj")):
+        check_output_path(path, "export file", suffix)
 
 
 def export_results(source, npz_path):
@@ -81,13 +73,9 @@ def export_hex_mesh(source, path):
     if arrays is None:
         name = source.name if source is not None else "the active object"
         raise ValueError(f"no hex mesh for '{name}': run Hex Mesh first")
-    if not path or not path.endswith(HEX_SUFFIXES):
-        raise ValueError(f"hex mesh file must end in {', '.join(HEX_SUFFIXES)}: {path}")
-    directory = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(directory):
-        raise ValueError(f"export directory does not exist: {directory}")
-    if os.path.isdir(path):
-        raise ValueError(f"export target is a directory: {path}")
+    if not path:
+        raise ValueError("no export file given")
+    check_output_path(path, "hex mesh file", HEX_SUFFIXES)
     vertices, hexes, sj_min = arrays
     write_hex_mesh(path, vertices, hexes, sj_min)
     return path
