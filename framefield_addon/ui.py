@@ -16,6 +16,15 @@ class _Sidebar:
     bl_category = "FrameField"
 
 
+class _ResultSubpanel(_Sidebar):
+    """A subpanel shown only when the active object has a result."""
+    bl_parent_id = "VIEW3D_PT_framefield"
+
+    @classmethod
+    def poll(cls, context):
+        return results.field_object(source_object(context)) is not None
+
+
 class VIEW3D_PT_framefield(_Sidebar, bpy.types.Panel):
     bl_label = "Frame Field"
 
@@ -53,14 +62,9 @@ class VIEW3D_PT_framefield_solver(_Sidebar, bpy.types.Panel):
         layout.operator(FRAMEFIELD_OT_make_solid.bl_idname, icon='MOD_REMESH')
 
 
-class VIEW3D_PT_framefield_display(_Sidebar, bpy.types.Panel):
+class VIEW3D_PT_framefield_display(_ResultSubpanel, bpy.types.Panel):
     """Display settings of the active object's result: the inputs of its FrameField modifier."""
     bl_label = "Display"
-    bl_parent_id = "VIEW3D_PT_framefield"
-
-    @classmethod
-    def poll(cls, context):
-        return results.field_object(source_object(context)) is not None
 
     def draw(self, context):
         layout = self.layout
@@ -87,14 +91,9 @@ class VIEW3D_PT_framefield_display(_Sidebar, bpy.types.Panel):
             col.prop(tets[0], "hide_viewport", text="Show Tet Mesh", invert_checkbox=True)
 
 
-class VIEW3D_PT_framefield_curves(_Sidebar, bpy.types.Panel):
+class VIEW3D_PT_framefield_curves(_ResultSubpanel, bpy.types.Panel):
     """Legend of the singular curves: colour, count and length per type."""
     bl_label = "Singular Curves"
-    bl_parent_id = "VIEW3D_PT_framefield"
-
-    @classmethod
-    def poll(cls, context):
-        return results.field_object(source_object(context)) is not None
 
     def draw(self, context):
         layout = self.layout
@@ -114,14 +113,9 @@ class VIEW3D_PT_framefield_curves(_Sidebar, bpy.types.Panel):
             layout.label(text=f"Curves shorter than {settings['Curve Min Length']:g} tet edges are hidden")
 
 
-class VIEW3D_PT_framefield_hex_mesh(_Sidebar, bpy.types.Panel):
+class VIEW3D_PT_framefield_hex_mesh(_ResultSubpanel, bpy.types.Panel):
     """Hex mesh of the active object's field: Hex Size, the button and the last run's figures."""
     bl_label = "Hex Mesh"
-    bl_parent_id = "VIEW3D_PT_framefield"
-
-    @classmethod
-    def poll(cls, context):
-        return results.field_object(source_object(context)) is not None
 
     def draw(self, context):
         layout = self.layout
