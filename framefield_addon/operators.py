@@ -37,7 +37,78 @@ def _poll_result(cls, context):
     return True
 
 
-class FRAMEFIELD_OT_compute(bpy.types.Operator):
+class _WorkerModal:
+    """The modal loop of an operator that runs a worker job: a timer polls the job, the status bar
+    shows its stage and time, Esc (only) cancels, and ``_finish`` builds the result at the end."""
+
+    _running = False  # one run of each operator at a time per Blender session
+    _status_title = "FrameField"
+    _task = "Frame field computation"
+
+    def _begin_modal(self, context, job, source):
+        self._job, self._source = job, source
+        self._warned = 0
+        self._started = time.perf_counter()
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(0.2, window=context.window)
+        wm.progress_begin(0, 100)
+        wm.modal_handler_add(self)
+        type(self)._running = True
+        context.workspace.status_text_set(f"{self._status_title}: starting  (Esc to cancel)")
+        return {'RUNNING_MODAL'}
+
+    def _end(self, context):
+        if not type(self)._running:
+            return
+        wm = context.window_manager
+        wm.event_timer_remove(self._timer)
+        wm.progress_end()
+        context.workspace.status_text_set(None)
+        type(self)._running = False
+
+    def modal(self, context, event):
+        try:
+            return self._modal(context, event)
+        except Exception as exc:  # noqa: BLE001 - never leave the timer and the worker behind
+            self._job.cancel()
+            self._end(context)
+            self.report({'ERROR'}, f"{self._task} failed: {exc}")
+            return {'CANCELLED'}
+
+    def _modal(self, context, event):
+        if event.type == 'ESC' and event.value == 'PRESS':
+            self._job.cancel()
+            self._end(context)
+            self.report({'WARNING'}, f"{self._task} cancelled")
+            return {'CANCELLED'}
+        if event.type != 'TIMER':
+            return {'PASS_THROUGH'}
+        self._job.poll()
+        for warning in self._job.warnings[self._warned:]:
+            self.report({'WARNING'}, warning)
+        self._warned = len(self._job.warnings)
+        clock = self._job.clock
+        context.workspace.status_text_set(f"{self._status_title}: {clock.text()}  (Esc to cancel)")
+        fraction = clock.fraction()
+        context.window_manager.progress_update(int(100 * fraction) if fraction is not None else 0)
+        if not self._job.finished:
+            return {'RUNNING_MODAL'}
+        self._end(context)
+        try:
+            self._source.name  # raises ReferenceError if the source was deleted meanwhile
+        except ReferenceError:
+            self._job.cleanup()
+            self.report({'ERROR'}, f"The source object was removed during the run ({self._task.lower()})")
+            return {'CANCELLED'}
+        return self._finish(context)
+
+    def cancel(self, context):
+        # Called when Blender stops the modal operator (e.g. file load, window closed).
+        self._job.cancel()
+        self._end(context)
+
+
+class FRAMEFIELD_OT_compute(_WorkerModal, bpy.types.Operator):
     """Compute a smooth boundary-aligned frame field inside the active mesh (in a separate process; Esc cancels)"""
     bl_idname = "framefield.compute"
     bl_label = "Compute Frame Field"
@@ -47,7 +118,7 @@ class FRAMEFIELD_OT_compute(bpy.types.Operator):
         name="Tet Budget", default=0, min=0, options={'HIDDEN', 'SKIP_SAVE'},
         description="Largest tet count the solver may create (0: the solver's default limit)")
 
-    _running = False  # one computation at a time per Blender session
+    _running = False
 
     @classmethod
     def poll(cls, context):
@@ -103,68 +174,16 @@ class FRAMEFIELD_OT_compute(bpy.types.Operator):
     # -- modal run (UI) ---------------------------------------------------------------------
     def _start_modal(self, context, obj, settings, max_tets):
         try:
-            self._job = start_job(context, obj, settings, max_tets=max_tets)
+            job = start_job(context, obj, settings, max_tets=max_tets)
         except (InputError, WorkerError) as exc:
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
         self._settings_used = settings
-        self._source = obj
-        self._warned = 0
-        self._started = time.perf_counter()
-        wm = context.window_manager
-        self._timer = wm.event_timer_add(0.2, window=context.window)
-        wm.progress_begin(0, 100)
-        wm.modal_handler_add(self)
-        type(self)._running = True
-        context.workspace.status_text_set("FrameField: starting solver  (Esc to cancel)")
-        return {'RUNNING_MODAL'}
+        return self._begin_modal(context, job, obj)
 
-    def _end(self, context):
-        if not type(self)._running:
-            return
-        wm = context.window_manager
-        wm.event_timer_remove(self._timer)
-        wm.progress_end()
-        context.workspace.status_text_set(None)
-        type(self)._running = False
-
-    def modal(self, context, event):
+    def _finish(self, context):
         try:
-            return self._modal(context, event)
-        except Exception as exc:  # noqa: BLE001 - never leave the timer and the worker behind
-            self._job.cancel()
-            self._end(context)
-            self.report({'ERROR'}, f"Frame field computation failed: {exc}")
-            return {'CANCELLED'}
-
-    def _modal(self, context, event):
-        if event.type == 'ESC' and event.value == 'PRESS':
-            self._job.cancel()
-            self._end(context)
-            self.report({'WARNING'}, "Frame field computation cancelled")
-            return {'CANCELLED'}
-        if event.type != 'TIMER':
-            return {'PASS_THROUGH'}
-        self._job.poll()
-        for warning in self._job.warnings[self._warned:]:
-            self.report({'WARNING'}, warning)
-        self._warned = len(self._job.warnings)
-        clock = self._job.clock
-        context.workspace.status_text_set(f"FrameField: {clock.text()}  (Esc to cancel)")
-        fraction = clock.fraction()
-        context.window_manager.progress_update(int(100 * fraction) if fraction is not None else 0)
-        if not self._job.finished:
-            return {'RUNNING_MODAL'}
-        self._end(context)
-        try:
-            obj = self._source
-            obj.name  # raises ReferenceError if the source was deleted meanwhile
-        except ReferenceError:
-            self._job.cleanup()
-            self.report({'ERROR'}, "The source object was removed during the computation")
-            return {'CANCELLED'}
-        try:
-            _, data = finish_job(context, obj, self._job, self._settings_used)
+            _, data = finish_job(context, self._source, self._job, self._settings_used)
         except (WorkerError, OSError, ValueError) as exc:
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
@@ -172,13 +191,8 @@ class FRAMEFIELD_OT_compute(bpy.types.Operator):
         self._report_result(data, time.perf_counter() - self._started)
         return {'FINISHED'}
 
-    def cancel(self, context):
-        # Called when Blender stops the modal operator (e.g. file load, window closed).
-        self._job.cancel()
-        self._end(context)
 
-
-class FRAMEFIELD_OT_hex_mesh(bpy.types.Operator):
+class FRAMEFIELD_OT_hex_mesh(_WorkerModal, bpy.types.Operator):
     """Build a hex mesh guided by the active object's frame field (in a separate process; Esc cancels)"""
     bl_idname = "framefield.hex_mesh"
     bl_label = "Hex Mesh"
@@ -189,6 +203,8 @@ class FRAMEFIELD_OT_hex_mesh(bpy.types.Operator):
         description=HEX_SIZE_DESCRIPTION + "; unset: the scene's Hex Size")
 
     _running = False
+    _status_title = "FrameField Hex Mesh"
+    _task = "Hex meshing"
 
     @classmethod
     def poll(cls, context):
@@ -216,59 +232,13 @@ class FRAMEFIELD_OT_hex_mesh(bpy.types.Operator):
 
     def _start_modal(self, context, source, hex_size):
         try:
-            self._job = start_hex_job(source, hex_size)
+            job = start_hex_job(source, hex_size)
         except (InputError, WorkerError) as exc:
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
-        self._source = source
-        wm = context.window_manager
-        self._timer = wm.event_timer_add(0.2, window=context.window)
-        wm.progress_begin(0, 100)
-        wm.modal_handler_add(self)
-        type(self)._running = True
-        context.workspace.status_text_set("FrameField Hex Mesh: starting  (Esc to cancel)")
-        return {'RUNNING_MODAL'}
+        return self._begin_modal(context, job, source)
 
-    def _end(self, context):
-        if not type(self)._running:
-            return
-        wm = context.window_manager
-        wm.event_timer_remove(self._timer)
-        wm.progress_end()
-        context.workspace.status_text_set(None)
-        type(self)._running = False
-
-    def modal(self, context, event):
-        try:
-            return self._modal(context, event)
-        except Exception as exc:  # noqa: BLE001 - never leave the timer and the worker behind
-            self._job.cancel()
-            self._end(context)
-            self.report({'ERROR'}, f"Hex meshing failed: {exc}")
-            return {'CANCELLED'}
-
-    def _modal(self, context, event):
-        if event.type == 'ESC' and event.value == 'PRESS':
-            self._job.cancel()
-            self._end(context)
-            self.report({'WARNING'}, "Hex meshing cancelled")
-            return {'CANCELLED'}
-        if event.type != 'TIMER':
-            return {'PASS_THROUGH'}
-        self._job.poll()
-        clock = self._job.clock
-        context.workspace.status_text_set(f"FrameField Hex Mesh: {clock.text()}  (Esc to cancel)")
-        fraction = clock.fraction()
-        context.window_manager.progress_update(int(100 * fraction) if fraction is not None else 0)
-        if not self._job.finished:
-            return {'RUNNING_MODAL'}
-        self._end(context)
-        try:
-            self._source.name  # raises ReferenceError if the source was deleted meanwhile
-        except ReferenceError:
-            self._job.cleanup()
-            self.report({'ERROR'}, "The source object was removed during hex meshing")
-            return {'CANCELLED'}
+    def _finish(self, context):
         try:
             cells, _, _ = finish_hex_job(context, self._source, self._job)
         except (WorkerError, OSError, ValueError) as exc:
@@ -276,10 +246,6 @@ class FRAMEFIELD_OT_hex_mesh(bpy.types.Operator):
             return {'CANCELLED'}
         self.report({'INFO'}, hexmesh_results.hex_summary(cells))
         return {'FINISHED'}
-
-    def cancel(self, context):
-        self._job.cancel()
-        self._end(context)
 
 
 class FRAMEFIELD_OT_clear(bpy.types.Operator):

@@ -107,6 +107,15 @@ def test_bad_hex_size_is_refused_before_work_and_keeps_the_earlier_hexes(compute
     assert not any(m.name.startswith("FrameField Hexes") for m in bpy.data.meshes)
 
 
+def _modal_runner(cube, report):
+    """Stands in for the operator instance that Blender would make for the modal loop."""
+    runner = types.SimpleNamespace(_job=start_hex_job(cube, HEX_SIZE), _source=cube, _warned=0, report=report,
+                                   _end=lambda ctx: None, _status_title=FRAMEFIELD_OT_hex_mesh._status_title,
+                                   _task=FRAMEFIELD_OT_hex_mesh._task)
+    runner._finish = types.MethodType(FRAMEFIELD_OT_hex_mesh._finish, runner)
+    return runner
+
+
 def test_cancel_leaves_no_hex_objects(computed_cube):
     cube = computed_cube
     before = len(bpy.data.objects)
@@ -118,8 +127,7 @@ def test_cancel_leaves_no_hex_objects(computed_cube):
 
     # Esc in the modal loop kills the worker and removes its files.
     log = []
-    runner = types.SimpleNamespace(_job=start_hex_job(cube, HEX_SIZE), _source=cube,
-                                   report=lambda kind, text: log.append((set(kind), text)), _end=lambda ctx: None)
+    runner = _modal_runner(cube, report=lambda kind, text: log.append((set(kind), text)))
     fake = types.SimpleNamespace(workspace=types.SimpleNamespace(status_text_set=log.append),
                                  window_manager=types.SimpleNamespace(progress_update=log.append))
     esc = types.SimpleNamespace(type='ESC', value='PRESS')
@@ -132,8 +140,7 @@ def test_cancel_leaves_no_hex_objects(computed_cube):
 def test_modal_run_reports_stages_and_builds_the_hexes(computed_cube):
     cube = computed_cube
     log = {"status": [], "reports": [], "progress": []}
-    runner = types.SimpleNamespace(_job=start_hex_job(cube, HEX_SIZE), _source=cube, _end=lambda ctx: None,
-                                   report=lambda kind, text: log["reports"].append((set(kind), text)))
+    runner = _modal_runner(cube, report=lambda kind, text: log["reports"].append((set(kind), text)))
     fake = types.SimpleNamespace(workspace=types.SimpleNamespace(status_text_set=log["status"].append),
                                  window_manager=types.SimpleNamespace(progress_update=log["progress"].append),
                                  temp_override=bpy.context.temp_override)

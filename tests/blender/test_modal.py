@@ -18,6 +18,8 @@ def _modal_runner(context, source, settings):
         _warned=0, _started=time.perf_counter(),
         report=lambda kind, text: log["reports"].append((set(kind), text)))
     runner._end = lambda ctx: None
+    runner._status_title, runner._task = FRAMEFIELD_OT_compute._status_title, FRAMEFIELD_OT_compute._task
+    runner._finish = types.MethodType(FRAMEFIELD_OT_compute._finish, runner)
     runner._report_result = types.MethodType(FRAMEFIELD_OT_compute._report_result, runner)
     fake = types.SimpleNamespace(
         scene=context.scene,
