@@ -10,6 +10,17 @@ import tempfile
 __all__ = ["check_output_path", "atomic_path", "atomic_open"]
 
 
+def _new_file_mode(path):
+    """The mode ``open(path, "w")`` would give: an existing file's, else 0o666 less the umask
+    (mkstemp makes its files 0o600)."""
+    try:
+        return os.stat(path).st_mode & 0o7777
+    except FileNotFoundError:
+        umask = os.umask(0)
+        os.umask(umask)
+        return 0o666 & ~umask
+
+
 @contextlib.contextmanager
 def atomic_path(path):
     """Yield a temporary path in ``path``'s directory that replaces ``path`` when the block succeeds.
@@ -26,6 +37,7 @@ def atomic_path(path):
     os.close(fd)
     try:
         yield tmp
+        os.chmod(tmp, _new_file_mode(path))
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

@@ -56,3 +56,19 @@ def test_check_output_path_refuses_before_writing(tmp_path):
         with pytest.raises(ValueError, match=message):
             check_output_path(path, "--out", ".npz")
     assert os.listdir(tmp_path) == []
+
+
+def test_atomic_files_get_the_mode_open_would_give(tmp_path):
+    umask = os.umask(0o022)
+    try:
+        with atomic_open(tmp_path / "new.txt") as fh:
+            fh.write("x")
+        assert (os.stat(tmp_path / "new.txt").st_mode & 0o777) == 0o644
+        existing = tmp_path / "old.txt"
+        existing.write_text("old")
+        os.chmod(existing, 0o640)
+        with atomic_open(existing) as fh:
+            fh.write("new")
+        assert (os.stat(existing).st_mode & 0o777) == 0o640
+    finally:
+        os.umask(umask)
