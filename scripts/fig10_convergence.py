@@ -39,14 +39,14 @@ def main(argv=None):
     q0 = random_initialization(problem, args.seed)
     runs = {}
     for mult in (0.1, 1.0, 10.0):
-        r = run_mbo(problem, q0, "mbo", tau_mult=mult, max_iterations=args.iterations, tol=0.0, progress=progress)
+        r = run_mbo(problem, q0, variant="mbo", tau_mult=mult, max_iterations=args.iterations, tol=0.0, progress=progress)
         runs[f"MBO tau={mult:g}/lambda_1"] = r.history
-    mmbo = run_mbo(problem, q0, "mmbo", max_iterations=args.iterations, tol=0.0, progress=progress)
+    mmbo = run_mbo(problem, q0, variant="mmbo", max_iterations=args.iterations, tol=0.0, progress=progress)
     runs["mMBO"] = mmbo.history
     rtr = run_rtr(problem, q0, max_iterations=args.iterations, progress=progress)
     runs["RTR"] = rtr.history
     # RTR refining a short mMBO run (the default mmbo+rtr): superlinear convergence at the end
-    short = run_mbo(problem, q0, "mmbo", max_iterations=30, tol=1e-3, progress=progress)
+    short = run_mbo(problem, q0, variant="mmbo", max_iterations=30, tol=1e-3, progress=progress)
     polish = run_rtr(problem, short.coeffs, max_iterations=args.iterations, progress=progress)
     offset = short.history[-1]["iteration"]
     runs["mMBO+RTR"] = short.history + [{**h, "iteration": h["iteration"] + offset} for h in polish.history[1:]]

@@ -11,6 +11,7 @@ import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
 
+from ._validation import check_choice
 from .tetmesh import LOCAL_FACES
 
 __all__ = [
@@ -91,50 +92,95 @@ def dirichlet_energy(L, q):
     return 0.5 * float(np.einsum("ik,ik->", q, L @ q))
 
 
-def energy_density(L, q, M=None):
-    """Per-vertex share of the Dirichlet energy, (n,).
+def energy_density(mesh, q, *, per_volume=True):
+    """Dirichlet energy density at the vertices, (n,), never negative.
 
-    With edge weights ``w_ij = -L_ij`` and ``L 1 = 0`` the energy splits over edges,
-    ``0.5 q^T L q = 0.5 * sum_{i<j} w_ij |q_i - q_j|^2``; each vertex takes half of each incident
-    edge term: ``e_i = 0.25 * sum_{j != i} w_ij |q_i - q_j|^2``, so ``sum(e) == dirichlet_energy``
-    (for L with zero row sums). Invariant to adding a constant to q; may be slightly negative where
-    a weight is negative (obtuse dihedral angles).
+    Each tet's energy ``e_t = 0.5 V_t sum_channels |grad q|^2`` (P1: constant gradient on the tet)
+    is shared equally by its 4 vertices, ``E_i = sum_{t ni i} e_t / 4``, so ``sum(E) ==
+    dirichlet_energy(stiffness_matrix(mesh), q)``. With ``per_volume`` (default) returns the
+    density ``E_i / m_i`` per unit volume, ``m_i = sum_{t ni i} V_t / 4`` (the lumped mass, the row
+    sums of ``mass_matrix``): the volume-weighted mean of the densities of the tets around i, which
+    a renderer can colour by; ``sum(m * density)`` is the energy. Else returns ``E``.
 
-    With ``M`` given, returns a density per unit volume ``e_i / m_i`` with vertex volumes
-    ``m = M @ 1`` (the lumped mass), so ``sum(m * density) == dirichlet_energy``.
+    q : (n,) or (n, k) per-vertex values.
     """
-    q = _as_columns(L, q)
-    C = sp.coo_matrix(L)
-    off = C.row != C.col
-    rows, cols, w = C.row[off], C.col[off], -C.data[off]
-    diff = q[rows] - q[cols]
-    e = 0.25 * np.bincount(rows, weights=w * np.einsum("ik,ik->i", diff, diff), minlength=L.shape[0])
-    if M is None:
-        return e
-    vertex_volume = np.asarray(M.sum(axis=1)).ravel()
-    if np.any(vertex_volume <= 0):
-        raise ValueError(f"M has {int(np.count_nonzero(vertex_volume <= 0))} non-positive row sums")
-    return e / vertex_volume
+    n = mesh.n_vertices
+    q = np.asarray(q, dtype=np.float64)
+    if q.ndim not in (1, 2) or q.shape[0] != n:
+        raise ValueError(f"q must have shape ({n},) or ({n}, k), got {q.shape}")
+    if not np.all(np.isfinite(q)):
+        raise ValueError(f"q contains {int(np.count_nonzero(~np.isfinite(q)))} NaN or infinite value(s)")
+    q = q.reshape(n, -1)
+    grads = np.einsum("tid,tic->tcd", barycentric_gradients(mesh), q[mesh.tets])  # (m, k, 3)
+    tet_energy = 0.5 * mesh.volumes * np.einsum("tcd,tcd->t", grads, grads)
+    vertex_energy = np.bincount(mesh.tets.ravel(), weights=np.repeat(tet_energy / 4.0, 4), minlength=n)
+    if not per_volume:
+        return vertex_energy
+    vertex_volume = np.bincount(mesh.tets.ravel(), weights=np.repeat(mesh.volumes / 4.0, 4), minlength=n)
+    return vertex_energy / vertex_volume
 
 
-def smallest_nonzero_eigenvalue(L, M=None):
+def smallest_nonzero_eigenvalue(L, M=None, *, method="auto", pencil=None, rtol=1e-9):
     """Smallest nonzero generalized eigenvalue lambda_1 of ``L v = lambda M v`` (M = identity if None).
 
     The kernel of L has one constant vector per connected component of its sparsity graph; those
-    zero eigenvalues are skipped. Uses shift-invert ``eigsh`` slightly below zero (dense ``eigh``
-    for small n). Raises ValueError if every component is a single vertex.
+    zero eigenvalues are skipped.
+
+    Parameters
+    ----------
+    L, M : (n, n) sparse, symmetric; L positive semidefinite, M positive definite.
+    method : "dense" (``eigh``), "shift-invert" (``eigsh`` slightly below zero: a sparse
+        factorization of L, whose fill grows much faster than n on compact 3D meshes), "lobpcg"
+        (LOBPCG preconditioned by the multigrid V-cycle of ``L + sigma M``, the constants
+        deflated: near-linear cost), or "auto": dense for n <= 400, shift-invert up to
+        ``SHIFT_INVERT_MAX_N`` vertices, LOBPCG beyond.
+    pencil : a ``linear_solvers.Pencil`` of (M, L) whose multigrid hierarchy LOBPCG reuses.
+    rtol : LOBPCG's relative accuracy on lambda_1 (it stops at a residual ~sqrt(rtol)).
+
+    Raises ValueError if every component is a single vertex.
     """
+    check_choice(method, "eigenvalue method", ("auto", "dense", "shift-invert", "lobpcg"))
     n = L.shape[0]
     M = sp.identity(n, format="csr") if M is None else sp.csr_matrix(M)
-    n_components, _ = csgraph.connected_components(abs(sp.csr_matrix(L)) > 0, directed=False)
+    n_components, labels = csgraph.connected_components(abs(sp.csr_matrix(L)) > 0, directed=False)
     if n_components >= n:
         raise ValueError("L has no nonzero eigenvalue (every component is a single vertex)")
-    if n <= 400:
+    if method == "auto":
+        method = "dense" if n <= 400 else "shift-invert" if n <= SHIFT_INVERT_MAX_N else "lobpcg"
+    if method == "dense":
         values = scipy.linalg.eigh(L.toarray(), M.toarray(), eigvals_only=True)
         return float(np.sort(values)[n_components])
+    if method == "lobpcg":
+        return _lobpcg_lambda_1(L, M, labels, n_components, pencil, rtol)
     # Any sigma < 0 keeps L - sigma M positive definite; the nearest eigenvalues are then the smallest.
     sigma = -1e-6 * float(L.diagonal().sum() / M.diagonal().sum())
     k = n_components + 1
     values = spla.eigsh(sp.csc_matrix(L), k=k, M=sp.csc_matrix(M), sigma=sigma, which="LM",
                         return_eigenvectors=False)
     return float(np.sort(values)[n_components])
+
+
+#: largest mesh on which ``smallest_nonzero_eigenvalue`` uses the shift-invert (factorization) path
+SHIFT_INVERT_MAX_N = 5000
+#: LOBPCG block size (a few extra vectors speed up convergence to the smallest one)
+LOBPCG_BLOCK = 4
+
+
+def _lobpcg_lambda_1(L, M, labels, n_components, pencil, rtol):
+    from .linear_solvers import Pencil
+
+    n = L.shape[0]
+    L = sp.csr_matrix(L)
+    if pencil is None:
+        pencil = Pencil(M, L)
+    # Preconditioner ~ (L + sigma M)^-1 = tau (M + tau L)^-1 with sigma = 1 / tau small against the
+    # mesh's own L_ii / M_ii scale (any sigma below a few lambda_1 serves).
+    tau = 1e4 / max(pencil.stiffness_ratio(1.0), 1e-300)
+    vcycle = pencil.vcycle(tau)
+    Y = np.zeros((n, n_components))
+    Y[np.arange(n), labels] = 1.0
+    rng = np.random.default_rng(0)
+    X = rng.standard_normal((n, LOBPCG_BLOCK))
+    precondition = spla.LinearOperator((n, n), matvec=vcycle, matmat=vcycle, dtype=np.float64)
+    values, _ = spla.lobpcg(L, X, B=M, M=precondition, Y=Y, tol=np.sqrt(rtol), maxiter=500, largest=False)
+    return float(np.min(values))

@@ -24,6 +24,7 @@ import scipy.sparse as sp
 from . import fem, octahedral, odeco
 from . import spherical_harmonics as sh
 from ._validation import as_float_array, check_choice
+from .linear_solvers import Pencil
 from .rotations import rotations_z_to
 
 __all__ = ["FieldProblem", "VARIETIES", "COEFF_DIM", "REDUCED_DIM", "OptimizationResult"]
@@ -135,9 +136,24 @@ class FieldProblem:
         return len(self.boundary)
 
     @cached_property
+    def vertex_order(self):
+        """(n,) the interior vertices, then the constrained ones: the order of :attr:`pencil`."""
+        return np.concatenate([self.interior, self.boundary])
+
+    @cached_property
+    def pencil(self):
+        """:class:`~.linear_solvers.Pencil` of ``M + tau L`` with rows and columns in
+        :attr:`vertex_order` (the interior block first, so the diffusion solves slice instead of
+        gathering). Its multigrid hierarchy is built on first use and shared by every diffusion
+        step and eigenvalue solve of this problem."""
+        order = self.vertex_order
+        return Pencil(self.M[order][:, order], self.L[order][:, order])
+
+    @cached_property
     def lambda_1(self):
         """Smallest nonzero generalized eigenvalue of ``L v = lambda M v``."""
-        return fem.smallest_nonzero_eigenvalue(self.L, self.M)
+        pencil = self.pencil
+        return fem.smallest_nonzero_eigenvalue(pencil.L, pencil.M, pencil=pencil)
 
     def check_coeffs(self, q, name="q"):
         """Validate per-vertex coefficients: returns float64 (n, d)."""

@@ -9,21 +9,26 @@ The diffusion is the Galerkin (variational) version on the affine space: with ``
 ``A^T K A x = A^T (M q_{k-1} - K c)``, K = (M + tau L) acting on every channel. Interior channels
 only couple through K, boundary rows couple channels through ``basis_j``.
 
-Solvers: ``"direct"`` factorizes the whole coupled sparse system (exact reference, small meshes);
-``"fast"`` (default) eliminates the interior exactly (one sparse LU of the scalar interior block K_II
-shared by all channels) and runs preconditioned CG on the boundary Schur complement
-``U^T (K_BB - K_BI K_II^-1 K_IB) U`` in the boundary coordinates s, warm-started from the previous
-iterate and preconditioned by the sparse LU of ``U^T K_BB U`` (a surface-graph matrix).
-Costs per step: the K_II LU, one K_II solve per channel per CG iteration (single-column solves:
-SuperLU's multi-column path is ~10x slower), and the preconditioner LU, which ``run_mbo`` reuses
-across time steps within a factor ``PRECONDITIONER_REUSE_RATIO`` of tau (it dominates the setup on
-large surfaces, e.g. odeco with 5 x 5 blocks). M and L blocks are split once per problem.
+Solvers:
+
+* ``"iterative"`` (default): preconditioned CG on the whole system (interior and boundary
+  unknowns together), warm-started from the previous field. ``A`` has orthonormal columns, so the
+  preconditioners are scalar ones lifted through it, ``A^T B A`` with B acting on every channel of
+  an (n, d) block: Jacobi (``B = diag(K)^-1``, exact on the diagonal of ``A^T K A``) when the step is
+  mass-dominated, else the multigrid V-cycle of ``M + tau L`` (``linear_solvers``), whose hierarchy
+  is built once per problem and reused for every tau. The tolerance is relative to the warm start's
+  residual, i.e. to the size of the update; the projection that follows forgives far looser
+  solves than the default.
+* ``"direct"``: the exact reference: the interior eliminated by a sparse LU of the scalar block
+  K_II, CG on the boundary Schur complement to rounding (``_SchurSolver``). The LU's fill grows
+  much faster than n on compact meshes and must be redone for every tau.
 
 Schedules: ``tau_0 = mult / lambda_1``; MBO keeps ``tau_0`` (mult 1); mMBO uses
 ``tau_1 = tau_0`` and ``tau_k = tau_0 / (k - 1)^3`` for k >= 2 (mult 50).
 """
 
 import time
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -31,15 +36,21 @@ import scipy.sparse.linalg as spla
 
 from ._validation import check_choice
 from .field_problem import OptimizationResult
+from .linear_solvers import JACOBI_MAX_STIFFNESS_RATIO, pcg
 
-__all__ = ["run_mbo", "DiffusionStep", "tau_schedule", "VARIANTS", "DEFAULT_TAU_MULT"]
+__all__ = ["run_mbo", "DiffusionStep", "tau_schedule", "VARIANTS", "DEFAULT_TAU_MULT", "LINEAR_SOLVERS",
+           "PRECONDITIONERS"]
 
 VARIANTS = ("mbo", "mmbo", "hybrid")
 DEFAULT_TAU_MULT = {"mbo": 1.0, "mmbo": 50.0, "hybrid": 1.0}
 DEFAULT_SCHEDULE = {"mbo": "constant", "mmbo": "decreasing", "hybrid": "constant"}
-#: run_mbo keeps the boundary preconditioner of an earlier time step tau_ref while
-#: tau_ref / tau <= this (its factorization dominates a step's setup on large surfaces)
-PRECONDITIONER_REUSE_RATIO = 4.0
+LINEAR_SOLVERS = ("iterative", "direct")
+PRECONDITIONERS = ("auto", "jacobi", "amg")
+#: relative CG tolerance (on the update) of the iterative diffusion solve
+DEFAULT_CG_RTOL = 1e-6
+MAX_CG_ITERATIONS = 2000
+#: CG tolerance of the direct solver's boundary Schur complement (exact to rounding)
+SCHUR_RTOL = 1e-12
 
 
 def tau_schedule(k, tau_0, schedule):
@@ -49,32 +60,161 @@ def tau_schedule(k, tau_0, schedule):
     return tau_0 / float(max(k - 1, 1)) ** 3
 
 
-class _SparseLU:
-    """Sparse LU of a symmetric matrix (SuperLU, symmetric ordering, diagonal pivots).
+class DiffusionStep:
+    """The constrained implicit diffusion solve for one time step ``tau``.
 
-    ``solve`` takes (n,) or (n, c) right-hand sides and solves column by column: SuperLU's
-    multi-column path (BLAS-3 updates) measured ~10x slower than c single-column solves for c = 9
-    on the prism's K_II (120 ms vs 12 ms).
+    ``solve(q_prev, method="iterative"|"direct")`` returns ``(q (n, d), info dict)``.
+
+    Parameters
+    ----------
+    problem : FieldProblem (its ``pencil`` carries the operators and the multigrid hierarchy).
+    tau : positive time step.
+    preconditioner : "auto" (Jacobi when ``pencil.stiffness_ratio(tau)`` is below
+        ``linear_solvers.JACOBI_MAX_STIFFNESS_RATIO``, else "amg"), "jacobi" or "amg".
     """
 
-    def __init__(self, K):
-        self._lu = spla.splu(sp.csc_matrix(K), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                             options={"SymmetricMode": True})
-        self.shape = self._lu.shape
-        self.nnz = self._lu.L.nnz + self._lu.U.nnz
+    def __init__(self, problem, tau, *, preconditioner="auto"):
+        if not (np.isfinite(tau) and tau > 0):
+            raise ValueError(f"tau must be a positive number, got {tau}")
+        check_choice(preconditioner, "preconditioner", PRECONDITIONERS)
+        self.problem = problem
+        self.tau = float(tau)
+        self.pencil = problem.pencil
+        if preconditioner == "auto":
+            ratio = self.pencil.stiffness_ratio(self.tau)
+            preconditioner = "jacobi" if ratio < JACOBI_MAX_STIFFNESS_RATIO else "amg"
+        self.preconditioner = preconditioner
+        self.K = self.pencil.matrix(self.tau)
+
+    # -- packed vectors [x_interior.ravel(), s.ravel()]; (n, d) blocks in problem.vertex_order
+    def _lift(self, v):
+        """Linear part A v of the parametrization: packed vector -> (n, d) in vertex order."""
+        p = self.problem
+        n_i = p.n_interior * p.dim
+        s = v[n_i:].reshape(p.n_boundary, p.reduced_dim, 1)
+        return np.concatenate([v[:n_i].reshape(p.n_interior, p.dim), (p.boundary_basis @ s)[:, :, 0]])
+
+    def _restrict(self, r):
+        """A^T r: (n, d) in vertex order -> packed vector."""
+        p = self.problem
+        return np.concatenate([r[:p.n_interior].ravel(), (r[p.n_interior:, None, :] @ p.boundary_basis).ravel()])
+
+    def _pack(self, q):
+        xi, s = self.problem.unknowns_from_coeffs(q)
+        return np.concatenate([xi.ravel(), s.ravel()])
+
+    def _unpermute(self, q_ordered):
+        q = np.empty_like(q_ordered)
+        q[self.problem.vertex_order] = q_ordered
+        return q
+
+    def _rhs(self, q_prev):
+        """A^T (M q_prev - K c) and the offset c (both in vertex order)."""
+        p = self.problem
+        c = np.zeros((p.n_vertices, p.dim))
+        c[p.n_interior:] = p.boundary_offset
+        return self._restrict(self.pencil.M @ q_prev[p.vertex_order] - self.K @ c), c
+
+    def apply(self, v):
+        """The eliminated operator A^T K A on a packed vector."""
+        return self._restrict(self.K @ self._lift(v))
+
+    # -- preconditioners A^T B A
+    @cached_property
+    def _jacobi(self):
+        """diag(A^T K A): K_ii on every interior channel, K_jj on each (orthonormal) boundary coordinate."""
+        p = self.problem
+        diag = self.K.diagonal()
+        return 1.0 / np.concatenate([np.repeat(diag[:p.n_interior], p.dim),
+                                     np.repeat(diag[p.n_interior:], p.reduced_dim)])
+
+    @cached_property
+    def _vcycle(self):
+        return self.pencil.vcycle(self.tau)
+
+    def precondition(self, r):
+        """The preconditioner of this step applied to a packed residual."""
+        if self.preconditioner == "jacobi":
+            return self._jacobi * r
+        return self._restrict(self._vcycle(self._lift(r)))
+
+    @cached_property
+    def _direct(self):
+        return _SchurSolver(self.K, self.problem)
+
+    def solve(self, q_prev, *, method="iterative", rtol=DEFAULT_CG_RTOL, max_iterations=MAX_CG_ITERATIONS,
+              x0=None):
+        """Diffuse ``q_prev`` (n, d) by one step; returns ``(q (n, d), info)``.
+
+        ``x0`` (n, d) is the iterative solver's start (default ``q_prev``, its aligned part);
+        ``rtol`` and ``max_iterations`` are CG's (see ``linear_solvers.pcg``). ``info`` has
+        ``cg_iterations``, ``cg_converged`` and ``preconditioner``.
+        """
+        check_choice(method, "linear solver", LINEAR_SOLVERS)
+        b, c = self._rhs(q_prev)
+        if method == "direct":
+            x, iterations = self._direct.solve(b)
+            return self._unpermute(self._lift(x) + c), {
+                "cg_iterations": iterations, "cg_converged": True, "preconditioner": None}
+        start = self._pack(q_prev if x0 is None else x0)
+        x, iterations, converged = pcg(self.apply, self.precondition, b, start, rtol=rtol,
+                                       max_iterations=max_iterations)
+        return self._unpermute(self._lift(x) + c), {"cg_iterations": iterations, "cg_converged": converged,
+                                                    "preconditioner": self.preconditioner}
+
+
+class _SchurSolver:
+    """Exact solve of ``A^T K A x = b``: the interior is eliminated by one sparse LU of the scalar
+    block K_II (shared by the d channels), the boundary Schur complement
+    ``U^T (K_BB - K_BI K_II^-1 K_IB) U`` is solved by CG to ``SCHUR_RTOL``, preconditioned by the
+    sparse LU of ``U^T K_BB U``. The LU fill grows much faster than n on compact meshes: a
+    reference, not the default."""
+
+    def __init__(self, K, problem):
+        self.problem = problem
+        n_i = problem.n_interior
+        self.K_II = K[:n_i, :n_i].tocsc()
+        self.K_IB = K[:n_i, n_i:].tocsr()
+        self.K_BI = self.K_IB.T.tocsr()
+        self.K_BB = K[n_i:, n_i:].tocsr()
+        self.lu_II = _splu(self.K_II) if n_i else None
+        self.lu_B = _splu(_boundary_block_matrix(self.K_BB, problem.boundary_basis)) if problem.n_boundary else None
+
+    def _solve_II(self, r):
+        if self.lu_II is None:
+            return r
+        r = r.reshape(len(r), -1)
+        return np.column_stack([self.lu_II.solve(np.ascontiguousarray(r[:, c])) for c in range(r.shape[1])])
+
+    def _schur_apply(self, s_flat):
+        p = self.problem
+        U = p.boundary_basis
+        qb = (U @ s_flat.reshape(p.n_boundary, p.reduced_dim, 1))[:, :, 0]
+        r = self.K_BB @ qb
+        if p.n_interior:
+            r = r - self.K_BI @ self._solve_II(self.K_IB @ qb)
+        return (r[:, None, :] @ U).ravel()
 
     def solve(self, b):
-        b = np.asarray(b, dtype=np.float64)
-        if b.ndim == 1:
-            return self._lu.solve(b)
-        out = np.empty(b.shape)
-        for c in range(b.shape[1]):
-            out[:, c] = self._lu.solve(np.ascontiguousarray(b[:, c]))
-        return out
+        """Packed right-hand side -> (packed solution, CG iterations)."""
+        p = self.problem
+        n_i = p.n_interior * p.dim
+        g_i = b[:n_i].reshape(p.n_interior, p.dim)
+        if p.n_boundary == 0:
+            return self._solve_II(g_i).ravel(), 0
+        rhs = b[n_i:]
+        if p.n_interior:
+            rhs = rhs - ((self.K_BI @ self._solve_II(g_i))[:, None, :] @ p.boundary_basis).ravel()
+        s, iterations, _ = pcg(self._schur_apply, self.lu_B.solve, rhs, np.zeros_like(rhs), rtol=SCHUR_RTOL,
+                               max_iterations=MAX_CG_ITERATIONS)
+        qb = (p.boundary_basis @ s.reshape(p.n_boundary, p.reduced_dim, 1))[:, :, 0]
+        x_i = self._solve_II(g_i - self.K_IB @ qb) if p.n_interior else np.zeros((0, p.dim))
+        return np.concatenate([x_i.ravel(), s]), iterations
 
 
-def _factorize(K):
-    return _SparseLU(K)
+def _splu(K):
+    return spla.splu(sp.csc_matrix(K), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                     options={"SymmetricMode": True})
 
 
 def _boundary_block_matrix(A_BB, basis):
@@ -87,206 +227,9 @@ def _boundary_block_matrix(A_BB, basis):
     return sp.coo_matrix((blocks.ravel(), (rows.ravel(), cols.ravel())), shape=(b * k,) * 2).tocsr()
 
 
-def _operator_blocks(problem):
-    """Interior/boundary blocks of M and L and the tau-independent preconditioner parts.
-
-    Cached on the problem: every tau then assembles ``K_XY = M_XY + tau L_XY`` by a sparse sum.
-    """
-    blocks = problem.__dict__.get("_diffusion_blocks")
-    if blocks is None:
-        i, b = problem.interior, problem.boundary
-        blocks = {}
-        for name, A in (("M", problem.M), ("L", problem.L)):
-            A_I, A_B = A[i], A[b]
-            blocks[name + "_II"] = A_I[:, i].tocsr()
-            blocks[name + "_IB"] = A_I[:, b].tocsr()
-            blocks[name + "_BB"] = A_B[:, b].tocsr()
-            blocks["P_" + name] = _boundary_block_matrix(blocks[name + "_BB"], problem.boundary_basis)
-        problem.__dict__["_diffusion_blocks"] = blocks
-    return blocks
-
-
-class DiffusionStep:
-    """The constrained implicit diffusion solve for one time step ``tau``.
-
-    ``solve(q_prev, method="fast"|"direct")`` returns ``(q (n, d), info dict)``.
-
-    ``preconditioner``: another step's :attr:`boundary_preconditioner` ``(tau_ref, factorization)``
-    to use instead of factorizing ``U^T (K_BB x I) U`` for this tau. It only preconditions the CG,
-    so the solution is unchanged; the preconditioned condition number grows by at most
-    ``max(tau_ref / tau, tau / tau_ref)`` (``M + tau L`` vs ``M + tau_ref L``).
-    """
-
-    def __init__(self, problem, tau, preconditioner=None):
-        if not (np.isfinite(tau) and tau > 0):
-            raise ValueError(f"tau must be a positive number, got {tau}")
-        self.problem = problem
-        self.tau = float(tau)
-        if preconditioner is not None:
-            size = problem.n_boundary * problem.reduced_dim
-            if (len(preconditioner) != 2 or not preconditioner[0] > 0
-                    or getattr(preconditioner[1], "shape", None) != (size, size)):
-                raise ValueError(f"preconditioner must be a (tau, factorization of size {size}) pair "
-                                 "from DiffusionStep.boundary_preconditioner on this problem")
-        self._reuse = preconditioner
-        self.K = (problem.M + self.tau * problem.L).tocsr()
-        self._direct = None
-
-    # -- eliminated operator on packed vectors [x_interior.ravel(), s.ravel()]
-    def _unpack(self, v):
-        p = self.problem
-        n_i = p.n_interior * p.dim
-        return v[:n_i].reshape(p.n_interior, p.dim), v[n_i:].reshape(p.n_boundary, p.reduced_dim)
-
-    def _lift(self, v):
-        """Linear part A v of the parametrization: packed vector -> (n, d)."""
-        p = self.problem
-        xi, s = self._unpack(v)
-        q = np.empty((p.n_vertices, p.dim))
-        q[p.interior] = xi
-        q[p.boundary] = np.einsum("bdk,bk->bd", p.boundary_basis, s)
-        return q
-
-    def _restrict(self, r):
-        """A^T r: (n, d) -> packed vector."""
-        p = self.problem
-        return np.concatenate([r[p.interior].ravel(),
-                               np.einsum("bdk,bd->bk", p.boundary_basis, r[p.boundary]).ravel()])
-
-    def _pack(self, q):
-        xi, s = self.problem.unknowns_from_coeffs(q)
-        return np.concatenate([xi.ravel(), s.ravel()])
-
-    def _rhs(self, q_prev):
-        p = self.problem
-        c = np.zeros((p.n_vertices, p.dim))
-        c[p.boundary] = p.boundary_offset
-        return self._restrict(p.M @ q_prev - self.K @ c), c
-
-    def apply(self, v):
-        """The eliminated operator A^T K A on a packed vector."""
-        return self._restrict(self.K @ self._lift(v))
-
-    # -- Schur complement on the boundary coordinates s (interior channels share one scalar LU)
-    @property
-    def boundary_preconditioner(self):
-        """``(tau, factorization)`` of this step's ``U^T (K_BB x I) U``, for reuse by a nearby tau."""
-        if not hasattr(self, "_lu_II"):
-            self._schur_setup()
-        return (self._preconditioner_tau, self._lu_B) if self._lu_B is not None else None
-
-    def _schur_setup(self):
-        p = self.problem
-        blocks = _operator_blocks(p)
-        tau = self.tau
-        self._K_II = (blocks["M_II"] + tau * blocks["L_II"]).tocsc()
-        self._K_IB = (blocks["M_IB"] + tau * blocks["L_IB"]).tocsr()
-        self._K_BI = self._K_IB.T.tocsr()
-        self._K_BB = (blocks["M_BB"] + tau * blocks["L_BB"]).tocsr()
-        self._lu_II = _factorize(self._K_II) if p.n_interior else None
-        self._lu_B = None
-        self._preconditioner_tau = None
-        if p.n_boundary == 0:
-            return
-        if self._reuse is not None:
-            self._preconditioner_tau, self._lu_B = self._reuse
-            return
-        # preconditioner U^T (K_BB x I) U = P_M + tau P_L (k x k blocks on the boundary graph)
-        self._lu_B = _factorize((blocks["P_M"] + tau * blocks["P_L"]).tocsc())
-        self._preconditioner_tau = tau
-
-    def _solve_II(self, r):
-        return self._lu_II.solve(r) if self._lu_II is not None else r
-
-    def _schur_apply(self, s_flat):
-        p = self.problem
-        U = p.boundary_basis
-        qb = (U @ s_flat.reshape(p.n_boundary, p.reduced_dim, 1))[:, :, 0]
-        r = self._K_BB @ qb
-        if p.n_interior:
-            r = r - self._K_BI @ self._solve_II(self._K_IB @ qb)
-        return (r[:, None, :] @ U).ravel()
-
-    def _solve_schur(self, q_prev, rtol, max_iterations):
-        p = self.problem
-        if not hasattr(self, "_lu_II"):
-            self._schur_setup()
-        g = p.M @ q_prev
-        g[p.boundary] -= self._K_BB @ p.boundary_offset
-        g[p.interior] -= self._K_IB @ p.boundary_offset
-        U = p.boundary_basis
-        rhs_b = g[p.boundary]
-        if p.n_interior:
-            rhs_b = rhs_b - self._K_BI @ self._solve_II(g[p.interior])
-        rhs = np.einsum("bdk,bd->bk", U, rhs_b).ravel()
-        s0, _ = p.reduced_coordinates(q_prev)
-        s, iterations = _pcg(self._schur_apply, self._lu_B.solve, rhs, s0.ravel(), rtol, max_iterations)
-        s = s.reshape(p.n_boundary, p.reduced_dim)
-        q = np.empty((p.n_vertices, p.dim))
-        qb = p.boundary_offset + np.einsum("bdk,bk->bd", U, s)
-        q[p.boundary] = qb
-        if p.n_interior:
-            q[p.interior] = self._solve_II((p.M @ q_prev)[p.interior] - self._K_IB @ qb)
-        return q, iterations
-
-    def _assemble_direct(self):
-        p = self.problem
-        n, d, k = p.n_vertices, p.dim, p.reduced_dim
-        n_i, n_b = p.n_interior, p.n_boundary
-        rows_i = (p.interior[:, None] * d + np.arange(d)).ravel()
-        cols_i = np.arange(n_i * d)
-        rows_b = np.repeat((p.boundary[:, None] * d + np.arange(d))[:, :, None], k, axis=2).ravel()
-        cols_b = n_i * d + np.repeat((np.arange(n_b)[:, None] * k + np.arange(k))[:, None, :], d, axis=1).ravel()
-        A = sp.coo_matrix((np.concatenate([np.ones(n_i * d), p.boundary_basis.ravel()]),
-                           (np.concatenate([rows_i, rows_b]), np.concatenate([cols_i, cols_b]))),
-                          shape=(n * d, n_i * d + n_b * k)).tocsr()
-        K_full = sp.kron(self.K, sp.identity(d), format="csr")
-        return _factorize((A.T @ K_full @ A).tocsc())
-
-    def solve(self, q_prev, method="fast", rtol=1e-10, max_cg_iterations=500):
-        check_choice(method, "linear solver", ("fast", "direct"))
-        if method == "direct":
-            b, c = self._rhs(q_prev)
-            if self._direct is None:
-                self._direct = self._assemble_direct()
-            x = self._direct.solve(b)
-            return self._lift(x) + c, {"cg_iterations": 0}
-        if self.problem.n_boundary == 0:
-            if not hasattr(self, "_lu_II"):
-                self._schur_setup()
-            return self._solve_II(self.problem.M @ q_prev), {"cg_iterations": 0}
-        q, iterations = self._solve_schur(q_prev, rtol, max_cg_iterations)
-        return q, {"cg_iterations": iterations, "preconditioner_tau": self._preconditioner_tau}
-
-
-def _pcg(apply, precondition, b, x, rtol, max_iterations):
-    """Preconditioned CG; stops when |r| <= rtol |b|. Returns (x, iterations)."""
-    b_norm = np.linalg.norm(b)
-    if b_norm == 0:
-        return np.zeros_like(b), 0
-    r = b - apply(x)
-    if np.linalg.norm(r) <= rtol * b_norm:
-        return x, 0
-    z = precondition(r)
-    p = z.copy()
-    rz = float(r @ z)
-    for it in range(1, max_iterations + 1):
-        Ap = apply(p)
-        alpha = rz / float(p @ Ap)
-        x = x + alpha * p
-        r = r - alpha * Ap
-        if np.linalg.norm(r) <= rtol * b_norm:
-            return x, it
-        z = precondition(r)
-        rz_new = float(r @ z)
-        p = z + (rz_new / rz) * p
-        rz = rz_new
-    return x, max_iterations
-
-
-def run_mbo(problem, q_init, variant="mmbo", tau_mult=None, max_iterations=200, tol=1e-5,
-            schedule=None, linear_solver="fast", projection=None, progress=None, callback=None,
-            min_iterations=None, cg_rtol=1e-7):
+def run_mbo(problem, q_init, *, variant="mmbo", tau_mult=None, max_iterations=200, tol=1e-5,
+            schedule=None, linear_solver="iterative", preconditioner="auto", projection=None, progress=None,
+            callback=None, min_iterations=None, cg_rtol=DEFAULT_CG_RTOL):
     """Run MBO / mMBO / hybrid MBO from ``q_init`` (n, d).
 
     Parameters
@@ -298,9 +241,9 @@ def run_mbo(problem, q_init, variant="mmbo", tau_mult=None, max_iterations=200, 
     tol : stop when the relative energy change or the relative M-norm change of q drops below it.
     min_iterations : the stopping test starts at this iteration (default 10 for the decreasing
         schedule, whose first steps with huge tau repeat nearly the same field, else 1).
-    linear_solver : "fast" (PCG) or "direct" (coupled sparse LU, exact reference).
-    cg_rtol : relative residual at which the fast solver's CG stops. The default 1e-7 is far below
-        what the projection that follows can resolve, and takes ~2/3 of the CG iterations of 1e-10.
+    linear_solver : "iterative" (PCG, warm-started) or "direct" (coupled sparse LU, exact reference).
+    preconditioner : the iterative solver's, "auto" (by tau), "jacobi" or "amg" (``DiffusionStep``).
+    cg_rtol : CG stops when its residual is this fraction of the warm start's (the update's).
     projection : interior projection method (default "ray" for hybrid, else "fast").
     progress : ``progress(stage, iteration, energy, tau)`` once per iteration (stage = variant).
     callback : ``callback(iteration, q)`` with the projected field after each iteration.
@@ -312,7 +255,8 @@ def run_mbo(problem, q_init, variant="mmbo", tau_mult=None, max_iterations=200, 
     check_choice(variant, "MBO variant", VARIANTS)
     schedule = DEFAULT_SCHEDULE[variant] if schedule is None else check_choice(schedule, "schedule", ("constant", "decreasing"))
     projection = ("ray" if variant == "hybrid" else "fast") if projection is None else projection
-    check_choice(linear_solver, "linear solver", ("fast", "direct"))
+    check_choice(linear_solver, "linear solver", LINEAR_SOLVERS)
+    check_choice(preconditioner, "preconditioner", PRECONDITIONERS)
     mult = DEFAULT_TAU_MULT[variant] if tau_mult is None else float(tau_mult)
     if not (np.isfinite(mult) and mult > 0):
         raise ValueError(f"tau_mult must be positive, got {tau_mult}")
@@ -337,13 +281,7 @@ def run_mbo(problem, q_init, variant="mmbo", tau_mult=None, max_iterations=200, 
     for k in range(1, int(max_iterations) + 1):
         tau = tau_schedule(k, tau_0, schedule)
         if step is None or step.tau != tau:
-            reuse = None
-            if step is not None and linear_solver == "fast":
-                previous = step.boundary_preconditioner
-                ratio = max(previous[0] / tau, tau / previous[0]) if previous is not None else np.inf
-                if ratio <= PRECONDITIONER_REUSE_RATIO:
-                    reuse = previous
-            step = DiffusionStep(problem, tau, preconditioner=reuse)
+            step = DiffusionStep(problem, tau, preconditioner=preconditioner)
         y, info = step.solve(q, method=linear_solver, rtol=cg_rtol)
         q_new = problem.project(y, method=projection)
         energy_new = problem.energy(q_new)
@@ -353,7 +291,8 @@ def run_mbo(problem, q_init, variant="mmbo", tau_mult=None, max_iterations=200, 
         history.append({"iteration": k, "energy": energy, "grad_norm": None, "tau": tau,
                         "seconds": time.perf_counter() - start,
                         "alignment_residual": problem.alignment_residual(q),
-                        "cg_iterations": info["cg_iterations"], "relative_change": change})
+                        "cg_iterations": info["cg_iterations"], "preconditioner": info["preconditioner"],
+                        "relative_change": change})
         if progress is not None:
             progress(variant, k, energy, tau)
         if callback is not None:

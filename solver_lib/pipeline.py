@@ -158,7 +158,7 @@ def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=
     rotations, scales = problem.frames(q)
     L = problem.L
     energy = float(fem.dirichlet_energy(L, q))
-    density = fem.energy_density(L, q, problem.M)
+    density = fem.energy_density(mesh, q)
     structure = None
     if singularities:
         from .singularities import extract_singularities

@@ -109,22 +109,31 @@ def test_graph_laplacian(sphere):
     assert G.nnz == sphere.n_vertices + 2 * len(e)
 
 
-def test_energy_density_sums_to_energy(sphere):
+def test_energy_density_is_nonnegative_and_integrates_to_the_energy(sphere):
     L = fem.stiffness_matrix(sphere)
     rng = np.random.default_rng(1)
     q = rng.standard_normal((sphere.n_vertices, 9))
     energy = fem.dirichlet_energy(L, q)
-    density = fem.energy_density(L, q)
-    assert density.shape == (sphere.n_vertices,)
-    assert density.sum() == pytest.approx(energy, rel=1e-12)
-    np.testing.assert_allclose(fem.energy_density(L, q + 3.0), density, rtol=1e-9, atol=1e-12)
-    M = fem.mass_matrix(sphere)
-    per_volume = fem.energy_density(L, q, M)
-    assert per_volume @ np.asarray(M.sum(axis=1)).ravel() == pytest.approx(energy, rel=1e-12)
-    # Linear field: constant gradient, density ~ 0.5 |a|^2 per unit volume away from the boundary.
-    a = np.array([0.0, 0.0, 2.0])
-    d = fem.energy_density(L, sphere.vertices @ a, M)
-    assert np.median(d[~sphere.boundary_vertices]) == pytest.approx(2.0, rel=0.1)
+    per_vertex = fem.energy_density(sphere, q, per_volume=False)
+    assert per_vertex.shape == (sphere.n_vertices,)
+    assert per_vertex.sum() == pytest.approx(energy, rel=1e-12)
+    density = fem.energy_density(sphere, q)
+    assert density.min() >= 0.0
+    # the edge split of the energy (w_ij = -L_ij) goes negative at obtuse dihedral angles; this does not
+    vertex_volumes = np.asarray(fem.mass_matrix(sphere).sum(axis=1)).ravel()
+    assert density @ vertex_volumes == pytest.approx(energy, rel=1e-12)
+    np.testing.assert_allclose(fem.energy_density(sphere, q + 3.0), density, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(fem.energy_density(sphere, 2.0 * q), 4.0 * density, rtol=1e-12)
+    # a linear field has the constant density 0.5 |a|^2 at every vertex
+    a = np.array([0.0, 1.0, 2.0])
+    np.testing.assert_allclose(fem.energy_density(sphere, sphere.vertices @ a), 2.5, rtol=1e-10)
+    # a field that only varies near one vertex puts no energy on vertices away from its tets
+    spike = np.zeros(sphere.n_vertices)
+    spike[0] = 1.0
+    near = np.unique(sphere.tets[np.any(sphere.tets == 0, axis=1)])
+    far = np.setdiff1d(np.arange(sphere.n_vertices), near)
+    d = fem.energy_density(sphere, spike)
+    assert np.all(d[far] == 0) and np.all(d[near] > 0)
 
 
 def test_energy_input_checked(sphere):
@@ -132,7 +141,9 @@ def test_energy_input_checked(sphere):
     with pytest.raises(ValueError, match="shape"):
         fem.dirichlet_energy(L, np.zeros(5))
     with pytest.raises(ValueError, match="NaN"):
-        fem.energy_density(L, np.full(sphere.n_vertices, np.nan))
+        fem.energy_density(sphere, np.full(sphere.n_vertices, np.nan))
+    with pytest.raises(ValueError, match="shape"):
+        fem.energy_density(sphere, np.zeros(5))
 
 
 def test_smallest_eigenvalue_ball(sphere):

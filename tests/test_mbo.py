@@ -9,40 +9,63 @@ from solver_lib.initialization import random_initialization
 
 
 @pytest.mark.parametrize("variety,mult", [("octahedral", 50.0), ("octahedral", 1.0), ("octahedral", 0.01),
-                                          ("odeco", 50.0)])
-def test_fast_solve_matches_direct(problems, variety, mult):
+                                          ("odeco", 50.0), ("odeco", 0.01)])
+@pytest.mark.parametrize("preconditioner", ["jacobi", "amg"])
+def test_iterative_solve_matches_direct(problems, variety, mult, preconditioner):
     p = problems[variety]
     q_prev = random_initialization(p, seed=2)
-    step = mbo.DiffusionStep(p, mult / p.lambda_1)
+    step = mbo.DiffusionStep(p, mult / p.lambda_1, preconditioner=preconditioner)
     q_direct, _ = step.solve(q_prev, method="direct")
-    q_fast, info = step.solve(q_prev, method="fast")
-    assert np.abs(q_fast - q_direct).max() < 1e-8 * np.abs(q_direct).max()
-    assert info["cg_iterations"] > 0
+    errors = []
+    for rtol in (1e-4, 1e-8):
+        q_iter, info = step.solve(q_prev, rtol=rtol)
+        assert info["cg_converged"] and info["cg_iterations"] > 0 and info["preconditioner"] == preconditioner
+        # the error is bounded by the tolerance times the size of the update (warm start = q_prev)
+        errors.append(np.abs(q_iter - q_direct).max() / np.abs(q_direct - q_prev).max())
+    assert errors[1] < 1e-6 and errors[1] < errors[0] < 1e-1
 
 
-def test_reused_preconditioner_keeps_the_solution(problems):
-    # the boundary preconditioner of a 4x larger tau only changes the CG path, not the solution
-    p = problems["odeco"]
-    q_prev = random_initialization(p, seed=3)
-    tau = 0.5 / p.lambda_1
-    reference = mbo.DiffusionStep(p, 4 * tau).boundary_preconditioner
-    assert reference[0] == pytest.approx(4 * tau)
-    step = mbo.DiffusionStep(p, tau, preconditioner=reference)
-    q_fast, info = step.solve(q_prev, method="fast")
-    q_direct, _ = step.solve(q_prev, method="direct")
-    assert info["preconditioner_tau"] == reference[0]
-    assert np.abs(q_fast - q_direct).max() < 1e-8 * np.abs(q_direct).max()
+def test_preconditioner_chosen_by_tau(problems):
+    from solver_lib.linear_solvers import JACOBI_MAX_STIFFNESS_RATIO
 
-
-def test_run_fast_matches_direct(problems):
-    # mMBO's 4th step (tau_0 / 27) reuses the preconditioner of tau_0 / 8
     p = problems["octahedral"]
+    ratio_per_tau = p.pencil.stiffness_ratio(1.0)
+    small = mbo.DiffusionStep(p, 0.5 * JACOBI_MAX_STIFFNESS_RATIO / ratio_per_tau)
+    large = mbo.DiffusionStep(p, 2.0 * JACOBI_MAX_STIFFNESS_RATIO / ratio_per_tau)
+    assert small.preconditioner == "jacobi" and large.preconditioner == "amg"
+    # stiffness ratio ~ tau / h^2: the multigrid V-cycle needs fewer CG iterations when stiff
+    q_prev = random_initialization(p, seed=3)
+    tau = 50.0 / p.lambda_1
+    counts = {pre: mbo.DiffusionStep(p, tau, preconditioner=pre).solve(q_prev, rtol=1e-8)[1]["cg_iterations"]
+              for pre in ("jacobi", "amg")}
+    assert counts["amg"] < counts["jacobi"]
+
+
+def test_warm_start_reduces_iterations(problems):
+    # a start close to the solution (the previous step's) needs fewer iterations for the same accuracy
+    p = problems["octahedral"]
+    q_prev = random_initialization(p, seed=4)
+    step = mbo.DiffusionStep(p, 0.5 / p.lambda_1)
+    q_direct, _ = step.solve(q_prev, method="direct")
+    cold, cold_info = step.solve(q_prev, rtol=1e-10, x0=np.zeros_like(q_prev))
+    near = q_direct + 1e-3 * (q_prev - q_direct)
+    warm, warm_info = step.solve(q_prev, rtol=1e-10 * np.abs(q_direct).max() / np.abs(near - q_direct).max(), x0=near)
+    assert warm_info["cg_iterations"] < cold_info["cg_iterations"]
+    np.testing.assert_allclose(warm, q_direct, atol=1e-8 * np.abs(q_direct).max())
+
+
+@pytest.mark.parametrize("variety", ["octahedral", "odeco"])
+def test_run_iterative_matches_direct(problems, variety):
+    # mMBO lands where the exact solves do: the same field with tight CG, the same energy with the
+    # default tolerance (the projections amplify small differences along the way)
+    p = problems[variety]
     q0 = random_initialization(p, seed=1)
-    fast = mbo.run_mbo(p, q0, "mmbo", max_iterations=4, tol=0, cg_rtol=1e-11)
-    direct = mbo.run_mbo(p, q0, "mmbo", max_iterations=4, tol=0, linear_solver="direct")
-    assert len(fast.history) == 5
-    np.testing.assert_allclose(fast.coeffs, direct.coeffs, atol=1e-7)
-    assert fast.energy == pytest.approx(direct.energy, rel=1e-9)
+    direct = mbo.run_mbo(p, q0, variant="mmbo", max_iterations=20, tol=0, linear_solver="direct")
+    tight = mbo.run_mbo(p, q0, variant="mmbo", max_iterations=20, tol=0, cg_rtol=1e-10)
+    default = mbo.run_mbo(p, q0, variant="mmbo", max_iterations=20, tol=0)
+    assert len(tight.history) == len(direct.history) == 21
+    np.testing.assert_allclose(tight.coeffs, direct.coeffs, atol=1e-5)
+    assert default.energy == pytest.approx(direct.energy, rel=1e-3)
 
 
 def test_direct_solve_is_constrained_minimizer(problems):
@@ -75,9 +98,10 @@ def test_direct_solve_is_constrained_minimizer(problems):
 def test_no_constraints_is_plain_implicit_diffusion(mesh):
     p = FieldProblem(mesh, constrained=np.zeros(mesh.n_vertices, bool), directions=np.zeros((mesh.n_vertices, 3)))
     q_prev = random_initialization(p, seed=0)
-    step = mbo.DiffusionStep(p, 2.0 / p.lambda_1)
-    q, _ = step.solve(q_prev)
-    np.testing.assert_allclose(step.K @ q, p.M @ q_prev, atol=1e-10)
+    tau = 2.0 / p.lambda_1
+    for method, options in (("direct", {}), ("iterative", {"rtol": 1e-12})):
+        q, _ = mbo.DiffusionStep(p, tau).solve(q_prev, method=method, **options)
+        np.testing.assert_allclose((p.M + tau * p.L) @ q, p.M @ q_prev, atol=1e-10)
 
 
 def test_tau_schedule():
@@ -120,14 +144,14 @@ def test_reduces_energy_and_keeps_alignment(problems, variant, variety):
 
 def test_deterministic(problems):
     p = problems["octahedral"]
-    a = mbo.run_mbo(p, random_initialization(p, seed=5), "mmbo", max_iterations=4)
-    b = mbo.run_mbo(p, random_initialization(p, seed=5), "mmbo", max_iterations=4)
+    a = mbo.run_mbo(p, random_initialization(p, seed=5), variant="mmbo", max_iterations=4)
+    b = mbo.run_mbo(p, random_initialization(p, seed=5), variant="mmbo", max_iterations=4)
     np.testing.assert_array_equal(a.coeffs, b.coeffs)
 
 
 def test_stops_on_tolerance(problems):
     p = problems["octahedral"]
-    r = mbo.run_mbo(p, random_initialization(p, seed=0), "mmbo", max_iterations=300, tol=1e-3)
+    r = mbo.run_mbo(p, random_initialization(p, seed=0), variant="mmbo", max_iterations=300, tol=1e-3)
     assert r.converged and len(r.history) < 300
     last = r.history[-1]
     prev = r.history[-2]
@@ -152,4 +176,6 @@ def test_bad_inputs(problems):
     with pytest.raises(ValueError, match="cg_rtol"):
         mbo.run_mbo(p, q0, cg_rtol=0.0)
     with pytest.raises(ValueError, match="preconditioner"):
-        mbo.DiffusionStep(p, 1.0, preconditioner=mbo.DiffusionStep(problems["odeco"], 1.0).boundary_preconditioner)
+        mbo.DiffusionStep(p, 1.0, preconditioner="ilu")
+    with pytest.raises(TypeError):
+        mbo.run_mbo(p, q0, "mmbo")  # options are keyword-only

@@ -55,7 +55,7 @@ def test_gradient_and_hessian_match_finite_differences(problems, variety):
 @pytest.mark.parametrize("variety", ["octahedral", "odeco"])
 def test_superlinear_convergence_after_mmbo(problems, variety):
     p = problems[variety]
-    start = mbo.run_mbo(p, random_initialization(p, seed=0), "mmbo", max_iterations=15).coeffs
+    start = mbo.run_mbo(p, random_initialization(p, seed=0), variant="mmbo", max_iterations=15).coeffs
     result = rtr.run_rtr(p, start, max_iterations=200, grad_tol=1e-10)
     g = np.array([h["grad_norm"] for h in result.history])
     e = np.array([h["energy"] for h in result.history])
@@ -87,7 +87,7 @@ def test_box_reaches_constant_field(variety):
     assert p.n_boundary > 0
     np.testing.assert_allclose(np.sort(np.abs(p.normals), axis=1), np.broadcast_to([0, 0, 1], p.normals.shape), atol=1e-12)
     q0 = random_initialization(p, seed=0)
-    q = mbo.run_mbo(p, q0, "mmbo", max_iterations=30).coeffs
+    q = mbo.run_mbo(p, q0, variant="mmbo", max_iterations=30).coeffs
     result = rtr.run_rtr(p, q, max_iterations=200, grad_tol=1e-12)
     assert result.energy < 1e-8 * p.energy(q0)
     R, scales = p.frames(result.coeffs)

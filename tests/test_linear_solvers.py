@@ -1,0 +1,88 @@
+"""Multigrid V-cycle and PCG of the pencil M + tau L (solver_lib.linear_solvers), the LOBPCG
+lambda_1, and the deterministic ball meshes (solver_lib.mesh_generation)."""
+
+import numpy as np
+import pytest
+import scipy.sparse.linalg as spla
+
+from solver_lib import fem
+from solver_lib.linear_solvers import Pencil, pcg
+from solver_lib.mesh_generation import ball_divisions_for, ball_mesh, dihedral_angles
+
+
+@pytest.fixture(scope="module")
+def ball():
+    return ball_mesh(10)
+
+
+@pytest.fixture(scope="module")
+def pencil(ball):
+    return Pencil(fem.mass_matrix(ball), fem.stiffness_matrix(ball))
+
+
+def test_ball_mesh_is_deterministic_and_well_shaped(ball):
+    assert ball.n_vertices == 11 ** 3 and ball.n_tets == 6 * 10 ** 3 and ball.n_flipped == 0
+    again = ball_mesh(10)
+    np.testing.assert_array_equal(again.vertices, ball.vertices)
+    np.testing.assert_array_equal(again.tets, ball.tets)
+    radii = np.linalg.norm(ball.vertices[ball.boundary_vertices], axis=1)
+    np.testing.assert_allclose(radii, 1.0, atol=1e-12)
+    assert np.linalg.norm(ball.vertices, axis=1).max() <= 1.0 + 1e-12
+    angles = dihedral_angles(ball)
+    assert angles.min() > 25.0 and angles.max() < 130.0
+    # the volume converges to the ball's from below (inscribed polyhedron)
+    assert 0.97 * 4 * np.pi / 3 < ball.volumes.sum() < 4 * np.pi / 3
+    assert ball_divisions_for(30_000) == 30 and ball_divisions_for(1) == 2
+    with pytest.raises(ValueError, match="even"):
+        ball_mesh(5)
+
+
+def test_dihedral_angles_of_the_regular_tet():
+    from solver_lib.tetmesh import TetMesh
+
+    v = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]], dtype=float)
+    mesh = TetMesh.from_arrays(v, [[0, 1, 2, 3]])
+    np.testing.assert_allclose(dihedral_angles(mesh), np.degrees(np.arccos(1 / 3)), rtol=1e-12)
+
+
+@pytest.mark.parametrize("tau", [1e-4, 1e-2, 1.0, 100.0])
+def test_vcycle_is_a_symmetric_positive_definite_preconditioner(pencil, tau):
+    V = pencil.vcycle(tau)
+    rng = np.random.default_rng(0)
+    X = rng.standard_normal((pencil.n, 3))
+    VX = V(X)
+    np.testing.assert_allclose(VX[:, 1], V(X[:, 1]), rtol=1e-12)  # columns are independent
+    assert X[:, 0] @ VX[:, 1] == pytest.approx(X[:, 1] @ VX[:, 0], rel=1e-9)
+    assert np.all(np.einsum("ic,ic->c", X, VX) > 0)
+    # as a CG preconditioner it solves M + tau L in few iterations, and exactly
+    K = pencil.matrix(tau)
+    b = rng.standard_normal(pencil.n)
+    x, iterations, converged = pcg(lambda v: K @ v, V, b, np.zeros_like(b), rtol=1e-10, max_iterations=200)
+    assert converged and iterations < 30
+    np.testing.assert_allclose(K @ x, b, atol=1e-8 * np.abs(b).max())
+    assert pencil.stiffness_ratio(2 * tau) == pytest.approx(2 * pencil.stiffness_ratio(tau))
+
+
+def test_pcg_warm_start_and_tolerance(pencil):
+    K = pencil.matrix(1e-2)
+    d = 1.0 / K.diagonal()
+    rng = np.random.default_rng(1)
+    b = rng.standard_normal(pencil.n)
+    exact = spla.spsolve(K.tocsc(), b)
+    x, it, ok = pcg(lambda v: K @ v, lambda r: d * r, b, exact, rtol=1e-8, max_iterations=100)
+    assert ok and it == 0  # the solution is a fixed point
+    x, it, ok = pcg(lambda v: K @ v, lambda r: d * r, b, np.zeros_like(b), rtol=1e-3, max_iterations=100)
+    assert ok and np.linalg.norm(b - K @ x) <= 1e-3 * np.linalg.norm(b)
+    _, it, ok = pcg(lambda v: K @ v, lambda r: d * r, b, np.zeros_like(b), rtol=1e-14, max_iterations=2)
+    assert not ok and it == 2
+
+
+def test_lobpcg_lambda_1_matches_shift_invert(ball, pencil):
+    L, M = pencil.L, pencil.M
+    reference = fem.smallest_nonzero_eigenvalue(L, M, method="shift-invert")
+    assert fem.smallest_nonzero_eigenvalue(L, M, method="lobpcg", pencil=pencil) == pytest.approx(reference, rel=1e-8)
+    assert fem.smallest_nonzero_eigenvalue(L, M, method="lobpcg") == pytest.approx(reference, rel=1e-8)
+    # scale invariance of the tolerance: lambda_1 of the ball of radius 10 is 1/100 of it
+    big = ball_mesh(10, radius=10.0)
+    lam = fem.smallest_nonzero_eigenvalue(fem.stiffness_matrix(big), fem.mass_matrix(big), method="lobpcg")
+    assert lam == pytest.approx(reference / 100, rel=1e-8)
