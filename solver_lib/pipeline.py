@@ -84,7 +84,7 @@ def _stages(method):
 def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=DEFAULT_MAX_ITERATIONS,
           progress=None, singularities=True, crease_mode="exclude", crease_angle_deg=DEFAULT_CREASE_ANGLE,
           mbo_tol=None, mbo_max_iterations=None, ray_max_iterations=RAY_MAX_ITERATIONS,
-          refine_budget=None):
+          refine_budget=None, linear_solver="iterative"):
     """Compute a smooth boundary-aligned frame field on ``mesh`` (a ``tetmesh.TetMesh``).
 
     progress(stage, iteration, energy, tau) is called once per iteration; raising (e.g.
@@ -144,14 +144,15 @@ def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=
             out = timed("rtr", lambda: rtr.run_rtr(problem, q, max_iterations=max_iterations, progress=progress))
         else:
             out = timed(stage, lambda: mbo.run_mbo(
-                problem, q, variant=stage, max_iterations=mbo_max_iterations, tol=mbo_tol, progress=progress))
+                problem, q, variant=stage, max_iterations=mbo_max_iterations, tol=mbo_tol, progress=progress,
+                linear_solver=linear_solver))
         q = out.coeffs
         history.extend({"stage": stage, **h} for h in out.history)
     if refined and refine_budget != 0 and out.converged:  # not when max_iterations cut RTR short
         polish_iterations = len(out.history) - 1
         out = timed("refine", lambda: refinement.refine(
             problem, q, rtr_budget=refine_budget, first_polish_iterations=polish_iterations,
-            progress=progress))
+            progress=progress, linear_solver=linear_solver))
         q = out.coeffs
         history.extend({"stage": "refine", **h} for h in out.history[1:])
 

@@ -53,7 +53,7 @@ def default_rtr_budget(problem, work=DEFAULT_WORK):
 
 
 def refine(problem, q, rtr_budget=None, scales=DEFAULT_SCALES, mbo_steps=DEFAULT_MBO_STEPS,
-           first_polish_iterations=None, progress=None):
+           first_polish_iterations=None, progress=None, linear_solver="iterative"):
     """Improve a local minimum ``q`` (n, d) by blur-and-polish rounds (module docstring).
 
     Parameters
@@ -67,6 +67,7 @@ def refine(problem, q, rtr_budget=None, scales=DEFAULT_SCALES, mbo_steps=DEFAULT
         the RTR that produced ``q`` took); default ``rtr_budget`` (the first round always runs).
     progress : ``progress("refine", round, energy, tau)`` during every round (the current energy
         of its blur or polish) and after it (the best energy); raising stops the search.
+    linear_solver : the blur's diffusion solver (``mbo.run_mbo``).
 
     Returns an :class:`OptimizationResult` with the best field; ``history[0]`` is ``q``, then one
     entry per round (``energy`` is the best so far, ``candidate_energy`` the polished one, ``tau``,
@@ -104,7 +105,8 @@ def refine(problem, q, rtr_budget=None, scales=DEFAULT_SCALES, mbo_steps=DEFAULT
         inner = None if progress is None else (
             lambda stage, iteration, energy, _tau, r=round_index, t=tau: progress("refine", r, energy, t))
         blurred = mbo.run_mbo(problem, best_q, variant="mbo", tau_mult=tau * problem.lambda_1,
-                              max_iterations=int(mbo_steps), tol=0.0, progress=inner)
+                              max_iterations=int(mbo_steps), tol=0.0, progress=inner,
+                              linear_solver=linear_solver)
         if problem.m_norm(blurred.coeffs - best_q) <= FIXED_POINT_RTOL * problem.m_norm(best_q):
             # A fixed point of the blur (e.g. a constant field): nothing to polish, and RTR from a
             # critical point could not meet a gradient tolerance relative to its own start.
