@@ -8,7 +8,8 @@ per mMBO iteration), and, where the exact diffusion solver (``linear_solver="dir
 of the interior block per time step) was also run, its energy and time. Writes a PNG plot.
 
 Usage: python scripts/bench_scaling.py [--vertices 6000 30000 60000 120000]
-       [--varieties octahedral odeco] [--reference-max 8000] [--out docs/figures/scaling.png]
+       [--varieties octahedral odeco] [--odeco-vertices N ...] [--reference-max 8000]
+       [--out docs/figures/scaling.png] [--json rows.json]
 """
 
 import argparse
@@ -97,6 +98,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--vertices", type=int, nargs="+", default=[6000, 30000, 60000, 120000])
     ap.add_argument("--varieties", nargs="+", default=["octahedral", "odeco"], choices=["octahedral", "odeco"])
+    ap.add_argument("--odeco-vertices", type=int, nargs="+", default=None,
+                    help="sizes for odeco (default: --vertices)")
     ap.add_argument("--reference-max", type=int, default=8000,
                     help="also run the exact (direct) diffusion solver up to this many vertices")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "figures" / "scaling.png")
@@ -114,7 +117,8 @@ def main(argv=None):
               f"{'sing':>5s} {'energy':>10s} {'peak MB':>8s}")
     print(header)
     for variety in args.varieties:
-        for target in args.vertices:
+        targets = args.odeco_vertices if variety == "odeco" and args.odeco_vertices else args.vertices
+        for target in targets:
             divisions = ball_divisions_for(target)
             solvers = ["iterative"] + (["direct"] if (divisions + 1) ** 3 <= args.reference_max else [])
             for solver in solvers:
