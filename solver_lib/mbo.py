@@ -17,8 +17,7 @@ Solvers:
   an (n, d) block: Jacobi (``B = diag(K)^-1``, exact on the diagonal of ``A^T K A``) when the step is
   mass-dominated, else the multigrid V-cycle of ``M + tau L`` (``linear_solvers``), whose hierarchy
   is built once per problem and reused for every tau. The tolerance is relative to the warm start's
-  residual, i.e. to the size of the update; the projection that follows forgives far looser
-  solves than the default.
+  residual, i.e. to the size of the update.
 * ``"direct"``: the exact reference: the interior eliminated by a sparse LU of the scalar block
   K_II, CG on the boundary Schur complement to rounding (``_SchurSolver``). The LU's fill grows
   much faster than n on compact meshes and must be redone for every tau.
@@ -46,8 +45,9 @@ DEFAULT_TAU_MULT = {"mbo": 1.0, "mmbo": 50.0, "hybrid": 1.0}
 DEFAULT_SCHEDULE = {"mbo": "constant", "mmbo": "decreasing", "hybrid": "constant"}
 LINEAR_SOLVERS = ("iterative", "direct")
 PRECONDITIONERS = ("auto", "jacobi", "amg")
-#: relative CG tolerance (on the update) of the iterative diffusion solve
-DEFAULT_CG_RTOL = 1e-6
+#: relative CG tolerance (on the update) of the iterative diffusion solve: one step needs far less,
+#: but which local minimum mMBO reaches depends on the errors of all its steps
+DEFAULT_CG_RTOL = 1e-7
 MAX_CG_ITERATIONS = 2000
 #: CG tolerance of the direct solver's boundary Schur complement (exact to rounding)
 SCHUR_RTOL = 1e-12
