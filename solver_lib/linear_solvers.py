@@ -16,8 +16,8 @@ Here instead:
   residual of its (warm) start.
 
 When tau is small against h^2 the matrix is mass-dominated (condition number bounded independently
-of the mesh size) and plain Jacobi is cheaper than a V-cycle; :meth:`Pencil.stiffness_ratio`
-measures that (``tau`` times the typical ``L_ii / M_ii``) and callers pick the preconditioner by it.
+of the mesh size) and plain Jacobi beats a V-cycle; :meth:`Pencil.stiffness_ratio` measures that
+(``tau`` times the typical ``L_ii / M_ii``).
 """
 
 from functools import cached_property
@@ -26,10 +26,7 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
 
-__all__ = ["Pencil", "VCycle", "pcg", "JACOBI_MAX_STIFFNESS_RATIO"]
-
-#: below this stiffness ratio Jacobi-PCG needs few enough iterations to beat a V-cycle per iteration
-JACOBI_MAX_STIFFNESS_RATIO = 1.0e6
+__all__ = ["Pencil", "VCycle", "pcg"]
 #: coarsest AMG level solved by a dense Cholesky factorization
 MAX_COARSE = 400
 #: Jacobi sweeps before and after each coarse correction

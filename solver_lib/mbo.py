@@ -14,9 +14,9 @@ Solvers:
 * ``"iterative"`` (default): preconditioned CG on the whole system (interior and boundary
   unknowns together), warm-started from the previous field. ``A`` has orthonormal columns, so the
   preconditioners are scalar ones lifted through it, ``A^T B A`` with B acting on every channel of
-  an (n, d) block: Jacobi (``B = diag(K)^-1``, exact on the diagonal of ``A^T K A``) when the step is
-  mass-dominated, else the multigrid V-cycle of ``M + tau L`` (``linear_solvers``), whose hierarchy
-  is built once per problem and reused for every tau. The tolerance is relative to the warm start's
+  an (n, d) block: Jacobi (``B = diag(K)^-1``, exact on the diagonal of ``A^T K A``; the default)
+  or the multigrid V-cycle of ``M + tau L`` (``linear_solvers``), whose hierarchy is built once per
+  problem and reused for every tau. The tolerance is relative to the warm start's
   residual, i.e. to the size of the update.
 * ``"direct"``: the exact reference: the interior eliminated by a sparse LU of the scalar block
   K_II, CG on the boundary Schur complement to rounding (``_SchurSolver``). The LU's fill grows
@@ -35,7 +35,7 @@ import scipy.sparse.linalg as spla
 
 from ._validation import check_choice
 from .field_problem import OptimizationResult
-from .linear_solvers import JACOBI_MAX_STIFFNESS_RATIO, pcg
+from .linear_solvers import pcg
 
 __all__ = ["run_mbo", "DiffusionStep", "tau_schedule", "VARIANTS", "DEFAULT_TAU_MULT", "LINEAR_SOLVERS",
            "PRECONDITIONERS"]
@@ -44,7 +44,7 @@ VARIANTS = ("mbo", "mmbo", "hybrid")
 DEFAULT_TAU_MULT = {"mbo": 1.0, "mmbo": 50.0, "hybrid": 1.0}
 DEFAULT_SCHEDULE = {"mbo": "constant", "mmbo": "decreasing", "hybrid": "constant"}
 LINEAR_SOLVERS = ("iterative", "direct")
-PRECONDITIONERS = ("auto", "jacobi", "amg")
+PRECONDITIONERS = ("jacobi", "amg")
 #: relative CG tolerance (on the update) of the iterative diffusion solve: one step needs far less,
 #: but which local minimum mMBO reaches depends on the errors of all its steps
 DEFAULT_CG_RTOL = 1e-7
@@ -69,20 +69,20 @@ class DiffusionStep:
     ----------
     problem : FieldProblem (its ``pencil`` carries the operators and the multigrid hierarchy).
     tau : positive time step.
-    preconditioner : "auto" (Jacobi when ``pencil.stiffness_ratio(tau)`` is below
-        ``linear_solvers.JACOBI_MAX_STIFFNESS_RATIO``, else "amg"), "jacobi" or "amg".
+    preconditioner : "jacobi" (default) or "amg" (the V-cycle of ``M + tau L`` lifted through the
+        constraints: fewer iterations on compact meshes at large tau, but each costs ~2.5 Jacobi
+        iterations and the lift mismatches the constrained boundary rows, so on meshes with many
+        constrained vertices it needs more iterations than Jacobi; Jacobi was faster at every
+        measured tau and mesh).
     """
 
-    def __init__(self, problem, tau, *, preconditioner="auto"):
+    def __init__(self, problem, tau, *, preconditioner="jacobi"):
         if not (np.isfinite(tau) and tau > 0):
             raise ValueError(f"tau must be a positive number, got {tau}")
         check_choice(preconditioner, "preconditioner", PRECONDITIONERS)
         self.problem = problem
         self.tau = float(tau)
         self.pencil = problem.pencil
-        if preconditioner == "auto":
-            ratio = self.pencil.stiffness_ratio(self.tau)
-            preconditioner = "jacobi" if ratio < JACOBI_MAX_STIFFNESS_RATIO else "amg"
         self.preconditioner = preconditioner
         self.K = self.pencil.matrix(self.tau)
 
@@ -228,7 +228,7 @@ def _boundary_block_matrix(A_BB, basis):
 
 
 def run_mbo(problem, q_init, *, variant="mmbo", tau_mult=None, max_iterations=200, tol=1e-5,
-            schedule=None, linear_solver="iterative", preconditioner="auto", projection=None, progress=None,
+            schedule=None, linear_solver="iterative", preconditioner="jacobi", projection=None, progress=None,
             callback=None, min_iterations=None, cg_rtol=DEFAULT_CG_RTOL):
     """Run MBO / mMBO / hybrid MBO from ``q_init`` (n, d).
 
@@ -242,7 +242,7 @@ def run_mbo(problem, q_init, *, variant="mmbo", tau_mult=None, max_iterations=20
     min_iterations : the stopping test starts at this iteration (default 10 for the decreasing
         schedule, whose first steps with huge tau repeat nearly the same field, else 1).
     linear_solver : "iterative" (PCG, warm-started) or "direct" (coupled sparse LU, exact reference).
-    preconditioner : the iterative solver's, "auto" (by tau), "jacobi" or "amg" (``DiffusionStep``).
+    preconditioner : the iterative solver's, "jacobi" or "amg" (``DiffusionStep``).
     cg_rtol : CG stops when its residual is this fraction of the warm start's (the update's).
     projection : interior projection method (default "ray" for hybrid, else "fast").
     progress : ``progress(stage, iteration, energy, tau)`` once per iteration (stage = variant).

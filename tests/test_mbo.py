@@ -25,17 +25,13 @@ def test_iterative_solve_matches_direct(problems, variety, mult, preconditioner)
     assert errors[1] < 1e-6 and errors[1] < errors[0] < 1e-1
 
 
-def test_preconditioner_chosen_by_tau(problems):
-    from solver_lib.linear_solvers import JACOBI_MAX_STIFFNESS_RATIO
-
+def test_amg_preconditioner_needs_fewer_iterations_when_stiff(problems):
     p = problems["octahedral"]
-    ratio_per_tau = p.pencil.stiffness_ratio(1.0)
-    small = mbo.DiffusionStep(p, 0.5 * JACOBI_MAX_STIFFNESS_RATIO / ratio_per_tau)
-    large = mbo.DiffusionStep(p, 2.0 * JACOBI_MAX_STIFFNESS_RATIO / ratio_per_tau)
-    assert small.preconditioner == "jacobi" and large.preconditioner == "amg"
-    # stiffness ratio ~ tau / h^2: the multigrid V-cycle needs fewer CG iterations when stiff
     q_prev = random_initialization(p, seed=3)
+    assert mbo.DiffusionStep(p, 1.0).preconditioner == "jacobi"
+    # stiffness ratio ~ tau / h^2 >> 1: the multigrid V-cycle needs fewer CG iterations than Jacobi
     tau = 50.0 / p.lambda_1
+    assert p.pencil.stiffness_ratio(tau) > 1e3
     counts = {pre: mbo.DiffusionStep(p, tau, preconditioner=pre).solve(q_prev, rtol=1e-8)[1]["cg_iterations"]
               for pre in ("jacobi", "amg")}
     assert counts["amg"] < counts["jacobi"]
