@@ -10,6 +10,7 @@ of the interior block per time step) was also run, its energy and time. Writes a
 Usage: python scripts/bench_scaling.py [--vertices 6000 30000 60000 120000]
        [--varieties octahedral odeco] [--odeco-vertices N ...] [--reference-max 8000]
        [--out docs/figures/scaling.png] [--json rows.json]
+       python scripts/bench_scaling.py --plot rows.json [more.json ...] [--out PNG]
 """
 
 import argparse
@@ -104,10 +105,16 @@ def main(argv=None):
                     help="also run the exact (direct) diffusion solver up to this many vertices")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "figures" / "scaling.png")
     ap.add_argument("--json", type=Path, default=None, help="also write the rows here")
+    ap.add_argument("--plot", type=Path, nargs="+", default=None, metavar="JSON",
+                    help="only plot the rows of earlier --json files (one plot for all)")
     ap.add_argument("--worker", nargs=3, metavar=("DIVISIONS", "VARIETY", "SOLVER"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
         worker(int(args.worker[0]), args.worker[1], args.worker[2])
+        return
+    if args.plot:
+        plot([row for path in args.plot for row in json.loads(path.read_text())], args.out)
+        print(f"wrote {args.out}")
         return
     from solver_lib.mesh_generation import ball_divisions_for
 
