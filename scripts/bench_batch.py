@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_DATA = Path("/work/shared/data/arff/spheres")
+DEFAULT_DATA = ROOT.parent / "shared" / "data" / "arff" / "spheres"  # ../shared from the project root
 
 
 def _run(cmd):

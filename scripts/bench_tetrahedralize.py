@@ -5,7 +5,7 @@ bounding-box diagonal) prints the seconds of ``mesh_io.tetrahedralize``, the tet
 volume error against the surface's divergence volume and a two-sided Hausdorff distance between the
 input surface and the result's boundary (both densely sampled), as fractions of the diagonal.
 
-    python scripts/bench_tetrahedralize.py /work/shared/data/arff/78322_gear.2.mesh --tet-size 0.05 \
+    python scripts/bench_tetrahedralize.py ../shared/data/arff/78322_gear.2.mesh --tet-size 0.05 \
         --epsilon 1e-3 2e-3 5e-3 1e-2
 """
 

@@ -17,6 +17,7 @@ import json
 import os
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -27,7 +28,7 @@ from solver_lib.hexmesh import default_hex_size, hex_mesh  # noqa: E402
 from solver_lib.hexmesh.quality import HEX_FACES  # noqa: E402
 from solver_lib.mesh_io import load_mesh  # noqa: E402
 
-DATA = "/work/shared/data/arff"
+DATA = str(Path(__file__).resolve().parents[2] / "shared" / "data" / "arff")  # ../shared from the project root
 SHAPES = {
     "prism": "prism/prism.node",
     "ball": "spheres/sphere_r0.12.mesh",
