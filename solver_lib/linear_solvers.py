@@ -71,8 +71,15 @@ class Pencil:
         import pyamg
 
         # The hierarchy only needs L's near-kernel (constants) and strength of connection.
-        ml = pyamg.smoothed_aggregation_solver(self.L, symmetry="symmetric", max_coarse=MAX_COARSE,
-                                               keep=False)
+        # pyamg's spectral-radius estimates (the prolongator smoothing weight) start from numpy's
+        # global generator: seed it for the call, so the hierarchy and every field are reproducible.
+        state = np.random.get_state()
+        np.random.seed(0)
+        try:
+            ml = pyamg.smoothed_aggregation_solver(self.L, symmetry="symmetric", max_coarse=MAX_COARSE,
+                                                   keep=False)
+        finally:
+            np.random.set_state(state)
         levels = [(None, self.M, self.L)]
         for level in ml.levels[:-1]:
             P = sp.csr_matrix(level.P)

@@ -86,3 +86,17 @@ def test_lobpcg_lambda_1_matches_shift_invert(ball, pencil):
     big = ball_mesh(10, radius=10.0)
     lam = fem.smallest_nonzero_eigenvalue(fem.stiffness_matrix(big), fem.mass_matrix(big), method="lobpcg")
     assert lam == pytest.approx(reference / 100, rel=1e-8)
+
+
+def test_hierarchy_is_reproducible_whatever_numpy_global_state(ball):
+    # pyamg draws its spectral-radius start vectors from numpy's global generator
+    M, L = fem.mass_matrix(ball), fem.stiffness_matrix(ball)
+    np.random.seed(1)
+    first = Pencil(M, L).hierarchy
+    np.random.seed(2)
+    state = np.random.get_state()
+    second = Pencil(M, L).hierarchy
+    assert np.random.get_state()[1].tolist() == state[1].tolist()  # the caller's generator is untouched
+    assert len(first) == len(second) > 1
+    for (P1, M1, L1), (P2, M2, L2) in zip(first[1:], second[1:]):
+        assert (P1 != P2).nnz == 0 and (L1 != L2).nnz == 0 and (M1 != M2).nnz == 0
