@@ -15,7 +15,7 @@ pytest.importorskip("distributed")
 
 from solver_lib import cli, mesh_io, tetmesh  # noqa: E402
 from solver_lib.batch import inputs  # noqa: E402
-from solver_lib.batch import solve_args  # noqa: E402
+from solver_lib.batch import batch_settings, solve_args  # noqa: E402
 from solver_lib.batch.report import ProgressBar  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -231,13 +231,14 @@ def test_bad_arguments_fail_before_any_work(tmp_path, capsys):
 
 @pytest.mark.parametrize("options", [[], OPTIONS + ["--seed", "3", "--no-singularities"],
                                      ["--variety", "odeco", "--refine-budget", "0", "--tet-size", "0.1",
-                                      "--crease-mode", "tangent", "--crease-angle", "30.5"]])
+                                      "--crease-mode", "tangent", "--crease-angle", "30.5"],
+                                     ["--max-tets", "12345", "--envelope", "0.002"]])
 def test_solve_args_round_trip_every_solve_option(options):
     parser = cli.build_parser()
     batch = parser.parse_args(["batch", "in.mesh", "--out-dir", "out", *options])
-    settings = {**cli.solve_options(batch), "tet_size": batch.tet_size}
+    settings = batch_settings(batch)
     solve = parser.parse_args(["solve", "in.mesh", *solve_args(settings)])
-    assert {**cli.solve_options(solve), "tet_size": solve.tet_size} == settings
+    assert batch_settings(solve) == settings
     with pytest.raises(ValueError, match="cannot pass these solve options on: colour"):
         solve_args({**settings, "colour": "red"})
 
@@ -246,7 +247,7 @@ def test_memory_limit_fails_the_mesh_not_the_worker(external_cluster, tmp_path):
     out = tmp_path / "out"
     from solver_lib.batch import run_batch
 
-    settings = {**cli.solve_options(cli.build_parser().parse_args(["solve", "x", *OPTIONS])), "tet_size": 0.05}
+    settings = batch_settings(cli.build_parser().parse_args(["solve", "x", *OPTIONS]))
     rows = run_batch([str(SPHERE)], out, settings, scheduler=external_cluster, memory_limit=None)
     assert rows[0]["status"] == "ok"
     from solver_lib.batch.task import solve_mesh

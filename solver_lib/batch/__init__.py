@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from ..atomic_files import atomic_open
-from ..cli import add_solve_options, solve_options
+from ..cli import add_solve_options, solve_options, tetrahedralize_options
 from .inputs import discover, earlier_outcome
 from .report import ProgressBar, failed_row, mesh_row, write_report
 from .task import solve_mesh
@@ -56,7 +56,7 @@ def add_batch_parser(subparsers):
 def run_command(args):
     """Run the parsed ``batch`` command; returns the exit status."""
     try:
-        settings = {**solve_options(args), "tet_size": args.tet_size}
+        settings = batch_settings(args)
         if args.scheduler and (args.workers is not None or args.memory_limit is not None):
             raise ValueError("--workers and --memory-limit configure the local cluster; with --scheduler "
                              "set them when starting the workers (dask worker --nworkers, --memory-limit)")
@@ -90,13 +90,25 @@ def _check_out_dir(out_dir):
     probe.unlink()
 
 
+def batch_settings(args):
+    """The settings of parsed ``add_solve_options`` options, as stored in every summary:
+    ``cli.solve_options`` plus the surface options ``tet_size``, ``max_tets`` and ``envelope``."""
+    surface = tetrahedralize_options(args)
+    return {**solve_options(args), "tet_size": surface["edge_length_fac"], "max_tets": surface["max_tets"],
+            "envelope": surface["epsilon"]}
+
+
 def solve_args(settings):
-    """``solve`` command-line options for ``settings`` (``cli.solve_options`` keys plus ``tet_size``)."""
+    """``solve`` command-line options for ``settings`` (see :func:`batch_settings`)."""
     settings = dict(settings)
     args = ["--variety", settings.pop("variety"), "--method", settings.pop("method"),
             "--seed", str(settings.pop("seed")), "--max-iterations", str(settings.pop("max_iterations")),
             "--tet-size", repr(float(settings.pop("tet_size"))), "--crease-mode", settings.pop("crease_mode"),
             "--crease-angle", repr(float(settings.pop("crease_angle_deg")))]
+    args += ["--max-tets", str(settings.pop("max_tets"))]
+    envelope = settings.pop("envelope")
+    if envelope is not None:
+        args += ["--envelope", repr(float(envelope))]
     budget = settings.pop("refine_budget")
     if budget is not None:
         args += ["--refine-budget", str(budget)]
@@ -219,7 +231,7 @@ def run_batch(inputs, out_dir, settings, *, scheduler=None, n_workers=None, memo
         Mesh files, folders and glob patterns (see ``inputs.discover``).
     out_dir : str or Path
     settings : dict
-        ``pipeline.solve`` keyword arguments plus ``tet_size``; stored in every summary, and a mesh
+        :func:`batch_settings` (``pipeline.solve`` keyword arguments plus the surface options); stored in every summary, and a mesh
         whose stored settings and input hash match is skipped unless ``force``.
     scheduler : str, optional
         Address of a running scheduler; default a LocalCluster of ``n_workers`` single-threaded
