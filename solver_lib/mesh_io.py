@@ -399,10 +399,15 @@ def enclosed_volume(vertices, triangles):
     """
     vertices = np.asarray(vertices, dtype=np.float64)
     triangles = np.asarray(triangles, dtype=np.int64)
-    topo = surface_topology(triangles, len(vertices))
-    if topo["boundary_edges"] == 0 and topo["nonmanifold_edges"] == 0 and topo["shells"] == 1:
-        return abs(_divergence_volume(vertices, triangles))
-    return _winding_number_volume(vertices, triangles)
+    return _enclosed_volume(vertices, triangles, _is_closed(surface_topology(triangles, len(vertices))))
+
+
+def _is_closed(topo):
+    return topo["boundary_edges"] == 0 and topo["nonmanifold_edges"] == 0 and topo["shells"] == 1
+
+
+def _enclosed_volume(vertices, triangles, closed):
+    return abs(_divergence_volume(vertices, triangles)) if closed else _winding_number_volume(vertices, triangles)
 
 
 def estimate_tet_count(vertices, triangles, *, edge_length_fac):
@@ -524,10 +529,10 @@ def tetrahedralize(vertices, triangles, *, edge_length_fac=0.05, max_tets=DEFAUL
     diag = float(np.linalg.norm(unit[used].max(0) - unit[used].min(0)))
 
     topo = surface_topology(triangles, len(unit))
-    closed = topo["boundary_edges"] == 0 and topo["nonmanifold_edges"] == 0 and topo["shells"] == 1
+    closed = _is_closed(topo)
     if not closed:
         warnings.warn(_open_surface_message(topo), MeshWarning, stacklevel=2)
-    volume_in = abs(_divergence_volume(unit, triangles)) if closed else _winding_number_volume(unit, triangles)
+    volume_in = _enclosed_volume(unit, triangles, closed)
     estimate = _tet_count(volume_in, _surface_area(unit, triangles), edge_length_fac * diag)
     if max_tets is not None and estimate > int(max_tets):
         raise ValueError(
