@@ -42,9 +42,3 @@ def surface_from_object(context, obj):
     matrix = np.array(obj.matrix_world, dtype=np.float64)
     vertices = local.reshape(-1, 3) @ matrix[:3, :3].T + matrix[:3, 3]
     return vertices, triangles.reshape(-1, 3)
-
-
-def bounding_diagonal(vertices):
-    """Length of the axis-aligned bounding box diagonal of (n,3) points."""
-    vertices = np.asarray(vertices, dtype=np.float64)
-    return float(np.linalg.norm(vertices.max(0) - vertices.min(0))) if len(vertices) else 0.0

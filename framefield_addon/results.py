@@ -351,11 +351,6 @@ def curve_legend(source):
     return sorted(rows, key=lambda row: order.get(row[0], len(order)))
 
 
-def set_tet_mesh_visible(source, show):
-    for obj in result_objects(source, "tets"):
-        obj.hide_viewport = not show
-
-
 # -- clearing -----------------------------------------------------------------------------------
 def remove_unused_assets():
     for tree in list(bpy.data.node_groups):
@@ -389,8 +384,3 @@ def _remove_collection(coll):
                 bpy.data.hair_curves.remove(data)
     bpy.data.collections.remove(coll)
     remove_unused_assets()
-
-
-def all_result_collections():
-    """Result collections of the file (collections whose framefield_source is an object)."""
-    return [c for c in bpy.data.collections if isinstance(c.get("framefield_source"), bpy.types.Object)]
