@@ -25,7 +25,7 @@ import numpy as np
 
 from .field_problem import OptimizationResult
 
-__all__ = ["refine", "default_rtr_budget", "mean_edge_length", "DEFAULT_SCALES", "DEFAULT_MBO_STEPS",
+__all__ = ["refine", "default_rtr_budget", "DEFAULT_SCALES", "DEFAULT_MBO_STEPS",
            "DEFAULT_WORK"]
 
 #: blur time steps in units of h^2, tried in this order
@@ -38,13 +38,6 @@ DEFAULT_WORK = 6.0e6
 RELATIVE_IMPROVEMENT = 1e-9
 #: a blur that moves the field by less than this (relative M-norm) left it where it was
 FIXED_POINT_RTOL = 1e-10
-
-
-def mean_edge_length(mesh):
-    """Mean length of the tet mesh's edges, each counted once (``streamlines.mean_edge_length``
-    instead averages the 6 edges of every tet, weighting interior edges by their tet count)."""
-    e = mesh.edges
-    return float(np.linalg.norm(mesh.vertices[e[:, 1]] - mesh.vertices[e[:, 0]], axis=1).mean())
 
 
 def default_rtr_budget(problem, work=DEFAULT_WORK):
@@ -86,7 +79,7 @@ def refine(problem, q, rtr_budget=None, scales=DEFAULT_SCALES, mbo_steps=DEFAULT
     if budget < 0:
         raise ValueError(f"rtr_budget must be >= 0, got {rtr_budget}")
     start = time.perf_counter()
-    h2 = mean_edge_length(problem.mesh) ** 2
+    h2 = problem.mesh.mean_edge_length ** 2
     best_q, best = q, problem.energy(q)
     history = [{"iteration": 0, "energy": best, "grad_norm": None, "tau": None,
                 "seconds": time.perf_counter() - start}]

@@ -294,6 +294,12 @@ class TetMesh:
         """(e, 2) unique edges, each row sorted ascending."""
         return self._edge_data[0]
 
+    @cached_property
+    def mean_edge_length(self):
+        """Mean length of the unique edges (each counted once)."""
+        e = self.edges
+        return float(np.linalg.norm(self.vertices[e[:, 1]] - self.vertices[e[:, 0]], axis=1).mean())
+
     @property
     def tet_edges(self):
         """(m, 6) index into ``edges`` of each tet's local edge ``LOCAL_EDGES[j]``."""

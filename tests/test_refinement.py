@@ -54,7 +54,7 @@ def test_refinement_history_and_budget(problems, refined):
     assert refined.converged and not any(e["accepted"] for e in rounds[-len(refinement.DEFAULT_SCALES):])
     scales = [e["scale"] for e in rounds]
     assert scales == [refinement.DEFAULT_SCALES[i % len(refinement.DEFAULT_SCALES)] for i in range(len(rounds))]
-    h2 = refinement.mean_edge_length(problems["octahedral"].mesh) ** 2
+    h2 = problems["octahedral"].mesh.mean_edge_length ** 2
     np.testing.assert_allclose([e["tau"] for e in rounds], np.array(scales) * h2)
 
 

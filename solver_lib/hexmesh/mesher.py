@@ -41,8 +41,7 @@ class HexMeshResult:
 
 def default_hex_size(mesh):
     """Mean edge length of the tet mesh."""
-    e = mesh.edges
-    return float(np.linalg.norm(mesh.vertices[e[:, 1]] - mesh.vertices[e[:, 0]], axis=1).mean())
+    return mesh.mean_edge_length
 
 
 def _face_edge_ids(mesh):
