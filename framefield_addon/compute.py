@@ -7,16 +7,14 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from . import results
-from .geometry import InputError, surface_from_object
-from .job import HexMeshJob, WorkerError, WorkerJob
+from .blender import results
+from .blender.geometry import InputError, surface_from_object
+from .worker.job import HexMeshJob, WorkerError, WorkerJob
 
-VARIETIES = ("octahedral", "odeco")
-METHODS = ("rtr", "mbo", "mmbo", "mbo+rtr", "mmbo+rtr", "hybrid-mbo", "ray", "ray+rtr")
-METHOD_LABELS = {
-    "rtr": "RTR", "mbo": "MBO", "mmbo": "mMBO", "mbo+rtr": "MBO + RTR", "mmbo+rtr": "mMBO + RTR",
-    "hybrid-mbo": "Hybrid MBO", "ray": "Ray et al.", "ray+rtr": "Ray et al. + RTR",
-}
+from .solver_lib import options as solver_options
+from .solver_lib.options import METHOD_LABELS, VARIETIES
+
+METHODS = solver_options.FIELD_METHODS
 #: Above this estimated tet count the Compute operator asks before starting.
 CONFIRM_TETS = 1_000_000
 
@@ -28,11 +26,11 @@ class ComputeCancelled(Exception):
 @dataclass
 class Settings:
     """Solver options (mirrors the scene property group FrameFieldSettings)."""
-    variety: str = "octahedral"
-    method: str = "mmbo+rtr"
-    edge_length_fac: float = 0.05
-    seed: int = 0
-    max_iterations: int = 200
+    variety: str = solver_options.DEFAULT_VARIETY
+    method: str = solver_options.DEFAULT_METHOD
+    tet_size: float = solver_options.DEFAULT_TET_SIZE
+    seed: int = solver_options.DEFAULT_SEED
+    max_iterations: int = solver_options.DEFAULT_MAX_ITERATIONS
     refine: bool = True
 
     @classmethod
@@ -41,7 +39,7 @@ class Settings:
 
     def solver_options(self):
         return {"variety": self.variety, "method": self.method, "seed": self.seed,
-                "edge_length_fac": self.edge_length_fac, "max_iterations": self.max_iterations,
+                "tet_size": self.tet_size, "max_iterations": self.max_iterations,
                 "refine": self.refine}
 
 
@@ -53,13 +51,13 @@ def _cancelled(cancel):
     return bool(cancel.is_set())
 
 
-def surface_key(vertices, triangles, edge_length_fac):
+def surface_key(vertices, triangles, tet_size):
     """Hex digest identifying a world-space surface and tet size (when a tet mesh can be reused)."""
     digest = hashlib.sha1()
     for array in (vertices, triangles):
         digest.update(str(array.dtype).encode() + str(array.shape).encode())
         digest.update(array.tobytes())
-    digest.update(repr(float(edge_length_fac)).encode())
+    digest.update(repr(float(tet_size)).encode())
     return digest.hexdigest()
 
 
@@ -76,10 +74,10 @@ def reusable_tet_mesh(source, key):
 
 def estimate_tets(context, obj, settings):
     """Estimated tet count of obj's surface at the settings' tet size (mesh_io's estimate)."""
-    from .solver_lib import mesh_io
+    from .solver_lib.mesh import io as mesh_io
 
     vertices, triangles = surface_from_object(context, obj)
-    return int(mesh_io.estimate_tet_count(vertices, triangles, edge_length_fac=settings.edge_length_fac))
+    return int(mesh_io.estimate_tet_count(vertices, triangles, tet_size=settings.tet_size))
 
 
 def start_job(context, obj, settings, max_tets=None):
@@ -92,7 +90,7 @@ def start_job(context, obj, settings, max_tets=None):
     vertices, triangles = surface_from_object(context, obj)
     if settings.variety not in VARIETIES:
         raise InputError(f"unknown variety {settings.variety!r}")
-    key = surface_key(vertices, triangles, settings.edge_length_fac)
+    key = surface_key(vertices, triangles, settings.tet_size)
     options = settings.solver_options()
     if max_tets is not None:
         options["max_tets"] = int(max_tets)
@@ -163,7 +161,7 @@ def start_hex_job(source, hex_size=None):
 
 def finish_hex_job(context, source, job):
     """Collect a finished hex job (WorkerError on failure) and build the hex objects. -> (cells, lines, data)"""
-    from . import hexmesh_results
+    from .blender import hexmesh_results
 
     try:
         data = job.collect()

@@ -5,11 +5,9 @@ import time
 import bpy
 from bpy_extras.io_utils import ExportHelper
 
-from . import hexmesh_results, results
-from .compute import (CONFIRM_TETS, ComputeCancelled, InputError, Settings, WorkerError, compute_field,
-                      default_hex_size, estimate_tets, finish_hex_job, finish_job, format_summary,
-                      hex_mesh_field, start_hex_job, start_job, summary)
-from .export import export_hex_mesh, export_results
+from .blender import hexmesh_results, results
+from .compute import (CONFIRM_TETS, ComputeCancelled, InputError, Settings, WorkerError, compute_field, default_hex_size, estimate_tets, finish_hex_job, finish_job, format_summary, hex_mesh_field, start_hex_job, start_job, summary)
+from .blender.export import export_hex_mesh, export_results
 from .properties import HEX_SIZE_DESCRIPTION, apply_preference_defaults
 
 
@@ -141,7 +139,7 @@ class FRAMEFIELD_OT_compute(_WorkerModal, bpy.types.Operator):
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
         if estimate > CONFIRM_TETS:
-            from .solver_lib.mesh_io import DEFAULT_MAX_TETS
+            from .solver_lib.mesh.io import DEFAULT_MAX_TETS
 
             self.max_tets = max(DEFAULT_MAX_TETS, int(1.5 * estimate))
             return context.window_manager.invoke_confirm(
@@ -356,7 +354,7 @@ class FRAMEFIELD_OT_make_solid(bpy.types.Operator):
         remesh = solid.modifiers.new("Make Solid", 'REMESH')
         remesh.mode = 'VOXEL'
         scale = max(max(solid.scale), 1e-12)
-        remesh.voxel_size = 0.5 * settings.edge_length_fac * diagonal / scale
+        remesh.voxel_size = 0.5 * settings.tet_size * diagonal / scale
         with context.temp_override(object=solid, active_object=solid):
             bpy.ops.object.modifier_apply(modifier=remesh.name)
         if len(solid.data.polygons) == 0:

@@ -19,7 +19,7 @@ VARIETY_ITEMS = [
     ("octahedral", "Octahedral", "Cube-like frames: three orthogonal unit axes (hex meshing)"),
     ("odeco", "Odeco", "Orthogonal frames with a scale per axis (anisotropic; bars show the scales)"),
 ]
-SOLVER_SETTINGS = ("variety", "method", "edge_length_fac", "seed", "max_iterations", "refine")
+SOLVER_SETTINGS = ("variety", "method", "tet_size", "seed", "max_iterations", "refine")
 
 
 def _solver_properties():
@@ -32,7 +32,7 @@ def _solver_properties():
             name="Method", default="mmbo+rtr",
             description="Optimisation method for the field energy",
             items=[(m, METHOD_LABELS[m], METHOD_DESCRIPTIONS[m]) for m in METHODS]),
-        "edge_length_fac": bpy.props.FloatProperty(
+        "tet_size": bpy.props.FloatProperty(
             name="Tet Size", default=0.05, min=0.005, max=0.5, precision=3,
             description="Target tetrahedron edge length relative to the bounding box diagonal "
                         "(halving it gives about 8x more tets)"),

@@ -156,7 +156,7 @@ def render_preview(bpy, obj, path, engine, resolution):
     import numpy as np
     from mathutils import Vector
 
-    from framefield_addon.solver_lib.atomic_files import atomic_path
+    from framefield_addon.solver_lib.core.atomic_files import atomic_path
 
     scene = bpy.context.scene
     depsgraph = bpy.context.evaluated_depsgraph_get()
@@ -254,8 +254,9 @@ def run(argv):
     import bpy
 
     import framefield_addon
-    from framefield_addon import compute, demo, results
-    from framefield_addon.solver_lib.atomic_files import atomic_path, check_output_path
+    from framefield_addon import compute
+    from framefield_addon.blender import demo, results
+    from framefield_addon.solver_lib.core.atomic_files import atomic_path, check_output_path
 
     args = parse_args(argv)
     if args.output:
@@ -283,7 +284,7 @@ def run(argv):
     bpy.context.view_layer.objects.active = obj
 
     settings = compute.Settings(variety=args.variety, method=args.method, seed=args.seed,
-                                edge_length_fac=args.tet_size, max_iterations=args.max_iterations,
+                                tet_size=args.tet_size, max_iterations=args.max_iterations,
                                 refine=not args.no_refine)
     display = {}
     if args.glyph_size is not None:

@@ -34,7 +34,7 @@ def main():
     import bpy
 
     import framefield_addon
-    from framefield_addon import hexmesh_results, results
+    from framefield_addon.blender import hexmesh_results, results
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
     framefield_addon.register()

@@ -30,7 +30,7 @@ sys.path.insert(0, str(ROOT))
 def worker(divisions, variety, linear_solver):
     """One run; prints a JSON line."""
     from solver_lib import pipeline
-    from solver_lib.mesh_generation import ball_mesh, dihedral_angles
+    from solver_lib.mesh.generation import ball_mesh, dihedral_angles
 
     t = time.perf_counter()
     mesh = ball_mesh(divisions)
@@ -116,7 +116,7 @@ def main(argv=None):
         plot([row for path in args.plot for row in json.loads(path.read_text())], args.out)
         print(f"wrote {args.out}")
         return
-    from solver_lib.mesh_generation import ball_divisions_for
+    from solver_lib.mesh.generation import ball_divisions_for
 
     rows = []
     header = (f"{'variety':10s} {'solver':9s} {'vertices':>8s} {'tets':>7s} {'dihedral':>11s} {'total s':>8s} "

@@ -17,8 +17,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from solver_lib import singularities, streamlines  # noqa: E402
-from solver_lib.rotations import exp_so3, rotation_about_z  # noqa: E402
+from solver_lib.analysis import singularities, streamlines
+from solver_lib.core.rotations import exp_so3, rotation_about_z
 
 DEFAULT_MESH = str(Path(__file__).resolve().parents[2] / "shared" / "data" / "arff" / "53754_hilbert.mesh")  # ../shared from the project root
 
@@ -41,7 +41,7 @@ def read_medit(path):
 
 def load(path):
     try:
-        from solver_lib.mesh_io import read_medit as io_read_medit
+        from solver_lib.mesh.io import read_medit as io_read_medit
     except ImportError:
         return read_medit(path)
     return io_read_medit(path)

@@ -17,8 +17,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from solver_lib import pipeline  # noqa: E402
-from solver_lib.mesh_io import load_mesh  # noqa: E402
+from solver_lib import pipeline
+from solver_lib.mesh.io import load_mesh
 
 DEFAULT_MESH = str(Path(__file__).resolve().parents[2] / "shared" / "data" / "arff" / "53754_hilbert.mesh")  # ../shared from the project root
 

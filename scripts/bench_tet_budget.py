@@ -22,7 +22,7 @@ import json, resource, sys, time, warnings
 import numpy as np
 sys.path.insert(0, {root!r})
 from solver_lib import mesh_io
-from solver_lib.tetmesh import box_mesh
+from solver_lib.mesh.tetmesh import box_mesh
 name, size = {name!r}, {size!r}
 if name == "cube":
     source = box_mesh(2)
@@ -31,11 +31,11 @@ elif name == "slab":
 else:
     source = mesh_io.load_mesh({path!r})
 v, f = np.array(source.vertices), np.array(source.boundary_faces)
-estimate = mesh_io.estimate_tet_count(v, f, edge_length_fac=size)
+estimate = mesh_io.estimate_tet_count(v, f, tet_size=size)
 t0 = time.perf_counter()
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", mesh_io.MeshWarning)
-    mesh = mesh_io.tetrahedralize(v, f, edge_length_fac=size, max_tets=None)
+    mesh = mesh_io.tetrahedralize(v, f, tet_size=size, max_tets=None)
 seconds = time.perf_counter() - t0
 child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
 print(json.dumps({{"estimate": estimate, "tets": mesh.n_tets, "seconds": seconds, "child_rss": child,

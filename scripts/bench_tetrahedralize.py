@@ -20,7 +20,7 @@ from scipy.spatial import cKDTree
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from solver_lib import mesh_io  # noqa: E402
+from solver_lib.mesh import io as mesh_io
 
 # barycentric sample points per triangle: corners, edge midpoints, centre and the inner points
 _BARY = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [.5, .5, 0], [0, .5, .5], [.5, 0, .5], [1 / 3, 1 / 3, 1 / 3],
@@ -103,7 +103,7 @@ def main():
                 try:
                     with warnings.catch_warnings():
                         warnings.simplefilter("ignore", mesh_io.MeshWarning)
-                        mesh = mesh_io.tetrahedralize(v, f, edge_length_fac=size, epsilon=eps)
+                        mesh = mesh_io.tetrahedralize(v, f, tet_size=size, epsilon=eps)
                 except ValueError as exc:
                     print(f"{name:<22}{len(f):>10}{size:>9g}{eps:>9g}  refused: {exc}", flush=True)
                     continue

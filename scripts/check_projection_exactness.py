@@ -24,10 +24,10 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from solver_lib import octahedral as oc  # noqa: E402
-from solver_lib import projection  # noqa: E402
-from solver_lib import projection_sdp  # noqa: E402
-from solver_lib import spherical_harmonics as sh  # noqa: E402
+from solver_lib.varieties import octahedral as oc
+from solver_lib.projection import api as projection
+from solver_lib.projection import sdp as projection_sdp
+from solver_lib.core import spherical_harmonics as sh
 
 FAMILIES = ("octahedral", "odeco", "odeco-positive")
 VARIETY = {"octahedral": "octahedral", "odeco": "odeco", "odeco-positive": "odeco"}

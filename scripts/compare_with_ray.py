@@ -14,8 +14,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from solver_lib import pipeline  # noqa: E402
-from solver_lib.mesh_io import load_mesh  # noqa: E402
+from solver_lib import pipeline
+from solver_lib.mesh.io import load_mesh
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "arff"  # ../shared from the project root
 SPHERES = {f"sphere_r{r / 100:.2f}": f"spheres/sphere_r{r / 100:.2f}.mesh" for r in range(17, 5, -1)}

@@ -18,9 +18,9 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from solver_lib import octahedral as oc  # noqa: E402
-from solver_lib import projection_sdp  # noqa: E402
-from solver_lib import spherical_harmonics as sh  # noqa: E402
+from solver_lib.varieties import octahedral as oc
+from solver_lib.projection import sdp as projection_sdp
+from solver_lib.core import spherical_harmonics as sh
 
 
 def sphere_surface(ax, coeffs, title, scale=0.35, resolution=90):

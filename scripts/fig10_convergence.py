@@ -15,11 +15,11 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from solver_lib.field_problem import FieldProblem  # noqa: E402
-from solver_lib.initialization import random_initialization  # noqa: E402
-from solver_lib.mbo import run_mbo  # noqa: E402
-from solver_lib.mesh_io import load_mesh  # noqa: E402
-from solver_lib.rtr import run_rtr  # noqa: E402
+from solver_lib.optimize.problem import FieldProblem
+from solver_lib.optimize.initialization import random_initialization
+from solver_lib.optimize.mbo import run_mbo
+from solver_lib.mesh.io import load_mesh
+from solver_lib.optimize.rtr import run_rtr
 
 DEFAULT = str(Path(__file__).resolve().parents[2] / "shared" / "data" / "arff" / "spheres" / "sphere_r0.12.mesh")
 

@@ -15,8 +15,8 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from solver_lib import pipeline  # noqa: E402
-from solver_lib.mesh_io import load_mesh  # noqa: E402
+from solver_lib import pipeline
+from solver_lib.mesh.io import load_mesh
 
 SPHERES = Path(__file__).resolve().parents[2] / "shared" / "data" / "arff" / "spheres"  # ../shared
 

@@ -23,10 +23,10 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from solver_lib import pipeline  # noqa: E402
-from solver_lib.hexmesh import default_hex_size, hex_mesh  # noqa: E402
-from solver_lib.hexmesh.quality import HEX_FACES  # noqa: E402
-from solver_lib.mesh_io import load_mesh  # noqa: E402
+from solver_lib import pipeline
+from solver_lib.hexmesh import default_hex_size, hex_mesh
+from solver_lib.hexmesh.quality import HEX_FACES
+from solver_lib.mesh.io import load_mesh
 
 DATA = str(Path(__file__).resolve().parents[2] / "shared" / "data" / "arff")  # ../shared from the project root
 SHAPES = {
@@ -102,7 +102,7 @@ def draw(results, path):
         ax.set_yscale("log")
         ax.legend(fontsize=7)
     fig.tight_layout()
-    from solver_lib.atomic_files import atomic_path
+    from solver_lib.core.atomic_files import atomic_path
 
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110)

@@ -18,8 +18,9 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from solver_lib import mesh_io, pipeline  # noqa: E402
-from solver_lib.singularities import write_obj  # noqa: E402
+from solver_lib.mesh import io as mesh_io
+from solver_lib import pipeline
+from solver_lib.analysis.singularities import write_obj
 
 DEFAULT_DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "data", "arff")
 MESHES = {

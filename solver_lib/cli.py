@@ -17,8 +17,10 @@ import threading
 import time
 import warnings
 
-from . import mesh_io, pipeline
-from .atomic_files import check_output_path
+from .mesh import io as mesh_io
+from . import pipeline
+from .core.atomic_files import check_output_path
+from .command_options import add_solve_options, solve_options, tetrahedralize_options
 from .hexmesh import command as hexmesh_command
 
 
@@ -35,67 +37,6 @@ def _progress_printer(stream, min_interval=0.25):
         print(f"[{stage}] iteration {iteration}{energy_text}{tau_text}", file=stream, flush=True)
 
     return report
-
-
-SEED_MAX = pipeline.SEED_MAX
-
-
-def add_solve_options(parser):
-    """The options shared by every command that computes a field (``solve``, ``batch``)."""
-    parser.add_argument("--variety", choices=pipeline.VARIETIES, default="octahedral")
-    parser.add_argument("--method", choices=pipeline.METHODS, default="mmbo+rtr")
-    parser.add_argument("--seed", type=int, default=0, help=f"random initialization seed, 0..{SEED_MAX}")
-    parser.add_argument("--max-iterations", type=int, default=pipeline.DEFAULT_MAX_ITERATIONS,
-                        help="iteration cap per optimization stage")
-    parser.add_argument("--refine-budget", type=int, default=None,
-                        help="RTR iterations for the blur-and-polish rounds after RTR (0: none; "
-                             "default: scaled to the mesh size)")
-    parser.add_argument("--tet-size", type=float, default=0.05,
-                        help="target tet edge length for surfaces, relative to the bounding-box diagonal")
-    parser.add_argument("--max-tets", type=int, default=mesh_io.DEFAULT_MAX_TETS,
-                        help="refuse surfaces whose estimated tet count at --tet-size exceeds this "
-                             f"(default {mesh_io.DEFAULT_MAX_TETS:,})")
-    parser.add_argument("--envelope", type=float, default=None,
-                        help="how far (fraction of the bounding-box diagonal) fTetWild may move a "
-                             "surface; default a tenth of --tet-size, at most 0.005")
-    parser.add_argument("--crease-mode", choices=("exclude", "tangent", "none"), default="exclude",
-                        help="boundary vertices on sharp creases: exclude from alignment, align to the crease tangent, or treat like any boundary vertex")
-    parser.add_argument("--crease-angle", type=float, default=pipeline.DEFAULT_CREASE_ANGLE,
-                        help="dihedral angle (degrees) beyond which a boundary edge is a crease")
-    parser.add_argument("--no-singularities", action="store_true", help="skip singular curve extraction")
-
-
-def solve_options(args):
-    """Validated ``pipeline.solve`` keyword arguments from parsed :func:`add_solve_options` options.
-
-    Also checks the surface options that :func:`tetrahedralize_options` returns.
-    """
-    if args.max_iterations < 1:
-        raise ValueError("--max-iterations must be at least 1")
-    if args.refine_budget is not None and args.refine_budget < 0:
-        raise ValueError("--refine-budget must be >= 0")
-    if not 0 <= args.seed <= SEED_MAX:
-        raise ValueError(f"--seed must be between 0 and {SEED_MAX} (2^32 - 1), got {args.seed}")
-    if not 0 <= args.crease_angle < 180:
-        raise ValueError(f"--crease-angle must be in [0, 180) degrees, got {args.crease_angle:g}")
-    tetrahedralize_options(args)
-    return {"variety": args.variety, "method": args.method, "seed": args.seed,
-            "max_iterations": args.max_iterations, "singularities": not args.no_singularities,
-            "crease_mode": args.crease_mode, "crease_angle_deg": args.crease_angle,
-            "refine_budget": args.refine_budget}
-
-
-def tetrahedralize_options(args):
-    """Validated ``mesh_io.tetrahedralize`` / ``pipeline.solve_surface`` keyword arguments:
-    ``edge_length_fac``, ``max_tets``, ``epsilon``."""
-    if not 0 < args.tet_size < 1:
-        raise ValueError("--tet-size must be between 0 and 1 (a fraction of the bounding-box diagonal)")
-    if args.max_tets < 1:
-        raise ValueError("--max-tets must be at least 1")
-    if args.envelope is not None and not 0 < args.envelope < 0.5:
-        raise ValueError(f"--envelope must be between 0 and 0.5 (a fraction of the bounding-box diagonal), "
-                         f"got {args.envelope:g}")
-    return {"edge_length_fac": args.tet_size, "max_tets": args.max_tets, "epsilon": args.envelope}
 
 
 def build_parser():
@@ -181,7 +122,7 @@ def check_outputs(args):
 
 
 def _streamlines(result):
-    from .streamlines import frame_streamlines, seeds_near_curves
+    from .analysis.streamlines import frame_streamlines, seeds_near_curves
 
     if result.singular is None or not result.singular.curves:
         raise ValueError("--streamlines-obj needs singular curves to seed from (none were found or extraction was skipped)")
@@ -190,7 +131,7 @@ def _streamlines(result):
 
 
 def _solve(args):
-    from .atomic_files import atomic_path
+    from .core.atomic_files import atomic_path
 
     options = solve_options(args)
     surface_options = tetrahedralize_options(args)
@@ -218,7 +159,7 @@ def _solve(args):
     summary["warnings"] = list(getattr(args, "warnings", []))
 
     # Every file appears only once all of them have been written (a failure leaves none).
-    from .singularities import write_obj
+    from .analysis.singularities import write_obj
 
     with contextlib.ExitStack() as stack:
         pipeline.save_npz(result, stack.enter_context(atomic_path(args.out)))

@@ -10,17 +10,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._validation import check_choice
+from . import options
+from .core.validation import check_choice
 
 __all__ = ["METHODS", "VARIETIES", "FieldResult", "solve", "solve_surface", "save_npz",
            "load_npz", "summary", "format_summary", "Cancelled"]
 
-METHODS = ("rtr", "mbo", "mmbo", "mbo+rtr", "mmbo+rtr", "hybrid-mbo", "ray", "ray+rtr")
-VARIETIES = ("octahedral", "odeco")
-DEFAULT_MAX_ITERATIONS = 200
-DEFAULT_CREASE_ANGLE = 45.0
-#: seeds are stored as int64 and feed numpy's generators: 32 bits, as in most tools
-SEED_MAX = 2 ** 32 - 1
+METHODS = options.FIELD_METHODS
+VARIETIES = options.VARIETIES
+DEFAULT_MAX_ITERATIONS = options.DEFAULT_MAX_ITERATIONS
+DEFAULT_CREASE_ANGLE = options.DEFAULT_CREASE_ANGLE
+SEED_MAX = options.SEED_MAX
 #: pipeline.solve works on a copy scaled by a power of two (exact) when the bounding-box diagonal
 #: is outside this range, and centred when the mesh sits farther than OFFSET_LIMIT diagonals away
 #: from the origin; results are mapped back (energies x scale^-1).
@@ -113,8 +113,9 @@ def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=
     curves are reported in the input's units. Progress reports the stages "operators", then the
     optimizer stages, then "singularities", each with iteration 0 at its start.
     """
-    from . import fem, initialization, mbo, ray_baseline, refinement, rtr
-    from .field_problem import FieldProblem
+    from .mesh import fem
+    from .optimize import initialization, mbo, ray_baseline, refinement, rtr
+    from .optimize.problem import FieldProblem
 
     check_choice(variety, "variety", VARIETIES)
     check_choice(method, "method", METHODS)
@@ -191,7 +192,7 @@ def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=
                 h["tau"] = h["tau"] / scale ** 2
     structure = None
     if singularities:
-        from .singularities import extract_singularities
+        from .analysis.singularities import extract_singularities
 
         if progress is not None:
             progress("singularities", 0, None, None)
@@ -233,20 +234,20 @@ def _map_back(structure, scale, offset):
         junctions=np.asarray(structure.junctions).reshape(-1, 3) / scale + offset)
 
 
-def solve_surface(vertices, triangles, *, edge_length_fac=0.05, max_tets=None, epsilon=None,
+def solve_surface(vertices, triangles, *, tet_size=0.05, max_tets=None, epsilon=None,
                   optimize=True, progress=None, **options):
     """Tetrahedralize a triangle surface with fTetWild (``mesh_io.tetrahedralize``), then :func:`solve`.
 
-    vertices (k, 3), triangles (t, 3). ``edge_length_fac``, ``max_tets`` (default
+    vertices (k, 3), triangles (t, 3). ``tet_size``, ``max_tets`` (default
     ``mesh_io.DEFAULT_MAX_TETS``), ``epsilon`` and ``optimize`` go to ``mesh_io.tetrahedralize``;
     the stage ``tetrahedralize`` is reported to ``progress`` and timed in ``stage_seconds``.
     """
-    from .mesh_io import DEFAULT_MAX_TETS, tetrahedralize
+    from .mesh.io import DEFAULT_MAX_TETS, tetrahedralize
 
     if progress is not None:
         progress("tetrahedralize", 0, None, None)
     t0 = time.perf_counter()
-    mesh = tetrahedralize(vertices, triangles, edge_length_fac=edge_length_fac,
+    mesh = tetrahedralize(vertices, triangles, tet_size=tet_size,
                           max_tets=DEFAULT_MAX_TETS if max_tets is None else max_tets,
                           epsilon=epsilon, optimize=optimize)
     seconds = time.perf_counter() - t0
@@ -264,7 +265,7 @@ def save_npz(result, path):
     """
     import os
 
-    from .atomic_files import atomic_path
+    from .core.atomic_files import atomic_path
 
     if not os.fspath(path).lower().endswith(".npz"):
         raise ValueError(f"{path}: an .npz file name is needed (numpy would append .npz silently)")
@@ -278,11 +279,11 @@ def save_npz(result, path):
         "history_stage": np.array([h["stage"] for h in result.history], dtype=str),
     }
     if result.variety == "odeco":
-        from .odeco import anisotropy
+        from .varieties.odeco import anisotropy
 
         arrays["anisotropy"] = anisotropy(result.coeffs)
     if result.singular is not None:
-        from .singularities import to_flat
+        from .analysis.singularities import to_flat
 
         arrays.update(to_flat(result.singular))
     with atomic_path(path) as tmp:
@@ -305,7 +306,7 @@ def summary(result):
         "energy": result.energy, "iterations": result.iterations,
         "seconds": {k: round(v, 4) for k, v in result.stage_seconds.items()},
     }
-    from .singularities import field_report
+    from .analysis.singularities import field_report
 
     # counts and lengths per curve type, junctions, energy-density and (odeco) anisotropy statistics
     report = field_report(result.singular, energy_density=result.energy_density, coeffs=result.coeffs)

@@ -4,8 +4,8 @@ from pathlib import Path
 
 import pytest
 
-from solver_lib.field_problem import FieldProblem
-from solver_lib.mesh_io import load_mesh
+from solver_lib.optimize.problem import FieldProblem
+from solver_lib.mesh.io import load_mesh
 
 SPHERE = Path(__file__).parent / "data" / "arff" / "sphere_r0.17.mesh"
 

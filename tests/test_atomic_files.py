@@ -3,7 +3,7 @@ import os
 import numpy as np
 import pytest
 
-from solver_lib.atomic_files import atomic_open, atomic_path
+from solver_lib.core.atomic_files import atomic_open, atomic_path
 
 
 def test_atomic_open_replaces_only_on_success(tmp_path):
@@ -47,7 +47,7 @@ def test_atomic_open_refuses_read_mode(tmp_path):
 
 
 def test_check_output_path_refuses_before_writing(tmp_path):
-    from solver_lib.atomic_files import check_output_path
+    from solver_lib.core.atomic_files import check_output_path
 
     check_output_path(str(tmp_path / "a.npz"), "--out", ".npz")
     cases = [(str(tmp_path), "is a directory"), (str(tmp_path / "a.txt"), "must end in .npz"),

@@ -18,9 +18,10 @@ import meshio
 import numpy as np
 import pytest
 
-from solver_lib import _tetwild_process, cli, mesh_io, pipeline
-from solver_lib.mesh_io import MeshWarning
-from solver_lib.tetmesh import TetMesh, box_mesh
+from solver_lib.mesh import _tetwild_process, io as mesh_io
+from solver_lib import cli, pipeline
+from solver_lib.mesh.io import MeshWarning
+from solver_lib.mesh.tetmesh import TetMesh, box_mesh
 
 ROOT = Path(__file__).resolve().parents[1]
 SPHERE = ROOT / "tests" / "data" / "arff" / "sphere_r0.17.mesh"
@@ -257,7 +258,7 @@ def test_surface_scale_invariance(ball, monkeypatch, tmp_path):
     for scale, offset in cases:
         with warnings.catch_warnings():
             warnings.simplefilter("error")
-            r = pipeline.solve_surface(surface_v * scale + offset, surface_f, edge_length_fac=0.1,
+            r = pipeline.solve_surface(surface_v * scale + offset, surface_f, tet_size=0.1,
                                        method="mmbo", max_iterations=10, seed=1)
         results.append(r)
         assert r.constrained.sum() == r.boundary.sum() > 300  # every boundary vertex constrained
@@ -279,7 +280,7 @@ def test_surface_scale_invariance(ball, monkeypatch, tmp_path):
     # With fTetWild's output replayed, the whole path is similarity-invariant to rounding.
     unit_v, unit_t = made[0]
     monkeypatch.setattr(_tetwild_process, "run_tetwild", lambda *a, **k: (unit_v.copy(), unit_t.copy()))
-    replayed = [pipeline.solve_surface(surface_v * s + o, surface_f, edge_length_fac=0.1, method="mmbo",
+    replayed = [pipeline.solve_surface(surface_v * s + o, surface_f, tet_size=0.1, method="mmbo",
                                        max_iterations=10, seed=1, singularities=False) for s, o in cases]
     base = replayed[0].energy
     for r, (scale, offset) in zip(replayed, cases):
@@ -291,7 +292,7 @@ def test_tiny_cube_keeps_its_volume():
     cube = box_mesh(1)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", MeshWarning)  # unoptimized fTetWild makes a few slivers
-        mesh = mesh_io.tetrahedralize(cube.vertices * 1e-6, cube.boundary_faces, edge_length_fac=0.2, optimize=False)
+        mesh = mesh_io.tetrahedralize(cube.vertices * 1e-6, cube.boundary_faces, tet_size=0.2, optimize=False)
     assert mesh.total_volume == pytest.approx(1e-18, rel=1e-3)
 
 
@@ -344,7 +345,7 @@ def test_tetwild_crash_becomes_a_message(tmp_path, monkeypatch, ball):
     monkeypatch.setattr(_tetwild_process.tempfile, "tempdir", str(tmp_path))
     with pytest.raises(ValueError, match=r"fTetWild was killed by SIGSEGV without a result on a surface of "
                                          r"\d+ triangles at tet size 0.1; try another tet size, or repair the surface"):
-        mesh_io.tetrahedralize(ball.vertices, ball.boundary_faces, edge_length_fac=0.1)
+        mesh_io.tetrahedralize(ball.vertices, ball.boundary_faces, tet_size=0.1)
     assert_only(tmp_path, "crash.sh")
 
 

@@ -13,10 +13,11 @@ import pytest
 
 pytest.importorskip("distributed")
 
-from solver_lib import cli, mesh_io, tetmesh  # noqa: E402
-from solver_lib.batch import inputs  # noqa: E402
-from solver_lib.batch import batch_settings, solve_args  # noqa: E402
-from solver_lib.batch.report import ProgressBar  # noqa: E402
+from solver_lib import cli
+from solver_lib.mesh import io as mesh_io, tetmesh
+from solver_lib.batch import inputs
+from solver_lib.batch import batch_settings, solve_args
+from solver_lib.batch.report import ProgressBar
 
 ROOT = Path(__file__).resolve().parent.parent
 SPHERE = ROOT / "tests" / "data" / "arff" / "sphere_r0.17.mesh"

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from solver_lib import fem
-from solver_lib.mesh_io import read_medit
-from solver_lib.tetmesh import TetMesh, box_mesh
+from solver_lib.mesh import fem
+from solver_lib.mesh.io import read_medit
+from solver_lib.mesh.tetmesh import TetMesh, box_mesh
 
 SPHERE = Path(__file__).parent / "data" / "arff" / "sphere_r0.17.mesh"
 # First nonzero Neumann eigenvalue of -Laplace on the unit ball: (first root of j_1')^2.

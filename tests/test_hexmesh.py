@@ -10,9 +10,9 @@ from solver_lib.hexmesh import cut as cut_mod
 from solver_lib.hexmesh.mesher import _face_edge_ids
 from solver_lib.hexmesh.parametrization import build_problem
 from solver_lib.hexmesh.quality import hex_edge_valences, scaled_jacobians, HEX_CORNER_OFFSETS
-from solver_lib.rotations import exp_so3, rotation_about_z
-from solver_lib.singularities import extract_singularities
-from solver_lib.tetmesh import TetMesh, box_mesh
+from solver_lib.core.rotations import exp_so3, rotation_about_z
+from solver_lib.analysis.singularities import extract_singularities
+from solver_lib.mesh.tetmesh import TetMesh, box_mesh
 
 
 def prism_mesh(n, nz):

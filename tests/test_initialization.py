@@ -1,12 +1,12 @@
-"""Random and Laplace initializations (solver_lib.initialization) and FieldProblem conversions."""
+"""Random and Laplace initializations (solver_lib.optimize.initialization) and FieldProblem conversions."""
 
 import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from solver_lib import octahedral, odeco
-from solver_lib.field_problem import FieldProblem
-from solver_lib.initialization import laplace_initialization, random_initialization
+from solver_lib.varieties import octahedral, odeco
+from solver_lib.optimize.problem import FieldProblem
+from solver_lib.optimize.initialization import laplace_initialization, random_initialization
 
 
 @pytest.fixture(scope="module", params=["octahedral", "odeco"])

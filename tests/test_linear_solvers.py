@@ -1,13 +1,13 @@
-"""Multigrid V-cycle and PCG of the pencil M + tau L (solver_lib.linear_solvers), the LOBPCG
-lambda_1, and the deterministic ball meshes (solver_lib.mesh_generation)."""
+"""Multigrid V-cycle and PCG of the pencil M + tau L (solver_lib.core.linear_solvers), the LOBPCG
+lambda_1, and the deterministic ball meshes (solver_lib.mesh.generation)."""
 
 import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
 
-from solver_lib import fem
-from solver_lib.linear_solvers import Pencil, pcg
-from solver_lib.mesh_generation import ball_divisions_for, ball_mesh, dihedral_angles
+from solver_lib.mesh import fem
+from solver_lib.core.linear_solvers import Pencil, pcg
+from solver_lib.mesh.generation import ball_divisions_for, ball_mesh, dihedral_angles
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +38,7 @@ def test_ball_mesh_is_deterministic_and_well_shaped(ball):
 
 
 def test_dihedral_angles_of_the_regular_tet():
-    from solver_lib.tetmesh import TetMesh
+    from solver_lib.mesh.tetmesh import TetMesh
 
     v = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]], dtype=float)
     mesh = TetMesh.from_arrays(v, [[0, 1, 2, 3]])

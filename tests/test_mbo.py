@@ -1,11 +1,11 @@
-"""MBO / mMBO / hybrid MBO (solver_lib.mbo)."""
+"""MBO / mMBO / hybrid MBO (solver_lib.optimize.mbo)."""
 
 import numpy as np
 import pytest
 
-from solver_lib import mbo
-from solver_lib.field_problem import FieldProblem
-from solver_lib.initialization import random_initialization
+from solver_lib.optimize import mbo
+from solver_lib.optimize.problem import FieldProblem
+from solver_lib.optimize.initialization import random_initialization
 
 
 @pytest.mark.parametrize("variety,mult", [("octahedral", 50.0), ("octahedral", 1.0), ("octahedral", 0.01),

@@ -4,9 +4,9 @@ import meshio
 import numpy as np
 import pytest
 
-from solver_lib import _tetwild_process, mesh_io
-from solver_lib.mesh_io import MeshWarning, load_mesh, read_medit, read_tetgen, save_medit, tetrahedralize
-from solver_lib.tetmesh import box_mesh
+from solver_lib.mesh import _tetwild_process, io as mesh_io
+from solver_lib.mesh.io import MeshWarning, load_mesh, read_medit, read_tetgen, save_medit, tetrahedralize
+from solver_lib.mesh.tetmesh import box_mesh
 
 SPHERE = Path(__file__).parent / "data" / "arff" / "sphere_r0.17.mesh"
 
@@ -167,20 +167,20 @@ def test_surface_input_errors():
     flat = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
     with pytest.raises(ValueError, match="flat"):
         tetrahedralize(flat, [[0, 1, 2], [0, 2, 3]])
-    with pytest.raises(ValueError, match="edge_length_fac"):
-        tetrahedralize(CUBE_VERTICES, CUBE_TRIANGLES, edge_length_fac=0)
+    with pytest.raises(ValueError, match="tet_size"):
+        tetrahedralize(CUBE_VERTICES, CUBE_TRIANGLES, tet_size=0)
 
 
 # fTetWild on the cube surface: measured 0.4-0.6 s without optimization (2 cores), ~1.5 s with it.
 @pytest.fixture(scope="module")
 def tetwild_cube():
-    return tetrahedralize(CUBE_VERTICES, CUBE_TRIANGLES, edge_length_fac=0.1, optimize=False)
+    return tetrahedralize(CUBE_VERTICES, CUBE_TRIANGLES, tet_size=0.1, optimize=False)
 
 
 def test_tetrahedralize_leaves_no_files_in_working_directory(tmp_path, monkeypatch):
     # fTetWild writes __tracked_surface.stl to the current directory; we run it in a scratch dir
     monkeypatch.chdir(tmp_path)
-    tetrahedralize(CUBE_VERTICES, CUBE_TRIANGLES, edge_length_fac=0.2, optimize=False)
+    tetrahedralize(CUBE_VERTICES, CUBE_TRIANGLES, tet_size=0.2, optimize=False)
     assert list(tmp_path.iterdir()) == []
     assert Path.cwd() == tmp_path
 
@@ -212,35 +212,35 @@ def test_tetwild_cube_creases(tetwild_cube):
     np.testing.assert_allclose(np.abs(directions[edge]), axis[edge].astype(float), atol=1e-3)
 
 
-@pytest.mark.filterwarnings("ignore:.*slivers:solver_lib.mesh_io.MeshWarning")  # unoptimized fTetWild
+@pytest.mark.filterwarnings("ignore:.*slivers:solver_lib.mesh.io.MeshWarning")  # unoptimized fTetWild
 def test_open_sheet_rejected():
     folded = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0.3], [0, 1, 0]], float)
     with pytest.raises(ValueError, match="open and encloses no volume"), pytest.warns(MeshWarning):
         tetrahedralize(folded, [[0, 1, 2], [0, 2, 3]], optimize=False)
     # A cube with one face missing still bounds the cube (winding number): accepted, with a warning.
     with pytest.warns(MeshWarning, match=r"surface is open \(4 boundary edges\): it is filled by fTetWild's winding number"):
-        holed = tetrahedralize(CUBE_VERTICES, CUBE_TRIANGLES[2:], edge_length_fac=0.2, optimize=False)
+        holed = tetrahedralize(CUBE_VERTICES, CUBE_TRIANGLES[2:], tet_size=0.2, optimize=False)
     assert holed.total_volume == pytest.approx(1.0, rel=0.02)
 
 
 @pytest.mark.parametrize("suffix", [".obj", ".stl", ".ply", ".off"])
-@pytest.mark.filterwarnings("ignore::solver_lib.mesh_io.MeshWarning")  # unoptimized fTetWild: a few slivers
+@pytest.mark.filterwarnings("ignore::solver_lib.mesh.io.MeshWarning")  # unoptimized fTetWild: a few slivers
 def test_surface_file_tetrahedralized(tmp_path, suffix):
     path = tmp_path / f"cube{suffix}"
     # Quads for .obj exercise the fan triangulation.
     cells = [("quad", CUBE_QUADS)] if suffix == ".obj" else [("triangle", CUBE_TRIANGLES)]
     kwargs = {"binary": False} if suffix in (".stl", ".ply") else {}
     meshio.write(path, meshio.Mesh(CUBE_VERTICES, cells), **kwargs)
-    mesh = load_mesh(path, edge_length_fac=0.2, optimize=False)
+    mesh = load_mesh(path, tet_size=0.2, optimize=False)
     assert mesh.total_volume == pytest.approx(1.0, rel=1e-3)
 
 
 def test_tetwild_optimized_sphere_surface():
     # Optimized fTetWild run from a TetMesh's (read-only) arrays; measured ~1.2 s on 2 cores.
     sphere = load_mesh(SPHERE)
-    mesh = tetrahedralize(sphere.vertices, sphere.boundary_faces, edge_length_fac=0.05, optimize=True)
+    mesh = tetrahedralize(sphere.vertices, sphere.boundary_faces, tet_size=0.05, optimize=True)
     assert mesh.total_volume == pytest.approx(sphere.total_volume, rel=1e-2)
-    estimate = mesh_io.estimate_tet_count(sphere.vertices, sphere.boundary_faces, edge_length_fac=0.05)
+    estimate = mesh_io.estimate_tet_count(sphere.vertices, sphere.boundary_faces, tet_size=0.05)
     assert 0.6 < estimate / mesh.n_tets < 1.6
     assert np.all(np.einsum("ij,ij->i", mesh.vertex_normals, mesh.vertices)[mesh.boundary_vertices] > 0)
 
@@ -254,13 +254,13 @@ def test_enclosed_volume_closed_and_open():
 
 
 def test_estimate_is_similarity_invariant():
-    n = mesh_io.estimate_tet_count(CUBE_VERTICES, CUBE_TRIANGLES, edge_length_fac=0.05)
+    n = mesh_io.estimate_tet_count(CUBE_VERTICES, CUBE_TRIANGLES, tet_size=0.05)
     # unit cube, edge 0.05 * sqrt(3): volume over a regular tet's, area over an equilateral triangle's
     edge = 0.05 * np.sqrt(3)
     expected = (mesh_io.TET_COUNT_PER_VOLUME / (edge ** 3 / (6 * np.sqrt(2)))
                 + mesh_io.TET_COUNT_PER_AREA * 6.0 / (np.sqrt(3) / 4 * edge ** 2))
     assert n == int(np.ceil(expected))
-    assert mesh_io.estimate_tet_count(CUBE_VERTICES * 1e-6 + 3, CUBE_TRIANGLES, edge_length_fac=0.05) == n
+    assert mesh_io.estimate_tet_count(CUBE_VERTICES * 1e-6 + 3, CUBE_TRIANGLES, tet_size=0.05) == n
 
 
 def test_tet_budget_refused_before_tetwild(monkeypatch):
@@ -270,6 +270,6 @@ def test_tet_budget_refused_before_tetwild(monkeypatch):
     monkeypatch.setattr(_tetwild_process, "run_tetwild", never)
     with pytest.raises(ValueError, match=r"tet size 0.005 of the diagonal would make about 13,655,786 tets "
                                          r"\(about .* GiB\), above the limit of 2,000,000: .*--max-tets"):
-        tetrahedralize(CUBE_VERTICES, CUBE_TRIANGLES, edge_length_fac=0.005)
+        tetrahedralize(CUBE_VERTICES, CUBE_TRIANGLES, tet_size=0.005)
     with pytest.raises(ValueError, match="above the limit of 100"):
-        tetrahedralize(CUBE_VERTICES, CUBE_TRIANGLES, edge_length_fac=0.2, max_tets=100)
+        tetrahedralize(CUBE_VERTICES, CUBE_TRIANGLES, tet_size=0.2, max_tets=100)

@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from solver_lib import octahedral as oc
-from solver_lib import spherical_harmonics as sh
-from solver_lib.rotations import cube_group, exp_so3, random_rotations
+from solver_lib.varieties import octahedral as oc
+from solver_lib.core import spherical_harmonics as sh
+from solver_lib.core.rotations import cube_group, exp_so3, random_rotations
 
 
 def _equal_up_to_cube(R1, R2, tol=1e-9):
@@ -97,7 +97,7 @@ def test_aligned_parametrization_has_axis_along_normal():
     assert np.allclose(np.abs(np.einsum("nij,ni->nj", R, n)).max(axis=1), 1.0, atol=1e-10)
     np.testing.assert_allclose(oc.aligned_angles(q, n), np.mod(a, np.pi / 2), atol=1e-10)
     # Q_Z + B_Z (cos 4a, sin 4a) is rho(Rz(a)) q0
-    from solver_lib.rotations import rotation_about_z
+    from solver_lib.core.rotations import rotation_about_z
     local = oc.Q_Z + np.stack([np.cos(4 * a), np.sin(4 * a)], 1) @ oc.B_Z.T
     np.testing.assert_allclose(local, sh.wigner(rotation_about_z(a), 4) @ oc.Q0, atol=1e-13)
     # a generic frame is not aligned

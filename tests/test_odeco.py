@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from solver_lib import octahedral as oc
-from solver_lib import odeco as od
-from solver_lib import spherical_harmonics as sh
-from solver_lib.rotations import cube_group, exp_so3, random_rotations
+from solver_lib.varieties import octahedral as oc
+from solver_lib.varieties import odeco as od
+from solver_lib.core import spherical_harmonics as sh
+from solver_lib.core.rotations import cube_group, exp_so3, random_rotations
 
 
 def test_unit_weights_embed_octahedral_frames():

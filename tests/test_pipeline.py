@@ -8,8 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from solver_lib import cli, fem, mesh_io, octahedral, pipeline
-from solver_lib.tetmesh import box_mesh
+from solver_lib import cli, pipeline
+from solver_lib.mesh import fem, io as mesh_io
+from solver_lib.varieties import octahedral
+from solver_lib.mesh.tetmesh import box_mesh
 
 ROOT = Path(__file__).resolve().parents[1]
 SPHERE = ROOT / "tests" / "data" / "arff" / "sphere_r0.17.mesh"
@@ -82,7 +84,7 @@ def test_bad_arguments(sphere):
             pipeline.solve(sphere, seed=seed)
     # the tet budget is passed through to tetrahedralize (refused before fTetWild runs)
     with pytest.raises(ValueError, match="above the limit of 10:"):
-        pipeline.solve_surface(sphere.vertices, sphere.boundary_faces, edge_length_fac=0.1, max_tets=10)
+        pipeline.solve_surface(sphere.vertices, sphere.boundary_faces, tet_size=0.1, max_tets=10)
 
 
 def test_progress_can_cancel(sphere):

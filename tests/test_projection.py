@@ -9,12 +9,12 @@ import warnings
 import numpy as np
 import pytest
 
-from solver_lib import octahedral as oc
-from solver_lib import odeco as od
-from solver_lib import projection, projection_fast, projection_ray
-from solver_lib import quadrics
-from solver_lib import spherical_harmonics as sh
-from solver_lib.rotations import cube_group, exp_so3, random_rotations
+from solver_lib.varieties import octahedral as oc
+from solver_lib.varieties import odeco as od
+from solver_lib.projection import api as projection, fast as projection_fast, ray as projection_ray
+from solver_lib.varieties import quadrics
+from solver_lib.core import spherical_harmonics as sh
+from solver_lib.core.rotations import cube_group, exp_so3, random_rotations
 
 MODULES = {"octahedral": oc, "odeco": od}
 DIM = {"octahedral": 9, "odeco": 15}
@@ -398,7 +398,7 @@ def test_odeco_aligned_fast_is_aligned_optimal_and_matches_sdp():
 
 @pytest.mark.parametrize("variety", ["octahedral", "odeco"])
 def test_aligned_with_precomputed_frames_is_identical(variety):
-    from solver_lib.rotations import rotations_z_to
+    from solver_lib.core.rotations import rotations_z_to
 
     rng = np.random.default_rng(30)
     N = 25

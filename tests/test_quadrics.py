@@ -1,9 +1,9 @@
 import numpy as np
 
-from solver_lib import octahedral as oc
-from solver_lib import odeco as od
-from solver_lib import quadrics as qd
-from solver_lib.rotations import random_rotations, rotation_about_z
+from solver_lib.varieties import octahedral as oc
+from solver_lib.varieties import odeco as od
+from solver_lib.varieties import quadrics as qd
+from solver_lib.core.rotations import random_rotations, rotation_about_z
 
 
 def _lift(q):

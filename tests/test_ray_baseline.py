@@ -1,15 +1,16 @@
-"""Ray et al. 2016 baseline (solver_lib.ray_baseline)."""
+"""Ray et al. 2016 baseline (solver_lib.optimize.ray_baseline)."""
 
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from solver_lib import octahedral, ray_baseline
-from solver_lib.field_problem import FieldProblem
-from solver_lib.initialization import random_initialization
-from solver_lib.mesh_io import load_mesh
-from solver_lib.rotations import random_rotations
+from solver_lib.varieties import octahedral
+from solver_lib.optimize import ray_baseline
+from solver_lib.optimize.problem import FieldProblem
+from solver_lib.optimize.initialization import random_initialization
+from solver_lib.mesh.io import load_mesh
+from solver_lib.core.rotations import random_rotations
 
 SPHERE = Path(__file__).parent / "data" / "arff" / "sphere_r0.17.mesh"
 
@@ -84,8 +85,9 @@ def test_bad_inputs(problem):
 
 
 def test_closed_form_axis_rotations_match_the_exponential():
-    from solver_lib import octahedral, spherical_harmonics as sh
-    from solver_lib.ray_baseline import EulerParametrization
+    from solver_lib.varieties import octahedral
+    from solver_lib.core import spherical_harmonics as sh
+    from solver_lib.optimize.ray_baseline import EulerParametrization
 
     param = EulerParametrization.__new__(EulerParametrization)
     EulerParametrization.__init__(param, problem=None)

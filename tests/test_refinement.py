@@ -1,10 +1,12 @@
-"""Blur-and-polish refinement after RTR (solver_lib.refinement) on the small ball."""
+"""Blur-and-polish refinement after RTR (solver_lib.optimize.refinement) on the small ball."""
 
 import numpy as np
 import pytest
 
-from solver_lib import octahedral, odeco, pipeline, refinement
-from solver_lib.tetmesh import box_mesh
+from solver_lib.varieties import octahedral, odeco
+from solver_lib import pipeline
+from solver_lib.optimize import refinement
+from solver_lib.mesh.tetmesh import box_mesh
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from solver_lib import rotations as rot
+from solver_lib.core import rotations as rot
 
 
 def test_exp_log_round_trip_including_near_pi():

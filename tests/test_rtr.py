@@ -1,12 +1,12 @@
-"""Riemannian trust region (solver_lib.rtr): derivatives, convergence, constant field on a box."""
+"""Riemannian trust region (solver_lib.optimize.rtr): derivatives, convergence, constant field on a box."""
 
 import numpy as np
 import pytest
 
-from solver_lib import mbo, rtr
-from solver_lib.field_problem import FieldProblem
-from solver_lib.initialization import random_initialization
-from solver_lib.tetmesh import TetMesh
+from solver_lib.optimize import mbo, rtr
+from solver_lib.optimize.problem import FieldProblem
+from solver_lib.optimize.initialization import random_initialization
+from solver_lib.mesh.tetmesh import TetMesh
 
 
 def box_mesh(nx=4, ny=3, nz=3, size=(1.0, 0.8, 0.7)):

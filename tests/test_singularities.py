@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from solver_lib import singularities as S
-from solver_lib.rotations import cube_group, exp_so3, log_so3, random_rotations, rotation_about_z, rotations_z_to
-from solver_lib.tetmesh import box_mesh
+from solver_lib.analysis import singularities as S
+from solver_lib.core.rotations import (cube_group, exp_so3, log_so3, random_rotations, rotation_about_z, rotations_z_to)
+from solver_lib.mesh.tetmesh import box_mesh
 
 
 def grid_mesh(shape, lo, hi):
@@ -353,7 +353,7 @@ def test_malformed_inputs_raise():
 
 
 def test_smooth_polyline_keeps_endpoints_and_straightens_zigzag():
-    from solver_lib.singularities import smooth_polyline
+    from solver_lib.analysis.singularities import smooth_polyline
 
     t = np.linspace(0, 1, 21)
     zigzag = np.column_stack([0.05 * (-1) ** np.arange(21), np.zeros(21), t])

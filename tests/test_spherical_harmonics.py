@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from solver_lib import spherical_harmonics as sh
-from solver_lib.rotations import exp_so3, random_rotations
+from solver_lib.core import spherical_harmonics as sh
+from solver_lib.core.rotations import exp_so3, random_rotations
 
 
 def test_basis_is_orthonormal_by_quadrature():

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from solver_lib import streamlines as SL
-from solver_lib.rotations import cube_group, exp_so3, rotation_about_z
-from solver_lib.tetmesh import box_mesh
+from solver_lib.analysis import streamlines as SL
+from solver_lib.core.rotations import cube_group, exp_so3, rotation_about_z
+from solver_lib.mesh.tetmesh import box_mesh
 
 
 def grid_mesh(shape, lo, hi):

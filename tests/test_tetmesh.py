@@ -4,8 +4,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from solver_lib.mesh_io import read_medit
-from solver_lib.tetmesh import LOCAL_EDGES, LOCAL_FACES, TetMesh, box_mesh, flat_tets, min_dihedral_angles_deg
+from solver_lib.mesh.io import read_medit
+from solver_lib.mesh.tetmesh import (LOCAL_EDGES, LOCAL_FACES, TetMesh, box_mesh, flat_tets, min_dihedral_angles_deg)
 
 SPHERE = Path(__file__).parent / "data" / "arff" / "sphere_r0.17.mesh"
 

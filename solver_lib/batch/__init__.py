@@ -14,8 +14,8 @@ import os
 import sys
 from pathlib import Path
 
-from ..atomic_files import atomic_open
-from ..cli import add_solve_options, solve_options, tetrahedralize_options
+from ..core.atomic_files import atomic_open
+from ..command_options import add_solve_options, solve_options, tetrahedralize_options
 from .inputs import discover, earlier_outcome
 from .report import ProgressBar, failed_row, mesh_row, write_report
 from .task import solve_mesh
@@ -94,7 +94,7 @@ def batch_settings(args):
     """The settings of parsed ``add_solve_options`` options, as stored in every summary:
     ``cli.solve_options`` plus the surface options ``tet_size``, ``max_tets`` and ``envelope``."""
     surface = tetrahedralize_options(args)
-    return {**solve_options(args), "tet_size": surface["edge_length_fac"], "max_tets": surface["max_tets"],
+    return {**solve_options(args), "tet_size": surface["tet_size"], "max_tets": surface["max_tets"],
             "envelope": surface["epsilon"]}
 
 

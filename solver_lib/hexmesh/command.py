@@ -30,7 +30,7 @@ def add_parser(sub):
 
 def load_field(path):
     """(TetMesh, rotations (n, 3, 3)) from a field .npz; clear errors for missing arrays."""
-    from ..tetmesh import TetMesh
+    from ..mesh.tetmesh import TetMesh
 
     if not os.path.isfile(path):
         raise ValueError(f"field file not found: {path}")
@@ -53,7 +53,7 @@ def write_hex_mesh(path, vertices, hexes, min_scaled_jacobian=None):
     """Write hexes (k, 8) in VTK order with meshio, atomically; the format follows the suffix."""
     import meshio
 
-    from ..atomic_files import atomic_path
+    from ..core.atomic_files import atomic_path
 
     cell_data = {} if min_scaled_jacobian is None else {"scaled_jacobian_min": [np.asarray(min_scaled_jacobian, float)]}
     mesh = meshio.Mesh(np.asarray(vertices, float), [("hexahedron", np.asarray(hexes, np.int64))], cell_data=cell_data)
@@ -100,7 +100,7 @@ def run(args):
         raise ValueError("no hex cells were extracted (is --hex-size larger than the domain?)")
     write_hex_mesh(args.out, result.vertices, result.hexes, result.scaled_jacobian.min(axis=1))
     if args.report:
-        from ..atomic_files import atomic_open
+        from ..core.atomic_files import atomic_open
 
         with atomic_open(args.report) as fh:
             json.dump(result.report, fh, indent=2)

@@ -5,7 +5,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..rotations import check_rotations
+from ..core.rotations import check_rotations
 from . import cut as cut_mod
 from .extract import extract_hexes
 from .parametrization import build_problem
@@ -13,8 +13,7 @@ from .quality import quality_stats, scaled_jacobians
 from .align import align_singular_vertices
 from .rounding import round_map
 from .straighten import straighten_singular_edges
-from .tet_frames import (EDGE_TYPE_NAMES, GROUP, classify_edges, edge_holonomy, edge_stars,
-                         face_matchings, tet_frames)
+from .tet_frames import (EDGE_TYPE_NAMES, GROUP, classify_edges, edge_holonomy, edge_stars, face_matchings, tet_frames)
 
 __all__ = ["HexMeshResult", "hex_mesh", "default_hex_size"]
 
@@ -124,8 +123,8 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
     sing_rows = np.stack([stars.start_node[on_axis] // 6, stars.edges[on_axis, 0], stars.edges[on_axis, 1],
                           axis[on_axis]], axis=1)
     if align and len(singular):
-        from ..singularities import _AXIS
-        from ..tetmesh import TetMesh
+        from ..analysis.singularities import _AXIS
+        from ..mesh.tetmesh import TetMesh
 
         start_tet = stars.start_node[singular] // 6
         axes_world = np.einsum("eij,ej->ei", combed[start_tet], _AXIS[combed_holonomy[singular]])

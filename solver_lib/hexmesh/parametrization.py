@@ -29,7 +29,7 @@ import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
 
-from ..fem import barycentric_gradients
+from ..mesh.fem import barycentric_gradients
 from .tet_frames import GROUP
 
 __all__ = ["SeamlessProblem", "corner_groups", "build_problem", "FORM_KINDS"]

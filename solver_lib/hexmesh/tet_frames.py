@@ -4,7 +4,7 @@ A tet's frame is the average of its four vertex frames after matching them into 
 relative to the frame of its first vertex, projected back to SO(3). Frames are (..., 3, 3)
 rotations whose columns are the frame axes.
 
-Conventions (shared with :mod:`solver_lib.singularities`)
+Conventions (shared with :mod:`solver_lib.analysis.singularities`)
     The matching of an interior face with tets ``(t0, t1) = face_tets[f]`` is the cube-group
     index ``g`` with ``F_t1 G[g] ~ F_t0``: it transports the frame of t0 to t1. The reverse
     direction is ``INV[g]``. Walking once around an interior edge (lo, hi) counterclockwise about
@@ -17,15 +17,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..rotations import project_to_so3
-from ..singularities import _ANGLE, _AXIS, _G, _INV, _MULT, matchings
-from ..tetmesh import LOCAL_EDGES
+from ..core.rotations import project_to_so3
+from ..analysis.singularities import _ANGLE, _AXIS, _G, _INV, _MULT, matchings
+from ..mesh.tetmesh import LOCAL_EDGES
 
 __all__ = ["GROUP", "MULT", "INV", "tet_frames", "face_matchings", "EdgeStars", "edge_stars",
            "edge_holonomy", "classify_edges", "EDGE_TYPE_NAMES"]
 
 #: The 24 cube rotations (identity first), their multiplication table MULT[i, j] = index(G_i G_j)
-#: and inverses, as used by :mod:`solver_lib.singularities`.
+#: and inverses, as used by :mod:`solver_lib.analysis.singularities`.
 GROUP, MULT, INV = _G, _MULT, _INV
 EDGE_TYPE_NAMES = ("regular", "valence3", "valence5", "irregular")
 

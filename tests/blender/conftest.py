@@ -28,7 +28,7 @@ def blender():
 def fast_settings():
     """Coarse, quick solver settings."""
     from framefield_addon.compute import Settings
-    return Settings(edge_length_fac=0.25, max_iterations=15)
+    return Settings(tet_size=0.25, max_iterations=15)
 
 
 @pytest.fixture
@@ -50,7 +50,7 @@ def computed_cubes_file(tmp_path_factory):
     framefield_addon.register()
     try:
         for location in ((0.5, -0.25, 1.0), (4.0, 0.0, 0.0)):
-            compute_field(bpy.context, _add_cube(location), Settings(edge_length_fac=0.25, max_iterations=15))
+            compute_field(bpy.context, _add_cube(location), Settings(tet_size=0.25, max_iterations=15))
         path = tmp_path_factory.mktemp("computed") / "cubes.blend"
         bpy.ops.wm.save_as_mainfile(filepath=str(path))
     finally:
@@ -67,13 +67,13 @@ def computed_cube(blender, computed_cubes_file):
 
 def solved_arrays(source):
     """The solver arrays packed in source's result (what compute_field returned as data)."""
-    from framefield_addon import results
+    from framefield_addon.blender import results
     return results.unpack_field(results.field_object(source))
 
 
 @pytest.fixture
 def prism(blender):
-    from framefield_addon.demo import add_triangular_prism
+    from framefield_addon.blender.demo import add_triangular_prism
     return add_triangular_prism(blender)
 
 

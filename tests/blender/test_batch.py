@@ -8,7 +8,7 @@ import bpy
 import pytest
 
 from conftest import REPO_ROOT
-from solver_lib.atomic_files import check_output_path
+from solver_lib.core.atomic_files import check_output_path
 
 BATCH = os.path.join(REPO_ROOT, "scripts", "batch.py")
 
@@ -107,7 +107,7 @@ def test_batch_object_messages(tmp_path):
         "bpy.ops.wm.read_factory_settings(use_empty=True)\n"
         "try:\n    batch.pick_object(bpy, None)\nexcept ValueError as e:\n    print('A', e)\n"
         "bpy.ops.object.empty_add()\n"
-        "from framefield_addon.geometry import surface_from_object, InputError\n"
+        "from framefield_addon.blender.geometry import surface_from_object, InputError\n"
         "try:\n    surface_from_object(bpy.context, bpy.context.active_object)\nexcept InputError as e:\n    print('B', e)\n")
     proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
     assert "A the scene has no mesh object" in proc.stdout, proc.stderr[-1000:]

@@ -4,9 +4,9 @@ import numpy as np
 import bpy
 
 from conftest import bar_axes, glyph_bars, solved_arrays
-from framefield_addon import results
+from framefield_addon.blender import results
 from framefield_addon.compute import Settings, compute_field
-from framefield_addon.solver_lib.rotations import rotations_from_quaternions
+from framefield_addon.solver_lib.core.rotations import rotations_from_quaternions
 
 ALL_FRAMES = {"Slice": False, "Density": 1.0, "Show Curves": False}
 
@@ -144,7 +144,7 @@ def test_operator_builds_and_a_user_collection_is_left_alone(cube, fast_settings
     user = bpy.data.collections.new("FrameField Cube")  # a user's collection with "our" name
     bpy.context.scene.collection.children.link(user)
     props = bpy.context.scene.framefield
-    props.edge_length_fac = fast_settings.edge_length_fac
+    props.tet_size = fast_settings.tet_size
     props.max_iterations = fast_settings.max_iterations
     assert bpy.ops.framefield.compute() == {'FINISHED'}
     coll = results.find_results(cube)
@@ -193,7 +193,7 @@ def test_source_unchanged_rerun_replaces_and_reuses_the_tet_mesh(cube, fast_sett
 
 def test_prism_curve_is_smooth_red_and_in_the_legend(prism):
     # fTetWild is not deterministic, so the bounds hold for any tet mesh of this size.
-    coll, data = compute_field(bpy.context, prism, Settings(edge_length_fac=0.09, max_iterations=60))
+    coll, data = compute_field(bpy.context, prism, Settings(tet_size=0.09, max_iterations=60))
     curves = {o["singularity_type"]: o for o in results.result_objects(prism, "singular_curves")}
     assert set(curves) == {"valence3", "valence5", "irregular"}
     c3 = curves["valence3"]
@@ -260,9 +260,9 @@ def test_odeco_scales_and_progress_lines(cube, fast_settings):
 
 def test_refine_setting_reaches_the_solver(prism):
     # RTR converges well within the cap on this coarse prism, so refinement runs unless turned off.
-    _, refined = compute_field(bpy.context, prism, Settings(edge_length_fac=0.2, max_iterations=200))
+    _, refined = compute_field(bpy.context, prism, Settings(tet_size=0.2, max_iterations=200))
     assert "refine" in refined["stage_seconds"]
-    _, plain = compute_field(bpy.context, prism, Settings(edge_length_fac=0.2, max_iterations=200, refine=False))
+    _, plain = compute_field(bpy.context, prism, Settings(tet_size=0.2, max_iterations=200, refine=False))
     assert "refine" not in plain["stage_seconds"] and "rtr" in plain["stage_seconds"]
     # The second run reused the first one's tet mesh (same surface, same tet size).
     assert plain["tet_mesh_reused"]

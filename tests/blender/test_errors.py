@@ -7,7 +7,7 @@ import tempfile
 import bpy
 import pytest
 
-from framefield_addon import results
+from framefield_addon.blender import results
 from framefield_addon.compute import ComputeCancelled, InputError, WorkerError, compute_field
 
 
@@ -97,7 +97,7 @@ def test_open_sheet_is_refused_with_a_reason(blender):
     before, dirs = _datablock_counts(), _framefield_temp_dirs()
     from framefield_addon.compute import Settings
     with pytest.raises(WorkerError, match="encloses no volume"):
-        compute_field(blender, sphere, Settings(edge_length_fac=0.2))
+        compute_field(blender, sphere, Settings(tet_size=0.2))
     _assert_nothing_made(before, dirs)
 
 
@@ -144,7 +144,7 @@ def test_killing_the_worker_mid_solve_is_reported(cube, fast_settings, monkeypat
         if message.get("stage") == "start":
             os.kill(job_pids[-1], signal.SIGKILL)
 
-    from framefield_addon import job as job_module
+    from framefield_addon.worker import job as job_module
     job_pids = []
     original = job_module.WorkerJob.start
 
@@ -161,7 +161,7 @@ def test_killing_the_worker_mid_solve_is_reported(cube, fast_settings, monkeypat
 
 
 def test_describe_exit_names_the_tetrahedralizer():
-    from framefield_addon.job import describe_exit
+    from framefield_addon.worker.job import describe_exit
     assert "fTetWild" in describe_exit(-11, "tetrahedralize") and "SIGSEGV" in describe_exit(-11, "tetrahedralize")
     assert "exit code" not in describe_exit(-11, "rtr")
 
@@ -180,7 +180,7 @@ def test_make_solid_adds_a_closed_copy_and_keeps_the_source(blender):
     suzanne = blender.active_object
     before = np.empty(len(suzanne.data.vertices) * 3)
     suzanne.data.vertices.foreach_get("co", before)
-    blender.scene.framefield.edge_length_fac = 0.05
+    blender.scene.framefield.tet_size = 0.05
     assert bpy.ops.framefield.make_solid() == {'FINISHED'}
     solid = blender.active_object
     assert solid != suzanne and solid.name == "Suzanne Solid"
@@ -198,8 +198,8 @@ def test_make_solid_adds_a_closed_copy_and_keeps_the_source(blender):
 
 def test_tet_count_estimate_grows_with_the_cube_of_the_inverse_tet_size(cube):
     from framefield_addon.compute import Settings, estimate_tets
-    coarse = estimate_tets(bpy.context, cube, Settings(edge_length_fac=0.1))
-    fine = estimate_tets(bpy.context, cube, Settings(edge_length_fac=0.05))
+    coarse = estimate_tets(bpy.context, cube, Settings(tet_size=0.1))
+    fine = estimate_tets(bpy.context, cube, Settings(tet_size=0.05))
     assert coarse > 0 and 7.0 < fine / coarse < 9.0
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import bpy
 import pytest
 
-from framefield_addon import results
+from framefield_addon.blender import results
 from framefield_addon.compute import Settings, compute_field
 
 
@@ -20,7 +20,7 @@ def _read_obj(path):
 
 
 def test_export_after_save_and_reload(prism, tmp_path):
-    coll, data = compute_field(bpy.context, prism, Settings(edge_length_fac=0.2, max_iterations=20))
+    coll, data = compute_field(bpy.context, prism, Settings(tet_size=0.2, max_iterations=20))
     blend = tmp_path / "saved.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(blend))
     bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -57,7 +57,7 @@ def test_export_is_greyed_out_without_a_field(cube, tmp_path):
 
 
 def test_export_checks_the_path_first(cube, tmp_path):
-    from framefield_addon.export import check_export_path
+    from framefield_addon.blender.export import check_export_path
     with pytest.raises(ValueError, match="must end in .npz"):
         check_export_path(str(tmp_path / "x.txt"))
     with pytest.raises(ValueError, match="does not exist"):

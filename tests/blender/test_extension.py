@@ -35,8 +35,8 @@ def test_zip_layout_and_validator(built_zip):
     with zipfile.ZipFile(built_zip) as archive:
         names = set(archive.namelist())
         manifest = archive.read("blender_manifest.toml").decode()
-    for required in ("blender_manifest.toml", "__init__.py", "worker.py", "solver_lib/__init__.py",
-                     "solver_lib/pipeline.py", "solver_lib/rotations.py"):
+    for required in ("blender_manifest.toml", "__init__.py", "worker/worker.py", "solver_lib/__init__.py",
+                     "solver_lib/pipeline.py", "solver_lib/core/rotations.py"):
         assert required in names
     assert not any("__pycache__" in n or n.startswith("tests/") for n in names)
     parsed = tomllib.loads(manifest)
@@ -140,11 +140,11 @@ def test_zip_installs_enables_and_runs(built_zip, tmp_path):
         bpy.ops.mesh.primitive_cube_add()
         # Scene settings the user has not set come from the add-on preferences.
         prefs = bpy.context.preferences.addons["bl_ext.ff_test_repo.framefield"].preferences
-        prefs.edge_length_fac, prefs.max_iterations, prefs.method = 0.3, 10, "rtr"
+        prefs.tet_size, prefs.max_iterations, prefs.method = 0.3, 10, "rtr"
         props = bpy.context.scene.framefield
         props.seed = 2
         assert bpy.ops.framefield.compute() == {'FINISHED'}
-        assert (props.edge_length_fac, props.max_iterations, props.method, props.seed) == (
+        assert (props.tet_size, props.max_iterations, props.method, props.seed) == (
             pytest.approx(0.3), 10, "rtr", 2)
         assert "FrameField Cube" in bpy.data.collections
         assert bpy.data.objects["FrameField Cube"].modifiers["FrameField"].node_group

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from conftest import solved_arrays
-from framefield_addon import hexmesh_results, results
+from framefield_addon.blender import hexmesh_results, results
 from framefield_addon.compute import ComputeCancelled, hex_mesh_field, start_hex_job
 from framefield_addon.operators import FRAMEFIELD_OT_hex_mesh
 
@@ -20,7 +20,7 @@ HEX_SIZE = 0.5  # 2x2x2 cube: 64 hexes
 
 def _reference(source, hex_size):
     from framefield_addon.solver_lib.hexmesh.mesher import hex_mesh
-    from framefield_addon.solver_lib.tetmesh import TetMesh
+    from framefield_addon.solver_lib.mesh.tetmesh import TetMesh
 
     arrays = solved_arrays(source)
     mesh = TetMesh.from_arrays(arrays["vertices"], arrays["tets"])

@@ -6,7 +6,7 @@ import types
 
 import bpy
 
-from framefield_addon import results
+from framefield_addon.blender import results
 from framefield_addon.compute import start_job
 from framefield_addon.operators import FRAMEFIELD_OT_compute
 

@@ -1,6 +1,6 @@
 """Per-stage progress from the worker's progress lines (job.StageClock), with a fake clock."""
 
-from framefield_addon.job import StageClock
+from framefield_addon.worker.job import StageClock
 
 
 class FakeClock:
@@ -47,7 +47,7 @@ def test_each_stage_has_its_own_time_and_progress():
 
 def test_energy_colours_are_a_log_ramp_over_four_decades():
     import numpy as np
-    from framefield_addon.results import log_ramp, ramp
+    from framefield_addon.blender.results import log_ramp, ramp
     values = np.array([0.0, 1e-6, 1e-4, 1e-3, 1e-2, 1e-1, 1.0]) * 250.0
     colors = log_ramp(values)
     np.testing.assert_allclose(colors[[0, 1, 2]], np.repeat(ramp([0.0]), 3, axis=0))  # below 1e-4 x max

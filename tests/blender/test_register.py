@@ -49,7 +49,7 @@ def test_operators_are_in_the_menus_and_grey_out_with_a_reason(blender):
 
 
 def test_every_property_has_a_tooltip(blender):
-    from framefield_addon import glyph_nodes
+    from framefield_addon.blender import glyph_nodes
     from framefield_addon.properties import FrameFieldObjectLink, FrameFieldPreferences, FrameFieldSettings
     for cls in (FrameFieldSettings, FrameFieldObjectLink, FrameFieldPreferences):
         for prop in cls.bl_rna.properties:

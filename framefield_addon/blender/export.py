@@ -1,0 +1,81 @@
+"""Export a computed field: npz (the solver's save_npz arrays), frames as text, singular curves
+as .obj; and a hex mesh as .vtk / .vtu / .mesh (solver_lib's meshio writer). The arrays come from
+the result objects (packed in the .blend), so Export works after the file was saved and reopened."""
+
+
+import numpy as np
+
+from . import hexmesh_results, results
+from ..solver_lib.core.atomic_files import atomic_open, atomic_path, check_output_path
+
+
+def write_polylines_obj(path, groups):
+    """Wavefront .obj with one `o` block per group name and `v`/`l` lines for each polyline."""
+    with atomic_open(path, "w", encoding="utf-8") as out:
+        out.write("# FrameField singular curves\n")
+        count = 0
+        for name, lines in groups.items():
+            out.write(f"o {name}\n")
+            for line in lines:
+                for p in line:
+                    out.write(f"v {p[0]:.9g} {p[1]:.9g} {p[2]:.9g}\n")
+                out.write("l " + " ".join(str(count + i + 1) for i in range(len(line))) + "\n")
+                count += len(line)
+
+
+def export_paths(npz_path):
+    """(field npz, frames txt, curves obj) paths for the chosen npz path."""
+    stem = npz_path[:-4] if npz_path.lower().endswith(".npz") else npz_path
+    return stem + ".npz", stem + "_frames.txt", stem + "_singular.obj"
+
+
+def check_export_path(npz_path):
+    """Raise ValueError unless the three files can be written (before any work)."""
+    if not npz_path:
+        raise ValueError("no export file given")
+    check_output_path(npz_path, "export file", ".npz")
+    for path, suffix in zip(export_paths(npz_path)[1:], (".txt", ".obj")):
+        check_output_path(path, "export file", suffix)
+
+
+def export_results(source, npz_path):
+    """Write the field npz at npz_path plus <stem>_frames.txt and <stem>_singular.obj.
+
+    Returns the list of written paths. Raises ValueError when there is nothing to export or a
+    path cannot be written; each file appears complete or not at all.
+    """
+    field = results.field_object(source)
+    arrays = results.unpack_field(field) if field is not None else None
+    if arrays is None:
+        name = source.name if source is not None else "the active object"
+        raise ValueError(f"no computed field for '{name}': run Compute first")
+    check_export_path(npz_path)
+    npz, frames, curves = export_paths(npz_path)
+    with atomic_path(npz) as tmp:
+        np.savez_compressed(tmp, **arrays)
+    coeffs = np.asarray(arrays["coeffs"])
+    with atomic_path(frames) as tmp:
+        np.savetxt(tmp, coeffs, fmt="%.9g", header=f"{coeffs.shape[1]} coefficients per frame, one frame per line")
+    groups = {kind: [line for line in lines if len(line) >= 2]
+              for kind, lines in results.curves_by_type(arrays).items()}
+    write_polylines_obj(curves, groups)
+    return [npz, frames, curves]
+
+
+HEX_SUFFIXES = (".vtk", ".vtu", ".mesh")
+
+
+def export_hex_mesh(source, path):
+    """Write source's hex mesh (world space, VTK order, per-hex min scaled Jacobian) atomically. -> path"""
+    from ..solver_lib.hexmesh.command import write_hex_mesh
+
+    arrays = hexmesh_results.hex_arrays(source)
+    if arrays is None:
+        name = source.name if source is not None else "the active object"
+        raise ValueError(f"no hex mesh for '{name}': run Hex Mesh first")
+    if not path:
+        raise ValueError("no export file given")
+    check_output_path(path, "hex mesh file", HEX_SUFFIXES)
+    vertices, hexes, sj_min = arrays
+    write_hex_mesh(path, vertices, hexes, sj_min)
+    return path

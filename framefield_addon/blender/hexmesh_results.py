@@ -1,0 +1,152 @@
+"""Blender objects of a hex mesh: shrunken hex cells coloured by scaled Jacobian, and the
+integer iso-lines of the parametrization (the hex edges) as a Curves object (one two-point curve
+per hex edge, drawn with a small radius).
+
+The objects join the result collection of their source (results.py), parented like the other
+result objects, with roles "hex_mesh" / "hex_isolines"; a new hex mesh replaces the earlier one.
+The hex cells object keeps the mesher's arrays in custom properties (``hex_vertices``,
+``hex_cells``, ``hex_min_scaled_jacobian``) so Export can write the mesh after a reload.
+"""
+
+import bpy
+import numpy as np
+
+from . import glyph_nodes, results
+from ..solver_lib.hexmesh.quality import HEX_EDGES, HEX_FACES
+
+ROLES = ("hex_mesh", "hex_isolines")
+ATTRIBUTE = "scaled_jacobian"
+COLOR_ATTRIBUTE = "sj_color"
+ISOLINE_COLOR = (0.05, 0.05, 0.05, 1.0)
+DEFAULT_SHRINK = 0.85
+
+
+def sj_colors(sj):
+    """RGBA (k, 4) from red (SJ <= 0) through yellow (0.5) to green (1)."""
+    t = np.clip(np.asarray(sj, dtype=np.float64), 0.0, 1.0)[:, None]
+    red, yellow, green = np.array([0.8, 0.05, 0.05]), np.array([0.95, 0.85, 0.1]), np.array([0.1, 0.6, 0.15])
+    rgb = np.where(t < 0.5, red + (yellow - red) * (2 * t), yellow + (green - yellow) * (2 * t - 1))
+    return np.concatenate([rgb, np.ones((len(rgb), 1))], axis=1)
+
+
+def hex_objects(source):
+    """The hex result objects of source (cells, iso-lines), possibly empty."""
+    return [o for role in ROLES for o in results.result_objects(source, role)]
+
+
+def hex_cells_object(source):
+    objects = results.result_objects(source, "hex_mesh")
+    return objects[0] if objects else None
+
+
+def hex_arrays(source):
+    """(vertices (n,3), hexes (k,8), per-hex min scaled Jacobian (k,)) of source's hex mesh, or None."""
+    obj = hex_cells_object(source)
+    if obj is None or "hex_vertices" not in obj:
+        return None
+    vertices = np.asarray(obj["hex_vertices"], dtype=np.float64).reshape(-1, 3)
+    hexes = np.asarray(obj["hex_cells"], dtype=np.int64).reshape(-1, 8)
+    return vertices, hexes, np.asarray(obj["hex_min_scaled_jacobian"], dtype=np.float64)
+
+
+def clear_hex_objects(source):
+    """Remove source's hex objects and their data. -> number removed"""
+    objects = hex_objects(source)
+    for obj in objects:
+        data = obj.data
+        bpy.data.objects.remove(obj, do_unlink=True)
+        if data is not None and data.users == 0:
+            (bpy.data.meshes if isinstance(data, bpy.types.Mesh) else bpy.data.hair_curves).remove(data)
+    return len(objects)
+
+
+def _hex_cells_mesh(name, vertices, hexes, sj_min, shrink):
+    corners = vertices[hexes]  # (k, 8, 3)
+    centre = corners.mean(axis=1, keepdims=True)
+    corners = centre + shrink * (corners - centre)
+    k = len(hexes)
+    faces = (np.arange(k)[:, None, None] * 8 + HEX_FACES[None]).reshape(-1, 4)
+    mesh = bpy.data.meshes.new(name)
+    mesh.vertices.add(8 * k)
+    mesh.vertices.foreach_set("co", corners.astype(np.float32).ravel())
+    mesh.loops.add(4 * len(faces))
+    mesh.loops.foreach_set("vertex_index", faces.astype(np.int32).ravel())
+    mesh.polygons.add(len(faces))
+    mesh.polygons.foreach_set("loop_start", np.arange(0, 4 * len(faces), 4, dtype=np.int32))
+    mesh.update(calc_edges=True)
+    flat = mesh.attributes.new("sharp_face", 'BOOLEAN', 'FACE')  # flat shading shows the cells' faces
+    flat.data.foreach_set("value", np.ones(len(faces), dtype=bool))
+    face_sj = np.repeat(sj_min, 6)
+    attr = mesh.attributes.new(ATTRIBUTE, 'FLOAT', 'FACE')
+    attr.data.foreach_set("value", face_sj.astype(np.float32))
+    col = mesh.color_attributes.new(COLOR_ATTRIBUTE, 'FLOAT_COLOR', 'CORNER')
+    col.data.foreach_set("color", np.repeat(sj_colors(face_sj), 4, axis=0).astype(np.float32).ravel())
+    mesh.color_attributes.active_color = col
+    mesh.materials.append(glyph_nodes.material("FrameField Hex Quality", (1.0, 1.0, 1.0, 1.0), COLOR_ATTRIBUTE))
+    return mesh
+
+
+def _isoline_curves(name, vertices, hexes, radius):
+    """Curves data with one two-point curve per unique hex edge (set in bulk, no loop per edge)."""
+    edges = np.unique(np.sort(hexes[:, HEX_EDGES].reshape(-1, 2), axis=1), axis=0)
+    curves = bpy.data.hair_curves.new(name)
+    if len(edges):
+        curves.add_curves([2] * len(edges))
+        curves.position_data.foreach_set("vector", vertices[edges].astype(np.float32).ravel())
+        width = curves.attributes.get("radius") or curves.attributes.new("radius", 'FLOAT', 'POINT')
+        width.data.foreach_set("value", np.full(2 * len(edges), radius, dtype=np.float32))
+    return curves, len(edges)
+
+
+def build_hex_objects(source, hex_result, *, shrink=DEFAULT_SHRINK):
+    """Replace source's hex objects by ones built from a hex result. -> (cells, iso-lines)
+
+    hex_result: dict or object with vertices (n,3), hexes (k,8) VTK order, scaled_jacobian
+    (k,8) and report (dict). ``shrink`` in (0, 1] scales each cell about its centre so the
+    interior can be seen. Needs source's frame field result (the collection they join).
+    """
+    if not 0 < shrink <= 1:
+        raise ValueError(f"shrink must be in (0, 1], got {shrink}")
+    get = hex_result.get if isinstance(hex_result, dict) else lambda key: getattr(hex_result, key)
+    field = results.field_object(source)
+    if field is None:
+        raise ValueError(f"'{source.name}' has no frame field result")
+    vertices = np.asarray(get("vertices"), dtype=np.float64).reshape(-1, 3)
+    hexes = np.asarray(get("hexes"), dtype=np.int64).reshape(-1, 8)
+    sj_min = np.asarray(get("scaled_jacobian"), dtype=np.float64).reshape(-1, 8).min(axis=1)
+    report = get("report") or {}
+    clear_hex_objects(source)
+    coll = results.find_results(source)
+    diagonal = float(np.linalg.norm(np.ptp(vertices, axis=0))) if len(vertices) else 1.0
+
+    cells = bpy.data.objects.new(f"FrameField Hexes {source.name}",
+                                 _hex_cells_mesh(f"FrameField Hexes {source.name}", vertices, hexes, sj_min, shrink))
+    cells["hex_vertices"] = vertices.ravel()
+    cells["hex_cells"] = hexes.astype(np.int32).ravel()
+    cells["hex_min_scaled_jacobian"] = sj_min
+    cells["hex_count"] = int(len(hexes))
+    cells["min_scaled_jacobian"] = float(sj_min.min()) if len(hexes) else 0.0
+    cells["mean_scaled_jacobian"] = float(sj_min.mean()) if len(hexes) else 0.0
+    cells["hex_size"] = float(report.get("hex_size", 0.0))
+    cells["skipped_cells"] = int(sum((report.get("extraction", {}).get("skipped_cells") or {}).values()))
+    cells["flipped_tets"] = int(report.get("rounding", {}).get("flipped_tets", 0))
+    cells.color = (1.0, 1.0, 1.0, 1.0)
+
+    line_data, n_edges = _isoline_curves(f"FrameField Iso-lines {source.name}", vertices, hexes,
+                                         0.0015 * diagonal)
+    line_data.materials.append(glyph_nodes.material("FrameField Iso-lines", ISOLINE_COLOR))
+    lines = bpy.data.objects.new(f"FrameField Iso-lines {source.name}", line_data)
+    lines["edge_count"] = int(n_edges)
+    for obj, role in ((cells, "hex_mesh"), (lines, "hex_isolines")):
+        coll.objects.link(obj)
+        obj.parent = source
+        obj.matrix_parent_inverse = field.matrix_parent_inverse.copy()  # same world frame as the field
+        results._tag(obj, source, role)
+    return cells, lines
+
+
+def hex_summary(obj):
+    """One line: hex count, min/mean scaled Jacobian, skipped cells, flipped tets."""
+    return (f"{obj['hex_count']} hexes (size {obj['hex_size']:.4g}), scaled Jacobian min "
+            f"{obj['min_scaled_jacobian']:.3f} mean {obj['mean_scaled_jacobian']:.3f}, "
+            f"{obj['skipped_cells']} skipped cells, {obj['flipped_tets']} flipped tets")

@@ -1,0 +1,95 @@
+"""Deterministic tet meshes of compact volumes, for benchmarks and tests (no mesher involved).
+
+fTetWild gives different tets on every run, so a scaling measurement on its meshes mixes mesh
+noise into the timings. :func:`ball_mesh` instead maps a structured cube mesh onto the ball: the
+same arguments give the same mesh on every machine.
+"""
+
+import numpy as np
+
+from ..core.validation import as_float_array
+from .tetmesh import TetMesh
+
+__all__ = ["ball_mesh", "ball_divisions_for", "dihedral_angles"]
+
+#: the 6 monotone corner paths 000 -> 111 of a cube cell (the Kuhn tets around its diagonal)
+_KUHN_PERMUTATIONS = ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0))
+
+
+def ball_mesh(divisions, radius=1.0, center=(0.0, 0.0, 0.0)):
+    """Tet mesh of a ball: ``divisions``^3 cube cells of [-1, 1]^3, Kuhn tets, mapped onto the ball.
+
+    Every cell is cut into the 6 tets around the diagonal that points away from the cube's centre
+    (the Kuhn split mirrored in the three coordinate planes, still conforming), so each of the 8
+    cube corners is shared by 6 tets and none flattens when the corners move onto the sphere.
+    A vertex x of the cube moves to ``x (|x|_inf / |x|_2)^(|x|_inf)``: the identity near the centre,
+    the radial projection of the cube's surface onto the unit sphere at the boundary.
+
+    Parameters
+    ----------
+    divisions : even int >= 2, cells per cube edge: ``(divisions + 1)^3`` vertices,
+        ``6 divisions^3`` tets.
+    radius, center : the ball.
+
+    Returns a :class:`TetMesh`.
+    """
+    k = int(divisions)
+    if k != divisions or k < 2 or k % 2:
+        raise ValueError(f"divisions must be an even integer >= 2, got {divisions}")
+    if not (np.isfinite(radius) and radius > 0):
+        raise ValueError(f"radius must be a positive number, got {radius}")
+    center = as_float_array(center, "center", (3,))
+    grid = np.stack(np.meshgrid(*(np.arange(k + 1),) * 3, indexing="ij"), -1).reshape(-1, 3)
+    cube = grid * (2.0 / k) - 1.0
+    cells = np.stack(np.meshgrid(*(np.arange(k),) * 3, indexing="ij"), -1).reshape(-1, 3)
+    strides = np.array([(k + 1) ** 2, k + 1, 1])
+    outward = np.where(cells >= k // 2, 1, -1)  # per axis: direction away from the centre
+    start = cells + (outward < 0)  # the cell corner nearest the centre
+    tets = []
+    for perm in _KUHN_PERMUTATIONS:
+        path = np.vstack([np.zeros(3, np.int64), np.eye(3, dtype=np.int64)[list(perm)]]).cumsum(axis=0)
+        tets.append((start[:, None, :] + path[None] * outward[:, None, :]) @ strides)
+    tets = np.concatenate(tets)
+    inf_norm = np.abs(cube).max(axis=1)
+    two_norm = np.linalg.norm(cube, axis=1)
+    scale = np.ones(len(cube))
+    nonzero = two_norm > 0
+    scale[nonzero] = (inf_norm[nonzero] / two_norm[nonzero]) ** inf_norm[nonzero]
+    vertices = center + float(radius) * cube * scale[:, None]
+    orientation = _orientations(cube, tets)
+    if np.any(_orientations(vertices, tets) != orientation):
+        raise AssertionError("the ball map inverted a tet")  # cannot happen for any divisions
+    negative = orientation < 0
+    tets[negative] = tets[negative][:, [0, 1, 3, 2]]
+    return TetMesh.from_arrays(vertices, tets)
+
+
+def _orientations(vertices, tets):
+    e = vertices[tets[:, 1:]] - vertices[tets[:, :1]]
+    return np.sign(np.linalg.det(e))
+
+
+def ball_divisions_for(n_vertices):
+    """The even ``divisions`` whose :func:`ball_mesh` has the vertex count nearest ``n_vertices``."""
+    if not n_vertices >= 1:
+        raise ValueError(f"n_vertices must be positive, got {n_vertices}")
+    k = 2 * int(round((float(n_vertices) ** (1.0 / 3.0) - 1.0) / 2.0))
+    return min((d for d in (k - 2, k, k + 2) if d >= 2), key=lambda d: abs((d + 1) ** 3 - n_vertices))
+
+
+def dihedral_angles(mesh):
+    """(m, 6) interior dihedral angles (degrees) of every tet at its 6 edges."""
+    p = mesh.vertices[mesh.tets]  # (m, 4, 3)
+    # face i is opposite vertex i; its inward normal points to vertex i
+    faces = ((1, 2, 3), (0, 2, 3), (0, 1, 3), (0, 1, 2))
+    normals = []
+    for i, (a, b, c) in enumerate(faces):
+        n = np.cross(p[:, b] - p[:, a], p[:, c] - p[:, a])
+        n *= np.sign(np.einsum("md,md->m", n, p[:, i] - p[:, a]))[:, None]
+        normals.append(n / np.linalg.norm(n, axis=1, keepdims=True))
+    angles = []
+    # the edge shared by faces i and j is opposite the edge (i, j)
+    for i, j in ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)):
+        cos = -np.einsum("md,md->m", normals[i], normals[j])
+        angles.append(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+    return np.column_stack(angles)

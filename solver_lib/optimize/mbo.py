@@ -1,0 +1,304 @@
+"""MBO, modified MBO and hybrid MBO for frame fields (paper §6, Algorithm 1).
+
+One iteration: implicit diffusion ``(M + tau_k L) q_k = M q_{k-1}`` with each constrained vertex kept
+in its aligned affine span ``q_j = offset_j + basis_j s_j`` (see ``FieldProblem``), then projection
+of every vertex (interior onto the variety, constrained ones onto the aligned variety).
+
+The diffusion is the Galerkin (variational) version on the affine space: with ``q = A x + c``
+(unknowns x = interior coefficients and boundary coordinates s), it solves
+``A^T K A x = A^T (M q_{k-1} - K c)``, K = (M + tau L) acting on every channel. Interior channels
+only couple through K, boundary rows couple channels through ``basis_j``.
+
+Solvers:
+
+* ``"iterative"`` (default): preconditioned CG on the whole system (interior and boundary
+  unknowns together), warm-started from the previous field. ``A`` has orthonormal columns, so the
+  preconditioners are scalar ones lifted through it, ``A^T B A`` with B acting on every channel of
+  an (n, d) block: Jacobi (``B = diag(K)^-1``, exact on the diagonal of ``A^T K A``; the default)
+  or the multigrid V-cycle of ``M + tau L`` (``linear_solvers``), whose hierarchy is built once per
+  problem and reused for every tau. The tolerance is relative to the warm start's
+  residual, i.e. to the size of the update.
+* ``"direct"``: the exact reference: the interior eliminated by a sparse LU of the scalar block
+  K_II, CG on the boundary Schur complement to rounding (``_SchurSolver``). The LU's fill grows
+  much faster than n on compact meshes and must be redone for every tau.
+
+Schedules: ``tau_0 = mult / lambda_1``; MBO keeps ``tau_0`` (mult 1); mMBO uses
+``tau_1 = tau_0`` and ``tau_k = tau_0 / (k - 1)^3`` for k >= 2 (mult 50).
+"""
+
+import time
+from functools import cached_property
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from ..core.validation import check_choice
+from .problem import OptimizationResult
+from ..core.linear_solvers import pcg
+
+__all__ = ["run_mbo", "DiffusionStep", "tau_schedule", "VARIANTS", "DEFAULT_TAU_MULT", "LINEAR_SOLVERS",
+           "PRECONDITIONERS"]
+
+VARIANTS = ("mbo", "mmbo", "hybrid")
+DEFAULT_TAU_MULT = {"mbo": 1.0, "mmbo": 50.0, "hybrid": 1.0}
+DEFAULT_SCHEDULE = {"mbo": "constant", "mmbo": "decreasing", "hybrid": "constant"}
+LINEAR_SOLVERS = ("iterative", "direct")
+PRECONDITIONERS = ("jacobi", "amg")
+#: relative CG tolerance (on the update) of the iterative diffusion solve: one step needs far less,
+#: but which local minimum mMBO reaches depends on the errors of all its steps
+DEFAULT_CG_RTOL = 1e-7
+MAX_CG_ITERATIONS = 2000
+#: CG tolerance of the direct solver's boundary Schur complement (exact to rounding)
+SCHUR_RTOL = 1e-12
+
+
+def tau_schedule(k, tau_0, schedule):
+    """Time step of iteration k >= 1: constant ``tau_0``, or ``tau_0 / max(k - 1, 1)^3`` (decreasing)."""
+    if schedule == "constant":
+        return tau_0
+    return tau_0 / float(max(k - 1, 1)) ** 3
+
+
+class DiffusionStep:
+    """The constrained implicit diffusion solve for one time step ``tau``.
+
+    ``solve(q_prev, method="iterative"|"direct")`` returns ``(q (n, d), info dict)``.
+
+    Parameters
+    ----------
+    problem : FieldProblem (its ``pencil`` carries the operators and the multigrid hierarchy).
+    tau : positive time step.
+    preconditioner : "jacobi" (default) or "amg" (the V-cycle of ``M + tau L`` lifted through the
+        constraints: fewer iterations on compact meshes at large tau, but each costs ~2.5 Jacobi
+        iterations and the lift mismatches the constrained boundary rows, so on meshes with many
+        constrained vertices it needs more iterations than Jacobi; Jacobi was faster at every
+        measured tau and mesh).
+    """
+
+    def __init__(self, problem, tau, *, preconditioner="jacobi"):
+        if not (np.isfinite(tau) and tau > 0):
+            raise ValueError(f"tau must be a positive number, got {tau}")
+        check_choice(preconditioner, "preconditioner", PRECONDITIONERS)
+        self.problem = problem
+        self.tau = float(tau)
+        self.pencil = problem.pencil
+        self.preconditioner = preconditioner
+        self.K = self.pencil.matrix(self.tau)
+
+    # -- packed vectors [x_interior.ravel(), s.ravel()]; (n, d) blocks in problem.vertex_order
+    def _lift(self, v):
+        """Linear part A v of the parametrization: packed vector -> (n, d) in vertex order."""
+        p = self.problem
+        n_i = p.n_interior * p.dim
+        s = v[n_i:].reshape(p.n_boundary, p.reduced_dim, 1)
+        return np.concatenate([v[:n_i].reshape(p.n_interior, p.dim), (p.boundary_basis @ s)[:, :, 0]])
+
+    def _restrict(self, r):
+        """A^T r: (n, d) in vertex order -> packed vector."""
+        p = self.problem
+        return np.concatenate([r[:p.n_interior].ravel(), (r[p.n_interior:, None, :] @ p.boundary_basis).ravel()])
+
+    def _pack(self, q):
+        xi, s = self.problem.unknowns_from_coeffs(q)
+        return np.concatenate([xi.ravel(), s.ravel()])
+
+    def _unpermute(self, q_ordered):
+        q = np.empty_like(q_ordered)
+        q[self.problem.vertex_order] = q_ordered
+        return q
+
+    def _rhs(self, q_prev):
+        """A^T (M q_prev - K c) and the offset c (both in vertex order)."""
+        p = self.problem
+        c = np.zeros((p.n_vertices, p.dim))
+        c[p.n_interior:] = p.boundary_offset
+        return self._restrict(self.pencil.M @ q_prev[p.vertex_order] - self.K @ c), c
+
+    def apply(self, v):
+        """The eliminated operator A^T K A on a packed vector."""
+        return self._restrict(self.K @ self._lift(v))
+
+    # -- preconditioners A^T B A
+    @cached_property
+    def _jacobi(self):
+        """diag(A^T K A): K_ii on every interior channel, K_jj on each (orthonormal) boundary coordinate."""
+        p = self.problem
+        diag = self.K.diagonal()
+        return 1.0 / np.concatenate([np.repeat(diag[:p.n_interior], p.dim),
+                                     np.repeat(diag[p.n_interior:], p.reduced_dim)])
+
+    @cached_property
+    def _vcycle(self):
+        return self.pencil.vcycle(self.tau)
+
+    def precondition(self, r):
+        """The preconditioner of this step applied to a packed residual."""
+        if self.preconditioner == "jacobi":
+            return self._jacobi * r
+        return self._restrict(self._vcycle(self._lift(r)))
+
+    @cached_property
+    def _direct(self):
+        return _SchurSolver(self.K, self.problem)
+
+    def solve(self, q_prev, *, method="iterative", rtol=DEFAULT_CG_RTOL, max_iterations=MAX_CG_ITERATIONS,
+              x0=None):
+        """Diffuse ``q_prev`` (n, d) by one step; returns ``(q (n, d), info)``.
+
+        ``x0`` (n, d) is the iterative solver's start (default ``q_prev``, its aligned part);
+        ``rtol`` and ``max_iterations`` are CG's (see ``linear_solvers.pcg``). ``info`` has
+        ``cg_iterations``, ``cg_converged`` and ``preconditioner``.
+        """
+        check_choice(method, "linear solver", LINEAR_SOLVERS)
+        b, c = self._rhs(q_prev)
+        if method == "direct":
+            x, iterations = self._direct.solve(b)
+            return self._unpermute(self._lift(x) + c), {
+                "cg_iterations": iterations, "cg_converged": True, "preconditioner": None}
+        start = self._pack(q_prev if x0 is None else x0)
+        x, iterations, converged = pcg(self.apply, self.precondition, b, start, rtol=rtol,
+                                       max_iterations=max_iterations)
+        return self._unpermute(self._lift(x) + c), {"cg_iterations": iterations, "cg_converged": converged,
+                                                    "preconditioner": self.preconditioner}
+
+
+class _SchurSolver:
+    """Exact solve of ``A^T K A x = b``: the interior is eliminated by one sparse LU of the scalar
+    block K_II (shared by the d channels), the boundary Schur complement
+    ``U^T (K_BB - K_BI K_II^-1 K_IB) U`` is solved by CG to ``SCHUR_RTOL``, preconditioned by the
+    sparse LU of ``U^T K_BB U``. The LU fill grows much faster than n on compact meshes: a
+    reference, not the default."""
+
+    def __init__(self, K, problem):
+        self.problem = problem
+        n_i = problem.n_interior
+        self.K_II = K[:n_i, :n_i].tocsc()
+        self.K_IB = K[:n_i, n_i:].tocsr()
+        self.K_BI = self.K_IB.T.tocsr()
+        self.K_BB = K[n_i:, n_i:].tocsr()
+        self.lu_II = _splu(self.K_II) if n_i else None
+        self.lu_B = _splu(_boundary_block_matrix(self.K_BB, problem.boundary_basis)) if problem.n_boundary else None
+
+    def _solve_II(self, r):
+        if self.lu_II is None:
+            return r
+        r = r.reshape(len(r), -1)
+        return np.column_stack([self.lu_II.solve(np.ascontiguousarray(r[:, c])) for c in range(r.shape[1])])
+
+    def _schur_apply(self, s_flat):
+        p = self.problem
+        U = p.boundary_basis
+        qb = (U @ s_flat.reshape(p.n_boundary, p.reduced_dim, 1))[:, :, 0]
+        r = self.K_BB @ qb
+        if p.n_interior:
+            r = r - self.K_BI @ self._solve_II(self.K_IB @ qb)
+        return (r[:, None, :] @ U).ravel()
+
+    def solve(self, b):
+        """Packed right-hand side -> (packed solution, CG iterations)."""
+        p = self.problem
+        n_i = p.n_interior * p.dim
+        g_i = b[:n_i].reshape(p.n_interior, p.dim)
+        if p.n_boundary == 0:
+            return self._solve_II(g_i).ravel(), 0
+        rhs = b[n_i:]
+        if p.n_interior:
+            rhs = rhs - ((self.K_BI @ self._solve_II(g_i))[:, None, :] @ p.boundary_basis).ravel()
+        s, iterations, _ = pcg(self._schur_apply, self.lu_B.solve, rhs, np.zeros_like(rhs), rtol=SCHUR_RTOL,
+                               max_iterations=MAX_CG_ITERATIONS)
+        qb = (p.boundary_basis @ s.reshape(p.n_boundary, p.reduced_dim, 1))[:, :, 0]
+        x_i = self._solve_II(g_i - self.K_IB @ qb) if p.n_interior else np.zeros((0, p.dim))
+        return np.concatenate([x_i.ravel(), s]), iterations
+
+
+def _splu(K):
+    return spla.splu(sp.csc_matrix(K), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                     options={"SymmetricMode": True})
+
+
+def _boundary_block_matrix(A_BB, basis):
+    """``U^T (A_BB x I_d) U`` as a sparse (b k, b k) matrix of k x k blocks ``A_jl U_j^T U_l``."""
+    A_BB = sp.coo_matrix(A_BB)
+    b, _, k = basis.shape
+    blocks = A_BB.data[:, None, None] * np.einsum("edk,edl->ekl", basis[A_BB.row], basis[A_BB.col])
+    rows = (A_BB.row[:, None, None] * k + np.arange(k)[None, :, None]).repeat(k, axis=2)
+    cols = (A_BB.col[:, None, None] * k + np.arange(k)[None, None, :]).repeat(k, axis=1)
+    return sp.coo_matrix((blocks.ravel(), (rows.ravel(), cols.ravel())), shape=(b * k,) * 2).tocsr()
+
+
+def run_mbo(problem, q_init, *, variant="mmbo", tau_mult=None, max_iterations=200, tol=1e-5,
+            schedule=None, linear_solver="iterative", preconditioner="jacobi", projection=None, progress=None,
+            callback=None, min_iterations=None, cg_rtol=DEFAULT_CG_RTOL):
+    """Run MBO / mMBO / hybrid MBO from ``q_init`` (n, d).
+
+    Parameters
+    ----------
+    variant : "mbo" (constant tau, mult 1), "mmbo" (tau_0/(k-1)^3, mult 50) or "hybrid" (MBO with
+        Ray et al.'s approximate projection, constant tau).
+    tau_mult : multiple of 1/lambda_1 for tau_0 (default per variant).
+    schedule : "constant" | "decreasing" to override the variant's schedule.
+    tol : stop when the relative energy change or the relative M-norm change of q drops below it.
+    min_iterations : the stopping test starts at this iteration (default 10 for the decreasing
+        schedule, whose first steps with huge tau repeat nearly the same field, else 1).
+    linear_solver : "iterative" (PCG, warm-started) or "direct" (coupled sparse LU, exact reference).
+    preconditioner : the iterative solver's, "jacobi" or "amg" (``DiffusionStep``).
+    cg_rtol : CG stops when its residual is this fraction of the warm start's (the update's).
+    projection : interior projection method (default "ray" for hybrid, else "fast").
+    progress : ``progress(stage, iteration, energy, tau)`` once per iteration (stage = variant).
+    callback : ``callback(iteration, q)`` with the projected field after each iteration.
+
+    Returns an :class:`OptimizationResult`; ``history[0]`` is the initial field (iteration 0); entries
+    also hold ``alignment_residual`` (max distance of constrained vertices from the aligned variety)
+    and ``cg_iterations``.
+    """
+    check_choice(variant, "MBO variant", VARIANTS)
+    schedule = DEFAULT_SCHEDULE[variant] if schedule is None else check_choice(schedule, "schedule", ("constant", "decreasing"))
+    projection = ("ray" if variant == "hybrid" else "fast") if projection is None else projection
+    check_choice(linear_solver, "linear solver", LINEAR_SOLVERS)
+    check_choice(preconditioner, "preconditioner", PRECONDITIONERS)
+    mult = DEFAULT_TAU_MULT[variant] if tau_mult is None else float(tau_mult)
+    if not (np.isfinite(mult) and mult > 0):
+        raise ValueError(f"tau_mult must be positive, got {tau_mult}")
+    if int(max_iterations) < 0:
+        raise ValueError(f"max_iterations must be >= 0, got {max_iterations}")
+    if not tol >= 0:
+        raise ValueError(f"tol must be >= 0, got {tol}")
+    if not (0 < cg_rtol < 1):
+        raise ValueError(f"cg_rtol must be in (0, 1), got {cg_rtol}")
+    q = problem.check_coeffs(q_init, "q_init").copy()
+    if min_iterations is None:
+        min_iterations = 10 if schedule == "decreasing" else 1
+
+    start = time.perf_counter()
+    tau_0 = mult / problem.lambda_1
+    energy = problem.energy(q)
+    history = [{"iteration": 0, "energy": energy, "grad_norm": None, "tau": None,
+                "seconds": time.perf_counter() - start,
+                "alignment_residual": problem.alignment_residual(q), "cg_iterations": 0}]
+    step = None
+    converged = False
+    for k in range(1, int(max_iterations) + 1):
+        tau = tau_schedule(k, tau_0, schedule)
+        if step is None or step.tau != tau:
+            step = DiffusionStep(problem, tau, preconditioner=preconditioner)
+        y, info = step.solve(q, method=linear_solver, rtol=cg_rtol)
+        q_new = problem.project(y, method=projection)
+        energy_new = problem.energy(q_new)
+        change = problem.m_norm(q_new - q) / max(problem.m_norm(q_new), 1e-300)
+        rel_energy = abs(energy_new - energy) / max(abs(energy), 1e-300)
+        q, energy = q_new, energy_new
+        history.append({"iteration": k, "energy": energy, "grad_norm": None, "tau": tau,
+                        "seconds": time.perf_counter() - start,
+                        "alignment_residual": problem.alignment_residual(q),
+                        "cg_iterations": info["cg_iterations"], "preconditioner": info["preconditioner"],
+                        "relative_change": change})
+        if progress is not None:
+            progress(variant, k, energy, tau)
+        if callback is not None:
+            callback(k, q)
+        if k >= min_iterations and (rel_energy < tol or change < tol):
+            converged = True
+            break
+    return OptimizationResult(q, history, stage=variant, converged=converged,
+                              info={"tau_0": tau_0, "projection": projection, "schedule": schedule})

@@ -1,0 +1,195 @@
+"""The odeco variety: quartics sum_k lam_k (r_k . x)^4 with orthonormal axes r_k (paper §3.2, §5.1).
+
+Conventions
+-----------
+* Coefficients are (N, 15) vectors [band0, band2, band4] (see ``spherical_harmonics``), scaled so
+  that weights lam = (1, 1, 1) give band-4 part exactly the octahedral ``rho(R) q0`` and
+  band 2 zero. The variety is a cone (homogeneous in lam).
+* A frame is (R, lam): R (N, 3, 3) with the axes as columns, lam (N, 3) the axis weights; the
+  reported per-axis scales of a frame are lam.
+* Boundary alignment (eq. 13): frames with the axis n of weight 1 are rho(r_n)(Q_Z + B_Z s),
+  s in R^5 the coefficients of a binary odeco quartic in the plane normal to n.
+"""
+
+import functools
+
+import numpy as np
+
+from ..core import spherical_harmonics as sh
+from ..core.quartic_tensor import decompose_odeco
+from ..core.validation import as_float_array
+from ..core.rotations import check_rotations, rotation_about_z, rotations_z_to
+from .base import Variety
+from .octahedral import BAND4_SCALE, expm_generator_action
+
+__all__ = [
+    "AXIS_COEFFS", "coeffs_from_frames", "frames_from_coeffs", "exp_map", "tangent_vectors",
+    "Q_Z", "B_Z", "aligned_coeffs", "is_aligned", "project", "project_aligned", "anisotropy",
+]
+
+
+@functools.lru_cache(maxsize=None)
+def _axis_coeffs():
+    cols = []
+    for k in range(3):
+        c = sh.quartic_coefficients(lambda p, k=k: p[:, k] ** 4)
+        c[np.abs(c) < 1e-12] = 0.0
+        cols.append(c / BAND4_SCALE)
+    out = np.stack(cols, axis=1)
+    out.setflags(write=False)
+    return out
+
+
+#: (15, 3): column k holds the coefficients of x_k^4 (odeco scaling)
+AXIS_COEFFS = _axis_coeffs()
+
+
+def coeffs_from_frames(R, weights=None):
+    """Frames (R (N, 3, 3), weights (N, 3), default ones) -> odeco coefficients (N, 15)."""
+    R = check_rotations(R, "R")
+    if weights is None:
+        weights = np.ones(R.shape[:-2] + (3,))
+    weights = as_float_array(weights, "weights", (3,))
+    if weights.shape[:-1] != R.shape[:-2]:
+        raise ValueError(f"weights shape {weights.shape} does not match rotations shape {R.shape}")
+    return np.einsum("...ij,...j->...i", sh.wigner_odeco(R), weights @ AXIS_COEFFS.T)
+
+
+def frames_from_coeffs(q):
+    """Odeco coefficients (N, 15) -> (rotations (N, 3, 3) det +1, weights (N, 3)).
+
+    Exact on the whole variety (through the fourth-order tensor); project points off it first.
+    """
+    q = as_float_array(q, "q", (15,))
+    single = q.ndim == 1
+    c = np.atleast_2d(q).reshape(-1, 15) * BAND4_SCALE  # back to the actual polynomial
+    R, lam = decompose_odeco(c)
+    if single:
+        return R[0], lam[0]
+    return R, lam
+
+
+def exp_map(q, w):
+    """Rotate odeco frames q (N, 15) by exp_so3(w), w (N, 3) (closed form, as eqs. 8-9)."""
+    q = as_float_array(q, "q", (15,))
+    w = as_float_array(w, "w", (3,))
+    return expm_generator_action(np.atleast_2d(w), np.atleast_2d(q), sh.generators_odeco()).reshape(q.shape)
+
+
+def tangent_vectors(q):
+    """Rotational tangent directions G_k q: (N, 15) -> (N, 15, 3)."""
+    return np.einsum("kij,nj->nik", sh.generators_odeco(), np.asarray(q, dtype=np.float64))
+
+
+@functools.lru_cache(maxsize=None)
+def _aligned_basis():
+    q_z = AXIS_COEFFS[:, 2].copy()
+    # binary quartics in (x, y): the span of the odeco frames with the third axis weight 0
+    rng = np.random.default_rng(5)
+    samples = coeffs_from_frames(rotation_about_z(rng.uniform(0, 2 * np.pi, 40)),
+                                 np.column_stack([rng.standard_normal((40, 2)), np.zeros(40)]))
+    U, S, _ = np.linalg.svd(samples.T, full_matrices=False)
+    B_z = U[:, :5]
+    # deterministic signs so the basis is reproducible
+    B_z *= np.sign(B_z[np.argmax(np.abs(B_z), axis=0), np.arange(5)])
+    return q_z, B_z
+
+
+#: odeco frames with axis e_z of weight 1 are Q_Z + B_Z s with s (5,) a binary odeco quartic
+Q_Z, B_Z = _aligned_basis()
+
+
+def aligned_coeffs(normals, angles, weights):
+    """Frames with the axis ``normals`` (N, 3) of weight 1; the other two axes turned by ``angles``
+    (N,) about it (from the image of e_x, e_y under r_n) with ``weights`` (N, 2)."""
+    normals = as_float_array(normals, "normals", (3,))
+    weights = as_float_array(weights, "weights", (2,))
+    r_n = rotations_z_to(normals)
+    R = r_n @ rotation_about_z(np.asarray(angles, dtype=np.float64))
+    lam = np.column_stack([weights, np.ones(len(weights))])
+    return coeffs_from_frames(R, lam)
+
+
+def reduced_coordinates(q, normals):
+    """(q (N, 15), normals (N, 3)) -> (s (N, 5), residual (N,)) with q = rho(r_n)(Q_Z + B_Z s) + residual."""
+    local = np.einsum("nji,nj->ni", sh.wigner_odeco(rotations_z_to(normals)), q)
+    s = (local - Q_Z) @ B_Z
+    residual = np.linalg.norm(local - Q_Z - s @ B_Z.T, axis=1)
+    return s, residual
+
+
+def is_aligned(q, normals, tol=1e-8):
+    """Whether each odeco frame has the axis ``normals`` with weight 1 (affine part only, eq. 13)."""
+    _, residual = reduced_coordinates(q, normals)
+    return residual <= tol
+
+
+def anisotropy(q):
+    """Norm of the band-2 part of odeco coefficients (N, 15) -> (N,): zero exactly for cubes."""
+    q = as_float_array(q, "q", (15,))
+    return np.linalg.norm(q[..., sh.ODECO_SLICES[2]], axis=-1)
+
+
+def project(y, method="fast", **options):
+    """Nearest odeco frame to each y (N, 15). method: "fast" (default), "sdp" or "ray"."""
+    from ..projection import api as projection
+
+    return projection.project("odeco", y, method=method, **options)
+
+
+def project_aligned(y, normals, method="fast", **options):
+    """Nearest odeco frame with the axis ``normals`` of weight 1 to each y (N, 15)."""
+    from ..projection import api as projection
+
+    return projection.project_aligned("odeco", y, normals, method=method, **options)
+
+
+class OdecoVariety(Variety):
+    """Odeco frames: three orthogonal axes with weights, in band-2 and band-4 coefficients
+    (d = 15). The aligned set at a normal is affine (eq. 13): the normal's axis has weight 1."""
+
+    name = "odeco"
+    dim = 15
+    reduced_dim = 5
+    has_weights = True
+    supports_ray_baseline = False
+
+    @property
+    def canonical(self):
+        return coeffs_from_frames(np.eye(3)[None], np.ones((1, 3)))[0]
+
+    @property
+    def aligned_offset(self):
+        return Q_Z
+
+    @property
+    def aligned_basis(self):
+        return B_Z
+
+    def wigner(self, rotations):
+        return sh.wigner_odeco(rotations)
+
+    def frames(self, q):
+        return frames_from_coeffs(q)
+
+    def coeffs_from_frames(self, rotations, weights=None):
+        rotations = np.asarray(rotations, dtype=np.float64)
+        if weights is None:
+            weights = np.ones(rotations.shape[:-1])
+        return coeffs_from_frames(rotations, weights)
+
+    def aligned_coeffs(self, normals, angles):
+        return aligned_coeffs(normals, angles, np.ones((len(np.atleast_1d(angles)), 2)))
+
+    def alignment_residuals(self, q, normals, *, normal_wigner=None):
+        if normal_wigner is None:
+            return reduced_coordinates(q, normals)[1]
+        local = np.einsum("nji,nj->ni", normal_wigner, q)
+        s = (local - Q_Z) @ B_Z
+        return np.linalg.norm(local - Q_Z - s @ B_Z.T, axis=1)
+
+    def exp_map(self, q, w):
+        return exp_map(q, w)
+
+
+ODECO = OdecoVariety()
