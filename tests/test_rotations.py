@@ -49,3 +49,17 @@ def test_check_rotations_errors():
         rot.check_rotations(np.eye(2))
     with pytest.raises(ValueError, match="NaN"):
         rot.check_rotations(np.full((3, 3), np.nan))
+
+
+@pytest.mark.parametrize("gap", [5e-5, 1e-6, 1e-8, 1e-10, 1e-12, 1e-14, 0.0])
+def test_rotations_z_to_stays_orthonormal_next_to_minus_z(gap):
+    """Normals with 1 + n_z = gap: R is a rotation to round-off and takes e_z exactly onto n."""
+    rng = np.random.default_rng(3)
+    t = rng.standard_normal((40, 2))
+    t *= np.sqrt(2 * gap) / np.linalg.norm(t, axis=1, keepdims=True)
+    n = np.column_stack([t, -np.ones(40)])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    R = rot.rotations_z_to(n)
+    np.testing.assert_allclose(R.transpose(0, 2, 1) @ R, np.broadcast_to(np.eye(3), R.shape), atol=1e-14)
+    np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-14)
+    np.testing.assert_allclose(R[:, :, 2], n, atol=1e-15)

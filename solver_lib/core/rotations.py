@@ -174,6 +174,10 @@ def rotation_about_z(angle):
     return R
 
 
+#: below 1 + c = NEAR_ANTIPODE, rotations_z_to switches to the formula that stays orthonormal at -z
+NEAR_ANTIPODE = 1e-4
+
+
 def rotations_z_to(n):
     """Rotations r_n with r_n @ e_z = n for unit vectors n (..., 3): the minimal rotation.
 
@@ -185,9 +189,14 @@ def rotations_z_to(n):
     v = np.cross(z, n)
     c = n[..., 2]
     K = hat(v)
-    denom = np.where(c > -1 + 1e-12, 1.0 + c, 1.0)
+    # K^2 / (1 + c) loses eps / (1 + c) near -z; there (1 - c) / |v|^2, equal in exact arithmetic,
+    # keeps R orthonormal because K^2 / |v|^2 is formed from v itself.
+    v2 = np.sum(v * v, axis=-1)
+    near_antipode = c < -1 + NEAR_ANTIPODE
+    denom = np.where(near_antipode, np.where(v2 > 0, v2, 1.0) / (1.0 - c), 1.0 + c)
     R = np.eye(3) + K + (K @ K) / denom[..., None, None]
-    flip = c <= -1 + 1e-12
+    flip = v2 == 0.0
+    flip &= c < 0
     if np.any(flip):
         R[flip] = np.diag([1.0, -1.0, -1.0])
     return R
