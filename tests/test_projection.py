@@ -9,14 +9,16 @@ import warnings
 import numpy as np
 import pytest
 
+from solver_lib import projection
+from solver_lib.varieties import OCTAHEDRAL, ODECO, as_variety
 from solver_lib.varieties import octahedral as oc
 from solver_lib.varieties import odeco as od
-from solver_lib.projection import api as projection, fast as projection_fast, ray as projection_ray
+from solver_lib.projection import aligned, newton, objective, retractions, search, seeds
+from solver_lib.projection import ray as projection_ray
 from solver_lib.varieties import quadrics
 from solver_lib.core import spherical_harmonics as sh
 from solver_lib.core.rotations import cube_group, exp_so3, random_rotations
 
-MODULES = {"octahedral": oc, "odeco": od}
 DIM = {"octahedral": 9, "odeco": 15}
 
 
@@ -28,9 +30,9 @@ def _residual(variety, q):
     """Max |quadric residual| of points q, relative to |q|^2 for the (conic) odeco variety."""
     if variety == "octahedral":
         x = np.column_stack([np.ones(len(q)), q])
-        return np.abs(quadrics.evaluate_quadrics(quadrics.octahedral_quadrics(), x)).max(axis=1)
+        return np.abs(quadrics.evaluate_quadrics(OCTAHEDRAL.quadrics, x)).max(axis=1)
     scale = np.maximum(np.sum(q * q, axis=1), 1e-300)
-    return np.abs(quadrics.evaluate_quadrics(quadrics.odeco_quadrics(), q)).max(axis=1) / scale
+    return np.abs(quadrics.evaluate_quadrics(ODECO.quadrics, q)).max(axis=1) / scale
 
 
 def positive_quartics(count, rng, terms=3):
@@ -57,12 +59,12 @@ def test_funk_hecke_frame_coefficients_match_the_frame_modules():
     rng = np.random.default_rng(0)
     R = random_rotations(50, rng)
     lam = rng.standard_normal((50, 3))
-    np.testing.assert_allclose(projection_fast.frame_coeffs(R), oc.coeffs_from_rotations(R), atol=1e-13)
-    np.testing.assert_allclose(projection_fast.frame_coeffs(R, lam), od.coeffs_from_frames(R, lam), atol=1e-13)
+    np.testing.assert_allclose(objective.frame_coeffs(R), oc.coeffs_from_rotations(R), atol=1e-13)
+    np.testing.assert_allclose(objective.frame_coeffs(R, lam), od.coeffs_from_frames(R, lam), atol=1e-13)
     # Gram matrix of the three axes is the same for every frame
     for Ri in R[:5]:
-        C = np.stack([projection_fast.frame_coeffs(Ri[None], np.eye(3)[k][None])[0] for k in range(3)], 1)
-        np.testing.assert_allclose(C.T @ C, projection_fast.ODECO_GRAM, atol=1e-13)
+        C = np.stack([objective.frame_coeffs(Ri[None], np.eye(3)[k][None])[0] for k in range(3)], 1)
+        np.testing.assert_allclose(C.T @ C, objective.ODECO_GRAM, atol=1e-13)
 
 
 @pytest.mark.parametrize("variety", ["octahedral", "odeco"])
@@ -71,13 +73,13 @@ def test_objective_value_gradient_hessian(variety):
     y = rng.standard_normal((6, DIM[variety]))
     y /= np.linalg.norm(y, axis=1, keepdims=True)
     R = random_rotations(6, rng)
-    F, g, H, b = projection_fast.objective(variety, y, R)
+    F, g, H, b = objective.objective(as_variety(variety), y, R)
     if variety == "octahedral":
         np.testing.assert_allclose(F, np.sum(oc.coeffs_from_rotations(R) * y, axis=1), atol=1e-13)
     else:
-        q = od.coeffs_from_frames(R, b @ np.linalg.inv(projection_fast.ODECO_GRAM))
+        q = od.coeffs_from_frames(R, b @ np.linalg.inv(objective.ODECO_GRAM))
         np.testing.assert_allclose(F, np.sum(y * y, 1) - np.sum((q - y) ** 2, 1), atol=1e-13)
-    f = lambda w: projection_fast.objective(variety, y, exp_so3(w) @ R)[0]  # noqa: E731
+    f = lambda w: objective.objective(as_variety(variety), y, exp_so3(w) @ R)[0]  # noqa: E731
     h = 1e-4
     E = np.eye(3) * h
     g_num = np.stack([(f(np.tile(E[k], (6, 1))) - f(np.tile(-E[k], (6, 1)))) / (2 * h) for k in range(3)], 1)
@@ -91,7 +93,7 @@ def test_objective_value_gradient_hessian(variety):
 
 
 def test_seed_rotations_are_distinct_modulo_the_cube_group():
-    S = projection_fast.seed_rotations(240)
+    S = seeds.seed_rotations(240)
     np.testing.assert_allclose(S[0], np.eye(3))
     q = oc.coeffs_from_rotations(S)
     d = np.linalg.norm(q[:, None] - q[None], axis=2) + 10 * np.eye(len(q))
@@ -109,7 +111,7 @@ def octahedral_sdp_case():
         0.2 * rng.standard_normal((6, 9)),  # near the origin
         oc.coeffs_from_rotations(random_rotations(6, rng)) + 0.3 * rng.standard_normal((6, 9)),  # near V
     ])
-    q, cert = oc.project(y, method="sdp", return_certificate=True)
+    q, cert = projection.project(OCTAHEDRAL, y, method="sdp", return_certificate=True)
     return y, q, cert
 
 
@@ -123,7 +125,7 @@ def test_octahedral_sdp_is_exact_on_the_variety_and_certified(octahedral_sdp_cas
 
 def test_octahedral_fast_matches_sdp(octahedral_sdp_case):
     y, q_sdp, _ = octahedral_sdp_case
-    q = oc.project(y)
+    q = projection.project(OCTAHEDRAL, y)
     gap = _dist(q, y) - _dist(q_sdp, y)
     assert gap.max() <= 1e-9
     assert gap.min() >= -1e-9  # the certified SDP frame is the global minimum
@@ -134,7 +136,7 @@ def test_octahedral_fast_matches_sdp(octahedral_sdp_case):
 def odeco_sdp_case():
     rng = np.random.default_rng(11)
     y = np.concatenate([rng.standard_normal((16, 15)), positive_quartics(10, rng)])
-    q, cert = od.project(y, method="sdp", return_certificate=True)
+    q, cert = projection.project(ODECO, y, method="sdp", return_certificate=True)
     return y, q, cert
 
 
@@ -142,7 +144,7 @@ def test_odeco_fast_matches_sdp(odeco_sdp_case):
     y, q_sdp, cert = odeco_sdp_case
     assert cert.exact.mean() > 0.9  # exactness is typical (paper: 60 of 10^5 Gaussian points fail)
     assert cert.exact[16:].all()  # positive quartics
-    q = od.project(y)
+    q = projection.project(ODECO, y)
     gap = _dist(q, y) - _dist(q_sdp, y)
     assert gap[cert.exact].max() <= 1e-9
     assert gap[cert.exact].min() >= -1e-9
@@ -153,7 +155,7 @@ def test_odeco_fast_matches_sdp(odeco_sdp_case):
 def test_certify_accepts_the_fast_projection_and_rejects_a_wrong_one():
     rng = np.random.default_rng(12)
     y = rng.standard_normal((6, 9))
-    q = oc.project(y)
+    q = projection.project(OCTAHEDRAL, y)
     report = projection.certify("octahedral", y, q)
     assert report.all_ok and np.all(np.abs(report.gap) < 1e-9)
     wrong = q.copy()
@@ -168,12 +170,12 @@ def test_non_exact_sdp_frames_are_reported_never_silent():
     y = np.random.default_rng(13).standard_normal((3, 9))
     # a threshold below the solver accuracy makes every certificate fail: must warn with the count
     with pytest.warns(projection.NonExactProjectionWarning, match="3 of 3"):
-        oc.project(y, method="sdp", threshold=1e-16)
-    q, cert = oc.project(y, method="sdp", threshold=1e-16, return_certificate=True)
+        projection.project(OCTAHEDRAL, y, method="sdp", threshold=1e-16)
+    q, cert = projection.project(OCTAHEDRAL, y, method="sdp", threshold=1e-16, return_certificate=True)
     assert not cert.exact.any() and cert.n_not_exact == 3
     with warnings.catch_warnings():
         warnings.simplefilter("error", projection.NonExactProjectionWarning)
-        oc.project(y, method="sdp")  # exact: no warning
+        projection.project(OCTAHEDRAL, y, method="sdp")  # exact: no warning
 
 
 # ------------------------------------------------------------------ properties of the fast path
@@ -183,8 +185,8 @@ def test_non_exact_sdp_frames_are_reported_never_silent():
 def test_fast_projection_is_never_beaten_by_a_dense_seed_search(variety):
     rng = np.random.default_rng(14)
     y = rng.standard_normal((400, DIM[variety]))
-    q = MODULES[variety].project(y)
-    q_ref = MODULES[variety].project(y, seeds=1000, candidates=24, keep=24, iterations=10, adaptive=False)
+    q = projection.project(variety, y)
+    q_ref = projection.project(variety, y, seeds=1000, candidates=24, keep=24, iterations=10, adaptive=False)
     assert (_dist(q, y) - _dist(q_ref, y)).max() <= 1e-9
 
 
@@ -194,8 +196,8 @@ def test_adaptive_search_matches_the_exhaustive_one(variety):
     # exhaustive one polishes six diverse seeds on every frame
     rng = np.random.default_rng(26)
     y = rng.standard_normal((3000, DIM[variety]))
-    q = MODULES[variety].project(y)
-    q_ref = MODULES[variety].project(y, adaptive=False)
+    q = projection.project(variety, y)
+    q_ref = projection.project(variety, y, adaptive=False)
     gap = _dist(q, y) - _dist(q_ref, y)
     assert gap.max() <= 1e-9 and gap.min() >= -1e-9
 
@@ -206,19 +208,20 @@ def test_single_candidate_evaluation_and_newton_ascent(variety):
     y = rng.standard_normal((40, DIM[variety]))
     y /= np.linalg.norm(y, axis=1, keepdims=True)
     R = random_rotations(40, rng)
-    Zm = projection_fast._monomial_operators(variety, y)
+    V = as_variety(variety)
+    Zm = objective.monomial_operators(V, y)
     Rc = np.ascontiguousarray(np.moveaxis(R, 0, -1))
-    single = projection_fast._evaluate_single(variety, Zm, Rc)
-    batched = projection_fast._evaluate(variety, Zm, Rc, 1)  # checked against finite differences above
+    single = objective.evaluate_single(V, Zm, Rc)
+    batched = objective.evaluate(V, Zm, Rc, 1)  # checked against finite differences above
     for a, b in zip(single, batched):
         if a is not None:
             np.testing.assert_allclose(a, b, atol=1e-13)
-    R_end, F_end, g_end, _, travelled = projection_fast._newton_ascent(variety, Zm, Rc, single, 30, 0.2)
+    R_end, F_end, g_end, _, travelled = newton.newton_ascent(V, Zm, Rc, single, 30, 0.2)
     assert np.all(F_end >= single[0] - 1e-15)  # ascent
     assert np.sqrt((g_end**2).sum(axis=0)).max() <= 1e-9  # stationary
     R_end = np.moveaxis(R_end, -1, 0)
     np.testing.assert_allclose(R_end @ np.swapaxes(R_end, 1, 2), np.broadcast_to(np.eye(3), (40, 3, 3)), atol=1e-12)
-    F_chk, g_chk, H_chk, _ = projection_fast.objective(variety, y, R_end)
+    F_chk, g_chk, H_chk, _ = objective.objective(as_variety(variety), y, R_end)
     np.testing.assert_allclose(F_chk, F_end, atol=1e-13)
     assert np.linalg.eigvalsh(H_chk).max() <= 1e-9  # a local maximum, not a saddle
     # travelled bounds the rotation angle from the start (up to the cube symmetry: use <= directly)
@@ -231,7 +234,7 @@ def test_cayley_retraction_is_orthogonal_and_second_order():
     R = random_rotations(20, rng)
     for scale in (1e-2, 1e-3):
         w = scale * rng.standard_normal((20, 3))
-        out = np.moveaxis(projection_fast._cayley(w.T, np.ascontiguousarray(np.moveaxis(R, 0, -1))), -1, 0)
+        out = np.moveaxis(retractions.cayley(w.T, np.ascontiguousarray(np.moveaxis(R, 0, -1))), -1, 0)
         np.testing.assert_allclose(out @ np.swapaxes(out, 1, 2), np.broadcast_to(np.eye(3), (20, 3, 3)), atol=1e-14)
         err = np.abs(out - exp_so3(w) @ R).max()
         assert err <= 0.5 * (3 * scale) ** 3  # cay(W) = exp(W) + W^3 / 12 + O(|W|^4)
@@ -241,21 +244,18 @@ def test_cayley_retraction_is_orthogonal_and_second_order():
 def test_warm_start_is_never_worse_and_keeps_the_global_search(variety):
     rng = np.random.default_rng(29)
     y = rng.standard_normal((300, DIM[variety]))
-    q = MODULES[variety].project(y)
+    q = projection.project(variety, y)
     # previous iterate: the exact frames slightly rotated, or random frames (a bad warm start)
-    if variety == "octahedral":
-        _, R = projection_fast.project_octahedral(y, return_rotations=True)
-    else:
-        _, (R, _) = projection_fast.project_odeco(y, return_frames=True)
+    _, (R, _) = search.project_fast(as_variety(variety), y, return_frames=True)
     near = exp_so3(0.05 * rng.standard_normal((300, 3))) @ R
     for initial in (near, random_rotations(300, rng)):
-        q_warm = MODULES[variety].project(y, initial=initial)
+        q_warm = projection.project(variety, y, initial=initial)
         assert (_dist(q_warm, y) - _dist(q, y)).max() <= 1e-12
         assert (_dist(q, y) - _dist(q_warm, y)).max() <= 1e-9  # same optimum
     with pytest.raises(ValueError, match="initial"):
-        MODULES[variety].project(y, initial=R[:10])
+        projection.project(variety, y, initial=R[:10])
     with pytest.raises(ValueError, match="initial"):
-        MODULES[variety].project(y, initial=2 * R)
+        projection.project(variety, y, initial=2 * R)
 
 
 def test_octahedral_idempotent_including_far_rotations():
@@ -264,16 +264,16 @@ def test_octahedral_idempotent_including_far_rotations():
                         exp_so3(np.pi * np.array([[1, 0, 0], [0, 1, 1], [1, 1, 1]]) / np.sqrt([[1], [2], [3]]))])
     q = oc.coeffs_from_rotations(R)
     for method in ("fast", "ray"):
-        np.testing.assert_allclose(oc.project(q, method=method), q, atol=1e-10)
-    np.testing.assert_allclose(oc.project(q[:5], method="sdp"), q[:5], atol=1e-9)
+        np.testing.assert_allclose(projection.project(OCTAHEDRAL, q, method=method), q, atol=1e-10)
+    np.testing.assert_allclose(projection.project(OCTAHEDRAL, q[:5], method="sdp"), q[:5], atol=1e-9)
 
 
 def test_odeco_idempotent_including_far_rotations_and_signed_weights():
     rng = np.random.default_rng(16)
     q = np.concatenate([random_odeco(100, rng), random_odeco(50, rng, signed=False),
                         od.coeffs_from_frames(exp_so3(np.array([[np.pi - 1e-3, 0, 0]])), np.array([[3.0, -1.0, 0.5]]))])
-    np.testing.assert_allclose(od.project(q), q, atol=1e-10)
-    np.testing.assert_allclose(od.project(q[:4], method="sdp"), q[:4], atol=1e-9)
+    np.testing.assert_allclose(projection.project(ODECO, q), q, atol=1e-10)
+    np.testing.assert_allclose(projection.project(ODECO, q[:4], method="sdp"), q[:4], atol=1e-9)
 
 
 @pytest.mark.parametrize("variety", ["octahedral", "odeco"])
@@ -282,7 +282,7 @@ def test_fast_projection_is_rotation_equivariant(variety):
     y = rng.standard_normal((50, DIM[variety]))
     R = random_rotations(50, rng)
     rho = sh.wigner(R, 4) if variety == "octahedral" else sh.wigner_odeco(R)
-    proj = MODULES[variety].project
+    proj = lambda v: projection.project(variety, v)  # noqa: E731
     rotated = proj(np.einsum("nij,nj->ni", rho, y))
     # compare distances (the nearest point can be non-unique on measure-zero sets)
     np.testing.assert_allclose(_dist(rotated, np.einsum("nij,nj->ni", rho, y)), _dist(proj(y), y), atol=1e-10)
@@ -291,29 +291,29 @@ def test_fast_projection_is_rotation_equivariant(variety):
 def test_scaling():
     rng = np.random.default_rng(18)
     y = rng.standard_normal((40, 9))
-    np.testing.assert_allclose(oc.project(3.5 * y), oc.project(y), atol=1e-10)  # argmax of <q, y>
+    np.testing.assert_allclose(projection.project(OCTAHEDRAL, 3.5 * y), projection.project(OCTAHEDRAL, y), atol=1e-10)  # argmax of <q, y>
     y = rng.standard_normal((40, 15))
     # cone: the nearest point scales with y (compared by distance: near-degenerate frames have
     # flat directions along which q itself is only determined to ~1e-7)
-    np.testing.assert_allclose(_dist(od.project(3.5 * y), 3.5 * y), 3.5 * _dist(od.project(y), y), atol=1e-9)
+    np.testing.assert_allclose(_dist(projection.project(ODECO, 3.5 * y), 3.5 * y), 3.5 * _dist(projection.project(ODECO, y), y), atol=1e-9)
 
 
 def test_single_vector_and_empty_batch():
     y = np.random.default_rng(19).standard_normal(9)
-    q = oc.project(y)
+    q = projection.project(OCTAHEDRAL, y)
     assert q.shape == (9,)
-    np.testing.assert_allclose(q, oc.project(y[None])[0])
-    assert oc.project(np.zeros((0, 9))).shape == (0, 9)
-    q, cert = od.project(np.random.default_rng(20).standard_normal(15), method="sdp", return_certificate=True)
+    np.testing.assert_allclose(q, projection.project(OCTAHEDRAL, y[None])[0])
+    assert projection.project(OCTAHEDRAL, np.zeros((0, 9))).shape == (0, 9)
+    q, cert = projection.project(ODECO, np.random.default_rng(20).standard_normal(15), method="sdp", return_certificate=True)
     assert q.shape == (15,) and cert.exact.shape == (1,)
 
 
 def test_zero_target_returns_a_valid_frame():
     for method in ("fast", "sdp", "ray"):
-        q = oc.project(np.zeros((2, 9)), method=method)
+        q = projection.project(OCTAHEDRAL, np.zeros((2, 9)), method=method)
         np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
         assert _residual("octahedral", q).max() < 1e-10
-        q = od.project(np.zeros((2, 15)), method=method)  # the odeco cone contains 0: nearest point
+        q = projection.project(ODECO, np.zeros((2, 15)), method=method)  # the odeco cone contains 0: nearest point
         np.testing.assert_allclose(q, 0.0, atol=1e-12)
         R, lam = od.frames_from_coeffs(q)
         assert np.all(np.isfinite(R))
@@ -326,8 +326,8 @@ def test_zero_target_returns_a_valid_frame():
 def test_ray_is_on_the_variety_and_never_better_than_exact(variety):
     rng = np.random.default_rng(21)
     y = rng.standard_normal((500, DIM[variety]))
-    q_ray = MODULES[variety].project(y, method="ray")
-    q = MODULES[variety].project(y)
+    q_ray = projection.project(variety, y, method="ray")
+    q = projection.project(variety, y)
     assert _residual(variety, q_ray).max() < 1e-10
     gap = _dist(q_ray, y) - _dist(q, y)
     assert gap.min() >= -1e-10
@@ -355,7 +355,7 @@ def test_octahedral_aligned_closed_form_is_aligned_and_optimal():
     n = _unit(rng.standard_normal((N, 3)))
     n[0] = [0, 0, -1.0]  # the special case of rotations_z_to
     y = rng.standard_normal((N, 9))
-    q = oc.project_aligned(y, n)
+    q = projection.project_aligned(OCTAHEDRAL, y, n)
     assert oc.is_aligned(q, n).all()
     angles = np.linspace(0, np.pi / 2, 1441, endpoint=False)
     dense = oc.aligned_coeffs(np.repeat(n, len(angles), 0), np.tile(angles, N)).reshape(N, len(angles), 9)
@@ -363,8 +363,8 @@ def test_octahedral_aligned_closed_form_is_aligned_and_optimal():
     assert np.all(_dist(q, y) <= best + 1e-12)
     assert np.all(_dist(q, y) >= best - 1e-5)  # grid resolution
     # idempotent on aligned frames; no in-plane part -> still a valid aligned frame
-    np.testing.assert_allclose(oc.project_aligned(dense[:, 100], n), dense[:, 100], atol=1e-12)
-    q_flat = oc.project_aligned(np.zeros((N, 9)), n)
+    np.testing.assert_allclose(projection.project_aligned(OCTAHEDRAL, dense[:, 100], n), dense[:, 100], atol=1e-12)
+    q_flat = projection.project_aligned(OCTAHEDRAL, np.zeros((N, 9)), n)
     assert oc.is_aligned(q_flat, n).all()
 
 
@@ -385,12 +385,12 @@ def test_odeco_aligned_fast_is_aligned_optimal_and_matches_sdp():
     N = 20
     n = _unit(rng.standard_normal((N, 3)))
     y = rng.standard_normal((N, 15))
-    q = od.project_aligned(y, n)
+    q = projection.project_aligned(ODECO, y, n)
     assert od.is_aligned(q, n).all()
     assert _residual("odeco", q).max() < 1e-10
     best = _dense_aligned_odeco(y, n)
     assert np.all(_dist(q, y) <= best + 1e-12) and np.all(_dist(q, y) >= best - 1e-4)
-    q_sdp, cert = od.project_aligned(y, n, method="sdp", return_certificate=True)
+    q_sdp, cert = projection.project_aligned(ODECO, y, n, method="sdp", return_certificate=True)
     assert cert.exact.all()
     assert od.is_aligned(q_sdp, n).all()
     assert np.abs(_dist(q, y) - _dist(q_sdp, y)).max() <= 1e-9
@@ -407,14 +407,13 @@ def test_aligned_with_precomputed_frames_is_identical(variety):
     y = rng.standard_normal((N, DIM[variety]))
     r_n = rotations_z_to(n)
     frames = sh.wigner(r_n, 4) if variety == "octahedral" else sh.wigner_odeco(r_n)
-    module = MODULES[variety]
-    np.testing.assert_array_equal(module.project_aligned(y, n, frames=frames), module.project_aligned(y, n))
+    np.testing.assert_array_equal(projection.project_aligned(variety, y, n, frames=frames), projection.project_aligned(variety, y, n))
     # single vector (Wigner matrices of one rotation may round differently from a batch's)
-    np.testing.assert_allclose(module.project_aligned(y[3], n[3], frames=frames[3]), module.project_aligned(y[3], n[3]), atol=1e-14)
+    np.testing.assert_allclose(projection.project_aligned(variety, y[3], n[3], frames=frames[3]), projection.project_aligned(variety, y[3], n[3]), atol=1e-14)
     with pytest.raises(ValueError, match="frames"):
-        module.project_aligned(y, n, frames=frames[:3])
+        projection.project_aligned(variety, y, n, frames=frames[:3])
     with pytest.raises(ValueError, match="frames"):
-        module.project_aligned(y, n, frames=frames[..., :5])
+        projection.project_aligned(variety, y, n, frames=frames[..., :5])
 
 
 def test_odeco_aligned_idempotent():
@@ -422,14 +421,14 @@ def test_odeco_aligned_idempotent():
     N = 30
     n = _unit(rng.standard_normal((N, 3)))
     q = od.aligned_coeffs(n, rng.uniform(0, 2 * np.pi, N), rng.standard_normal((N, 2)))
-    np.testing.assert_allclose(od.project_aligned(q, n), q, atol=1e-10)
+    np.testing.assert_allclose(projection.project_aligned(ODECO, q, n), q, atol=1e-10)
 
 
 def test_reduced_odeco_projection_quadrics_vanish():
     rng = np.random.default_rng(25)
     t = rng.standard_normal((50, 5))
-    s, angles, weights = projection_fast.project_reduced_odeco(t)
-    P = quadrics.odeco_aligned_quadrics()
+    s, angles, weights = aligned.project_reduced(ODECO, t)
+    P = ODECO.aligned_quadrics
     assert np.abs(quadrics.evaluate_quadrics(P, s)).max() < 1e-10
     # s is the binary quartic with those axes and weights
     n = np.tile([0.0, 0, 1], (50, 1))
@@ -448,28 +447,28 @@ def test_reduced_odeco_projection_quadrics_vanish():
 ])
 def test_bad_targets_raise_value_error(bad, match):
     with pytest.raises(ValueError, match=match):
-        oc.project(bad)
+        projection.project(OCTAHEDRAL, bad)
 
 
 def test_bad_arguments_raise_value_error():
     y = np.zeros((2, 9))
     with pytest.raises(ValueError, match="method"):
-        oc.project(y, method="newton")
+        projection.project(OCTAHEDRAL, y, method="newton")
     with pytest.raises(ValueError, match="variety"):
         projection.project("tetrahedral", y)
     with pytest.raises(ValueError, match="option"):
-        oc.project(y, return_certificate=True)  # sdp-only option on the fast path
+        projection.project(OCTAHEDRAL, y, return_certificate=True)  # sdp-only option on the fast path
     with pytest.raises(ValueError, match="shape"):
-        od.project(y)  # 9 entries for odeco
+        projection.project(ODECO, y)  # 9 entries for odeco
     with pytest.raises(ValueError, match="normals"):
-        oc.project_aligned(y, np.zeros((3, 3)) + 1)
+        projection.project_aligned(OCTAHEDRAL, y, np.zeros((3, 3)) + 1)
     with pytest.raises(ValueError, match="zero"):
-        oc.project_aligned(y, np.zeros((2, 3)))
+        projection.project_aligned(OCTAHEDRAL, y, np.zeros((2, 3)))
     with pytest.raises(ValueError, match="NaN"):
-        od.project_aligned(np.zeros((1, 15)), np.array([[np.nan, 0, 1]]))
+        projection.project_aligned(ODECO, np.zeros((1, 15)), np.array([[np.nan, 0, 1]]))
     with pytest.raises(ValueError, match="aligned method"):
-        oc.project_aligned(y, np.eye(3)[:2], method="sdp")
+        projection.project_aligned(OCTAHEDRAL, y, np.eye(3)[:2], method="sdp")
     with pytest.raises(ValueError, match="solver"):
-        oc.project(y, method="sdp", solver="MOSEK-ish")
+        projection.project(OCTAHEDRAL, y, method="sdp", solver="MOSEK-ish")
     with pytest.raises(ValueError, match="shape"):
         projection.certify("octahedral", y, np.zeros((3, 9)))

@@ -22,6 +22,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..mesh import fem
+from ..projection import project, project_aligned
 from ..varieties import octahedral, odeco
 from ..core import spherical_harmonics as sh
 from ..core.validation import as_float_array, check_choice
@@ -216,11 +217,11 @@ class FieldProblem:
         y = self.check_coeffs(y, "y")
         q = np.empty_like(y)
         if self.n_interior:
-            q[self.interior] = self.module.project(y[self.interior], method=method, **options)
+            q[self.interior] = project(self.variety, y[self.interior], method=method, **options)
         if self.n_boundary:
             # the cached rho(r_n) skip recomputing the boundary Wigner matrices every iteration
-            q[self.boundary] = self.module.project_aligned(y[self.boundary], self.normals,
-                                                           frames=self.normal_wigner)
+            q[self.boundary] = project_aligned(self.variety, y[self.boundary], self.normals,
+                                               frames=self.normal_wigner)
         return q
 
     def frames(self, q):

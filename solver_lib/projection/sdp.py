@@ -10,12 +10,11 @@ on [1; q]); odeco: 16x16 (the 27 homogeneous quadrics on q lifted to [1; q]); al
 (the quadrics of the reduced coordinates s lifted to [1; s]).
 
 Each problem is built once with a cvxpy Parameter for y and re-solved per frame (DPP, so the
-compilation is cached). The default solver is SCS with eps_abs = eps_rel = 1e-9 (measured: the
-rounded solutions are within ~1e-9 of the exact projection, eigenvalue ratios ~1e-10 for rank-one
-optima); SCS's defaults (1e-4) are far too loose, and Clarabel stalls at ~1e-7 on these problems
-(status "optimal_inaccurate" even with tightened tolerances). The rank-one solution is then polished: the top eigenvector
-gives a point near the variety, and Newton steps on the variety (``projection_fast``) make the
-returned frame a stationary point accurate to ~1e-12.
+compilation is cached). The default solver is SCS with eps_abs = eps_rel = 1e-9: SCS's defaults
+(1e-4) are far too loose for a reference, and Clarabel stalls at status "optimal_inaccurate" on
+these problems even with tightened tolerances. The rank-one solution is then polished: the top
+eigenvector gives a point near the variety, and Newton steps on the variety (``projection.newton``)
+make the returned frame a stationary point to round-off.
 """
 
 import dataclasses
@@ -26,10 +25,11 @@ import warnings
 
 import numpy as np
 
-from ..varieties import quadrics
+from .aligned import polish_reduced, reduced_targets
+from .search import polish_rotations
 
 __all__ = ["NonExactProjectionWarning", "SDPCertificate", "DEFAULT_THRESHOLD", "SOLVER_OPTIONS",
-           "solve_relaxation", "project", "project_aligned_odeco", "progress_printer"]
+           "solve_relaxation", "project", "project_aligned", "progress_printer"]
 
 #: frames whose eigenvalue ratio lambda_2 / lambda_1 exceeds this are reported as not exact
 DEFAULT_THRESHOLD = 1e-6
@@ -69,30 +69,18 @@ class SDPCertificate:
         return int(np.count_nonzero(~self.exact))
 
 
-def _lift_homogeneous(mats):
-    k, d, _ = mats.shape
-    out = np.zeros((k, d + 1, d + 1))
-    out[:, 1:, 1:] = mats
-    return out
+def _cvxpy():
+    # cvxpy takes seconds to import: only SDP users pay for it
+    import cvxpy
+
+    return cvxpy
 
 
 @functools.lru_cache(maxsize=None)
-def _lifted_quadrics(kind):
-    if kind == "octahedral":
-        return quadrics.octahedral_quadrics()
-    if kind == "odeco":
-        return _lift_homogeneous(quadrics.odeco_quadrics())
-    if kind == "odeco_aligned":
-        return _lift_homogeneous(quadrics.odeco_aligned_quadrics())
-    raise ValueError(f"unknown SDP kind {kind!r}")
-
-
-@functools.lru_cache(maxsize=None)
-def _problem(kind):
-    """cvxpy problem for one family, built once: (problem, X variable, y parameter)."""
-    import cvxpy as cp
-
-    P = _lifted_quadrics(kind)
+def _problem(variety, aligned):
+    """cvxpy problem of ``variety`` (its aligned set if ``aligned``), built once: (problem, X, y)."""
+    cp = _cvxpy()
+    P = variety.aligned_moment_quadrics if aligned else variety.moment_quadrics
     n = P.shape[1]
     X = cp.Variable((n, n), PSD=True)
     y = cp.Parameter(n - 1)
@@ -119,25 +107,33 @@ def progress_printer(label, every=1.0):
     return report
 
 
-def solve_relaxation(kind, y, threshold=DEFAULT_THRESHOLD, progress=None, solver=DEFAULT_SOLVER,
-                     solver_options=None):
-    """Solve the relaxation for each target y (N, n-1) of family ``kind``.
+def solve_relaxation(variety, y, *, aligned=False, threshold=DEFAULT_THRESHOLD, progress=None,
+                     solver=DEFAULT_SOLVER, solver_options=None):
+    """Solve the relaxation of ``variety`` (its aligned set if ``aligned``) for each target.
 
-    kind: "octahedral" (n = 10), "odeco" (16) or "odeco_aligned" (6).
-    Returns (rounded points (N, n-1) from the top eigenvector, SDPCertificate).
-    ``progress``: None, True (stderr progress line) or a callable(done, total).
-    A frame is exact when the solver succeeded (optimal, or optimal_inaccurate) and its ratio is
-    at most ``threshold``.
+    Parameters
+    ----------
+    variety : Variety
+    y : (N, m) targets: coefficients (m = d), or reduced coordinates (m = reduced_dim) if ``aligned``.
+    aligned : use :attr:`Variety.aligned_moment_quadrics` ((m + 1) x (m + 1) moment matrix).
+    threshold : a frame is exact when the solver succeeded (optimal, or optimal_inaccurate) and
+        its eigenvalue ratio is at most this.
+    progress : None, True (stderr progress line) or a callable(done, total).
+    solver, solver_options : cvxpy solver name and its settings (default ``SOLVER_OPTIONS[solver]``).
+
+    Returns
+    -------
+    rounded : (N, m) points from the top eigenvector of each optimum;  certificate : SDPCertificate
     """
-    import cvxpy as cp
-
-    problem, X, param = _problem(kind)
+    cp = _cvxpy()
+    label = f"{variety.name}_aligned" if aligned else variety.name
+    problem, X, param = _problem(variety, aligned)
     if solver not in SOLVER_OPTIONS:
         raise ValueError(f"unknown SDP solver {solver!r}; choose one of {', '.join(SOLVER_OPTIONS)}")
     opts = dict(SOLVER_OPTIONS[solver] if solver_options is None else solver_options)
     N = len(y)
     if progress is True:
-        progress = progress_printer(f"SDP {kind}")
+        progress = progress_printer(f"SDP {label}")
     if callable(progress):
         report = lambda done: progress(done, N)  # noqa: E731
     else:
@@ -186,47 +182,35 @@ def _warn_not_exact(cert, what):
                       f"to see which.", NonExactProjectionWarning, stacklevel=4)
 
 
-def project(variety, y, return_certificate=False, threshold=DEFAULT_THRESHOLD, progress=None,
+def project(variety, y, *, return_certificate=False, threshold=DEFAULT_THRESHOLD, progress=None,
             polish=True, solver=DEFAULT_SOLVER, solver_options=None):
-    """SDP projection of y (N, 9 | 15) onto the octahedral / odeco variety (validated input).
+    """SDP projection of validated targets y (N, d) onto ``variety`` (a Variety).
 
     Returns q (N, d), or (q, SDPCertificate) with ``return_certificate``. Without it, a
     NonExactProjectionWarning names the number of frames that are not certified exact.
     The rounded SDP solution is polished by Newton steps on the variety (``polish=True``).
-    Octahedral y = 0 (all frames equally near) returns q0 without a solve (exact, ratio 0).
+    y = 0 needs no solve (exact, ratio 0): on a cone it projects to 0, otherwise every frame is
+    equally near and it returns the canonical frame.
     """
-    from . import fast as pf
-    from ..varieties.octahedral import Q0, rotations_from_coeffs
-    from ..varieties.odeco import frames_from_coeffs
-
     N = len(y)
     norms = np.linalg.norm(y, axis=1)
-    if variety == "octahedral":
-        zero = norms == 0
-        solve = ~zero
-        q = np.tile(Q0, (N, 1))
-        rounded, cert_part = solve_relaxation("octahedral", y[solve], threshold, progress, solver, solver_options)
-        if polish and len(rounded):
-            rounded, _, _ = pf.polish_rotations("octahedral", rotations_from_coeffs(_nonzero(rounded, Q0)), y[solve])
-            _check_bound(cert_part, rounded, y[solve])
-        q[solve] = rounded
-        cert = _expand(cert_part, solve, N, threshold)
-    else:
-        # the odeco variety is a cone: solve for unit targets (better conditioned) and scale back
-        zero = norms == 0
-        solve = ~zero
-        u = y[solve] / norms[solve, None]
-        rounded, cert_part = solve_relaxation("odeco", u, threshold, progress, solver, solver_options)
-        if polish and len(rounded):
-            R, _ = frames_from_coeffs(rounded)
-            rounded, _, _ = pf.polish_rotations("odeco", R, u)
-            _check_bound(cert_part, rounded, u)
-        q = np.zeros((N, 15))
-        q[solve] = rounded * norms[solve, None]
-        cert = _expand(cert_part, solve, N, threshold)
+    zero = norms == 0
+    solve = ~zero
+    # a cone's projection scales with the target: solve for unit targets (better conditioned)
+    scale = norms[solve, None] if variety.is_cone else 1.0
+    targets = y[solve] / scale
+    rounded, cert_part = solve_relaxation(variety, targets, threshold=threshold, progress=progress, solver=solver,
+                                          solver_options=solver_options)
+    if polish and len(rounded):
+        R, _ = variety.frames(_nonzero(rounded, variety.canonical))
+        rounded, _, _ = polish_rotations(variety, R, targets)
+        _check_bound(cert_part, rounded, targets)
+    q = np.zeros((N, variety.dim)) if variety.is_cone else np.tile(variety.canonical, (N, 1))
+    q[solve] = rounded * scale
+    cert = _expand(cert_part, solve, N, threshold)
     if return_certificate:
         return q, cert
-    _warn_not_exact(cert, variety)
+    _warn_not_exact(cert, variety.name)
     return q
 
 
@@ -256,27 +240,24 @@ def _expand(cert, mask, N, threshold):
                           objective=value, seconds=cert.seconds)
 
 
-def project_aligned_odeco(y, normals, return_certificate=False, threshold=DEFAULT_THRESHOLD, progress=None,
-                          polish=True, solver=DEFAULT_SOLVER, solver_options=None):
-    """SDP (6x6) projection onto odeco frames with axis n of weight 1 (eq. 13); y (N, 15), unit normals.
+def project_aligned(variety, y, normals, *, return_certificate=False, threshold=DEFAULT_THRESHOLD,
+                    progress=None, polish=True, solver=DEFAULT_SOLVER, solver_options=None):
+    """SDP projection onto the frames aligned with unit ``normals`` (N, 3), for a variety with
+    :attr:`Variety.aligned_quadrics` (odeco: the normal's axis of weight 1, eq. 13, a 6x6 relaxation).
 
-    Returns q (N, 15) (and an SDPCertificate with ``return_certificate``).
+    y (N, d) validated. Returns q (N, d) (and an SDPCertificate with ``return_certificate``).
     """
-    from . import fast as pf
-    from ..core import spherical_harmonics as sh
-    from ..varieties.odeco import B_Z, Q_Z
-    from ..core.rotations import rotations_z_to
-
-    rho = sh.wigner_odeco(rotations_z_to(normals))
-    local = np.einsum("nji,nj->ni", rho, y)
-    t = (local - Q_Z) @ B_Z
-    s, cert = solve_relaxation("odeco_aligned", t, threshold, progress, solver, solver_options)
+    if variety.aligned_quadrics is None:
+        raise ValueError(f"the {variety.name} variety has no aligned SDP")
+    rho, t = reduced_targets(variety, y, normals)
+    s, cert = solve_relaxation(variety, t, aligned=True, threshold=threshold, progress=progress, solver=solver,
+                               solver_options=solver_options)
     if polish and len(s):
-        s = pf.polish_reduced_odeco(t, s)
+        s = polish_reduced(variety, t, s)
         # <Y, X> on [1; s] minus |t|^2 is the relaxation value of |s - t|^2
         _check_bound(cert, s, t)
-    q = np.einsum("nij,nj->ni", rho, Q_Z + s @ B_Z.T)
+    q = np.einsum("nij,nj->ni", rho, variety.aligned_offset + s @ variety.aligned_basis.T)
     if return_certificate:
         return q, cert
-    _warn_not_exact(cert, "aligned odeco")
+    _warn_not_exact(cert, f"aligned {variety.name}")
     return q

@@ -15,6 +15,8 @@ import abc
 
 import numpy as np
 
+from .quadrics import lift_homogeneous
+
 
 class Variety(abc.ABC):
     """A frame variety: its dimensions, canonical frame, aligned basis, SO(3) action and frame
@@ -30,6 +32,16 @@ class Variety(abc.ABC):
     has_weights: bool
     #: whether the Ray et al. baseline (an octahedral method) applies
     supports_ray_baseline: bool
+    #: whether the variety is a cone (cut out by homogeneous quadrics: scaled frames and 0 lie on it)
+    is_cone: bool
+    #: where the coefficients sit in the [band 0, band 2, band 4] vector (15,) of a quartic
+    coefficient_slice: slice
+    #: default number of seed rotations of the fast projection, and the seed-score margin
+    #: calibrated for that many seeds (see ``projection.search``)
+    seed_count: int
+    seed_margin: float
+    #: projection methods of ``projection.project_aligned`` for this variety
+    aligned_projection_methods: tuple
 
     # -- canonical frame and aligned basis -------------------------------------------------
     @property
@@ -76,6 +88,48 @@ class Variety(abc.ABC):
     def exp_map(self, q, w):
         """Rotate frames q (n, d) by the angular velocities w (n, 3): ``rho(exp(w)) q``."""
 
+    @property
+    @abc.abstractmethod
+    def generators(self):
+        """(3, d, d) skew matrices ``L_k``: ``d/dt rho(exp(t e_k)) q = L_k q`` at t = 0."""
+
+    # -- defining quadrics (paper §3.2) -------------------------------------------------------
+    @abc.abstractmethod
+    def sample(self, count, rng):
+        """``count`` random points (count, d) of the variety (random frames, random weights)."""
+
+    @abc.abstractmethod
+    def derive_quadrics(self, rng):
+        """Fresh null-space derivation of this variety's quadric families: dict key -> (k, m, m)."""
+
+    @property
+    @abc.abstractmethod
+    def quadrics(self):
+        """Defining quadrics (k, m, m): on [1; q] (m = d + 1), or on q (m = d) for a cone."""
+
+    @property
+    def aligned_quadrics(self):
+        """Homogeneous quadrics (k, r, r) on the reduced coordinates s (r = reduced_dim) of the
+        +z-aligned frames ``aligned_offset + aligned_basis @ s``, or None when the aligned set is
+        not described that way (then there is no aligned SDP)."""
+        return None
+
+    @property
+    def moment_quadrics(self):
+        """The quadrics (k, d + 1, d + 1) on x = [1; q]: the constraints of the SDP relaxation."""
+        return lift_homogeneous(self.quadrics) if self.is_cone else self.quadrics
+
+    @property
+    def aligned_moment_quadrics(self):
+        """:attr:`aligned_quadrics` on [1; s] (k, r + 1, r + 1), or None."""
+        P = self.aligned_quadrics
+        return None if P is None else lift_homogeneous(P)
+
+    def __init__(self):
+        if self.name in _INSTANCES:
+            raise TypeError(f"the {self.name} variety is a singleton: use varieties.{self.name.upper()}")
+        _INSTANCES[self.name] = self
+
     def __repr__(self):
         return f"<{self.name} variety: d={self.dim}>"
 
@@ -87,10 +141,11 @@ class Variety(abc.ABC):
         return (_variety_by_name, (self.name,))
 
 
-def _variety_by_name(name):
-    from . import variety_named
+_INSTANCES = {}
 
-    return variety_named(name)
+
+def _variety_by_name(name):
+    return _INSTANCES[name]
 
 
 def check_coefficient_shape(variety, q, name="q"):

@@ -16,13 +16,14 @@ import numpy as np
 from ..core import spherical_harmonics as sh
 from ..core.quartic_tensor import decompose_odeco
 from ..core.validation import as_float_array
-from ..core.rotations import check_rotations, exp_so3, rotations_z_to
+from ..core.rotations import check_rotations, random_rotations, rotations_z_to
+from .quadrics import cached_family, null_space_quadrics
 from .base import Variety
 
 __all__ = [
     "Q0", "ALPHA", "canonical_frame", "coeffs_from_rotations", "rotations_from_coeffs",
     "exp_map", "expm_generator_action", "tangent_vectors", "Q_Z", "B_Z", "aligned_coeffs",
-    "aligned_angles", "alignment_residuals", "project", "project_aligned", "is_aligned",
+    "aligned_angles", "alignment_residuals", "is_aligned", "OCTAHEDRAL",
 ]
 
 
@@ -210,24 +211,6 @@ def is_aligned(q, normals, tol=1e-8):
     return alignment_residuals(q, normals) <= tol
 
 
-def project(y, method="fast", **options):
-    """Nearest octahedral frame to each y (N, 9): argmin_{q on the variety} |q - y|.
-
-    method: "fast" (batched numpy, default), "sdp" (cvxpy reference with certificate), or "ray"
-    (Ray et al. 2016 approximate projection). See ``projection`` for options.
-    """
-    from ..projection import api as projection
-
-    return projection.project("octahedral", y, method=method, **options)
-
-
-def project_aligned(y, normals, method="fast", **options):
-    """Nearest frame with an axis along ``normals`` (N, 3) to each y (N, 9) (closed form, eq. 12)."""
-    from ..projection import api as projection
-
-    return projection.project_aligned("octahedral", y, normals, method=method, **options)
-
-
 class OctahedralVariety(Variety):
     """Octahedral frames: rho(R) Q0 for rotations R, in band-4 coefficients (d = 9)."""
 
@@ -236,6 +219,12 @@ class OctahedralVariety(Variety):
     reduced_dim = 2
     has_weights = False
     supports_ray_baseline = True
+    is_cone = False
+    coefficient_slice = sh.ODECO_SLICES[4]
+    seed_count = 240
+    #: calibrated against an exhaustive seed search on Gaussian targets, with room to spare
+    seed_margin = 0.08
+    aligned_projection_methods = ("fast",)
 
     @property
     def canonical(self):
@@ -267,6 +256,21 @@ class OctahedralVariety(Variety):
 
     def exp_map(self, q, w):
         return exp_map(q, w)
+
+    @property
+    def generators(self):
+        return sh.generators(4)
+
+    def sample(self, count, rng):
+        return coeffs_from_rotations(random_rotations(count, rng))
+
+    def derive_quadrics(self, rng):
+        points = self.sample(400, rng)
+        return {"octahedral": null_space_quadrics(np.column_stack([np.ones(len(points)), points]))}
+
+    @property
+    def quadrics(self):
+        return cached_family("octahedral", self.derive_quadrics)
 
 
 OCTAHEDRAL = OctahedralVariety()

@@ -18,13 +18,14 @@ import numpy as np
 from ..core import spherical_harmonics as sh
 from ..core.quartic_tensor import decompose_odeco
 from ..core.validation import as_float_array
-from ..core.rotations import check_rotations, rotation_about_z, rotations_z_to
+from ..core.rotations import check_rotations, random_rotations, rotation_about_z, rotations_z_to
 from .base import Variety
+from .quadrics import cached_family, null_space_quadrics
 from .octahedral import BAND4_SCALE, expm_generator_action
 
 __all__ = [
     "AXIS_COEFFS", "coeffs_from_frames", "frames_from_coeffs", "exp_map", "tangent_vectors",
-    "Q_Z", "B_Z", "aligned_coeffs", "is_aligned", "project", "project_aligned", "anisotropy",
+    "Q_Z", "B_Z", "aligned_coeffs", "is_aligned", "anisotropy", "ODECO",
 ]
 
 
@@ -130,20 +131,6 @@ def anisotropy(q):
     return np.linalg.norm(q[..., sh.ODECO_SLICES[2]], axis=-1)
 
 
-def project(y, method="fast", **options):
-    """Nearest odeco frame to each y (N, 15). method: "fast" (default), "sdp" or "ray"."""
-    from ..projection import api as projection
-
-    return projection.project("odeco", y, method=method, **options)
-
-
-def project_aligned(y, normals, method="fast", **options):
-    """Nearest odeco frame with the axis ``normals`` of weight 1 to each y (N, 15)."""
-    from ..projection import api as projection
-
-    return projection.project_aligned("odeco", y, normals, method=method, **options)
-
-
 class OdecoVariety(Variety):
     """Odeco frames: three orthogonal axes with weights, in band-2 and band-4 coefficients
     (d = 15). The aligned set at a normal is affine (eq. 13): the normal's axis has weight 1."""
@@ -153,6 +140,12 @@ class OdecoVariety(Variety):
     reduced_dim = 5
     has_weights = True
     supports_ray_baseline = False
+    is_cone = True
+    coefficient_slice = slice(0, 15)
+    seed_count = 480
+    #: calibrated against an exhaustive seed search on Gaussian targets, with room to spare
+    seed_margin = 0.025
+    aligned_projection_methods = ("fast", "sdp")
 
     @property
     def canonical(self):
@@ -190,6 +183,28 @@ class OdecoVariety(Variety):
 
     def exp_map(self, q, w):
         return exp_map(q, w)
+
+    @property
+    def generators(self):
+        return sh.generators_odeco()
+
+    def sample(self, count, rng):
+        return coeffs_from_frames(random_rotations(count, rng), rng.standard_normal((count, 3)))
+
+    def derive_quadrics(self, rng):
+        full = null_space_quadrics(self.sample(600, rng))
+        # aligned frames with in-plane weights of any sign: binary odeco quartics s
+        lam = np.column_stack([rng.standard_normal((200, 2)), np.ones(200)])
+        q = coeffs_from_frames(rotation_about_z(rng.uniform(0, 2 * np.pi, 200)), lam)
+        return {"odeco": full, "odeco_aligned": null_space_quadrics((q - Q_Z) @ B_Z)}
+
+    @property
+    def quadrics(self):
+        return cached_family("odeco", self.derive_quadrics)
+
+    @property
+    def aligned_quadrics(self):
+        return cached_family("odeco_aligned", self.derive_quadrics)
 
 
 ODECO = OdecoVariety()

@@ -9,9 +9,9 @@ symmetric matrices P_i with  x^T P_i x = 0  on V:
 * aligned odeco (eq. 13): matrices (5, 5) on the reduced coordinates s in R^5 of frames with
   axis e_z of weight 1 (homogeneous; a binary odeco quartic).
 
-The matrices of each family are orthonormal in the Frobenius inner product. ``derive_all()``
-recomputes them; ``data/quadrics.npz`` caches the result (regenerate with
-``python -m solver_lib.varieties.quadrics``).
+The matrices of each family are orthonormal in the Frobenius inner product. Each variety derives
+its own families (``Variety.derive_quadrics``) and reads them through :func:`cached_family`;
+``data/quadrics.npz`` caches the result (regenerate with ``python -m solver_lib.varieties``).
 """
 
 import functools
@@ -19,10 +19,10 @@ import os
 
 import numpy as np
 
-_CACHE = os.path.join(os.path.dirname(__file__), "data", "quadrics.npz")
+CACHE = os.path.join(os.path.dirname(__file__), "data", "quadrics.npz")
 
-__all__ = ["octahedral_quadrics", "odeco_quadrics", "odeco_aligned_quadrics", "derive_all",
-           "null_space_quadrics", "evaluate_quadrics"]
+__all__ = ["null_space_quadrics", "evaluate_quadrics", "lift_homogeneous", "cached_family", "save_cache",
+           "CACHE"]
 
 
 def null_space_quadrics(points, tol=1e-9):
@@ -43,73 +43,48 @@ def null_space_quadrics(points, tol=1e-9):
     return mats
 
 
-def _octahedral_samples(count, rng):
-    from .octahedral import coeffs_from_rotations
-    from ..core.rotations import random_rotations
-
-    q = coeffs_from_rotations(random_rotations(count, rng))
-    return np.column_stack([np.ones(count), q])
-
-
-def _odeco_samples(count, rng):
-    from .odeco import coeffs_from_frames
-    from ..core.rotations import random_rotations
-
-    return coeffs_from_frames(random_rotations(count, rng), rng.standard_normal((count, 3)))
-
-
-def _odeco_aligned_samples(count, rng):
-    from .odeco import B_Z, Q_Z, coeffs_from_frames
-    from ..core.rotations import rotation_about_z
-
-    lam = np.column_stack([rng.standard_normal((count, 2)), np.ones(count)])
-    q = coeffs_from_frames(rotation_about_z(rng.uniform(0, 2 * np.pi, count)), lam)
-    return (q - Q_Z) @ B_Z
-
-
-def derive_all(seed=0):
-    """Recompute all three families from samples: dict name -> (k, d, d)."""
-    rng = np.random.default_rng(seed)
-    return {
-        "octahedral": null_space_quadrics(_octahedral_samples(400, rng)),
-        "odeco": null_space_quadrics(_odeco_samples(600, rng)),
-        "odeco_aligned": null_space_quadrics(_odeco_aligned_samples(200, rng)),
-    }
-
-
-@functools.lru_cache(maxsize=None)
-def _cached():
-    if os.path.exists(_CACHE):
-        with np.load(_CACHE) as data:
-            out = {k: data[k] for k in data.files}
-    else:  # a source checkout without the cache still works, just slower at first use
-        out = derive_all()
-    for v in out.values():
-        v.setflags(write=False)
-    return out
-
-
-def octahedral_quadrics():
-    """(15, 10, 10) matrices P_i with [1; q]^T P_i [1; q] = 0 on the octahedral variety."""
-    return _cached()["octahedral"]
-
-
-def odeco_quadrics():
-    """(27, 15, 15) matrices P_i with q^T P_i q = 0 on the odeco variety."""
-    return _cached()["odeco"]
-
-
-def odeco_aligned_quadrics():
-    """(k, 5, 5) matrices with s^T P_i s = 0 for reduced coordinates of aligned odeco frames."""
-    return _cached()["odeco_aligned"]
-
-
 def evaluate_quadrics(mats, x):
     """Residuals x^T P_i x: mats (k, d, d), x (N, d) -> (N, k)."""
     return np.einsum("ni,kij,nj->nk", x, mats, x)
 
 
-if __name__ == "__main__":
-    families = derive_all()
-    np.savez(_CACHE, **families)
-    print({k: v.shape for k, v in families.items()})
+def lift_homogeneous(mats):
+    """Homogeneous quadrics (k, d, d) on q as quadrics (k, d + 1, d + 1) on [1; q]."""
+    k, d, _ = mats.shape
+    out = np.zeros((k, d + 1, d + 1))
+    out[:, 1:, 1:] = mats
+    return out
+
+
+@functools.lru_cache(maxsize=None)
+def _cache():
+    if not os.path.exists(CACHE):
+        return {}
+    with np.load(CACHE) as data:
+        return {k: data[k] for k in data.files}
+
+
+@functools.lru_cache(maxsize=None)
+def _derived(derive):
+    # a source checkout without the cache still works, just slower at first use
+    return derive(np.random.default_rng(0))
+
+
+def cached_family(key, derive):
+    """Family ``key`` (k, d, d) from the cache, else ``derive(rng)[key]`` (read-only either way).
+
+    ``derive`` is a callable rng -> dict key -> matrices (a variety's ``derive_quadrics``).
+    """
+    mats = _cache().get(key)
+    if mats is None:
+        mats = _derived(derive)[key]
+    mats.setflags(write=False)
+    return mats
+
+
+def save_cache(families):
+    """Write ``families`` (dict key -> (k, d, d)) as the cache file, atomically."""
+    tmp = CACHE + ".tmp.npz"
+    np.savez(tmp, **families)
+    os.replace(tmp, CACHE)
+    _cache.cache_clear()
