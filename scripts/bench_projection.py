@@ -21,7 +21,7 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from solver_lib.projection import api as projection
+from solver_lib import projection
 
 DIM = {"octahedral": 9, "odeco": 15}
 

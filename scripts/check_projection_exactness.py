@@ -25,7 +25,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
 from solver_lib.varieties import octahedral as oc
-from solver_lib.projection import api as projection
+from solver_lib import projection
 from solver_lib.projection import sdp as projection_sdp
 from solver_lib.core import spherical_harmonics as sh
 
@@ -67,8 +67,8 @@ def sdp_results(family, count, seed, cache):
         with np.load(path) as data:
             return {k: data[k] for k in data.files}
     y = targets(family, count, seed)
-    q, cert = projection_sdp.project(VARIETY[family], y, return_certificate=True,
-                                     progress=projection_sdp.progress_printer(f"SDP {family}", every=5.0))
+    q, cert = projection.project(VARIETY[family], y, method="sdp", return_certificate=True,
+                                 progress=projection_sdp.progress_printer(f"SDP {family}", every=5.0))
     out = {"y": y, "q": q, "ratio": cert.ratio, "exact": cert.exact, "objective": cert.objective,
            "seconds": np.array(cert.seconds)}
     if path:
@@ -87,7 +87,7 @@ def check(family, count, seed, cache, tol):
     gap = np.linalg.norm(q_fast - y, axis=1) - np.linalg.norm(q_sdp - y, axis=1)
     n_bad = int(np.count_nonzero(gap[exact] > tol))
     print(f"{family}: {count} points, SDP {float(res['seconds']):.1f} s ({1e3 * float(res['seconds']) / count:.1f} ms/solve)")
-    print(f"  SDP certified exact (ratio <= {projection_sdp.DEFAULT_THRESHOLD:g}): {int(exact.sum())} / {count}; "
+    print(f"  SDP certified exact (ratio <= {projection.DEFAULT_THRESHOLD:g}): {int(exact.sum())} / {count}; "
           f"not exact: {int((~exact).sum())}; max ratio {ratio.max():.2e}, max ratio of exact {ratio[exact].max():.2e}")
     print(f"  fast ({fast_seconds:.2f} s): farther than exact SDP by > {tol:g}: {n_bad}; "
           f"max gap {gap[exact].max():.2e}, min gap {gap[exact].min():.2e}")

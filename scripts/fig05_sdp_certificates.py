@@ -18,7 +18,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from check_projection_exactness import FAMILIES, ROOT, sdp_results  # noqa: E402
 
-from solver_lib.projection.sdp import DEFAULT_THRESHOLD
+from solver_lib.projection import DEFAULT_THRESHOLD
 
 
 def main(argv=None):

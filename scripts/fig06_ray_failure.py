@@ -18,8 +18,8 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from solver_lib.varieties import octahedral as oc
-from solver_lib.projection import sdp as projection_sdp
+from solver_lib import projection
+from solver_lib.varieties import OCTAHEDRAL
 from solver_lib.core import spherical_harmonics as sh
 
 
@@ -47,15 +47,15 @@ def main(argv=None):
 
     rng = np.random.default_rng(args.seed)
     y = rng.standard_normal((args.count, 9))
-    q_ray = oc.project(y, method="ray")
-    q = oc.project(y)
+    q_ray = projection.project(OCTAHEDRAL, y, method="ray")
+    q = projection.project(OCTAHEDRAL, y)
     gap = np.linalg.norm(q_ray - y, axis=1) - np.linalg.norm(q - y, axis=1)
     bad = gap > 1e-6
     print(f"Ray vs exact on {args.count} Gaussian points: {int(bad.sum())} farther by > 1e-6 "
           f"({100 * bad.mean():.2f}%); largest gap {gap.max():.4f}; min gap {gap.min():.1e}")
     i = int(np.argmax(gap))
     # confirm the shown case with the SDP certificate
-    q_sdp, cert = projection_sdp.project("octahedral", y[i:i + 1], return_certificate=True)
+    q_sdp, cert = projection.project(OCTAHEDRAL, y[i:i + 1], method="sdp", return_certificate=True)
     d_sdp = float(np.linalg.norm(q_sdp[0] - y[i]))
     print(f"shown case {i}: |y - q_exact| = {np.linalg.norm(q[i] - y[i]):.6f} (SDP {d_sdp:.6f}, ratio "
           f"{cert.ratio[0]:.1e}), |y - q_ray| = {np.linalg.norm(q_ray[i] - y[i]):.6f}")
