@@ -100,6 +100,28 @@ def test_seed_rotations_are_distinct_modulo_the_cube_group():
     assert d.min() > 0.1  # well spread: no two seeds are the same frame
 
 
+@pytest.mark.parametrize("variety", [OCTAHEDRAL, ODECO])
+def test_projection_hooks_of_the_variety_are_consistent(variety):
+    rng = np.random.default_rng(31)
+    R = random_rotations(20, rng)
+    q = variety.coeffs_from_frames(R)
+    # generators: the derivative of the SO(3) action
+    h = 1e-6
+    for k in range(3):
+        w = np.zeros((20, 3))
+        w[:, k] = h
+        numeric = (variety.exp_map(q, w) - variety.exp_map(q, -w)) / (2 * h)
+        np.testing.assert_allclose(numeric, q @ variety.generators[k].T, atol=1e-8)
+    # coefficient slice: the variety's coefficients inside a quartic's [band 0, 2, 4] vector
+    full = objective.frame_coeffs(R, np.ones((20, 3)))
+    np.testing.assert_allclose(full[:, variety.coefficient_slice], q, atol=1e-13)
+    # cone: scaled samples stay on the variety; otherwise they leave it
+    samples = variety.sample(30, rng)
+    assert _residual(variety.name, samples).max() < 1e-10
+    assert (_residual(variety.name, 1.5 * samples).max() < 1e-10) == variety.is_cone
+    assert set(variety.aligned_projection_methods) <= set(projection.METHODS)
+
+
 # ------------------------------------------------------------------ fast vs SDP reference
 
 
