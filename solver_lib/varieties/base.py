@@ -2,7 +2,7 @@
 about a frame variety, so that none of them branches on its name.
 
 A variety is a set of frames embedded in a coefficient space R^d (d = 9 for octahedral frames,
-band-4 spherical-harmonic coefficients; d = 15 for odeco frames, bands 2 and 4). A frame is a
+band-4 spherical-harmonic coefficients; d = 15 for odeco frames, bands 0, 2 and 4). A frame is a
 rotation (3, 3) (columns = axes) plus, for odeco, three axis weights (3,). A boundary vertex with
 unit normal n is constrained to the aligned sub-variety ``rho(R_n) (q_z + b_z s)``, where ``R_n``
 maps +z to n, ``rho`` is the variety's representation of SO(3) and ``s`` has ``reduced_dim`` free
