@@ -17,7 +17,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from solver_lib import pipeline
+from solver_lib import options, pipeline
 from solver_lib.mesh.io import load_mesh
 
 DEFAULT_MESH = str(Path(__file__).resolve().parents[2] / "shared" / "data" / "arff" / "53754_hilbert.mesh")  # ../shared from the project root
@@ -64,7 +64,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--mesh", default=DEFAULT_MESH)
     ap.add_argument("--variety", default="both", choices=["octahedral", "odeco", "both"])
-    ap.add_argument("--method", default="mmbo+rtr", choices=list(pipeline.METHODS))
+    ap.add_argument("--method", default="mmbo+rtr", choices=list(options.FIELD_METHODS))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--mbo-tol", type=float, default=None)
     ap.add_argument("--mbo-iterations", type=int, default=None)

@@ -36,7 +36,7 @@ def main(argv=None):
     ap.add_argument("--iterations", type=int, default=100)
     args = ap.parse_args(argv)
     problem = FieldProblem(load_mesh(args.mesh), "octahedral")
-    q0 = random_initialization(problem, args.seed)
+    q0 = random_initialization(problem, seed=args.seed)
     runs = {}
     for mult in (0.1, 1.0, 10.0):
         r = run_mbo(problem, q0, variant="mbo", tau_mult=mult, max_iterations=args.iterations, tol=0.0, progress=progress)

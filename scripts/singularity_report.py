@@ -19,7 +19,7 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
 from solver_lib.mesh import io as mesh_io
-from solver_lib import pipeline
+from solver_lib import options, pipeline
 from solver_lib.analysis.singularities import write_obj
 
 DEFAULT_DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "data", "arff")
@@ -42,8 +42,8 @@ def main():
     parser.add_argument("--data", default=DEFAULT_DATA)
     parser.add_argument("--meshes", nargs="+", default=["prism", "sphere_r0.17", "sphere_r0.14", "sphere_r0.12"],
                         choices=sorted(MESHES))
-    parser.add_argument("--method", default="mmbo+rtr", choices=pipeline.METHODS)
-    parser.add_argument("--variety", default="octahedral", choices=pipeline.VARIETIES)
+    parser.add_argument("--method", default="mmbo+rtr", choices=options.FIELD_METHODS)
+    parser.add_argument("--variety", default="octahedral", choices=options.VARIETIES)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--obj-dir", help="write each mesh's singular curves as .obj here")
     args = parser.parse_args()

@@ -1,26 +1,23 @@
 """End-to-end frame field computation: mesh -> optimized field -> singular structure.
 
-``solve`` composes the optimizers by method name (``"mmbo+rtr"`` = modified MBO, then Riemannian
-trust-region refinement) and returns a :class:`FieldResult`; ``save_npz`` writes it in the
-format the CLI and the Blender add-on exchange.
+``solve`` runs the stages of a method (:data:`METHOD_STAGES`: ``"mmbo+rtr"`` = random
+initialization, modified MBO, Riemannian trust region, blur-and-polish refinement), each a
+:class:`Stage` of :data:`STAGES`, and returns a :class:`FieldResult`; ``save_npz`` writes it in
+the format the CLI and the Blender add-on exchange.
 """
 
 import time
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
 from . import options
 from .core.validation import check_choice
 
-__all__ = ["METHODS", "VARIETIES", "FieldResult", "solve", "solve_surface", "save_npz",
-           "load_npz", "summary", "format_summary", "Cancelled"]
+__all__ = ["FieldResult", "solve", "solve_surface", "save_npz", "load_npz", "summary", "format_summary",
+           "Cancelled", "STAGES", "METHOD_STAGES"]
 
-METHODS = options.FIELD_METHODS
-VARIETIES = options.VARIETIES
-DEFAULT_MAX_ITERATIONS = options.DEFAULT_MAX_ITERATIONS
-DEFAULT_CREASE_ANGLE = options.DEFAULT_CREASE_ANGLE
-SEED_MAX = options.SEED_MAX
 #: pipeline.solve works on a copy scaled by a power of two (exact) when the bounding-box diagonal
 #: is outside this range, and centred when the mesh sits farther than OFFSET_LIMIT diagonals away
 #: from the origin; results are mapped back (energies x scale^-1).
@@ -44,10 +41,11 @@ class FieldResult:
     """A computed frame field on the vertices of a tet mesh.
 
     vertices (n, 3), tets (m, 4) 0-based, boundary (n,) bool (boundary vertices), normals (n, 3)
-    (outward, zero inside), constrained (n,) bool (vertices held aligned), coeffs (n, 9) octahedral or
-    (n, 15) odeco, rotations (n, 3, 3) (columns = frame axes), scales (n, 3) (odeco axis weights,
-    ones for octahedral), energy_density (n,), energy (Dirichlet energy 1/2 tr(q^T L q)),
-    history (list of dicts: stage, iteration, energy, grad_norm, tau, seconds), stage_seconds,
+    (outward, zero inside), constrained (n,) bool (vertices held aligned), variety (its name),
+    coeffs (n, 9) octahedral or (n, 15) odeco, rotations (n, 3, 3) (columns = frame axes), scales
+    (n, 3) (odeco axis weights, ones for octahedral), energy_density (n,), energy (Dirichlet energy
+    1/2 tr(q^T L q)), history (list of dicts: stage, iteration, energy, grad_norm, tau, seconds),
+    stage_seconds, stop_reasons (optimizer stage -> why it stopped, ``optimize.result``),
     singular (``singularities.SingularStructure`` or None).
     """
 
@@ -66,6 +64,7 @@ class FieldResult:
     energy: float
     history: list = field(default_factory=list)
     stage_seconds: dict = field(default_factory=dict)
+    stop_reasons: dict = field(default_factory=dict)
     singular: object = None
 
     @property
@@ -76,37 +75,150 @@ class FieldResult:
         return counts
 
 
-def _stages(method):
-    if method == "ray":
-        return ["ray"]
-    if method == "ray+rtr":
-        return ["ray", "rtr"]
-    if method == "rtr":
-        return ["init", "rtr"]
-    first, _, second = method.partition("+")
-    first = {"hybrid-mbo": "hybrid"}.get(first, first)
-    return ["init", first] + ([second] if second else [])
+@dataclass
+class _Run:
+    """What the stages of one :func:`solve` share: the problem and the solve's options."""
+
+    problem: object
+    seed: int
+    max_iterations: int
+    mbo_tol: float
+    mbo_max_iterations: int
+    ray_max_iterations: int
+    refine_budget: object
+    linear_solver: str
+    progress: object
 
 
-def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=DEFAULT_MAX_ITERATIONS,
-          progress=None, singularities=True, crease_mode="exclude", crease_angle_deg=DEFAULT_CREASE_ANGLE,
+def _initialize(run, q, previous):
+    from .optimize import initialization
+
+    return initialization.random_initialization(run.problem, seed=run.seed)
+
+
+def _ray(run, q, previous):
+    from .optimize import ray_baseline
+
+    return ray_baseline.run_ray(run.problem, seed=run.seed, laplacian="geometric",
+                                max_iterations=run.ray_max_iterations, progress=run.progress)
+
+
+def _rtr(run, q, previous):
+    from .optimize import rtr
+
+    return rtr.run_rtr(run.problem, q, max_iterations=run.max_iterations, progress=run.progress)
+
+
+def _mbo(variant):
+    def stage(run, q, previous):
+        from .optimize import mbo
+
+        return mbo.run_mbo(run.problem, q, variant=variant, max_iterations=run.mbo_max_iterations,
+                           tol=run.mbo_tol, linear_solver=run.linear_solver, progress=run.progress)
+    return stage
+
+
+def _refine(run, q, previous):
+    from .optimize import refinement
+
+    return refinement.refine(run.problem, q, rtr_budget=run.refine_budget,
+                             first_polish_iterations=len(previous.history) - 1,
+                             linear_solver=run.linear_solver, progress=run.progress)
+
+
+def _refine_applies(run, previous):
+    # not when max_iterations cut RTR short
+    return run.refine_budget != 0 and previous.converged
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One step of :func:`solve`.
+
+    ``run(run, q, previous)`` gets the shared :class:`_Run`, the current field q (n, d) (None
+    before the first stage) and the previous stage's OptimizationResult (or None); it returns an
+    OptimizationResult, or the (n, d) starting field of an initialization. ``applies(run,
+    previous)`` says whether the stage runs; ``announced``: whether it reports iteration 0 to
+    ``progress`` before it starts (the refinement reports its rounds itself); ``start_in_history``:
+    whether its ``history[0]`` (its starting field) goes into the run's history.
+    """
+
+    run: Callable
+    applies: Callable = lambda run, previous: True
+    announced: bool = True
+    start_in_history: bool = True
+
+
+#: stage name -> Stage
+STAGES = {
+    "init": Stage(_initialize),
+    "ray": Stage(_ray),
+    "mbo": Stage(_mbo("mbo")),
+    "mmbo": Stage(_mbo("mmbo")),
+    "hybrid": Stage(_mbo("hybrid")),
+    "rtr": Stage(_rtr),
+    "refine": Stage(_refine, applies=_refine_applies, announced=False, start_in_history=False),
+}
+#: field method (``options.FIELD_METHODS``) -> its stages, in order; methods that end with RTR
+#: then try blur-and-polish rounds
+METHOD_STAGES = {
+    "rtr": ("init", "rtr", "refine"),
+    "mbo": ("init", "mbo"),
+    "mmbo": ("init", "mmbo"),
+    "mbo+rtr": ("init", "mbo", "rtr", "refine"),
+    "mmbo+rtr": ("init", "mmbo", "rtr", "refine"),
+    "hybrid-mbo": ("init", "hybrid"),
+    "ray": ("ray",),
+    "ray+rtr": ("ray", "rtr", "refine"),
+}
+assert tuple(METHOD_STAGES) == options.FIELD_METHODS
+
+
+def _check_variety(variety):
+    from .varieties import Variety, variety_named
+
+    if isinstance(variety, Variety):
+        return variety
+    return variety_named(check_choice(variety, "variety", options.VARIETIES))
+
+
+def solve(mesh, *, variety=options.DEFAULT_VARIETY, method=options.DEFAULT_METHOD, seed=options.DEFAULT_SEED,
+          max_iterations=options.DEFAULT_MAX_ITERATIONS, progress=None, singularities=True,
+          crease_mode=options.DEFAULT_CREASE_MODE, crease_angle_deg=options.DEFAULT_CREASE_ANGLE,
           mbo_tol=None, mbo_max_iterations=None, ray_max_iterations=RAY_MAX_ITERATIONS,
-          refine_budget=None, linear_solver="iterative"):
-    """Compute a smooth boundary-aligned frame field on ``mesh`` (a ``tetmesh.TetMesh``).
+          refine_budget=None, linear_solver=options.DEFAULT_LINEAR_SOLVER):
+    """Compute a smooth boundary-aligned frame field on ``mesh``.
 
-    progress(stage, iteration, energy, tau) is called once per iteration; raising (e.g.
-    :class:`Cancelled`) stops the run and propagates.
+    Parameters
+    ----------
+    mesh : TetMesh with n vertices and m tets.
+    variety : Variety or its name (``options.VARIETIES``).
+    method : ``options.FIELD_METHODS``; its stages are :data:`METHOD_STAGES` ``[method]``.
+    seed : integer in [0, ``options.SEED_MAX``] of the random initialization.
+    max_iterations : cap on the iterations of RTR and of an MBO stage that ends the method.
+    progress : ``progress(stage, iteration, energy, tau)``, called once per iteration; raising
+        (e.g. :class:`Cancelled`) stops the run and propagates.
+    singularities : whether to extract the singular curves.
+    crease_mode, crease_angle_deg : boundary vertices on sharp creases (``TetMesh.alignment``).
+    mbo_tol, mbo_max_iterations : an MBO stage stops at relative change ``mbo_tol`` or after
+        ``mbo_max_iterations``; by default 1e-5 and ``max_iterations`` when it is the last stage,
+        and 1e-3 and 60 when RTR follows it (RTR then converges quadratically to the same minimum;
+        measured on the sphere meshes).
+    ray_max_iterations : L-BFGS cap of the Ray et al. baseline.
+    refine_budget : RTR iterations of the blur-and-polish rounds (``refinement.refine``) that
+        methods ending with RTR run if RTR converged within ``max_iterations`` (default
+        ``refinement.default_rtr_budget``: many rounds on small meshes, none on ~20k vertices; 0
+        turns them off). They only ever lower the energy.
+    linear_solver : the MBO diffusion solver, ``options.LINEAR_SOLVERS``.
 
-    An MBO stage stops at relative change ``mbo_tol`` or after ``mbo_max_iterations``; by default
-    1e-5 and ``max_iterations`` when it is the last stage, and 1e-3 and 60 when RTR follows it
-    (RTR then converges quadratically to the same minimum; measured on the sphere meshes).
-    The Ray et al. baseline runs L-BFGS for at most ``ray_max_iterations``.
+    Returns
+    -------
+    FieldResult
+        coeffs (n, d), rotations (n, 3, 3), scales (n, 3), ...; ``stop_reasons`` says why each
+        optimizer stage stopped.
 
-    Methods that end with RTR then run blur-and-polish rounds (``refinement.refine``) within
-    ``refine_budget`` RTR iterations (default ``refinement.default_rtr_budget``: many rounds on
-    small meshes, none on ~20k vertices; 0 turns them off), if RTR converged within
-    ``max_iterations``. They only ever lower the energy.
-
+    Notes
+    -----
     Any scale and offset give the same field: a mesh whose bounding-box diagonal is outside
     ``UNSCALED_DIAGONAL`` is solved on a copy scaled by a power of two, one farther than
     ``OFFSET_LIMIT`` diagonals from the origin on a centred copy; energies, densities, history and
@@ -114,23 +226,24 @@ def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=
     optimizer stages, then "singularities", each with iteration 0 at its start.
     """
     from .mesh import fem
-    from .optimize import initialization, mbo, ray_baseline, refinement, rtr
     from .optimize.problem import FieldProblem
+    from .optimize.result import OptimizationResult
 
-    check_choice(variety, "variety", VARIETIES)
-    check_choice(method, "method", METHODS)
-    check_choice(crease_mode, "crease mode", ("exclude", "tangent", "none"))
+    variety = _check_variety(variety)
+    check_choice(method, "method", options.FIELD_METHODS)
+    check_choice(crease_mode, "crease mode", options.CREASE_MODES)
     if int(max_iterations) < 1:
         raise ValueError(f"max_iterations must be at least 1, got {max_iterations}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) <= SEED_MAX:
-        raise ValueError(f"seed must be an integer in [0, {SEED_MAX}], got {seed!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) <= options.SEED_MAX:
+        raise ValueError(f"seed must be an integer in [0, {options.SEED_MAX}], got {seed!r}")
     if refine_budget is not None and int(refine_budget) < 0:
         raise ValueError(f"refine_budget must be >= 0, got {refine_budget}")
-    if variety == "odeco" and method.startswith("ray"):
+    if method in options.RAY_METHODS and not variety.supports_ray_baseline:
         raise ValueError("the Ray et al. baseline supports only the octahedral variety")
 
     stage_seconds = {}
     history = []
+    stop_reasons = {}
 
     def timed(name, fn):
         t0 = time.perf_counter()
@@ -147,38 +260,30 @@ def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=
     if progress is not None:
         progress("operators", 0, None, None)
     problem = timed("operators", lambda: FieldProblem(
-        work, variety=variety, crease_mode=crease_mode, crease_angle_deg=crease_angle_deg))
-    q = None
-    stages = _stages(method)
-    refined = stages[-1] == "rtr"
+        work, variety, crease_mode=crease_mode, crease_angle_deg=crease_angle_deg))
+    stages = METHOD_STAGES[method]
+    rtr_follows = "rtr" in stages
     if mbo_tol is None:
-        mbo_tol = MBO_TOL_BEFORE_RTR if refined else MBO_TOL
+        mbo_tol = MBO_TOL_BEFORE_RTR if rtr_follows else MBO_TOL
     if mbo_max_iterations is None:
-        mbo_max_iterations = min(MBO_ITERATIONS_BEFORE_RTR, max_iterations) if refined else max_iterations
-    for stage in stages:
-        if progress is not None:
-            progress(stage, 0, None, None)
-        if stage == "init":
-            q = timed("init", lambda: initialization.random_initialization(problem, seed))
+        mbo_max_iterations = min(MBO_ITERATIONS_BEFORE_RTR, max_iterations) if rtr_follows else max_iterations
+    run = _Run(problem=problem, seed=int(seed), max_iterations=max_iterations, mbo_tol=mbo_tol,
+               mbo_max_iterations=mbo_max_iterations, ray_max_iterations=ray_max_iterations,
+               refine_budget=refine_budget, linear_solver=linear_solver, progress=progress)
+    q, previous = None, None
+    for name in stages:
+        stage = STAGES[name]
+        if not stage.applies(run, previous):
             continue
-        if stage == "ray":
-            out = timed("ray", lambda: ray_baseline.run_ray(
-                problem, seed=seed, laplacian="geometric", max_iterations=ray_max_iterations, progress=progress))
-        elif stage == "rtr":
-            out = timed("rtr", lambda: rtr.run_rtr(problem, q, max_iterations=max_iterations, progress=progress))
-        else:
-            out = timed(stage, lambda: mbo.run_mbo(
-                problem, q, variant=stage, max_iterations=mbo_max_iterations, tol=mbo_tol, progress=progress,
-                linear_solver=linear_solver))
-        q = out.coeffs
-        history.extend({"stage": stage, **h} for h in out.history)
-    if refined and refine_budget != 0 and out.converged:  # not when max_iterations cut RTR short
-        polish_iterations = len(out.history) - 1
-        out = timed("refine", lambda: refinement.refine(
-            problem, q, rtr_budget=refine_budget, first_polish_iterations=polish_iterations,
-            progress=progress, linear_solver=linear_solver))
-        q = out.coeffs
-        history.extend({"stage": "refine", **h} for h in out.history[1:])
+        if progress is not None and stage.announced:
+            progress(name, 0, None, None)
+        out = timed(name, lambda: stage.run(run, q, previous))
+        if not isinstance(out, OptimizationResult):  # an initialization
+            q = out
+            continue
+        q, previous = out.coeffs, out
+        stop_reasons[name] = out.stop_reason
+        history.extend({"stage": name, **h} for h in out.history[0 if stage.start_in_history else 1:])
 
     rotations, scales = problem.frames(q)
     L = problem.L
@@ -202,9 +307,10 @@ def solve(mesh, variety="octahedral", method="mmbo+rtr", seed=0, max_iterations=
             structure = _map_back(structure, scale, offset)
     return FieldResult(
         vertices=mesh.vertices, tets=mesh.tets, boundary=mesh.boundary_vertices,
-        normals=work.vertex_normals, constrained=problem.constrained, variety=variety, method=method,
+        normals=work.vertex_normals, constrained=problem.constrained, variety=variety.name, method=method,
         seed=int(seed), coeffs=q, rotations=rotations, scales=scales, energy_density=density,
-        energy=energy, history=history, stage_seconds=stage_seconds, singular=structure,
+        energy=energy, history=history, stage_seconds=stage_seconds, stop_reasons=stop_reasons,
+        singular=structure,
     )
 
 
@@ -234,24 +340,34 @@ def _map_back(structure, scale, offset):
         junctions=np.asarray(structure.junctions).reshape(-1, 3) / scale + offset)
 
 
-def solve_surface(vertices, triangles, *, tet_size=0.05, max_tets=None, epsilon=None,
-                  optimize=True, progress=None, **options):
-    """Tetrahedralize a triangle surface with fTetWild (``mesh_io.tetrahedralize``), then :func:`solve`.
+def solve_surface(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, max_tets=None, epsilon=None,
+                  optimize=True, progress=None, **solve_options):
+    """Tetrahedralize a triangle surface with fTetWild (``mesh.io.tetrahedralize``), then :func:`solve`.
 
-    vertices (k, 3), triangles (t, 3). ``tet_size``, ``max_tets`` (default
-    ``mesh_io.DEFAULT_MAX_TETS``), ``epsilon`` and ``optimize`` go to ``mesh_io.tetrahedralize``;
-    the stage ``tetrahedralize`` is reported to ``progress`` and timed in ``stage_seconds``.
+    Parameters
+    ----------
+    vertices : (k, 3) array.
+    triangles : (t, 3) int array.
+    tet_size, max_tets, epsilon, optimize : go to ``mesh.io.tetrahedralize`` (``max_tets`` default
+        ``options.DEFAULT_MAX_TETS``).
+    progress : as in :func:`solve`; the stage ``tetrahedralize`` is reported first.
+    **solve_options : keyword options of :func:`solve`.
+
+    Returns
+    -------
+    FieldResult
+        as :func:`solve`'s; ``stage_seconds`` starts with ``tetrahedralize``.
     """
-    from .mesh.io import DEFAULT_MAX_TETS, tetrahedralize
+    from .mesh.io import tetrahedralize
 
     if progress is not None:
         progress("tetrahedralize", 0, None, None)
     t0 = time.perf_counter()
     mesh = tetrahedralize(vertices, triangles, tet_size=tet_size,
-                          max_tets=DEFAULT_MAX_TETS if max_tets is None else max_tets,
+                          max_tets=options.DEFAULT_MAX_TETS if max_tets is None else max_tets,
                           epsilon=epsilon, optimize=optimize)
     seconds = time.perf_counter() - t0
-    result = solve(mesh, progress=progress, **options)
+    result = solve(mesh, progress=progress, **solve_options)
     result.stage_seconds = {"tetrahedralize": seconds, **result.stage_seconds}
     return result
 
@@ -260,8 +376,10 @@ def save_npz(result, path):
     """Write a FieldResult as .npz: vertices, tets, rotations, scales, coeffs, boundary, energy, ...
 
     Singular curves are stored flat: ``singular_curve_points`` (P, 3), ``singular_curve_offsets``
-    (C + 1,), ``singular_curve_types`` (C,). The file is written atomically (it appears complete or
-    not at all; an existing file is replaced only on success); ``path`` must end in ``.npz``.
+    (C + 1,), ``singular_curve_types`` (C,). Why each optimizer stage stopped:
+    ``stop_reason_stage`` (S,) and ``stop_reason`` (S,) strings, in stage order. The file is
+    written atomically (it appears complete or not at all; an existing file is replaced only on
+    success); ``path`` must end in ``.npz``.
     """
     import os
 
@@ -277,8 +395,10 @@ def save_npz(result, path):
         "variety": np.str_(result.variety), "method": np.str_(result.method), "seed": np.int64(result.seed),
         "history_energy": np.array([np.nan if h.get("energy") is None else h["energy"] for h in result.history]),
         "history_stage": np.array([h["stage"] for h in result.history], dtype=str),
+        "stop_reason_stage": np.array(list(result.stop_reasons), dtype=str),
+        "stop_reason": np.array(list(result.stop_reasons.values()), dtype=str),
     }
-    if result.variety == "odeco":
+    if _check_variety(result.variety).has_weights:
         from .varieties.odeco import anisotropy
 
         arrays["anisotropy"] = anisotropy(result.coeffs)
@@ -297,13 +417,14 @@ def load_npz(path):
 
 
 def summary(result):
-    """JSON-ready summary: sizes, energy, iterations and seconds per stage, singular structure."""
+    """JSON-ready summary: sizes, energy, iterations, stop reasons and seconds per stage, singular
+    structure."""
     out = {
         "vertices": int(len(result.vertices)), "tets": int(len(result.tets)),
         "boundary_vertices": int(np.count_nonzero(result.boundary)),
         "constrained_vertices": int(np.count_nonzero(result.constrained)),
         "variety": result.variety, "method": result.method, "seed": result.seed,
-        "energy": result.energy, "iterations": result.iterations,
+        "energy": result.energy, "iterations": result.iterations, "stop_reasons": dict(result.stop_reasons),
         "seconds": {k: round(v, 4) for k, v in result.stage_seconds.items()},
     }
     from .analysis.singularities import field_report
@@ -322,6 +443,8 @@ def format_summary(s):
     """Short human-readable text of a :func:`summary` dict."""
     lines = [f"{s['vertices']} vertices, {s['tets']} tets; {s['variety']} {s['method']}: energy {s['energy']:.6g}",
              "seconds: " + ", ".join(f"{k} {v:.2f}" for k, v in s["seconds"].items())]
+    if s.get("stop_reasons"):
+        lines.append("stopped: " + "; ".join(f"{k} {v}" for k, v in s["stop_reasons"].items()))
     if "singularities" in s:
         g = s["singularities"]
         lines.append(f"singular curves: {g['curves']} (valence3 {g['valence3_curves']}, valence5 "

@@ -6,6 +6,7 @@ import pytest
 from solver_lib.optimize import mbo
 from solver_lib.optimize.problem import FieldProblem
 from solver_lib.optimize.initialization import random_initialization
+from solver_lib.optimize.result import CHANGE_TOLERANCE, ITERATION_CAP
 
 
 @pytest.mark.parametrize("variety,mult", [("octahedral", 50.0), ("octahedral", 1.0), ("octahedral", 0.01),
@@ -81,11 +82,11 @@ def test_direct_solve_is_constrained_minimizer(problems):
     rng = np.random.default_rng(0)
     f0 = objective(q)
     for _ in range(3):
-        xi = rng.standard_normal((p.n_interior, 9)) * 1e-3
-        s = rng.standard_normal((p.n_boundary, 2)) * 1e-3
+        xi = rng.standard_normal((p.n_free, 9)) * 1e-3
+        s = rng.standard_normal((p.n_constrained, 2)) * 1e-3
         d = np.zeros_like(q)
-        d[p.interior] = xi
-        d[p.boundary] = np.einsum("bdk,bk->bd", p.boundary_basis, s)
+        d[p.free_indices] = xi
+        d[p.constrained_indices] = np.einsum("bdk,bk->bd", p.constrained_basis, s)
         assert objective(q + d) > f0 and objective(q - d) > f0
         # stationarity: the first-order change vanishes
         assert abs(objective(q + d) - objective(q - d)) < 1e-8 * abs(objective(q + d) - f0)
@@ -116,7 +117,7 @@ def test_reduces_energy_and_keeps_alignment(problems, variant, variety):
 
     def callback(k, q):
         seen.append(k)
-        assert np.all(p.module.is_aligned(q[p.boundary], p.normals, tol=1e-9))
+        assert np.all(p.variety.alignment_residuals(q[p.constrained_indices], p.normals) <= 1e-9)
 
     calls = []
     result = mbo.run_mbo(p, q0, variant=variant, max_iterations=8,
@@ -148,7 +149,7 @@ def test_deterministic(problems):
 def test_stops_on_tolerance(problems):
     p = problems["octahedral"]
     r = mbo.run_mbo(p, random_initialization(p, seed=0), variant="mmbo", max_iterations=300, tol=1e-3)
-    assert r.converged and len(r.history) < 300
+    assert r.converged and len(r.history) < 300 and r.stop_reason == CHANGE_TOLERANCE
     last = r.history[-1]
     prev = r.history[-2]
     assert (abs(last["energy"] - prev["energy"]) / prev["energy"] < 1e-3) or last["relative_change"] < 1e-3
@@ -167,6 +168,8 @@ def test_bad_inputs(problems):
         mbo.run_mbo(p, q0, tau_mult=-1)
     with pytest.raises(ValueError, match="linear solver"):
         mbo.run_mbo(p, q0, linear_solver="cholmod")
+    with pytest.raises(ValueError, match="linear solver"):
+        mbo.run_mbo(p, q0, linear_solver="fast")  # "fast" names a projection, not a linear solver
     with pytest.raises(ValueError, match="tau"):
         mbo.DiffusionStep(p, 0.0)
     with pytest.raises(ValueError, match="cg_rtol"):
@@ -175,3 +178,11 @@ def test_bad_inputs(problems):
         mbo.DiffusionStep(p, 1.0, preconditioner="ilu")
     with pytest.raises(TypeError):
         mbo.run_mbo(p, q0, "mmbo")  # options are keyword-only
+
+
+def test_iteration_cap_is_the_stop_reason(problems):
+    p = problems["octahedral"]
+    capped = mbo.run_mbo(p, random_initialization(p, seed=0), variant="mmbo", max_iterations=1)
+    assert capped.stop_reason == ITERATION_CAP and not capped.converged and capped.iterations == 1
+    none = mbo.run_mbo(p, random_initialization(p, seed=0), variant="mbo", max_iterations=0)
+    assert none.stop_reason == ITERATION_CAP and none.iterations == 0

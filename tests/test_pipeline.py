@@ -12,6 +12,8 @@ from solver_lib import cli, pipeline
 from solver_lib.mesh import fem, io as mesh_io
 from solver_lib.varieties import octahedral
 from solver_lib.mesh.tetmesh import box_mesh
+from solver_lib.optimize import result as stop
+from solver_lib.varieties import ODECO
 
 ROOT = Path(__file__).resolve().parents[1]
 SPHERE = ROOT / "tests" / "data" / "arff" / "sphere_r0.17.mesh"
@@ -41,6 +43,9 @@ def test_result_is_consistent(sphere, sphere_result):
     assert np.all(octahedral.is_aligned(r.coeffs[r.constrained], r.normals[r.constrained], tol=1e-8))
     stages = [h["stage"] for h in r.history]
     assert stages[0] == "mmbo" and "rtr" in stages and stages[-1] == "refine"
+    assert list(r.stop_reasons) == ["mmbo", "rtr", "refine"]
+    assert r.stop_reasons["rtr"] == stop.GRADIENT_TOLERANCE and r.stop_reasons["refine"] == stop.NO_SCALE_IMPROVES
+    assert r.stop_reasons["mmbo"] in (stop.CHANGE_TOLERANCE, stop.ITERATION_CAP)
     # RTR ends at a critical point far below the initial gradient
     grads = [h["grad_norm"] for h in r.history if h["stage"] == "rtr"]
     assert grads[-1] < 1e-8 * grads[0]
@@ -77,6 +82,10 @@ def test_bad_arguments(sphere):
         pipeline.solve(sphere, variety="cubic")
     with pytest.raises(ValueError, match="only the octahedral"):
         pipeline.solve(sphere, variety="odeco", method="ray")
+    with pytest.raises(ValueError, match="only the octahedral"):
+        pipeline.solve(sphere, variety=ODECO, method="ray+rtr")
+    with pytest.raises(TypeError):
+        pipeline.solve(sphere, "octahedral")  # options are keyword-only
     with pytest.raises(ValueError, match="max_iterations"):
         pipeline.solve(sphere, max_iterations=0)
     for seed in (-1, 2 ** 63, 1.5, None):
@@ -126,6 +135,11 @@ def test_npz_and_summary(tmp_path, sphere_result):
     assert s["energy_density"]["max"] >= s["energy_density"]["mean"] >= s["energy_density"]["min"]
     assert s["singularities"]["curves"] == len(sphere_result.singular.curves)
     assert "anisotropy" not in s  # octahedral frames have none
+    # why each stage stopped: in the summary, its text and the npz (stage order kept)
+    assert s["stop_reasons"] == sphere_result.stop_reasons
+    assert f"rtr {stop.GRADIENT_TOLERANCE}" in pipeline.format_summary(s)
+    assert list(data["stop_reason_stage"]) == list(sphere_result.stop_reasons)
+    assert list(data["stop_reason"]) == list(sphere_result.stop_reasons.values())
 
 
 def test_cli_end_to_end(tmp_path):
@@ -138,6 +152,7 @@ def test_cli_end_to_end(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "[mbo] iteration" in proc.stderr and "[rtr] iteration" in proc.stderr
     assert "[refine] iteration" in proc.stderr
+    assert "stopped: mbo " in proc.stderr and f"rtr {stop.GRADIENT_TOLERANCE}" in proc.stderr
     s = json.loads(summary.read_text())
     assert s["iterations"]["refine"] >= 1
     assert s["method"] == "mbo+rtr" and s["seconds"]["load"] >= 0
@@ -165,3 +180,18 @@ def test_cli_quiet_and_bad_mesh(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "solver_lib", "solve", str(bad), "--quiet"],
                           cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and proc.stderr.startswith("error: ") and "Traceback" not in proc.stderr
+
+
+def test_iteration_cap_is_reported_per_stage(sphere):
+    r = pipeline.solve(sphere, variety=ODECO, method="mmbo+rtr", max_iterations=1, singularities=False)
+    assert r.variety == "odeco"  # the name, as in the npz and the summary
+    # both stages capped at one iteration; RTR did not converge, so no refinement
+    assert r.stop_reasons == {"mmbo": stop.ITERATION_CAP, "rtr": stop.ITERATION_CAP}
+    assert r.iterations == {"mmbo": 2, "rtr": 2}
+
+
+def test_method_stages_cover_every_method():
+    from solver_lib import options
+
+    assert tuple(pipeline.METHOD_STAGES) == options.FIELD_METHODS
+    assert all(set(stages) <= set(pipeline.STAGES) for stages in pipeline.METHOD_STAGES.values())

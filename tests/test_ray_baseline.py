@@ -9,6 +9,7 @@ from solver_lib.varieties import octahedral
 from solver_lib.optimize import ray_baseline
 from solver_lib.optimize.problem import FieldProblem
 from solver_lib.optimize.initialization import random_initialization
+from solver_lib.optimize import result as stop
 from solver_lib.mesh.io import load_mesh
 from solver_lib.core.rotations import random_rotations
 
@@ -99,3 +100,25 @@ def test_closed_form_axis_rotations_match_the_exponential():
         w[:, axis] = t
         np.testing.assert_allclose(param._exp(axis, t, v), octahedral.expm_generator_action(w, v, sh.generators(4)),
                                    atol=1e-12)
+
+
+def test_stop_reasons(problem):
+    capped = ray_baseline.run_ray(problem, max_iterations=5)
+    assert capped.stop_reason == stop.ITERATION_CAP and not capped.converged
+    none = ray_baseline.run_ray(problem, max_iterations=0)
+    assert none.stop_reason == stop.ITERATION_CAP and none.iterations == 0
+
+
+def test_lbfgs_messages_map_to_stop_reasons():
+    # scipy's own status codes and messages on a quadratic, not copies of them
+    import scipy.optimize
+
+    def quadratic(x):
+        return float(x @ x + np.sin(x).sum()), 2 * x + np.cos(x)
+
+    cases = [({"maxiter": 1}, stop.ITERATION_CAP), ({"maxfun": 2, "ftol": 0.0, "gtol": 0.0}, stop.EVALUATION_CAP),
+             ({"ftol": 1e-12, "gtol": 1e-3}, stop.GRADIENT_TOLERANCE),
+             ({"ftol": 1e-3, "gtol": 0.0}, stop.CHANGE_TOLERANCE)]
+    for options, reason in cases:
+        res = scipy.optimize.minimize(quadratic, np.ones(5), jac=True, method="L-BFGS-B", options=options)
+        assert ray_baseline._lbfgs_stop_reason(res.status, str(res.message)) == reason, res.message

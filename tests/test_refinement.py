@@ -6,6 +6,7 @@ import pytest
 from solver_lib.varieties import octahedral, odeco
 from solver_lib import pipeline
 from solver_lib.optimize import refinement
+from solver_lib.optimize.result import BUDGET_EXHAUSTED, NO_SCALE_IMPROVES
 from solver_lib.mesh.tetmesh import box_mesh
 
 
@@ -54,6 +55,7 @@ def test_refinement_history_and_budget(problems, refined):
     assert refined.info["rtr_iterations"] <= refinement.default_rtr_budget(problems["octahedral"])
     # stopped because every scale failed in a row, not by the budget
     assert refined.converged and not any(e["accepted"] for e in rounds[-len(refinement.DEFAULT_SCALES):])
+    assert refined.stop_reason == NO_SCALE_IMPROVES
     scales = [e["scale"] for e in rounds]
     assert scales == [refinement.DEFAULT_SCALES[i % len(refinement.DEFAULT_SCALES)] for i in range(len(rounds))]
     h2 = problems["octahedral"].mesh.mean_edge_length ** 2
@@ -71,13 +73,15 @@ def test_budget_limits_rounds(problems, local_minimum):
     q, rtr_iterations = local_minimum
     none = refinement.refine(p, q, rtr_budget=0)
     assert none.info["rounds"] == 0 and none.coeffs is not None and len(none.history) == 1
+    assert none.stop_reason == BUDGET_EXHAUSTED and not none.converged
     np.testing.assert_array_equal(none.coeffs, q)
     # a budget below the cost estimate of one polish runs no round
     short = refinement.refine(p, q, rtr_budget=rtr_iterations - 1, first_polish_iterations=rtr_iterations)
-    assert short.info["rounds"] == 0 and not short.converged
+    assert short.info["rounds"] == 0 and not short.converged and short.stop_reason == BUDGET_EXHAUSTED
     # without an estimate the first round runs, its RTR capped by the budget
     capped = refinement.refine(p, q, rtr_budget=3)
     assert capped.info["rounds"] == 1 and capped.info["rtr_iterations"] <= 3
+    assert capped.stop_reason == BUDGET_EXHAUSTED
     assert capped.energy <= p.energy(q)
 
 
@@ -96,10 +100,11 @@ def test_pipeline_runs_refinement_after_converged_rtr(mesh):
     r = pipeline.solve(mesh, method="mmbo+rtr", seed=0, singularities=False)
     stages = [e["stage"] for e in r.history]
     assert stages[-1] == "refine" and "refine" in r.stage_seconds
+    assert list(r.stop_reasons) == ["mmbo", "rtr", "refine"] and r.stop_reasons["refine"] == NO_SCALE_IMPROVES
     assert r.energy == pytest.approx(min(e["energy"] for e in r.history if e["stage"] == "refine"))
     # RTR cut short by max_iterations: no refinement (the user capped the work)
     short = pipeline.solve(mesh, method="mmbo+rtr", seed=0, singularities=False, max_iterations=3)
-    assert "refine" not in short.iterations
+    assert "refine" not in short.iterations and list(short.stop_reasons) == ["mmbo", "rtr"]
     assert "refine" not in pipeline.solve(mesh, method="mmbo", seed=0, singularities=False,
                                           max_iterations=5).iterations
 

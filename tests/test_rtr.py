@@ -6,6 +6,8 @@ import pytest
 from solver_lib.optimize import mbo, rtr
 from solver_lib.optimize.problem import FieldProblem
 from solver_lib.optimize.initialization import random_initialization
+from solver_lib.optimize.result import GRADIENT_TOLERANCE, ITERATION_CAP, TRUST_REGION_MINIMUM
+from solver_lib.varieties import OCTAHEDRAL
 from solver_lib.mesh.tetmesh import TetMesh
 
 
@@ -59,7 +61,7 @@ def test_superlinear_convergence_after_mmbo(problems, variety):
     result = rtr.run_rtr(p, start, max_iterations=200, grad_tol=1e-10)
     g = np.array([h["grad_norm"] for h in result.history])
     e = np.array([h["energy"] for h in result.history])
-    assert result.converged and g[-1] <= 1e-10 * g[0]
+    assert result.converged and g[-1] <= 1e-10 * g[0] and result.stop_reason == GRADIENT_TOLERANCE
     assert e[-1] <= e[0] and np.all(np.diff(e) <= 1e-12 * e[0])  # accepted steps never increase E
     # superlinear: the last three iterations gain many orders of magnitude
     assert g[-1] <= 1e-5 * g[-4]
@@ -84,7 +86,7 @@ def test_box_reaches_constant_field(variety):
     mesh = box_mesh()
     p = FieldProblem(mesh, variety, crease_mode="exclude")
     # flat faces: aligned to axes; edges and corners unconstrained
-    assert p.n_boundary > 0
+    assert p.n_constrained > 0
     np.testing.assert_allclose(np.sort(np.abs(p.normals), axis=1), np.broadcast_to([0, 0, 1], p.normals.shape), atol=1e-12)
     q0 = random_initialization(p, seed=0)
     q = mbo.run_mbo(p, q0, variant="mmbo", max_iterations=30).coeffs
@@ -105,3 +107,22 @@ def test_bad_inputs(problems):
         rtr.run_rtr(p, q0, max_iterations=-1)
     with pytest.raises(ValueError, match="grad_tol"):
         rtr.run_rtr(p, q0, grad_tol=-1.0)
+
+
+def test_stop_reasons(problems, monkeypatch):
+    p = problems["octahedral"]
+    q0 = random_initialization(p, seed=2)
+    capped = rtr.run_rtr(p, q0, max_iterations=1)
+    assert capped.stop_reason == ITERATION_CAP and not capped.converged and capped.iterations == 1
+
+    class Uphill(rtr.OctahedralManifold):
+        """Every retraction doubles the field: the energy only rises, every step is rejected."""
+
+        def retract(self, state, v):
+            return {"q": 2.0 * state["q"]}
+
+    monkeypatch.setitem(rtr.MANIFOLDS, OCTAHEDRAL, Uphill)
+    stuck = rtr.run_rtr(p, q0, max_iterations=100)
+    assert stuck.stop_reason == TRUST_REGION_MINIMUM and not stuck.converged
+    assert stuck.iterations < 100 and not any(h.get("accepted") for h in stuck.history[1:])
+    np.testing.assert_array_equal(stuck.coeffs, q0)

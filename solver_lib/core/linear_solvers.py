@@ -146,7 +146,19 @@ def pcg(apply, precondition, b, x0, *, rtol, max_iterations):
     previous time step's field: the tolerance then applies to the update, which is what the next
     step needs however small that update is), or when ``|r| <= RESIDUAL_FLOOR |b|`` (rounding).
 
-    Returns ``(x, iterations, converged)``.
+    Parameters
+    ----------
+    apply : callable, ``apply(x)`` (N,) -> (N,), the operator.
+    precondition : callable, (N,) -> (N,), a symmetric positive definite preconditioner.
+    b, x0 : (N,) right-hand side and start.
+    rtol : stopping tolerance relative to the start's residual.
+    max_iterations : cap on the iterations.
+
+    Returns
+    -------
+    x : (N,) array.
+    iterations : int.
+    converged : bool, whether the tolerance (or the rounding floor) was met.
     """
     x = np.array(x0, dtype=np.float64)
     r = b - apply(x)

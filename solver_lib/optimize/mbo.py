@@ -2,25 +2,25 @@
 
 One iteration: implicit diffusion ``(M + tau_k L) q_k = M q_{k-1}`` with each constrained vertex kept
 in its aligned affine span ``q_j = offset_j + basis_j s_j`` (see ``FieldProblem``), then projection
-of every vertex (interior onto the variety, constrained ones onto the aligned variety).
+of every vertex (free ones onto the variety, constrained ones onto the aligned variety).
 
 The diffusion is the Galerkin (variational) version on the affine space: with ``q = A x + c``
-(unknowns x = interior coefficients and boundary coordinates s), it solves
-``A^T K A x = A^T (M q_{k-1} - K c)``, K = (M + tau L) acting on every channel. Interior channels
-only couple through K, boundary rows couple channels through ``basis_j``.
+(unknowns x = free vertices' coefficients and constrained vertices' coordinates s), it solves
+``A^T K A x = A^T (M q_{k-1} - K c)``, K = (M + tau L) acting on every channel. Free channels
+only couple through K, constrained rows couple channels through ``basis_j``.
 
 Solvers:
 
-* ``"iterative"`` (default): preconditioned CG on the whole system (interior and boundary
+* ``"iterative"`` (default): preconditioned CG on the whole system (free and constrained
   unknowns together), warm-started from the previous field. ``A`` has orthonormal columns, so the
   preconditioners are scalar ones lifted through it, ``A^T B A`` with B acting on every channel of
   an (n, d) block: Jacobi (``B = diag(K)^-1``, exact on the diagonal of ``A^T K A``; the default)
   or the multigrid V-cycle of ``M + tau L`` (``linear_solvers``), whose hierarchy is built once per
   problem and reused for every tau. The tolerance is relative to the warm start's
   residual, i.e. to the size of the update.
-* ``"direct"``: the exact reference: the interior eliminated by a sparse LU of the scalar block
-  K_II, CG on the boundary Schur complement to rounding (``_SchurSolver``). The LU's fill grows
-  much faster than n on compact meshes and must be redone for every tau.
+* ``"direct"``: the exact reference: the free block (I) eliminated by a sparse LU of the
+  scalar block K_II, CG on the constrained (B) Schur complement to rounding (``_SchurSolver``).
+  The LU's fill grows much faster than n on compact meshes and must be redone for every tau.
 
 Schedules: ``tau_0 = mult / lambda_1``; MBO keeps ``tau_0`` (mult 1); mMBO uses
 ``tau_1 = tau_0`` and ``tau_k = tau_0 / (k - 1)^3`` for k >= 2 (mult 50).
@@ -33,23 +33,22 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .. import options
 from ..core.validation import check_choice
-from .problem import OptimizationResult
 from ..core.linear_solvers import pcg
+from .result import CHANGE_TOLERANCE, ITERATION_CAP, OptimizationResult
 
-__all__ = ["run_mbo", "DiffusionStep", "tau_schedule", "VARIANTS", "DEFAULT_TAU_MULT", "LINEAR_SOLVERS",
-           "PRECONDITIONERS"]
+__all__ = ["run_mbo", "DiffusionStep", "tau_schedule", "VARIANTS", "DEFAULT_TAU_MULT"]
 
 VARIANTS = ("mbo", "mmbo", "hybrid")
 DEFAULT_TAU_MULT = {"mbo": 1.0, "mmbo": 50.0, "hybrid": 1.0}
 DEFAULT_SCHEDULE = {"mbo": "constant", "mmbo": "decreasing", "hybrid": "constant"}
-LINEAR_SOLVERS = ("iterative", "direct")
-PRECONDITIONERS = ("jacobi", "amg")
+SCHEDULES = ("constant", "decreasing")
 #: relative CG tolerance (on the update) of the iterative diffusion solve: one step needs far less,
 #: but which local minimum mMBO reaches depends on the errors of all its steps
 DEFAULT_CG_RTOL = 1e-7
 MAX_CG_ITERATIONS = 2000
-#: CG tolerance of the direct solver's boundary Schur complement (exact to rounding)
+#: CG tolerance of the direct solver's constrained-block Schur complement (exact to rounding)
 SCHUR_RTOL = 1e-12
 
 
@@ -71,33 +70,33 @@ class DiffusionStep:
     tau : positive time step.
     preconditioner : "jacobi" (default) or "amg" (the V-cycle of ``M + tau L`` lifted through the
         constraints: fewer iterations on compact meshes at large tau, but each costs ~2.5 Jacobi
-        iterations and the lift mismatches the constrained boundary rows, so on meshes with many
+        iterations and the lift mismatches the constrained rows, so on meshes with many
         constrained vertices it needs more iterations than Jacobi; Jacobi was faster at every
         measured tau and mesh).
     """
 
-    def __init__(self, problem, tau, *, preconditioner="jacobi"):
+    def __init__(self, problem, tau, *, preconditioner=options.DEFAULT_PRECONDITIONER):
         if not (np.isfinite(tau) and tau > 0):
             raise ValueError(f"tau must be a positive number, got {tau}")
-        check_choice(preconditioner, "preconditioner", PRECONDITIONERS)
+        check_choice(preconditioner, "preconditioner", options.PRECONDITIONERS)
         self.problem = problem
         self.tau = float(tau)
         self.pencil = problem.pencil
         self.preconditioner = preconditioner
         self.K = self.pencil.matrix(self.tau)
 
-    # -- packed vectors [x_interior.ravel(), s.ravel()]; (n, d) blocks in problem.vertex_order
+    # -- packed vectors [x_free.ravel(), s.ravel()]; (n, d) blocks in problem.vertex_order
     def _lift(self, v):
         """Linear part A v of the parametrization: packed vector -> (n, d) in vertex order."""
         p = self.problem
-        n_i = p.n_interior * p.dim
-        s = v[n_i:].reshape(p.n_boundary, p.reduced_dim, 1)
-        return np.concatenate([v[:n_i].reshape(p.n_interior, p.dim), (p.boundary_basis @ s)[:, :, 0]])
+        n_f = p.n_free * p.dim
+        s = v[n_f:].reshape(p.n_constrained, p.reduced_dim, 1)
+        return np.concatenate([v[:n_f].reshape(p.n_free, p.dim), (p.constrained_basis @ s)[:, :, 0]])
 
     def _restrict(self, r):
         """A^T r: (n, d) in vertex order -> packed vector."""
         p = self.problem
-        return np.concatenate([r[:p.n_interior].ravel(), (r[p.n_interior:, None, :] @ p.boundary_basis).ravel()])
+        return np.concatenate([r[:p.n_free].ravel(), (r[p.n_free:, None, :] @ p.constrained_basis).ravel()])
 
     def _pack(self, q):
         xi, s = self.problem.unknowns_from_coeffs(q)
@@ -112,7 +111,7 @@ class DiffusionStep:
         """A^T (M q_prev - K c) and the offset c (both in vertex order)."""
         p = self.problem
         c = np.zeros((p.n_vertices, p.dim))
-        c[p.n_interior:] = p.boundary_offset
+        c[p.n_free:] = p.constrained_offset
         return self._restrict(self.pencil.M @ q_prev[p.vertex_order] - self.K @ c), c
 
     def apply(self, v):
@@ -122,11 +121,11 @@ class DiffusionStep:
     # -- preconditioners A^T B A
     @cached_property
     def _jacobi(self):
-        """diag(A^T K A): K_ii on every interior channel, K_jj on each (orthonormal) boundary coordinate."""
+        """diag(A^T K A): K_ii on every free channel, K_jj on each (orthonormal) constrained coordinate."""
         p = self.problem
         diag = self.K.diagonal()
-        return 1.0 / np.concatenate([np.repeat(diag[:p.n_interior], p.dim),
-                                     np.repeat(diag[p.n_interior:], p.reduced_dim)])
+        return 1.0 / np.concatenate([np.repeat(diag[:p.n_free], p.dim),
+                                     np.repeat(diag[p.n_free:], p.reduced_dim)])
 
     @cached_property
     def _vcycle(self):
@@ -142,7 +141,7 @@ class DiffusionStep:
     def _direct(self):
         return _SchurSolver(self.K, self.problem)
 
-    def solve(self, q_prev, *, method="iterative", rtol=DEFAULT_CG_RTOL, max_iterations=MAX_CG_ITERATIONS,
+    def solve(self, q_prev, *, method=options.DEFAULT_LINEAR_SOLVER, rtol=DEFAULT_CG_RTOL, max_iterations=MAX_CG_ITERATIONS,
               x0=None):
         """Diffuse ``q_prev`` (n, d) by one step; returns ``(q (n, d), info)``.
 
@@ -150,7 +149,7 @@ class DiffusionStep:
         ``rtol`` and ``max_iterations`` are CG's (see ``linear_solvers.pcg``). ``info`` has
         ``cg_iterations``, ``cg_converged`` and ``preconditioner``.
         """
-        check_choice(method, "linear solver", LINEAR_SOLVERS)
+        check_choice(method, "linear solver", options.LINEAR_SOLVERS)
         b, c = self._rhs(q_prev)
         if method == "direct":
             x, iterations = self._direct.solve(b)
@@ -164,21 +163,21 @@ class DiffusionStep:
 
 
 class _SchurSolver:
-    """Exact solve of ``A^T K A x = b``: the interior is eliminated by one sparse LU of the scalar
-    block K_II (shared by the d channels), the boundary Schur complement
+    """Exact solve of ``A^T K A x = b``: the free block is eliminated by one sparse LU of the scalar
+    block K_II (shared by the d channels), the constrained-block Schur complement
     ``U^T (K_BB - K_BI K_II^-1 K_IB) U`` is solved by CG to ``SCHUR_RTOL``, preconditioned by the
     sparse LU of ``U^T K_BB U``. The LU fill grows much faster than n on compact meshes: a
     reference, not the default."""
 
     def __init__(self, K, problem):
         self.problem = problem
-        n_i = problem.n_interior
+        n_i = problem.n_free
         self.K_II = K[:n_i, :n_i].tocsc()
         self.K_IB = K[:n_i, n_i:].tocsr()
         self.K_BI = self.K_IB.T.tocsr()
         self.K_BB = K[n_i:, n_i:].tocsr()
         self.lu_II = _splu(self.K_II) if n_i else None
-        self.lu_B = _splu(_boundary_block_matrix(self.K_BB, problem.boundary_basis)) if problem.n_boundary else None
+        self.lu_B = _splu(_boundary_block_matrix(self.K_BB, problem.constrained_basis)) if problem.n_constrained else None
 
     def _solve_II(self, r):
         if self.lu_II is None:
@@ -188,27 +187,27 @@ class _SchurSolver:
 
     def _schur_apply(self, s_flat):
         p = self.problem
-        U = p.boundary_basis
-        qb = (U @ s_flat.reshape(p.n_boundary, p.reduced_dim, 1))[:, :, 0]
+        U = p.constrained_basis
+        qb = (U @ s_flat.reshape(p.n_constrained, p.reduced_dim, 1))[:, :, 0]
         r = self.K_BB @ qb
-        if p.n_interior:
+        if p.n_free:
             r = r - self.K_BI @ self._solve_II(self.K_IB @ qb)
         return (r[:, None, :] @ U).ravel()
 
     def solve(self, b):
         """Packed right-hand side -> (packed solution, CG iterations)."""
         p = self.problem
-        n_i = p.n_interior * p.dim
-        g_i = b[:n_i].reshape(p.n_interior, p.dim)
-        if p.n_boundary == 0:
+        n_i = p.n_free * p.dim
+        g_i = b[:n_i].reshape(p.n_free, p.dim)
+        if p.n_constrained == 0:
             return self._solve_II(g_i).ravel(), 0
         rhs = b[n_i:]
-        if p.n_interior:
-            rhs = rhs - ((self.K_BI @ self._solve_II(g_i))[:, None, :] @ p.boundary_basis).ravel()
+        if p.n_free:
+            rhs = rhs - ((self.K_BI @ self._solve_II(g_i))[:, None, :] @ p.constrained_basis).ravel()
         s, iterations, _ = pcg(self._schur_apply, self.lu_B.solve, rhs, np.zeros_like(rhs), rtol=SCHUR_RTOL,
                                max_iterations=MAX_CG_ITERATIONS)
-        qb = (p.boundary_basis @ s.reshape(p.n_boundary, p.reduced_dim, 1))[:, :, 0]
-        x_i = self._solve_II(g_i - self.K_IB @ qb) if p.n_interior else np.zeros((0, p.dim))
+        qb = (p.constrained_basis @ s.reshape(p.n_constrained, p.reduced_dim, 1))[:, :, 0]
+        x_i = self._solve_II(g_i - self.K_IB @ qb) if p.n_free else np.zeros((0, p.dim))
         return np.concatenate([x_i.ravel(), s]), iterations
 
 
@@ -227,36 +226,44 @@ def _boundary_block_matrix(A_BB, basis):
     return sp.coo_matrix((blocks.ravel(), (rows.ravel(), cols.ravel())), shape=(b * k,) * 2).tocsr()
 
 
-def run_mbo(problem, q_init, *, variant="mmbo", tau_mult=None, max_iterations=200, tol=1e-5,
-            schedule=None, linear_solver="iterative", preconditioner="jacobi", projection=None, progress=None,
-            callback=None, min_iterations=None, cg_rtol=DEFAULT_CG_RTOL):
-    """Run MBO / mMBO / hybrid MBO from ``q_init`` (n, d).
+def run_mbo(problem, q_init, *, variant="mmbo", tau_mult=None, max_iterations=options.DEFAULT_MAX_ITERATIONS,
+            tol=1e-5, schedule=None, min_iterations=None, linear_solver=options.DEFAULT_LINEAR_SOLVER,
+            preconditioner=options.DEFAULT_PRECONDITIONER, cg_rtol=DEFAULT_CG_RTOL, projection=None,
+            progress=None, callback=None):
+    """Run MBO / mMBO / hybrid MBO from ``q_init``.
 
     Parameters
     ----------
+    problem : FieldProblem with n vertices and coefficient dimension d.
+    q_init : (n, d) array, the starting field.
     variant : "mbo" (constant tau, mult 1), "mmbo" (tau_0/(k-1)^3, mult 50) or "hybrid" (MBO with
         Ray et al.'s approximate projection, constant tau).
     tau_mult : multiple of 1/lambda_1 for tau_0 (default per variant).
-    schedule : "constant" | "decreasing" to override the variant's schedule.
+    max_iterations : cap on the iterations (>= 0).
     tol : stop when the relative energy change or the relative M-norm change of q drops below it.
+    schedule : "constant" | "decreasing" to override the variant's schedule.
     min_iterations : the stopping test starts at this iteration (default 10 for the decreasing
         schedule, whose first steps with huge tau repeat nearly the same field, else 1).
     linear_solver : "iterative" (PCG, warm-started) or "direct" (coupled sparse LU, exact reference).
     preconditioner : the iterative solver's, "jacobi" or "amg" (``DiffusionStep``).
     cg_rtol : CG stops when its residual is this fraction of the warm start's (the update's).
-    projection : interior projection method (default "ray" for hybrid, else "fast").
+    projection : the free vertices' projection method (default "ray" for hybrid, else "fast").
     progress : ``progress(stage, iteration, energy, tau)`` once per iteration (stage = variant).
-    callback : ``callback(iteration, q)`` with the projected field after each iteration.
+    callback : ``callback(iteration, q)`` with the projected field (n, d) after each iteration.
 
-    Returns an :class:`OptimizationResult`; ``history[0]`` is the initial field (iteration 0); entries
-    also hold ``alignment_residual`` (max distance of constrained vertices from the aligned variety)
-    and ``cg_iterations``.
+    Returns
+    -------
+    OptimizationResult
+        ``coeffs`` (n, d); ``history[0]`` is the initial field (iteration 0); entries also hold
+        ``alignment_residual`` (max distance of constrained vertices from the aligned variety) and
+        ``cg_iterations``. ``stop_reason`` is ``CHANGE_TOLERANCE`` (converged) or
+        ``ITERATION_CAP``.
     """
     check_choice(variant, "MBO variant", VARIANTS)
-    schedule = DEFAULT_SCHEDULE[variant] if schedule is None else check_choice(schedule, "schedule", ("constant", "decreasing"))
+    schedule = DEFAULT_SCHEDULE[variant] if schedule is None else check_choice(schedule, "schedule", SCHEDULES)
     projection = ("ray" if variant == "hybrid" else "fast") if projection is None else projection
-    check_choice(linear_solver, "linear solver", LINEAR_SOLVERS)
-    check_choice(preconditioner, "preconditioner", PRECONDITIONERS)
+    check_choice(linear_solver, "linear solver", options.LINEAR_SOLVERS)
+    check_choice(preconditioner, "preconditioner", options.PRECONDITIONERS)
     mult = DEFAULT_TAU_MULT[variant] if tau_mult is None else float(tau_mult)
     if not (np.isfinite(mult) and mult > 0):
         raise ValueError(f"tau_mult must be positive, got {tau_mult}")
@@ -301,4 +308,5 @@ def run_mbo(problem, q_init, *, variant="mmbo", tau_mult=None, max_iterations=20
             converged = True
             break
     return OptimizationResult(q, history, stage=variant, converged=converged,
+                              stop_reason=CHANGE_TOLERANCE if converged else ITERATION_CAP,
                               info={"tau_0": tau_0, "projection": projection, "schedule": schedule})

@@ -1,19 +1,20 @@
 """Shared per-field state for the frame-field optimizers (MBO, RTR, Ray baseline).
 
 A :class:`FieldProblem` bundles the mesh, the FE operators, the boundary-alignment constraints and
-the variety, plus conversions between the three representations the optimizers use:
+the :class:`varieties.Variety`, plus conversions between the three representations the
+optimizers use:
 
-* per-vertex coefficients ``q`` (n, d), d = 9 (octahedral) or 15 (odeco);
-* eliminated linear unknowns ``(x_interior (n_I, d), s (b, k))`` with k = 2 (octahedral) or 5
-  (odeco): a constrained vertex j is ``q_j = offset_j + basis_j @ s_j`` with
+* per-vertex coefficients ``q`` (n, d), d = ``variety.dim`` (9 octahedral, 15 odeco);
+* eliminated linear unknowns ``(x_free (n_F, d), s (c, k))`` with k = ``variety.reduced_dim``
+  (2 octahedral, 5 odeco): a constrained vertex j is ``q_j = offset_j + basis_j @ s_j`` with
   ``offset_j = rho(r_n) Q_Z`` and ``basis_j = rho(r_n) B_hat``, ``B_hat`` the column-orthonormalized
   ``B_Z`` of the variety (so ``basis_j`` has orthonormal columns; the octahedral offset is orthogonal
   to it, the odeco one is not);
 * frames (rotations (n, 3, 3), scales (n, 3)).
 
-Conventions: ``interior`` are the indices of unconstrained vertices (including crease/corner vertices
-excluded by the alignment mode), ``boundary`` the indices of constrained vertices (aligned to
-``directions``). The energy is ``E(q) = 0.5 tr(q^T L q)``.
+Conventions: ``free_indices`` are the indices of unconstrained vertices (the interior and the
+crease/corner vertices excluded by the alignment mode), ``constrained_indices`` those of the
+vertices held aligned to ``directions``. The energy is ``E(q) = 0.5 tr(q^T L q)``.
 """
 
 from functools import cached_property
@@ -21,45 +22,17 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
+from .. import options
 from ..mesh import fem
-from ..varieties import octahedral, odeco
-from ..core import spherical_harmonics as sh
-from ..core.validation import as_float_array, check_choice
+from ..varieties import OCTAHEDRAL, ODECO, as_variety, octahedral, odeco
+from ..core.validation import as_float_array
 from ..core.linear_solvers import Pencil
 from ..core.rotations import rotations_z_to
 
-__all__ = ["FieldProblem", "VARIETIES", "COEFF_DIM", "REDUCED_DIM", "OptimizationResult"]
+__all__ = ["FieldProblem"]
 
-VARIETIES = ("octahedral", "odeco")
-COEFF_DIM = {"octahedral": 9, "odeco": 15}
-REDUCED_DIM = {"octahedral": 2, "odeco": 5}
-
-
-class OptimizationResult:
-    """Output of an optimizer: ``coeffs`` (n, d) and ``history`` (list of dicts).
-
-    Every history entry has keys ``iteration``, ``energy``, ``grad_norm`` (None if n/a), ``tau``
-    (None if n/a), ``seconds`` (cumulative since the optimizer started); some add more keys.
-    """
-
-    def __init__(self, coeffs, history, stage="", converged=False, info=None):
-        self.coeffs = coeffs
-        self.history = history
-        self.stage = stage
-        self.converged = bool(converged)
-        self.info = dict(info or {})
-
-    @property
-    def energy(self):
-        return self.history[-1]["energy"] if self.history else None
-
-    def __repr__(self):
-        return (f"OptimizationResult(stage={self.stage!r}, iterations={len(self.history)}, "
-                f"energy={self.energy}, converged={self.converged})")
-
-
-def _variety_module(variety):
-    return octahedral if variety == "octahedral" else odeco
+# the projection functions of each variety (``project`` below)
+_MODULES = {OCTAHEDRAL: octahedral, ODECO: odeco}
 
 
 class FieldProblem:
@@ -67,8 +40,8 @@ class FieldProblem:
 
     Parameters
     ----------
-    mesh : TetMesh
-    variety : "octahedral" | "odeco"
+    mesh : TetMesh with n vertices.
+    variety : Variety or its name ("octahedral" | "odeco"); stored as the Variety.
     L, M : (n, n) sparse stiffness and mass matrices; default ``fem.stiffness_matrix(mesh)`` and the
         consistent ``fem.mass_matrix(mesh)``.
     constrained, directions : (n,) bool and (n, 3) alignment constraints; default
@@ -76,16 +49,15 @@ class FieldProblem:
     crease_mode, crease_angle_deg : passed to ``mesh.alignment`` when the constraints are not given.
     """
 
-    def __init__(self, mesh, variety="octahedral", L=None, M=None, constrained=None, directions=None,
-                 crease_mode="exclude", crease_angle_deg=None):
-        check_choice(variety, "variety", VARIETIES)
+    def __init__(self, mesh, variety=options.DEFAULT_VARIETY, *, L=None, M=None, constrained=None,
+                 directions=None, crease_mode=options.DEFAULT_CREASE_MODE, crease_angle_deg=None):
         self.mesh = mesh
-        self.variety = variety
-        self.module = _variety_module(variety)
+        self.variety = as_variety(variety)
+        self.module = _MODULES[self.variety]
         n = mesh.n_vertices
         self.n_vertices = n
-        self.dim = COEFF_DIM[variety]
-        self.reduced_dim = REDUCED_DIM[variety]
+        self.dim = self.variety.dim
+        self.reduced_dim = self.variety.reduced_dim
         self.L = sp.csr_matrix(fem.stiffness_matrix(mesh) if L is None else L)
         self.M = sp.csr_matrix(fem.mass_matrix(mesh) if M is None else M)
         for name, A in (("L", self.L), ("M", self.M)):
@@ -110,41 +82,40 @@ class FieldProblem:
                              f"{int(np.count_nonzero(np.abs(norms - 1) > 1e-6))} are not")
         self.constrained = constrained.copy()
         self.directions = directions.copy()
-        self.boundary = np.flatnonzero(constrained)
-        self.interior = np.flatnonzero(~constrained)
-        self.normals = self.directions[self.boundary]
-        self.normal_rotations = rotations_z_to(self.normals) if len(self.boundary) else np.zeros((0, 3, 3))
-        if variety == "octahedral":
-            rho = sh.wigner(self.normal_rotations, 4) if len(self.boundary) else np.zeros((0, 9, 9))
-            q_z, b_z = octahedral.Q_Z, octahedral.B_Z
-        else:
-            rho = sh.wigner_odeco(self.normal_rotations) if len(self.boundary) else np.zeros((0, 15, 15))
-            q_z, b_z = odeco.Q_Z, odeco.B_Z
+        self.constrained_indices = np.flatnonzero(constrained)
+        self.free_indices = np.flatnonzero(~constrained)
+        self.normals = self.directions[self.constrained_indices]
+        c, d = len(self.constrained_indices), self.dim
+        self.normal_rotations = rotations_z_to(self.normals) if c else np.zeros((0, 3, 3))
+        rho = self.variety.wigner(self.normal_rotations) if c else np.zeros((0, d, d))
+        q_z, b_z = self.variety.aligned_offset, self.variety.aligned_basis
         self.normal_wigner = rho
         # orthonormal reduced basis (B_Z columns are orthogonal; odeco's already orthonormal)
         self.reduced_scale = np.linalg.norm(b_z, axis=0)
         b_hat = b_z / self.reduced_scale
-        self.boundary_offset = rho @ q_z  # (b, d)
-        self.boundary_basis = rho @ b_hat  # (b, d, k), orthonormal columns
+        self.constrained_offset = rho @ q_z  # (c, d)
+        self.constrained_basis = rho @ b_hat  # (c, d, k), orthonormal columns
 
     # ------------------------------------------------------------------ basic quantities
     @property
-    def n_interior(self):
-        return len(self.interior)
+    def n_free(self):
+        """Number of unconstrained vertices."""
+        return len(self.free_indices)
 
     @property
-    def n_boundary(self):
-        return len(self.boundary)
+    def n_constrained(self):
+        """Number of vertices held aligned."""
+        return len(self.constrained_indices)
 
     @cached_property
     def vertex_order(self):
-        """(n,) the interior vertices, then the constrained ones: the order of :attr:`pencil`."""
-        return np.concatenate([self.interior, self.boundary])
+        """(n,) the free vertices, then the constrained ones: the order of :attr:`pencil`."""
+        return np.concatenate([self.free_indices, self.constrained_indices])
 
     @cached_property
     def pencil(self):
         """:class:`~.linear_solvers.Pencil` of ``M + tau L`` with rows and columns in
-        :attr:`vertex_order` (the interior block first, so the diffusion solves slice instead of
+        :attr:`vertex_order` (the free block first, so the diffusion solves slice instead of
         gathering). Its multigrid hierarchy is built on first use and shared by every diffusion
         step and eigenvalue solve of this problem."""
         order = self.vertex_order
@@ -174,68 +145,63 @@ class FieldProblem:
         return float(np.sqrt(max(np.einsum("ij,ij->", q, self.M @ q), 0.0)))
 
     # ------------------------------------------------------------------ eliminated unknowns
-    def coeffs_from_unknowns(self, x_interior, s):
-        """(x_interior (n_I, d), s (b, k)) -> q (n, d) with q_j = offset_j + basis_j s_j on boundary."""
+    def coeffs_from_unknowns(self, x_free, s):
+        """(x_free (n_F, d), s (c, k)) -> q (n, d) with q_j = offset_j + basis_j s_j on the
+        constrained vertices."""
         q = np.empty((self.n_vertices, self.dim))
-        q[self.interior] = x_interior
-        q[self.boundary] = self.boundary_offset + np.einsum("bdk,bk->bd", self.boundary_basis, s)
+        q[self.free_indices] = x_free
+        q[self.constrained_indices] = self.constrained_offset + np.einsum("bdk,bk->bd", self.constrained_basis, s)
         return q
 
     def reduced_coordinates(self, q):
-        """Constrained-vertex coordinates of q (n, d): (s (b, k), residual (b,)).
+        """Constrained-vertex coordinates of q (n, d): (s (c, k), residual (c,)).
 
         ``residual`` is the distance of q_j from the aligned affine span offset_j + span(basis_j).
         """
-        qb = np.asarray(q, dtype=np.float64)[self.boundary]
-        s = np.einsum("bdk,bd->bk", self.boundary_basis, qb - self.boundary_offset)
-        residual = np.linalg.norm(qb - self.boundary_offset - np.einsum("bdk,bk->bd", self.boundary_basis, s), axis=1)
+        qc = np.asarray(q, dtype=np.float64)[self.constrained_indices]
+        s = np.einsum("bdk,bd->bk", self.constrained_basis, qc - self.constrained_offset)
+        residual = np.linalg.norm(qc - self.constrained_offset - np.einsum("bdk,bk->bd", self.constrained_basis, s),
+                                  axis=1)
         return s, residual
 
     def unknowns_from_coeffs(self, q):
-        """Inverse of :meth:`coeffs_from_unknowns` (least squares on the boundary)."""
+        """Inverse of :meth:`coeffs_from_unknowns` (least squares on the constrained vertices)."""
         s, _ = self.reduced_coordinates(q)
-        return np.array(np.asarray(q)[self.interior]), s
+        return np.array(np.asarray(q)[self.free_indices]), s
 
     def alignment_residual(self, q):
         """Max over constrained vertices of the distance to the aligned *variety* (0 if none)."""
-        if self.n_boundary == 0:
+        if self.n_constrained == 0:
             return 0.0
-        qb = np.asarray(q)[self.boundary]
-        if self.variety == "octahedral":
-            return float(octahedral.alignment_residuals(qb, self.normals, frames=self.normal_wigner).max())
-        _, residual = self.reduced_coordinates(q)
-        return float(residual.max())
+        qc = np.asarray(q)[self.constrained_indices]
+        return float(self.variety.alignment_residuals(qc, self.normals, normal_wigner=self.normal_wigner).max())
 
     # ------------------------------------------------------------------ projections and frames
     def project(self, y, method="fast", **options):
-        """Project every vertex: interior onto the variety, constrained ones onto the aligned variety.
+        """Project every vertex: free ones onto the variety, constrained ones onto the aligned variety.
 
-        ``method`` applies to the interior projection ("fast", "sdp" or "ray"); the aligned
+        ``method`` applies to the free vertices' projection ("fast", "sdp" or "ray"); the aligned
         projection is always the closed form / default one.
         """
         y = self.check_coeffs(y, "y")
         q = np.empty_like(y)
-        if self.n_interior:
-            q[self.interior] = self.module.project(y[self.interior], method=method, **options)
-        if self.n_boundary:
-            # the cached rho(r_n) skip recomputing the boundary Wigner matrices every iteration
-            q[self.boundary] = self.module.project_aligned(y[self.boundary], self.normals,
-                                                           frames=self.normal_wigner)
+        if self.n_free:
+            q[self.free_indices] = self.module.project(y[self.free_indices], method=method, **options)
+        if self.n_constrained:
+            # the cached rho(r_n) skip recomputing the constrained Wigner matrices every iteration
+            q[self.constrained_indices] = self.module.project_aligned(y[self.constrained_indices], self.normals,
+                                                                      frames=self.normal_wigner)
         return q
 
     def frames(self, q):
-        """(rotations (n, 3, 3), scales (n, 3)) of coefficients q (scales are ones for octahedral)."""
-        q = self.check_coeffs(q)
-        if self.variety == "octahedral":
-            return octahedral.rotations_from_coeffs(q), np.ones((self.n_vertices, 3))
-        return odeco.frames_from_coeffs(q)
+        """(rotations (n, 3, 3), scales (n, 3)) of coefficients q (n, d); scales are ones for
+        varieties without weights."""
+        return self.variety.frames(self.check_coeffs(q))
 
     def coeffs_from_frames(self, rotations, scales=None):
-        """Inverse of :meth:`frames`: (n, 3, 3) rotations (+ (n, 3) scales for odeco) -> (n, d)."""
-        if self.variety == "octahedral":
-            return octahedral.coeffs_from_rotations(rotations)
-        return odeco.coeffs_from_frames(rotations, scales)
+        """Inverse of :meth:`frames`: rotations (n, 3, 3) and scales (n, 3) or None (ones) -> (n, d)."""
+        return self.variety.coeffs_from_frames(rotations, scales)
 
     def __repr__(self):
-        return (f"FieldProblem({self.variety}, {self.n_vertices} vertices, {self.n_boundary} constrained, "
-                f"{self.n_interior} free)")
+        return (f"FieldProblem({self.variety}, {self.n_vertices} vertices, {self.n_constrained} constrained, "
+                f"{self.n_free} free)")

@@ -20,9 +20,10 @@ from ..mesh import fem
 from ..varieties import octahedral
 from ..core import spherical_harmonics as sh
 from ..core.validation import check_choice
-from .problem import OptimizationResult
-from .initialization import laplace_initialization
 from ..core.rotations import exp_so3
+from .initialization import laplace_initialization
+from .result import (CHANGE_TOLERANCE, EVALUATION_CAP, GRADIENT_TOLERANCE, ITERATION_CAP, LINE_SEARCH_FAILED,
+                     NOTHING_TO_OPTIMIZE, OptimizationResult)
 
 __all__ = ["run_ray", "EulerParametrization", "euler_zyz_from_rotations"]
 
@@ -44,9 +45,10 @@ def euler_zyz_from_rotations(R):
 
 
 class EulerParametrization:
-    """Coefficients of a field as a function of angles: interior (n_I, 3) ZYZ, boundary (b,) about n.
+    """Coefficients of a field as a function of angles: free vertices (n_F, 3) ZYZ, constrained
+    vertices (c,) about their direction.
 
-    ``x`` packs ``[angles_interior.ravel(), angles_boundary]``.
+    ``x`` packs ``[angles_free.ravel(), angles_constrained]``.
     """
 
     def __init__(self, problem):
@@ -75,17 +77,17 @@ class EulerParametrization:
         return octahedral.expm_generator_action(w, v, self.generators)
 
     def split(self, x):
-        n_i = self.problem.n_interior
-        return x[: 3 * n_i].reshape(n_i, 3), x[3 * n_i:]
+        n_f = self.problem.n_free
+        return x[: 3 * n_f].reshape(n_f, 3), x[3 * n_f:]
 
     def angles_from_coeffs(self, q):
         """Angles of a field on the variety (constrained vertices aligned)."""
         p = self.problem
         parts = []
-        if p.n_interior:
-            parts.append(euler_zyz_from_rotations(octahedral.rotations_from_coeffs(q[p.interior])).ravel())
-        if p.n_boundary:
-            parts.append(octahedral.aligned_angles(q[p.boundary], p.normals))
+        if p.n_free:
+            parts.append(euler_zyz_from_rotations(octahedral.rotations_from_coeffs(q[p.free_indices])).ravel())
+        if p.n_constrained:
+            parts.append(octahedral.aligned_angles(q[p.constrained_indices], p.normals))
         return np.concatenate(parts) if parts else np.zeros(0)
 
     def coeffs(self, x, with_derivatives=False):
@@ -94,54 +96,64 @@ class EulerParametrization:
         ang_i, ang_b = self.split(x)
         q = np.empty((p.n_vertices, 9))
         cache = {}
-        if p.n_interior:
+        if p.n_free:
             a, b, c = ang_i.T
             v0 = self._exp(2, c, np.broadcast_to(octahedral.Q0, (len(c), 9)))
             v1 = self._exp(1, b, v0)
-            q[p.interior] = self._exp(2, a, v1)
+            q[p.free_indices] = self._exp(2, a, v1)
             cache.update(v0=v0, v1=v1, a=a, b=b)
-        if p.n_boundary:
+        if p.n_constrained:
             cs = np.stack([np.cos(4 * ang_b), np.sin(4 * ang_b)], axis=1)
-            q[p.boundary] = np.einsum("bij,bj->bi", p.normal_wigner, octahedral.Q_Z + cs @ octahedral.B_Z.T)
+            q[p.constrained_indices] = np.einsum("bij,bj->bi", p.normal_wigner, octahedral.Q_Z + cs @ octahedral.B_Z.T)
             d_local = 4.0 * np.stack([-cs[:, 1], cs[:, 0]], axis=1) @ octahedral.B_Z.T
-            cache["dq_boundary"] = np.einsum("bij,bj->bi", p.normal_wigner, d_local)
+            cache["dq_constrained"] = np.einsum("bij,bj->bi", p.normal_wigner, d_local)
         return (q, cache) if with_derivatives else q
 
     def pullback(self, G, q, cache):
         """Gradient with respect to x of <G, q(x)> for a fixed G (n, 9) (chain rule)."""
         p = self.problem
         parts = []
-        if p.n_interior:
-            Gi = G[p.interior]
+        if p.n_free:
+            Gi = G[p.free_indices]
             a, b = cache["a"], cache["b"]
-            da = np.einsum("ni,ij,nj->n", Gi, self.Lz, q[p.interior])
+            da = np.einsum("ni,ij,nj->n", Gi, self.Lz, q[p.free_indices])
             Ga = self._exp(2, -a, Gi)  # Ez(-a) G: adjoint of Ez(a)
             db = np.einsum("ni,ij,nj->n", Ga, self.Ly, cache["v1"])
             Gb = self._exp(1, -b, Ga)
             dc = np.einsum("ni,ij,nj->n", Gb, self.Lz, cache["v0"])
             parts.append(np.stack([da, db, dc], axis=1).ravel())
-        if p.n_boundary:
-            parts.append(np.einsum("bi,bi->b", G[p.boundary], cache["dq_boundary"]))
+        if p.n_constrained:
+            parts.append(np.einsum("bi,bi->b", G[p.constrained_indices], cache["dq_constrained"]))
         return np.concatenate(parts) if parts else np.zeros(0)
 
 
-def run_ray(problem, seed=0, laplacian="geometric", max_iterations=500, progress=None, penalty=100.0,
-            ftol=1e-12, gtol=1e-10):
+def run_ray(problem, *, seed=0, laplacian="geometric", max_iterations=500, penalty=100.0, ftol=1e-12,
+            gtol=1e-10, progress=None):
     """Ray et al. 2016 baseline: Laplace init + Ray projection + L-BFGS over Euler angles.
 
     Parameters
     ----------
+    problem : FieldProblem with n vertices of a variety that supports the baseline (octahedral,
+        d = 9); other varieties raise ValueError.
     seed : accepted for a uniform optimizer interface; the method is deterministic.
     laplacian : "geometric" (the problem's L) or "graph" (``fem.graph_laplacian``) for the optimized
         energy (and the Laplace initialization). The history always reports the problem's energy
         (``energy``) and the optimized objective (``objective``).
     max_iterations : L-BFGS iteration cap.
+    penalty : the Laplace initialization's alignment penalty (``laplace_initialization``).
+    ftol, gtol : L-BFGS-B's relative-reduction and projected-gradient tolerances.
     progress : ``progress("ray", iteration, energy, None)`` once per L-BFGS iteration.
 
-    Returns an :class:`OptimizationResult`; history[0] is the projected initialization.
+    Returns
+    -------
+    OptimizationResult
+        ``coeffs`` (n, 9); history[0] is the projected initialization. ``stop_reason`` is
+        ``GRADIENT_TOLERANCE`` or ``CHANGE_TOLERANCE`` (converged), ``ITERATION_CAP``,
+        ``EVALUATION_CAP``, ``LINE_SEARCH_FAILED`` or ``NOTHING_TO_OPTIMIZE``; ``info["message"]``
+        is L-BFGS-B's own.
     """
-    if problem.variety != "octahedral":
-        raise ValueError("ray baseline supports only octahedral frames (variety='octahedral')")
+    if not problem.variety.supports_ray_baseline:
+        raise ValueError(f"the ray baseline supports only octahedral frames, not {problem.variety.name}")
     check_choice(laplacian, "laplacian", ("geometric", "graph"))
     if int(max_iterations) < 0:
         raise ValueError(f"max_iterations must be >= 0, got {max_iterations}")
@@ -175,9 +187,23 @@ def run_ray(problem, seed=0, laplacian="geometric", max_iterations=500, progress
                                       options={"maxiter": int(max_iterations), "ftol": ftol, "gtol": gtol,
                                                "maxcor": 10})
         x, converged, message = res.x, bool(res.success), str(res.message)
+        stop_reason = _lbfgs_stop_reason(res.status, message)
     else:
         x, converged, message = x0, False, "no iterations"
+        stop_reason = NOTHING_TO_OPTIMIZE if not len(x0) else ITERATION_CAP
     q_final = param.coeffs(x)
-    return OptimizationResult(q_final, history, stage="ray", converged=converged,
+    return OptimizationResult(q_final, history, stage="ray", converged=converged, stop_reason=stop_reason,
                               info={"message": message, "laplacian": laplacian, "seed": seed,
                                     "initial_projected": q})
+
+
+def _lbfgs_stop_reason(status, message):
+    """The stop reason of an L-BFGS-B run from scipy's status code and message."""
+    text = message.upper()
+    if status == 0:
+        return GRADIENT_TOLERANCE if "GRADIENT" in text else CHANGE_TOLERANCE
+    if status == 1:
+        return ITERATION_CAP if "ITERATIONS" in text else EVALUATION_CAP
+    if "ABNORMAL" in text or "LNSRCH" in text:
+        return LINE_SEARCH_FAILED
+    return message

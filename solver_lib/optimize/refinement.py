@@ -23,7 +23,8 @@ import time
 
 import numpy as np
 
-from .problem import OptimizationResult
+from .. import options
+from .result import BUDGET_EXHAUSTED, NO_SCALE_IMPROVES, OptimizationResult
 
 __all__ = ["refine", "default_rtr_budget", "DEFAULT_SCALES", "DEFAULT_MBO_STEPS",
            "DEFAULT_WORK"]
@@ -40,32 +41,38 @@ RELATIVE_IMPROVEMENT = 1e-9
 FIXED_POINT_RTOL = 1e-10
 
 
-def default_rtr_budget(problem, work=DEFAULT_WORK):
+def default_rtr_budget(problem, *, work=DEFAULT_WORK):
     """RTR iterations the refinement may spend on ``problem``: ``work / (n_vertices * dim)``."""
     return int(float(work) // (problem.n_vertices * problem.dim))
 
 
-def refine(problem, q, rtr_budget=None, scales=DEFAULT_SCALES, mbo_steps=DEFAULT_MBO_STEPS,
-           first_polish_iterations=None, progress=None, linear_solver="iterative"):
-    """Improve a local minimum ``q`` (n, d) by blur-and-polish rounds (module docstring).
+def refine(problem, q, *, rtr_budget=None, scales=DEFAULT_SCALES, mbo_steps=DEFAULT_MBO_STEPS,
+           first_polish_iterations=None, linear_solver=options.DEFAULT_LINEAR_SOLVER, progress=None):
+    """Improve a local minimum ``q`` by blur-and-polish rounds (module docstring).
 
     Parameters
     ----------
-    q : a local minimum from ``rtr.run_rtr`` (on the variety, constrained vertices aligned).
+    problem : FieldProblem with n vertices and coefficient dimension d.
+    q : (n, d) array, a local minimum from ``rtr.run_rtr`` (on the variety, constrained vertices
+        aligned).
     rtr_budget : total RTR iterations for all polishes (default :func:`default_rtr_budget`); 0 runs
         no round.
-    scales : blur time steps in units of h^2 (h the mean edge length), tried cyclically.
+    scales : blur time steps in units of h^2 (h = ``TetMesh.mean_edge_length``), tried cyclically.
     mbo_steps : MBO steps per blur.
     first_polish_iterations : cost estimate of one polish before any has run (e.g. the iterations
         the RTR that produced ``q`` took); default ``rtr_budget`` (the first round always runs).
+    linear_solver : the blur's diffusion solver (``mbo.run_mbo``).
     progress : ``progress("refine", round, energy, tau)`` during every round (the current energy
         of its blur or polish) and after it (the best energy); raising stops the search.
-    linear_solver : the blur's diffusion solver (``mbo.run_mbo``).
 
-    Returns an :class:`OptimizationResult` with the best field; ``history[0]`` is ``q``, then one
-    entry per round (``energy`` is the best so far, ``candidate_energy`` the polished one, ``tau``,
-    ``scale``, ``accepted``, ``rtr_iterations``, ``rtr_converged``); ``converged`` is True when
-    every scale failed in a row (as opposed to the budget running out).
+    Returns
+    -------
+    OptimizationResult
+        ``coeffs`` (n, d), the best field; ``history[0]`` is ``q``, then one entry per round
+        (``energy`` is the best so far, ``candidate_energy`` the polished one, ``tau``, ``scale``,
+        ``accepted``, ``rtr_iterations``, ``rtr_converged``). ``stop_reason`` is
+        ``NO_SCALE_IMPROVES`` when every scale failed in a row (``converged`` True) or
+        ``BUDGET_EXHAUSTED`` when the RTR budget would not cover another round.
     """
     from . import mbo, rtr
 
@@ -123,6 +130,8 @@ def refine(problem, q, rtr_budget=None, scales=DEFAULT_SCALES, mbo_steps=DEFAULT
                         "seconds": time.perf_counter() - start})
         if progress is not None:
             progress("refine", round_index, best, tau)
-    return OptimizationResult(best_q, history, stage="refine", converged=failures >= len(scales),
+    converged = failures >= len(scales)
+    return OptimizationResult(best_q, history, stage="refine", converged=converged,
+                              stop_reason=NO_SCALE_IMPROVES if converged else BUDGET_EXHAUSTED,
                               info={"rtr_budget": budget, "rtr_iterations": budget - remaining,
                                     "rounds": round_index, "h": float(np.sqrt(h2))})

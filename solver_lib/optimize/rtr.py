@@ -24,12 +24,13 @@ import time
 
 import numpy as np
 
-from ..varieties import octahedral, odeco
+from ..varieties import OCTAHEDRAL, ODECO, octahedral, odeco
 from ..core import spherical_harmonics as sh
-from .problem import OptimizationResult
 from ..core.rotations import exp_so3, rotation_about_z
+from .result import (GRADIENT_TOLERANCE, ITERATION_CAP, REJECTED_STEPS, TRUST_REGION_MINIMUM,
+                     OptimizationResult)
 
-__all__ = ["run_rtr", "OctahedralManifold", "OdecoManifold", "make_manifold"]
+__all__ = ["run_rtr", "OctahedralManifold", "OdecoManifold", "MANIFOLDS", "make_manifold"]
 
 
 class OctahedralManifold:
@@ -42,9 +43,9 @@ class OctahedralManifold:
         self.generators = sh.generators(4)
         n = problem.n_vertices
         self.free = np.ones(n, dtype=bool)
-        self.free[problem.boundary] = False
+        self.free[problem.constrained_indices] = False
         self.axis = np.zeros((n, 3))
-        self.axis[problem.boundary] = problem.normals
+        self.axis[problem.constrained_indices] = problem.normals
 
     def initial_state(self, q):
         return {"q": np.array(q, dtype=np.float64)}
@@ -55,12 +56,12 @@ class OctahedralManifold:
     def project(self, v):
         """Orthogonal projection of padded coordinates (n, 3) onto the admissible ones."""
         out = v.copy()
-        b = self.problem.boundary
+        b = self.problem.constrained_indices
         out[b] = np.einsum("bk,bk->b", v[b], self.axis[b])[:, None] * self.axis[b]
         return out
 
     def dimension(self):
-        return 3 * self.problem.n_interior + self.problem.n_boundary
+        return 3 * self.problem.n_free + self.problem.n_constrained
 
     def tangent_data(self, state):
         """Tangent columns T (n, 9, 3) with T[:, :, k] = L_k q."""
@@ -85,25 +86,26 @@ class OdecoManifold:
         self.generators = sh.generators_odeco()
         n = problem.n_vertices
         self.axis = np.zeros((n, 3))
-        self.axis[problem.boundary] = problem.normals
+        self.axis[problem.constrained_indices] = problem.normals
 
     def initial_state(self, q):
         p = self.problem
         q = np.asarray(q, dtype=np.float64)
         R = np.empty((p.n_vertices, 3, 3))
         lam = np.empty((p.n_vertices, 3))
-        if p.n_interior:
-            R[p.interior], lam[p.interior] = odeco.frames_from_coeffs(q[p.interior])
-        if p.n_boundary:
+        if p.n_free:
+            R[p.free_indices], lam[p.free_indices] = odeco.frames_from_coeffs(q[p.free_indices])
+        if p.n_constrained:
             # frame in the normal's local coordinates; put the axis nearest e_z last, weight 1
-            local = np.einsum("bji,bj->bi", p.normal_wigner, q[p.boundary])
+            local = np.einsum("bji,bj->bi", p.normal_wigner, q[p.constrained_indices])
             Rl, laml = odeco.frames_from_coeffs(local)
             kz = np.argmax(np.abs(Rl[:, 2, :]), axis=1)
             others = np.sort(np.where(np.arange(3)[None, :] == kz[:, None], 3, np.arange(3)[None, :]), axis=1)[:, :2]
             u = np.take_along_axis(Rl, others[:, None, :1].repeat(3, axis=1), axis=2)[:, :, 0]
             angle = np.arctan2(u[:, 1], u[:, 0])
-            R[p.boundary] = p.normal_rotations @ rotation_about_z(angle)
-            lam[p.boundary] = np.column_stack([np.take_along_axis(laml, others, axis=1), np.ones(p.n_boundary)])
+            R[p.constrained_indices] = p.normal_rotations @ rotation_about_z(angle)
+            lam[p.constrained_indices] = np.column_stack([np.take_along_axis(laml, others, axis=1),
+                                                          np.ones(p.n_constrained)])
         D = np.einsum("nij,jk->nik", sh.wigner_odeco(R), odeco.AXIS_COEFFS)
         return {"D": D, "lam": lam}
 
@@ -112,13 +114,13 @@ class OdecoManifold:
 
     def project(self, v):
         out = v.copy()
-        b = self.problem.boundary
+        b = self.problem.constrained_indices
         out[b, :3] = np.einsum("bk,bk->b", v[b, :3], self.axis[b])[:, None] * self.axis[b]
         out[b, 5] = 0.0
         return out
 
     def dimension(self):
-        return 6 * self.problem.n_interior + 3 * self.problem.n_boundary
+        return 6 * self.problem.n_free + 3 * self.problem.n_constrained
 
     def tangent_data(self, state):
         rot = _generator_action(self.generators, self.coeffs(state))
@@ -137,7 +139,7 @@ class OdecoManifold:
 
     def retract(self, state, v):
         # expm(sum_k w_k G_k) = rho(exp(w)) (checked in the tests); one (15, 15) Wigner matrix per
-        # vertex moves its three axis columns, ~2x faster than the closed-form action on each.
+        # vertex moves its three axis columns at once, cheaper than the closed-form action on each.
         D_new = np.matmul(sh.wigner_odeco(exp_so3(v[:, :3])), state["D"])
         return {"D": D_new, "lam": state["lam"] + v[:, 3:]}
 
@@ -149,8 +151,13 @@ def _generator_action(generators, q):
     return (q @ W).reshape(len(q), d, 3)
 
 
+#: the manifold class of each variety
+MANIFOLDS = {OCTAHEDRAL: OctahedralManifold, ODECO: OdecoManifold}
+
+
 def make_manifold(problem):
-    return OctahedralManifold(problem) if problem.variety == "octahedral" else OdecoManifold(problem)
+    """The manifold of ``problem.variety`` (:data:`MANIFOLDS`) over ``problem``'s vertices."""
+    return MANIFOLDS[problem.variety](problem)
 
 
 class _Model:
@@ -225,20 +232,28 @@ def _truncated_cg(model, radius, max_inner, theta=1.0, kappa=0.1):
     return eta, Heta, j, reason
 
 
-def run_rtr(problem, q_init, max_iterations=100, grad_tol=1e-9, max_inner=None, radius_max=None,
-            progress=None, min_iterations=0):
-    """Minimize the Dirichlet energy from ``q_init`` (n, d) (on the variety, boundary aligned).
+def run_rtr(problem, q_init, *, max_iterations=100, grad_tol=1e-9, min_iterations=0, max_inner=None,
+            radius_max=None, progress=None):
+    """Minimize the Dirichlet energy from ``q_init`` by Riemannian trust regions.
 
     Parameters
     ----------
+    problem : FieldProblem with n vertices and coefficient dimension d.
+    q_init : (n, d) array on the variety, constrained vertices aligned.
     max_iterations : cap on outer trust-region iterations.
     grad_tol : stop when the Riemannian gradient norm is <= grad_tol * (initial gradient norm).
+    min_iterations : the gradient test starts at this iteration.
     max_inner : cap on tCG iterations per outer iteration (default: the manifold dimension, max 2000).
     radius_max : largest trust radius (default (pi/4) sqrt(n)); the initial radius is radius_max / 8.
     progress : ``progress("rtr", iteration, energy, None)`` once per outer iteration.
 
-    Returns an :class:`OptimizationResult`; history[0] is the initial point, later entries add
-    ``radius``, ``inner_iterations``, ``accepted``, ``rho``, ``tcg_stop``.
+    Returns
+    -------
+    OptimizationResult
+        ``coeffs`` (n, d); history[0] is the initial point, later entries add ``radius``,
+        ``inner_iterations``, ``accepted``, ``rho``, ``tcg_stop``, ``step_norm``. ``stop_reason``
+        is ``GRADIENT_TOLERANCE`` (converged), ``ITERATION_CAP``, ``TRUST_REGION_MINIMUM`` or
+        ``REJECTED_STEPS`` (no further progress at working precision).
     """
     if int(max_iterations) < 0:
         raise ValueError(f"max_iterations must be >= 0, got {max_iterations}")
@@ -258,6 +273,7 @@ def run_rtr(problem, q_init, max_iterations=100, grad_tol=1e-9, max_inner=None, 
     history = [{"iteration": 0, "energy": model.energy, "grad_norm": g_norm, "tau": None,
                 "seconds": time.perf_counter() - start, "radius": radius}]
     converged = g_norm == 0.0
+    stop_reason = GRADIENT_TOLERANCE if converged else ITERATION_CAP
     rejections = 0
     k = 0
     while not converged and k < int(max_iterations):
@@ -287,8 +303,12 @@ def run_rtr(problem, q_init, max_iterations=100, grad_tol=1e-9, max_inner=None, 
         if progress is not None:
             progress("rtr", k, model.energy, None)
         if k >= min_iterations and g_norm <= grad_tol * g0:
-            converged = True
-        elif rejections >= 30 or radius < 1e-14 * radius_max:
-            break  # no further progress possible at working precision
+            converged, stop_reason = True, GRADIENT_TOLERANCE
+        elif radius < 1e-14 * radius_max:  # no further progress possible at working precision
+            stop_reason = TRUST_REGION_MINIMUM
+            break
+        elif rejections >= 30:
+            stop_reason = REJECTED_STEPS
+            break
     return OptimizationResult(manifold.coeffs(model.state), history, stage="rtr", converged=converged,
-                              info={"dimension": dim, "initial_grad_norm": g0})
+                              stop_reason=stop_reason, info={"dimension": dim, "initial_grad_norm": g0})
