@@ -76,7 +76,7 @@ class FieldResult:
 
 
 @dataclass
-class _Run:
+class _Context:
     """What the stages of one :func:`solve` share: the problem and the solve's options."""
 
     problem: object
@@ -90,61 +90,66 @@ class _Run:
     progress: object
 
 
-def _initialize(run, q, previous):
+def _initialize(context, q, previous):
     from .optimize import initialization
 
-    return initialization.random_initialization(run.problem, seed=run.seed)
+    return initialization.random_initialization(context.problem, seed=context.seed)
 
 
-def _ray(run, q, previous):
+def _ray(context, q, previous):
     from .optimize import ray_baseline
 
-    return ray_baseline.run_ray(run.problem, seed=run.seed, laplacian="geometric",
-                                max_iterations=run.ray_max_iterations, progress=run.progress)
+    return ray_baseline.run_ray(context.problem, seed=context.seed, laplacian="geometric",
+                                max_iterations=context.ray_max_iterations, progress=context.progress)
 
 
-def _rtr(run, q, previous):
+def _rtr(context, q, previous):
     from .optimize import rtr
 
-    return rtr.run_rtr(run.problem, q, max_iterations=run.max_iterations, progress=run.progress)
+    return rtr.run_rtr(context.problem, q, max_iterations=context.max_iterations, progress=context.progress)
 
 
 def _mbo(variant):
-    def stage(run, q, previous):
+    def stage(context, q, previous):
         from .optimize import mbo
 
-        return mbo.run_mbo(run.problem, q, variant=variant, max_iterations=run.mbo_max_iterations,
-                           tol=run.mbo_tol, linear_solver=run.linear_solver, progress=run.progress)
+        return mbo.run_mbo(context.problem, q, variant=variant, max_iterations=context.mbo_max_iterations,
+                           tol=context.mbo_tol, linear_solver=context.linear_solver, progress=context.progress)
     return stage
 
 
-def _refine(run, q, previous):
+def _refine(context, q, previous):
     from .optimize import refinement
 
-    return refinement.refine(run.problem, q, rtr_budget=run.refine_budget,
+    return refinement.refine(context.problem, q, rtr_budget=context.refine_budget,
                              first_polish_iterations=len(previous.history) - 1,
-                             linear_solver=run.linear_solver, progress=run.progress)
+                             linear_solver=context.linear_solver, progress=context.progress)
 
 
-def _refine_applies(run, previous):
+def _refine_applies(context, previous):
     # not when max_iterations cut RTR short
-    return run.refine_budget != 0 and previous.converged
+    return context.refine_budget != 0 and previous.converged
 
 
 @dataclass(frozen=True)
 class Stage:
     """One step of :func:`solve`.
 
-    ``run(run, q, previous)`` gets the shared :class:`_Run`, the current field q (n, d) (None
-    before the first stage) and the previous stage's OptimizationResult (or None); it returns an
-    OptimizationResult, or the (n, d) starting field of an initialization. ``applies(run,
-    previous)`` says whether the stage runs; ``announced``: whether it reports iteration 0 to
-    ``progress`` before it starts (the refinement reports its rounds itself); ``start_in_history``:
-    whether its ``history[0]`` (its starting field) goes into the run's history.
+    Attributes
+    ----------
+    run : ``run(context, q, previous)`` gets the shared :class:`_Context`, the current field q
+        (n, d) (None before the first stage) and the previous stage's OptimizationResult (or
+        None); it returns an OptimizationResult, or the (n, d) starting field of an
+        initialization.
+    applies : ``applies(context, previous)``, whether the stage runs.
+    announced : whether it reports iteration 0 to ``progress`` before it starts (the refinement
+        reports its rounds itself).
+    start_in_history : whether its ``history[0]`` (its starting field) goes into the solve's
+        history.
     """
 
     run: Callable
-    applies: Callable = lambda run, previous: True
+    applies: Callable = lambda context, previous: True
     announced: bool = True
     start_in_history: bool = True
 
@@ -267,17 +272,17 @@ def solve(mesh, *, variety=options.DEFAULT_VARIETY, method=options.DEFAULT_METHO
         mbo_tol = MBO_TOL_BEFORE_RTR if rtr_follows else MBO_TOL
     if mbo_max_iterations is None:
         mbo_max_iterations = min(MBO_ITERATIONS_BEFORE_RTR, max_iterations) if rtr_follows else max_iterations
-    run = _Run(problem=problem, seed=int(seed), max_iterations=max_iterations, mbo_tol=mbo_tol,
-               mbo_max_iterations=mbo_max_iterations, ray_max_iterations=ray_max_iterations,
-               refine_budget=refine_budget, linear_solver=linear_solver, progress=progress)
+    context = _Context(problem=problem, seed=int(seed), max_iterations=max_iterations, mbo_tol=mbo_tol,
+                       mbo_max_iterations=mbo_max_iterations, ray_max_iterations=ray_max_iterations,
+                       refine_budget=refine_budget, linear_solver=linear_solver, progress=progress)
     q, previous = None, None
     for name in stages:
         stage = STAGES[name]
-        if not stage.applies(run, previous):
+        if not stage.applies(context, previous):
             continue
         if progress is not None and stage.announced:
             progress(name, 0, None, None)
-        out = timed(name, lambda: stage.run(run, q, previous))
+        out = timed(name, lambda: stage.run(context, q, previous))
         if not isinstance(out, OptimizationResult):  # an initialization
             q = out
             continue
