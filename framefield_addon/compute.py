@@ -73,11 +73,11 @@ def reusable_tet_mesh(source, key):
 
 
 def estimate_tets(context, obj, settings):
-    """Estimated tet count of obj's surface at the settings' tet size (mesh_io's estimate)."""
-    from .solver_lib.mesh import io as mesh_io
+    """Estimated tet count of obj's surface at the settings' tet size (``mesh.tetrahedralize.estimate_tet_count``)."""
+    from .solver_lib.mesh.tetrahedralize import estimate_tet_count
 
     vertices, triangles = surface_from_object(context, obj)
-    return int(mesh_io.estimate_tet_count(vertices, triangles, tet_size=settings.tet_size))
+    return int(estimate_tet_count(vertices, triangles, tet_size=settings.tet_size))
 
 
 def start_job(context, obj, settings, max_tets=None):

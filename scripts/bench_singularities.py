@@ -18,6 +18,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from solver_lib.analysis import singularities, streamlines
+from solver_lib.mesh.topology import face_topology
 from solver_lib.core.rotations import exp_so3, rotation_about_z
 
 DEFAULT_MESH = str(Path(__file__).resolve().parents[2] / "shared" / "data" / "arff" / "53754_hilbert.mesh")  # ../shared from the project root
@@ -88,10 +89,10 @@ def main(argv=None):
         times.append(time.perf_counter() - t0)
     print(f"extract_singularities: best {min(times):.3f} s, mean {np.mean(times):.3f} s over {args.repeat} runs")
     t0 = time.perf_counter()
-    faces, face_tets, _ = singularities.tet_faces(tets, len(vertices))
+    faces, face_tets, _ = face_topology(tets, len(vertices))
     t_faces = time.perf_counter() - t0
     t0 = time.perf_counter()
-    singularities.face_holonomies(rotations, faces, len(vertices))
+    singularities.face_holonomies(rotations, faces, n_vertices=len(vertices))
     t_hol = time.perf_counter() - t0
     print(f"  of which: faces/adjacency {t_faces:.3f} s, matchings+holonomy {t_hol:.3f} s")
     print("summary:", structure.summary())

@@ -1,7 +1,7 @@
-"""Calibrate the tet budget: ``mesh_io.estimate_tet_count`` and ``estimate_memory_bytes`` against
+"""Calibrate the tet budget: ``estimate_tet_count`` and ``estimate_memory_bytes`` against
 what fTetWild makes and how much memory it takes.
 
-Each case runs ``mesh_io.tetrahedralize`` in a fresh Python process and prints the estimate, the
+Each case runs ``tetrahedralize`` in a fresh Python process and prints the estimate, the
 tet count, their ratio, the seconds, and the peak resident memory of the fTetWild child process
 (``getrusage(RUSAGE_CHILDREN)``), next to ``estimate_memory_bytes``.
 
@@ -21,7 +21,9 @@ _CASE = r"""
 import json, resource, sys, time, warnings
 import numpy as np
 sys.path.insert(0, {root!r})
-from solver_lib import mesh_io
+from solver_lib.core.validation import MeshWarning
+from solver_lib.mesh import io as mesh_io
+from solver_lib.mesh.tetrahedralize import estimate_memory_bytes, estimate_tet_count, tetrahedralize
 from solver_lib.mesh.tetmesh import box_mesh
 name, size = {name!r}, {size!r}
 if name == "cube":
@@ -31,15 +33,15 @@ elif name == "slab":
 else:
     source = mesh_io.load_mesh({path!r})
 v, f = np.array(source.vertices), np.array(source.boundary_faces)
-estimate = mesh_io.estimate_tet_count(v, f, tet_size=size)
+estimate = estimate_tet_count(v, f, tet_size=size)
 t0 = time.perf_counter()
 with warnings.catch_warnings():
-    warnings.simplefilter("ignore", mesh_io.MeshWarning)
-    mesh = mesh_io.tetrahedralize(v, f, tet_size=size, max_tets=None)
+    warnings.simplefilter("ignore", MeshWarning)
+    mesh = tetrahedralize(v, f, tet_size=size, max_tets=None)
 seconds = time.perf_counter() - t0
 child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
 print(json.dumps({{"estimate": estimate, "tets": mesh.n_tets, "seconds": seconds, "child_rss": child,
-                  "model": mesh_io.estimate_memory_bytes(mesh.n_tets)}}))
+                  "model": estimate_memory_bytes(mesh.n_tets)}}))
 """
 
 

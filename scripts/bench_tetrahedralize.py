@@ -1,7 +1,7 @@
 """fTetWild's envelope against time and accuracy: tetrahedralize surfaces at several envelopes.
 
 For each surface (the boundary of a shared tet mesh, by path) and envelope epsilon (fraction of the
-bounding-box diagonal) prints the seconds of ``mesh_io.tetrahedralize``, the tet count, the
+bounding-box diagonal) prints the seconds of ``tetrahedralize``, the tet count, the
 volume error against the surface's divergence volume and a two-sided Hausdorff distance between the
 input surface and the result's boundary (both densely sampled), as fractions of the diagonal.
 
@@ -20,7 +20,9 @@ from scipy.spatial import cKDTree
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
+from solver_lib.core.validation import MeshWarning
 from solver_lib.mesh import io as mesh_io
+from solver_lib.mesh.tetrahedralize import enclosed_volume, tetrahedralize
 
 # barycentric sample points per triangle: corners, edge midpoints, centre and the inner points
 _BARY = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [.5, .5, 0], [0, .5, .5], [.5, 0, .5], [1 / 3, 1 / 3, 1 / 3],
@@ -95,15 +97,15 @@ def main():
         for _ in range(args.subdivide):
             v, f = subdivide(v, f)
         diag = float(np.linalg.norm(v.max(0) - v.min(0)))
-        volume = mesh_io.enclosed_volume(v, f)
+        volume = enclosed_volume(v, f)
         name = os.path.basename(path)
         for size in args.tet_size:
             for eps in args.epsilon:
                 t0 = time.perf_counter()
                 try:
                     with warnings.catch_warnings():
-                        warnings.simplefilter("ignore", mesh_io.MeshWarning)
-                        mesh = mesh_io.tetrahedralize(v, f, tet_size=size, epsilon=eps)
+                        warnings.simplefilter("ignore", MeshWarning)
+                        mesh = tetrahedralize(v, f, tet_size=size, epsilon=eps)
                 except ValueError as exc:
                     print(f"{name:<22}{len(f):>10}{size:>9g}{eps:>9g}  refused: {exc}", flush=True)
                     continue

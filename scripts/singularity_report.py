@@ -20,7 +20,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 from solver_lib.mesh import io as mesh_io
 from solver_lib import pipeline
-from solver_lib.analysis.singularities import write_obj
+from solver_lib.fieldio import write_obj
 
 DEFAULT_DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "data", "arff")
 MESHES = {

@@ -17,9 +17,12 @@ import threading
 import time
 import warnings
 
-from .mesh import io as mesh_io
-from . import pipeline
+from . import fieldio, pipeline
 from .core.atomic_files import check_output_path
+from .core.validation import MeshWarning
+from .mesh import io as mesh_io
+from .mesh.tetrahedralize import tetrahedralize
+from .mesh.weld import tet_mesh
 from .command_options import add_solve_options, solve_options, tetrahedralize_options
 from .hexmesh import command as hexmesh_command
 
@@ -85,12 +88,12 @@ def main(argv=None):
 
     def show(message, category, filename, lineno, file=None, line=None):
         print(f"warning: {message}", file=sys.stderr, flush=True)
-        if issubclass(category, mesh_io.MeshWarning):
+        if issubclass(category, MeshWarning):
             args.warnings.append(str(message))
 
     try:
         with warnings.catch_warnings(), _terminate_as_interrupt():
-            warnings.simplefilter("always", mesh_io.MeshWarning)
+            warnings.simplefilter("always", MeshWarning)
             warnings.showwarning = show
             return hexmesh_command.run(args) if args.command == "hexmesh" else _solve(args)
     except (ValueError, OSError) as exc:
@@ -144,10 +147,10 @@ def _solve(args):
         if progress is not None:
             progress("tetrahedralize", 0, None, None)
         t0 = time.perf_counter()
-        mesh = mesh_io.tetrahedralize(vertices, cells, **surface_options)
+        mesh = tetrahedralize(vertices, cells, **surface_options)
         seconds["tetrahedralize"] = time.perf_counter() - t0
     else:
-        mesh = mesh_io.tet_mesh(vertices, cells)
+        mesh = tet_mesh(vertices, cells)
     try:
         result = pipeline.solve(mesh, progress=progress, **options)
     except MemoryError as exc:
@@ -159,17 +162,17 @@ def _solve(args):
     summary["warnings"] = list(getattr(args, "warnings", []))
 
     # Every file appears only once all of them have been written (a failure leaves none).
-    from .analysis.singularities import write_obj
-
     with contextlib.ExitStack() as stack:
-        pipeline.save_npz(result, stack.enter_context(atomic_path(args.out)))
+        fieldio.save_npz(result, stack.enter_context(atomic_path(args.out)))
         if args.summary:
             with open(stack.enter_context(atomic_path(args.summary)), "w") as fh:
                 json.dump(summary, fh, indent=2)
         if args.curves_obj:
-            write_obj(stack.enter_context(atomic_path(args.curves_obj)), result.singular.curves)
+            fieldio.write_obj(stack.enter_context(atomic_path(args.curves_obj)), result.singular.curves,
+                              comment="FrameField singular curves")
         if args.streamlines_obj:
-            write_obj(stack.enter_context(atomic_path(args.streamlines_obj)), streamlines)
+            fieldio.write_obj(stack.enter_context(atomic_path(args.streamlines_obj)), streamlines,
+                              comment="FrameField streamlines of the frame axes")
     if not args.quiet:
         print(pipeline.format_summary(summary), file=sys.stderr)
     return 0

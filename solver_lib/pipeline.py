@@ -1,8 +1,8 @@
 """End-to-end frame field computation: mesh -> optimized field -> singular structure.
 
 ``solve`` composes the optimizers by method name (``"mmbo+rtr"`` = modified MBO, then Riemannian
-trust-region refinement) and returns a :class:`FieldResult`; ``save_npz`` writes it in the
-format the CLI and the Blender add-on exchange.
+trust-region refinement) and returns a :class:`FieldResult`; ``fieldio.save_npz`` writes it in
+the format the CLI and the Blender add-on exchange.
 """
 
 import time
@@ -13,8 +13,8 @@ import numpy as np
 from . import options
 from .core.validation import check_choice
 
-__all__ = ["METHODS", "VARIETIES", "FieldResult", "solve", "solve_surface", "save_npz",
-           "load_npz", "summary", "format_summary", "Cancelled"]
+__all__ = ["METHODS", "VARIETIES", "FieldResult", "solve", "solve_surface", "summary", "format_summary",
+           "Cancelled"]
 
 METHODS = options.FIELD_METHODS
 VARIETIES = options.VARIETIES
@@ -242,7 +242,7 @@ def solve_surface(vertices, triangles, *, tet_size=0.05, max_tets=None, epsilon=
     ``mesh_io.DEFAULT_MAX_TETS``), ``epsilon`` and ``optimize`` go to ``mesh_io.tetrahedralize``;
     the stage ``tetrahedralize`` is reported to ``progress`` and timed in ``stage_seconds``.
     """
-    from .mesh.io import DEFAULT_MAX_TETS, tetrahedralize
+    from .mesh.tetrahedralize import DEFAULT_MAX_TETS, tetrahedralize
 
     if progress is not None:
         progress("tetrahedralize", 0, None, None)
@@ -256,46 +256,6 @@ def solve_surface(vertices, triangles, *, tet_size=0.05, max_tets=None, epsilon=
     return result
 
 
-def save_npz(result, path):
-    """Write a FieldResult as .npz: vertices, tets, rotations, scales, coeffs, boundary, energy, ...
-
-    Singular curves are stored flat: ``singular_curve_points`` (P, 3), ``singular_curve_offsets``
-    (C + 1,), ``singular_curve_types`` (C,). The file is written atomically (it appears complete or
-    not at all; an existing file is replaced only on success); ``path`` must end in ``.npz``.
-    """
-    import os
-
-    from .core.atomic_files import atomic_path
-
-    if not os.fspath(path).lower().endswith(".npz"):
-        raise ValueError(f"{path}: an .npz file name is needed (numpy would append .npz silently)")
-    arrays = {
-        "vertices": result.vertices, "tets": result.tets.astype(np.int64), "rotations": result.rotations,
-        "scales": result.scales, "coeffs": result.coeffs, "boundary": result.boundary,
-        "constrained": result.constrained, "normals": result.normals,
-        "energy_density": result.energy_density, "energy": np.float64(result.energy),
-        "variety": np.str_(result.variety), "method": np.str_(result.method), "seed": np.int64(result.seed),
-        "history_energy": np.array([np.nan if h.get("energy") is None else h["energy"] for h in result.history]),
-        "history_stage": np.array([h["stage"] for h in result.history], dtype=str),
-    }
-    if result.variety == "odeco":
-        from .varieties.odeco import anisotropy
-
-        arrays["anisotropy"] = anisotropy(result.coeffs)
-    if result.singular is not None:
-        from .analysis.singularities import to_flat
-
-        arrays.update(to_flat(result.singular))
-    with atomic_path(path) as tmp:
-        np.savez_compressed(tmp, **arrays)
-
-
-def load_npz(path):
-    """Read an .npz written by :func:`save_npz` into a dict of arrays."""
-    with np.load(path, allow_pickle=False) as data:
-        return {k: data[k] for k in data.files}
-
-
 def summary(result):
     """JSON-ready summary: sizes, energy, iterations and seconds per stage, singular structure."""
     out = {
@@ -306,7 +266,7 @@ def summary(result):
         "energy": result.energy, "iterations": result.iterations,
         "seconds": {k: round(v, 4) for k, v in result.stage_seconds.items()},
     }
-    from .analysis.singularities import field_report
+    from .analysis.report import field_report
 
     # counts and lengths per curve type, junctions, energy-density and (odeco) anisotropy statistics
     report = field_report(result.singular, energy_density=result.energy_density, coeffs=result.coeffs)

@@ -18,9 +18,11 @@ import meshio
 import numpy as np
 import pytest
 
+from solver_lib import cli, fieldio, pipeline
+from solver_lib.core.validation import MeshWarning
 from solver_lib.mesh import _tetwild_process, io as mesh_io
-from solver_lib import cli, pipeline
-from solver_lib.mesh.io import MeshWarning
+from solver_lib.mesh.tetrahedralize import enclosed_volume, tetrahedralize
+from solver_lib.mesh.weld import tet_mesh
 from solver_lib.mesh.tetmesh import TetMesh, box_mesh
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -116,14 +118,14 @@ def test_outputs_appear_together_or_not_at_all(tmp_path, capsys, box_file, exist
     code, err = run_cli(["solve", box_file, "--method", "mmbo", "--max-iterations", "3", "--out", existing_out,
                          "--summary", tmp_path / "s.json", "--quiet"], capsys)
     assert code == 0, err
-    assert set(pipeline.load_npz(existing_out)) >= {"vertices", "tets", "coeffs", "energy", "singular_curve_points"}
+    assert set(fieldio.load_npz(existing_out)) >= {"vertices", "tets", "coeffs", "energy", "singular_curve_points"}
     assert_only(tmp_path, "box.mesh", "old.npz", "s.json")
 
 
 def test_save_npz_is_atomic_and_refuses_other_extensions(tmp_path, monkeypatch, ball):
     result = pipeline.solve(box_mesh(1), method="mmbo", max_iterations=2, singularities=False)
     with pytest.raises(ValueError, match="an .npz file name is needed"):
-        pipeline.save_npz(result, tmp_path / "f.txt")
+        fieldio.save_npz(result, tmp_path / "f.txt")
     target = tmp_path / "f.npz"
     target.write_bytes(OLD)
 
@@ -133,7 +135,7 @@ def test_save_npz_is_atomic_and_refuses_other_extensions(tmp_path, monkeypatch, 
 
     monkeypatch.setattr(np, "savez_compressed", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        pipeline.save_npz(result, target)
+        fieldio.save_npz(result, target)
     assert target.read_bytes() == OLD
     assert_only(tmp_path, "f.npz")
 
@@ -163,7 +165,7 @@ def test_cracked_mesh_is_welded_with_a_warning(ball, tmp_path):
     cracked_vertices = ball.vertices[ball.tets].reshape(-1, 3)
     cracked_tets = np.arange(len(cracked_vertices)).reshape(-1, 4)
     with pytest.warns(MeshWarning, match=f"welded {len(cracked_vertices) - ball.n_vertices} coincident vertices"):
-        mesh = mesh_io.tet_mesh(cracked_vertices, cracked_tets)
+        mesh = tet_mesh(cracked_vertices, cracked_tets)
     assert mesh.n_vertices == ball.n_vertices and mesh.n_tets == ball.n_tets
     assert mesh.boundary_vertices.sum() == ball.boundary_vertices.sum()
     # the file path welds too
@@ -212,7 +214,7 @@ def test_small_well_shaped_tets_among_large_ones_accepted():
     vertices = np.vstack([big.vertices, small.vertices])
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        mesh = mesh_io.tet_mesh(vertices, np.vstack([big.tets, small_tets]))
+        mesh = tet_mesh(vertices, np.vstack([big.tets, small_tets]))
         assert mesh.volumes.min() < 1e-12 * mesh.bbox_diagonal ** 3  # the old rule refused this
         assert mesh.volumes.min() / mesh.volumes.mean() < 1e-8
         r = pipeline.solve(mesh, method="mmbo", max_iterations=5)
@@ -244,7 +246,7 @@ def test_surface_scale_invariance(ball, monkeypatch, tmp_path):
     (fTetWild used to crash natively on the small ball and to lose the offset one's boundary)."""
     monkeypatch.setattr(_tetwild_process.tempfile, "tempdir", str(tmp_path))
     surface_v, surface_f = np.array(ball.vertices), np.array(ball.boundary_faces)
-    volume = mesh_io.enclosed_volume(surface_v, surface_f)
+    volume = enclosed_volume(surface_v, surface_f)
     cases = [(1.0, 0.0), (1e-6, 0.0), (1e6, 0.0), (1.0, 1e7)]
     seen, made, results = [], [], []
     real = _tetwild_process.run_tetwild
@@ -292,7 +294,7 @@ def test_tiny_cube_keeps_its_volume():
     cube = box_mesh(1)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", MeshWarning)  # unoptimized fTetWild makes a few slivers
-        mesh = mesh_io.tetrahedralize(cube.vertices * 1e-6, cube.boundary_faces, tet_size=0.2, optimize=False)
+        mesh = tetrahedralize(cube.vertices * 1e-6, cube.boundary_faces, tet_size=0.2, optimize=False)
     assert mesh.total_volume == pytest.approx(1e-18, rel=1e-3)
 
 
@@ -345,7 +347,7 @@ def test_tetwild_crash_becomes_a_message(tmp_path, monkeypatch, ball):
     monkeypatch.setattr(_tetwild_process.tempfile, "tempdir", str(tmp_path))
     with pytest.raises(ValueError, match=r"fTetWild was killed by SIGSEGV without a result on a surface of "
                                          r"\d+ triangles at tet size 0.1; try another tet size, or repair the surface"):
-        mesh_io.tetrahedralize(ball.vertices, ball.boundary_faces, tet_size=0.1)
+        tetrahedralize(ball.vertices, ball.boundary_faces, tet_size=0.1)
     assert_only(tmp_path, "crash.sh")
 
 
@@ -476,5 +478,5 @@ def test_open_surface_filled_with_a_warning(tmp_path, capsys):
                          "--out", tmp_path / "f.npz", "--quiet"], capsys)
     assert code == 0, err
     assert "warning: surface is open (4 boundary edges): it is filled by fTetWild's winding number" in err
-    data = pipeline.load_npz(tmp_path / "f.npz")
+    data = fieldio.load_npz(tmp_path / "f.npz")
     assert TetMesh.from_arrays(data["vertices"], data["tets"]).total_volume == pytest.approx(1.0, rel=0.03)

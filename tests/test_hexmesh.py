@@ -4,7 +4,7 @@ extraction, quality, CLI."""
 import numpy as np
 import pytest
 
-from solver_lib import pipeline
+from solver_lib import fieldio, pipeline
 from solver_lib.hexmesh import hex_mesh, tet_frames as tf
 from solver_lib.hexmesh import cut as cut_mod
 from solver_lib.hexmesh.mesher import _face_edge_ids
@@ -232,7 +232,7 @@ def test_cli_hex_mesh_loads_back_with_positive_jacobians(tmp_path, suffix, capsy
     mesh = box_mesh(4)
     field = pipeline.solve(mesh, method="mmbo+rtr", max_iterations=50)
     npz = tmp_path / "field.npz"
-    pipeline.save_npz(field, npz)
+    fieldio.save_npz(field, npz)
     out = tmp_path / f"hex{suffix}"
     assert main(["hexmesh", str(npz), "--hex-size", "0.25", "--out", str(out), "--quiet"]) == 0
     printed = capsys.readouterr().out

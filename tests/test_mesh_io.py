@@ -4,8 +4,11 @@ import meshio
 import numpy as np
 import pytest
 
-from solver_lib.mesh import _tetwild_process, io as mesh_io
-from solver_lib.mesh.io import MeshWarning, load_mesh, read_medit, read_tetgen, save_medit, tetrahedralize
+from solver_lib.core.validation import MeshWarning
+from solver_lib.mesh import _tetwild_process
+from solver_lib.mesh.io import load_mesh, read_medit, read_tetgen, save_medit
+from solver_lib.mesh.tetrahedralize import (TET_COUNT_PER_AREA, TET_COUNT_PER_VOLUME, enclosed_volume, estimate_tet_count,
+                                            surface_topology, tetrahedralize)
 from solver_lib.mesh.tetmesh import box_mesh
 
 SPHERE = Path(__file__).parent / "data" / "arff" / "sphere_r0.17.mesh"
@@ -171,7 +174,7 @@ def test_surface_input_errors():
         tetrahedralize(CUBE_VERTICES, CUBE_TRIANGLES, tet_size=0)
 
 
-# fTetWild on the cube surface: measured 0.4-0.6 s without optimization (2 cores), ~1.5 s with it.
+# fTetWild on the cube surface without optimization: the quick case, shared by the tests below.
 @pytest.fixture(scope="module")
 def tetwild_cube():
     return tetrahedralize(CUBE_VERTICES, CUBE_TRIANGLES, tet_size=0.1, optimize=False)
@@ -204,7 +207,7 @@ def test_tetwild_cube_creases(tetwild_cube):
     assert np.all(near[creases] >= 2)  # every crease edge lies on a cube edge
     # Every cube edge is covered: its crease segments add up to length 12 in total.
     assert np.linalg.norm(x[creases[:, 1]] - x[creases[:, 0]], axis=1).sum() == pytest.approx(12.0, rel=1e-3)
-    constrained, directions = mesh.alignment("tangent")
+    constrained, directions = mesh.alignment(crease_mode="tangent")
     corners = near == 3
     assert corners.sum() == 8 and not constrained[corners].any()
     edge = near == 2
@@ -212,7 +215,7 @@ def test_tetwild_cube_creases(tetwild_cube):
     np.testing.assert_allclose(np.abs(directions[edge]), axis[edge].astype(float), atol=1e-3)
 
 
-@pytest.mark.filterwarnings("ignore:.*slivers:solver_lib.mesh.io.MeshWarning")  # unoptimized fTetWild
+@pytest.mark.filterwarnings("ignore:.*slivers:solver_lib.core.validation.MeshWarning")  # unoptimized fTetWild
 def test_open_sheet_rejected():
     folded = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0.3], [0, 1, 0]], float)
     with pytest.raises(ValueError, match="open and encloses no volume"), pytest.warns(MeshWarning):
@@ -224,7 +227,7 @@ def test_open_sheet_rejected():
 
 
 @pytest.mark.parametrize("suffix", [".obj", ".stl", ".ply", ".off"])
-@pytest.mark.filterwarnings("ignore::solver_lib.mesh.io.MeshWarning")  # unoptimized fTetWild: a few slivers
+@pytest.mark.filterwarnings("ignore::solver_lib.core.validation.MeshWarning")  # unoptimized fTetWild: a few slivers
 def test_surface_file_tetrahedralized(tmp_path, suffix):
     path = tmp_path / f"cube{suffix}"
     # Quads for .obj exercise the fan triangulation.
@@ -236,31 +239,31 @@ def test_surface_file_tetrahedralized(tmp_path, suffix):
 
 
 def test_tetwild_optimized_sphere_surface():
-    # Optimized fTetWild run from a TetMesh's (read-only) arrays; measured ~1.2 s on 2 cores.
+    # Optimized fTetWild run from a TetMesh's (read-only) arrays.
     sphere = load_mesh(SPHERE)
     mesh = tetrahedralize(sphere.vertices, sphere.boundary_faces, tet_size=0.05, optimize=True)
     assert mesh.total_volume == pytest.approx(sphere.total_volume, rel=1e-2)
-    estimate = mesh_io.estimate_tet_count(sphere.vertices, sphere.boundary_faces, tet_size=0.05)
+    estimate = estimate_tet_count(sphere.vertices, sphere.boundary_faces, tet_size=0.05)
     assert 0.6 < estimate / mesh.n_tets < 1.6
     assert np.all(np.einsum("ij,ij->i", mesh.vertex_normals, mesh.vertices)[mesh.boundary_vertices] > 0)
 
 
 def test_enclosed_volume_closed_and_open():
-    assert mesh_io.enclosed_volume(CUBE_VERTICES + 1e7, CUBE_TRIANGLES) == pytest.approx(1.0, rel=1e-9)
+    assert enclosed_volume(CUBE_VERTICES + 1e7, CUBE_TRIANGLES) == pytest.approx(1.0, rel=1e-9)
     # the winding-number volume of the cube without its top face is still (about) the cube
-    assert mesh_io.enclosed_volume(CUBE_VERTICES, CUBE_TRIANGLES[2:]) == pytest.approx(1.0, rel=0.05)
-    topo = mesh_io.surface_topology(np.vstack([CUBE_TRIANGLES, CUBE_TRIANGLES + 8]), 16)
+    assert enclosed_volume(CUBE_VERTICES, CUBE_TRIANGLES[2:]) == pytest.approx(1.0, rel=0.05)
+    topo = surface_topology(np.vstack([CUBE_TRIANGLES, CUBE_TRIANGLES + 8]), 16)
     assert topo == {"boundary_edges": 0, "nonmanifold_edges": 0, "shells": 2}
 
 
 def test_estimate_is_similarity_invariant():
-    n = mesh_io.estimate_tet_count(CUBE_VERTICES, CUBE_TRIANGLES, tet_size=0.05)
+    n = estimate_tet_count(CUBE_VERTICES, CUBE_TRIANGLES, tet_size=0.05)
     # unit cube, edge 0.05 * sqrt(3): volume over a regular tet's, area over an equilateral triangle's
     edge = 0.05 * np.sqrt(3)
-    expected = (mesh_io.TET_COUNT_PER_VOLUME / (edge ** 3 / (6 * np.sqrt(2)))
-                + mesh_io.TET_COUNT_PER_AREA * 6.0 / (np.sqrt(3) / 4 * edge ** 2))
+    expected = (TET_COUNT_PER_VOLUME / (edge ** 3 / (6 * np.sqrt(2)))
+                + TET_COUNT_PER_AREA * 6.0 / (np.sqrt(3) / 4 * edge ** 2))
     assert n == int(np.ceil(expected))
-    assert mesh_io.estimate_tet_count(CUBE_VERTICES * 1e-6 + 3, CUBE_TRIANGLES, tet_size=0.05) == n
+    assert estimate_tet_count(CUBE_VERTICES * 1e-6 + 3, CUBE_TRIANGLES, tet_size=0.05) == n
 
 
 def test_tet_budget_refused_before_tetwild(monkeypatch):

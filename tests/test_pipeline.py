@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from solver_lib import cli, pipeline
+from solver_lib import cli, fieldio, pipeline
 from solver_lib.mesh import fem, io as mesh_io
 from solver_lib.varieties import octahedral
 from solver_lib.mesh.tetmesh import box_mesh
@@ -111,8 +111,8 @@ def test_stages_reported_and_timed(sphere):
 
 def test_npz_and_summary(tmp_path, sphere_result):
     path = tmp_path / "field.npz"
-    pipeline.save_npz(sphere_result, path)
-    data = pipeline.load_npz(path)
+    fieldio.save_npz(sphere_result, path)
+    data = fieldio.load_npz(path)
     for key in ("vertices", "tets", "rotations", "scales", "coeffs", "boundary", "energy",
                 "singular_curve_points", "singular_curve_offsets", "singular_curve_types"):
         assert key in data

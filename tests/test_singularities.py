@@ -3,9 +3,14 @@
 import numpy as np
 import pytest
 
-from solver_lib.analysis import singularities as S
+from solver_lib.analysis import polylines as P, singularities as S
+from solver_lib.analysis.report import field_report
+from solver_lib.analysis.singular_curves import FACE_TYPE_NAMES, assemble_curves
+from solver_lib.core.cube_symmetry import matchings
 from solver_lib.core.rotations import (cube_group, exp_so3, log_so3, random_rotations, rotation_about_z, rotations_z_to)
 from solver_lib.mesh.tetmesh import box_mesh
+from solver_lib.mesh.topology import face_topology
+from solver_lib.varieties.odeco import anisotropy
 
 
 def grid_mesh(shape, lo, hi):
@@ -47,7 +52,7 @@ def torus_mesh_and_field(sign):
 
 def test_tet_faces_matches_slow_reference():
     V, T = grid_mesh((2, 2, 1), (0, 0, 0), (1, 1, 1))
-    faces, face_tets, tet_face_ids = S.tet_faces(T, len(V))
+    faces, face_tets, tet_face_ids = face_topology(T, len(V))
     ref = {}
     for t, tet in enumerate(T.tolist()):
         for i in range(4):
@@ -69,8 +74,8 @@ def test_matching_is_symmetric_and_optimal():
     rng = np.random.default_rng(1)
     Ra, Rb = random_rotations(300, rng), random_rotations(300, rng)
     G = cube_group()
-    g_ab = S.matchings(Ra, Rb)
-    g_ba = S.matchings(Rb, Ra)
+    g_ab = matchings(Ra, Rb)
+    g_ba = matchings(Rb, Ra)
     # g_ab = g_ba^-1
     np.testing.assert_array_equal(np.einsum("eij,ejk->eik", G[g_ab], G[g_ba]), np.repeat(np.eye(3)[None], 300, 0))
     # brute force minimum of |R_a - R_b g|
@@ -84,15 +89,15 @@ def test_matching_recovers_exact_symmetry():
     h = rng.integers(0, 24, 100)
     Rb = random_rotations(100, rng)
     Ra = Rb @ G[h]
-    np.testing.assert_array_equal(S.matchings(Ra, Rb), h)
+    np.testing.assert_array_equal(matchings(Ra, Rb), h)
 
 
 def test_holonomy_matches_slow_reference():
     rng = np.random.default_rng(3)
     V, T = BOX
     R = twist_field(V, 0.25) @ exp_so3(0.6 * rng.standard_normal((len(V), 3)))
-    faces, _, _ = S.tet_faces(T, len(V))
-    H = S.face_holonomies(R, faces, len(V))
+    faces, _, _ = face_topology(T, len(V))
+    H = S.face_holonomies(R, faces, n_vertices=len(V))
     G = cube_group()
 
     def match(a, b):  # g with R_b g closest to R_a
@@ -125,7 +130,7 @@ def test_classify_single_face_sign_convention(local_angle, tilt_deg, expected):
     assert np.allclose(G[h], H)
     R = np.stack([R0, R0, R0])
     code = S.classify_faces(V, R, np.array([[0, 1, 2]]), np.array([h]))[0]
-    assert S.FACE_TYPE_NAMES[code] == expected
+    assert FACE_TYPE_NAMES[code] == expected
 
 
 def test_constant_field_has_no_singular_face():
@@ -233,8 +238,8 @@ def test_consistent_matchings_leave_no_dangling_end():
     R = twist_field(V, 0.25) @ exp_so3(0.8 * rng.standard_normal((len(V), 3)))
     s = S.extract_singularities(V, T, R)
     assert s.summary()["dangling_ends"] == 0
-    faces, face_tets, tet_face_ids = S.tet_faces(T, len(V))
-    H = S.face_holonomies(R, faces, len(V))
+    faces, face_tets, tet_face_ids = face_topology(T, len(V))
+    H = S.face_holonomies(R, faces, n_vertices=len(V))
     per_tet = np.count_nonzero(H[tet_face_ids] != 0, axis=1)
     assert not np.any(per_tet == 1)  # a tet's boundary is a sphere: one singular face cannot be alone
     assert len(s.junctions) == np.count_nonzero(per_tet >= 3)
@@ -243,7 +248,7 @@ def test_consistent_matchings_leave_no_dangling_end():
 def test_precomputed_faces_give_same_result():
     V, T = BOX
     R = twist_field(V, -0.25)
-    faces, face_tets, _ = S.tet_faces(T, len(V))
+    faces, face_tets, _ = face_topology(T, len(V))
     a = S.extract_singularities(V, T, R)
     b = S.extract_singularities(V, T, R, faces=faces[:, ::-1], face_tets=face_tets[:, ::-1])
     np.testing.assert_array_equal(a.faces, b.faces)
@@ -255,13 +260,13 @@ def test_precomputed_faces_give_same_result():
 
 def test_assemble_curves_junction_and_dangling_ends():
     V, T = grid_mesh((3, 3, 3), (0, 0, 0), (1, 1, 1))
-    faces, face_tets, tet_face_ids = S.tet_faces(T, len(V))
+    faces, face_tets, tet_face_ids = face_topology(T, len(V))
     interior = face_tets[:, 1] >= 0
     # a tet whose 4 faces are all interior: mark 3 of them -> a junction with three one-face arms
     centre = int(np.flatnonzero(np.all(interior[tet_face_ids], axis=1))[0])
     marked = tet_face_ids[centre, :3]
     tet_centroids = V[T].mean(axis=1)
-    curves, types, lengths, ends, junctions = S.assemble_curves(
+    curves, types, lengths, ends, junctions = assemble_curves(
         face_tets, marked, np.ones(3, dtype=np.int8), V[faces[marked]].mean(axis=1), tet_centroids)
     assert len(curves) == 3
     assert junctions.tolist() == [centre]
@@ -272,49 +277,22 @@ def test_assemble_curves_junction_and_dangling_ends():
         assert np.isclose(length, np.linalg.norm(np.diff(c, axis=0), axis=1).sum())
 
 
-# ----------------------------------------------------------------------------- output
-
-def test_to_flat_and_obj_round_trip(tmp_path):
-    V, T = BOX
-    s = S.extract_singularities(V, T, twist_field(V, 0.25))
-    flat = S.to_flat(s)
-    off = flat["singular_curve_offsets"]
-    assert off[0] == 0 and off[-1] == len(flat["singular_curve_points"]) and len(off) == len(s.curves) + 1
-    for i, c in enumerate(s.curves):
-        np.testing.assert_array_equal(flat["singular_curve_points"][off[i]:off[i + 1]], c)
-    assert flat["singular_curve_types"].tolist() == s.curve_types
-    assert flat["singular_curve_end_kinds"].shape == (1, 2)
-    path = tmp_path / "curves.obj"
-    lines = s.curves + [np.array([[0.0, 0, 0], [1, 2, 3]])]
-    S.write_obj(path, lines)
-    verts, polys = [], []
-    for line in path.read_text().splitlines():
-        if line.startswith("v "):
-            verts.append([float(x) for x in line.split()[1:]])
-        elif line.startswith("l "):
-            polys.append([int(x) - 1 for x in line.split()[1:]])
-    verts = np.array(verts)
-    assert len(polys) == 2
-    for p, ref in zip(polys, lines):
-        np.testing.assert_allclose(verts[p], ref, rtol=1e-8)
-    empty = S.to_flat(S.extract_singularities(V, T, np.repeat(np.eye(3)[None], len(V), 0)))
-    assert empty["singular_curve_points"].shape == (0, 3) and empty["singular_curve_offsets"].tolist() == [0]
-
+# ----------------------------------------------------------------------------- report
 
 def test_anisotropy_and_report():
     q = np.zeros((2, 15))
     q[0, 1:6] = [3, 0, 4, 0, 0]
     q[1, 6:] = 1.0
-    np.testing.assert_allclose(S.anisotropy(q), [5.0, 0.0])
+    np.testing.assert_allclose(anisotropy(q), [5.0, 0.0])
     V, T = BOX
     s = S.extract_singularities(V, T, twist_field(V, 0.25))
-    rep = S.field_report(s, energy=2.5, energy_density=np.array([1.0, 3.0]), coeffs=q)
+    rep = field_report(s, energy=2.5, energy_density=np.array([1.0, 3.0]), coeffs=q)
     assert rep["energy"] == 2.5 and rep["energy_density"]["mean"] == 2.0
     assert rep["anisotropy"]["max"] == 5.0 and rep["valence3_curves"] == 1
     import json
     json.dumps(rep)
-    with pytest.raises(ValueError, match="anisotropy|coeffs15"):
-        S.anisotropy(np.zeros((3, 9)))
+    with pytest.raises(ValueError, match=r"must have shape \(\.\.\., 15\), got \(3, 9\)"):
+        anisotropy(np.zeros((3, 9)))
 
 
 # ----------------------------------------------------------------------------- malformed input
@@ -353,7 +331,7 @@ def test_malformed_inputs_raise():
 
 
 def test_smooth_polyline_keeps_endpoints_and_straightens_zigzag():
-    from solver_lib.analysis.singularities import smooth_polyline
+    from solver_lib.analysis.polylines import smooth_polyline
 
     t = np.linspace(0, 1, 21)
     zigzag = np.column_stack([0.05 * (-1) ** np.arange(21), np.zeros(21), t])
@@ -375,15 +353,15 @@ def test_smoothed_twist_curve_is_close_to_the_axis_length():
     V = V + jitter * inner[:, None]
     s = S.extract_singularities(V, T, twist_field(V, 0.25))
     (raw,) = s.curves
-    smooth = S.smooth_polyline(raw)
-    assert S.polyline_length(raw) > 1.15
-    assert abs(S.polyline_length(smooth) - 1.0) < 0.04
+    smooth = P.smooth_polyline(raw)
+    assert P.polyline_length(raw) > 1.15
+    assert abs(P.polyline_length(smooth) - 1.0) < 0.04
     np.testing.assert_allclose(smooth[[0, -1]], raw[[0, -1]])
     assert np.hypot(smooth[:, 0], smooth[:, 1]).max() <= np.hypot(raw[:, 0], raw[:, 1]).max()
     # Resampling alone keeps the polyline (uniform spacing, same endpoints and length up to chords).
-    resampled = S.resample_polyline(raw, 0.01)
-    assert S.polyline_length(resampled) <= S.polyline_length(raw) + 1e-12
-    assert S.polyline_length(resampled) > 0.97 * S.polyline_length(raw)
+    resampled = P.resample_polyline(raw, 0.01)
+    assert P.polyline_length(resampled) <= P.polyline_length(raw) + 1e-12
+    assert P.polyline_length(resampled) > 0.97 * P.polyline_length(raw)
 
 
 def test_smoothing_keeps_a_circle_round():
@@ -391,9 +369,9 @@ def test_smoothing_keeps_a_circle_round():
     noisy = np.stack([np.cos(t), np.sin(t), 0 * t], axis=1)
     noisy[:-1] += 0.01 * np.random.default_rng(1).standard_normal((199, 3))
     noisy[-1] = noisy[0]
-    smooth = S.smooth_polyline(noisy)
+    smooth = P.smooth_polyline(noisy)
     np.testing.assert_allclose(smooth[0], smooth[-1])  # still closed
     # Laplacian smoothing pulls a circle in by about width^2 / (2 radius): ~2% here.
     radius = np.linalg.norm(smooth[:, :2], axis=1)
     assert abs(np.median(radius) - 1.0) < 0.025 and np.ptp(radius) < 0.02
-    assert abs(S.polyline_length(smooth) - 2 * np.pi) < 0.2
+    assert abs(P.polyline_length(smooth) - 2 * np.pi) < 0.2

@@ -155,3 +155,14 @@ def test_seeds_outside_are_skipped_and_bad_input_raises():
     flat[:, 2] = 0.0
     with pytest.raises(ValueError, match="degenerate"):
         SL.TetLocator(flat, T)
+
+
+def test_default_step_is_half_the_mean_unique_edge_length():
+    mesh = box_mesh((4, 3, 2), (0.0, 0.0, 0.0), (1.0, 0.9, 0.5))
+    V, T = np.array(mesh.vertices), np.array(mesh.tets)
+    R = np.repeat(np.eye(3)[None], len(V), 0)
+    (line,) = SL.trace_streamlines(V, T, R, np.array([[0.05, 0.45, 0.25]]), np.array([[1.0, 0, 0]]))
+    steps = np.linalg.norm(np.diff(line, axis=0), axis=1)
+    assert line[-1, 0] == pytest.approx(1.0, abs=1e-3)  # ran to the far side of the box
+    np.testing.assert_allclose(steps[:-1], 0.5 * mesh.mean_edge_length, rtol=1e-12)
+    assert steps[-1] <= 0.5 * mesh.mean_edge_length  # the last step ends on the boundary

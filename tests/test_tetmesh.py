@@ -120,7 +120,7 @@ def test_sphere_normals_point_outward(sphere):
 
 def test_sphere_has_no_creases(sphere):
     assert len(sphere.crease_edges()) == 0
-    constrained, directions = sphere.alignment("tangent")
+    constrained, directions = sphere.alignment(crease_mode="tangent")
     np.testing.assert_array_equal(constrained, sphere.boundary_vertices)
     np.testing.assert_array_equal(directions, sphere.vertex_normals)
 
@@ -142,10 +142,10 @@ def test_single_cube_creases_and_corners():
     d = np.abs(mesh.vertices[creases[:, 1]] - mesh.vertices[creases[:, 0]])
     assert np.all(np.sort(d, axis=1) == [0, 0, 1])  # exactly the cube edges, not face diagonals
     for mode in ("exclude", "tangent"):
-        constrained, directions = mesh.alignment(mode)
+        constrained, directions = mesh.alignment(crease_mode=mode)
         assert not constrained.any()  # all 8 vertices are corners
         assert np.all(directions == 0)
-    constrained, directions = mesh.alignment("none")
+    constrained, directions = mesh.alignment(crease_mode="none")
     assert constrained.all()
     # Area-weighted normals at a corner lie strictly inside its outward octant.
     np.testing.assert_array_equal(np.sign(directions), np.sign(mesh.vertices - 0.5))
@@ -171,7 +171,7 @@ def test_cube_grid_crease_alignment(cube3):
     # The threshold matters: nothing is sharper than 90 degrees, everything else is flat.
     assert len(mesh.crease_edges(angle_deg=89.0)) == 36 and len(mesh.crease_edges(angle_deg=91.0)) == 0
 
-    constrained, directions = mesh.alignment("exclude")
+    constrained, directions = mesh.alignment(crease_mode="exclude")
     np.testing.assert_array_equal(constrained, kind == 1)
     face = kind == 1
     # Face interiors: normal = the face's axis, pointing out.
@@ -179,7 +179,7 @@ def test_cube_grid_crease_alignment(cube3):
     np.testing.assert_allclose(directions[face], outward[face], atol=1e-12)
     assert np.all(directions[~constrained] == 0)
 
-    constrained, directions = mesh.alignment("tangent")
+    constrained, directions = mesh.alignment(crease_mode="tangent")
     edge = kind == 2
     np.testing.assert_array_equal(constrained, face | edge)
     assert edge.sum() == 12 * 2
@@ -193,7 +193,7 @@ def test_crease_angle_validated(cube3):
     with pytest.raises(ValueError, match="crease angle"):
         cube3.crease_edges(angle_deg=200)
     with pytest.raises(ValueError, match="crease_mode"):
-        cube3.alignment("snap")
+        cube3.alignment(crease_mode="snap")
 
 
 def test_repr(sphere):

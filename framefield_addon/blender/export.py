@@ -1,26 +1,12 @@
-"""Export a computed field: npz (the solver's save_npz arrays), frames as text, singular curves
-as .obj; and a hex mesh as .vtk / .vtu / .mesh (solver_lib's meshio writer). The arrays come from
-the result objects (packed in the .blend), so Export works after the file was saved and reopened."""
+"""Export a computed field: npz, frames as text and singular curves as .obj (``solver_lib.fieldio``'s
+schema and writers); and a hex mesh as .vtk / .vtu / .mesh (solver_lib's meshio writer). The arrays
+come from the result objects (packed in the .blend), so Export works after the file was saved and
+reopened."""
 
-
-import numpy as np
 
 from . import hexmesh_results, results
-from ..solver_lib.core.atomic_files import atomic_open, atomic_path, check_output_path
-
-
-def write_polylines_obj(path, groups):
-    """Wavefront .obj with one `o` block per group name and `v`/`l` lines for each polyline."""
-    with atomic_open(path, "w", encoding="utf-8") as out:
-        out.write("# FrameField singular curves\n")
-        count = 0
-        for name, lines in groups.items():
-            out.write(f"o {name}\n")
-            for line in lines:
-                for p in line:
-                    out.write(f"v {p[0]:.9g} {p[1]:.9g} {p[2]:.9g}\n")
-                out.write("l " + " ".join(str(count + i + 1) for i in range(len(line))) + "\n")
-                count += len(line)
+from ..solver_lib import fieldio
+from ..solver_lib.core.atomic_files import check_output_path
 
 
 def export_paths(npz_path):
@@ -51,14 +37,11 @@ def export_results(source, npz_path):
         raise ValueError(f"no computed field for '{name}': run Compute first")
     check_export_path(npz_path)
     npz, frames, curves = export_paths(npz_path)
-    with atomic_path(npz) as tmp:
-        np.savez_compressed(tmp, **arrays)
-    coeffs = np.asarray(arrays["coeffs"])
-    with atomic_path(frames) as tmp:
-        np.savetxt(tmp, coeffs, fmt="%.9g", header=f"{coeffs.shape[1]} coefficients per frame, one frame per line")
+    fieldio.save_arrays(npz, arrays)
+    fieldio.write_frames(frames, arrays["coeffs"])
     groups = {kind: [line for line in lines if len(line) >= 2]
-              for kind, lines in results.curves_by_type(arrays).items()}
-    write_polylines_obj(curves, groups)
+              for kind, lines in fieldio.curves_by_type(arrays).items()}
+    fieldio.write_obj(curves, groups, comment="FrameField singular curves")
     return [npz, frames, curves]
 
 

@@ -21,7 +21,8 @@ import numpy as np
 
 from . import glyph_nodes
 from ..solver_lib.core.rotations import quaternions_from_rotations
-from ..solver_lib.analysis.singularities import polyline_length, smooth_polyline
+from ..solver_lib.analysis.polylines import polyline_length, smooth_polyline
+from ..solver_lib.fieldio import curves_by_type
 
 CURVE_TYPES = glyph_nodes.CURVE_TYPES
 CURVE_LABELS = {"valence3": "Valence 3", "valence5": "Valence 5", "irregular": "Irregular"}
@@ -249,19 +250,6 @@ def _field_object(source, data, edges, tet_edge):
     mod.node_group = glyph_nodes.display_node_group()
     slab = glyph_nodes.INPUTS["Slice Thickness"][1] * tet_edge
     return obj, default_density(vertices, slab, axis=glyph_nodes.INPUTS["Slice Axis"][1])
-
-
-def curves_by_type(data):
-    """dict curve type -> list of (k,3) raw polylines, from save_npz's singular_curve_* arrays."""
-    if "singular_curve_points" not in data:
-        return {}
-    points = np.asarray(data["singular_curve_points"], dtype=np.float64).reshape(-1, 3)
-    offsets = np.asarray(data["singular_curve_offsets"], dtype=np.int64)
-    types = [str(t) for t in np.asarray(data["singular_curve_types"]).reshape(-1)]
-    grouped = {}
-    for i, kind in enumerate(types):
-        grouped.setdefault(kind, []).append(points[offsets[i]:offsets[i + 1]])
-    return grouped
 
 
 def _curve_object(source, kind, polylines, tet_edge):

@@ -14,7 +14,7 @@ it is put first on ``sys.path`` so the vendored copy is imported as a top-level 
 import bpy). ``in.npz`` holds ``vertices`` (n,3) float64 and ``triangles`` (m,3) int32 in
 world space. ``--tet-mesh`` solves on the ``vertices``/``tets`` arrays of that npz instead of
 tetrahedralizing the surface (fTetWild is not deterministic, so a rerun on the same surface would
-otherwise get different tets). ``field.npz`` is written by ``pipeline.save_npz``.
+otherwise get different tets). ``field.npz`` is written by ``fieldio.save_npz``.
 
 ``--hexmesh-field`` runs the hex mesher (``solver_lib.hexmesh``) on a field npz (``vertices``,
 ``tets``, ``rotations``) and writes ``vertices``, ``hexes`` (VTK order), ``scaled_jacobian``
@@ -23,7 +23,7 @@ and ``report_json`` (the mesher's report) to ``--output``; one progress line per
 stdout carries one JSON object per line:
 
 * ``{"stage", "iteration", "energy", "tau"}``: progress (``pipeline`` progress callbacks);
-* ``{"warning": text}``: a ``mesh_io.MeshWarning`` about the input (filled holes, welded
+* ``{"warning": text}``: a ``MeshWarning`` about the input (filled holes, welded
   vertices, slivers, ...);
 * ``{"done": true, "seconds": s, "stage_seconds": {stage: s}}`` at the end.
 
@@ -95,10 +95,10 @@ def main(argv=None):
     if args.hexmesh_field:
         return _hex_mesh(args)
     import numpy as np
-    from solver_lib.mesh import io as mesh_io
-    from solver_lib import pipeline
+    from solver_lib import fieldio, pipeline
+    from solver_lib.core.validation import MeshWarning
 
-    _forward_mesh_warnings(mesh_io.MeshWarning)
+    _forward_mesh_warnings(MeshWarning)
     with np.load(args.input) as data:
         vertices = np.asarray(data["vertices"], dtype=np.float64)
         triangles = np.asarray(data["triangles"], dtype=np.int32)
@@ -123,7 +123,7 @@ def main(argv=None):
             options["max_tets"] = args.max_tets
         result = pipeline.solve_surface(vertices, triangles, tet_size=args.tet_size,
                                         **options)
-    pipeline.save_npz(result, args.field)
+    fieldio.save_npz(result, args.field)
     _emit({"done": True, "seconds": time.perf_counter() - started,
            "stage_seconds": {str(k): float(v) for k, v in (result.stage_seconds or {}).items()}})
     return 0

@@ -11,7 +11,8 @@ direction d, the direction is
   averaged with the barycentric weights and normalised (the matching to the reference d makes
   the average meaningful).
 
-Integration is Euler or RK2 (midpoint) with a fixed step ``step_fraction * mean edge length``;
+Integration is Euler or RK2 (midpoint) with a fixed step ``step_fraction * h``, where ``h`` is the
+mean length of the mesh's unique edges (:func:`mesh.topology.mean_edge_length`);
 all streamlines advance in lockstep (vectorized over seeds). A line stops when it leaves the mesh
 (the last point is the boundary crossing, found by bisection) or after ``max_steps`` steps.
 Point location: :class:`TetLocator` (cKDTree over tet centroids + barycentric test of the
@@ -24,28 +25,31 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..core.validation import as_float_array, check_choice
-from .singularities import _check_inputs
+from ..mesh.topology import mean_edge_length
+from .singularities import check_frame_field
 
 __all__ = [
-    "TetLocator", "Streamlines", "mean_edge_length", "field_direction", "trace_streamlines",
-    "frame_streamlines", "seeds_near_curves", "seeds_in_region",
+    "TetLocator", "Streamlines", "field_direction", "trace_streamlines", "frame_streamlines",
+    "seeds_near_curves", "seeds_in_region",
 ]
-
-
-def mean_edge_length(vertices, tets):
-    """Mean length of the 6 edges of every tet (each interior edge counted once per tet)."""
-    p = vertices[tets]
-    i, j = np.triu_indices(4, 1)
-    return float(np.linalg.norm(p[:, i] - p[:, j], axis=2).mean())
 
 
 class TetLocator:
     """Point location in a tet mesh.
 
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    tets : (m, 4) int
+    candidates : int
+        Nearest tet centroids tested per point (four times as many on a miss).
+    tol : float
+        Barycentric coordinates down to ``-tol`` count as inside.
+
     ``locate(points)`` -> (tet (s,) int64, -1 outside the mesh; bary (s, 4) barycentric coords).
     """
 
-    def __init__(self, vertices, tets, candidates=16, tol=1e-9):
+    def __init__(self, vertices, tets, *, candidates=16, tol=1e-9):
         self.vertices = np.asarray(vertices, dtype=np.float64)
         self.tets = np.asarray(tets, dtype=np.int64)
         p = self.vertices[self.tets]
@@ -93,9 +97,26 @@ def _aligned_axes(R, d):
     return R[rows, :, j] * np.sign(dots[rows, j])[:, None]
 
 
-def field_direction(rotations, tets, tet_ids, bary, previous, interpolation="nearest"):
-    """Unit direction (s, 3) of the frame field in tets ``tet_ids`` (s,) at barycentric ``bary``
-    (s, 4), choosing the axis closest to ``previous`` (s, 3); see the module docstring."""
+def field_direction(rotations, tets, tet_ids, bary, previous, *, interpolation="nearest"):
+    """Direction of the frame field at points inside tets.
+
+    Parameters
+    ----------
+    rotations : (n, 3, 3) float
+    tets : (m, 4) int
+    tet_ids : (s,) int
+        The tet holding each point.
+    bary : (s, 4) float
+        Barycentric coordinates of the points in those tets.
+    previous : (s, 3) float
+        The axis closest to this direction is chosen (a frame's axes have no sign or order).
+    interpolation : {"nearest", "barycentric"}
+        See the module docstring.
+
+    Returns
+    -------
+    (s, 3) float64, unit vectors
+    """
     corners = tets[tet_ids]  # (s, 4)
     if interpolation == "nearest":
         v = corners[np.arange(len(tet_ids)), np.argmax(bary, axis=1)]
@@ -107,29 +128,57 @@ def field_direction(rotations, tets, tet_ids, bary, previous, interpolation="nea
     norm = np.linalg.norm(d, axis=1, keepdims=True)
     weak = norm[:, 0] < 1e-12
     if np.any(weak):  # cancelling axes (only near singularities): fall back to the nearest vertex
-        d[weak] = field_direction(rotations, tets, tet_ids[weak], bary[weak], previous[weak], "nearest")
+        d[weak] = field_direction(rotations, tets, tet_ids[weak], bary[weak], previous[weak])
         norm[weak] = 1.0
     return d / norm
 
 
 @dataclass
 class Streamlines:
-    """polylines: list of (p, 3) arrays; seed_index (L,) the seed of each line; axis (L,) the frame
-    axis (0, 1, 2) of the seed's frame it started along."""
+    """Streamlines of frame axes.
+
+    Attributes
+    ----------
+    polylines : list of (p, 3) float64
+    seed_index : (L,) int64
+        The seed of each line.
+    axis : (L,) int64
+        The axis (0, 1, 2) of the seed's frame it started along.
+    """
 
     polylines: list
     seed_index: np.ndarray
     axis: np.ndarray
 
 
-def trace_streamlines(vertices, tets, rotations, seeds, directions, step=None, step_fraction=0.5,
+def trace_streamlines(vertices, tets, rotations, seeds, directions, *, step=None, step_fraction=0.5,
                       max_steps=500, method="rk2", interpolation="nearest", locator=None):
-    """Trace one streamline per seed (s, 3) starting along ``directions`` (s, 3), forward only.
+    """Trace one streamline per seed, forward only.
 
-    Returns a list of s polylines (p_i, 3); a seed outside the mesh gives a single-point line.
-    ``step``: absolute step length (default ``step_fraction * mean edge length``).
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    tets : (m, 4) int
+    rotations : (n, 3, 3) float
+    seeds : (s, 3) float
+    directions : (s, 3) float
+        Starting direction of each line (non-zero; normalised).
+    step : float, optional
+        Absolute step length; default ``step_fraction`` times the mean length of the unique
+        edges (:func:`mesh.topology.mean_edge_length`).
+    step_fraction : float
+    max_steps : int
+    method : {"rk2", "euler"}
+    interpolation : {"nearest", "barycentric"}
+    locator : TetLocator, optional
+        Reused instead of building one.
+
+    Returns
+    -------
+    list of s (p_i, 3) float64
+        A seed outside the mesh gives a single-point line.
     """
-    vertices, tets, rotations = _check_inputs(vertices, tets, rotations)
+    vertices, tets, rotations = check_frame_field(vertices, tets, rotations)
     check_choice(method, "method", ("euler", "rk2"))
     check_choice(interpolation, "interpolation", ("nearest", "barycentric"))
     seeds = as_float_array(seeds, "seeds", (3,)).reshape(-1, 3)
@@ -164,13 +213,13 @@ def trace_streamlines(vertices, tets, rotations, seeds, directions, step=None, s
         if idx.size == 0:
             break
         xa = x[idx]
-        d1 = field_direction(rotations, tets, tet[idx], bary[idx], d[idx], interpolation)
+        d1 = field_direction(rotations, tets, tet[idx], bary[idx], d[idx], interpolation=interpolation)
         if method == "rk2":
             tm, bm = loc.locate(xa + 0.5 * step * d1)
             d2 = d1.copy()
             ok = tm >= 0
             if np.any(ok):
-                d2[ok] = field_direction(rotations, tets, tm[ok], bm[ok], d1[ok], interpolation)
+                d2[ok] = field_direction(rotations, tets, tm[ok], bm[ok], d1[ok], interpolation=interpolation)
         else:
             d2 = d1
         xn = xa + step * d2
@@ -194,15 +243,29 @@ def trace_streamlines(vertices, tets, rotations, seeds, directions, step=None, s
     return [path[: count[i], i].copy() for i in range(s)]
 
 
-def frame_streamlines(vertices, tets, rotations, seeds, axes=(0, 1, 2), both_directions=True, **kwargs):
+def frame_streamlines(vertices, tets, rotations, seeds, *, axes=(0, 1, 2), both_directions=True, **kwargs):
     """Streamlines of the frame axes through each seed inside the mesh.
 
-    For each seed and each axis in ``axes`` the line starts along that column of the frame at the
-    seed's nearest tet vertex; with ``both_directions`` it is traced both ways and joined.
-    ``kwargs`` go to :func:`trace_streamlines` (step, step_fraction, max_steps, method,
-    interpolation). Seeds outside the mesh are skipped. Returns :class:`Streamlines`.
+    Parameters
+    ----------
+    vertices, tets, rotations : (n, 3) float, (m, 4) int, (n, 3, 3) float
+        The field, as for :func:`trace_streamlines`.
+    seeds : (s, 3) float
+        Seeds outside the mesh are skipped.
+    axes : sequence of int in {0, 1, 2}
+        For each seed and each of these axes, a line starts along that column of the frame at
+        the seed's nearest tet vertex.
+    both_directions : bool
+        Trace each line both ways and join the halves.
+    **kwargs
+        Passed to :func:`trace_streamlines` (step, step_fraction, max_steps, method,
+        interpolation, locator).
+
+    Returns
+    -------
+    Streamlines
     """
-    vertices, tets, rotations = _check_inputs(vertices, tets, rotations)
+    vertices, tets, rotations = check_frame_field(vertices, tets, rotations)
     seeds = as_float_array(seeds, "seeds", (3,)).reshape(-1, 3)
     axes = np.asarray(axes, dtype=np.int64).reshape(-1)
     if axes.size == 0 or axes.min() < 0 or axes.max() > 2:
@@ -225,12 +288,27 @@ def frame_streamlines(vertices, tets, rotations, seeds, axes=(0, 1, 2), both_dir
     return Streamlines(polylines=polylines, seed_index=seed_idx, axis=axis_idx)
 
 
-def seeds_near_curves(curves, spacing=None, offset=None, vertices=None, tets=None, rng=0):
-    """Seeds (s, 3) along polylines ``curves`` (e.g. ``SingularStructure.curves``), one every
-    ``spacing`` of arc length, each displaced by ``offset`` in a random direction perpendicular to
-    the curve (a streamline exactly on a singular curve is ill-defined).
+def seeds_near_curves(curves, *, spacing=None, offset=None, vertices=None, tets=None, rng=0):
+    """Seeds along polylines, displaced off them (a streamline exactly on a singular curve is
+    ill-defined).
 
-    Defaults (need ``vertices`` and ``tets``): spacing = 2 x mean edge length, offset = 0.5 x.
+    Parameters
+    ----------
+    curves : list of (p, 3) float
+        E.g. ``SingularStructure.curves``.
+    spacing : float, optional
+        Arc length between seeds; default twice the mean edge length of (vertices, tets).
+    offset : float, optional
+        Distance of each seed from its curve, in a random direction perpendicular to it; default
+        half the mean edge length.
+    vertices : (n, 3) float, optional
+    tets : (m, 4) int, optional
+        Needed for the defaults.
+    rng : int or numpy.random.Generator
+
+    Returns
+    -------
+    (s, 3) float64
     """
     if spacing is None or offset is None:
         if vertices is None or tets is None:
@@ -265,8 +343,23 @@ def seeds_near_curves(curves, spacing=None, offset=None, vertices=None, tets=Non
     return np.concatenate(out) if out else np.zeros((0, 3))
 
 
-def seeds_in_region(vertices, tets, center, radius, count, rng=0):
-    """Up to ``count`` uniformly random seeds (s, 3) in the ball (center, radius) and inside the mesh."""
+def seeds_in_region(vertices, tets, center, radius, count, *, rng=0):
+    """Uniformly random seeds in a ball that fall inside the mesh.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    tets : (m, 4) int
+    center : (3,) float
+    radius : float
+    count : int
+        Points drawn in the ball; those outside the mesh are dropped.
+    rng : int or numpy.random.Generator
+
+    Returns
+    -------
+    (s, 3) float64, s <= count
+    """
     center = as_float_array(center, "center", (3,)).reshape(3)
     if not radius > 0:
         raise ValueError(f"radius must be positive, got {radius}")

@@ -5,7 +5,7 @@ import json
 import time
 
 from ..core.atomic_files import atomic_open
-from ..analysis.singularities import CURVE_TYPES
+from ..analysis.singular_curves import CURVE_TYPES
 
 __all__ = ["STATUSES", "mesh_row", "failed_row", "write_report", "ProgressBar"]
 

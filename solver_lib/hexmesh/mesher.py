@@ -123,7 +123,7 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
     sing_rows = np.stack([stars.start_node[on_axis] // 6, stars.edges[on_axis, 0], stars.edges[on_axis, 1],
                           axis[on_axis]], axis=1)
     if align and len(singular):
-        from ..analysis.singularities import _AXIS
+        from ..core.cube_symmetry import AXIS as _AXIS
         from ..mesh.tetmesh import TetMesh
 
         start_tet = stars.start_node[singular] // 6

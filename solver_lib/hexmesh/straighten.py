@@ -20,7 +20,7 @@ made best first in sweeps, each re-evaluated when it is its turn.
 
 import numpy as np
 
-from ..analysis.singularities import _ANGLE, _AXIS
+from ..core.cube_symmetry import ANGLE as _ANGLE, AXIS as _AXIS
 from .tet_frames import GROUP, INV, MULT
 
 __all__ = ["straighten_singular_edges"]

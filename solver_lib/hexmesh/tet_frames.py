@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.rotations import project_to_so3
-from ..analysis.singularities import _ANGLE, _AXIS, _G, _INV, _MULT, matchings
+from ..core.cube_symmetry import ANGLE as _ANGLE, AXIS as _AXIS, GROUP as _G, INVERSE as _INV, PRODUCT as _MULT, matchings
 from ..mesh.tetmesh import LOCAL_EDGES
 
 __all__ = ["GROUP", "MULT", "INV", "tet_frames", "face_matchings", "EdgeStars", "edge_stars",

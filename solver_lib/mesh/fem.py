@@ -54,7 +54,7 @@ def stiffness_matrix(mesh):
     return ((L + L.T) * 0.5).tocsr()  # exact symmetry regardless of duplicate-summation order
 
 
-def mass_matrix(mesh, lumped=False):
+def mass_matrix(mesh, *, lumped=False):
     """P1 mass matrix M (n, n): ``M_ij = integral lambda_i lambda_j``.
 
     Consistent: per tet ``V/10`` on the diagonal and ``V/20`` off it. ``lumped=True`` gives the

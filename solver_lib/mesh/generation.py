@@ -8,7 +8,7 @@ same arguments give the same mesh on every machine.
 import numpy as np
 
 from ..core.validation import as_float_array
-from .tetmesh import TetMesh
+from .tetmesh import TetMesh, dihedral_angles_deg
 
 __all__ = ["ball_mesh", "ball_divisions_for", "dihedral_angles"]
 
@@ -16,7 +16,7 @@ __all__ = ["ball_mesh", "ball_divisions_for", "dihedral_angles"]
 _KUHN_PERMUTATIONS = ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0))
 
 
-def ball_mesh(divisions, radius=1.0, center=(0.0, 0.0, 0.0)):
+def ball_mesh(divisions, *, radius=1.0, center=(0.0, 0.0, 0.0)):
     """Tet mesh of a ball: ``divisions``^3 cube cells of [-1, 1]^3, Kuhn tets, mapped onto the ball.
 
     Every cell is cut into the 6 tets around the diagonal that points away from the cube's centre
@@ -78,18 +78,5 @@ def ball_divisions_for(n_vertices):
 
 
 def dihedral_angles(mesh):
-    """(m, 6) interior dihedral angles (degrees) of every tet at its 6 edges."""
-    p = mesh.vertices[mesh.tets]  # (m, 4, 3)
-    # face i is opposite vertex i; its inward normal points to vertex i
-    faces = ((1, 2, 3), (0, 2, 3), (0, 1, 3), (0, 1, 2))
-    normals = []
-    for i, (a, b, c) in enumerate(faces):
-        n = np.cross(p[:, b] - p[:, a], p[:, c] - p[:, a])
-        n *= np.sign(np.einsum("md,md->m", n, p[:, i] - p[:, a]))[:, None]
-        normals.append(n / np.linalg.norm(n, axis=1, keepdims=True))
-    angles = []
-    # the edge shared by faces i and j is opposite the edge (i, j)
-    for i, j in ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)):
-        cos = -np.einsum("md,md->m", normals[i], normals[j])
-        angles.append(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
-    return np.column_stack(angles)
+    """(m, 6) interior dihedral angles (degrees) of every tet of a TetMesh (:func:`tetmesh.dihedral_angles_deg`)."""
+    return dihedral_angles_deg(mesh.vertices, mesh.tets)

@@ -19,12 +19,12 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..core.validation import MeshWarning, as_float_array, check_choice
+from .topology import (LOCAL_EDGES, LOCAL_FACES, check_tets, edge_topology, face_topology, mean_edge_length,
+                       unique_rows)
 
-__all__ = ["TetMesh", "box_mesh", "flat_tets", "min_dihedral_angles_deg", "LOCAL_FACES", "LOCAL_EDGES"]
+__all__ = ["TetMesh", "box_mesh", "flat_tets", "dihedral_angles_deg", "min_dihedral_angles_deg", "LOCAL_FACES",
+           "LOCAL_EDGES"]
 
-# Face i is opposite vertex i and outward-oriented for a positively oriented tet.
-LOCAL_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
-LOCAL_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]])
 
 # A tet with |volume| <= FLAT_TET_RTOL * (its longest edge)**3 is flat to rounding: its FE gradients
 # are meaningless. Judged by the tet's own size, so small well-shaped tets next to large ones pass.
@@ -64,8 +64,12 @@ def _signed_volumes_points(p):
     return np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0]) / 6.0
 
 
-def min_dihedral_angles_deg(vertices, tets):
-    """(m,) smallest of the six interior dihedral angles of each tet, in degrees (70.53 regular)."""
+def dihedral_angles_deg(vertices, tets):
+    """(m, 6) interior dihedral angles of each tet, in degrees (70.53 for a regular tet).
+
+    Column k is the angle between the faces opposite vertices i and j, for (i, j) the k-th pair
+    of ``np.triu_indices(4, 1)``: the angle at the edge that joins the other two vertices.
+    """
     p = np.asarray(vertices, dtype=np.float64)[np.asarray(tets)]
     p = p - p.mean(1, keepdims=True)
     q = p[:, LOCAL_FACES]  # (m, 4 faces, 3 corners, 3)
@@ -76,41 +80,12 @@ def min_dihedral_angles_deg(vertices, tets):
     # faces i and j meet at the edge between the other two corners; the interior angle there is
     # pi - angle(n_i, n_j) (outward normals; an inverted tet flips both, which changes nothing)
     cos = np.einsum("mki,mki->mk", n[:, i], n[:, j])
-    angles = np.pi - np.arccos(np.clip(cos, -1.0, 1.0))
-    return np.degrees(angles.min(1))
+    return np.degrees(np.pi - np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
-def _unique_rows(sorted_rows, n_vertices):
-    """np.unique(rows, axis=0, return_index, return_inverse, return_counts) for small int rows.
-
-    Rows must already be sorted within each row. Encodes rows as one int64 key when it fits
-    (much faster than the structured ``axis=0`` path).
-    """
-    k = sorted_rows.shape[1]
-    if n_vertices ** k < 2 ** 62:
-        key = np.zeros(len(sorted_rows), dtype=np.int64)
-        for j in range(k):
-            key = key * n_vertices + sorted_rows[:, j]
-        _, index, inverse, counts = np.unique(key, return_index=True, return_inverse=True, return_counts=True)
-    else:
-        _, index, inverse, counts = np.unique(
-            sorted_rows, axis=0, return_index=True, return_inverse=True, return_counts=True
-        )
-    return sorted_rows[index], index, inverse.reshape(-1), counts
-
-
-def _as_index_array(tets):
-    arr = np.asarray(tets)
-    if arr.dtype == object or arr.dtype.kind not in "iuf":
-        raise ValueError(f"tets must be an integer array, got dtype {arr.dtype}")
-    if arr.ndim != 2 or arr.shape[1] != 4:
-        raise ValueError(f"tets must have shape (m, 4), got {arr.shape}")
-    if arr.dtype.kind == "f":
-        finite = np.isfinite(arr)
-        non_integer = ~finite | (np.where(finite, arr, 0.0) != np.round(np.where(finite, arr, 0.0)))
-        if np.any(non_integer):
-            raise ValueError(f"tets must contain integer indices; {int(np.count_nonzero(non_integer))} entries are not")
-    return arr.astype(np.int64)
+def min_dihedral_angles_deg(vertices, tets):
+    """(m,) smallest of the six interior dihedral angles of each tet, in degrees."""
+    return dihedral_angles_deg(vertices, tets).min(1)
 
 
 class TetMesh:
@@ -128,20 +103,8 @@ class TetMesh:
         vertices = as_float_array(vertices, "vertices", (3,), allow_single=False)
         if vertices.ndim != 2:
             raise ValueError(f"vertices must have shape (n, 3), got {vertices.shape}")
-        tets = _as_index_array(tets)
         n_in = len(vertices)
-        if len(tets) == 0:
-            raise ValueError("mesh has no tetrahedra")
-        out_of_range = (tets < 0) | (tets >= n_in)
-        if np.any(out_of_range):
-            raise ValueError(
-                f"tets contain {int(np.count_nonzero(out_of_range))} vertex indices outside [0, {n_in}) "
-                f"(min {int(tets.min())}, max {int(tets.max())})"
-            )
-        s = np.sort(tets, axis=1)
-        repeated = np.any(s[:, 1:] == s[:, :-1], axis=1)
-        if np.any(repeated):
-            raise ValueError(f"{int(np.count_nonzero(repeated))} tets repeat a vertex")
+        tets = check_tets(tets, n_in)
 
         used = np.zeros(n_in, dtype=bool)
         used[tets.reshape(-1)] = True
@@ -243,20 +206,12 @@ class TetMesh:
     # ---------------------------------------------------------------- combinatorics
     @cached_property
     def _face_data(self):
-        m = self.n_tets
-        oriented = self.tets[:, LOCAL_FACES].reshape(-1, 3)  # (4m, 3), row 4t+i = face opposite vertex i of tet t
-        faces, first, inverse, counts = _unique_rows(np.sort(oriented, axis=1), self.n_vertices)
-        if np.any(counts > 2):
-            raise ValueError(f"{int(np.count_nonzero(counts > 2))} faces are shared by more than two tets (non-manifold or overlapping tets)")
-        order = np.argsort(inverse, kind="stable")
-        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        face_tets = np.full((len(faces), 2), -1, dtype=np.int64)
-        face_tets[:, 0] = order[starts] // 4
-        interior = counts == 2
-        face_tets[interior, 1] = order[starts[interior] + 1] // 4
-        boundary = counts == 1
-        boundary_faces = oriented[first[boundary]]
-        return faces, face_tets, inverse.reshape(m, 4), np.flatnonzero(boundary), boundary_faces
+        faces, face_tets, tet_faces = face_topology(self.tets, self.n_vertices)
+        boundary = np.flatnonzero(face_tets[:, 1] < 0)
+        owner = face_tets[boundary, 0]
+        local = np.argmax(tet_faces[owner] == boundary[:, None], axis=1)
+        boundary_faces = self.tets[owner[:, None], LOCAL_FACES[local]]
+        return faces, face_tets, tet_faces, boundary, boundary_faces
 
     @property
     def faces(self):
@@ -285,9 +240,7 @@ class TetMesh:
 
     @cached_property
     def _edge_data(self):
-        all_edges = np.sort(self.tets[:, LOCAL_EDGES].reshape(-1, 2), axis=1)
-        edges, _, inverse, _ = _unique_rows(all_edges, self.n_vertices)
-        return edges, inverse.reshape(self.n_tets, 6)
+        return edge_topology(self.tets, self.n_vertices)
 
     @property
     def edges(self):
@@ -297,8 +250,7 @@ class TetMesh:
     @cached_property
     def mean_edge_length(self):
         """Mean length of the unique edges (each counted once)."""
-        e = self.edges
-        return float(np.linalg.norm(self.vertices[e[:, 1]] - self.vertices[e[:, 0]], axis=1).mean())
+        return mean_edge_length(self.vertices, edges=self.edges)
 
     @property
     def tet_edges(self):
@@ -356,7 +308,7 @@ class TetMesh:
         bf = self.boundary_faces
         k = len(bf)
         half = np.sort(bf[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2), axis=1)  # (3k, 2)
-        edges, _, inverse, counts = _unique_rows(half, self.n_vertices)
+        edges, _, inverse, counts = unique_rows(half, self.n_vertices)
         order = np.argsort(inverse, kind="stable")
         starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
         face_of_half = np.repeat(np.arange(k), 3)
@@ -380,7 +332,7 @@ class TetMesh:
         angles[two] = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
         return edges, angles
 
-    def crease_edges(self, angle_deg=DEFAULT_CREASE_ANGLE_DEG):
+    def crease_edges(self, *, angle_deg=DEFAULT_CREASE_ANGLE_DEG):
         """(c, 2) boundary edges whose dihedral angle deviates from flat by more than ``angle_deg``.
 
         The deviation is the angle between the outward normals of the two adjacent boundary faces
@@ -392,7 +344,7 @@ class TetMesh:
         edges, angles = self.dihedral_deviation_deg()
         return edges[angles > angle_deg]
 
-    def alignment(self, crease_mode="exclude", crease_angle_deg=DEFAULT_CREASE_ANGLE_DEG):
+    def alignment(self, *, crease_mode="exclude", crease_angle_deg=DEFAULT_CREASE_ANGLE_DEG):
         """Boundary alignment constraints for a frame field.
 
         Returns ``(constrained (n,) bool, directions (n, 3))``: constrained vertices must have one
@@ -411,7 +363,7 @@ class TetMesh:
         directions = np.array(self.vertex_normals)
         if crease_mode == "none":
             return constrained, directions
-        creases = self.crease_edges(crease_angle_deg)
+        creases = self.crease_edges(angle_deg=crease_angle_deg)
         n_crease = np.bincount(creases.reshape(-1), minlength=n)
         on_crease = n_crease > 0
         corner = n_crease > 2

@@ -1,0 +1,317 @@
+"""Surface to tets: the volume a triangle surface encloses, tetrahedralized with fTetWild.
+
+:func:`tetrahedralize` normalizes the surface to a unit box, refuses work above a tet budget
+(:func:`estimate_tet_count`), runs fTetWild (pytetwild) in a child process
+(:mod:`._tetwild_process`) and checks the result against the surface (bounding box, volume,
+sheets made of open surfaces). Non-fatal findings are :class:`MeshWarning` warnings.
+"""
+
+import warnings
+
+import numpy as np
+
+from .. import options
+from ..core.validation import MeshWarning, as_float_array
+from .tetmesh import TetMesh, flat_tets
+from .weld import WELD_TOL_FAC, weld_vertices
+
+__all__ = ["DEFAULT_MAX_TETS", "tetrahedralize", "surface_topology", "enclosed_volume", "estimate_tet_count",
+           "estimate_memory_bytes", "envelope_for"]
+
+#: Refuse to tetrahedralize when the estimated tet count exceeds this (``max_tets``).
+DEFAULT_MAX_TETS = options.DEFAULT_MAX_TETS
+# Results of open surfaces thinner than this fraction of the bbox diagonal are rejected as sheets.
+OPEN_SHEET_THICKNESS_FAC = 0.05
+#: fTetWild's tet count ~ a V / (regular tet volume) + b A / (equilateral triangle area) at the
+#: target edge: least-squares fit over 5 shapes and tet sizes 0.05-0.015 (README).
+TET_COUNT_PER_VOLUME = 1.04
+TET_COUNT_PER_AREA = 0.375
+#: Peak memory model of fTetWild plus the solver (calibrated, README).
+MEMORY_BASE_BYTES = 100 * 2 ** 20
+MEMORY_BYTES_PER_TET = 5000
+#: fTetWild's envelope as a fraction of the target edge length, and its bounds (README).
+ENVELOPE_PER_EDGE = 0.1
+MIN_ENVELOPE = 1e-4
+MAX_ENVELOPE = 5e-3
+#: A closed surface's tetrahedralization may differ in volume by this fraction plus the envelope.
+VOLUME_RTOL = 0.02
+#: Sample points times triangles for the winding-number volume of open surfaces.
+WINDING_SAMPLE_WORK = 2e7
+
+
+def surface_topology(triangles, n_vertices):
+    """Counts that say whether a triangle surface bounds a volume on its own.
+
+    Returns a dict: ``boundary_edges`` (edges on one triangle), ``nonmanifold_edges`` (on more
+    than two), ``shells`` (connected components of triangles sharing a vertex).
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    triangles = np.asarray(triangles, dtype=np.int64)
+    edges = np.sort(triangles[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2), axis=1)
+    _, counts = np.unique(edges[:, 0] * n_vertices + edges[:, 1], return_counts=True)
+    k = len(triangles)
+    tri = np.repeat(np.arange(k), 3)
+    incidence = coo_matrix((np.ones(3 * k), (tri, triangles.reshape(-1))), shape=(k, n_vertices)).tocsr()
+    n_shells, _ = connected_components(incidence @ incidence.T, directed=False)
+    return {"boundary_edges": int(np.count_nonzero(counts == 1)),
+            "nonmanifold_edges": int(np.count_nonzero(counts > 2)), "shells": int(n_shells)}
+
+
+def _divergence_volume(vertices, triangles):
+    p = vertices[triangles]
+    c = p.reshape(-1, 3).mean(0)  # about the centroid: no cancellation far from the origin
+    p = p - c
+    return float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0)
+
+
+def _winding_number_volume(vertices, triangles, max_work=WINDING_SAMPLE_WORK):
+    """Volume where the generalized winding number exceeds 1/2, sampled on a grid in the bbox."""
+    lo, hi = vertices.min(0), vertices.max(0)
+    per_axis = int(np.clip(round((max_work / len(triangles)) ** (1 / 3)), 6, 24))
+    axes = [lo[d] + (np.arange(per_axis) + 0.5) / per_axis * (hi[d] - lo[d]) for d in range(3)]
+    points = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    tri = vertices[triangles]
+    winding = np.zeros(len(points))
+    chunk = max(1, int(4e6 // len(triangles)))
+    for start in range(0, len(points), chunk):
+        a, b, c = (tri[None, :, j] - points[start:start + chunk, None] for j in range(3))
+        la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
+        det = np.einsum("pti,pti->pt", a, np.cross(b, c))
+        den = (la * lb * lc + np.einsum("pti,pti->pt", a, b) * lc + np.einsum("pti,pti->pt", b, c) * la
+               + np.einsum("pti,pti->pt", c, a) * lb)
+        winding[start:start + chunk] = np.arctan2(det, den).sum(1) / (2 * np.pi)
+    return float(np.count_nonzero(np.abs(winding) > 0.5) / len(points) * np.prod(hi - lo))
+
+
+def enclosed_volume(vertices, triangles):
+    """Volume enclosed by a triangle surface, as fTetWild fills it.
+
+    A closed single-shell manifold surface gives its exact divergence-theorem volume; an open,
+    non-manifold or multi-shell one the generalized-winding-number volume sampled on a grid
+    (a few percent accurate).
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    triangles = np.asarray(triangles, dtype=np.int64)
+    return _enclosed_volume(vertices, triangles, _is_closed(surface_topology(triangles, len(vertices))))
+
+
+def _is_closed(topo):
+    return topo["boundary_edges"] == 0 and topo["nonmanifold_edges"] == 0 and topo["shells"] == 1
+
+
+def _enclosed_volume(vertices, triangles, closed):
+    return abs(_divergence_volume(vertices, triangles)) if closed else _winding_number_volume(vertices, triangles)
+
+
+def estimate_tet_count(vertices, triangles, *, tet_size):
+    """Estimated number of tets fTetWild makes from a surface at a target edge length.
+
+    A fit in the enclosed volume (:func:`enclosed_volume`) over the volume of a regular tet whose
+    edge is ``tet_size`` times the bounding-box diagonal, plus the surface area over an
+    equilateral triangle's. It is only an estimate (the README gives its spread): fTetWild
+    refines in steps, and more around thin features.
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    triangles = np.asarray(triangles, dtype=np.int64)
+    diag = float(np.linalg.norm(vertices.max(0) - vertices.min(0)))
+    if diag == 0.0:
+        return 0
+    unit = (vertices - vertices.min(0)) / diag
+    return _tet_count(enclosed_volume(unit, triangles), _surface_area(unit, triangles), float(tet_size))
+
+
+def _surface_area(vertices, triangles):
+    p = vertices[triangles]
+    return float(0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1).sum())
+
+
+def _tet_count(volume, area, edge):
+    regular_tet = edge ** 3 / (6.0 * np.sqrt(2.0))
+    triangle = np.sqrt(3.0) / 4.0 * edge ** 2
+    return int(np.ceil(TET_COUNT_PER_VOLUME * volume / regular_tet + TET_COUNT_PER_AREA * area / triangle))
+
+
+def estimate_memory_bytes(n_tets):
+    """Estimated peak resident memory of solving on ``n_tets`` tets (fTetWild's own peak is lower).
+
+    A linear fit to the CLI's peak with the direct solver (README).
+    """
+    return int(MEMORY_BASE_BYTES + MEMORY_BYTES_PER_TET * int(n_tets))
+
+
+def envelope_for(tet_size):
+    """fTetWild's envelope (fraction of the bbox diagonal) for a target edge length fraction."""
+    return float(np.clip(ENVELOPE_PER_EDGE * tet_size, MIN_ENVELOPE, MAX_ENVELOPE))
+
+
+def tetrahedralize(vertices, triangles, *, tet_size=0.05, max_tets=DEFAULT_MAX_TETS,
+                   optimize=True, epsilon=None, weld=True):
+    """Tetrahedralize the volume enclosed by a triangle surface with fTetWild (pytetwild).
+
+    The surface is centred and scaled to a unit box for fTetWild and the result mapped back, so
+    any finite scale and offset give the same mesh up to similarity.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    triangles : (k, 3) int, 0-based
+    tet_size : float
+        Target edge length as a fraction of the bounding-box diagonal.
+    max_tets : int or None
+        Refuse (ValueError, before fTetWild allocates anything) when :func:`estimate_tet_count`
+        exceeds it; None for no limit.
+    optimize : bool
+        Run fTetWild's quality optimization (slower, better tets).
+    epsilon : float or None
+        fTetWild's envelope: the result's boundary stays within ``epsilon`` times the bbox
+        diagonal of the input surface. Default :func:`envelope_for` ``(tet_size)``.
+    weld : bool
+        Merge coincident vertices first (with a :class:`MeshWarning`).
+
+    Returns
+    -------
+    TetMesh
+
+    Open, non-manifold or multi-shell surfaces are filled by fTetWild's winding number, with a
+    :class:`MeshWarning`; a result that is only a thin sheet (mean thickness below
+    max(tet_size, 0.05) times the diagonal) is refused. Raises ValueError for empty input,
+    bad indices, a flat surface, a result with no tets or that disagrees with the input's volume
+    or bounding box, and when fTetWild crashes; MemoryError when it runs out of memory.
+    """
+    vertices = as_float_array(vertices, "surface vertices", (3,), allow_single=False)
+    triangles = np.asarray(triangles)
+    if vertices.ndim != 2 or len(vertices) == 0:
+        raise ValueError("surface has no vertices")
+    if triangles.ndim != 2 or triangles.shape[1] != 3 or len(triangles) == 0:
+        raise ValueError(f"surface triangles must have shape (k, 3) with k > 0, got {triangles.shape}")
+    if triangles.dtype.kind not in "iu":
+        raise ValueError(f"surface triangles must be integer indices, got dtype {triangles.dtype}")
+    bad = (triangles < 0) | (triangles >= len(vertices))
+    if np.any(bad):
+        raise ValueError(f"surface triangles contain {int(np.count_nonzero(bad))} indices outside [0, {len(vertices)})")
+    tet_size = float(tet_size)
+    if not 0.0 < tet_size <= 1.0:
+        raise ValueError(f"tet_size must be in (0, 1], got {tet_size}")
+    if max_tets is not None and int(max_tets) < 1:
+        raise ValueError(f"max_tets must be at least 1, got {max_tets}")
+    epsilon = envelope_for(tet_size) if epsilon is None else float(epsilon)
+    if not 0.0 < epsilon < 0.5:
+        raise ValueError(f"epsilon (fTetWild's envelope) must be in (0, 0.5), got {epsilon}")
+
+    # Unit box: fTetWild's absolute tolerances break at very small or very offset coordinates.
+    used = np.unique(triangles)
+    lo, hi = vertices[used].min(0), vertices[used].max(0)
+    center, extent = 0.5 * (lo + hi), float(np.max(hi - lo))
+    if extent == 0.0:
+        raise ValueError("surface is flat (all vertices coplanar or collinear): it encloses no volume")
+    unit = (vertices - center) / extent
+    triangles = triangles.astype(np.int64)
+    if weld:
+        unit, triangles, n_merged = weld_vertices(unit, triangles)
+        if n_merged:
+            warnings.warn(f"welded {n_merged} coincident surface vertices (closer than "
+                          f"{WELD_TOL_FAC:g} of the bounding-box diagonal)", MeshWarning, stacklevel=2)
+        collapsed = (triangles[:, 0] == triangles[:, 1]) | (triangles[:, 1] == triangles[:, 2]) | (triangles[:, 2] == triangles[:, 0])
+        triangles = triangles[~collapsed]
+    used = np.unique(triangles)
+    centered = unit[used] - unit[used].mean(0)
+    singular = np.linalg.svd(centered, compute_uv=False)
+    if singular[0] == 0 or singular[-1] <= 1e-9 * singular[0]:
+        raise ValueError("surface is flat (all vertices coplanar or collinear): it encloses no volume")
+    diag = float(np.linalg.norm(unit[used].max(0) - unit[used].min(0)))
+
+    topo = surface_topology(triangles, len(unit))
+    closed = _is_closed(topo)
+    if not closed:
+        warnings.warn(_open_surface_message(topo), MeshWarning, stacklevel=2)
+    volume_in = _enclosed_volume(unit, triangles, closed)
+    estimate = _tet_count(volume_in, _surface_area(unit, triangles), tet_size * diag)
+    if max_tets is not None and estimate > int(max_tets):
+        raise ValueError(
+            f"tet size {tet_size:g} of the diagonal would make about {estimate:,} tets "
+            f"(about {estimate_memory_bytes(estimate) / 2 ** 30:.1f} GiB), above the limit of "
+            f"{int(max_tets):,}: choose a larger tet size, or raise the limit (--max-tets)")
+
+    out_vertices, out_tets = _run_tetwild(unit, triangles, tet_size=tet_size, epsilon=epsilon,
+                                          optimize=optimize, estimate=estimate)
+    if len(out_tets) == 0:
+        raise ValueError("tetrahedralization produced no tets: the surface encloses no volume (open or flat?)")
+    # fTetWild works in exact rationals and may round a sliver to zero volume; such tets carry no
+    # volume and would only break the FE operators, so they are dropped.
+    keep = ~flat_tets(out_vertices, out_tets)
+    if not np.any(keep):
+        raise ValueError("tetrahedralization produced only zero-volume tets: the surface encloses no volume")
+    out_tets = out_tets[keep]
+    unit_mesh = TetMesh.from_arrays(out_vertices, out_tets)
+    if not closed:
+        # fTetWild thickens an open sheet into a slab a few percent of the bbox diagonal thick,
+        # whatever the edge length; a closed shape with holes (winding number still ~1 inside)
+        # gives a result far thicker. Mean thickness: 3 V / A (= 1.5 t for a slab of thickness t).
+        area = float(np.linalg.norm(unit_mesh.boundary_area_normals, axis=1).sum())
+        mean_thickness = 3.0 * unit_mesh.total_volume / area
+        limit = max(tet_size, OPEN_SHEET_THICKNESS_FAC) * diag
+        if mean_thickness < limit:
+            raise ValueError(
+                "surface is open and encloses no volume: its tetrahedralization is only a sheet "
+                f"(mean thickness {mean_thickness * extent:.3g} < {limit * extent:.3g}); close the surface's holes")
+    _check_against_surface(unit_mesh, unit[used], volume_in, closed, epsilon * diag, extent, tet_size)
+    return unit_mesh.similar(extent, -center / extent)
+
+
+def _open_surface_message(topo):
+    parts = []
+    if topo["boundary_edges"]:
+        parts.append(f"open ({topo['boundary_edges']} boundary edges)")
+    if topo["nonmanifold_edges"]:
+        parts.append(f"non-manifold ({topo['nonmanifold_edges']} edges on more than two triangles)")
+    if topo["shells"] > 1:
+        parts.append(f"made of {topo['shells']} separate shells")
+    effects = []
+    if topo["boundary_edges"] or topo["nonmanifold_edges"]:
+        effects.append("closes its holes")
+    if topo["shells"] > 1:
+        effects.append("merges overlapping shells")
+    return ("surface is " + " and ".join(parts) + ": it is filled by fTetWild's winding number, "
+            "so the result " + " and ".join(effects))
+
+
+def _check_against_surface(mesh, surface_points, volume_in, closed, envelope, extent, tet_size):
+    """Refuse a tetrahedralization whose bbox (or, for closed surfaces, volume) strays from the input."""
+    lo, hi = surface_points.min(0), surface_points.max(0)
+    out_lo, out_hi = mesh.vertices.min(0), mesh.vertices.max(0)
+    # fTetWild thickens the sheets of an open surface by a few percent of the diagonal, and fills
+    # holes to within about a tet
+    open_slack = max(tet_size, OPEN_SHEET_THICKNESS_FAC) * float(np.linalg.norm(hi - lo))
+    slack = 2.0 * envelope + 1e-9 + (0.0 if closed else open_slack)
+    grew = max(float(np.max(lo - out_lo)), float(np.max(out_hi - hi)))
+    shrank = max(float(np.max(out_lo - lo)), float(np.max(hi - out_hi)))
+    if grew > slack or (closed and shrank > slack):
+        raise ValueError(
+            f"tetrahedralization does not match the surface: its bounding box is off by up to "
+            f"{max(grew, shrank) * extent:.3g} (allowed {slack * extent:.3g}); try a smaller tet size "
+            "or a tighter envelope")
+    if closed:
+        area = float(np.linalg.norm(mesh.boundary_area_normals, axis=1).sum())
+        allowed = VOLUME_RTOL * volume_in + 2.0 * envelope * area
+        if abs(mesh.total_volume - volume_in) > allowed:
+            raise ValueError(
+                f"tetrahedralization does not match the surface: volume {mesh.total_volume * extent ** 3:.4g} "
+                f"against the surface's {volume_in * extent ** 3:.4g} ({(mesh.total_volume / volume_in - 1) * 100:+.1f}%); "
+                "try a smaller tet size or a tighter envelope")
+
+
+def _run_tetwild(unit_vertices, triangles, *, tet_size, epsilon, optimize, estimate):
+    from ._tetwild_process import run_tetwild
+
+    try:
+        return run_tetwild(unit_vertices, triangles, edge_length_fac=tet_size, epsilon=epsilon,
+                           optimize=optimize)
+    except MemoryError:
+        raise MemoryError(
+            f"fTetWild ran out of memory tetrahedralizing {len(triangles):,} triangles at tet size "
+            f"{tet_size:g} (about {estimate:,} tets): choose a larger tet size") from None
+    except ValueError as exc:
+        raise ValueError(f"{exc} on a surface of {len(triangles):,} triangles at tet size "
+                         f"{tet_size:g}; try another tet size, or repair the surface") from None
