@@ -3,8 +3,8 @@
 Never imports bpy. Invoked by the add-on (job.py) as::
 
     python worker.py --solver-parent DIR --input in.npz --field field.npz
-                     [--variety octahedral] [--method mmbo+rtr] [--seed 0]
-                     [--tet-size 0.05] [--max-iterations 200] [--no-refine]
+                     [--variety V] [--method M] [--seed S]
+                     [--tet-size T] [--max-iterations N] [--no-refine]
                      [--max-tets N] [--tet-mesh tets.npz]
     python worker.py --solver-parent DIR --hexmesh-field field.npz --hex-size H --output hexes.npz
 
@@ -53,11 +53,12 @@ def _parse_args(argv):
     parser.add_argument("--hexmesh-field", help="hex mesh this field npz instead of solving")
     parser.add_argument("--hex-size", type=float, help="target hex edge length (hex mode)")
     parser.add_argument("--output", help="hex mesh npz (hex mode)")
-    parser.add_argument("--variety", default="octahedral")
-    parser.add_argument("--method", default="mmbo+rtr")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--tet-size", type=float, default=0.05)
-    parser.add_argument("--max-iterations", type=int, default=200)
+    # Left out, these take solver_lib.options' defaults (read once solver_lib is importable).
+    parser.add_argument("--variety")
+    parser.add_argument("--method")
+    parser.add_argument("--seed", type=int)
+    parser.add_argument("--tet-size", type=float)
+    parser.add_argument("--max-iterations", type=int)
     parser.add_argument("--no-refine", action="store_true", help="skip the refinement rounds after RTR")
     parser.add_argument("--max-tets", type=int, help="tet budget (default: the solver's)")
     parser.add_argument("--tet-mesh", help="solve on the vertices/tets of this npz")
@@ -67,6 +68,17 @@ def _parse_args(argv):
     if missing:
         parser.error("missing " + ", ".join("--" + name.replace("_", "-") for name in missing))
     return args
+
+
+def _fill_defaults(args):
+    """Solve options not given on the command line take ``solver_lib.options``' defaults."""
+    from solver_lib import options
+
+    for name, default in (("variety", options.DEFAULT_VARIETY), ("method", options.DEFAULT_METHOD),
+                          ("seed", options.DEFAULT_SEED), ("tet_size", options.DEFAULT_TET_SIZE),
+                          ("max_iterations", options.DEFAULT_MAX_ITERATIONS)):
+        if getattr(args, name) is None:
+            setattr(args, name, default)
 
 
 def _forward_mesh_warnings(mesh_warning):
@@ -92,6 +104,7 @@ def main(argv=None):
         time.sleep(600)
 
     sys.path.insert(0, os.path.abspath(args.solver_parent))
+    _fill_defaults(args)
     if args.hexmesh_field:
         return _hex_mesh(args)
     import numpy as np
@@ -131,6 +144,7 @@ def main(argv=None):
 
 def _hex_mesh(args):
     import numpy as np
+    from solver_lib import fieldio
     from solver_lib.hexmesh.command import load_field
     from solver_lib.hexmesh.mesher import hex_mesh
 
@@ -138,8 +152,9 @@ def _hex_mesh(args):
     mesh, rotations = load_field(args.hexmesh_field)
     result = hex_mesh(mesh, rotations, hex_size=args.hex_size,
                       progress=lambda stage: _emit({"stage": str(stage), "iteration": 0, "energy": None, "tau": None}))
-    np.savez(args.output, vertices=result.vertices, hexes=result.hexes, scaled_jacobian=result.scaled_jacobian,
-             report_json=np.array(json.dumps(result.report)))
+    fieldio.save_arrays(args.output, {"vertices": result.vertices, "hexes": result.hexes,
+                                      "scaled_jacobian": result.scaled_jacobian,
+                                      "report_json": np.array(json.dumps(result.report))})
     _emit({"done": True, "seconds": time.perf_counter() - started,
            "stage_seconds": {str(k): float(v) for k, v in result.stage_seconds.items()}})
     return 0

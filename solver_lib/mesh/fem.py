@@ -12,7 +12,7 @@ import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
 
 from ..core.validation import check_choice
-from .tetmesh import LOCAL_FACES
+from .topology import LOCAL_FACES
 
 __all__ = [
     "barycentric_gradients", "stiffness_matrix", "mass_matrix", "graph_laplacian",
