@@ -260,3 +260,24 @@ def test_similar_copy_shares_connectivity():
     np.testing.assert_array_equal(copy.crease_edges(), mesh.crease_edges())
     with pytest.raises(ValueError, match="scale must be positive"):
         mesh.similar(0.0)
+
+
+def test_topology_of_raw_arrays_is_the_meshs(sphere):
+    from solver_lib.mesh import topology
+
+    T = np.array(sphere.tets)
+    faces, face_tets, tet_faces = topology.face_topology(T, sphere.n_vertices)
+    np.testing.assert_array_equal(faces, sphere.faces)
+    np.testing.assert_array_equal(face_tets, sphere.face_tets)
+    np.testing.assert_array_equal(tet_faces, sphere.tet_faces)
+    edges, tet_edges = topology.edge_topology(T, sphere.n_vertices)
+    np.testing.assert_array_equal(edges, sphere.edges)
+    np.testing.assert_array_equal(tet_edges, sphere.tet_edges)
+    # each unique edge once, against a slow set of vertex pairs
+    pairs = {tuple(sorted((int(t[a]), int(t[b])))) for t in T for a, b in LOCAL_EDGES}
+    slow = np.mean([np.linalg.norm(sphere.vertices[a] - sphere.vertices[b]) for a, b in pairs])
+    assert topology.mean_edge_length(sphere.vertices, T) == pytest.approx(slow, rel=1e-12)
+    assert sphere.mean_edge_length == topology.mean_edge_length(sphere.vertices, T)
+    # the tet (not the mesh) is validated the same way as by TetMesh
+    with pytest.raises(ValueError, match=re.escape("1 tets repeat a vertex")):
+        topology.check_tets([[0, 1, 1, 2]], 3)

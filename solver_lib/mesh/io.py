@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import options
 from .tetrahedralize import DEFAULT_MAX_TETS, tetrahedralize
 from .weld import tet_mesh
 
@@ -64,7 +65,7 @@ def read_input(path):
     )
 
 
-def load_mesh(path, *, tet_size=0.05, optimize=True, max_tets=DEFAULT_MAX_TETS, epsilon=None,
+def load_mesh(path, *, tet_size=options.DEFAULT_TET_SIZE, optimize=True, max_tets=DEFAULT_MAX_TETS, epsilon=None,
               weld=True):
     """Load a tetrahedral mesh (or tetrahedralize a surface) from ``path`` into a TetMesh.
 
@@ -163,7 +164,10 @@ def save_medit(mesh, path):
 
 # ------------------------------------------------------------------------------------------ TetGen
 def read_tetgen(path):
-    """Parse a TetGen .node/.ele pair (``path`` is either file or the stem) -> (vertices, tets 0-based)."""
+    """Parse a TetGen .node/.ele pair (``path`` is either file or the stem).
+
+    Returns ``(vertices (n, 3) float64, tets (m, 4) int64)``, 0-based.
+    """
     path = Path(path)
     stem = path.with_suffix("") if path.suffix.lower() in (".node", ".ele") else path
     node_path, ele_path = stem.with_suffix(".node"), stem.with_suffix(".ele")

@@ -42,6 +42,11 @@ WINDING_SAMPLE_WORK = 2e7
 def surface_topology(triangles, n_vertices):
     """Counts that say whether a triangle surface bounds a volume on its own.
 
+    Parameters
+    ----------
+    triangles : (k, 3) int, 0-based
+    n_vertices : int
+
     Returns a dict: ``boundary_edges`` (edges on one triangle), ``nonmanifold_edges`` (on more
     than two), ``shells`` (connected components of triangles sharing a vertex).
     """
@@ -86,7 +91,8 @@ def _winding_number_volume(vertices, triangles, max_work=WINDING_SAMPLE_WORK):
 
 
 def enclosed_volume(vertices, triangles):
-    """Volume enclosed by a triangle surface, as fTetWild fills it.
+    """Volume (float) enclosed by a triangle surface (vertices (n, 3), triangles (k, 3) int), as
+    fTetWild fills it.
 
     A closed single-shell manifold surface gives its exact divergence-theorem volume; an open,
     non-manifold or multi-shell one the generalized-winding-number volume sampled on a grid
@@ -106,7 +112,9 @@ def _enclosed_volume(vertices, triangles, closed):
 
 
 def estimate_tet_count(vertices, triangles, *, tet_size):
-    """Estimated number of tets fTetWild makes from a surface at a target edge length.
+    """Estimated number of tets (int) fTetWild makes from a surface at a target edge length.
+
+    vertices (n, 3), triangles (k, 3) int; ``tet_size`` as for :func:`tetrahedralize`.
 
     A fit in the enclosed volume (:func:`enclosed_volume`) over the volume of a regular tet whose
     edge is ``tet_size`` times the bounding-box diagonal, plus the surface area over an
@@ -146,7 +154,7 @@ def envelope_for(tet_size):
     return float(np.clip(ENVELOPE_PER_EDGE * tet_size, MIN_ENVELOPE, MAX_ENVELOPE))
 
 
-def tetrahedralize(vertices, triangles, *, tet_size=0.05, max_tets=DEFAULT_MAX_TETS,
+def tetrahedralize(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, max_tets=DEFAULT_MAX_TETS,
                    optimize=True, epsilon=None, weld=True):
     """Tetrahedralize the volume enclosed by a triangle surface with fTetWild (pytetwild).
 
