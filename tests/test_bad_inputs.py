@@ -243,7 +243,7 @@ def test_coordinates_beyond_float_range_refused():
 
 def test_surface_scale_invariance(ball, monkeypatch, tmp_path):
     """A ball surface at scales 1e-6, 1, 1e6 and offset by 1e7 gives the same field up to similarity
-    (fTetWild used to crash natively on the small ball and to lose the offset one's boundary)."""
+    (fTetWild run on raw coordinates crashes on the small ball and loses the offset one's boundary)."""
     monkeypatch.setattr(_tetwild_process.tempfile, "tempdir", str(tmp_path))
     surface_v, surface_f = np.array(ball.vertices), np.array(ball.boundary_faces)
     volume = enclosed_volume(surface_v, surface_f)
