@@ -4,7 +4,7 @@ The parent writes the surface to ``input.npz`` in a fresh temporary directory, s
 ``sys.executable worker.py ...`` with the parent's ``sys.path`` as PYTHONPATH (so wheels
 installed for the extension are found), reads the JSON progress lines from the child's stdout
 on a reader thread and, when the child exited with 0, loads ``field.npz`` (written by
-``pipeline.save_npz``). :class:`StageClock` turns the progress lines into per-stage elapsed
+``fieldio.save_npz``). :class:`StageClock` turns the progress lines into per-stage elapsed
 times and progress for the UI.
 """
 
@@ -242,7 +242,7 @@ class WorkerJob:
         return describe_exit(code, stage)
 
     def collect(self):
-        """Arrays of the output npz (field.npz: pipeline.save_npz) plus stage_seconds, seconds and warnings.
+        """Arrays of the output npz (field.npz: fieldio.save_npz) plus stage_seconds, seconds and warnings.
 
         Raises WorkerError on failure.
         """

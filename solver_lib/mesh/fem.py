@@ -12,7 +12,7 @@ import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
 
 from ..core.validation import check_choice
-from .tetmesh import LOCAL_FACES
+from .topology import LOCAL_FACES
 
 __all__ = [
     "barycentric_gradients", "stiffness_matrix", "mass_matrix", "graph_laplacian",
@@ -54,7 +54,7 @@ def stiffness_matrix(mesh):
     return ((L + L.T) * 0.5).tocsr()  # exact symmetry regardless of duplicate-summation order
 
 
-def mass_matrix(mesh, lumped=False):
+def mass_matrix(mesh, *, lumped=False):
     """P1 mass matrix M (n, n): ``M_ij = integral lambda_i lambda_j``.
 
     Consistent: per tet ``V/10`` on the diagonal and ``V/20`` off it. ``lumped=True`` gives the
