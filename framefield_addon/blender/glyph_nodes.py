@@ -20,8 +20,11 @@ the slice, and swept into tubes.
 
 import bpy
 
+from . import node_layout
+from .materials import material
+
 NODE_GROUP_NAME = "FrameField Display"
-NODE_GROUP_VERSION = 2
+NODE_GROUP_VERSION = 3
 MODIFIER_NAME = "FrameField"
 
 SLICE_AXES = ("X", "Y", "Z")
@@ -68,44 +71,21 @@ CURVE_COLORS = {"valence3": (0.9, 0.05, 0.05, 1.0), "valence5": (0.05, 0.2, 0.95
                 "irregular": (0.45, 0.45, 0.45, 1.0)}
 
 
-def material(name, color, attribute=None):
-    """A tagged material: viewport colour ``color``; Base Color from ``attribute`` if given."""
-    mat = bpy.data.materials.get(name)
-    if mat is None or mat.get("framefield_asset") != NODE_GROUP_VERSION:
-        mat = bpy.data.materials.new(name)
-        mat["framefield_asset"] = NODE_GROUP_VERSION
-    mat.diffuse_color = color
-    if getattr(mat, "node_tree", None) is None and hasattr(mat, "use_nodes"):
-        mat.use_nodes = True
-    tree = mat.node_tree
-    bsdf = next((n for n in tree.nodes if n.type == 'BSDF_PRINCIPLED'), None)
-    if bsdf is not None:
-        bsdf.inputs["Base Color"].default_value = color
-        bsdf.inputs["Roughness"].default_value = 0.5
-        if attribute and not any(n.type == 'ATTRIBUTE' for n in tree.nodes):
-            node = tree.nodes.new("ShaderNodeAttribute")
-            node.attribute_name, node.attribute_type = attribute, 'GEOMETRY'
-            node.location = (bsdf.location.x - 250, bsdf.location.y)
-            tree.links.new(node.outputs["Color"], bsdf.inputs["Base Color"])
-    return mat
-
-
 class _Builder:
-    """Adds nodes on a grid (column, row) inside labelled frames."""
+    """Adds labelled nodes, optionally inside labelled frames; node_layout places them afterwards."""
 
     def __init__(self, tree):
         self.tree = tree
         self.frames = {}
 
-    def frame(self, label, column, row):
+    def frame(self, label):
         node = self.tree.nodes.new("NodeFrame")
         node.label = label
         node.label_size = 16
-        node.location = (column * 200.0, -row * 150.0 + 60)
         self.frames[label] = node
         return node
 
-    def add(self, kind, column, row, label="", frame=None, **settings):
+    def add(self, kind, label="", frame=None, **settings):
         node = self.tree.nodes.new(kind)
         for key, value in settings.items():
             setattr(node, key, value)
@@ -113,7 +93,6 @@ class _Builder:
             node.label = label
         if frame is not None:
             node.parent = self.frames[frame]
-        node.location = (column * 200.0, -row * 150.0)
         return node
 
     def link(self, a, b):
@@ -135,9 +114,9 @@ def _interface(tree):
     iface.new_socket("Geometry", in_out='OUTPUT', socket_type="NodeSocketGeometry")
 
 
-def _menu(b, gin, name, data_type, values, column, row, frame):
+def _menu(b, gin, name, data_type, values, frame):
     """Menu Switch with the items of MENU_ITEMS[name], outputting values[k] for item k."""
-    node = b.add("GeometryNodeMenuSwitch", column, row, label=name, frame=frame, data_type=data_type)
+    node = b.add("GeometryNodeMenuSwitch", label=name, frame=frame, data_type=data_type)
     items = MENU_ITEMS[name]
     # Renaming the two initial items keeps their ids 0 and 1, so item k is stored as k.
     for k, label in enumerate(items):
@@ -151,8 +130,8 @@ def _menu(b, gin, name, data_type, values, column, row, frame):
     return node
 
 
-def _math(b, op, column, row, frame, a=None, c=None, label=""):
-    node = b.add("ShaderNodeMath", column, row, label=label, frame=frame, operation=op)
+def _math(b, op, frame, a=None, c=None, label=""):
+    node = b.add("ShaderNodeMath", label=label, frame=frame, operation=op)
     for k, value in enumerate((a, c)):
         if value is None:
             continue
@@ -163,16 +142,16 @@ def _math(b, op, column, row, frame, a=None, c=None, label=""):
     return node
 
 
-def _bool(b, op, x, y, column, row, frame, label=""):
-    node = b.add("FunctionNodeBooleanMath", column, row, label=label, frame=frame, operation=op)
+def _bool(b, op, x, y, frame, label=""):
+    node = b.add("FunctionNodeBooleanMath", label=label, frame=frame, operation=op)
     b.link(x, node.inputs[0])
     if y is not None:
         b.link(y, node.inputs[1])
     return node
 
 
-def _named(b, name, data_type, column, row, frame):
-    node = b.add("GeometryNodeInputNamedAttribute", column, row, label=name, frame=frame, data_type=data_type)
+def _named(b, name, data_type, frame):
+    node = b.add("GeometryNodeInputNamedAttribute", label=name, frame=frame, data_type=data_type)
     node.inputs["Name"].default_value = name
     return node
 
@@ -180,112 +159,112 @@ def _named(b, name, data_type, column, row, frame):
 def _slab_selection(b, gin):
     """Boolean field: position inside the slab (or Slice off). Frame "Slice"."""
     f = "Slice: slab across the object"
-    b.frame(f, 1, 0)
-    axis = _menu(b, gin, "Slice Axis", 'VECTOR', [(1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)], 1, 0, f)
-    bbox = b.add("GeometryNodeBoundBox", 1, 1, label="Object extent", frame=f)
+    b.frame(f)
+    axis = _menu(b, gin, "Slice Axis", 'VECTOR', [(1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)], f)
+    bbox = b.add("GeometryNodeBoundBox", label="Object extent", frame=f)
     b.link(gin.outputs["Geometry"], bbox.inputs["Geometry"])
-    lo = b.add("ShaderNodeVectorMath", 2, 0, label="Extent min along axis", frame=f, operation='DOT_PRODUCT')
-    hi = b.add("ShaderNodeVectorMath", 2, 1, label="Extent max along axis", frame=f, operation='DOT_PRODUCT')
+    lo = b.add("ShaderNodeVectorMath", label="Extent min along axis", frame=f, operation='DOT_PRODUCT')
+    hi = b.add("ShaderNodeVectorMath", label="Extent max along axis", frame=f, operation='DOT_PRODUCT')
     b.link(bbox.outputs["Min"], lo.inputs[0])
     b.link(bbox.outputs["Max"], hi.inputs[0])
     for node in (lo, hi):
         b.link(axis.outputs["Output"], node.inputs[1])
-    plane = b.add("ShaderNodeMapRange", 3, 0, label="Plane", frame=f, clamp=False)
+    plane = b.add("ShaderNodeMapRange", label="Plane", frame=f, clamp=False)
     b.link(gin.outputs["Slice Position"], plane.inputs["Value"])
     plane.inputs["From Min"].default_value, plane.inputs["From Max"].default_value = 0.0, 1.0
     b.link(lo.outputs["Value"], plane.inputs["To Min"])
     b.link(hi.outputs["Value"], plane.inputs["To Max"])
-    position = b.add("GeometryNodeInputPosition", 2, 2, frame=f)
-    along = b.add("ShaderNodeVectorMath", 3, 2, label="Position along axis", frame=f, operation='DOT_PRODUCT')
+    position = b.add("GeometryNodeInputPosition", frame=f)
+    along = b.add("ShaderNodeVectorMath", label="Position along axis", frame=f, operation='DOT_PRODUCT')
     b.link(position.outputs["Position"], along.inputs[0])
     b.link(axis.outputs["Output"], along.inputs[1])
-    offset = _math(b, 'SUBTRACT', 4, 1, f, along.outputs["Value"], plane.outputs["Result"])
-    distance = _math(b, 'ABSOLUTE', 4, 2, f, offset.outputs["Value"], label="Distance to plane")
-    half = _math(b, 'MULTIPLY', 4, 0, f, gin.outputs["Slice Thickness"], gin.outputs["Tet Edge"])
-    half = _math(b, 'MULTIPLY', 5, 0, f, half.outputs["Value"], 0.5, label="Half thickness")
-    inside = b.add("FunctionNodeCompare", 5, 1, label="Inside slab", frame=f, data_type='FLOAT',
+    offset = _math(b, 'SUBTRACT', f, along.outputs["Value"], plane.outputs["Result"])
+    distance = _math(b, 'ABSOLUTE', f, offset.outputs["Value"], label="Distance to plane")
+    half = _math(b, 'MULTIPLY', f, gin.outputs["Slice Thickness"], gin.outputs["Tet Edge"])
+    half = _math(b, 'MULTIPLY', f, half.outputs["Value"], 0.5, label="Half thickness")
+    inside = b.add("FunctionNodeCompare", label="Inside slab", frame=f, data_type='FLOAT',
                    operation='LESS_EQUAL')
     b.link(distance.outputs["Value"], inside.inputs[0])
     b.link(half.outputs["Value"], inside.inputs[1])
-    off = _bool(b, 'NOT', gin.outputs["Slice"], None, 5, 2, f, label="Slice off")
-    return _bool(b, 'OR', inside.outputs["Result"], off.outputs["Boolean"], 6, 1, f, label="In slice")
+    off = _bool(b, 'NOT', gin.outputs["Slice"], None, f, label="Slice off")
+    return _bool(b, 'OR', inside.outputs["Result"], off.outputs["Boolean"], f, label="In slice")
 
 
 def _glyphs(b, gin, in_slice):
     f = "Glyphs: three bars per frame"
-    b.frame(f, 1, 4)
-    rank = _named(b, "frame_rank", 'FLOAT', 1, 4, f)
-    keep = b.add("FunctionNodeCompare", 2, 4, label="Density subset", frame=f, data_type='FLOAT',
+    b.frame(f)
+    rank = _named(b, "frame_rank", 'FLOAT', f)
+    keep = b.add("FunctionNodeCompare", label="Density subset", frame=f, data_type='FLOAT',
                  operation='LESS_THAN')
     b.link(rank.outputs["Attribute"], keep.inputs[0])
     b.link(gin.outputs["Density"], keep.inputs[1])
-    selected = _bool(b, 'AND', keep.outputs["Result"], in_slice, 3, 4, f, label="Selected frames")
-    mode = _menu(b, gin, "Color By", 'INT', [0, 1, 2], 1, 5, f)
-    rotation = _named(b, "frame_rotation", 'QUATERNION', 1, 6, f)
-    scale = _named(b, "frame_scale", 'FLOAT_VECTOR', 1, 7, f)
-    spacing = _named(b, "local_spacing", 'FLOAT', 1, 8, f)
-    length = _math(b, 'MULTIPLY', 2, 8, f, spacing.outputs["Attribute"], gin.outputs["Glyph Size"],
+    selected = _bool(b, 'AND', keep.outputs["Result"], in_slice, f, label="Selected frames")
+    mode = _menu(b, gin, "Color By", 'INT', [0, 1, 2], f)
+    rotation = _named(b, "frame_rotation", 'QUATERNION', f)
+    scale = _named(b, "frame_scale", 'FLOAT_VECTOR', f)
+    spacing = _named(b, "local_spacing", 'FLOAT', f)
+    length = _math(b, 'MULTIPLY', f, spacing.outputs["Attribute"], gin.outputs["Glyph Size"],
                    label="Bar length unit")
-    width = _math(b, 'MULTIPLY', 3, 8, f, length.outputs["Value"], gin.outputs["Bar Thickness"], label="Bar width")
-    split = b.add("ShaderNodeSeparateXYZ", 2, 7, label="Scales", frame=f)
+    width = _math(b, 'MULTIPLY', f, length.outputs["Value"], gin.outputs["Bar Thickness"], label="Bar width")
+    split = b.add("ShaderNodeSeparateXYZ", label="Scales", frame=f)
     b.link(scale.outputs["Attribute"], split.inputs["Vector"])
-    cube = b.add("GeometryNodeMeshCube", 2, 6, label="Unit bar", frame=f)
-    ramp_color = [_named(b, "anisotropy_color", 'FLOAT_COLOR', 2, 9, f),
-                  _named(b, "energy_color", 'FLOAT_COLOR', 2, 10, f)]
-    join = b.add("GeometryNodeJoinGeometry", 8, 6, label="All bars", frame=f)
+    cube = b.add("GeometryNodeMeshCube", label="Unit bar", frame=f)
+    ramp_color = [_named(b, "anisotropy_color", 'FLOAT_COLOR', f),
+                  _named(b, "energy_color", 'FLOAT_COLOR', f)]
+    join = b.add("GeometryNodeJoinGeometry", label="All bars", frame=f)
     for k, comp in enumerate("XYZ"):
-        bar_length = _math(b, 'MULTIPLY', 3 + k, 7, f, split.outputs[comp], length.outputs["Value"],
+        bar_length = _math(b, 'MULTIPLY', f, split.outputs[comp], length.outputs["Value"],
                            label=f"Bar {k + 1} length")
-        size = b.add("ShaderNodeCombineXYZ", 4 + k, 8, label=f"Bar {k + 1} size", frame=f)
+        size = b.add("ShaderNodeCombineXYZ", label=f"Bar {k + 1} size", frame=f)
         for c in "XYZ":
             b.link((bar_length if c == comp else width).outputs["Value"], size.inputs[c])
-        inst = b.add("GeometryNodeInstanceOnPoints", 5, 4 + k, label=f"Bar {k + 1} (frame axis {k + 1})", frame=f)
+        inst = b.add("GeometryNodeInstanceOnPoints", label=f"Bar {k + 1} (frame axis {k + 1})", frame=f)
         b.link(gin.outputs["Geometry"], inst.inputs["Points"])
         b.link(selected.outputs["Boolean"], inst.inputs["Selection"])
         b.link(cube.outputs["Mesh"], inst.inputs["Instance"])
         b.link(rotation.outputs["Attribute"], inst.inputs["Rotation"])
         b.link(size.outputs["Vector"], inst.inputs["Scale"])
-        direction = _named(b, f"axis_color_{k}", 'FLOAT_COLOR', 3, 9 + k, f)
-        pick = b.add("GeometryNodeIndexSwitch", 6, 9 + k, label=f"Bar {k + 1} colour", frame=f, data_type='RGBA')
+        direction = _named(b, f"axis_color_{k}", 'FLOAT_COLOR', f)
+        pick = b.add("GeometryNodeIndexSwitch", label=f"Bar {k + 1} colour", frame=f, data_type='RGBA')
         pick.index_switch_items.new()
         b.link(mode.outputs["Output"], pick.inputs["Index"])
         for slot, source in enumerate([direction] + ramp_color):
             b.link(source.outputs["Attribute"], pick.inputs[slot + 1])
-        store = b.add("GeometryNodeStoreNamedAttribute", 6, 4 + k, label="glyph_color", frame=f,
+        store = b.add("GeometryNodeStoreNamedAttribute", label="glyph_color", frame=f,
                       data_type='FLOAT_COLOR', domain='INSTANCE')
         store.inputs["Name"].default_value = "glyph_color"
         b.link(inst.outputs["Instances"], store.inputs["Geometry"])
         b.link(pick.outputs["Output"], store.inputs["Value"])
-        axis_class = _named(b, f"axis_class_{k}", 'INT', 6, 7, f)
-        store_class = b.add("GeometryNodeStoreNamedAttribute", 7, 4 + k, label="glyph_axis", frame=f,
+        axis_class = _named(b, f"axis_class_{k}", 'INT', f)
+        store_class = b.add("GeometryNodeStoreNamedAttribute", label="glyph_axis", frame=f,
                             data_type='INT', domain='INSTANCE')
         store_class.inputs["Name"].default_value = "glyph_axis"
         b.link(store.outputs["Geometry"], store_class.inputs["Geometry"])
         b.link(axis_class.outputs["Attribute"], store_class.inputs["Value"])
         b.link(store_class.outputs["Geometry"], join.inputs["Geometry"])
-    realize = b.add("GeometryNodeRealizeInstances", 9, 6, label="One mesh (per-bar colours)", frame=f)
+    realize = b.add("GeometryNodeRealizeInstances", label="One mesh (per-bar colours)", frame=f)
     b.link(join.outputs["Geometry"], realize.inputs["Geometry"])
-    geometry = b.add("GeometryNodeSetMaterial", 10, 6, label="Ramp colours", frame=f)
+    geometry = b.add("GeometryNodeSetMaterial", label="Ramp colours", frame=f)
     b.link(realize.outputs["Geometry"], geometry.inputs["Geometry"])
     geometry.inputs["Material"].default_value = material("FrameField Glyph Ramp", (0.6, 0.6, 0.6, 1.0),
                                                          "glyph_color")
-    is_direction = b.add("FunctionNodeCompare", 9, 7, label="Color By Direction", frame=f, data_type='INT',
+    is_direction = b.add("FunctionNodeCompare", label="Color By Direction", frame=f, data_type='INT',
                          operation='EQUAL')
     b.link(mode.outputs["Output"], is_direction.inputs[2])
-    glyph_axis = _named(b, "glyph_axis", 'INT', 9, 8, f)
+    glyph_axis = _named(b, "glyph_axis", 'INT', f)
     for k in range(3):
-        closest = b.add("FunctionNodeCompare", 10, 7 + k, label=f"Closest to {'XYZ'[k]}", frame=f,
+        closest = b.add("FunctionNodeCompare", label=f"Closest to {'XYZ'[k]}", frame=f,
                         data_type='INT', operation='EQUAL')
         b.link(glyph_axis.outputs["Attribute"], closest.inputs[2])
         closest.inputs[3].default_value = k
-        both = _bool(b, 'AND', closest.outputs["Result"], is_direction.outputs["Result"], 11, 7 + k, f)
-        setmat = b.add("GeometryNodeSetMaterial", 11 + k, 6, label=f"Axis {'XYZ'[k]} colour", frame=f)
+        both = _bool(b, 'AND', closest.outputs["Result"], is_direction.outputs["Result"], f)
+        setmat = b.add("GeometryNodeSetMaterial", label=f"Axis {'XYZ'[k]} colour", frame=f)
         b.link(geometry.outputs["Geometry"], setmat.inputs["Geometry"])
         b.link(both.outputs["Boolean"], setmat.inputs["Selection"])
         setmat.inputs["Material"].default_value = material(f"FrameField Axis {'XYZ'[k]}", AXIS_COLORS[k],
                                                            "glyph_color")
         geometry = setmat
-    show = b.add("GeometryNodeSwitch", 14, 5, label="Show Glyphs", frame=f, input_type='GEOMETRY')
+    show = b.add("GeometryNodeSwitch", label="Show Glyphs", frame=f, input_type='GEOMETRY')
     b.link(gin.outputs["Show Glyphs"], show.inputs["Switch"])
     b.link(geometry.outputs["Geometry"], show.inputs["True"])
     return show
@@ -293,42 +272,41 @@ def _glyphs(b, gin, in_slice):
 
 def _curves(b, gin, in_slice):
     f = "Singular curves: length filter, clip, tubes"
-    b.frame(f, 1, 12)
-    min_length = _math(b, 'MULTIPLY', 1, 12, f, gin.outputs["Curve Min Length"], gin.outputs["Tet Edge"],
+    b.frame(f)
+    min_length = _math(b, 'MULTIPLY', f, gin.outputs["Curve Min Length"], gin.outputs["Tet Edge"],
                        label="Min length")
-    radius = _math(b, 'MULTIPLY', 1, 13, f, gin.outputs["Curve Radius"], gin.outputs["Tet Edge"], label="Radius")
-    outside = _bool(b, 'NOT', in_slice, None, 1, 14, f, label="Outside slab")
-    clip = _bool(b, 'AND', outside.outputs["Boolean"], gin.outputs["Clip Curves"], 2, 14, f, label="Clip")
-    join = b.add("GeometryNodeJoinGeometry", 9, 13, label="All curves", frame=f)
+    radius = _math(b, 'MULTIPLY', f, gin.outputs["Curve Radius"], gin.outputs["Tet Edge"], label="Radius")
+    outside = _bool(b, 'NOT', in_slice, None, f, label="Outside slab")
+    clip = _bool(b, 'AND', outside.outputs["Boolean"], gin.outputs["Clip Curves"], f, label="Clip")
+    join = b.add("GeometryNodeJoinGeometry", label="All curves", frame=f)
     for k, kind in enumerate(CURVE_TYPES):
-        row = 12 + 1.2 * k
-        info = b.add("GeometryNodeObjectInfo", 2, row, label=CURVE_INPUTS[kind], frame=f,
+        info = b.add("GeometryNodeObjectInfo", label=CURVE_INPUTS[kind], frame=f,
                      transform_space='RELATIVE')
         b.link(gin.outputs[CURVE_INPUTS[kind]], info.inputs["Object"])
-        length = b.add("GeometryNodeSplineLength", 3, row + 0.5, frame=f)
-        short = b.add("FunctionNodeCompare", 4, row + 0.5, label="Shorter than min", frame=f, data_type='FLOAT',
+        length = b.add("GeometryNodeSplineLength", frame=f)
+        short = b.add("FunctionNodeCompare", label="Shorter than min", frame=f, data_type='FLOAT',
                       operation='LESS_THAN')
         b.link(length.outputs["Length"], short.inputs[0])
         b.link(min_length.outputs["Value"], short.inputs[1])
-        drop = b.add("GeometryNodeDeleteGeometry", 4, row, label="Drop short curves", frame=f, domain='CURVE')
+        drop = b.add("GeometryNodeDeleteGeometry", label="Drop short curves", frame=f, domain='CURVE')
         b.link(info.outputs["Geometry"], drop.inputs["Geometry"])
         b.link(short.outputs["Result"], drop.inputs["Selection"])
-        cut = b.add("GeometryNodeDeleteGeometry", 5, row, label="Clip to slab", frame=f, domain='POINT')
+        cut = b.add("GeometryNodeDeleteGeometry", label="Clip to slab", frame=f, domain='POINT')
         b.link(drop.outputs["Geometry"], cut.inputs["Geometry"])
         b.link(clip.outputs["Boolean"], cut.inputs["Selection"])
-        tube_radius = _math(b, 'MULTIPLY', 5, row + 0.5, f, radius.outputs["Value"], CURVE_RADIUS_FACTOR[kind])
-        profile = b.add("GeometryNodeCurvePrimitiveCircle", 6, row + 0.5, label="Tube profile", frame=f)
+        tube_radius = _math(b, 'MULTIPLY', f, radius.outputs["Value"], CURVE_RADIUS_FACTOR[kind])
+        profile = b.add("GeometryNodeCurvePrimitiveCircle", label="Tube profile", frame=f)
         profile.inputs["Resolution"].default_value = 10
         b.link(tube_radius.outputs["Value"], profile.inputs["Radius"])
-        tube = b.add("GeometryNodeCurveToMesh", 7, row, label="Tube", frame=f)
+        tube = b.add("GeometryNodeCurveToMesh", label="Tube", frame=f)
         tube.inputs["Fill Caps"].default_value = True
         b.link(cut.outputs["Geometry"], tube.inputs["Curve"])
         b.link(profile.outputs["Curve"], tube.inputs["Profile Curve"])
-        setmat = b.add("GeometryNodeSetMaterial", 8, row, label=kind, frame=f)
+        setmat = b.add("GeometryNodeSetMaterial", label=kind, frame=f)
         setmat.inputs["Material"].default_value = material(f"FrameField Singular {kind}", CURVE_COLORS[kind])
         b.link(tube.outputs["Mesh"], setmat.inputs["Geometry"])
         b.link(setmat.outputs["Geometry"], join.inputs["Geometry"])
-    show = b.add("GeometryNodeSwitch", 10, 13, label="Show Curves", frame=f, input_type='GEOMETRY')
+    show = b.add("GeometryNodeSwitch", label="Show Curves", frame=f, input_type='GEOMETRY')
     b.link(gin.outputs["Show Curves"], show.inputs["Switch"])
     b.link(join.outputs["Geometry"], show.inputs["True"])
     return show
@@ -344,15 +322,16 @@ def display_node_group():
     tree.description = "FrameField result: frame glyphs on a slice and singular curves"
     _interface(tree)
     b = _Builder(tree)
-    gin = b.add("NodeGroupInput", -1, 6, label="Display settings")
+    gin = b.add("NodeGroupInput", label="Display settings")
     in_slice = _slab_selection(b, gin).outputs["Boolean"]
     glyphs = _glyphs(b, gin, in_slice)
     curves = _curves(b, gin, in_slice)
-    join = b.add("GeometryNodeJoinGeometry", 16, 8, label="Glyphs and curves")
+    join = b.add("GeometryNodeJoinGeometry", label="Glyphs and curves")
     b.link(glyphs.outputs["Output"], join.inputs["Geometry"])
     b.link(curves.outputs["Output"], join.inputs["Geometry"])
-    gout = b.add("NodeGroupOutput", 17, 8)
+    gout = b.add("NodeGroupOutput")
     b.link(join.outputs["Geometry"], gout.inputs["Geometry"])
+    node_layout.arrange(tree)
     for item in tree.interface.items_tree:  # menu defaults need the linked Menu Switch items
         if item.item_type == 'SOCKET' and item.name in MENU_ITEMS:
             item.default_value = MENU_ITEMS[item.name][INPUTS[item.name][1]]

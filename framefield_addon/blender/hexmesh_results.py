@@ -11,7 +11,8 @@ The hex cells object keeps the mesher's arrays in custom properties (``hex_verti
 import bpy
 import numpy as np
 
-from . import glyph_nodes, results
+from . import results
+from .materials import material
 from ..solver_lib.hexmesh.quality import HEX_EDGES, HEX_FACES
 
 ROLES = ("hex_mesh", "hex_isolines")
@@ -82,7 +83,7 @@ def _hex_cells_mesh(name, vertices, hexes, sj_min, shrink):
     col = mesh.color_attributes.new(COLOR_ATTRIBUTE, 'FLOAT_COLOR', 'CORNER')
     col.data.foreach_set("color", np.repeat(sj_colors(face_sj), 4, axis=0).astype(np.float32).ravel())
     mesh.color_attributes.active_color = col
-    mesh.materials.append(glyph_nodes.material("FrameField Hex Quality", (1.0, 1.0, 1.0, 1.0), COLOR_ATTRIBUTE))
+    mesh.materials.append(material("FrameField Hex Quality", (1.0, 1.0, 1.0, 1.0), COLOR_ATTRIBUTE))
     return mesh
 
 
@@ -134,7 +135,7 @@ def build_hex_objects(source, hex_result, *, shrink=DEFAULT_SHRINK):
 
     line_data, n_edges = _isoline_curves(f"FrameField Iso-lines {source.name}", vertices, hexes,
                                          0.0015 * diagonal)
-    line_data.materials.append(glyph_nodes.material("FrameField Iso-lines", ISOLINE_COLOR))
+    line_data.materials.append(material("FrameField Iso-lines", ISOLINE_COLOR))
     lines = bpy.data.objects.new(f"FrameField Iso-lines {source.name}", line_data)
     lines["edge_count"] = int(n_edges)
     for obj, role in ((cells, "hex_mesh"), (lines, "hex_isolines")):
