@@ -11,10 +11,10 @@ from .blender import results
 from .blender.geometry import InputError, surface_from_object
 from .worker.job import HexMeshJob, WorkerError, WorkerJob
 
-from .solver_lib import options as solver_options
-from .solver_lib.options import METHOD_LABELS, VARIETIES
+from .solver_lib import options
 
-METHODS = solver_options.FIELD_METHODS
+#: the solver's choices under the names scripts driving the add-on use
+METHODS, VARIETIES, METHOD_LABELS = options.FIELD_METHODS, options.VARIETIES, options.METHOD_LABELS
 #: Above this estimated tet count the Compute operator asks before starting.
 CONFIRM_TETS = 1_000_000
 
@@ -26,12 +26,12 @@ class ComputeCancelled(Exception):
 @dataclass
 class Settings:
     """Solver options (mirrors the scene property group FrameFieldSettings)."""
-    variety: str = solver_options.DEFAULT_VARIETY
-    method: str = solver_options.DEFAULT_METHOD
-    tet_size: float = solver_options.DEFAULT_TET_SIZE
-    seed: int = solver_options.DEFAULT_SEED
-    max_iterations: int = solver_options.DEFAULT_MAX_ITERATIONS
-    refine: bool = True
+    variety: str = options.DEFAULT_VARIETY
+    method: str = options.DEFAULT_METHOD
+    tet_size: float = options.DEFAULT_TET_SIZE
+    seed: int = options.DEFAULT_SEED
+    max_iterations: int = options.DEFAULT_MAX_ITERATIONS
+    refine: bool = options.DEFAULT_REFINE
 
     @classmethod
     def from_properties(cls, props):
@@ -88,13 +88,15 @@ def start_job(context, obj, settings, max_tets=None):
     max_tets: tet budget passed to the solver (None: the solver's default limit).
     """
     vertices, triangles = surface_from_object(context, obj)
-    if settings.variety not in VARIETIES:
+    if settings.variety not in options.VARIETIES:
         raise InputError(f"unknown variety {settings.variety!r}")
+    if settings.method not in options.FIELD_METHODS:
+        raise InputError(f"unknown method {settings.method!r}")
     key = surface_key(vertices, triangles, settings.tet_size)
-    options = settings.solver_options()
+    solver_options = settings.solver_options()
     if max_tets is not None:
-        options["max_tets"] = int(max_tets)
-    job = WorkerJob(vertices, triangles, options, tet_mesh=reusable_tet_mesh(obj, key))
+        solver_options["max_tets"] = int(max_tets)
+    job = WorkerJob(vertices, triangles, solver_options, tet_mesh=reusable_tet_mesh(obj, key))
     job.surface_key = key
     return job.start()
 

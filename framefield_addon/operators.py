@@ -9,6 +9,7 @@ from .blender import hexmesh_results, results
 from .compute import (CONFIRM_TETS, ComputeCancelled, InputError, Settings, WorkerError, compute_field, default_hex_size, estimate_tets, finish_hex_job, finish_job, format_summary, hex_mesh_field, start_hex_job, start_job, summary)
 from .blender.export import export_hex_mesh, export_results
 from .properties import HEX_SIZE_DESCRIPTION, apply_preference_defaults
+from .solver_lib import options
 
 
 def source_object(context):
@@ -139,9 +140,7 @@ class FRAMEFIELD_OT_compute(_WorkerModal, bpy.types.Operator):
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
         if estimate > CONFIRM_TETS:
-            from .solver_lib.mesh.io import DEFAULT_MAX_TETS
-
-            self.max_tets = max(DEFAULT_MAX_TETS, int(1.5 * estimate))
+            self.max_tets = max(options.DEFAULT_MAX_TETS, int(1.5 * estimate))
             return context.window_manager.invoke_confirm(
                 self, event, title="Large tet mesh",
                 message=f"About {estimate / 1e6:.1f} million tets at this Tet Size: this can take long "

@@ -3,47 +3,61 @@ add-on preferences (defaults for new scenes)."""
 
 import bpy
 
-from .compute import METHOD_LABELS, METHODS
+from .solver_lib import options
 
+#: tooltips of the choices whose names and labels live in solver_lib.options
 METHOD_DESCRIPTIONS = {
     "rtr": "Riemannian trust region from a random start",
     "mbo": "MBO: alternate diffusion and projection onto the frame variety",
     "mmbo": "Modified MBO: MBO with a shrinking time step (robust, the usual first stage)",
     "mbo+rtr": "MBO, then Riemannian trust region to a local minimum",
-    "mmbo+rtr": "Modified MBO, then Riemannian trust region to a local minimum (default)",
+    "mmbo+rtr": "Modified MBO, then Riemannian trust region to a local minimum",
     "hybrid-mbo": "MBO steps interleaved with exact projections",
     "ray": "Ray et al. 2016: L-BFGS over Euler angles (octahedral only; for comparison)",
     "ray+rtr": "Ray et al. 2016, then Riemannian trust region",
 }
-VARIETY_ITEMS = [
-    ("octahedral", "Octahedral", "Cube-like frames: three orthogonal unit axes (hex meshing)"),
-    ("odeco", "Odeco", "Orthogonal frames with a scale per axis (anisotropic; bars show the scales)"),
-]
+VARIETY_DESCRIPTIONS = {
+    "octahedral": "Cube-like frames: three orthogonal unit axes (hex meshing)",
+    "odeco": "Orthogonal frames with a scale per axis (anisotropic; bars show the scales)",
+}
 SOLVER_SETTINGS = ("variety", "method", "tet_size", "seed", "max_iterations", "refine")
+#: IntProperty holds a signed 32-bit integer
+SEED_PROPERTY_MAX = min(options.SEED_MAX, 2 ** 31 - 1)
+
+
+def _items(names, labels, descriptions, default):
+    """EnumProperty items (identifier, label, tooltip); the default's tooltip says so."""
+    return [(name, labels[name], descriptions[name] + (" (default)" if name == default else ""))
+            for name in names]
+
+
+VARIETY_ITEMS = _items(options.VARIETIES, options.VARIETY_LABELS, VARIETY_DESCRIPTIONS,
+                       options.DEFAULT_VARIETY)
+METHOD_ITEMS = _items(options.FIELD_METHODS, options.METHOD_LABELS, METHOD_DESCRIPTIONS,
+                      options.DEFAULT_METHOD)
 
 
 def _solver_properties():
     """Annotations shared by the scene settings and the preferences (same names and tooltips)."""
     return {
         "variety": bpy.props.EnumProperty(
-            name="Variety", default="octahedral", items=VARIETY_ITEMS,
+            name="Variety", default=options.DEFAULT_VARIETY, items=VARIETY_ITEMS,
             description="Kind of frame: octahedral (cube symmetry) or odeco (with scales)"),
         "method": bpy.props.EnumProperty(
-            name="Method", default="mmbo+rtr",
-            description="Optimisation method for the field energy",
-            items=[(m, METHOD_LABELS[m], METHOD_DESCRIPTIONS[m]) for m in METHODS]),
+            name="Method", default=options.DEFAULT_METHOD, items=METHOD_ITEMS,
+            description="Optimisation method for the field energy"),
         "tet_size": bpy.props.FloatProperty(
-            name="Tet Size", default=0.05, min=0.005, max=0.5, precision=3,
+            name="Tet Size", default=options.DEFAULT_TET_SIZE, min=0.005, max=0.5, precision=3,
             description="Target tetrahedron edge length relative to the bounding box diagonal "
                         "(halving it gives about 8x more tets)"),
         "seed": bpy.props.IntProperty(
-            name="Seed", default=0, min=0, max=2 ** 31 - 1,
+            name="Seed", default=options.DEFAULT_SEED, min=0, max=SEED_PROPERTY_MAX,
             description="Random seed of the initial field (same seed and tets: same result)"),
         "max_iterations": bpy.props.IntProperty(
-            name="Iteration Cap", default=200, min=1, max=100000,
+            name="Iteration Cap", default=options.DEFAULT_MAX_ITERATIONS, min=1, max=100000,
             description="Maximum iterations of each optimisation stage (MBO, RTR)"),
         "refine": bpy.props.BoolProperty(
-            name="Refine", default=True,
+            name="Refine", default=options.DEFAULT_REFINE,
             description="After RTR, try blur-and-polish rounds that move to lower nearby minima "
                         "(many on small meshes, none on large ones)"),
     }

@@ -38,3 +38,5 @@ DEFAULT_PRECONDITIONER = "jacobi"
 DEFAULT_TET_SIZE = 0.05
 #: surfaces whose estimated tet count exceeds this are refused before fTetWild runs
 DEFAULT_MAX_TETS = 2_000_000
+#: the blur-and-polish refinement rounds after RTR run unless switched off
+DEFAULT_REFINE = True

@@ -21,12 +21,20 @@ import time
 
 import numpy as np
 
+from ..solver_lib import options as solver_options
+
 WORKER_SCRIPT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "worker.py")
 
 #: Stages that report one progress line per iteration (their iteration cap is the run's).
 ITERATIVE_STAGES = ("mbo", "mmbo", "hybrid", "rtr", "refine", "ray")
 #: Stages of the hex mesher, in order (progress is the share of stages started before).
 HEX_STAGES = ("frames", "cut", "parametrization", "rounding", "extraction")
+#: solver options a WorkerJob fills in when the caller leaves them out
+DEFAULT_OPTIONS = {
+    "variety": solver_options.DEFAULT_VARIETY, "method": solver_options.DEFAULT_METHOD,
+    "seed": solver_options.DEFAULT_SEED, "tet_size": solver_options.DEFAULT_TET_SIZE,
+    "max_iterations": solver_options.DEFAULT_MAX_ITERATIONS, "refine": solver_options.DEFAULT_REFINE,
+}
 
 
 class WorkerError(RuntimeError):
@@ -124,8 +132,9 @@ class WorkerJob:
     """One solver run in a child process.
 
     vertices (n,3) float, triangles (m,3) int: surface in world space.
-    options: dict with variety, method, seed, tet_size, max_iterations and optionally
-    refine (default True) and max_tets (the tet budget; default: the solver's).
+    options: dict with any of variety, method, seed, tet_size, max_iterations, refine (the
+    others from DEFAULT_OPTIONS) and max_tets (the tet budget; default: the solver's). An
+    unknown variety or method raises ValueError here, before any process starts.
     tet_mesh: optional (vertices (n,3), tets (m,4)) of an earlier result to solve on instead of
     tetrahedralizing the surface.
     ``warnings`` collects the worker's MeshWarning texts, ``clock`` times the stages.
@@ -134,11 +143,14 @@ class WorkerJob:
     def __init__(self, vertices, triangles, options, tet_mesh=None, python=None):
         self.vertices = np.asarray(vertices, dtype=np.float64)
         self.triangles = np.asarray(triangles, dtype=np.int32)
-        self.options = dict(options)
+        self.options = dict(DEFAULT_OPTIONS, **options)
+        for key, names in (("variety", solver_options.VARIETIES), ("method", solver_options.FIELD_METHODS)):
+            if self.options[key] not in names:
+                raise ValueError(f"unknown {key} {self.options[key]!r}; expected one of {', '.join(names)}")
         self.tet_mesh = tet_mesh
         self.warnings = []
         self.done = None  # the worker's final {"done": ...} line
-        self.clock = StageClock(self.options.get("max_iterations", 1))
+        self.clock = StageClock(self.options["max_iterations"])
         self.python = python or sys.executable
         self.temp_dir = None
         self.process = None
@@ -161,7 +173,7 @@ class WorkerJob:
             "--variety", str(o["variety"]), "--method", str(o["method"]),
             "--seed", str(int(o["seed"])), "--tet-size", repr(float(o["tet_size"])),
             "--max-iterations", str(int(o["max_iterations"])),
-        ] + ([] if o.get("refine", True) else ["--no-refine"])
+        ] + ([] if o["refine"] else ["--no-refine"])
         if o.get("max_tets") is not None:
             arguments += ["--max-tets", str(int(o["max_tets"]))]
         if self.tet_mesh is not None:
