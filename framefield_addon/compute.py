@@ -90,8 +90,6 @@ def start_job(context, obj, settings, max_tets=None):
     vertices, triangles = surface_from_object(context, obj)
     if settings.variety not in options.VARIETIES:
         raise InputError(f"unknown variety {settings.variety!r}")
-    if settings.method not in options.FIELD_METHODS:
-        raise InputError(f"unknown method {settings.method!r}")
     key = surface_key(vertices, triangles, settings.tet_size)
     solver_options = settings.solver_options()
     if max_tets is not None:

@@ -17,6 +17,12 @@ def source_object(context):
     return results.source_of(context.active_object)
 
 
+def scene_settings(context):
+    """The scene's solver settings, unset ones taken from the add-on preferences."""
+    apply_preference_defaults(context, context.scene)
+    return Settings.from_properties(context.scene.framefield)
+
+
 def _poll_mesh(cls, context):
     obj = source_object(context)
     if obj is None:
@@ -126,16 +132,12 @@ class FRAMEFIELD_OT_compute(_WorkerModal, bpy.types.Operator):
             return False
         return _poll_mesh(cls, context)
 
-    def _settings(self, context):
-        apply_preference_defaults(context, context.scene)
-        return Settings.from_properties(context.scene.framefield)
-
     def invoke(self, context, event):
         if bpy.app.background or context.window is None:
             return self.execute(context)
         obj = source_object(context)
         try:
-            estimate = estimate_tets(context, obj, self._settings(context))
+            estimate = estimate_tets(context, obj, scene_settings(context))
         except (InputError, ValueError) as exc:
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
@@ -149,7 +151,7 @@ class FRAMEFIELD_OT_compute(_WorkerModal, bpy.types.Operator):
         return self.execute(context)
 
     def execute(self, context):
-        settings = self._settings(context)
+        settings = scene_settings(context)
         obj = source_object(context)
         max_tets = self.max_tets or None
         if not bpy.app.background and context.window is not None:
@@ -262,7 +264,34 @@ class FRAMEFIELD_OT_clear(bpy.types.Operator):
         return {'FINISHED'}
 
 
-class FRAMEFIELD_OT_export(bpy.types.Operator, ExportHelper):
+class _Export(ExportHelper):
+    """File > Export of a source object's result: a file name from the object, errors reported."""
+
+    def default_name(self, source):
+        """File name the browser opens with (without folder)."""
+        raise NotImplementedError
+
+    def write(self, source, path):
+        """Write the files for source at path. -> list of written paths"""
+        raise NotImplementedError
+
+    def invoke(self, context, event):
+        source = source_object(context)
+        if not self.filepath and source is not None:
+            self.filepath = self.default_name(source)
+        return ExportHelper.invoke(self, context, event)
+
+    def execute(self, context):
+        try:
+            paths = self.write(source_object(context), bpy.path.abspath(self.filepath))
+        except (ValueError, OSError) as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        self.report({'INFO'}, "Exported " + ", ".join(paths))
+        return {'FINISHED'}
+
+
+class FRAMEFIELD_OT_export(bpy.types.Operator, _Export):
     """Export the active object's frame field: the field (.npz), frames as text and singular curves (.obj)"""
     bl_idname = "framefield.export"
     bl_label = "Export Frame Field"
@@ -274,23 +303,14 @@ class FRAMEFIELD_OT_export(bpy.types.Operator, ExportHelper):
     def poll(cls, context):
         return _poll_result(cls, context)
 
-    def invoke(self, context, event):
-        obj = source_object(context)
-        if not self.filepath and obj is not None:
-            self.filepath = bpy.path.clean_name(obj.name) + "_field.npz"
-        return ExportHelper.invoke(self, context, event)
+    def default_name(self, source):
+        return bpy.path.clean_name(source.name) + "_field.npz"
 
-    def execute(self, context):
-        try:
-            paths = export_results(source_object(context), bpy.path.abspath(self.filepath))
-        except (ValueError, OSError) as exc:
-            self.report({'ERROR'}, str(exc))
-            return {'CANCELLED'}
-        self.report({'INFO'}, "Exported " + ", ".join(paths))
-        return {'FINISHED'}
+    def write(self, source, path):
+        return export_results(source, path)
 
 
-class FRAMEFIELD_OT_export_hex_mesh(bpy.types.Operator, ExportHelper):
+class FRAMEFIELD_OT_export_hex_mesh(bpy.types.Operator, _Export):
     """Export the active object's hex mesh (.vtk, .vtu or Medit .mesh, through meshio) with the per-hex minimum scaled Jacobian"""
     bl_idname = "framefield.export_hex_mesh"
     bl_label = "Export Hex Mesh"
@@ -314,20 +334,11 @@ class FRAMEFIELD_OT_export_hex_mesh(bpy.types.Operator, ExportHelper):
         self.filename_ext = self.file_format
         return ExportHelper.check(self, context)
 
-    def invoke(self, context, event):
-        obj = source_object(context)
-        if not self.filepath and obj is not None:
-            self.filepath = bpy.path.clean_name(obj.name) + "_hex" + self.file_format
-        return ExportHelper.invoke(self, context, event)
+    def default_name(self, source):
+        return bpy.path.clean_name(source.name) + "_hex" + self.file_format
 
-    def execute(self, context):
-        try:
-            path = export_hex_mesh(source_object(context), bpy.path.abspath(self.filepath))
-        except (ValueError, OSError) as exc:
-            self.report({'ERROR'}, str(exc))
-            return {'CANCELLED'}
-        self.report({'INFO'}, f"Exported {path}")
-        return {'FINISHED'}
+    def write(self, source, path):
+        return [export_hex_mesh(source, path)]
 
 
 class FRAMEFIELD_OT_make_solid(bpy.types.Operator):
@@ -342,7 +353,7 @@ class FRAMEFIELD_OT_make_solid(bpy.types.Operator):
 
     def execute(self, context):
         source = source_object(context)
-        settings = self._settings(context)
+        settings = scene_settings(context)
         depsgraph = context.evaluated_depsgraph_get()
         mesh = bpy.data.meshes.new_from_object(source.evaluated_get(depsgraph))
         solid = bpy.data.objects.new(f"{source.name} Solid", mesh)
@@ -367,7 +378,3 @@ class FRAMEFIELD_OT_make_solid(bpy.types.Operator):
         context.view_layer.objects.active = solid
         self.report({'INFO'}, f"Added '{solid.name}' ({len(solid.data.polygons)} faces); '{source.name}' is unchanged")
         return {'FINISHED'}
-
-    def _settings(self, context):
-        apply_preference_defaults(context, context.scene)
-        return Settings.from_properties(context.scene.framefield)

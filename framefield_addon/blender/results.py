@@ -16,11 +16,16 @@ custom property. The objects keep the world-space positions the solver used: the
 inverse is the source's world matrix at compute time, so moving the source moves them.
 """
 
+import warnings
+
 import bpy
 import numpy as np
 
 from . import glyph_nodes
+from .attributes import default_density, density_ranks, direction_colors, local_spacing, log_ramp, ramp
 from ..solver_lib.core.rotations import quaternions_from_rotations
+from ..solver_lib.core.validation import MeshWarning
+from ..solver_lib.mesh.tetmesh import TetMesh
 from ..solver_lib.analysis.singularities import polyline_length, smooth_polyline
 
 CURVE_TYPES = glyph_nodes.CURVE_TYPES
@@ -30,8 +35,6 @@ CURVE_EXPLANATIONS = {
     "valence5": "5 hexahedra around the edge: the frame turns -90 deg around it",
     "irregular": "any other turn (e.g. 180 deg) or junction pieces: not a hex-mesh edge",
 }
-DENSITY_SEED = 12345
-DEFAULT_GLYPH_COUNT = 1500
 PACKED = "framefield_field"
 
 
@@ -137,63 +140,6 @@ def display_settings(obj):
 
 
 # -- building ---------------------------------------------------------------------------------
-def density_ranks(n, seed=DENSITY_SEED):
-    """(n,) floats (k + 0.5)/n in a fixed random order: Density d shows the points with rank < d."""
-    order = np.random.default_rng(seed).permutation(n)
-    ranks = np.empty(n, dtype=np.float64)
-    ranks[order] = (np.arange(n) + 0.5) / max(n, 1)
-    return ranks
-
-
-def tet_edges(tets):
-    """Unique undirected edges (e,2) of tets (m,4)."""
-    tets = np.asarray(tets, dtype=np.int64)
-    pairs = np.concatenate([tets[:, [i, j]] for i, j in ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))])
-    return np.unique(np.sort(pairs, axis=1), axis=0)
-
-
-def local_spacing(vertices, edges):
-    """(n,) mean length of the tet edges at each vertex."""
-    lengths = np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1)
-    total = np.bincount(edges.ravel(), weights=np.repeat(lengths, 2), minlength=len(vertices))
-    count = np.bincount(edges.ravel(), minlength=len(vertices))
-    return np.where(count > 0, total / np.maximum(count, 1), lengths.mean() if len(lengths) else 1.0)
-
-
-def ramp(values):
-    """(n,) values in [0, 1] -> (n, 4) colours of a dark-blue / teal / yellow ramp."""
-    stops = np.array([[0.08, 0.05, 0.35], [0.1, 0.35, 0.6], [0.15, 0.6, 0.5], [0.55, 0.8, 0.25],
-                      [0.98, 0.9, 0.15]])
-    t = np.clip(np.asarray(values, dtype=np.float64), 0.0, 1.0) * (len(stops) - 1)
-    i = np.minimum(t.astype(int), len(stops) - 2)
-    w = (t - i)[:, None]
-    rgb = (1 - w) * stops[i] + w * stops[i + 1]
-    return np.hstack([rgb, np.ones((len(rgb), 1))])
-
-
-def log_ramp(values):
-    """Colours for non-negative values on a log scale spanning 4 decades below the maximum."""
-    values = np.asarray(values, dtype=np.float64)
-    top = float(values.max()) if len(values) and values.max() > 0 else 1.0
-    logs = np.log10(np.maximum(values, top * 1e-4) / top)
-    return ramp(1.0 + logs / 4.0)
-
-
-def direction_colors(rotations):
-    """(n,3,4) RGBA per frame axis: |world direction| as RGB; (n,3) index of the closest world axis."""
-    absolute = np.abs(np.asarray(rotations, dtype=np.float64))  # [:, world component, axis]
-    colors = np.concatenate([np.transpose(absolute, (0, 2, 1)), np.ones(absolute.shape[:1] + (3, 1))], axis=2)
-    return colors, absolute.argmax(axis=1)
-
-
-def default_density(vertices, slab_width, axis=2, target=DEFAULT_GLYPH_COUNT):
-    """Density showing about ``target`` glyphs in the centred slab of slab_width (1 if fewer)."""
-    along = vertices[:, axis]
-    plane = 0.5 * (along.min() + along.max())
-    in_slab = np.count_nonzero(np.abs(along - plane) <= 0.5 * slab_width)
-    return float(min(1.0, target / max(in_slab, 1)))
-
-
 def _parent_to(obj, source):
     obj.parent = source
     obj.matrix_parent_inverse = source.matrix_world.inverted()
@@ -304,16 +250,25 @@ def _tet_object(source, data, edges, show):
     return obj
 
 
+def _tet_mesh(data):
+    """The TetMesh of a save_npz dict (its MeshWarnings were reported when it was solved)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MeshWarning)
+        mesh = TetMesh.from_arrays(data["vertices"], data["tets"])
+    if mesh.n_vertices != len(data["vertices"]):
+        raise ValueError(f"{len(data['vertices']) - mesh.n_vertices} result vertices are in no tet")
+    return mesh
+
+
 def build_results(context, source, data, show_tet_mesh=False, display=None):
     """Replace the result of ``source`` by one built from a save_npz dict. -> collection.
 
     display: optional display inputs by name (see glyph_nodes.INPUTS) applied over the
-    defaults; by default a centred Z slab with Density giving about DEFAULT_GLYPH_COUNT glyphs.
+    defaults; by default a centred Z slab with Density giving about attributes.DEFAULT_GLYPH_COUNT glyphs.
     """
+    mesh = _tet_mesh(data)  # a bad result is refused before the earlier one is removed
     clear_results(source)
-    vertices = np.asarray(data["vertices"], dtype=np.float64)
-    edges = tet_edges(data["tets"])
-    tet_edge = float(np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1).mean())
+    edges, tet_edge = mesh.edges, mesh.mean_edge_length
     coll = bpy.data.collections.new(f"FrameField {source.name}")
     coll["framefield_source"] = source
     context.scene.collection.children.link(coll)

@@ -133,8 +133,8 @@ class WorkerJob:
 
     vertices (n,3) float, triangles (m,3) int: surface in world space.
     options: dict with any of variety, method, seed, tet_size, max_iterations, refine (the
-    others from DEFAULT_OPTIONS) and max_tets (the tet budget; default: the solver's). An
-    unknown variety or method raises ValueError here, before any process starts.
+    others from DEFAULT_OPTIONS) and max_tets (the tet budget; default: the solver's). The
+    worker checks the names (an unknown one fails the job with the solver's message).
     tet_mesh: optional (vertices (n,3), tets (m,4)) of an earlier result to solve on instead of
     tetrahedralizing the surface.
     ``warnings`` collects the worker's MeshWarning texts, ``clock`` times the stages.
@@ -144,9 +144,6 @@ class WorkerJob:
         self.vertices = np.asarray(vertices, dtype=np.float64)
         self.triangles = np.asarray(triangles, dtype=np.int32)
         self.options = dict(DEFAULT_OPTIONS, **options)
-        for key, names in (("variety", solver_options.VARIETIES), ("method", solver_options.FIELD_METHODS)):
-            if self.options[key] not in names:
-                raise ValueError(f"unknown {key} {self.options[key]!r}; expected one of {', '.join(names)}")
         self.tet_mesh = tet_mesh
         self.warnings = []
         self.done = None  # the worker's final {"done": ...} line

@@ -45,7 +45,7 @@ def test_scene_settings_start_at_the_defaults(blender):
     assert dataclasses.asdict(Settings.from_properties(props)) == pytest.approx(DEFAULTS)
 
 
-def test_worker_command_line_uses_defaults_and_rejects_unknown_names(tmp_path):
+def test_worker_command_line_fills_in_the_defaults(tmp_path):
     surface = (np.eye(3), np.array([[0, 1, 2]]))
     job = WorkerJob(*surface, {"seed": 7})
     job.temp_dir = str(tmp_path)
@@ -55,6 +55,3 @@ def test_worker_command_line_uses_defaults_and_rejects_unknown_names(tmp_path):
     assert float(value["--tet-size"]) == options.DEFAULT_TET_SIZE and value["--seed"] == "7"
     assert int(value["--max-iterations"]) == options.DEFAULT_MAX_ITERATIONS
     assert ("--no-refine" in arguments) == (not options.DEFAULT_REFINE)
-    for key in ("variety", "method"):
-        with pytest.raises(ValueError, match=f"unknown {key}"):
-            WorkerJob(*surface, {key: "cubic"})
