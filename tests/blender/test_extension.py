@@ -135,7 +135,7 @@ def test_zip_installs_enables_and_runs(built_zip, tmp_path):
         assert (installed / "solver_lib").is_dir() and not (installed / "solver_lib").is_symlink()
         assert "bl_ext.ff_test_repo.framefield" in bpy.context.preferences.addons
         module = sys.modules["bl_ext.ff_test_repo.framefield"]
-        assert module.job.solver_parent_directory() == str(installed)  # its own solver copy
+        assert module.worker.job.solver_parent_directory() == str(installed)  # its own solver copy
 
         bpy.ops.mesh.primitive_cube_add()
         # Scene settings the user has not set come from the add-on preferences.
