@@ -11,8 +11,11 @@ leaves them in the file (they need no add-on code to display or render).
 import bpy
 from bpy.app.handlers import persistent
 
-from .operators import (FRAMEFIELD_OT_clear, FRAMEFIELD_OT_compute, FRAMEFIELD_OT_export, FRAMEFIELD_OT_export_hex_mesh, FRAMEFIELD_OT_hex_mesh, FRAMEFIELD_OT_make_solid)
-from .properties import (FrameFieldObjectLink, FrameFieldPreferences, FrameFieldSettings, apply_preference_defaults)
+from .operators import (
+    FRAMEFIELD_OT_clear, FRAMEFIELD_OT_compute, FRAMEFIELD_OT_export, FRAMEFIELD_OT_export_hex_mesh,
+    FRAMEFIELD_OT_hex_mesh, FRAMEFIELD_OT_make_solid)
+from .properties import (
+    FrameFieldObjectLink, FrameFieldPreferences, FrameFieldSettings, apply_preference_defaults)
 from .ui import MENUS, PANELS
 
 classes = (

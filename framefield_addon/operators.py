@@ -6,7 +6,10 @@ import bpy
 from bpy_extras.io_utils import ExportHelper
 
 from .blender import hexmesh_results, results
-from .compute import (CONFIRM_TETS, ComputeCancelled, InputError, Settings, WorkerError, compute_field, default_hex_size, estimate_tets, finish_hex_job, finish_job, format_summary, hex_mesh_field, start_hex_job, start_job, summary)
+from .compute import (
+    CONFIRM_TETS, ComputeCancelled, InputError, Settings, WorkerError, compute_field,
+    default_hex_size, estimate_tets, finish_hex_job, finish_job, format_summary, hex_mesh_field,
+    start_hex_job, start_job, summary)
 from .blender.export import export_hex_mesh, export_results
 from .properties import HEX_SIZE_DESCRIPTION, apply_preference_defaults
 from .solver_lib import options

@@ -4,7 +4,9 @@ import bpy
 
 from .blender import glyph_nodes, hexmesh_results, results
 from .compute import default_hex_size
-from .operators import (FRAMEFIELD_OT_clear, FRAMEFIELD_OT_compute, FRAMEFIELD_OT_export, FRAMEFIELD_OT_export_hex_mesh, FRAMEFIELD_OT_hex_mesh, FRAMEFIELD_OT_make_solid, source_object)
+from .operators import (
+    FRAMEFIELD_OT_clear, FRAMEFIELD_OT_compute, FRAMEFIELD_OT_export, FRAMEFIELD_OT_export_hex_mesh,
+    FRAMEFIELD_OT_hex_mesh, FRAMEFIELD_OT_make_solid, source_object)
 from .properties import SOLVER_SETTINGS
 
 

@@ -30,8 +30,9 @@ MODIFIER_NAME = "FrameField"
 SLICE_AXES = ("X", "Y", "Z")
 COLOR_MODES = ("Direction", "Anisotropy", "Energy Density")
 CURVE_TYPES = ("valence3", "valence5", "irregular")
-CURVE_INPUTS = {"valence3": "Valence 3 Curves", "valence5": "Valence 5 Curves",
-                "irregular": "Irregular Curves"}
+CURVE_LABELS = {"valence3": "Valence 3", "valence5": "Valence 5", "irregular": "Irregular"}
+#: curve type -> name of the group input taking its curve object
+CURVE_INPUTS = {kind: f"{label} Curves" for kind, label in CURVE_LABELS.items()}
 CURVE_RADIUS_FACTOR = {"valence3": 1.0, "valence5": 1.0, "irregular": 0.5}
 
 # name -> (socket type, default, min, max, description). Menus: default is the item index.
@@ -178,9 +179,9 @@ def _slab_selection(b, gin):
     along = b.add("ShaderNodeVectorMath", label="Position along axis", frame=f, operation='DOT_PRODUCT')
     b.link(position.outputs["Position"], along.inputs[0])
     b.link(axis.outputs["Output"], along.inputs[1])
-    offset = _math(b, 'SUBTRACT', f, along.outputs["Value"], plane.outputs["Result"])
+    offset = _math(b, 'SUBTRACT', f, along.outputs["Value"], plane.outputs["Result"], label="Offset from plane")
     distance = _math(b, 'ABSOLUTE', f, offset.outputs["Value"], label="Distance to plane")
-    half = _math(b, 'MULTIPLY', f, gin.outputs["Slice Thickness"], gin.outputs["Tet Edge"])
+    half = _math(b, 'MULTIPLY', f, gin.outputs["Slice Thickness"], gin.outputs["Tet Edge"], label="Thickness")
     half = _math(b, 'MULTIPLY', f, half.outputs["Value"], 0.5, label="Half thickness")
     inside = b.add("FunctionNodeCompare", label="Inside slab", frame=f, data_type='FLOAT',
                    operation='LESS_EQUAL')
@@ -257,7 +258,8 @@ def _glyphs(b, gin, in_slice):
                         data_type='INT', operation='EQUAL')
         b.link(glyph_axis.outputs["Attribute"], closest.inputs[2])
         closest.inputs[3].default_value = k
-        both = _bool(b, 'AND', closest.outputs["Result"], is_direction.outputs["Result"], f)
+        both = _bool(b, 'AND', closest.outputs["Result"], is_direction.outputs["Result"], f,
+                     label=f"{'XYZ'[k]} bars by direction")
         setmat = b.add("GeometryNodeSetMaterial", label=f"Axis {'XYZ'[k]} colour", frame=f)
         b.link(geometry.outputs["Geometry"], setmat.inputs["Geometry"])
         b.link(both.outputs["Boolean"], setmat.inputs["Selection"])
@@ -283,7 +285,7 @@ def _curves(b, gin, in_slice):
         info = b.add("GeometryNodeObjectInfo", label=CURVE_INPUTS[kind], frame=f,
                      transform_space='RELATIVE')
         b.link(gin.outputs[CURVE_INPUTS[kind]], info.inputs["Object"])
-        length = b.add("GeometryNodeSplineLength", frame=f)
+        length = b.add("GeometryNodeSplineLength", label="Curve length", frame=f)
         short = b.add("FunctionNodeCompare", label="Shorter than min", frame=f, data_type='FLOAT',
                       operation='LESS_THAN')
         b.link(length.outputs["Length"], short.inputs[0])
@@ -294,7 +296,8 @@ def _curves(b, gin, in_slice):
         cut = b.add("GeometryNodeDeleteGeometry", label="Clip to slab", frame=f, domain='POINT')
         b.link(drop.outputs["Geometry"], cut.inputs["Geometry"])
         b.link(clip.outputs["Boolean"], cut.inputs["Selection"])
-        tube_radius = _math(b, 'MULTIPLY', f, radius.outputs["Value"], CURVE_RADIUS_FACTOR[kind])
+        tube_radius = _math(b, 'MULTIPLY', f, radius.outputs["Value"], CURVE_RADIUS_FACTOR[kind],
+                            label=f"{CURVE_LABELS[kind]} radius")
         profile = b.add("GeometryNodeCurvePrimitiveCircle", label="Tube profile", frame=f)
         profile.inputs["Resolution"].default_value = 10
         b.link(tube_radius.outputs["Value"], profile.inputs["Radius"])

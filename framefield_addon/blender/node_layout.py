@@ -20,6 +20,8 @@ ROW_GAP = 24.0
 #: space between the bands of two frames: their margins plus the frame label
 BAND_GAP = 110.0
 FRAME_MARGIN = 30.0
+#: passes that move each node level with its neighbours
+LEVEL_PASSES = 1
 
 
 def node_size(node):
@@ -138,19 +140,21 @@ def arrange(tree):
         members.setdefault(key, []).append(i)
     bands = [key for key in members if key != "free"]
 
-    # First pass: each column stacked in creation order. Second pass: each node level with the
-    # mean of its inputs (a source: of its consumers), as placed so far or else in the first pass.
-    first = _place(bands, members, depth, sizes, lambda i, top, placed: top, 0.0)
+    # First pass: each column stacked in creation order. Later passes: each node level with the
+    # mean of its inputs (a source: of its consumers), as placed so far or else in the pass before.
+    y = _place(bands, members, depth, sizes, lambda i, top, placed: top, 0.0)
+    for _ in range(LEVEL_PASSES):
+        before = y
 
-    def level(i, top, placed):
-        # Unframed nodes (the group input) are placed last: they do not pull.
-        neighbours = [j for j in preds[i] if j in first] or [j for j in succs[i] if j in first]
-        if not neighbours:
-            return top
-        centres = [placed.get(j, first.get(j, top)) - 0.5 * sizes[j][1] for j in neighbours]
-        return float(np.mean(centres)) + 0.5 * sizes[i][1]
+        def level(i, top, placed):
+            # Unframed nodes (the group input) are placed last: they do not pull.
+            neighbours = [j for j in preds[i] if j in before] or [j for j in succs[i] if j in before]
+            if not neighbours:
+                return top
+            centres = [placed.get(j, before[j]) - 0.5 * sizes[j][1] for j in neighbours]
+            return float(np.mean(centres)) + 0.5 * sizes[i][1]
 
-    y = _place(bands, members, depth, sizes, level, 0.0)
+        y = _place(bands, members, depth, sizes, level, 0.0)
     # Unframed nodes in columns of their own (group input, output): centred on the bands.
     middle = 0.5 * min((y[i] - sizes[i][1] for i in y), default=0.0)
     by_column = {}

@@ -29,7 +29,7 @@ from ..solver_lib.mesh.tetmesh import TetMesh
 from ..solver_lib.analysis.singularities import polyline_length, smooth_polyline
 
 CURVE_TYPES = glyph_nodes.CURVE_TYPES
-CURVE_LABELS = {"valence3": "Valence 3", "valence5": "Valence 5", "irregular": "Irregular"}
+CURVE_LABELS = glyph_nodes.CURVE_LABELS
 CURVE_EXPLANATIONS = {
     "valence3": "3 hexahedra around the edge: the frame turns +90 deg around it",
     "valence5": "5 hexahedra around the edge: the frame turns -90 deg around it",
