@@ -2,6 +2,8 @@
 
 import bpy
 
+from . import node_layout
+
 #: stored in ``framefield_asset``; a material with another value is replaced by a new one
 ASSET_VERSION = 2
 
@@ -23,6 +25,6 @@ def material(name, color, attribute=None):
         if attribute and not any(n.type == 'ATTRIBUTE' for n in tree.nodes):
             node = tree.nodes.new("ShaderNodeAttribute")
             node.attribute_name, node.attribute_type = attribute, 'GEOMETRY'
-            node.location = (bsdf.location.x - 250, bsdf.location.y)
             tree.links.new(node.outputs["Color"], bsdf.inputs["Base Color"])
+            node_layout.arrange(tree)
     return mat

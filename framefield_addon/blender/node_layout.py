@@ -1,10 +1,11 @@
 """Node locations from the data flow: a column per dependency depth, a horizontal band per frame.
 
 :func:`arrange` places every node of a node tree so that links run left to right: the group
-input is alone in the first column, a node sits one column right of its deepest input, and a
-node without inputs (an attribute, a primitive) sits just left of its first consumer. Each frame
-gets its own horizontal band, so frames never overlap; inside a band a node is placed level with
-the nodes that feed it, pushed down only as far as needed to clear the node above it.
+input is alone in the first column and a node sits one column right of its deepest input;
+nodes that depend on nothing but the group input (attributes, primitives, products of settings)
+then move right to just before their nearest consumer. Each frame gets its own horizontal band,
+so frames never overlap; inside a band a node is placed level with the nodes that feed it,
+pushed down only as far as needed to clear the node above it.
 
 Blender computes node heights only when it draws them (``dimensions`` is zero in background
 mode), so :func:`node_size` estimates them from the visible sockets.
