@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Create (or update) the project's virtual environment in .venv with every pinned dependency.
+# Create (or update) the project's virtual environment in .venv with every pinned dependency and
+# solver_lib installed in editable mode from this checkout (so scripts import it without path edits).
 # Idempotent: re-running only installs what is missing.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -20,4 +21,9 @@ if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
   .venv/bin/python -m pip install --quiet --disable-pip-version-check --no-compile \
     -r requirements-dev.txt -c requirements-lock.txt
   echo "$want" > "$stamp"
+fi
+# Editable install of solver_lib (pyproject.toml), unless .venv already imports it from this checkout.
+# The build backend is pinned in pyproject.toml.
+if [ "$(cd / && "$root/.venv/bin/python" -c 'import solver_lib, os; print(os.path.dirname(os.path.dirname(os.path.realpath(solver_lib.__file__))))' 2>/dev/null)" != "$(realpath "$root")" ]; then
+  .venv/bin/python -m pip install --quiet --disable-pip-version-check --no-deps -e .
 fi
