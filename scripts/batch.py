@@ -14,15 +14,24 @@ Options: --variety, --method, --seed, --tet-size (edge length / bbox diagonal),
 --slice-axis, --render-engine WORKBENCH|CYCLES, --resolution W H.
 Output paths are checked before any work and written atomically. Prints a short summary; on
 error prints one line and exits with a non-zero code.
+
+The add-on it drives is the enabled FrameField extension (``bl_ext.<repository>.framefield``) if
+Blender has one, else the ``framefield_addon`` package of a checkout on the import path:
+    PYTHONPATH=<project root> .venv/bin/python scripts/batch.py ...
+    PYTHONPATH=<project root> blender -b --python-use-system-env file.blend -P scripts/batch.py -- ...
+(Blender ignores PYTHONPATH without --python-use-system-env.)
 """
 
 import argparse
+import functools
+import importlib
 import math
 import os
 import sys
 import time
 
-REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+#: the extension id of blender_manifest.toml: enabled extensions are ``bl_ext.<repository>.<id>``
+EXTENSION_ID = "framefield"
 
 
 def _positive_float(text):
@@ -60,8 +69,30 @@ def _seed(text):
     return value
 
 
+@functools.cache  # one add-on per run, even after factory settings disable the extension
+def import_addon():
+    """The add-on package: the enabled FrameField extension, else ``framefield_addon``."""
+    import bpy
+
+    for name in bpy.context.preferences.addons.keys():
+        if name.startswith("bl_ext.") and name.rsplit(".", 1)[-1] == EXTENSION_ID:
+            return importlib.import_module(name)
+    try:
+        return importlib.import_module("framefield_addon")
+    except ModuleNotFoundError as exc:
+        if exc.name != "framefield_addon":
+            raise
+        raise ValueError("the FrameField add-on is not importable: enable the FrameField extension, or put the "
+                         "project root on PYTHONPATH (in Blender also pass --python-use-system-env)") from None
+
+
+def addon_module(name):
+    """The add-on's submodule ``name`` (e.g. "compute", "solver_lib.core.atomic_files")."""
+    return importlib.import_module(f"{import_addon().__name__}.{name}")
+
+
 def parse_args(argv):
-    from framefield_addon.compute import METHODS, VARIETIES
+    compute = addon_module("compute")
 
     parser = argparse.ArgumentParser(prog="batch.py", description="FrameField batch computation")
     parser.add_argument("--input", help="mesh (.obj/.stl/.ply) or .blend to load")
@@ -70,8 +101,8 @@ def parse_args(argv):
                         help="built-in model used without --input: a triangular prism (one valence-3 "
                              "curve), a triangular and a pentagonal prism (valence 3 and 5), or "
                              "Blender's Suzanne (an open surface, filled by the solver)")
-    parser.add_argument("--variety", default="octahedral", choices=VARIETIES)
-    parser.add_argument("--method", default="mmbo+rtr", choices=METHODS)
+    parser.add_argument("--variety", default="octahedral", choices=compute.VARIETIES)
+    parser.add_argument("--method", default="mmbo+rtr", choices=compute.METHODS)
     parser.add_argument("--seed", type=_seed, default=0)
     parser.add_argument("--tet-size", type=_positive_float, default=0.05, help="edge length relative to bbox diagonal")
     parser.add_argument("--max-iterations", type=_count, default=200)
@@ -156,7 +187,7 @@ def render_preview(bpy, obj, path, engine, resolution):
     import numpy as np
     from mathutils import Vector
 
-    from framefield_addon.solver_lib.core.atomic_files import atomic_path
+    atomic_path = addon_module("solver_lib.core.atomic_files").atomic_path
 
     scene = bpy.context.scene
     depsgraph = bpy.context.evaluated_depsgraph_get()
@@ -249,14 +280,12 @@ def render_preview(bpy, obj, path, engine, resolution):
 
 
 def run(argv):
-    if REPO_ROOT not in sys.path:
-        sys.path.insert(0, REPO_ROOT)
     import bpy
 
-    import framefield_addon
-    from framefield_addon import compute
-    from framefield_addon.blender import demo, results
-    from framefield_addon.solver_lib.core.atomic_files import atomic_path, check_output_path
+    addon = import_addon()
+    compute, demo, results = (addon_module(name) for name in ("compute", "blender.demo", "blender.results"))
+    files = addon_module("solver_lib.core.atomic_files")
+    atomic_path, check_output_path = files.atomic_path, files.check_output_path
 
     args = parse_args(argv)
     if args.output:
@@ -271,7 +300,7 @@ def run(argv):
         # No file given (bpy module, or blender -b without a .blend): start from an empty scene.
         bpy.ops.wm.read_factory_settings(use_empty=True)
     if not hasattr(bpy.types.Scene, "framefield"):
-        framefield_addon.register()
+        addon.register()
 
     if not args.input and not args.object and not bpy.data.filepath:
         if args.model == "suzanne":

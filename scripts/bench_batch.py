@@ -1,6 +1,6 @@
 """Speed-up of ``python -m solver_lib batch`` over serial ``solve`` runs, on the twelve ARFF spheres.
 
-    python scripts/bench_batch.py [--data DIR] [--workers 2] [-- SOLVE OPTIONS...]
+    python scripts/bench_batch.py [--mesh PATH ...] [--data DIR] [--workers 2] [-- SOLVE OPTIONS...]
 
 Runs ``solve`` once per mesh, one after another (each a fresh process, as a user's shell loop
 would), then one ``batch`` over the same meshes on a local cluster of ``--workers`` processes.
@@ -10,7 +10,6 @@ every batch npz is byte-identical to its serial one. Solve options after ``--`` 
 (default: the solver's defaults).
 """
 
-import argparse
 import csv
 import os
 import subprocess
@@ -19,14 +18,12 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_DATA = ROOT.parent / "shared" / "data" / "arff" / "spheres"  # ../shared from the project root
+import _common
 
 
 def _run(cmd):
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     seconds = time.perf_counter() - t0
     if proc.returncode != 0:
         raise SystemExit(f"failed ({proc.returncode}): {' '.join(cmd)}\n{proc.stderr}")
@@ -37,13 +34,11 @@ def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     solve_options = argv[argv.index("--") + 1:] if "--" in argv else []
     argv = argv[:argv.index("--")] if "--" in argv else argv
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, default=DEFAULT_DATA, help="folder of .mesh files")
+    parser = _common.parser(__file__, __doc__)
+    _common.add_mesh(parser, default="spheres", many=True)
     parser.add_argument("--workers", type=int, default=2)
-    args = parser.parse_args(argv)
-    meshes = sorted(args.data.glob("*.mesh"), key=lambda p: p.stat().st_size)
-    if not meshes:
-        raise SystemExit(f"no .mesh files in {args.data}")
+    args = _common.parse_args(parser, argv)
+    meshes = args.mesh
     python = sys.executable
     with tempfile.TemporaryDirectory(prefix="bench-batch-") as tmp:
         tmp = Path(tmp)

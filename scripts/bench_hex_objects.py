@@ -1,19 +1,17 @@
 """Time building the Blender hex objects (hexmesh_results.build_hex_objects) for growing hex counts.
 
 Uses structured n^3 grids of unit hexes on a cube with a synthetic field result (no solver run),
-so only the Blender side is timed. Prints hexes, seconds and the log-log slope.
+so only the Blender side is timed. Prints hexes, seconds and the log-log slope. The add-on is
+taken from the import path, as scripts/batch.py does:
 
-    .venv/bin/python scripts/bench_hex_objects.py [--sizes 10 20 30]
+    PYTHONPATH=. .venv/bin/python scripts/bench_hex_objects.py [--sizes 10 20 30]
 """
 
-import argparse
-import os
-import sys
 import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import _common
 
 
 def grid_hexes(n):
@@ -28,9 +26,9 @@ def grid_hexes(n):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = _common.parser(__file__, __doc__)
     parser.add_argument("--sizes", type=int, nargs="+", default=[10, 20, 30])
-    args = parser.parse_args()
+    args = _common.parse_args(parser)
     import bpy
 
     import framefield_addon

@@ -1,7 +1,7 @@
 """Throughput of the projection methods (frames per second) on this machine, and Ray's failure rate.
 
 Prints, for octahedral and odeco: fast (batched numpy), Ray et al. 2016 (batched) and the per-frame
-cvxpy SDP throughput measured in the same run, and the ratio fast / SDP. Bars (issue): fast
+cvxpy SDP throughput measured in the same run, and the ratio fast / SDP. Targets: fast
 octahedral >= 100 000 frames/s, fast odeco >= 20 000 frames/s, each >= 300x the SDP throughput.
 With --ray-count it also reports how often Ray's projection is farther than the exact one by more
 than 1e-6 (the exact one is the fast projection, which matches the certified SDP to 1e-9, see
@@ -11,16 +11,12 @@ scripts/check_projection_exactness.py).
     .venv/bin/python scripts/bench_projection.py --count 200000 --sdp-count 100 --ray-count 100000
 """
 
-import argparse
 import os
-import sys
 import time
 
 import numpy as np
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, ROOT)
-
+import _common
 from solver_lib.projection import api as projection
 
 DIM = {"octahedral": 9, "odeco": 15}
@@ -46,13 +42,13 @@ def ray_failures(variety, count, seed, threshold=1e-6):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = _common.parser(__file__, __doc__)
     parser.add_argument("--count", type=int, default=100000, help="frames for the fast / Ray timings")
     parser.add_argument("--sdp-count", type=int, default=40, help="SDP solves timed per variety")
     parser.add_argument("--ray-count", type=int, default=0, help="points for Ray's failure rate (0: skip)")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args(argv)
+    _common.add_seed(parser)
+    args = _common.parse_args(parser, argv)
     rng = np.random.default_rng(args.seed)
     print(f"machine: {os.cpu_count()} cores; load average {os.getloadavg()[0]:.2f} (timings are best of {args.repeats})")
     for variety, d in DIM.items():

@@ -5,12 +5,12 @@ printed). Each (size, variety, linear solver) runs in a subprocess of its own, s
 memory is that run's. Prints per run the stage seconds, mMBO iterations and seconds per iteration,
 the energy and peak memory; then the fitted log-log slopes of time against vertices (whole solve and
 per mMBO iteration), and, where the exact diffusion solver (``linear_solver="direct"``: sparse LU
-of the interior block per time step) was also run, its energy and time. Writes a PNG plot.
+of the interior block per time step) was also run, its energy and time. Writes scaling.png and
+the rows as scaling.json into --out (``--out docs/figures`` refreshes the README's plot).
 
 Usage: python scripts/bench_scaling.py [--vertices 6000 30000 60000 120000]
-       [--varieties octahedral odeco] [--odeco-vertices N ...] [--reference-max 8000]
-       [--out docs/figures/scaling.png] [--json rows.json]
-       python scripts/bench_scaling.py --plot rows.json [more.json ...] [--out PNG]
+       [--varieties octahedral odeco] [--odeco-vertices N ...] [--reference-max 8000] [--out DIR]
+       python scripts/bench_scaling.py --plot rows.json [more.json ...] [--out DIR]
 """
 
 import argparse
@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+import _common
+from solver_lib import options
 
 
 def worker(divisions, variety, linear_solver):
@@ -96,25 +96,25 @@ def plot(rows, path):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = _common.parser(__file__, __doc__)
     ap.add_argument("--vertices", type=int, nargs="+", default=[6000, 30000, 60000, 120000])
-    ap.add_argument("--varieties", nargs="+", default=["octahedral", "odeco"], choices=["octahedral", "odeco"])
+    ap.add_argument("--varieties", nargs="+", default=list(options.VARIETIES), choices=options.VARIETIES)
     ap.add_argument("--odeco-vertices", type=int, nargs="+", default=None,
                     help="sizes for odeco (default: --vertices)")
     ap.add_argument("--reference-max", type=int, default=8000,
                     help="also run the exact (direct) diffusion solver up to this many vertices")
-    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "figures" / "scaling.png")
-    ap.add_argument("--json", type=Path, default=None, help="also write the rows here")
+    _common.add_out(ap, __file__)
     ap.add_argument("--plot", type=Path, nargs="+", default=None, metavar="JSON",
                     help="only plot the rows of earlier --json files (one plot for all)")
     ap.add_argument("--worker", nargs=3, metavar=("DIVISIONS", "VARIETY", "SOLVER"), help=argparse.SUPPRESS)
-    args = ap.parse_args(argv)
+    args = _common.parse_args(ap, argv)
+    png = args.out / "scaling.png"
     if args.worker:
         worker(int(args.worker[0]), args.worker[1], args.worker[2])
         return
     if args.plot:
-        plot([row for path in args.plot for row in json.loads(path.read_text())], args.out)
-        print(f"wrote {args.out}")
+        plot([row for path in args.plot for row in json.loads(path.read_text())], png)
+        print(f"wrote {png}")
         return
     from solver_lib.mesh.generation import ball_divisions_for
 
@@ -150,10 +150,9 @@ def main(argv=None):
             print(f"  {ref['vertices']} vertices: energy iterative {it['energy']:.9g} vs direct {ref['energy']:.9g} "
                   f"({100 * (it['energy'] / ref['energy'] - 1):+.3f} %), time {it['seconds']:.1f} s vs {ref['seconds']:.1f} s, "
                   f"per mMBO iteration {it['mmbo_seconds_per_iteration']:.3f} s vs {ref['mmbo_seconds_per_iteration']:.3f} s")
-    plot(rows, args.out)
-    print(f"wrote {args.out}")
-    if args.json is not None:
-        args.json.write_text(json.dumps(rows, indent=1))
+    plot(rows, png)
+    (args.out / "scaling.json").write_text(json.dumps(rows, indent=1))
+    print(f"wrote {png} and {args.out / 'scaling.json'}")
 
 
 if __name__ == "__main__":

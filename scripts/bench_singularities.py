@@ -1,6 +1,6 @@
 """Time singular-structure extraction (and streamline tracing) on a tet mesh with a smooth-ish field.
 
-Usage: .venv/bin/python scripts/bench_singularities.py [MESH] [--seed S] [--turns T]
+Usage: .venv/bin/python scripts/bench_singularities.py [--mesh PATH] [--seed S] [--turns T]
 
 The field is ``R(x) = exp(w(x)) Rz(sum_k s_k theta_k(x) / 4)``: ``w`` is a smooth function of
 position (a few sines with random phases, about ``--turns`` radians of turning across the mesh) and
@@ -8,43 +8,14 @@ position (a few sines with random phases, about ``--turns`` radians of turning a
 s_k = +-1, so the field has that many valence-3/5 singular curves (plus whatever the discretisation adds).
 """
 
-import argparse
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
+import _common
 from solver_lib.analysis import singularities, streamlines
 from solver_lib.core.rotations import exp_so3, rotation_about_z
-
-DEFAULT_MESH = str(Path(__file__).resolve().parents[2] / "shared" / "data" / "arff" / "53754_hilbert.mesh")  # ../shared from the project root
-
-
-def read_medit(path):
-    """Tiny ASCII Medit reader (Vertices and Tetrahedra sections, 1-based) used if mesh_io is absent."""
-    tokens = Path(path).read_text().split()
-    lower = [t.lower() for t in tokens]
-
-    def block(name, width):
-        i = lower.index(name)
-        count = int(tokens[i + 1])
-        vals = np.array(tokens[i + 2:i + 2 + count * width], dtype=np.float64)
-        return vals.reshape(count, width)
-
-    vertices = block("vertices", 4)[:, :3]
-    tets = block("tetrahedra", 5)[:, :4].astype(np.int64) - 1
-    return vertices, tets
-
-
-def load(path):
-    try:
-        from solver_lib.mesh.io import read_medit as io_read_medit
-    except ImportError:
-        return read_medit(path)
-    return io_read_medit(path)
+from solver_lib.mesh.io import read_medit
 
 
 def smooth_field(vertices, turns, lines, seed):
@@ -63,16 +34,16 @@ def smooth_field(vertices, turns, lines, seed):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("mesh", nargs="?", default=DEFAULT_MESH)
-    parser.add_argument("--seed", type=int, default=0)
+    parser = _common.parser(__file__, __doc__)
+    _common.add_mesh(parser, default="hilbert")
+    _common.add_seed(parser)
     parser.add_argument("--turns", type=float, default=3.0)
     parser.add_argument("--lines", type=int, default=6)
     parser.add_argument("--repeat", type=int, default=3)
-    args = parser.parse_args(argv)
+    args = _common.parse_args(parser, argv)
 
     t0 = time.perf_counter()
-    vertices, tets = load(args.mesh)
+    vertices, tets = read_medit(args.mesh)
     t_load = time.perf_counter() - t0
     # Make tets positively oriented (the solver expects it; extraction does not depend on it).
     p = vertices[tets]

@@ -10,17 +10,13 @@ Usage: python scripts/bench_solver.py [--mesh PATH] [--variety octahedral|odeco|
 (``--mbo-tol`` / ``--mbo-iterations`` default to the pipeline's own choices.)
 """
 
-import argparse
 import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from solver_lib import pipeline
+import _common
+from solver_lib import options, pipeline
 from solver_lib.mesh.io import load_mesh
-
-DEFAULT_MESH = str(Path(__file__).resolve().parents[2] / "shared" / "data" / "arff" / "53754_hilbert.mesh")  # ../shared from the project root
 
 
 def stage_report(history):
@@ -61,17 +57,17 @@ def bench(path, variety, method, seed, mbo_tol, mbo_iterations, singularities, q
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--mesh", default=DEFAULT_MESH)
-    ap.add_argument("--variety", default="both", choices=["octahedral", "odeco", "both"])
-    ap.add_argument("--method", default="mmbo+rtr", choices=list(pipeline.METHODS))
-    ap.add_argument("--seed", type=int, default=0)
+    ap = _common.parser(__file__, __doc__)
+    _common.add_mesh(ap, default="hilbert")
+    _common.add_variety(ap, both=True)
+    _common.add_method(ap)
+    _common.add_seed(ap)
     ap.add_argument("--mbo-tol", type=float, default=None)
     ap.add_argument("--mbo-iterations", type=int, default=None)
     ap.add_argument("--no-singularities", action="store_true")
     ap.add_argument("--quiet", action="store_true")
-    args = ap.parse_args(argv)
-    varieties = ["octahedral", "odeco"] if args.variety == "both" else [args.variety]
+    args = _common.parse_args(ap, argv)
+    varieties = list(options.VARIETIES) if args.variety == "both" else [args.variety]
     for variety in varieties:
         mesh, load_seconds, solve_seconds, result = bench(
             args.mesh, variety, args.method, args.seed, args.mbo_tol, args.mbo_iterations,

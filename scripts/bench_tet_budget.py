@@ -5,23 +5,24 @@ Each case runs ``mesh_io.tetrahedralize`` in a fresh Python process and prints t
 tet count, their ratio, the seconds, and the peak resident memory of the fTetWild child process
 (``getrusage(RUSAGE_CHILDREN)``), next to ``estimate_memory_bytes``.
 
-    python scripts/bench_tet_budget.py --sizes 0.05 0.03 0.02 [--gear /path/to/78322_gear.2.mesh]
+Shapes: ``ball`` (the bundled sphere_r0.17), ``cube`` and ``slab`` (generated boxes), plus the
+boundary surfaces of any ``--mesh`` (e.g. ``--mesh gear``, a CAD-like surface).
+
+    python scripts/bench_tet_budget.py --sizes 0.05 0.03 0.02 [--mesh gear]
 """
 
-import argparse
 import json
-import os
 import subprocess
 import sys
 
-ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
-BALL = os.path.join(ROOT, "tests", "data", "arff", "sphere_r0.17.mesh")
+import _common
+
+BALL = _common.PROJECT_ROOT / "tests" / "data" / "arff" / "sphere_r0.17.mesh"
 
 _CASE = r"""
 import json, resource, sys, time, warnings
 import numpy as np
-sys.path.insert(0, {root!r})
-from solver_lib import mesh_io
+from solver_lib.mesh import io as mesh_io
 from solver_lib.mesh.tetmesh import box_mesh
 name, size = {name!r}, {size!r}
 if name == "cube":
@@ -44,16 +45,16 @@ print(json.dumps({{"estimate": estimate, "tets": mesh.n_tets, "seconds": seconds
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = _common.parser(__file__, __doc__)
     parser.add_argument("--sizes", type=float, nargs="+", default=[0.05, 0.03, 0.02])
-    parser.add_argument("--shapes", nargs="+", default=["ball", "cube", "slab"])
-    parser.add_argument("--gear", help="path of 78322_gear.2.mesh (its boundary is a CAD-like surface)")
-    args = parser.parse_args()
-    shapes = [(s, BALL) for s in args.shapes] + ([("gear", args.gear)] if args.gear else [])
+    parser.add_argument("--shapes", nargs="+", default=["ball", "cube", "slab"], choices=["ball", "cube", "slab"])
+    _common.add_mesh(parser, many=True)
+    args = _common.parse_args(parser)
+    shapes = [(s, str(BALL)) for s in args.shapes] + [(p.stem, str(p)) for p in args.mesh or []]
     print(f"{'shape':<6}{'size':>7}{'estimate':>10}{'tets':>10}{'ratio':>7}{'seconds':>9}{'fTetWild MiB':>14}{'model MiB':>11}")
     for name, path in shapes:
         for size in args.sizes:
-            code = _CASE.format(root=ROOT, name=name, size=size, path=path)
+            code = _CASE.format(name=name, size=size, path=path)
             proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
             if proc.returncode:
                 print(f"{name:<6}{size:>7g}  failed: {proc.stderr.strip().splitlines()[-1]}", flush=True)

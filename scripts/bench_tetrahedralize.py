@@ -5,21 +5,16 @@ bounding-box diagonal) prints the seconds of ``mesh_io.tetrahedralize``, the tet
 volume error against the surface's divergence volume and a two-sided Hausdorff distance between the
 input surface and the result's boundary (both densely sampled), as fractions of the diagonal.
 
-    python scripts/bench_tetrahedralize.py ../shared/data/arff/78322_gear.2.mesh --tet-size 0.05 \
-        --epsilon 1e-3 2e-3 5e-3 1e-2
+    python scripts/bench_tetrahedralize.py --mesh gear --tet-size 0.05 --epsilon 1e-3 2e-3 5e-3 1e-2
 """
 
-import argparse
-import os
-import sys
 import time
 import warnings
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-
+import _common
 from solver_lib.mesh import io as mesh_io
 
 # barycentric sample points per triangle: corners, edge midpoints, centre and the inner points
@@ -80,23 +75,23 @@ def subdivide(vertices, triangles):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("meshes", nargs="+", help="tet meshes whose boundary surfaces are tetrahedralized")
+    parser = _common.parser(__file__, __doc__)
+    _common.add_mesh(parser, many=True, required=True)
     parser.add_argument("--tet-size", type=float, nargs="+", default=[0.05])
     parser.add_argument("--epsilon", type=float, nargs="+", default=[1e-3, 2e-3, 5e-3, 1e-2])
     parser.add_argument("--subdivide", type=int, default=0,
                         help="split each triangle into 4 this many times first (a denser tessellation)")
-    args = parser.parse_args()
+    args = _common.parse_args(parser)
     print(f"{'surface':<22}{'triangles':>10}{'tet size':>9}{'epsilon':>9}{'seconds':>9}{'tets':>9}"
           f"{'volume err':>11}{'hausdorff':>10}", flush=True)
-    for path in args.meshes:
+    for path in args.mesh:
         source = mesh_io.load_mesh(path)
         v, f = np.array(source.vertices), np.array(source.boundary_faces)
         for _ in range(args.subdivide):
             v, f = subdivide(v, f)
         diag = float(np.linalg.norm(v.max(0) - v.min(0)))
         volume = mesh_io.enclosed_volume(v, f)
-        name = os.path.basename(path)
+        name = path.name
         for size in args.tet_size:
             for eps in args.epsilon:
                 t0 = time.perf_counter()

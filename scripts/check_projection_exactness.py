@@ -2,34 +2,34 @@
 
 For each family of random targets (octahedral: Gaussian in R^9; odeco: Gaussian in R^15; odeco-positive:
 random positive quartics p(x) = sum_j (x^T A_j x)^2, unit norm in odeco coordinates) this solves the SDP
-for every point (slow: ~5 ms / ~50 ms per octahedral / odeco solve; progress on stderr), then reports
+for every point (slow; the seconds per solve are printed; progress on stderr), then reports
 
 * how many SDP solutions are certified exact (eigenvalue ratio lambda_2 / lambda_1 <= threshold),
 * how often the fast projection is farther from y than the exact SDP projection by more than --tol,
 * the largest such gap.
 
-SDP results are cached in --cache (npz per family/count/seed) so later runs (and fig05) reuse them.
+SDP results are cached in --cache (npz per family/count/seed; default out/cache/sdp) so later runs
+(and fig05_sdp_certificates.py) reuse them.
 
     .venv/bin/python scripts/check_projection_exactness.py --count 10000
     .venv/bin/python scripts/check_projection_exactness.py --count 200 --families octahedral
 """
 
-import argparse
 import os
 import sys
 import time
 
 import numpy as np
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, ROOT)
-
+import _common
 from solver_lib.varieties import octahedral as oc
 from solver_lib.projection import api as projection
 from solver_lib.projection import sdp as projection_sdp
 from solver_lib.core import spherical_harmonics as sh
 
 FAMILIES = ("octahedral", "odeco", "odeco-positive")
+#: default --cache of this script and fig05_sdp_certificates.py
+SDP_CACHE = _common.cache_dir("sdp")
 VARIETY = {"octahedral": "octahedral", "odeco": "odeco", "odeco-positive": "odeco"}
 
 
@@ -98,14 +98,13 @@ def check(family, count, seed, cache, tol):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = _common.parser(__file__, __doc__)
     parser.add_argument("--count", type=int, default=10000)
     parser.add_argument("--families", nargs="+", default=list(FAMILIES), choices=FAMILIES)
-    parser.add_argument("--seed", type=int, default=0)
+    _common.add_seed(parser)
     parser.add_argument("--tol", type=float, default=1e-9)
-    parser.add_argument("--cache", default=os.path.join(ROOT, "figures", "cache"),
-                        help="directory for cached SDP results ('' disables)")
-    args = parser.parse_args(argv)
+    parser.add_argument("--cache", default=str(SDP_CACHE), help="directory for cached SDP results ('' disables)")
+    args = _common.parse_args(parser, argv)
     bad = sum(check(f, args.count, args.seed, args.cache, args.tol) for f in args.families)
     return 1 if bad else 0
 

@@ -4,23 +4,15 @@ Both through ``pipeline.solve`` with the same geometric Laplacian, energy, bound
 seed; Ray runs L-BFGS to convergence (cap ``pipeline.RAY_MAX_ITERATIONS``). Prints a table
 (mesh, n, E_ray, E_mmbo+rtr, ratio, seconds).
 
-Usage: python scripts/compare_with_ray.py [--meshes NAME ...] [--quick] [--seed 0] [--data DIR]
+Usage: python scripts/compare_with_ray.py [--mesh NAME|PATH ...] [--quick] [--seed 0] [--data DIR]
 """
 
-import argparse
-import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
+import _common
 from solver_lib import pipeline
 from solver_lib.mesh.io import load_mesh
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "arff"  # ../shared from the project root
-SPHERES = {f"sphere_r{r / 100:.2f}": f"spheres/sphere_r{r / 100:.2f}.mesh" for r in range(17, 5, -1)}
-MESHES = {**SPHERES, "prism": "prism/prism.node", "gear": "78322_gear.2.mesh", "genus3": "genus3.mesh",
-          "hilbert": "53754_hilbert.mesh"}
 QUICK = ["sphere_r0.17", "sphere_r0.12", "gear"]
 
 
@@ -36,22 +28,22 @@ def compare(path, seed):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--meshes", nargs="+", choices=list(MESHES), default=None)
+    ap = _common.parser(__file__, __doc__)
+    _common.add_mesh(ap, default=list(_common.SHARED_MESHES), many=True)
     ap.add_argument("--quick", action="store_true", help=f"only {', '.join(QUICK)}")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--data", type=Path, default=DATA)
-    args = ap.parse_args(argv)
-    names = args.meshes or (QUICK if args.quick else list(MESHES))
+    _common.add_seed(ap)
+    args = _common.parse_args(ap, argv)
+    paths = [p for name in QUICK for p in _common.resolve_mesh(name, args.data)] if args.quick else args.mesh
     print(f"{'mesh':14s} {'n':>7s} {'E_ray':>14s} {'E_mmbo+rtr':>14s} {'ratio':>9s} {'t_ray s':>8s} {'t_ours s':>8s}")
     worse = 0
-    for name in names:
-        mesh, e, t = compare(args.data / MESHES[name], args.seed)
+    for path in paths:
+        name = _common.mesh_name(path)
+        mesh, e, t = compare(path, args.seed)
         flag = "" if e["mmbo+rtr"] <= e["ray"] else "  <-- worse"
         worse += bool(flag)
         print(f"{name:14s} {mesh.n_vertices:7d} {e['ray']:14.9g} {e['mmbo+rtr']:14.9g} {e['mmbo+rtr'] / e['ray']:9.6f} "
               f"{t['ray']:8.1f} {t['mmbo+rtr']:8.1f}{flag}", flush=True)
-    print(f"mmbo+rtr no higher than ray on {len(names) - worse} of {len(names)} meshes")
+    print(f"mmbo+rtr no higher than ray on {len(paths) - worse} of {len(paths)} meshes")
 
 
 if __name__ == "__main__":

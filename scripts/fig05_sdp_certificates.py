@@ -9,25 +9,20 @@ when present (same --count/--seed), otherwise solves (slow; progress on stderr).
     .venv/bin/python scripts/fig05_sdp_certificates.py --count 200 --out /tmp/figs   # quick
 """
 
-import argparse
-import os
-import sys
-
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from check_projection_exactness import FAMILIES, ROOT, sdp_results  # noqa: E402
-
+import _common
+from check_projection_exactness import FAMILIES, SDP_CACHE, sdp_results
 from solver_lib.projection.sdp import DEFAULT_THRESHOLD
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = _common.parser(__file__, __doc__)
     parser.add_argument("--count", type=int, default=10000, help="points per family (paper: 100000)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", default=os.path.join(ROOT, "figures"))
-    parser.add_argument("--cache", default=os.path.join(ROOT, "figures", "cache"), help="'' disables")
-    args = parser.parse_args(argv)
+    _common.add_seed(parser)
+    _common.add_out(parser, __file__)
+    parser.add_argument("--cache", default=str(SDP_CACHE), help="directory for cached SDP results ('' disables)")
+    args = _common.parse_args(parser, argv)
 
     import matplotlib
 
@@ -52,8 +47,7 @@ def main(argv=None):
               f"SDP time {float(res['seconds']):.1f} s")
     axes[0].set_ylabel("count")
     fig.tight_layout()
-    os.makedirs(args.out, exist_ok=True)
-    path = os.path.join(args.out, "fig05_sdp_certificates.png")
+    path = args.out / "fig05_sdp_certificates.png"
     fig.savefig(path, dpi=130)
     print(f"wrote {path}")
 

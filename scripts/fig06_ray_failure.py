@@ -9,15 +9,9 @@ r = 1 + c f(x), coloured by f.
     .venv/bin/python scripts/fig06_ray_failure.py --count 100000
 """
 
-import argparse
-import os
-import sys
-
 import numpy as np
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, ROOT)
-
+import _common
 from solver_lib.varieties import octahedral as oc
 from solver_lib.projection import sdp as projection_sdp
 from solver_lib.core import spherical_harmonics as sh
@@ -39,11 +33,11 @@ def sphere_surface(ax, coeffs, title, scale=0.35, resolution=90):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = _common.parser(__file__, __doc__)
     parser.add_argument("--count", type=int, default=100000)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", default=os.path.join(ROOT, "figures"))
-    args = parser.parse_args(argv)
+    _common.add_seed(parser)
+    _common.add_out(parser, __file__)
+    args = _common.parse_args(parser, argv)
 
     rng = np.random.default_rng(args.seed)
     y = rng.standard_normal((args.count, 9))
@@ -73,8 +67,7 @@ def main(argv=None):
         sphere_surface(fig.add_subplot(1, 3, k + 1, projection="3d"), c, title)
     fig.suptitle(f"Ray's projection is farther than exact by more than 1e-6 in {int(bad.sum())} of {args.count} cases")
     fig.tight_layout(rect=(0, 0, 1, 0.9))
-    os.makedirs(args.out, exist_ok=True)
-    path = os.path.join(args.out, "fig06_ray_failure.png")
+    path = args.out / "fig06_ray_failure.png"
     fig.savefig(path, dpi=120)
     print(f"wrote {path}")
 

@@ -1,27 +1,22 @@
 """Paper Fig. 10: energy vs iteration of MBO (several tau), mMBO and RTR on one model (PNG).
 
-Usage: python scripts/fig10_convergence.py [MESH] [--out figures/fig10_convergence.png] [--seed 0]
-Progress is printed to stderr.
+Usage: python scripts/fig10_convergence.py [--mesh PATH] [--out DIR] [--seed 0] [--iterations 100]
+Writes fig10_convergence.png into --out; progress is printed to stderr.
 """
 
-import argparse
 import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-import matplotlib  # noqa: E402
+import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+import _common  # noqa: E402
 from solver_lib.optimize.problem import FieldProblem
 from solver_lib.optimize.initialization import random_initialization
 from solver_lib.optimize.mbo import run_mbo
 from solver_lib.mesh.io import load_mesh
-from solver_lib.optimize.rtr import run_rtr
-
-DEFAULT = str(Path(__file__).resolve().parents[2] / "shared" / "data" / "arff" / "spheres" / "sphere_r0.12.mesh")
+from solver_lib.optimize.rtr import run_rtr  # noqa: E402
 
 
 def progress(stage, k, energy, tau):
@@ -29,12 +24,12 @@ def progress(stage, k, energy, tau):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("mesh", nargs="?", default=DEFAULT)
-    ap.add_argument("--out", type=Path, default=Path("figures/fig10_convergence.png"))
-    ap.add_argument("--seed", type=int, default=0)
+    ap = _common.parser(__file__, __doc__)
+    _common.add_mesh(ap, default="sphere_r0.12")
+    _common.add_out(ap, __file__)
+    _common.add_seed(ap)
     ap.add_argument("--iterations", type=int, default=100)
-    args = ap.parse_args(argv)
+    args = _common.parse_args(ap, argv)
     problem = FieldProblem(load_mesh(args.mesh), "octahedral")
     q0 = random_initialization(problem, args.seed)
     runs = {}
@@ -56,7 +51,7 @@ def main(argv=None):
     ax.set_xlabel("iteration")
     ax.set_ylabel("Dirichlet energy")
     ax.set_yscale("log")
-    ax.set_title(f"{Path(args.mesh).name} ({problem.n_vertices} vertices)")
+    ax.set_title(f"{args.mesh.name} ({problem.n_vertices} vertices)")
     ax.legend()
     ax2.semilogy([h["iteration"] for h in rtr.history], [h["grad_norm"] for h in rtr.history], ".-",
                  label="RTR from random init")
@@ -67,9 +62,9 @@ def main(argv=None):
     ax2.set_title("RTR gradient norm")
     ax2.legend()
     fig.tight_layout()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.out, dpi=120)
-    print(f"wrote {args.out}")
+    path = args.out / "fig10_convergence.png"
+    fig.savefig(path, dpi=120)
+    print(f"wrote {path}")
     for label, hist in runs.items():
         print(f"{label:22s} final E = {hist[-1]['energy']:.6g} after {hist[-1]['iteration']} iterations")
 

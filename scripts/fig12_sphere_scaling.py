@@ -1,40 +1,34 @@
 """Paper Fig. 12: energy vs mesh density on the twelve sphere meshes, octahedral vs odeco (PNG).
 
 Octahedral energy grows with refinement (singular curves), odeco plateaus.
-Usage: python scripts/fig12_sphere_scaling.py [--out figures/fig12_sphere_scaling.png] [--count 12] [--seed 0]
+Usage: python scripts/fig12_sphere_scaling.py [--mesh PATH ...] [--count 12] [--seed 0] [--out DIR]
+Writes fig12_sphere_scaling.png into --out.
 """
 
-import argparse
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-import matplotlib  # noqa: E402
+import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from solver_lib import pipeline
-from solver_lib.mesh.io import load_mesh
-
-SPHERES = Path(__file__).resolve().parents[2] / "shared" / "data" / "arff" / "spheres"  # ../shared
+import _common  # noqa: E402
+from solver_lib import options, pipeline  # noqa: E402
+from solver_lib.mesh.io import load_mesh  # noqa: E402
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", type=Path, default=Path("figures/fig12_sphere_scaling.png"))
-    ap.add_argument("--data", type=Path, default=SPHERES)
-    ap.add_argument("--count", type=int, default=12, help="use the COUNT coarsest spheres")
-    ap.add_argument("--seed", type=int, default=0)
-    args = ap.parse_args(argv)
-    paths = sorted(args.data.glob("sphere_r*.mesh"), key=lambda p: -float(p.stem.split("_r")[1]))[: args.count]
+    ap = _common.parser(__file__, __doc__)
+    _common.add_mesh(ap, default="spheres", many=True)
+    ap.add_argument("--count", type=int, default=12, help="use the COUNT smallest meshes")
+    _common.add_seed(ap)
+    _common.add_out(ap, __file__)
+    args = _common.parse_args(ap, argv)
+    paths = sorted(args.mesh, key=lambda p: p.stat().st_size)[: args.count]
     rows = []
     print(f"{'mesh':18s} {'n':>7s} {'E_octahedral':>13s} {'E_odeco':>13s}")
     for path in paths:
         mesh = load_mesh(path)
         energies = {}
-        for variety in ("octahedral", "odeco"):
+        for variety in options.VARIETIES:
             energies[variety] = pipeline.solve(mesh, variety=variety, method="mmbo+rtr", seed=args.seed,
                                                singularities=False).energy
         rows.append((mesh.n_vertices, energies["octahedral"], energies["odeco"]))
@@ -49,9 +43,9 @@ def main(argv=None):
     ax.set_title("Unit-ball meshes of increasing density")
     ax.legend()
     fig.tight_layout()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.out, dpi=120)
-    print(f"wrote {args.out}")
+    path = args.out / "fig12_sphere_scaling.png"
+    fig.savefig(path, dpi=120)
+    print(f"wrote {path}")
 
 
 if __name__ == "__main__":

@@ -7,5 +7,6 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$root/scripts/setup_env.sh"
 cd "$root"
 mkdir -p out
-exec .venv/bin/python scripts/batch.py --model prisms --tet-size 0.04 \
+# the add-on comes from this checkout (scripts/batch.py explains how it finds one)
+PYTHONPATH="$root" exec .venv/bin/python scripts/batch.py --model prisms --tet-size 0.04 \
     --output out/demo.blend --render out/demo.png "$@"

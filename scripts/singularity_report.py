@@ -1,35 +1,23 @@
-"""Singular structure of optimized fields on the paper's meshes (issue: prism and spheres bars).
+"""Singular structure of optimized fields on the paper's meshes (the prism and the spheres).
 
 Runs ``pipeline.solve`` (default octahedral mmbo+rtr, seed 0) on each mesh and prints the counts
 and types of singular curves, junctions and dangling ends; for the prism also the angle between
-its longest curve and the prism axis.
+its longest curve and the prism axis. With --curves, writes each mesh's singular curves as
+<mesh>.obj into --out.
 
     python scripts/singularity_report.py                       # prism + three spheres
-    python scripts/singularity_report.py --meshes prism        # one
-    python scripts/singularity_report.py --data ../shared/data/arff --obj-dir out/curves
+    python scripts/singularity_report.py --mesh prism          # one
+    python scripts/singularity_report.py --mesh prism sphere_r0.10 --curves --out out/curves
 """
 
-import argparse
-import os
-import sys
 import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-
-from solver_lib.mesh import io as mesh_io
+import _common
 from solver_lib import pipeline
 from solver_lib.analysis.singularities import write_obj
-
-DEFAULT_DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "data", "arff")
-MESHES = {
-    "prism": "prism/prism.node",
-    "sphere_r0.17": "spheres/sphere_r0.17.mesh",
-    "sphere_r0.14": "spheres/sphere_r0.14.mesh",
-    "sphere_r0.12": "spheres/sphere_r0.12.mesh",
-    "sphere_r0.10": "spheres/sphere_r0.10.mesh",
-}
+from solver_lib.mesh import io as mesh_io
 
 
 def principal_axis(points):
@@ -38,21 +26,21 @@ def principal_axis(points):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", default=DEFAULT_DATA)
-    parser.add_argument("--meshes", nargs="+", default=["prism", "sphere_r0.17", "sphere_r0.14", "sphere_r0.12"],
-                        choices=sorted(MESHES))
-    parser.add_argument("--method", default="mmbo+rtr", choices=pipeline.METHODS)
-    parser.add_argument("--variety", default="octahedral", choices=pipeline.VARIETIES)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--obj-dir", help="write each mesh's singular curves as .obj here")
-    args = parser.parse_args()
+    parser = _common.parser(__file__, __doc__)
+    _common.add_mesh(parser, default=["prism", "sphere_r0.17", "sphere_r0.14", "sphere_r0.12"], many=True)
+    _common.add_method(parser)
+    _common.add_variety(parser)
+    _common.add_seed(parser)
+    parser.add_argument("--curves", action="store_true", help="write each mesh's singular curves as .obj into --out")
+    _common.add_out(parser, __file__)
+    args = _common.parse_args(parser)
 
     print(f"{'mesh':14s} {'verts':>6s} {'energy':>10s} {'curves':>6s} {'val3':>5s} {'val5':>5s} {'irreg':>5s} "
           f"{'junct':>5s} {'loops':>5s} {'dangl':>5s} {'sec':>6s}")
-    for name in args.meshes:
+    for path in args.mesh:
+        name = _common.mesh_name(path)
         t0 = time.perf_counter()
-        mesh = mesh_io.load_mesh(os.path.join(args.data, MESHES[name]))
+        mesh = mesh_io.load_mesh(path)
         result = pipeline.solve(mesh, variety=args.variety, method=args.method, seed=args.seed,
                                 progress=lambda *a: None)
         s = result.singular.summary()
@@ -72,9 +60,8 @@ def main():
                   f"{result.singular.curve_lengths[longest]:.3f} (prism length along axis "
                   f"{np.ptp(mesh.vertices @ extent):.3f}), angle to prism axis {angle:.2f} deg, "
                   f"max distance from the prism's centre line {centre_offset:.4f}, ends {result.singular.curve_end_kinds[longest]}")
-        if args.obj_dir:
-            os.makedirs(args.obj_dir, exist_ok=True)
-            write_obj(os.path.join(args.obj_dir, f"{name}.obj"), result.singular.curves)
+        if args.curves:
+            write_obj(args.out / f"{name}.obj", result.singular.curves)
 
 
 if __name__ == "__main__":

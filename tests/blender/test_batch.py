@@ -18,8 +18,10 @@ f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8
 
 
 def _run(*args, cwd):
+    # batch.py takes the add-on from the import path (see its docstring), as run_demo.sh does
+    env = {**os.environ, "PYTHONPATH": REPO_ROOT}
     return subprocess.run([sys.executable, BATCH, *args], capture_output=True, text=True, cwd=cwd,
-                          timeout=300)
+                          env=env, timeout=300)
 
 
 def test_batch_default_model_saves_and_renders(tmp_path):
