@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Set up the environment and run the whole default test suite (slow reproductions excluded).
+# Set up the environment and run the whole test suite; arguments go to pytest.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$root/scripts/setup_env.sh"
