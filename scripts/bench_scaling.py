@@ -105,7 +105,7 @@ def main(argv=None):
                     help="also run the exact (direct) diffusion solver up to this many vertices")
     _common.add_out(ap, __file__)
     ap.add_argument("--plot", type=Path, nargs="+", default=None, metavar="JSON",
-                    help="only plot the rows of earlier --json files (one plot for all)")
+                    help="only plot the rows of scaling.json files (one plot for all)")
     ap.add_argument("--worker", nargs=3, metavar=("DIVISIONS", "VARIETY", "SOLVER"), help=argparse.SUPPRESS)
     args = _common.parse_args(ap, argv)
     png = args.out / "scaling.png"
