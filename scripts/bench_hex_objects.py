@@ -2,7 +2,7 @@
 
 Uses structured n^3 grids of unit hexes on a cube with a synthetic field result (no solver run),
 so only the Blender side is timed. Prints hexes, seconds and the log-log slope. The add-on is
-taken from the import path, as scripts/batch.py does:
+found as scripts/batch.py finds it (the enabled extension, else framefield_addon on PYTHONPATH):
 
     PYTHONPATH=. .venv/bin/python scripts/bench_hex_objects.py [--sizes 10 20 30]
 """
@@ -12,6 +12,7 @@ import time
 import numpy as np
 
 import _common
+from batch import addon_module, import_addon
 
 
 def grid_hexes(n):
@@ -31,11 +32,11 @@ def main():
     args = _common.parse_args(parser)
     import bpy
 
-    import framefield_addon
-    from framefield_addon.blender import hexmesh_results, results
+    addon = import_addon()
+    hexmesh_results, results = addon_module("blender.hexmesh_results"), addon_module("blender.results")
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    framefield_addon.register()
+    addon.register()
     bpy.ops.mesh.primitive_cube_add(size=1.0, location=(0.5, 0.5, 0.5))
     source = bpy.context.active_object
     v, tets = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]]), np.array([[0, 1, 2, 3]])
