@@ -60,7 +60,7 @@ def parser(script, doc):
 
 
 def add_data(parser):
-    parser.add_argument("--data", type=Path, default=default_data_dir(),
+    parser.add_argument("--data", type=Path, default=default_data_dir(), metavar="DIR",
                         help=f"shared data folder (default: ${DATA_ENV}, else ../shared/data/arff: %(default)s)")
 
 
@@ -71,8 +71,9 @@ def add_mesh(parser, *, default=None, many=False, required=False):
     add_data(parser)
     parser.add_argument("--mesh", nargs="+" if many else None, default=default, required=required,
                         metavar="PATH", help=f"tet mesh{'es' if many else ''}: a path or a shared mesh's name "
-                                             f"({', '.join(SHARED_MESHES)}), relative ones looked up under "
-                                             f"--data too; a folder means its .mesh files (default: %(default)s)")
+                                             "(sphere_r0.17 ... sphere_r0.06, prism, gear, genus3, hilbert), "
+                                             "relative ones looked up under --data too; a folder means its .mesh "
+                                             "files (default: %(default)s)")
     parser.set_defaults(_mesh_many=many)
 
 
