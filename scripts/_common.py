@@ -107,7 +107,8 @@ def mesh_name(path):
 
 
 def resolve_mesh(value, data):
-    """Paths of the ``--mesh`` value ``value`` (a list: a folder gives several), as documented above."""
+    """Paths of the ``--mesh`` value ``value`` (a list: a folder gives several), as documented above;
+    ValueError if there is none."""
     if value in SHARED_MESHES:
         path = data / SHARED_MESHES[value]
     else:
@@ -117,10 +118,10 @@ def resolve_mesh(value, data):
     if path.is_dir():
         found = sorted(path.glob("*.mesh"), key=lambda p: p.stat().st_size)
         if not found:
-            raise SystemExit(f"--mesh: no .mesh files in {path}")
+            raise ValueError(f"no .mesh files in {path}")
         return found
     if not path.exists():
-        raise SystemExit(f"--mesh: {value!r} not found (looked in the working directory and {data})")
+        raise ValueError(f"{value!r} not found (looked in the working directory and {data})")
     return [path]
 
 
@@ -130,11 +131,14 @@ def parse_args(parser, argv=None):
     many = vars(args).pop("_mesh_many", None)
     if many is not None and args.mesh is not None:
         values = [args.mesh] if isinstance(args.mesh, (str, Path)) else args.mesh
-        paths = [p for value in values for p in resolve_mesh(str(value), args.data)]
+        try:
+            paths = [p for value in values for p in resolve_mesh(str(value), args.data)]
+        except ValueError as exc:
+            parser.error(f"argument --mesh: {exc}")
         if many:
             args.mesh = paths
         elif len(paths) != 1:
-            raise SystemExit(f"--mesh: {args.mesh!r} names {len(paths)} meshes; this script takes one")
+            parser.error(f"argument --mesh: {args.mesh!r} names {len(paths)} meshes; this script takes one")
         else:
             args.mesh = paths[0]
     if getattr(args, "out", None) is not None:
