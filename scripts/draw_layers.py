@@ -105,9 +105,9 @@ def draw(solver, solver_edges, addon, addon_edges, cross_edges, path):
     step = (height - 1) / max(len(ranks) - 1, 1)
     for r in ranks:
         names = sorted(b for b, (rank, _) in addon.items() if rank == r)
-        width = 3.6 / len(names) - 0.2
+        width = 4.5 / len(names) - 0.15
         for i, name in enumerate(names):
-            pos[("a", name)] = (7.2 + (i + 0.5) * (3.6 / len(names)), ranks.index(r) * step, width)
+            pos[("a", name)] = (6.5 + (i + 0.5) * (4.5 / len(names)), ranks.index(r) * step, width)
 
     fig, ax = plt.subplots(figsize=(12, 0.78 * height + 1.6))
     ax.set_xlim(0, 11.1)
@@ -115,7 +115,7 @@ def draw(solver, solver_edges, addon, addon_edges, cross_edges, path):
     ax.axis("off")
     ax.text(3.1, height - 0.15, "solver_lib  (layer of tests/test_architecture.py: bottom = lowest)",
             ha="center", fontsize=10, weight="bold")
-    ax.text(9.0, height - 0.15, "framefield_addon  (stacked by its imports)", ha="center", fontsize=10,
+    ax.text(8.75, height - 0.15, "framefield_addon  (stacked by its imports)", ha="center", fontsize=10,
             weight="bold")
     for (side, name), (x, y, w) in pos.items():
         layer, members = solver[name] if side == "s" else addon[name]
@@ -129,9 +129,11 @@ def draw(solver, solver_edges, addon, addon_edges, cross_edges, path):
         ax.text(x, y + 0.14, title, ha="center", va="center", fontsize=9, weight="bold", zorder=4)
         if is_package:
             listed = " ".join(m for m in sorted(members) if m != "__init__")
-            lines = textwrap.wrap(listed, max(int(w * 19), 12))[:3]
-            ax.text(x, y - 0.13, "\n".join(lines), ha="center", va="center", fontsize=6.2, color="#333333",
-                    zorder=4, linespacing=1.0)
+            lines = textwrap.wrap(listed, max(int(w * 19), 12))
+            if len(lines) > 2:  # a narrow box: smaller print, so every module is listed
+                lines = textwrap.wrap(listed, max(int(w * 24), 12))
+            ax.text(x, y - 0.13 - 0.03 * max(len(lines) - 2, 0), "\n".join(lines), ha="center", va="center",
+                    fontsize=6.2 if len(lines) <= 2 else 5.0, color="#333333", zorder=4, linespacing=1.0)
 
     all_edges = ([(("s", a), ("s", b)) for a, b in solver_edges] + [(("a", a), ("a", b)) for a, b in addon_edges]
                  + [(("a", a), ("s", b)) for a, b in cross_edges])
