@@ -1,19 +1,18 @@
 """Time building the Blender hex objects (hexmesh_results.build_hex_objects) for growing hex counts.
 
 Uses structured n^3 grids of unit hexes on a cube with a synthetic field result (no solver run),
-so only the Blender side is timed. Prints hexes, seconds and the log-log slope.
+so only the Blender side is timed. Prints hexes, seconds and the log-log slope. The add-on is
+found as scripts/batch.py finds it (the enabled extension, else framefield_addon on PYTHONPATH):
 
-    .venv/bin/python scripts/bench_hex_objects.py [--sizes 10 20 30]
+    PYTHONPATH=. .venv/bin/python scripts/bench_hex_objects.py [--sizes 10 20 30]
 """
 
-import argparse
-import os
-import sys
 import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import _common
+from batch import addon_module, import_addon
 
 
 def grid_hexes(n):
@@ -28,16 +27,16 @@ def grid_hexes(n):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = _common.parser(__file__, __doc__)
     parser.add_argument("--sizes", type=int, nargs="+", default=[10, 20, 30])
-    args = parser.parse_args()
+    args = _common.parse_args(parser)
     import bpy
 
-    import framefield_addon
-    from framefield_addon.blender import hexmesh_results, results
+    addon = import_addon()
+    hexmesh_results, results = addon_module("blender.hexmesh_results"), addon_module("blender.results")
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    framefield_addon.register()
+    addon.register()
     bpy.ops.mesh.primitive_cube_add(size=1.0, location=(0.5, 0.5, 0.5))
     source = bpy.context.active_object
     v, tets = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]]), np.array([[0, 1, 2, 3]])
