@@ -193,7 +193,7 @@ def rotations_z_to(n):
     # keeps R orthonormal because K^2 / |v|^2 is formed from v itself.
     v2 = np.sum(v * v, axis=-1)
     near_antipode = c < -1 + NEAR_ANTIPODE
-    denom = np.where(near_antipode, np.where(v2 > 0, v2, 1.0) / (1.0 - c), 1.0 + c)
+    denom = np.where(near_antipode, np.where(v2 > 0, v2, 1.0) / np.where(near_antipode, 1.0 - c, 1.0), 1.0 + c)
     R = np.eye(3) + K + (K @ K) / denom[..., None, None]
     flip = v2 == 0.0
     flip &= c < 0
