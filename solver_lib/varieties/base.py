@@ -43,23 +43,14 @@ class Variety(abc.ABC):
     #: projection methods of ``projection.project_aligned`` for this variety
     aligned_projection_methods: tuple
 
-    # -- canonical frame and aligned basis -------------------------------------------------
-    @property
-    @abc.abstractmethod
-    def canonical(self):
-        """Coefficients (d,) of the axis-aligned frame (unit weights for odeco)."""
+    # -- canonical frame and aligned basis (shared arrays: never modify them) ---------------
+    #: coefficients (d,) of the axis-aligned frame (unit weights for odeco)
+    canonical: np.ndarray
+    #: ``q_z`` (d,): the part of every +z-aligned frame that does not depend on ``s``
+    aligned_offset: np.ndarray
+    #: ``b_z`` (d, reduced_dim): +z-aligned frames are ``q_z + b_z @ s``
+    aligned_basis: np.ndarray
 
-    @property
-    @abc.abstractmethod
-    def aligned_offset(self):
-        """``q_z`` (d,): the part of every +z-aligned frame that does not depend on ``s``."""
-
-    @property
-    @abc.abstractmethod
-    def aligned_basis(self):
-        """``b_z`` (d, reduced_dim): +z-aligned frames are ``q_z + b_z @ s``."""
-
-    # -- SO(3) action -----------------------------------------------------------------------
     @abc.abstractmethod
     def wigner(self, rotations):
         """``rho(R)`` (n, d, d) of rotations (n, 3, 3): how coefficients rotate with the frame."""

@@ -226,17 +226,9 @@ class OctahedralVariety(Variety):
     seed_margin = 0.08
     aligned_projection_methods = ("fast",)
 
-    @property
-    def canonical(self):
-        return Q0
-
-    @property
-    def aligned_offset(self):
-        return Q_Z
-
-    @property
-    def aligned_basis(self):
-        return B_Z
+    canonical = Q0
+    aligned_offset = Q_Z
+    aligned_basis = B_Z
 
     def wigner(self, rotations):
         return sh.wigner(rotations, 4)

@@ -131,6 +131,10 @@ def anisotropy(q):
     return np.linalg.norm(q[..., sh.ODECO_SLICES[2]], axis=-1)
 
 
+#: the axis-aligned odeco frame with unit weights (equals the octahedral frame in band 4)
+CANONICAL = coeffs_from_frames(np.eye(3)[None], np.ones((1, 3)))[0]
+
+
 class OdecoVariety(Variety):
     """Odeco frames: three orthogonal axes with weights, in band-2 and band-4 coefficients
     (d = 15). The aligned set at a normal is affine (eq. 13): the normal's axis has weight 1."""
@@ -147,17 +151,9 @@ class OdecoVariety(Variety):
     seed_margin = 0.025
     aligned_projection_methods = ("fast", "sdp")
 
-    @property
-    def canonical(self):
-        return coeffs_from_frames(np.eye(3)[None], np.ones((1, 3)))[0]
-
-    @property
-    def aligned_offset(self):
-        return Q_Z
-
-    @property
-    def aligned_basis(self):
-        return B_Z
+    canonical = CANONICAL
+    aligned_offset = Q_Z
+    aligned_basis = B_Z
 
     def wigner(self, rotations):
         return sh.wigner_odeco(rotations)
