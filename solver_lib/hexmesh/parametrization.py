@@ -102,11 +102,15 @@ class SeamlessProblem:
         a0, b0 = self.cut_groups[:, 0, 0], self.cut_groups[:, 1, 0]
         return x[b0] - np.einsum("fij,fj->fi", self.cut_rotation, x[a0])
 
-    def solve(self, C=None, d=None, *, lam=None, tol=1e-10, max_iterations=400, rho=1e4):
+    def solve(self, C=None, d=None, *, lam=None, tol=1e-10, max_iterations=400, rho=1e4, stall=5):
         """Minimize ``|A x - b|^2`` subject to ``C x = d`` (default: the problem's own constraints).
 
         Method of multipliers on one factorization of ``A^T A + rho' C^T C + eps I`` (``rho'`` =
         ``rho`` times the mean diagonal of ``A^T A``; ``eps`` fixes the translation gauge).
+        Feasible constraints converge in a few iterations (the penalty is large); inconsistent ones
+        leave a residual that stops shrinking, so the loop ends once the residual has not halved
+        over ``stall`` iterations. ``C x - d`` then approximates the least-squares residual of the
+        constraints, which is nonzero only on rows that take part in a conflict.
 
         Returns ``(x (N, 3), lam (r,), residual = |C x - d|_inf, iterations)``.
         """
@@ -120,12 +124,16 @@ class SeamlessProblem:
         rhs0 = self.A.T @ self.b
         lam = np.zeros(C.shape[0]) if lam is None else np.concatenate([lam, np.zeros(C.shape[0] - len(lam))])
         residual = np.inf
+        history = []
         it = 0
         for it in range(1, max_iterations + 1):
             x = lu.solve(rhs0 + C.T @ (r * d - lam))
             res = C @ x - d
             residual = float(np.abs(res).max()) if len(res) else 0.0
             if residual <= tol:
+                break
+            history.append(residual)
+            if len(history) > stall and residual > 0.5 * history[-1 - stall]:
                 break
             lam = lam + r * res
         return x.reshape(-1, 3), lam, residual, it

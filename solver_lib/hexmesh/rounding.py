@@ -41,7 +41,7 @@ class RoundingResult:
 
 
 def round_map(problem, x0=None, *, batch_fraction=0.5, near=0.1, snap=1e-6, feasible_tol=1e-7, tol=1e-10,
-              max_solves=24):
+              max_solves=24, conflict_share=1e-2):
     """Round the integer forms of ``problem`` greedily, re-solving after each batch.
 
     Parameters
@@ -54,6 +54,8 @@ def round_map(problem, x0=None, *, batch_fraction=0.5, near=0.1, snap=1e-6, feas
     feasible_tol : a solve whose constraint residual exceeds this rejects its batch
     max_solves : once this many solves are spent, all remaining forms are rounded in one last
         solve whatever its residual (which is then reported)
+    conflict_share : after an infeasible solve, the batch's forms whose constraint residual
+        exceeds this share of the largest are taken out of the batch before it is retried
 
     Returns
     -------
@@ -77,13 +79,19 @@ def round_map(problem, x0=None, *, batch_fraction=0.5, near=0.1, snap=1e-6, feas
     x = x0
     rounds = 0
 
+    n_c = problem.C.shape[0]
+
     def attempt(choose, values):
-        C = sp.vstack([problem.C, L[fixed | choose]]).tocsr()
+        rows = np.flatnonzero(fixed | choose)
+        C = sp.vstack([problem.C, L[rows]]).tocsr()
         t = targets.copy()
         t[choose] = values[choose]
-        d = np.concatenate([problem.d, t[fixed | choose]])
+        d = np.concatenate([problem.d, t[rows]])
         xn, _, residual, _ = problem.solve(C, d, tol=tol)
-        return xn, residual, t
+        form_res = np.zeros(q)
+        if residual > feasible_tol:
+            form_res[rows] = np.abs(C[n_c:] @ xn.reshape(-1) - d[n_c:])
+        return xn, residual, t, form_res
 
     while not (fixed | given_up).all():
         rounds += 1
@@ -108,17 +116,24 @@ def round_map(problem, x0=None, *, batch_fraction=0.5, near=0.1, snap=1e-6, feas
         while True:
             trial = choose.copy()
             trial[pick] = True
-            xn, residual, t = attempt(trial, near_int)
+            xn, residual, t, form_res = attempt(trial, near_int)
             solves += 1
             if residual <= feasible_tol or solves > max_solves:
                 break
             if pick.size > 1:
-                pick = pick[np.argsort(dist[pick], kind="stable")[: pick.size // 2]]
+                # the constraints' least-squares residual is nonzero only on forms in a conflict:
+                # retry without the batch's conflicting forms (the closest one if all conflict)
+                conflict = form_res[pick] > max(conflict_share * residual, feasible_tol)
+                if conflict.all() or not conflict.any():
+                    order = np.argsort(dist[pick], kind="stable")
+                    pick = pick[order[:1]] if conflict.all() else pick[order[: pick.size // 2]]
+                else:
+                    pick = pick[~conflict]
                 continue
             if pick.size == 1:  # the other side of the nearest integer, else leave it free
                 other = near_int.copy()
                 other[pick] = near_int[pick] + np.where(val[pick] > near_int[pick], 1.0, -1.0)
-                xn, residual, t = attempt(trial, other)
+                xn, residual, t, _ = attempt(trial, other)
                 solves += 1
                 if residual <= feasible_tol:
                     break
