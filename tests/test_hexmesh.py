@@ -154,7 +154,8 @@ def test_continuous_map_has_the_frame_as_gradient_on_a_constant_field():
     combed = F @ tf.GROUP[cut.combing]
     h = 0.3
     problem = build_problem(mesh, combed, cut, hex_size=h)
-    x, _, residual, _ = problem.solve()
+    sol = problem.solve()
+    x, residual = sol.x, sol.residual
     assert residual < 1e-9
     assert np.allclose(problem.jacobians(x), np.swapaxes(combed, 1, 2) / h, atol=1e-6)
 

@@ -147,15 +147,17 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
         report["boundary_vertices_freed"] = int(free.sum())
     problem = build_problem(mesh, combed, cut, hex_size=hex_size, singular_edges=sing_rows,
                             free_boundary_vertices=free)
-    x0, _, res0, it0 = problem.solve()
-    det0 = np.linalg.det(problem.jacobians(x0))
-    report["parametrization"] = {"unknowns": int(problem.A.shape[1]), "constraints": int(problem.C.shape[0]),
-                                 "integer_forms": int(problem.forms.shape[0]), "residual": res0,
-                                 "iterations": int(it0), "flipped_tets": int(np.count_nonzero(det0 <= 0))}
+    continuous = problem.solve(probes=2)
+    det0 = np.linalg.det(problem.jacobians(continuous.x))
+    report["parametrization"] = {"unknowns": int(problem.A.shape[1]), "reduced_unknowns": int(problem.basis.shape[1]),
+                                 "constraints": int(problem.C.shape[0]),
+                                 "integer_forms": int(problem.forms.shape[0]), "residual": continuous.residual,
+                                 "iterations": int(continuous.iterations),
+                                 "flipped_tets": int(np.count_nonzero(det0 <= 0))}
     end("parametrization")
 
     stage("rounding")
-    rounded = round_map(problem, x0, batch_fraction=batch_fraction)
+    rounded = round_map(problem, continuous, batch_fraction=batch_fraction)
     x = rounded.x
     det = np.linalg.det(problem.jacobians(x))
     report["rounding"] = {"rounds": rounded.rounds, "solves": rounded.solves, "unrounded": rounded.unrounded,

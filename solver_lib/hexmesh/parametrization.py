@@ -22,7 +22,7 @@ plane on every face) is solved by the method of multipliers on one sparse factor
 exactly up to that tolerance, not as a penalty.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
@@ -32,7 +32,7 @@ import scipy.sparse.linalg as spla
 from ..fem import barycentric_gradients
 from .tet_frames import GROUP
 
-__all__ = ["SeamlessProblem", "corner_groups", "build_problem", "FORM_KINDS"]
+__all__ = ["SeamlessProblem", "Solution", "corner_groups", "build_problem", "identification_basis", "FORM_KINDS"]
 
 FORM_KINDS = ("translation", "singular", "boundary")
 
@@ -77,7 +77,8 @@ class SeamlessProblem:
     forms (q, 3N): integer forms, form_kind (q,) index into :data:`FORM_KINDS`;
     groups (m, 4), n_groups; grads (m, 4, 3) barycentric gradients;
     cut_faces (c,), cut_groups (c, 2, 3) groups of the face vertices in t0 and t1,
-    cut_rotation (c, 3, 3): ``u_t1 = R u_t0 + t``.
+    cut_rotation (c, 3, 3): ``u_t1 = R u_t0 + t``; basis (3N, n) 0/1 matrix, ``x = basis @ y``
+    over the unknowns left once variables equated by a two-term constraint are merged.
     """
 
     A: sp.csr_matrix
@@ -92,6 +93,12 @@ class SeamlessProblem:
     cut_faces: np.ndarray
     cut_groups: np.ndarray
     cut_rotation: np.ndarray
+    basis: sp.csr_matrix = None
+    _reduced: tuple = field(default=None, repr=False)
+
+    def __post_init__(self):
+        if self.basis is None:
+            self.basis = identification_basis(self.C, self.d)
 
     def jacobians(self, x):
         """(m, 3, 3) gradient of the map on each tet, ``J[t, i, j] = d u_i / d p_j``."""
@@ -102,41 +109,87 @@ class SeamlessProblem:
         a0, b0 = self.cut_groups[:, 0, 0], self.cut_groups[:, 1, 0]
         return x[b0] - np.einsum("fij,fj->fi", self.cut_rotation, x[a0])
 
-    def solve(self, C=None, d=None, *, lam=None, tol=1e-10, max_iterations=400, rho=1e4, stall=5):
-        """Minimize ``|A x - b|^2`` subject to ``C x = d`` (default: the problem's own constraints).
+    def solve(self, forms=None, values=None, *, tol=1e-10, max_iterations=400, rho=1e4, stall=5, probes=0,
+              seed=0):
+        """Minimize ``|A x - b|^2`` subject to ``C x = d`` and ``forms x = values``.
 
-        Method of multipliers on one factorization of ``A^T A + rho' C^T C + eps I`` (``rho'`` =
-        ``rho`` times the mean diagonal of ``A^T A``; ``eps`` fixes the translation gauge).
-        Feasible constraints converge in a few iterations (the penalty is large); inconsistent ones
-        leave a residual that stops shrinking, so the loop ends once the residual has not halved
-        over ``stall`` iterations. ``C x - d`` then approximates the least-squares residual of the
+        Parameters
+        ----------
+        forms : optional (k, 3N) sparse rows fixed to ``values`` (k,) on top of the problem's own
+            constraints (the rounding fixes integer forms this way)
+        tol : the solve ends once ``max |M x - (d, values)|`` is below this (M: all constraint rows)
+        stall : ... or once that residual has not halved over this many iterations (inconsistent
+            constraints)
+        probes : if > 0 and the constraints are met, also return this many random directions in
+            their null space (seeded by ``seed``); a form is fixed by the constraints iff it is
+            zero on them
+
+        The unknowns are first reduced by the problem's ``basis`` (``x = B y``: variables equal by
+        a two-term constraint share one unknown), then the method of multipliers runs on one
+        factorization of ``B^T (A^T A + rho' M^T M) B + eps I`` (``rho'`` = ``rho`` times the mean
+        diagonal of ``B^T A^T A B``; ``eps`` fixes the translation gauge). Feasible constraints
+        converge in a few iterations (the penalty is large); inconsistent ones leave a residual
+        that stops shrinking. ``M x - values`` then approximates the least-squares residual of the
         constraints, which is nonzero only on rows that take part in a conflict.
 
-        Returns ``(x (N, 3), lam (r,), residual = |C x - d|_inf, iterations)``.
+        Returns
+        -------
+        Solution
         """
-        C = self.C if C is None else C
-        d = self.d if d is None else d
-        H = (self.A.T @ self.A).tocsc()
-        scale = float(H.diagonal().mean())
+        B = self.basis
+        if forms is None:
+            M, d = self.C, self.d
+        else:
+            M = sp.vstack([self.C, forms]).tocsr()
+            d = np.concatenate([self.d, np.asarray(values, dtype=float)])
+        if self._reduced is None:
+            H = (B.T @ (self.A.T @ self.A) @ B).tocsc()
+            self._reduced = (H, float(H.diagonal().mean()), B.T @ (self.A.T @ self.b))
+        H, scale, rhs0 = self._reduced
+        Mr = (M @ B).tocsr()
         r = rho * scale
-        K = (H + r * (C.T @ C) + 1e-9 * scale * sp.identity(H.shape[0])).tocsc()
+        H_eps = H + 1e-9 * scale * sp.identity(H.shape[0])
+        K = (H_eps + r * (Mr.T @ Mr)).tocsc()
         lu = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-        rhs0 = self.A.T @ self.b
-        lam = np.zeros(C.shape[0]) if lam is None else np.concatenate([lam, np.zeros(C.shape[0] - len(lam))])
-        residual = np.inf
-        history = []
-        it = 0
-        for it in range(1, max_iterations + 1):
-            x = lu.solve(rhs0 + C.T @ (r * d - lam))
-            res = C @ x - d
-            residual = float(np.abs(res).max()) if len(res) else 0.0
-            if residual <= tol:
-                break
-            history.append(residual)
-            if len(history) > stall and residual > 0.5 * history[-1 - stall]:
-                break
-            lam = lam + r * res
-        return x.reshape(-1, 3), lam, residual, it
+        y, residual, it = _multipliers(lu, Mr, rhs0, d, r, tol, max_iterations, stall)
+        directions = None
+        if probes and residual <= tol:
+            z = np.random.default_rng(seed).standard_normal((H.shape[0], probes))
+            cols = [_multipliers(lu, Mr, H_eps @ z[:, k], np.zeros(len(d)), r, tol, max_iterations, stall)[0]
+                    for k in range(probes)]
+            directions = B @ np.stack(cols, axis=1)
+        return Solution(x=(B @ y).reshape(-1, 3), residual=residual, iterations=it, directions=directions)
+
+
+@dataclass
+class Solution:
+    """x (N, 3); residual: ``max |M x - (d, values)|`` over all constraint rows; iterations;
+    directions (3N, probes) random null-space directions of the constraints, or None."""
+
+    x: np.ndarray
+    residual: float
+    iterations: int
+    directions: np.ndarray = None
+
+
+def _multipliers(lu, M, rhs0, d, r, tol, max_iterations, stall):
+    """Method of multipliers for ``min y^T K0 y / 2 - rhs0^T y`` s.t. ``M y = d``, where
+    ``lu`` factors ``K0 + r M^T M``. Returns (y, residual, iterations)."""
+    lam = np.zeros(M.shape[0])
+    residual = np.inf
+    history = []
+    it = 0
+    for it in range(1, max_iterations + 1):
+        y = lu.solve(rhs0 + M.T @ (r * d - lam))
+        res = M @ y - d
+        residual = float(np.abs(res).max()) if len(res) else 0.0
+        if residual <= tol:
+            break
+        history.append(residual)
+        if len(history) > stall and residual > 0.5 * history[-1 - stall]:
+            break
+        lam = lam + r * res
+    return y, residual, it
 
 
 def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None, tet_weights=None,
@@ -246,13 +299,53 @@ def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None, tet_weigh
     forms.sum_duplicates()
     forms.eliminate_zeros()
     C, keep = _drop_empty_rows(C)
-    # forms that vanish identically (t = x - x across a face whose sides share a group) are dropped
-    forms, keep_f = _drop_empty_rows(forms)
+    d = np.zeros(C.shape[0])
+    basis = identification_basis(C, d)
+    # forms equal on every feasible x (e.g. a boundary patch's plane, repeated on each face) are
+    # kept once; forms that vanish identically (t = x - x across a face whose sides share a group
+    # or merged unknowns) are dropped
+    reduced = (forms @ basis).tocsr()
+    reduced.sum_duplicates()
+    reduced.eliminate_zeros()
+    keep_f = np.diff(reduced.indptr) > 0
+    _, first = np.unique(_row_keys(reduced), axis=0, return_index=True)
+    keep_f &= np.isin(np.arange(reduced.shape[0]), first)
     return SeamlessProblem(
-        A=A, b=b, C=C, d=np.zeros(C.shape[0]), forms=forms, form_kind=np.concatenate(fkind)[keep_f],
+        A=A, b=b, C=C, d=d, forms=forms[keep_f], form_kind=np.concatenate(fkind)[keep_f],
         groups=groups, n_groups=n_groups, grads=grads, cut_faces=cf,
-        cut_groups=np.stack([ga, gb], axis=1), cut_rotation=R,
+        cut_groups=np.stack([ga, gb], axis=1), cut_rotation=R, basis=basis,
     )
+
+
+def _row_keys(M):
+    """(rows, 2w) array identifying each row of a CSR matrix by its sorted (column, value) pairs,
+    padded to the longest row's length w."""
+    M = sp.csr_matrix(M)
+    M.sort_indices()
+    lengths = np.diff(M.indptr)
+    w = int(lengths.max()) if len(lengths) else 0
+    row = np.repeat(np.arange(M.shape[0]), lengths)
+    pos = np.arange(M.nnz) - M.indptr[row]
+    key = np.full((M.shape[0], 2 * w), -1.0)
+    key[row, 2 * pos] = M.indices
+    key[row, 2 * pos + 1] = M.data
+    return key
+
+
+def identification_basis(C, d):
+    """(N, n) 0/1 basis ``B``: variables joined by constraint rows ``c (x_a - x_b) = 0`` share one
+    unknown, so ``x = B y`` satisfies those rows for every y (boundary planes and glued cut-face
+    equations are of this kind; they are most of the rows)."""
+    C = sp.csr_matrix(C)
+    n = C.shape[1]
+    lengths = np.diff(C.indptr)
+    two = np.flatnonzero((lengths == 2) & (np.asarray(d) == 0))
+    at = C.indptr[two][:, None] + np.arange(2)
+    vals = C.data[at]
+    pairs = C.indices[at][vals[:, 0] == -vals[:, 1]]
+    graph = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = csgraph.connected_components(graph, directed=False)
+    return sp.csr_matrix((np.ones(n), (np.arange(n), labels)), shape=(n, labels.max() + 1 if n else 0))
 
 
 def _drop_empty_rows(M):

@@ -6,9 +6,14 @@ then the cut translations (a translation around a singular edge is integral for 
 at half-integer coordinates too, so fixing translations first could make the singular
 coordinates infeasible). After each solve, every form already within ``snap`` of an integer is
 fixed to it; of the others, those within ``near`` of an integer are all rounded, or else the
-``batch_fraction`` closest. Then the problem is solved again. A batch whose solve cannot meet the
-constraints is halved and retried; a single form that cannot be rounded either way is left free
-and counted in ``unrounded``.
+``batch_fraction`` closest. Then the problem is solved again.
+
+Each feasible solve also returns random directions in the null space of the constraints met so
+far: a form that is zero on all of them is fixed by those constraints, so it is either integral
+already or can never be rounded (it is then left free and counted in ``unrounded``, without a
+solve). A batch whose solve cannot meet the constraints is retried without its forms that carry
+the constraints' least-squares residual (the forms in conflict); a single form that fails is
+fixed by the others and left free.
 """
 
 from dataclasses import dataclass
@@ -40,14 +45,14 @@ class RoundingResult:
     solves: int
 
 
-def round_map(problem, x0=None, *, batch_fraction=0.5, near=0.1, snap=1e-6, feasible_tol=1e-7, tol=1e-10,
-              max_solves=24, conflict_share=1e-2):
+def round_map(problem, initial=None, *, batch_fraction=0.5, near=0.1, snap=1e-6, feasible_tol=1e-7, tol=1e-10,
+              max_solves=24, conflict_share=1e-2, probes=2, seed=0):
     """Round the integer forms of ``problem`` greedily, re-solving after each batch.
 
     Parameters
     ----------
     problem : parametrization.SeamlessProblem
-    x0 : (N, 3) continuous solution, computed if None
+    initial : parametrization.Solution of ``problem.solve(probes=probes)``, computed if None
     batch_fraction : float, share of a kind's unfixed forms rounded per round when none is
         within ``near`` of an integer
     snap : forms within this of an integer count as integral and are fixed to it
@@ -56,6 +61,8 @@ def round_map(problem, x0=None, *, batch_fraction=0.5, near=0.1, snap=1e-6, feas
         solve whatever its residual (which is then reported)
     conflict_share : after an infeasible solve, the batch's forms whose constraint residual
         exceeds this share of the largest are taken out of the batch before it is retried
+    probes : null-space directions per feasible solve that tell which forms are already fixed
+    seed : seeds the null-space directions
 
     Returns
     -------
@@ -73,25 +80,21 @@ def round_map(problem, x0=None, *, batch_fraction=0.5, near=0.1, snap=1e-6, feas
     given_up = np.zeros(q, dtype=bool)
     targets = np.zeros(q)
     solves = 0
-    if x0 is None:
-        x0, _, _, _ = problem.solve(tol=tol)
+    if initial is None:
+        initial = problem.solve(tol=tol, probes=probes, seed=seed)
         solves += 1
-    x = x0
+    x, directions = initial.x, initial.directions
     rounds = 0
-
-    n_c = problem.C.shape[0]
 
     def attempt(choose, values):
         rows = np.flatnonzero(fixed | choose)
-        C = sp.vstack([problem.C, L[rows]]).tocsr()
         t = targets.copy()
         t[choose] = values[choose]
-        d = np.concatenate([problem.d, t[rows]])
-        xn, _, residual, _ = problem.solve(C, d, tol=tol)
+        sol = problem.solve(L[rows], t[rows], tol=tol, probes=probes, seed=seed + solves + 1)
         form_res = np.zeros(q)
-        if residual > feasible_tol:
-            form_res[rows] = np.abs(C[n_c:] @ xn.reshape(-1) - d[n_c:])
-        return xn, residual, t, form_res
+        if sol.residual > feasible_tol:
+            form_res[rows] = np.abs(L[rows] @ sol.x.reshape(-1) - t[rows])
+        return sol, t, form_res
 
     while not (fixed | given_up).all():
         rounds += 1
@@ -99,6 +102,14 @@ def round_map(problem, x0=None, *, batch_fraction=0.5, near=0.1, snap=1e-6, feas
         near_int = np.rint(val)
         dist = np.abs(val - near_int)
         open_ = ~fixed & ~given_up
+        if directions is not None and solves < max_solves:
+            sensitivity = np.abs(L @ directions).max(axis=1)
+            determined = open_ & (sensitivity <= 1e-6 * max(sensitivity.max(), 1e-300))
+            hopeless = determined & (dist > snap)
+            given_up |= hopeless
+            open_ &= ~hopeless
+            if not open_.any():
+                break
         level = prio[open_].min()
         choose = open_ & (dist <= snap)
         cand = np.flatnonzero(open_ & ~choose & (prio == level))
@@ -116,27 +127,23 @@ def round_map(problem, x0=None, *, batch_fraction=0.5, near=0.1, snap=1e-6, feas
         while True:
             trial = choose.copy()
             trial[pick] = True
-            xn, residual, t, form_res = attempt(trial, near_int)
+            sol, t, form_res = attempt(trial, near_int)
             solves += 1
-            if residual <= feasible_tol or solves > max_solves:
+            if sol.residual <= feasible_tol or solves > max_solves:
                 break
             if pick.size > 1:
                 # the constraints' least-squares residual is nonzero only on forms in a conflict:
                 # retry without the batch's conflicting forms (the closest one if all conflict)
-                conflict = form_res[pick] > max(conflict_share * residual, feasible_tol)
+                conflict = form_res[pick] > max(conflict_share * sol.residual, feasible_tol)
                 if conflict.all() or not conflict.any():
                     order = np.argsort(dist[pick], kind="stable")
                     pick = pick[order[:1]] if conflict.all() else pick[order[: pick.size // 2]]
                 else:
                     pick = pick[~conflict]
                 continue
-            if pick.size == 1:  # the other side of the nearest integer, else leave it free
-                other = near_int.copy()
-                other[pick] = near_int[pick] + np.where(val[pick] > near_int[pick], 1.0, -1.0)
-                xn, residual, t, _ = attempt(trial, other)
-                solves += 1
-                if residual <= feasible_tol:
-                    break
+            if pick.size == 1:
+                # one form added to feasible constraints fails only if they fix its value (to a
+                # non-integer, or it would have been snapped): no integer is feasible for it
                 given_up[pick] = True
                 pick = pick[:0]
                 continue
@@ -144,7 +151,7 @@ def round_map(problem, x0=None, *, batch_fraction=0.5, near=0.1, snap=1e-6, feas
         fixed |= choose
         fixed[pick] = True
         targets = t
-        x = xn
+        x, directions = sol.x, sol.directions
     C = sp.vstack([problem.C, L[fixed]]).tocsr()
     d = np.concatenate([problem.d, targets[fixed]])
     residual = float(np.abs(C @ x.reshape(-1) - d).max()) if C.shape[0] else 0.0
