@@ -152,24 +152,29 @@ class SeamlessProblem:
         K = (H_eps + r * (Mr.T @ Mr)).tocsc()
         lu = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
         y, residual, it = _multipliers(lu, Mr, rhs0, d, r, tol, max_iterations, stall)
-        directions = None
-        if probes and residual <= tol:
-            z = np.random.default_rng(seed).standard_normal((H.shape[0], probes))
-            cols = [_multipliers(lu, Mr, H_eps @ z[:, k], np.zeros(len(d)), r, tol, max_iterations, stall)[0]
-                    for k in range(probes)]
-            directions = B @ np.stack(cols, axis=1)
-        return Solution(x=(B @ y).reshape(-1, 3), residual=residual, iterations=it, directions=directions)
+        def null_directions(k, seed):
+            z = np.random.default_rng(seed).standard_normal((H.shape[0], k))
+            cols = [_multipliers(lu, Mr, H_eps @ z[:, j], np.zeros(len(d)), r, tol, max_iterations, stall)[0]
+                    for j in range(k)]
+            return B @ np.stack(cols, axis=1)
+
+        feasible = residual <= tol
+        return Solution(x=(B @ y).reshape(-1, 3), residual=residual, iterations=it,
+                        directions=null_directions(probes, seed) if probes and feasible else None,
+                        null_directions=null_directions if feasible else None)
 
 
 @dataclass
 class Solution:
     """x (N, 3); residual: ``max |M x - (d, values)|`` over all constraint rows; iterations;
-    directions (3N, probes) random null-space directions of the constraints, or None."""
+    directions (3N, probes) random null-space directions of the constraints, or None;
+    null_directions(k, seed) -> (3N, k) more of them (None unless the constraints were met)."""
 
     x: np.ndarray
     residual: float
     iterations: int
     directions: np.ndarray = None
+    null_directions: object = field(default=None, repr=False)
 
 
 def _multipliers(lu, M, rhs0, d, r, tol, max_iterations, stall):

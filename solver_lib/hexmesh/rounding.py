@@ -6,14 +6,15 @@ then the cut translations (a translation around a singular edge is integral for 
 at half-integer coordinates too, so fixing translations first could make the singular
 coordinates infeasible). After each solve, every form already within ``snap`` of an integer is
 fixed to it; of the others, those within ``near`` of an integer are all rounded, or else the
-``batch_fraction`` closest. Then the problem is solved again.
+``batch_fraction`` closest (all when at most ``min_batch`` are left). Then the problem is solved
+again.
 
 Each feasible solve also returns random directions in the null space of the constraints met so
 far: a form that is zero on all of them is fixed by those constraints, so it is either integral
 already or can never be rounded (it is then left free and counted in ``unrounded``, without a
 solve). A batch whose solve cannot meet the constraints is retried without its forms that carry
-the constraints' least-squares residual (the forms in conflict); a single form that fails is
-fixed by the others and left free.
+the constraints' least-squares residual (the forms in conflict), which then wait until the
+level's other forms are fixed; a single form that fails is fixed by the others and left free.
 """
 
 from dataclasses import dataclass
@@ -46,7 +47,7 @@ class RoundingResult:
 
 
 def round_map(problem, initial=None, *, batch_fraction=0.5, near=0.1, snap=1e-6, feasible_tol=1e-7, tol=1e-10,
-              max_solves=24, conflict_share=1e-2, probes=2, seed=0):
+              max_solves=24, conflict_share=1e-2, probes=2, seed=0, min_batch=64):
     """Round the integer forms of ``problem`` greedily, re-solving after each batch.
 
     Parameters
@@ -62,6 +63,7 @@ def round_map(problem, initial=None, *, batch_fraction=0.5, near=0.1, snap=1e-6,
     conflict_share : after an infeasible solve, the batch's forms whose constraint residual
         exceeds this share of the largest are taken out of the batch before it is retried
     probes : null-space directions per feasible solve that tell which forms are already fixed
+    min_batch : when at most this many forms of the level are left, they are rounded together
     seed : seeds the null-space directions
 
     Returns
@@ -78,23 +80,26 @@ def round_map(problem, initial=None, *, batch_fraction=0.5, near=0.1, snap=1e-6,
     prio = priority[kind] if q else np.zeros(0, dtype=np.int64)
     fixed = np.zeros(q, dtype=bool)
     given_up = np.zeros(q, dtype=bool)
+    deferred = np.zeros(q, dtype=bool)  # forms seen in a conflict wait until the others are fixed
     targets = np.zeros(q)
     solves = 0
     if initial is None:
         initial = problem.solve(tol=tol, probes=probes, seed=seed)
         solves += 1
-    x, directions = initial.x, initial.directions
+    sol = initial
+    x = sol.x
     rounds = 0
+    stale = False  # forms fixed since the last solve (all within snap of their integer)
 
     def attempt(choose, values):
         rows = np.flatnonzero(fixed | choose)
         t = targets.copy()
         t[choose] = values[choose]
-        sol = problem.solve(L[rows], t[rows], tol=tol, probes=probes, seed=seed + solves + 1)
+        trial = problem.solve(L[rows], t[rows], tol=tol, probes=probes, seed=seed + solves + 1)
         form_res = np.zeros(q)
-        if sol.residual > feasible_tol:
-            form_res[rows] = np.abs(L[rows] @ sol.x.reshape(-1) - t[rows])
-        return sol, t, form_res
+        if trial.residual > feasible_tol:
+            form_res[rows] = np.abs(L[rows] @ trial.x.reshape(-1) - t[rows])
+        return trial, t, form_res
 
     while not (fixed | given_up).all():
         rounds += 1
@@ -102,8 +107,8 @@ def round_map(problem, initial=None, *, batch_fraction=0.5, near=0.1, snap=1e-6,
         near_int = np.rint(val)
         dist = np.abs(val - near_int)
         open_ = ~fixed & ~given_up
-        if directions is not None and solves < max_solves:
-            sensitivity = np.abs(L @ directions).max(axis=1)
+        if sol.directions is not None:
+            sensitivity = np.abs(L @ sol.directions).max(axis=1)
             determined = open_ & (sensitivity <= 1e-6 * max(sensitivity.max(), 1e-300))
             hopeless = determined & (dist > snap)
             given_up |= hopeless
@@ -113,33 +118,42 @@ def round_map(problem, initial=None, *, batch_fraction=0.5, near=0.1, snap=1e-6,
         level = prio[open_].min()
         choose = open_ & (dist <= snap)
         cand = np.flatnonzero(open_ & ~choose & (prio == level))
-        if cand.size:
-            close = cand[dist[cand] <= near]
-            if close.size:
+        over_budget = solves >= max_solves
+        fresh = cand[~deferred[cand]]
+        if over_budget:
+            pick = np.flatnonzero(open_ & ~choose)
+        elif fresh.size:
+            close = fresh[dist[fresh] <= near]
+            if fresh.size <= min_batch:
+                pick = fresh
+            elif close.size:
                 pick = close
             else:
-                k = max(1, int(np.ceil(batch_fraction * cand.size)))
-                pick = cand[np.argsort(dist[cand], kind="stable")[:k]]
+                k = max(1, int(np.ceil(batch_fraction * fresh.size)))
+                pick = fresh[np.argsort(dist[fresh], kind="stable")[:k]]
+        elif cand.size:  # only forms seen in conflicts: an independent subset of them, closest first
+            pick = _independent(L, cand[np.argsort(dist[cand], kind="stable")], sol, seed + solves)
         else:
             pick = cand
-        if solves >= max_solves:
-            pick = np.flatnonzero(open_)
-        while True:
+        # a conflict now (after the budget, or among forms that were independent on the null
+        # space: nearly fixed by the others, a large move of the map) leaves the forms free
+        last_chance = over_budget or not fresh.size
+        new_sol = None
+        while pick.size:
             trial = choose.copy()
             trial[pick] = True
-            sol, t, form_res = attempt(trial, near_int)
+            attempt_sol, t, form_res = attempt(trial, near_int)
             solves += 1
-            if sol.residual <= feasible_tol or solves > max_solves:
+            if attempt_sol.residual <= feasible_tol:
+                new_sol = attempt_sol
                 break
-            if pick.size > 1:
-                # the constraints' least-squares residual is nonzero only on forms in a conflict:
-                # retry without the batch's conflicting forms (the closest one if all conflict)
-                conflict = form_res[pick] > max(conflict_share * sol.residual, feasible_tol)
-                if conflict.all() or not conflict.any():
-                    order = np.argsort(dist[pick], kind="stable")
-                    pick = pick[order[:1]] if conflict.all() else pick[order[: pick.size // 2]]
-                else:
-                    pick = pick[~conflict]
+            # the constraints' least-squares residual is nonzero only on forms in a conflict
+            conflict = form_res[pick] > max(conflict_share * attempt_sol.residual, feasible_tol)
+            if last_chance:
+                given_up[pick[conflict]] = True
+                pick = pick[~conflict] if conflict.any() else pick[:0]
+                if not conflict.any():
+                    given_up[pick] = True
                 continue
             if pick.size == 1:
                 # one form added to feasible constraints fails only if they fix its value (to a
@@ -147,11 +161,26 @@ def round_map(problem, initial=None, *, batch_fraction=0.5, near=0.1, snap=1e-6,
                 given_up[pick] = True
                 pick = pick[:0]
                 continue
-            break  # only already-integral forms, which cannot fail
+            deferred[np.flatnonzero(form_res > max(conflict_share * attempt_sol.residual, feasible_tol))] = True
+            if conflict.all() or not conflict.any():
+                order = np.argsort(dist[pick], kind="stable")
+                pick = pick[order[:1]] if conflict.all() else pick[order[: pick.size // 2]]
+            else:
+                pick = pick[~conflict]
         fixed |= choose
-        fixed[pick] = True
-        targets = t
-        x, directions = sol.x, sol.directions
+        targets[choose] = near_int[choose]
+        if new_sol is not None:
+            fixed[pick] = True
+            targets = t
+            sol, x = new_sol, new_sol.x
+            stale = False
+        else:
+            stale = stale or bool(choose.any())
+    if stale:  # enforce the snapped forms exactly
+        rows = np.flatnonzero(fixed)
+        final = problem.solve(L[rows], targets[rows], tol=tol)
+        solves += 1
+        x = final.x
     C = sp.vstack([problem.C, L[fixed]]).tocsr()
     d = np.concatenate([problem.d, targets[fixed]])
     residual = float(np.abs(C @ x.reshape(-1) - d).max()) if C.shape[0] else 0.0
@@ -159,3 +188,19 @@ def round_map(problem, initial=None, *, batch_fraction=0.5, near=0.1, snap=1e-6,
     form_error = float(np.abs(val[fixed] - targets[fixed]).max()) if fixed.any() else 0.0
     return RoundingResult(x=x, fixed=fixed, targets=targets, residual=residual, form_error=form_error,
                           unrounded=int(given_up.sum()), rounds=rounds, solves=solves)
+
+
+def _independent(L, order, solution, seed, rtol=1e-6):
+    """The forms of ``order`` (indices, in priority order) that are independent on the null space
+    of ``solution``'s constraints and of each other, kept greedily in that order: fixing them to
+    any values keeps the constraints feasible."""
+    Z = solution.null_directions(len(order) + 2, seed)
+    S = np.asarray(L[order] @ Z)  # (p, k) each form on random null-space directions
+    scale = max(float(np.abs(S).max()), 1e-300)
+    keep, basis = [], np.zeros((0, S.shape[1]))
+    for i, row in enumerate(S):
+        rest = row - basis.T @ (basis @ row) if len(basis) else row
+        if np.linalg.norm(rest) > rtol * scale:
+            keep.append(i)
+            basis = np.vstack([basis, rest / np.linalg.norm(rest)])
+    return order[np.asarray(keep, dtype=np.int64)]
