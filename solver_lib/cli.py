@@ -109,6 +109,7 @@ def build_parser():
     solve.add_argument("--curves-obj", help="write the singular curves as a Wavefront .obj of polylines")
     solve.add_argument("--streamlines-obj",
                        help="write integral curves of the frame axes, seeded near the singular curves, as .obj polylines")
+    hexmesh_command.add_solve_options(solve)
     solve.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     from .batch import add_batch_parser
 
@@ -166,7 +167,9 @@ def main(argv=None):
 def check_outputs(args):
     """Check every output path of ``solve`` and the options that would produce nothing."""
     outputs = [("--out", args.out, ".npz"), ("--summary", args.summary, ".json"),
-               ("--curves-obj", args.curves_obj, ".obj"), ("--streamlines-obj", args.streamlines_obj, ".obj")]
+               ("--curves-obj", args.curves_obj, ".obj"), ("--streamlines-obj", args.streamlines_obj, ".obj"),
+               ("--hex-out", args.hex_out, hexmesh_command.OUTPUT_SUFFIXES)]
+    hexmesh_command.check_solve_options(args)
     outputs = [(option, path, suffix) for option, path, suffix in outputs if path is not None]
     for option in ("--curves-obj", "--streamlines-obj"):
         if args.no_singularities and getattr(args, option[2:].replace("-", "_")) is not None:
@@ -214,8 +217,15 @@ def _solve(args):
                           f"{mesh.n_tets:,} tets); use a larger --tet-size") from None
     result.stage_seconds = {**seconds, **result.stage_seconds}
     streamlines = _streamlines(result) if args.streamlines_obj else None
+    hexes = None
+    if args.hex_out:
+        hex_progress = None if args.quiet else (lambda stage: print(f"[hexmesh] {stage}", file=sys.stderr, flush=True))
+        hexes = hexmesh_command.hex_mesh_of_field(result.vertices, result.tets, result.rotations,
+                                                  hex_size=args.hex_size, progress=hex_progress)
     summary = pipeline.summary(result)
     summary["warnings"] = list(getattr(args, "warnings", []))
+    if hexes is not None:
+        summary["hex_mesh"] = hexes.report
 
     # Every file appears only once all of them have been written (a failure leaves none).
     from .singularities import write_obj
@@ -229,6 +239,11 @@ def _solve(args):
             write_obj(stack.enter_context(atomic_path(args.curves_obj)), result.singular.curves)
         if args.streamlines_obj:
             write_obj(stack.enter_context(atomic_path(args.streamlines_obj)), streamlines)
+        if hexes is not None:
+            hexmesh_command.write_hex_mesh(stack.enter_context(atomic_path(args.hex_out)), hexes.vertices,
+                                           hexes.hexes, hexes.scaled_jacobian.min(axis=1))
     if not args.quiet:
         print(pipeline.format_summary(summary), file=sys.stderr)
+        if hexes is not None:
+            print(hexmesh_command.format_report(hexes.report), file=sys.stderr)
     return 0

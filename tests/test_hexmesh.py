@@ -254,3 +254,49 @@ def test_cli_rejects_bad_output_before_work(tmp_path, capsys):
     assert main(["hexmesh", str(npz), "--out", str(tmp_path / "h.vtk")]) == 2
     assert "not found" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def _write_tet_mesh(path, mesh):
+    import meshio
+
+    meshio.Mesh(mesh.vertices, [("tetra", mesh.tets)]).write(path)
+
+
+def test_solve_hex_out_writes_the_hex_mesh_of_the_solved_field(tmp_path, capsys):
+    import json
+
+    import meshio
+
+    from solver_lib.cli import main
+
+    source = tmp_path / "box.mesh"
+    _write_tet_mesh(source, box_mesh(4))
+    npz, out, summary = tmp_path / "field.npz", tmp_path / "hex.vtk", tmp_path / "summary.json"
+    assert main(["solve", str(source), "--out", str(npz), "--max-iterations", "50", "--hex-out", str(out),
+                 "--hex-size", "0.25", "--summary", str(summary), "--quiet"]) == 0
+    back = meshio.read(out)
+    hexes = back.cells_dict["hexahedron"]
+    assert hexes.shape == (64, 8)
+    assert scaled_jacobians(back.points, hexes).min() > 0.99
+    assert json.loads(summary.read_text())["hex_mesh"]["quality"]["hexes"] == 64
+    # the same hex mesh as the hexmesh command on the written field
+    again = tmp_path / "again.vtk"
+    assert main(["hexmesh", str(npz), "--hex-size", "0.25", "--out", str(again), "--quiet"]) == 0
+    other = meshio.read(again)
+    assert np.array_equal(other.cells_dict["hexahedron"], hexes) and np.allclose(other.points, back.points)
+
+
+def test_solve_hex_out_rejects_bad_options_before_work(tmp_path, capsys):
+    from solver_lib.cli import main
+
+    source = tmp_path / "box.mesh"
+    _write_tet_mesh(source, box_mesh(2))
+    npz = str(tmp_path / "field.npz")
+    cases = [(["--hex-out", str(tmp_path / "h.obj")], "--hex-out"),
+             (["--hex-out", str(tmp_path / "missing" / "h.vtk")], "does not exist"),
+             (["--hex-size", "0.25"], "--hex-size needs --hex-out"),
+             (["--hex-out", str(tmp_path / "h.vtk"), "--hex-size", "-1"], "positive")]
+    for extra, message in cases:
+        assert main(["solve", str(source), "--out", npz, "--quiet", *extra]) == 2
+        assert message in capsys.readouterr().err
+    assert [p.name for p in tmp_path.iterdir()] == ["box.mesh"]

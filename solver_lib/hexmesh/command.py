@@ -1,4 +1,5 @@
-"""``python -m solver_lib hexmesh FIELD.npz --hex-size H --out mesh.vtk|.mesh``.
+"""``python -m solver_lib hexmesh FIELD.npz --hex-size H --out mesh.vtk|.mesh``, and the
+``--hex-out`` / ``--hex-size`` options of ``solve``.
 
 Reads a field written by ``python -m solver_lib solve`` (vertices, tets, rotations), builds the
 hex mesh and writes it through meshio (VTK ``hexahedron`` / Medit ``Hexahedra``) atomically, with
@@ -11,7 +12,8 @@ import sys
 
 import numpy as np
 
-__all__ = ["add_parser", "run", "write_hex_mesh", "load_field", "OUTPUT_SUFFIXES", "format_report"]
+__all__ = ["add_parser", "run", "write_hex_mesh", "load_field", "OUTPUT_SUFFIXES", "format_report",
+           "add_solve_options", "check_solve_options", "hex_mesh_of_field"]
 
 OUTPUT_SUFFIXES = (".vtk", ".vtu", ".mesh")
 
@@ -26,6 +28,36 @@ def add_parser(sub):
     p.add_argument("--report", help="write the JSON report (counts, quality, degeneracies, seconds)")
     p.add_argument("--quiet", action="store_true", help="no stage lines on stderr")
     return p
+
+
+def add_solve_options(parser):
+    """``--hex-out`` and ``--hex-size`` on the ``solve`` subcommand."""
+    parser.add_argument("--hex-out", help="also build the hex mesh of the solved field and write it here "
+                                          "(.vtk, .vtu or .mesh), as the hexmesh command does")
+    parser.add_argument("--hex-size", type=float, default=None,
+                        help="target hex edge length for --hex-out (default: the mean tet edge length)")
+
+
+def check_solve_options(args):
+    """Raise ValueError for a ``--hex-size`` that is not positive or is given without ``--hex-out``."""
+    if args.hex_size is not None:
+        if args.hex_out is None:
+            raise ValueError("--hex-size needs --hex-out (the hex mesh it sizes)")
+        if not (np.isfinite(args.hex_size) and args.hex_size > 0):
+            raise ValueError("--hex-size must be a positive number")
+
+
+def hex_mesh_of_field(vertices, tets, rotations, *, hex_size=None, progress=None):
+    """:func:`mesher.hex_mesh` of a vertex field on (vertices, tets), as read back from a field
+    .npz; ValueError if no hex cell comes out."""
+    from ..tetmesh import TetMesh
+    from .mesher import hex_mesh
+
+    mesh = TetMesh.from_arrays(vertices, tets)
+    result = hex_mesh(mesh, np.asarray(rotations)[mesh.vertex_map], hex_size=hex_size, progress=progress)
+    if len(result.hexes) == 0:
+        raise ValueError("no hex cells were extracted (is the hex size larger than the domain?)")
+    return result
 
 
 def load_field(path):
@@ -97,7 +129,7 @@ def run(args):
     progress = None if args.quiet else (lambda stage: print(f"[hexmesh] {stage}", file=sys.stderr, flush=True))
     result = hex_mesh(mesh, rotations, hex_size=args.hex_size, progress=progress)
     if len(result.hexes) == 0:
-        raise ValueError("no hex cells were extracted (is --hex-size larger than the domain?)")
+        raise ValueError("no hex cells were extracted (is the hex size larger than the domain?)")
     write_hex_mesh(args.out, result.vertices, result.hexes, result.scaled_jacobian.min(axis=1))
     if args.report:
         from ..atomic_files import atomic_open
