@@ -6,7 +6,7 @@ seconds per stage; then a side-by-side picture (a slice through each hex mesh co
 and SJ histograms) in the spirit of the paper's Figs. 15-17.
 
     python scripts/hex_compare.py [--shapes prism ball ...] [--meshes PATH ...] [--hex-size-factor 1.0]
-                                  [--png PATH] [--json PATH]
+                                  [--png PATH] [--json PATH] [--fields DIR]
 
 Shapes are read by path from ../shared/data/arff (absolute path below); they are not needed by
 the tests.
@@ -39,17 +39,35 @@ SHAPES = {
 METHODS = ("mmbo+rtr", "ray")
 
 
-def run_one(mesh, method, hex_size):
+def field_rotations(mesh, method, cache=None):
+    """(rotations (n, 3, 3), seconds of the solve); with ``cache`` (a .npz path) a field solved on
+    the same tet mesh before is read back with its recorded seconds."""
+    if cache is not None and os.path.exists(cache):
+        with np.load(cache) as data:
+            if np.array_equal(data["tets"], mesh.tets) and np.allclose(data["vertices"], mesh.vertices):
+                return data["rotations"], float(data["seconds"])
     t0 = time.perf_counter()
     field = pipeline.solve(mesh, method=method)
-    solve_seconds = time.perf_counter() - t0
-    result = hex_mesh(mesh, field.rotations, hex_size=hex_size)
+    seconds = time.perf_counter() - t0
+    if cache is not None:
+        from solver_lib.atomic_files import atomic_path
+
+        with atomic_path(cache) as tmp:
+            np.savez(tmp, vertices=mesh.vertices, tets=mesh.tets, rotations=field.rotations, seconds=seconds)
+    return field.rotations, seconds
+
+
+def run_one(mesh, method, hex_size, cache=None):
+    rotations, solve_seconds = field_rotations(mesh, method, cache)
+    result = hex_mesh(mesh, rotations, hex_size=hex_size)
     rep = result.report
     row = {"method": method, "field_seconds": round(solve_seconds, 1), **{k: rep["quality"][k] for k in (
         "hexes", "min", "mean_min", "frac_above_0.5", "frac_above_0")},
         "flipped_tets_continuous": rep["parametrization"]["flipped_tets"],
         "flipped_tets": rep["rounding"]["flipped_tets"],
         "skipped_cells": int(sum(rep["extraction"]["skipped_cells"].values())),
+        "skipped_by_reason": rep["extraction"]["skipped_cells"], "unrounded": rep["rounding"]["unrounded"],
+        "rounding_solves": rep["rounding"]["solves"],
         "singular_edges": rep["singular_edges"], "seconds": rep["seconds"],
         "hex_seconds": round(sum(rep["seconds"].values()), 2)}
     return row, result
@@ -117,19 +135,31 @@ def main(argv=None):
                         help="hex size as a multiple of the mean tet edge length")
     parser.add_argument("--png", default="docs/figures/hex_compare.png")
     parser.add_argument("--json", help="also write the table as JSON")
+    parser.add_argument("--data", default=DATA, help=f"directory of the shared meshes (default {DATA})")
+    parser.add_argument("--fields", help="directory that keeps each solved field (<shape>_<field>.npz, with its "
+                                         "solve seconds) and reuses it on the next run")
     args = parser.parse_args(argv)
+    from solver_lib.atomic_files import check_output_path
+
+    if args.png:
+        check_output_path(args.png, "--png", ".png")
+    if args.json:
+        check_output_path(args.json, "--json", ".json")
+    if args.fields:
+        os.makedirs(args.fields, exist_ok=True)
     results, table = {}, []
     header = (f"{'shape':8} {'field':9} {'verts':>6} {'hexes':>6} {'SJmin':>7} {'SJmean':>6} {'>0.5':>6} "
               f"{'>0':>6} {'flip':>5} {'skip':>5} {'field s':>7} {'hex s':>6}  stages (s)")
     print(header, flush=True)
-    paths = [(s, os.path.join(DATA, SHAPES[s])) for s in args.shapes]
+    paths = [(s, os.path.join(args.data, SHAPES[s])) for s in args.shapes]
     paths += [(os.path.splitext(os.path.basename(p))[0].replace("sphere_", "ball_"), p) for p in args.meshes]
     for shape, path in paths:
         mesh = load_mesh(path)
         h = args.hex_size_factor * default_hex_size(mesh)
         results[shape] = {}
         for method in METHODS:
-            row, result = run_one(mesh, method, h)
+            cache = os.path.join(args.fields, f"{shape}_{method}.npz") if args.fields else None
+            row, result = run_one(mesh, method, h, cache)
             row.update(shape=shape, vertices=mesh.n_vertices, hex_size=h)
             results[shape][method] = (row, result)
             table.append(row)
