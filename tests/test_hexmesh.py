@@ -160,6 +160,72 @@ def test_continuous_map_has_the_frame_as_gradient_on_a_constant_field():
     assert np.allclose(problem.jacobians(x), np.swapaxes(combed, 1, 2) / h, atol=1e-6)
 
 
+def _prism_problem(prism):
+    """The seamless-map problem of the prism fixture's field (singular axis, cut, boundary)."""
+    from solver_lib.hexmesh.mesher import _face_edge_ids as face_edges
+
+    mesh, field, _ = prism
+    F = tf.tet_frames(mesh.tets, field.rotations)
+    g = tf.face_matchings(F, mesh.face_tets)
+    stars = tf.edge_stars(mesh)
+    H = tf.edge_holonomy(stars, mesh.face_tets, g)
+    cut = cut_mod.comb(mesh.vertices[mesh.tets].mean(axis=1), mesh.face_tets, g)
+    cut = cut_mod.reduce_cut(cut, face_edges(mesh), stars.interior & (H == 0))
+    return build_problem(mesh, F @ tf.GROUP[cut.combing], cut, hex_size=0.25)
+
+
+def test_merged_unknowns_give_the_solution_of_the_full_problem(prism):
+    import dataclasses
+
+    import scipy.sparse as sp
+
+    problem = _prism_problem(prism)
+    B = problem.basis
+    assert B.shape[1] < B.shape[0]  # boundary planes and glued equations merge unknowns
+    two_term = np.diff(problem.C.indptr) == 2
+    assert abs(problem.C[two_term] @ B).max() < 1e-12  # merged rows hold for every y
+    full = dataclasses.replace(problem, basis=sp.identity(B.shape[0], format="csr"), _reduced=None)
+    forms = problem.forms[:40]
+    values = np.rint(forms @ problem.solve().x.reshape(-1))
+    a, b = problem.solve(forms, values), full.solve(forms, values)
+    assert a.residual < 1e-9 and b.residual < 1e-9
+    # the same map up to the translation gauge (which the tiny regularization picks per basis)
+    assert np.allclose(problem.jacobians(a.x), problem.jacobians(b.x), atol=1e-7)
+    assert np.allclose(problem.translations(a.x), problem.translations(b.x), atol=1e-7)
+
+
+def test_null_space_probes_tell_fixed_forms_from_free_ones(prism):
+    problem = _prism_problem(prism)
+    sol = problem.solve(probes=3)
+    Z = sol.directions
+    assert Z.shape == (problem.basis.shape[0], 3)
+    assert abs(problem.C @ Z).max() < 1e-8 * abs(Z).max()
+    # a constraint row is fixed (zero on every probe); an unconstrained variable is free
+    fixed_row = problem.C[:1].toarray().ravel()
+    assert abs(fixed_row @ Z).max() < 1e-8 * abs(Z).max()
+    assert np.abs(problem.forms @ Z).max(axis=1).max() > 1e-3
+
+
+def test_straightening_keeps_holonomy_consistent_and_lowers_singular_edges(prism):
+    from solver_lib.hexmesh.mesher import _face_edge_ids as face_edges
+    from solver_lib.hexmesh.straighten import straighten_singular_edges
+
+    mesh = prism_mesh(6, 6)
+    # a vertex field turning about a tilted axis: its singular curve crosses the tets diagonally
+    axis_tilt = exp_so3(np.array([0.3, 0.2, 0.0]))
+    p = (mesh.vertices - [0.0, 1 / np.sqrt(3), 0.0]) @ axis_tilt.T
+    angle = np.arctan2(p[:, 1], p[:, 0]) * 3 / 4
+    rot = axis_tilt.T @ rotation_about_z(angle)
+    F = tf.tet_frames(mesh.tets, rot)
+    g = tf.face_matchings(F, mesh.face_tets)
+    stars = tf.edge_stars(mesh)
+    H = tf.edge_holonomy(stars, mesh.face_tets, g)
+    g2, H2, moves = straighten_singular_edges(mesh, F, stars, g, H, face_edges(mesh))
+    assert np.array_equal(H2, tf.edge_holonomy(stars, mesh.face_tets, g2))
+    assert moves > 0
+    assert np.count_nonzero(H2[stars.interior]) < np.count_nonzero(H[stars.interior])
+
+
 # ------------------------------------------------------------------------------ hex meshes
 
 @pytest.mark.parametrize("divisions", [8, 5, 11])
