@@ -206,6 +206,72 @@ def test_null_space_probes_tell_fixed_forms_from_free_ones(prism):
     assert np.abs(problem.forms @ Z).max(axis=1).max() > 1e-3
 
 
+def test_rounding_never_forces_a_form_the_others_fix_to_a_half_integer(prism):
+    import dataclasses
+
+    import scipy.sparse as sp
+
+    from solver_lib.hexmesh.parametrization import FORM_KINDS
+    from solver_lib.hexmesh.rounding import round_map
+
+    problem = _prism_problem(prism)
+    translation = np.flatnonzero(problem.form_kind == FORM_KINDS.index("translation"))
+    value = problem.forms @ problem.solve().x.reshape(-1)
+    near = translation[np.abs(value[translation] - np.rint(value[translation])) < 0.05]
+    odd = np.flatnonzero(np.rint(value[near]) % 2 != np.rint(value[near[0]]) % 2)
+    a, b = near[0], near[odd[0]]
+    # (L_a + L_b) / 2: once L_a and L_b are rounded (to integers of odd sum) it is fixed to a
+    # half-integer; it must be left free, the others still rounded, the constraints still met
+    half = 0.5 * (problem.forms[a] + problem.forms[b])
+    forms = sp.vstack([problem.forms, half]).tocsr()
+    kinds = np.append(problem.form_kind, FORM_KINDS.index("translation"))
+    extra = dataclasses.replace(problem, forms=forms, form_kind=kinds, _reduced=None)
+    r = round_map(extra)
+    assert r.residual < 1e-8
+    assert np.allclose(r.targets[r.fixed], np.rint(r.targets[r.fixed]))
+    values = forms @ r.x.reshape(-1)
+    assert np.abs(values[r.fixed] - r.targets[r.fixed]).max() < 1e-8
+    assert r.fixed[:-1].all()  # every original form is rounded
+    # the extra form is integral if the others' rounding made the sum even, else left free
+    assert r.unrounded == int(not r.fixed[-1])
+    if not r.fixed[-1]:
+        assert np.isclose(abs(values[-1] - np.rint(values[-1])), 0.5, atol=1e-6)
+
+
+def _toy_problem(target, forms, kinds):
+    """A SeamlessProblem whose energy is |x - target|^2 on one group (3 unknowns), no
+    constraints, and the given integer forms (rows over the 3 unknowns)."""
+    import scipy.sparse as sp
+
+    from solver_lib.hexmesh.parametrization import SeamlessProblem
+
+    return SeamlessProblem(
+        A=sp.identity(3, format="csr"), b=np.asarray(target, float), C=sp.csr_matrix((0, 3)), d=np.zeros(0),
+        forms=sp.csr_matrix(np.asarray(forms, float)), form_kind=np.asarray(kinds, np.int8),
+        groups=np.zeros((0, 4), np.int64), n_groups=1, grads=np.zeros((0, 4, 3)), cut_faces=np.zeros(0, np.int64),
+        cut_groups=np.zeros((0, 2, 3), np.int64), cut_rotation=np.zeros((0, 3, 3)))
+
+
+def test_rounding_leaves_free_what_the_others_fix_to_a_half_integer_and_rounds_the_rest():
+    from solver_lib.hexmesh.parametrization import FORM_KINDS
+    from solver_lib.hexmesh.rounding import round_map
+
+    t = FORM_KINDS.index("translation")
+    # x0 and x1 round to 1 and 2; then (x0 + x1) / 2 is fixed at 1.5; x2 is free of them
+    problem = _toy_problem([0.97, 2.04, 0.3], [[1, 0, 0], [0, 1, 0], [0.5, 0.5, 0], [0, 0, 1]], [t] * 4)
+    r = round_map(problem)
+    assert r.fixed.tolist() == [True, True, False, True] and r.unrounded == 1
+    assert np.allclose(r.x[0], [1.0, 2.0, 0.0], atol=1e-8)
+    # x0 -> 1 and x0 / 2 -> 1 (from 1.3 and 0.65) conflict in one batch: the conflict is found,
+    # x1 is rounded, then x0 alone, and x0 / 2 (then 0.5) stays free
+    problem = _toy_problem([1.3, 0.0, 0.0], [[1, 0, 0], [0.5, 0, 0], [0, 1, 0]], [t] * 3)
+    r = round_map(problem)
+    assert r.residual < 1e-8
+    values = problem.forms @ r.x.reshape(-1)
+    assert np.allclose(values[r.fixed], r.targets[r.fixed]) and np.allclose(r.targets, np.rint(r.targets))
+    assert r.fixed.tolist() == [True, False, True] and r.unrounded == 1
+
+
 def test_straightening_keeps_holonomy_consistent_and_lowers_singular_edges(prism):
     from solver_lib.hexmesh.mesher import _face_edge_ids as face_edges
     from solver_lib.hexmesh.straighten import straighten_singular_edges

@@ -149,11 +149,10 @@ def round_map(problem, initial=None, *, batch_fraction=0.5, near=0.1, snap=1e-6,
                 break
             # the constraints' least-squares residual is nonzero only on forms in a conflict
             conflict = form_res[pick] > max(conflict_share * attempt_sol.residual, feasible_tol)
-            if last_chance:
-                given_up[pick[conflict]] = True
-                pick = pick[~conflict] if conflict.any() else pick[:0]
-                if not conflict.any():
-                    given_up[pick] = True
+            if last_chance:  # the conflicting forms (all, if none stands out) stay free
+                drop = conflict if conflict.any() else np.ones_like(conflict)
+                given_up[pick[drop]] = True
+                pick = pick[~drop]
                 continue
             if pick.size == 1:
                 # one form added to feasible constraints fails only if they fix its value (to a
