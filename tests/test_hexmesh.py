@@ -154,9 +154,142 @@ def test_continuous_map_has_the_frame_as_gradient_on_a_constant_field():
     combed = F @ tf.GROUP[cut.combing]
     h = 0.3
     problem = build_problem(mesh, combed, cut, hex_size=h)
-    x, _, residual, _ = problem.solve()
+    sol = problem.solve()
+    x, residual = sol.x, sol.residual
     assert residual < 1e-9
     assert np.allclose(problem.jacobians(x), np.swapaxes(combed, 1, 2) / h, atol=1e-6)
+
+
+def _prism_problem(prism):
+    """The seamless-map problem of the prism fixture's field (singular axis, cut, boundary)."""
+    from solver_lib.hexmesh.mesher import _face_edge_ids as face_edges
+
+    mesh, field, _ = prism
+    F = tf.tet_frames(mesh.tets, field.rotations)
+    g = tf.face_matchings(F, mesh.face_tets)
+    stars = tf.edge_stars(mesh)
+    H = tf.edge_holonomy(stars, mesh.face_tets, g)
+    cut = cut_mod.comb(mesh.vertices[mesh.tets].mean(axis=1), mesh.face_tets, g)
+    cut = cut_mod.reduce_cut(cut, face_edges(mesh), stars.interior & (H == 0))
+    return build_problem(mesh, F @ tf.GROUP[cut.combing], cut, hex_size=0.25)
+
+
+def test_merged_unknowns_give_the_solution_of_the_full_problem(prism):
+    import dataclasses
+
+    import scipy.sparse as sp
+
+    problem = _prism_problem(prism)
+    B = problem.basis
+    assert B.shape[1] < B.shape[0]  # boundary planes and glued equations merge unknowns
+    two_term = np.diff(problem.C.indptr) == 2
+    assert abs(problem.C[two_term] @ B).max() < 1e-12  # merged rows hold for every y
+    full = dataclasses.replace(problem, basis=sp.identity(B.shape[0], format="csr"), _reduced=None)
+    forms = problem.forms[:40]
+    values = np.rint(forms @ problem.solve().x.reshape(-1))
+    a, b = problem.solve(forms, values), full.solve(forms, values)
+    assert a.residual < 1e-9 and b.residual < 1e-9
+    # the same map up to the translation gauge (which the tiny regularization picks per basis)
+    assert np.allclose(problem.jacobians(a.x), problem.jacobians(b.x), atol=1e-7)
+    assert np.allclose(problem.translations(a.x), problem.translations(b.x), atol=1e-7)
+
+
+def test_null_space_probes_tell_fixed_forms_from_free_ones(prism):
+    problem = _prism_problem(prism)
+    sol = problem.solve(probes=3)
+    Z = sol.directions
+    assert Z.shape == (problem.basis.shape[0], 3)
+    assert abs(problem.C @ Z).max() < 1e-8 * abs(Z).max()
+    # a constraint row is fixed (zero on every probe); an unconstrained variable is free
+    fixed_row = problem.C[:1].toarray().ravel()
+    assert abs(fixed_row @ Z).max() < 1e-8 * abs(Z).max()
+    assert np.abs(problem.forms @ Z).max(axis=1).max() > 1e-3
+
+
+def test_rounding_never_forces_a_form_the_others_fix_to_a_half_integer(prism):
+    import dataclasses
+
+    import scipy.sparse as sp
+
+    from solver_lib.hexmesh.parametrization import FORM_KINDS
+    from solver_lib.hexmesh.rounding import round_map
+
+    problem = _prism_problem(prism)
+    translation = np.flatnonzero(problem.form_kind == FORM_KINDS.index("translation"))
+    value = problem.forms @ problem.solve().x.reshape(-1)
+    near = translation[np.abs(value[translation] - np.rint(value[translation])) < 0.05]
+    odd = np.flatnonzero(np.rint(value[near]) % 2 != np.rint(value[near[0]]) % 2)
+    a, b = near[0], near[odd[0]]
+    # (L_a + L_b) / 2: once L_a and L_b are rounded (to integers of odd sum) it is fixed to a
+    # half-integer; it must be left free, the others still rounded, the constraints still met
+    half = 0.5 * (problem.forms[a] + problem.forms[b])
+    forms = sp.vstack([problem.forms, half]).tocsr()
+    kinds = np.append(problem.form_kind, FORM_KINDS.index("translation"))
+    extra = dataclasses.replace(problem, forms=forms, form_kind=kinds, _reduced=None)
+    r = round_map(extra)
+    assert r.residual < 1e-8
+    assert np.allclose(r.targets[r.fixed], np.rint(r.targets[r.fixed]))
+    values = forms @ r.x.reshape(-1)
+    assert np.abs(values[r.fixed] - r.targets[r.fixed]).max() < 1e-8
+    assert r.fixed[:-1].all()  # every original form is rounded
+    # the extra form is integral if the others' rounding made the sum even, else left free
+    assert r.unrounded == int(not r.fixed[-1])
+    if not r.fixed[-1]:
+        assert np.isclose(abs(values[-1] - np.rint(values[-1])), 0.5, atol=1e-6)
+
+
+def _toy_problem(target, forms, kinds):
+    """A SeamlessProblem whose energy is |x - target|^2 on one group (3 unknowns), no
+    constraints, and the given integer forms (rows over the 3 unknowns)."""
+    import scipy.sparse as sp
+
+    from solver_lib.hexmesh.parametrization import SeamlessProblem
+
+    return SeamlessProblem(
+        A=sp.identity(3, format="csr"), b=np.asarray(target, float), C=sp.csr_matrix((0, 3)), d=np.zeros(0),
+        forms=sp.csr_matrix(np.asarray(forms, float)), form_kind=np.asarray(kinds, np.int8),
+        groups=np.zeros((0, 4), np.int64), n_groups=1, grads=np.zeros((0, 4, 3)), cut_faces=np.zeros(0, np.int64),
+        cut_groups=np.zeros((0, 2, 3), np.int64), cut_rotation=np.zeros((0, 3, 3)))
+
+
+def test_rounding_leaves_free_what_the_others_fix_to_a_half_integer_and_rounds_the_rest():
+    from solver_lib.hexmesh.parametrization import FORM_KINDS
+    from solver_lib.hexmesh.rounding import round_map
+
+    t = FORM_KINDS.index("translation")
+    # x0 and x1 round to 1 and 2; then (x0 + x1) / 2 is fixed at 1.5; x2 is free of them
+    problem = _toy_problem([0.97, 2.04, 0.3], [[1, 0, 0], [0, 1, 0], [0.5, 0.5, 0], [0, 0, 1]], [t] * 4)
+    r = round_map(problem)
+    assert r.fixed.tolist() == [True, True, False, True] and r.unrounded == 1
+    assert np.allclose(r.x[0], [1.0, 2.0, 0.0], atol=1e-8)
+    # x0 -> 1 and x0 / 2 -> 1 (from 1.3 and 0.65) conflict in one batch: the conflict is found,
+    # x1 is rounded, then x0 alone, and x0 / 2 (then 0.5) stays free
+    problem = _toy_problem([1.3, 0.0, 0.0], [[1, 0, 0], [0.5, 0, 0], [0, 1, 0]], [t] * 3)
+    r = round_map(problem)
+    assert r.residual < 1e-8
+    values = problem.forms @ r.x.reshape(-1)
+    assert np.allclose(values[r.fixed], r.targets[r.fixed]) and np.allclose(r.targets, np.rint(r.targets))
+    assert r.fixed.tolist() == [True, False, True] and r.unrounded == 1
+
+
+def test_straightening_keeps_holonomy_consistent_and_lowers_singular_edges(prism):
+    from solver_lib.hexmesh.mesher import _face_edge_ids as face_edges
+    from solver_lib.hexmesh.straighten import straighten_singular_edges
+
+    mesh = prism_mesh(6, 6)
+    # a vertex field turning about a tilted axis: its singular curve crosses the tets diagonally
+    axis_tilt = exp_so3(np.array([0.3, 0.2, 0.0]))
+    p = (mesh.vertices - [0.0, 1 / np.sqrt(3), 0.0]) @ axis_tilt.T
+    angle = np.arctan2(p[:, 1], p[:, 0]) * 3 / 4
+    rot = axis_tilt.T @ rotation_about_z(angle)
+    F = tf.tet_frames(mesh.tets, rot)
+    g = tf.face_matchings(F, mesh.face_tets)
+    stars = tf.edge_stars(mesh)
+    H = tf.edge_holonomy(stars, mesh.face_tets, g)
+    g2, H2, moves = straighten_singular_edges(mesh, F, stars, g, H, face_edges(mesh))
+    assert np.array_equal(H2, tf.edge_holonomy(stars, mesh.face_tets, g2))
+    assert moves > 0
+    assert np.count_nonzero(H2[stars.interior]) < np.count_nonzero(H[stars.interior])
 
 
 # ------------------------------------------------------------------------------ hex meshes
@@ -253,3 +386,49 @@ def test_cli_rejects_bad_output_before_work(tmp_path, capsys):
     assert main(["hexmesh", str(npz), "--out", str(tmp_path / "h.vtk")]) == 2
     assert "not found" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def _write_tet_mesh(path, mesh):
+    import meshio
+
+    meshio.Mesh(mesh.vertices, [("tetra", mesh.tets)]).write(path)
+
+
+def test_solve_hex_out_writes_the_hex_mesh_of_the_solved_field(tmp_path, capsys):
+    import json
+
+    import meshio
+
+    from solver_lib.cli import main
+
+    source = tmp_path / "box.mesh"
+    _write_tet_mesh(source, box_mesh(4))
+    npz, out, summary = tmp_path / "field.npz", tmp_path / "hex.vtk", tmp_path / "summary.json"
+    assert main(["solve", str(source), "--out", str(npz), "--max-iterations", "50", "--hex-out", str(out),
+                 "--hex-size", "0.25", "--summary", str(summary), "--quiet"]) == 0
+    back = meshio.read(out)
+    hexes = back.cells_dict["hexahedron"]
+    assert hexes.shape == (64, 8)
+    assert scaled_jacobians(back.points, hexes).min() > 0.99
+    assert json.loads(summary.read_text())["hex_mesh"]["quality"]["hexes"] == 64
+    # the same hex mesh as the hexmesh command on the written field
+    again = tmp_path / "again.vtk"
+    assert main(["hexmesh", str(npz), "--hex-size", "0.25", "--out", str(again), "--quiet"]) == 0
+    other = meshio.read(again)
+    assert np.array_equal(other.cells_dict["hexahedron"], hexes) and np.allclose(other.points, back.points)
+
+
+def test_solve_hex_out_rejects_bad_options_before_work(tmp_path, capsys):
+    from solver_lib.cli import main
+
+    source = tmp_path / "box.mesh"
+    _write_tet_mesh(source, box_mesh(2))
+    npz = str(tmp_path / "field.npz")
+    cases = [(["--hex-out", str(tmp_path / "h.obj")], "--hex-out"),
+             (["--hex-out", str(tmp_path / "missing" / "h.vtk")], "does not exist"),
+             (["--hex-size", "0.25"], "--hex-size needs --hex-out"),
+             (["--hex-out", str(tmp_path / "h.vtk"), "--hex-size", "-1"], "positive")]
+    for extra, message in cases:
+        assert main(["solve", str(source), "--out", npz, "--quiet", *extra]) == 2
+        assert message in capsys.readouterr().err
+    assert [p.name for p in tmp_path.iterdir()] == ["box.mesh"]
