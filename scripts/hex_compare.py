@@ -5,37 +5,28 @@ fraction of hexes with SJ > 0.5 and > 0, flipped tets of the rounded map, skippe
 seconds per stage; then a side-by-side picture (a slice through each hex mesh coloured by SJ,
 and SJ histograms) in the spirit of the paper's Figs. 15-17.
 
-    python scripts/hex_compare.py [--shapes prism ball ...] [--meshes PATH ...] [--hex-size-factor 1.0]
-                                  [--png PATH] [--json PATH] [--fields DIR]
+    python scripts/hex_compare.py [--mesh prism sphere_r0.12 gear genus3 hilbert] [--hex-size-factor 1.0]
+                                  [--out DIR] [--name hex_compare] [--fields DIR]
 
-Shapes are read by path from ../shared/data/arff (absolute path below); they are not needed by
-the tests.
+writes DIR/NAME.png and DIR/NAME.json. The shared meshes are read by path (``--data``); they are
+not needed by the tests.
 """
 
-import argparse
 import json
 import os
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-
+import _common
 from solver_lib import pipeline
+from solver_lib.core.atomic_files import atomic_path, check_output_path
 from solver_lib.hexmesh import default_hex_size, hex_mesh
 from solver_lib.hexmesh.quality import HEX_FACES
 from solver_lib.mesh.io import load_mesh
 
-DATA = str(Path(__file__).resolve().parents[2] / "shared" / "data" / "arff")  # ../shared from the project root
-SHAPES = {
-    "prism": "prism/prism.node",
-    "ball": "spheres/sphere_r0.12.mesh",
-    "gear": "78322_gear.2.mesh",
-    "genus3": "genus3.mesh",
-    "hilbert": "53754_hilbert.mesh",
-}
+SHAPES = ["prism", "sphere_r0.12", "gear", "genus3", "hilbert"]
 METHODS = ("mmbo+rtr", "ray")
 
 
@@ -50,8 +41,6 @@ def field_rotations(mesh, method, cache=None):
     field = pipeline.solve(mesh, method=method)
     seconds = time.perf_counter() - t0
     if cache is not None:
-        from solver_lib.atomic_files import atomic_path
-
         with atomic_path(cache) as tmp:
             np.savez(tmp, vertices=mesh.vertices, tets=mesh.tets, rotations=field.rotations, seconds=seconds)
     return field.rotations, seconds
@@ -120,7 +109,6 @@ def draw(results, path):
         ax.set_yscale("log")
         ax.legend(fontsize=7)
     fig.tight_layout()
-    from solver_lib.core.atomic_files import atomic_path
 
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110)
@@ -128,32 +116,26 @@ def draw(results, path):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--shapes", nargs="+", choices=list(SHAPES), default=list(SHAPES))
-    parser.add_argument("--meshes", nargs="*", default=[], help="further tet meshes by path (e.g. other balls)")
+    parser = _common.parser(__file__, __doc__)
+    _common.add_mesh(parser, default=SHAPES, many=True)
     parser.add_argument("--hex-size-factor", type=float, default=1.0,
                         help="hex size as a multiple of the mean tet edge length")
-    parser.add_argument("--png", default="docs/figures/hex_compare.png")
-    parser.add_argument("--json", help="also write the table as JSON")
-    parser.add_argument("--data", default=DATA, help=f"directory of the shared meshes (default {DATA})")
+    _common.add_out(parser, __file__)
+    parser.add_argument("--name", default="hex_compare", help="stem of the .png and .json written into --out")
     parser.add_argument("--fields", help="directory that keeps each solved field (<shape>_<field>.npz, with its "
                                          "solve seconds) and reuses it on the next run")
-    args = parser.parse_args(argv)
-    from solver_lib.atomic_files import check_output_path
-
-    if args.png:
-        check_output_path(args.png, "--png", ".png")
-    if args.json:
-        check_output_path(args.json, "--json", ".json")
+    args = _common.parse_args(parser, argv)
+    png, table_json = args.out / f"{args.name}.png", args.out / f"{args.name}.json"
+    check_output_path(png, "--out/--name", ".png")
+    check_output_path(table_json, "--out/--name", ".json")
     if args.fields:
         os.makedirs(args.fields, exist_ok=True)
     results, table = {}, []
-    header = (f"{'shape':8} {'field':9} {'verts':>6} {'hexes':>6} {'SJmin':>7} {'SJmean':>6} {'>0.5':>6} "
+    header = (f"{'shape':12} {'field':9} {'verts':>6} {'hexes':>6} {'SJmin':>7} {'SJmean':>6} {'>0.5':>6} "
               f"{'>0':>6} {'flip':>5} {'skip':>5} {'field s':>7} {'hex s':>6}  stages (s)")
     print(header, flush=True)
-    paths = [(s, os.path.join(args.data, SHAPES[s])) for s in args.shapes]
-    paths += [(os.path.splitext(os.path.basename(p))[0].replace("sphere_", "ball_"), p) for p in args.meshes]
-    for shape, path in paths:
+    for path in args.mesh:
+        shape = _common.mesh_name(path)
         mesh = load_mesh(path)
         h = args.hex_size_factor * default_hex_size(mesh)
         results[shape] = {}
@@ -164,16 +146,14 @@ def main(argv=None):
             results[shape][method] = (row, result)
             table.append(row)
             stages = " ".join(f"{k} {v:.1f}" for k, v in row["seconds"].items())
-            print(f"{shape:8} {method:9} {mesh.n_vertices:6d} {row['hexes']:6d} {row['min']:7.3f} "
+            print(f"{shape:12} {method:9} {mesh.n_vertices:6d} {row['hexes']:6d} {row['min']:7.3f} "
                   f"{row['mean_min']:6.3f} {100 * row['frac_above_0.5']:5.1f}% {100 * row['frac_above_0']:5.1f}% "
                   f"{row['flipped_tets']:5d} {row['skipped_cells']:5d} {row['field_seconds']:7.1f} "
                   f"{row['hex_seconds']:6.1f}  {stages}", flush=True)
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(table, fh, indent=2)
-    if args.png:
-        draw(results, args.png)
-        print(f"wrote {args.png}")
+    with atomic_path(table_json) as tmp, open(tmp, "w") as fh:
+        json.dump(table, fh, indent=2)
+    draw(results, png)
+    print(f"wrote {png} and {table_json}")
     return 0
 
 

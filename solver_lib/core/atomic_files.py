@@ -61,6 +61,7 @@ def check_output_path(path, option, suffixes):
     """Raise ValueError unless ``path`` can be written: right extension, an existing writable
     directory, not a directory itself. Nothing is created or changed."""
     suffixes = (suffixes,) if isinstance(suffixes, str) else tuple(suffixes)
+    path = os.fspath(path)
     if os.path.isdir(path):
         raise ValueError(f"{option} {path}: is a directory; give a file name ending in {' or '.join(suffixes)}")
     if not path.lower().endswith(suffixes):

@@ -50,7 +50,7 @@ def check_solve_options(args):
 def hex_mesh_of_field(vertices, tets, rotations, *, hex_size=None, progress=None):
     """:func:`mesher.hex_mesh` of a vertex field on (vertices, tets), as read back from a field
     .npz; ValueError if no hex cell comes out."""
-    from ..tetmesh import TetMesh
+    from ..mesh.tetmesh import TetMesh
     from .mesher import hex_mesh
 
     mesh = TetMesh.from_arrays(vertices, tets)
