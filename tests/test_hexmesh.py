@@ -382,7 +382,7 @@ def test_cli_rejects_bad_output_before_work(tmp_path, capsys):
 
     npz = tmp_path / "missing.npz"
     assert main(["hexmesh", str(npz), "--out", str(tmp_path / "h.obj")]) == 2
-    assert "--out must end with" in capsys.readouterr().err
+    assert "--out" in (err := capsys.readouterr().err) and "must end in .vtk or .vtu or .mesh" in err
     assert main(["hexmesh", str(npz), "--out", str(tmp_path / "h.vtk")]) == 2
     assert "not found" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []

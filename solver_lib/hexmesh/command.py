@@ -116,13 +116,13 @@ def run(args):
     """Run the ``hexmesh`` subcommand; returns the exit status."""
     from .mesher import hex_mesh
 
-    suffix = os.path.splitext(args.out)[1].lower()
-    if suffix not in OUTPUT_SUFFIXES:
-        raise ValueError(f"--out must end with one of {', '.join(OUTPUT_SUFFIXES)}, got {args.out!r}")
-    for target in filter(None, (args.out, args.report)):
-        directory = os.path.dirname(os.path.abspath(target))
-        if not os.path.isdir(directory):
-            raise ValueError(f"output directory does not exist: {directory}")
+    from ..core.atomic_files import check_output_path
+
+    check_output_path(args.out, "--out", OUTPUT_SUFFIXES)
+    if args.report is not None:
+        check_output_path(args.report, "--report", ".json")
+        if os.path.realpath(args.report) == os.path.realpath(args.out):
+            raise ValueError(f"--out and --report name the same file {args.out}")
     if args.hex_size is not None and not (np.isfinite(args.hex_size) and args.hex_size > 0):
         raise ValueError("--hex-size must be a positive number")
     mesh, rotations = load_field(args.field)
