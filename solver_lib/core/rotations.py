@@ -66,7 +66,7 @@ def log_so3(R):
     return w
 
 
-def check_rotations(R, name="rotations", tol=1e-6):
+def check_rotations(R, name="rotations", *, tol=1e-6):
     """Validate an (N, 3, 3) or (3, 3) array of rotation matrices and return it as float64."""
     R = as_float_array(R, name, (3, 3))
     err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-2, -1))

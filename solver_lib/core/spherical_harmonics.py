@@ -63,7 +63,7 @@ def _band4(x, y, z):
 _BANDS = {0: _band0, 2: _band2, 4: _band4}
 
 
-def basis(points, bands=(4,), homogeneous=False):
+def basis(points, bands=(4,), *, homogeneous=False):
     """Basis functions at ``points`` (..., 3) -> (..., sum of band sizes).
 
     With ``homogeneous=True`` every band is extended to a homogeneous quartic (band l multiplied

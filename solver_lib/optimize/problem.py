@@ -174,7 +174,7 @@ class FieldProblem:
         return float(self.variety.alignment_residuals(qc, self.normals, normal_wigner=self.normal_wigner).max())
 
     # ------------------------------------------------------------------ projections and frames
-    def project(self, y, method="fast", **options):
+    def project(self, y, *, method="fast", **options):
         """Project every vertex: free ones onto the variety, constrained ones onto the aligned variety.
 
         ``method`` applies to the free vertices' projection ("fast", "sdp" or "ray"); the aligned

@@ -206,7 +206,7 @@ def alignment_residuals(q, normals, frames=None):
     return np.linalg.norm(local - (Q_Z + s_unit @ B_Z.T), axis=1)
 
 
-def is_aligned(q, normals, tol=1e-8):
+def is_aligned(q, normals, *, tol=1e-8):
     """Whether each frame q (N, 9) has an axis equal to the unit normal (N, 3) (residual <= tol)."""
     return alignment_residuals(q, normals) <= tol
 

@@ -119,7 +119,7 @@ def reduced_coordinates(q, normals):
     return s, residual
 
 
-def is_aligned(q, normals, tol=1e-8):
+def is_aligned(q, normals, *, tol=1e-8):
     """Whether each odeco frame has the axis ``normals`` with weight 1 (affine part only, eq. 13)."""
     _, residual = reduced_coordinates(q, normals)
     return residual <= tol

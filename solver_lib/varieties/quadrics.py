@@ -25,7 +25,7 @@ __all__ = ["null_space_quadrics", "evaluate_quadrics", "lift_homogeneous", "cach
            "CACHE"]
 
 
-def null_space_quadrics(points, tol=1e-9):
+def null_space_quadrics(points, *, tol=1e-9):
     """Quadrics vanishing on ``points`` (P, d): symmetric matrices (k, d, d), Frobenius-orthonormal."""
     P, d = points.shape
     iu = np.triu_indices(d)
