@@ -137,12 +137,3 @@ _INSTANCES = {}
 
 def _variety_by_name(name):
     return _INSTANCES[name]
-
-
-def check_coefficient_shape(variety, q, name="q"):
-    """``q`` as a float array (..., d) of ``variety``, or ValueError naming the expected shape."""
-    q = np.asarray(q, dtype=float)
-    if q.ndim < 1 or q.shape[-1] != variety.dim:
-        raise ValueError(f"{name} must have shape (..., {variety.dim}) for the {variety.name} variety, "
-                         f"got {q.shape}")
-    return q
