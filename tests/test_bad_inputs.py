@@ -397,8 +397,12 @@ def test_interrupt_in_every_stage(tmp_path, ball, stage, input_kind, how):
         _write_surface(path, ball.vertices, ball.boundary_faces)
         extra = ["--tet-size", "0.015"]  # fTetWild takes many seconds here
     else:
-        path = SPHERE
-        extra = ["--method", "mmbo", "--max-iterations", "100000"]
+        # 29k vertices: mMBO runs for seconds, so the signal lands inside it on any machine
+        from solver_lib.mesh.generation import ball_mesh
+
+        path = tmp_path / "ball.mesh"
+        mesh_io.save_medit(ball_mesh(30), path)
+        extra = ["--method", "mmbo", "--max-iterations", "100000", "--no-singularities"]
     scratch = tmp_path / "tmp"
     scratch.mkdir()
     out = tmp_path / "f.npz"
@@ -423,7 +427,7 @@ def test_interrupt_in_every_stage(tmp_path, ball, stage, input_kind, how):
     assert proc.returncode == 130
     assert rest.strip().splitlines()[-1] == "error: interrupted (no output written)"
     assert out.read_bytes() == OLD
-    assert_only(tmp_path, *([path.name] if input_kind == "surface" else []), "tmp", "f.npz")
+    assert_only(tmp_path, path.name, "tmp", "f.npz")
     assert_only(scratch)
     assert not _tetwild_children(proc.pid)
 
