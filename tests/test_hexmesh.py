@@ -9,7 +9,8 @@ from solver_lib.hexmesh import hex_mesh, tet_frames as tf
 from solver_lib.hexmesh import cut as cut_mod
 from solver_lib.hexmesh.mesher import _face_edge_ids
 from solver_lib.hexmesh.parametrization import build_problem
-from solver_lib.hexmesh.quality import hex_edge_valences, scaled_jacobians, HEX_CORNER_OFFSETS
+from solver_lib.hexmesh.quality import HEX_CORNER_OFFSETS, HEX_FACES, hex_edge_valences, scaled_jacobians
+from solver_lib.hexmesh.untangle import on_surface, untangle_hexes
 from solver_lib.core.rotations import exp_so3, rotation_about_z
 from solver_lib.analysis.singularities import extract_singularities
 from solver_lib.mesh.tetmesh import TetMesh, box_mesh
@@ -432,3 +433,95 @@ def test_solve_hex_out_rejects_bad_options_before_work(tmp_path, capsys):
         assert main(["solve", str(source), "--out", npz, "--quiet", *extra]) == 2
         assert message in capsys.readouterr().err
     assert [p.name for p in tmp_path.iterdir()] == ["box.mesh"]
+
+
+def _hex_grid(n):
+    """(vertices, hexes) of an n x n x n grid of unit cubes, VTK order."""
+    idx = np.arange((n + 1) ** 3).reshape(n + 1, n + 1, n + 1)
+    g = np.stack(np.meshgrid(*[np.arange(n + 1)] * 3, indexing="ij"), axis=-1).reshape(-1, 3).astype(float)
+    base = np.stack(np.meshgrid(*[np.arange(n)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+    corners = base[:, None, :] + HEX_CORNER_OFFSETS[None]
+    return g, idx[corners[..., 0], corners[..., 1], corners[..., 2]]
+
+
+def test_untangle_leaves_a_cube_grid_alone_and_untangles_a_pushed_vertex():
+    v, hexes = _hex_grid(4)
+    same, moved, _ = untangle_hexes(v, hexes)
+    assert moved == 0 and np.array_equal(same, v)
+    pushed = v.copy()
+    inner = int(np.flatnonzero(np.all(v == 2, axis=1))[0])
+    pushed[inner] += [1.4, 1.2, 0.9]  # past the neighbours: several hexes invert
+    bad0 = np.count_nonzero(scaled_jacobians(pushed, hexes).min(axis=1) <= 0)
+    assert bad0 > 0
+    fixed, moved, _ = untangle_hexes(pushed, hexes)
+    assert moved >= 1
+    assert np.all(scaled_jacobians(fixed, hexes).min(axis=1) > 0)
+    on_boundary = np.any((v == 0) | (v == 4), axis=1)
+    assert np.array_equal(fixed[on_boundary], pushed[on_boundary])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_untangle_never_adds_inverted_hexes_nor_moves_boundary_vertices(seed):
+    v, hexes = _hex_grid(5)
+    rng = np.random.default_rng(seed)
+    on_boundary = np.any((v == 0) | (v == 5), axis=1)
+    noisy = v + np.where(on_boundary[:, None], 0.0, rng.uniform(-0.6, 0.6, v.shape))
+    sj0 = scaled_jacobians(noisy, hexes).min(axis=1)
+    out, moved, rounds = untangle_hexes(noisy, hexes, max_rounds=30)
+    sj1 = scaled_jacobians(out, hexes).min(axis=1)
+    assert np.count_nonzero(sj1 <= 0) <= np.count_nonzero(sj0 <= 0)
+    assert np.count_nonzero(sj1 <= 0) < np.count_nonzero(sj0 <= 0) or np.count_nonzero(sj0 <= 0) == 0
+    assert np.array_equal(out[on_boundary], noisy[on_boundary])
+    assert 0 < rounds <= 30 and moved > 0
+
+
+def test_untangle_moves_the_rim_of_a_hole_only_when_told_it_is_inside_the_domain():
+    v, hexes = _hex_grid(4)
+    centre = hexes.reshape(4, 4, 4, 8)[1, 1, 1]  # an interior cell is skipped: its rim is a boundary
+    hexes = hexes[~np.all(hexes == centre, axis=1)]
+    corner = int(np.flatnonzero(np.all(v == 2, axis=1))[0])
+    assert corner in centre
+    pushed = v.copy()
+    pushed[corner] += [1.4, 1.2, 0.9]
+    assert np.any(scaled_jacobians(pushed, hexes).min(axis=1) <= 0)
+    same, _, _ = untangle_hexes(pushed, hexes)  # default: every boundary-quad vertex stays
+    rim = np.unique(centre)
+    assert np.array_equal(same[rim], pushed[rim])
+    surface = np.any((v == 0) | (v == 4), axis=1)
+    assert np.array_equal(on_surface(v, v, _grid_surface(hexes, v), tol=1e-9), surface)
+    fixed_out, moved, _ = untangle_hexes(pushed, hexes, fixed=surface)
+    assert moved >= 1 and np.all(scaled_jacobians(fixed_out, hexes).min(axis=1) > 0)
+    assert np.array_equal(fixed_out[surface], pushed[surface])
+
+
+def _grid_surface(hexes, v):
+    """Triangles of the quads of the grid's outer surface (not of the hole)."""
+    quads = hexes[:, HEX_FACES].reshape(-1, 4)
+    _, inv, cnt = np.unique(np.sort(quads, axis=1), axis=0, return_inverse=True, return_counts=True)
+    outer = quads[(cnt[inv.reshape(-1)] == 1) & np.all(np.any((v[quads] == 0) | (v[quads] == 4), axis=2), axis=1)]
+    return np.concatenate([outer[:, [0, 1, 2]], outer[:, [0, 2, 3]]])
+
+
+def test_on_surface_tells_surface_points_from_points_just_inside():
+    mesh = box_mesh(3)
+    tri = mesh.boundary_faces
+    rng = np.random.default_rng(0)
+    w = rng.dirichlet(np.ones(3), size=200)
+    on = np.einsum("pk,pki->pi", w, mesh.vertices[tri[rng.integers(0, len(tri), 200)]])
+    assert np.all(on_surface(on, mesh.vertices, tri, tol=1e-9))
+    inward = on + 1e-4 * np.sign(0.5 - on) * (np.abs(on - 0.5) > 0.5 - 1e-12)  # off each face it lies on
+    assert not np.any(on_surface(inward, mesh.vertices, tri, tol=1e-9))
+    assert not np.any(on_surface(rng.uniform(0.1, 0.9, (50, 3)), mesh.vertices, tri, tol=1e-9))
+
+
+def test_hex_mesh_untangling_keeps_the_cells_and_the_surface(prism):
+    mesh, field, r = prism
+    plain = hex_mesh(mesh, field.rotations, hex_size=0.25, untangle=False)
+    assert np.array_equal(plain.hexes, r.hexes)
+    assert "untangle" in r.report and "untangle" not in plain.report
+    surface = on_surface(plain.vertices, mesh.vertices, mesh.boundary_faces, tol=1e-6 * mesh.bbox_diagonal)
+    assert surface.any()
+    assert np.array_equal(r.vertices[surface], plain.vertices[surface])
+    moved = np.any(r.vertices != plain.vertices, axis=1)
+    assert moved.sum() == r.report["untangle"]["moved_vertices"]
+    assert np.count_nonzero(r.scaled_jacobian.min(axis=1) <= 0) <= np.count_nonzero(plain.scaled_jacobian.min(axis=1) <= 0)

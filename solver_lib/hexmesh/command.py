@@ -106,6 +106,10 @@ def format_report(report):
                  f"{report['rounding']['flipped_tets']} rounded; rounding residual {report['rounding']['residual']:.2e}")
     skipped = report["extraction"]["skipped_cells"]
     lines.append("skipped cells: " + (", ".join(f"{k} {v}" for k, v in skipped.items()) if skipped else "none"))
+    if "untangle" in report:
+        u = report["untangle"]
+        lines.append(f"untangling: {u['moved_vertices']} vertices moved; before it SJ min {u['min_before']:.3f}, "
+                     f"> 0: {100 * u['frac_above_0_before']:.1f}%")
     if report["extraction"]["non_manifold_faces"]:
         lines.append(f"non-manifold quads: {report['extraction']['non_manifold_faces']}")
     lines.append("seconds: " + ", ".join(f"{k} {v:.2f}" for k, v in report["seconds"].items()))

@@ -13,6 +13,7 @@ from .quality import quality_stats, scaled_jacobians
 from .align import align_singular_vertices
 from .rounding import round_map
 from .straighten import straighten_singular_edges
+from .untangle import boundary_quad_vertices, on_surface, untangle_hexes
 from .tet_frames import (EDGE_TYPE_NAMES, GROUP, classify_edges, edge_holonomy, edge_stars, face_matchings, tet_frames)
 
 __all__ = ["HexMeshResult", "hex_mesh", "default_hex_size"]
@@ -52,7 +53,7 @@ def _face_edge_ids(mesh):
 
 
 def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=True, align=True,
-             free_singular_ends=True, progress=None):
+             free_singular_ends=True, untangle=True, progress=None):
     """Hex mesh guided by a vertex frame field.
 
     Parameters
@@ -69,6 +70,9 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
         boundary ends of singular edges (where a curve meets the boundary the planes and the
         curve's line over-constrain the map and fold it; the cells there may then leave the
         domain and are skipped)
+    untangle : bool, then move interior hex vertices of low-quality hexes towards their
+        neighbours' mean where that lowers the count of hexes with SJ <= 0 or raises their lowest
+        SJ (:mod:`untangle`, part of the extraction stage; vertices on boundary quads stay)
     progress : callable(stage: str) or None, called as each stage starts (may raise to cancel)
 
     Returns
@@ -174,13 +178,24 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
     face_t[problem.cut_faces] = np.where(snapped, np.rint(tr), tr)
     corner_uv = x[problem.groups]
     ext = extract_hexes(mesh, corner_uv, face_R, face_t)
-    sj = scaled_jacobians(ext.vertices, ext.hexes)
     report["extraction"] = {"skipped_cells": ext.skipped, "non_manifold_faces": ext.non_manifold_faces,
                             "non_integer_translations": int(np.count_nonzero(~snapped.all(axis=1)))}
+    hex_vertices = ext.vertices
+    if untangle:
+        before = quality_stats(scaled_jacobians(hex_vertices, ext.hexes))
+        # vertices on boundary quads stay where they lie on the domain surface; the rims of
+        # skipped cells inside the domain may move
+        fixed = boundary_quad_vertices(ext.hexes, len(hex_vertices))
+        fixed[fixed] = on_surface(hex_vertices[fixed], mesh.vertices, mesh.boundary_faces,
+                                  tol=1e-6 * mesh.bbox_diagonal)
+        hex_vertices, moved_vertices, untangle_rounds = untangle_hexes(hex_vertices, ext.hexes, fixed=fixed)
+        report["untangle"] = {"moved_vertices": moved_vertices, "rounds": untangle_rounds,
+                              "frac_above_0_before": before["frac_above_0"], "min_before": before["min"]}
+    sj = scaled_jacobians(hex_vertices, ext.hexes)
     report["quality"] = quality_stats(sj)
     end("extraction")
     report["seconds"] = {k: round(v, 3) for k, v in seconds.items()}
-    return HexMeshResult(vertices=ext.vertices, hexes=ext.hexes, scaled_jacobian=sj, corner_uv=corner_uv,
+    return HexMeshResult(vertices=hex_vertices, hexes=ext.hexes, scaled_jacobian=sj, corner_uv=corner_uv,
                          singular_edges=stars.edges[singular], singular_edge_types=np.array(
                              [EDGE_TYPE_NAMES[c] for c in types[singular]], dtype="<U9").reshape(-1),
                          report=report, stage_seconds=seconds)
