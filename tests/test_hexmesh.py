@@ -122,13 +122,19 @@ def test_holonomy_is_invariant_under_vertex_representatives():
         assert np.array_equal(singular(rot @ scrambled_identity(mesh.n_vertices, seed)), base)
 
 
-def test_combing_makes_tree_faces_identity_and_regular_edges_compose_to_identity(prism):
-    mesh, field, _ = prism
-    F = tf.tet_frames(mesh.tets, field.rotations)
+def _frames_and_cut(mesh, rotations):
+    """Per-tet frames F, face matchings g, edge stars, edge holonomy H and the combed (unreduced) cut."""
+    F = tf.tet_frames(mesh.tets, rotations)
     g = tf.face_matchings(F, mesh.face_tets)
     stars = tf.edge_stars(mesh)
     H = tf.edge_holonomy(stars, mesh.face_tets, g)
     cut = cut_mod.comb(mesh.vertices[mesh.tets].mean(axis=1), mesh.face_tets, g)
+    return F, g, stars, H, cut
+
+
+def test_combing_makes_tree_faces_identity_and_regular_edges_compose_to_identity(prism):
+    mesh, field, _ = prism
+    F, g, stars, H, cut = _frames_and_cut(mesh, field.rotations)
     assert np.all(cut.matching[cut.tree] == 0)
     assert cut.tree.sum() == mesh.n_tets - 1  # a spanning tree of the connected dual graph
     reduced = cut_mod.reduce_cut(cut, _face_edge_ids(mesh), stars.interior & (H == 0))
@@ -166,11 +172,7 @@ def _prism_problem(prism):
     from solver_lib.hexmesh.mesher import _face_edge_ids as face_edges
 
     mesh, field, _ = prism
-    F = tf.tet_frames(mesh.tets, field.rotations)
-    g = tf.face_matchings(F, mesh.face_tets)
-    stars = tf.edge_stars(mesh)
-    H = tf.edge_holonomy(stars, mesh.face_tets, g)
-    cut = cut_mod.comb(mesh.vertices[mesh.tets].mean(axis=1), mesh.face_tets, g)
+    F, _, stars, H, cut = _frames_and_cut(mesh, field.rotations)
     cut = cut_mod.reduce_cut(cut, face_edges(mesh), stars.interior & (H == 0))
     return build_problem(mesh, F @ tf.GROUP[cut.combing], cut, hex_size=0.25)
 
