@@ -1,13 +1,10 @@
 """bpy fixtures for the add-on tests: factory settings per test, add-on registered."""
 
 import os
-import sys
 
 import pytest
 
 REPO_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-if REPO_ROOT not in sys.path:
-    sys.path.insert(0, REPO_ROOT)
 
 bpy = pytest.importorskip("bpy")
 
