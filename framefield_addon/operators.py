@@ -52,6 +52,15 @@ class _WorkerModal:
     _running = False  # one run of each operator at a time per Blender session
     _status_title = "FrameField"
     _task = "Frame field computation"
+    _busy = ""  # poll message while a run is going
+    _poll_target = None  # _poll_mesh or _poll_result: what the operator needs selected
+
+    @classmethod
+    def poll(cls, context):
+        if cls._running:
+            cls.poll_message_set(cls._busy)
+            return False
+        return cls._poll_target(cls, context)
 
     def _begin_modal(self, context, job, source):
         self._job, self._source = job, source
@@ -128,12 +137,8 @@ class FRAMEFIELD_OT_compute(_WorkerModal, bpy.types.Operator):
 
     _running = False
 
-    @classmethod
-    def poll(cls, context):
-        if cls._running:
-            cls.poll_message_set("A frame field computation is running (Esc cancels it)")
-            return False
-        return _poll_mesh(cls, context)
+    _busy = "A frame field computation is running (Esc cancels it)"
+    _poll_target = staticmethod(_poll_mesh)
 
     def invoke(self, context, event):
         if bpy.app.background or context.window is None:
@@ -208,12 +213,8 @@ class FRAMEFIELD_OT_hex_mesh(_WorkerModal, bpy.types.Operator):
     _status_title = "FrameField Hex Mesh"
     _task = "Hex meshing"
 
-    @classmethod
-    def poll(cls, context):
-        if cls._running:
-            cls.poll_message_set("A hex meshing run is in progress (Esc cancels it)")
-            return False
-        return _poll_result(cls, context)
+    _busy = "A hex meshing run is in progress (Esc cancels it)"
+    _poll_target = staticmethod(_poll_result)
 
     def _hex_size(self, context):
         size = self.hex_size if self.properties.is_property_set("hex_size") else context.scene.framefield.hex_size
