@@ -23,7 +23,7 @@ from .core.validation import MeshWarning
 from .mesh import io as mesh_io
 from .mesh.tetrahedralize import tetrahedralize
 from .mesh.weld import tet_mesh
-from .command_options import add_solve_options, solve_options, tetrahedralize_options
+from .command_options import add_solve_options, exit_status, solve_options, tetrahedralize_options
 from .hexmesh import command as hexmesh_command
 
 
@@ -97,15 +97,8 @@ def main(argv=None):
             warnings.simplefilter("always", MeshWarning)
             warnings.showwarning = show
             return hexmesh_command.run(args) if args.command == "hexmesh" else _solve(args)
-    except (ValueError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except MemoryError as exc:
-        print(f"error: out of memory: {exc}", file=sys.stderr)
-        return 3
-    except KeyboardInterrupt:
-        print("error: interrupted (no output written)", file=sys.stderr)
-        return 130
+    except (ValueError, OSError, MemoryError, KeyboardInterrupt) as exc:
+        return exit_status(exc)
 
 
 def check_outputs(args):

@@ -1,7 +1,12 @@
 """The command-line options shared by every command that computes a field (``solve``, ``batch``),
 and their checks. Names and defaults come from :mod:`options`."""
 
+import sys
+
 from . import options
+
+#: exit statuses of every command: bad input or an I/O error, out of memory, interrupted (Ctrl-C)
+EXIT_BAD_INPUT, EXIT_OUT_OF_MEMORY, EXIT_INTERRUPTED = 2, 3, 130
 
 
 def add_solve_options(parser):
@@ -61,3 +66,21 @@ def tetrahedralize_options(args):
         raise ValueError(f"--envelope must be between 0 and 0.5 (a fraction of the bounding-box diagonal), "
                          f"got {args.envelope:g}")
     return {"tet_size": args.tet_size, "max_tets": args.max_tets, "epsilon": args.envelope}
+
+
+def exit_status(exc, *, interrupted="error: interrupted (no output written)"):
+    """Print the one-line message a command ends with for ``exc`` and return its exit status.
+
+    ValueError / OSError (bad input, unwritable output) -> 2, MemoryError -> 3,
+    KeyboardInterrupt -> 130 with the message ``interrupted``; anything else is re-raised.
+    """
+    if isinstance(exc, KeyboardInterrupt):
+        print(interrupted, file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if isinstance(exc, MemoryError):
+        print(f"error: out of memory: {exc}", file=sys.stderr)
+        return EXIT_OUT_OF_MEMORY
+    if isinstance(exc, (ValueError, OSError)):
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    raise exc

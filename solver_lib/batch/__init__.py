@@ -15,7 +15,8 @@ import sys
 from pathlib import Path
 
 from ..core.atomic_files import atomic_open
-from ..command_options import add_solve_options, solve_options, tetrahedralize_options
+from ..command_options import (EXIT_BAD_INPUT, EXIT_INTERRUPTED, add_solve_options, exit_status, solve_options,
+                               tetrahedralize_options)
 from .inputs import discover, earlier_outcome
 from .report import ProgressBar, failed_row, mesh_row, write_report
 from .task import solve_mesh
@@ -63,22 +64,19 @@ def run_command(args):
         rows = run_batch(args.inputs, args.out_dir, settings, scheduler=args.scheduler, n_workers=args.workers,
                          memory_limit=args.memory_limit, time_limit=args.time_limit, force=args.force,
                          stream=None if args.quiet else sys.stderr)
-    except (ValueError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
     except ImportError as exc:
         print(f"error: the batch command needs Dask ({exc}); install requirements-cli.txt", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"\ninterrupted; the report of what finished: {Path(args.out_dir) / 'report.csv'}", file=sys.stderr)
-        return 130
+        return EXIT_BAD_INPUT
+    except (ValueError, OSError, KeyboardInterrupt) as exc:
+        return exit_status(exc, interrupted=f"\ninterrupted; the report of what finished: "
+                                            f"{Path(args.out_dir) / 'report.csv'}")
     statuses = [r["status"] for r in rows]
     counts = ", ".join(f"{statuses.count(s)} {s}" for s in ("ok", "failed", "cancelled") if statuses.count(s))
     skipped = sum(1 for r in rows if r["skipped"])
     skipped = f" ({skipped} up to date from an earlier run)" if skipped else ""
     print(f"{len(rows)} meshes: {counts}{skipped}; report: {Path(args.out_dir) / 'report.csv'}", file=sys.stderr)
     if "cancelled" in statuses:
-        return 130
+        return EXIT_INTERRUPTED
     return 1 if "failed" in statuses else 0
 
 
