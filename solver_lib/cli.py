@@ -156,11 +156,10 @@ def _solve(args):
     streamlines = _streamlines(result) if args.streamlines_obj else None
     hexes = None
     if args.hex_out:
-        hex_progress = None if args.quiet else (lambda stage: print(f"[hexmesh] {stage}", file=sys.stderr, flush=True))
-        hexes = hexmesh_command.hex_mesh_of_field(result.vertices, result.tets, result.rotations,
-                                                  hex_size=args.hex_size, progress=hex_progress)
+        hexes = hexmesh_command.hex_mesh_of_field(mesh, result.rotations, hex_size=args.hex_size,
+                                                  progress=hexmesh_command.stage_printer(args.quiet))
     summary = pipeline.summary(result)
-    summary["warnings"] = list(getattr(args, "warnings", []))
+    summary["warnings"] = list(args.warnings)
     if hexes is not None:
         summary["hex_mesh"] = hexes.report
 

@@ -13,7 +13,7 @@ import sys
 import numpy as np
 
 __all__ = ["add_parser", "run", "write_hex_mesh", "load_field", "OUTPUT_SUFFIXES", "format_report",
-           "add_solve_options", "check_solve_options", "hex_mesh_of_field"]
+           "add_solve_options", "check_solve_options", "hex_mesh_of_field", "stage_printer"]
 
 OUTPUT_SUFFIXES = (".vtk", ".vtu", ".mesh")
 
@@ -40,41 +40,47 @@ def add_solve_options(parser):
 
 def check_solve_options(args):
     """Raise ValueError for a ``--hex-size`` that is not positive or is given without ``--hex-out``."""
-    if args.hex_size is not None:
-        if args.hex_out is None:
-            raise ValueError("--hex-size needs --hex-out (the hex mesh it sizes)")
-        if not (np.isfinite(args.hex_size) and args.hex_size > 0):
-            raise ValueError("--hex-size must be a positive number")
+    if args.hex_size is not None and args.hex_out is None:
+        raise ValueError("--hex-size needs --hex-out (the hex mesh it sizes)")
+    _check_hex_size(args.hex_size)
 
 
-def hex_mesh_of_field(vertices, tets, rotations, *, hex_size=None, progress=None):
-    """:func:`mesher.hex_mesh` of a vertex field on (vertices, tets), as read back from a field
-    .npz; ValueError if no hex cell comes out."""
-    from ..mesh.tetmesh import TetMesh
+def _check_hex_size(hex_size):
+    if hex_size is not None and not (np.isfinite(hex_size) and hex_size > 0):
+        raise ValueError("--hex-size must be a positive number")
+
+
+def hex_mesh_of_field(mesh, rotations, *, hex_size=None, progress=None):
+    """:func:`mesher.hex_mesh` of the field ``rotations`` (n, 3, 3) on the TetMesh ``mesh``;
+    ValueError if no hex cell comes out."""
     from .mesher import hex_mesh
 
-    mesh = TetMesh.from_arrays(vertices, tets)
-    result = hex_mesh(mesh, np.asarray(rotations)[mesh.vertex_map], hex_size=hex_size, progress=progress)
+    result = hex_mesh(mesh, rotations, hex_size=hex_size, progress=progress)
     if len(result.hexes) == 0:
         raise ValueError("no hex cells were extracted (is the hex size larger than the domain?)")
     return result
 
 
+def stage_printer(quiet):
+    """The progress callback of the commands: one ``[hexmesh] stage`` line on stderr per stage."""
+    return None if quiet else (lambda stage: print(f"[hexmesh] {stage}", file=sys.stderr, flush=True))
+
+
 def load_field(path):
     """(TetMesh, rotations (n, 3, 3)) from a field .npz; clear errors for missing arrays."""
+    from ..fieldio import load_npz
     from ..mesh.tetmesh import TetMesh
 
     if not os.path.isfile(path):
         raise ValueError(f"field file not found: {path}")
     try:
-        data = np.load(path, allow_pickle=False)
+        data = load_npz(path)
     except Exception as exc:
         raise ValueError(f"cannot read {path} as .npz: {exc}") from exc
-    with data:
-        missing = [k for k in ("vertices", "tets", "rotations") if k not in data.files]
-        if missing:
-            raise ValueError(f"{path} lacks {', '.join(missing)} (write it with the solve command)")
-        vertices, tets, rotations = data["vertices"], data["tets"], data["rotations"]
+    missing = [k for k in ("vertices", "tets", "rotations") if k not in data]
+    if missing:
+        raise ValueError(f"{path} lacks {', '.join(missing)} (write it with the solve command)")
+    vertices, tets, rotations = data["vertices"], data["tets"], data["rotations"]
     mesh = TetMesh.from_arrays(vertices, tets)
     if rotations.shape != (len(vertices), 3, 3):
         raise ValueError(f"rotations have shape {rotations.shape}, expected ({len(vertices)}, 3, 3)")
@@ -118,8 +124,6 @@ def format_report(report):
 
 def run(args):
     """Run the ``hexmesh`` subcommand; returns the exit status."""
-    from .mesher import hex_mesh
-
     from ..core.atomic_files import check_output_path
 
     check_output_path(args.out, "--out", OUTPUT_SUFFIXES)
@@ -127,13 +131,9 @@ def run(args):
         check_output_path(args.report, "--report", ".json")
         if os.path.realpath(args.report) == os.path.realpath(args.out):
             raise ValueError(f"--out and --report name the same file {args.out}")
-    if args.hex_size is not None and not (np.isfinite(args.hex_size) and args.hex_size > 0):
-        raise ValueError("--hex-size must be a positive number")
+    _check_hex_size(args.hex_size)
     mesh, rotations = load_field(args.field)
-    progress = None if args.quiet else (lambda stage: print(f"[hexmesh] {stage}", file=sys.stderr, flush=True))
-    result = hex_mesh(mesh, rotations, hex_size=args.hex_size, progress=progress)
-    if len(result.hexes) == 0:
-        raise ValueError("no hex cells were extracted (is the hex size larger than the domain?)")
+    result = hex_mesh_of_field(mesh, rotations, hex_size=args.hex_size, progress=stage_printer(args.quiet))
     write_hex_mesh(args.out, result.vertices, result.hexes, result.scaled_jacobian.min(axis=1))
     if args.report:
         from ..core.atomic_files import atomic_open
