@@ -20,8 +20,8 @@ import time
 import numpy as np
 
 import _common
-from solver_lib import pipeline
-from solver_lib.core.atomic_files import atomic_path, check_output_path
+from solver_lib import fieldio, pipeline
+from solver_lib.core.atomic_files import atomic_open, atomic_path, check_output_path
 from solver_lib.hexmesh import default_hex_size, hex_mesh
 from solver_lib.hexmesh.quality import HEX_FACES
 from solver_lib.mesh.io import load_mesh
@@ -34,15 +34,15 @@ def field_rotations(mesh, method, cache=None):
     """(rotations (n, 3, 3), seconds of the solve); with ``cache`` (a .npz path) a field solved on
     the same tet mesh before is read back with its recorded seconds."""
     if cache is not None and os.path.exists(cache):
-        with np.load(cache) as data:
-            if np.array_equal(data["tets"], mesh.tets) and np.allclose(data["vertices"], mesh.vertices):
-                return data["rotations"], float(data["seconds"])
+        data = fieldio.load_npz(cache)
+        if np.array_equal(data["tets"], mesh.tets) and np.allclose(data["vertices"], mesh.vertices):
+            return data["rotations"], float(data["seconds"])
     t0 = time.perf_counter()
     field = pipeline.solve(mesh, method=method)
     seconds = time.perf_counter() - t0
     if cache is not None:
-        with atomic_path(cache) as tmp:
-            np.savez(tmp, vertices=mesh.vertices, tets=mesh.tets, rotations=field.rotations, seconds=seconds)
+        fieldio.save_arrays(cache, {"vertices": mesh.vertices, "tets": mesh.tets, "rotations": field.rotations,
+                                    "seconds": seconds})
     return field.rotations, seconds
 
 
@@ -150,7 +150,7 @@ def main(argv=None):
                   f"{row['mean_min']:6.3f} {100 * row['frac_above_0.5']:5.1f}% {100 * row['frac_above_0']:5.1f}% "
                   f"{row['flipped_tets']:5d} {row['skipped_cells']:5d} {row['field_seconds']:7.1f} "
                   f"{row['hex_seconds']:6.1f}  {stages}", flush=True)
-    with atomic_path(table_json) as tmp, open(tmp, "w") as fh:
+    with atomic_open(table_json) as fh:
         json.dump(table, fh, indent=2)
     draw(results, png)
     print(f"wrote {png} and {table_json}")
