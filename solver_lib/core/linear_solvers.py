@@ -96,8 +96,8 @@ class Pencil:
 class VCycle:
     """Symmetric multigrid V-cycle for ``M + tau L`` on (n,) or (n, c) right-hand sides.
 
-    Damped Jacobi smoothing with weight ``4 / (3 rho)``, rho the estimated spectral radius of
-    ``D^-1 A`` on each level; ``SMOOTHING_SWEEPS`` sweeps before and after the coarse correction
+    Damped Jacobi smoothing with weight ``4 / (3 * 1.05 rho)``, rho the power-iteration estimate
+    of the spectral radius of ``D^-1 A`` on each level (padded by 5 %, as the estimate is low); ``SMOOTHING_SWEEPS`` sweeps before and after the coarse correction
     (the same on both sides, so the cycle is a symmetric positive definite operator).
     """
 

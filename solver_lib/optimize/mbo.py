@@ -244,7 +244,8 @@ def run_mbo(problem, q_init, *, variant="mmbo", tau_mult=None, max_iterations=op
     schedule : "constant" | "decreasing" to override the variant's schedule.
     min_iterations : the stopping test starts at this iteration (default 10 for the decreasing
         schedule, whose first steps with huge tau repeat nearly the same field, else 1).
-    linear_solver : "iterative" (PCG, warm-started) or "direct" (coupled sparse LU, exact reference).
+    linear_solver : "iterative" (PCG, warm-started) or "direct" (the exact reference: sparse LU of
+        the free block, CG on the Schur complement of the constrained vertices).
     preconditioner : the iterative solver's, "jacobi" or "amg" (``DiffusionStep``).
     cg_rtol : CG stops when its residual is this fraction of the warm start's (the update's).
     projection : the free vertices' projection method (default "ray" for hybrid, else "fast").

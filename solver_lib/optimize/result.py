@@ -45,7 +45,8 @@ class OptimizationResult:
         ``iteration``, ``energy``, ``grad_norm`` (None if n/a), ``tau`` (None if n/a), ``seconds``
         (cumulative since the optimizer started); some optimizers add more keys.
     stage : the optimizer's stage name ("mmbo", "rtr", "ray", "refine", ...).
-    stop_reason : why it stopped, one of :data:`STOP_REASONS`.
+    stop_reason : why it stopped, one of :data:`STOP_REASONS` (an L-BFGS-B stop that none of them
+        names keeps scipy's own message).
     converged : whether the stop was a convergence test (as opposed to a cap or a breakdown).
     info : dict of optimizer-specific details.
     """

@@ -19,6 +19,8 @@ import os
 
 import numpy as np
 
+from ..core.atomic_files import atomic_path
+
 CACHE = os.path.join(os.path.dirname(__file__), "data", "quadrics.npz")
 
 __all__ = ["null_space_quadrics", "evaluate_quadrics", "lift_homogeneous", "cached_family", "save_cache",
@@ -84,7 +86,6 @@ def cached_family(key, derive):
 
 def save_cache(families):
     """Write ``families`` (dict key -> (k, d, d)) as the cache file, atomically."""
-    tmp = CACHE + ".tmp.npz"
-    np.savez(tmp, **families)
-    os.replace(tmp, CACHE)
+    with atomic_path(CACHE) as tmp:
+        np.savez(tmp, **families)
     _cache.cache_clear()
