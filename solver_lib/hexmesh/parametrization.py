@@ -303,7 +303,7 @@ def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None, tet_weigh
     forms = sp.csr_matrix((np.concatenate(fval), (np.concatenate(frow), np.concatenate(fcol))), shape=(n_f[0], nvar))
     forms.sum_duplicates()
     forms.eliminate_zeros()
-    C, keep = _drop_empty_rows(C)
+    C = _drop_empty_rows(C)
     d = np.zeros(C.shape[0])
     basis = identification_basis(C, d)
     # forms equal on every feasible x (e.g. a boundary patch's plane, repeated on each face) are
@@ -354,5 +354,5 @@ def identification_basis(C, d):
 
 
 def _drop_empty_rows(M):
-    keep = np.diff(M.indptr) > 0
-    return M[keep], keep
+    """The rows of the CSR matrix M that hold an entry."""
+    return M[np.diff(M.indptr) > 0]
