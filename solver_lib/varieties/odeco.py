@@ -111,9 +111,13 @@ def aligned_coeffs(normals, angles, weights):
     return coeffs_from_frames(R, lam)
 
 
-def reduced_coordinates(q, normals):
-    """(q (N, 15), normals (N, 3)) -> (s (N, 5), residual (N,)) with q = rho(r_n)(Q_Z + B_Z s) + residual."""
-    local = np.einsum("nji,nj->ni", sh.wigner_odeco(rotations_z_to(normals)), q)
+def reduced_coordinates(q, normals, *, normal_wigner=None):
+    """(q (N, 15), normals (N, 3)) -> (s (N, 5), residual (N,)) with q = rho(r_n)(Q_Z + B_Z s) + residual.
+
+    ``normal_wigner`` (N, 15, 15) may pass ``rho(r_n)`` when the caller has it."""
+    if normal_wigner is None:
+        normal_wigner = sh.wigner_odeco(rotations_z_to(normals))
+    local = np.einsum("nji,nj->ni", normal_wigner, q)
     s = (local - Q_Z) @ B_Z
     residual = np.linalg.norm(local - Q_Z - s @ B_Z.T, axis=1)
     return s, residual
@@ -162,20 +166,13 @@ class OdecoVariety(Variety):
         return frames_from_coeffs(q)
 
     def coeffs_from_frames(self, rotations, weights=None):
-        rotations = np.asarray(rotations, dtype=np.float64)
-        if weights is None:
-            weights = np.ones(rotations.shape[:-1])
         return coeffs_from_frames(rotations, weights)
 
     def aligned_coeffs(self, normals, angles):
         return aligned_coeffs(normals, angles, np.ones((len(np.atleast_1d(angles)), 2)))
 
     def alignment_residuals(self, q, normals, *, normal_wigner=None):
-        if normal_wigner is None:
-            return reduced_coordinates(q, normals)[1]
-        local = np.einsum("nji,nj->ni", normal_wigner, q)
-        s = (local - Q_Z) @ B_Z
-        return np.linalg.norm(local - Q_Z - s @ B_Z.T, axis=1)
+        return reduced_coordinates(q, normals, normal_wigner=normal_wigner)[1]
 
     def exp_map(self, q, w):
         return exp_map(q, w)
