@@ -42,8 +42,6 @@ class OctahedralManifold:
         self.problem = problem
         self.generators = sh.generators(4)
         n = problem.n_vertices
-        self.free = np.ones(n, dtype=bool)
-        self.free[problem.constrained_indices] = False
         self.axis = np.zeros((n, 3))
         self.axis[problem.constrained_indices] = problem.normals
 
