@@ -36,10 +36,8 @@ def add_solve_options(parser):
 
 
 def solve_options(args):
-    """Validated ``pipeline.solve`` keyword arguments from parsed :func:`add_solve_options` options.
-
-    Also checks the surface options that :func:`tetrahedralize_options` returns.
-    """
+    """Validated ``pipeline.solve`` keyword arguments from parsed :func:`add_solve_options` options
+    (the surface options are :func:`tetrahedralize_options`')."""
     if args.max_iterations < 1:
         raise ValueError("--max-iterations must be at least 1")
     if args.refine_budget is not None and args.refine_budget < 0:
@@ -48,7 +46,6 @@ def solve_options(args):
         raise ValueError(f"--seed must be between 0 and {options.SEED_MAX} (2^32 - 1), got {args.seed}")
     if not 0 <= args.crease_angle < 180:
         raise ValueError(f"--crease-angle must be in [0, 180) degrees, got {args.crease_angle:g}")
-    tetrahedralize_options(args)
     return {"variety": args.variety, "method": args.method, "seed": args.seed,
             "max_iterations": args.max_iterations, "singularities": not args.no_singularities,
             "crease_mode": args.crease_mode, "crease_angle_deg": args.crease_angle,
@@ -56,7 +53,7 @@ def solve_options(args):
 
 
 def tetrahedralize_options(args):
-    """Validated ``mesh_io.tetrahedralize`` / ``pipeline.solve_surface`` keyword arguments:
+    """Validated ``mesh.tetrahedralize.tetrahedralize`` / ``pipeline.solve_surface`` keyword arguments:
     ``tet_size``, ``max_tets``, ``epsilon``."""
     if not 0 < args.tet_size < 1:
         raise ValueError("--tet-size must be between 0 and 1 (a fraction of the bounding-box diagonal)")
