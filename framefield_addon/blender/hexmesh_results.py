@@ -102,20 +102,19 @@ def _isoline_curves(name, vertices, hexes, radius):
 def build_hex_objects(source, hex_result, *, shrink=DEFAULT_SHRINK):
     """Replace source's hex objects by ones built from a hex result. -> (cells, iso-lines)
 
-    hex_result: dict or object with vertices (n,3), hexes (k,8) VTK order, scaled_jacobian
+    hex_result: dict with vertices (n,3), hexes (k,8) VTK order, scaled_jacobian
     (k,8) and report (dict). ``shrink`` in (0, 1] scales each cell about its centre so the
     interior can be seen. Needs source's frame field result (the collection they join).
     """
     if not 0 < shrink <= 1:
         raise ValueError(f"shrink must be in (0, 1], got {shrink}")
-    get = hex_result.get if isinstance(hex_result, dict) else lambda key: getattr(hex_result, key)
     field = results.field_object(source)
     if field is None:
         raise ValueError(f"'{source.name}' has no frame field result")
-    vertices = np.asarray(get("vertices"), dtype=np.float64).reshape(-1, 3)
-    hexes = np.asarray(get("hexes"), dtype=np.int64).reshape(-1, 8)
-    sj_min = np.asarray(get("scaled_jacobian"), dtype=np.float64).reshape(-1, 8).min(axis=1)
-    report = get("report") or {}
+    vertices = np.asarray(hex_result["vertices"], dtype=np.float64).reshape(-1, 3)
+    hexes = np.asarray(hex_result["hexes"], dtype=np.int64).reshape(-1, 8)
+    sj_min = np.asarray(hex_result["scaled_jacobian"], dtype=np.float64).reshape(-1, 8).min(axis=1)
+    report = hex_result.get("report") or {}
     clear_hex_objects(source)
     coll = results.find_results(source)
     diagonal = float(np.linalg.norm(np.ptp(vertices, axis=0))) if len(vertices) else 1.0
