@@ -20,12 +20,10 @@ made in rounds of simultaneous moves on disjoint edges, best first.
 
 import numpy as np
 
-from ..core.cube_symmetry import ANGLE as _ANGLE, AXIS as _AXIS
+from ..core.cube_symmetry import AXIS as _AXIS, IS_QUARTER_TURN
 from .tet_frames import GROUP, INV, MULT
 
 __all__ = ["straighten_singular_edges"]
-
-_QUARTER = np.isclose(_ANGLE, np.pi / 2)
 
 
 def _edge_costs(H, frames, directions):
@@ -33,7 +31,7 @@ def _edge_costs(H, frames, directions):
     (..., 3, 3) and unit directions (..., 3): cost 0 for H = I, 8 for non-quarter turns, else
     2 + 4 (1 - |cos|); sign +1 / -1 for a quarter turn about +- the direction (valence 3 / 5)."""
     c = np.einsum("...ij,...j,...i->...", frames, _AXIS[H], directions)
-    quarter = _QUARTER[H]
+    quarter = IS_QUARTER_TURN[H]
     cost = np.where(H == 0, 0.0, np.where(quarter, 2.0 + 4.0 * (1.0 - np.abs(c)), 8.0))
     sign = np.where(quarter & (H != 0), np.where(c > 0, 1, -1), 0)
     return cost, sign

@@ -18,7 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.rotations import project_to_so3
-from ..core.cube_symmetry import ANGLE as _ANGLE, AXIS as _AXIS, GROUP as _G, INVERSE as _INV, PRODUCT as _MULT, matchings
+from ..core.cube_symmetry import (AXIS as _AXIS, GROUP as _G, INVERSE as _INV, IS_QUARTER_TURN, PRODUCT as _MULT,
+                                  matchings)
 from ..mesh.tetmesh import LOCAL_EDGES
 
 __all__ = ["GROUP", "MULT", "INV", "tet_frames", "face_matchings", "EdgeStars", "edge_stars",
@@ -170,7 +171,7 @@ def classify_edges(vertices, frames, stars, holonomy):
     types[singular] = 3
     ax = _AXIS[holonomy]
     axis = np.where(np.isclose(np.abs(ax).max(axis=1), 1.0) & singular, np.argmax(np.abs(ax), axis=1), -1)
-    quarter = np.flatnonzero(singular & np.isclose(_ANGLE[holonomy], np.pi / 2))
+    quarter = np.flatnonzero(singular & IS_QUARTER_TURN[holonomy])
     if quarter.size:
         t0 = stars.start_node[quarter] // 6
         d = vertices[stars.edges[quarter, 1]] - vertices[stars.edges[quarter, 0]]
