@@ -40,12 +40,11 @@ DET_TOL = 1e-12
 @dataclass
 class HexExtraction:
     """vertices (n, 3), hexes (k, 8) VTK order, skipped: dict reason -> count of skipped cells,
-    flipped_tets: count of tets with det(grad u) <= 0, non_manifold_faces: quads in > 2 hexes."""
+    non_manifold_faces: quads in > 2 hexes (the map's flipped tets are in the mesher's report)."""
 
     vertices: np.ndarray
     hexes: np.ndarray
     skipped: dict = field(default_factory=dict)
-    flipped_tets: int = 0
     non_manifold_faces: int = 0
 
 
@@ -69,8 +68,7 @@ class _Charts:
         self.mesh = mesh
         self.U = corner_uv  # (m, 4, 3)
         E = np.swapaxes(corner_uv[:, 1:] - corner_uv[:, :1], 1, 2)  # columns U_k - U_0
-        self.det = np.linalg.det(E)
-        ok = self.det > DET_TOL
+        ok = np.linalg.det(E) > DET_TOL
         self.positive = ok
         inv = np.zeros_like(E)
         inv[ok] = np.linalg.inv(E[ok])
@@ -217,4 +215,4 @@ def extract_hexes(mesh, corner_uv, face_R, face_t):
     else:
         non_manifold = 0
     return HexExtraction(vertices=vertices, hexes=hexes.astype(np.int64), skipped=skipped,
-                         flipped_tets=int(np.count_nonzero(~ch.positive)), non_manifold_faces=non_manifold)
+                         non_manifold_faces=non_manifold)
