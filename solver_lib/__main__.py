@@ -6,6 +6,6 @@ import sys
 for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_name] = "1"
 
-from .cli import main
+from .commands.cli import main
 
 sys.exit(main())

@@ -36,7 +36,8 @@ from .core.atomic_files import atomic_open, atomic_path
 from .core.validation import as_float_array
 
 __all__ = ["CURVE_PREFIX", "field_arrays", "curve_arrays", "pack_polylines", "unpack_polylines",
-           "curves_by_type", "save_arrays", "save_npz", "load_npz", "write_obj", "write_frames"]
+           "curves_by_type", "save_arrays", "save_npz", "load_npz", "write_obj", "write_frames",
+           "HEX_MESH_SUFFIXES", "load_field", "write_hex_mesh"]
 
 #: Prefix of the singular-structure keys of a field npz.
 CURVE_PREFIX = "singular_"
@@ -222,3 +223,37 @@ def write_frames(path, coeffs):
         raise ValueError(f"coeffs must have shape (n, d), got {coeffs.shape}")
     with atomic_path(path) as tmp:
         np.savetxt(tmp, coeffs, fmt="%.9g", header=f"{coeffs.shape[1]} coefficients per frame, one frame per line")
+
+
+#: the hex mesh formats :func:`write_hex_mesh` writes (meshio picks the writer by suffix)
+HEX_MESH_SUFFIXES = (".vtk", ".vtu", ".mesh")
+
+
+def load_field(path):
+    """(TetMesh, rotations (n, 3, 3)) from a field .npz; clear errors for missing arrays."""
+    from .mesh.tetmesh import TetMesh
+
+    if not os.path.isfile(path):
+        raise ValueError(f"field file not found: {path}")
+    try:
+        data = load_npz(path)
+    except Exception as exc:
+        raise ValueError(f"cannot read {path} as .npz: {exc}") from exc
+    missing = [k for k in ("vertices", "tets", "rotations") if k not in data]
+    if missing:
+        raise ValueError(f"{path} lacks {', '.join(missing)} (write it with the solve command)")
+    vertices, tets, rotations = data["vertices"], data["tets"], data["rotations"]
+    mesh = TetMesh.from_arrays(vertices, tets)
+    if rotations.shape != (len(vertices), 3, 3):
+        raise ValueError(f"rotations have shape {rotations.shape}, expected ({len(vertices)}, 3, 3)")
+    return mesh, rotations[mesh.vertex_map]
+
+
+def write_hex_mesh(path, vertices, hexes, min_scaled_jacobian=None):
+    """Write hexes (k, 8) in VTK order with meshio, atomically; the format follows the suffix."""
+    import meshio
+
+    cell_data = {} if min_scaled_jacobian is None else {"scaled_jacobian_min": [np.asarray(min_scaled_jacobian, float)]}
+    mesh = meshio.Mesh(np.asarray(vertices, float), [("hexahedron", np.asarray(hexes, np.int64))], cell_data=cell_data)
+    with atomic_path(path) as tmp:
+        mesh.write(tmp, file_format="medit" if path.endswith(".mesh") else None)

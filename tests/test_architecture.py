@@ -15,11 +15,11 @@ LAYERS = {
     "core": 1,
     "varieties": 2,
     "projection": 3, "mesh": 3,
-    "optimize": 4,
+    "optimize": 4, "hexmesh": 4,
     "analysis": 5,
-    "fieldio": 6, "hexmesh": 7,
+    "fieldio": 6,
     "pipeline": 8,
-    "command_options": 9, "batch": 10, "cli": 11, "__main__": 12,
+    "commands": 9, "__main__": 10,
 }
 
 
@@ -84,6 +84,13 @@ def test_imports_only_go_down_the_layers():
             if a != b and LAYERS[b] >= LAYERS[a]:
                 upward.append(f"{name}:{line} imports {target} ({a} is layer {LAYERS[a]}, {b} is {LAYERS[b]})")
     assert not upward, "\n".join(sorted(upward))
+
+
+def test_hexmesh_needs_only_core_and_mesh():
+    """The hex mesher is an algorithm on a tet mesh and its frames: no command, file or field code."""
+    _, graph = _internal_graph()
+    reached = {_layer(t) for name, edges in graph.items() if _layer(name) == "hexmesh" for t, _ in edges}
+    assert reached <= {"hexmesh", "core", "mesh"}, sorted(reached)
 
 
 def test_no_import_cycle():

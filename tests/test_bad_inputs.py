@@ -18,7 +18,8 @@ import meshio
 import numpy as np
 import pytest
 
-from solver_lib import cli, fieldio, pipeline
+from solver_lib import fieldio, pipeline
+from solver_lib.commands import cli
 from solver_lib.core.validation import MeshWarning
 from solver_lib.mesh import _tetwild_process, io as mesh_io
 from solver_lib.mesh.tetrahedralize import enclosed_volume, tetrahedralize

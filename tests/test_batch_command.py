@@ -13,11 +13,11 @@ import pytest
 
 pytest.importorskip("distributed")
 
-from solver_lib import cli
+from solver_lib.commands import cli
 from solver_lib.mesh import io as mesh_io, tetmesh
-from solver_lib.batch import inputs
-from solver_lib.batch import batch_settings, solve_args
-from solver_lib.batch.report import ProgressBar
+from solver_lib.commands.batch import inputs
+from solver_lib.commands.batch import batch_settings, solve_args
+from solver_lib.commands.batch.report import ProgressBar
 
 ROOT = Path(__file__).resolve().parent.parent
 SPHERE = ROOT / "tests" / "data" / "arff" / "sphere_r0.17.mesh"
@@ -246,12 +246,12 @@ def test_solve_args_round_trip_every_solve_option(options):
 
 def test_memory_limit_fails_the_mesh_not_the_worker(external_cluster, tmp_path):
     out = tmp_path / "out"
-    from solver_lib.batch import run_batch
+    from solver_lib.commands.batch import run_batch
 
     settings = batch_settings(cli.build_parser().parse_args(["solve", "x", *OPTIONS]))
     rows = run_batch([str(SPHERE)], out, settings, scheduler=external_cluster, memory_limit=None)
     assert rows[0]["status"] == "ok"
-    from solver_lib.batch.task import solve_mesh
+    from solver_lib.commands.batch.task import solve_mesh
 
     files = {SPHERE.name: SPHERE.read_bytes()}
     result = solve_mesh(files, SPHERE.name, solve_args(settings), memory_limit=20 * 2**20)

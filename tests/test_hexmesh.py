@@ -363,7 +363,7 @@ def test_bad_inputs_fail_early():
 def test_cli_hex_mesh_loads_back_with_positive_jacobians(tmp_path, suffix, capsys):
     import meshio
 
-    from solver_lib.cli import main
+    from solver_lib.commands.cli import main
 
     mesh = box_mesh(4)
     field = pipeline.solve(mesh, method="mmbo+rtr", max_iterations=50)
@@ -381,7 +381,7 @@ def test_cli_hex_mesh_loads_back_with_positive_jacobians(tmp_path, suffix, capsy
 
 
 def test_cli_rejects_bad_output_before_work(tmp_path, capsys):
-    from solver_lib.cli import main
+    from solver_lib.commands.cli import main
 
     npz = tmp_path / "missing.npz"
     assert main(["hexmesh", str(npz), "--out", str(tmp_path / "h.obj")]) == 2
@@ -402,7 +402,7 @@ def test_solve_hex_out_writes_the_hex_mesh_of_the_solved_field(tmp_path, capsys)
 
     import meshio
 
-    from solver_lib.cli import main
+    from solver_lib.commands.cli import main
 
     source = tmp_path / "box.mesh"
     _write_tet_mesh(source, box_mesh(4))
@@ -422,7 +422,7 @@ def test_solve_hex_out_writes_the_hex_mesh_of_the_solved_field(tmp_path, capsys)
 
 
 def test_solve_hex_out_rejects_bad_options_before_work(tmp_path, capsys):
-    from solver_lib.cli import main
+    from solver_lib.commands.cli import main
 
     source = tmp_path / "box.mesh"
     _write_tet_mesh(source, box_mesh(2))

@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from solver_lib import cli, fieldio, pipeline
+from solver_lib import fieldio, pipeline
+from solver_lib.commands import cli
 from solver_lib.mesh import fem, io as mesh_io
 from solver_lib.varieties import octahedral
 from solver_lib.mesh.tetmesh import box_mesh

@@ -47,7 +47,7 @@ def export_results(source, npz_path):
 
 def export_hex_mesh(source, path):
     """Write source's hex mesh (world space, VTK order, per-hex min scaled Jacobian) atomically. -> path"""
-    from ..solver_lib.hexmesh.command import OUTPUT_SUFFIXES, write_hex_mesh
+    from ..solver_lib.fieldio import HEX_MESH_SUFFIXES, write_hex_mesh
 
     arrays = hexmesh_results.hex_arrays(source)
     if arrays is None:
@@ -55,7 +55,7 @@ def export_hex_mesh(source, path):
         raise ValueError(f"no hex mesh for '{name}': run Hex Mesh first")
     if not path:
         raise ValueError("no export file given")
-    check_output_path(path, "hex mesh file", OUTPUT_SUFFIXES)
+    check_output_path(path, "hex mesh file", HEX_MESH_SUFFIXES)
     vertices, hexes, sj_min = arrays
     write_hex_mesh(path, vertices, hexes, sj_min)
     return path

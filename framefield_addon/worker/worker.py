@@ -145,7 +145,7 @@ def main(argv=None):
 def _hex_mesh(args):
     import numpy as np
     from solver_lib import fieldio
-    from solver_lib.hexmesh.command import load_field
+    from solver_lib.fieldio import load_field
     from solver_lib.hexmesh.mesher import hex_mesh
 
     started = time.perf_counter()

@@ -1,4 +1,4 @@
-"""scripts/batch.py with the bpy module: summary, saved .blend, preview PNG, error exit."""
+"""scripts/batch.py (framefield_addon.headless) with the bpy module: summary, saved .blend, preview PNG, error exit."""
 
 import os
 import subprocess
@@ -66,10 +66,8 @@ def test_batch_errors_are_one_line(tmp_path):
 
 
 def test_batch_refuses_bad_arguments(capsys):
-    import importlib.util
-    spec = importlib.util.spec_from_file_location("batch", BATCH)
-    batch = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(batch)
+    from framefield_addon import headless
+
     cases = [
         (["--glyph-size", "-1"], "--glyph-size: must be a positive number"),
         (["--density", "5"], "--density: must be in (0, 1]"),
@@ -79,7 +77,7 @@ def test_batch_refuses_bad_arguments(capsys):
     ]
     for args, message in cases:
         with pytest.raises(SystemExit) as info:
-            batch.parse_args(args)
+            headless.parse_args(args)
         assert info.value.code == 2
         assert message in capsys.readouterr().err, args
     for path, extension, message in (("/no/such/dir/x.png", ".png", "does not exist"),
@@ -103,11 +101,10 @@ def test_batch_object_messages(tmp_path):
     script = tmp_path / "scene.py"
     script.write_text(
         "import sys, bpy\n"
-        f"sys.path.insert(0, {os.path.join(REPO_ROOT, 'scripts')!r})\n"
         f"sys.path.insert(0, {REPO_ROOT!r})\n"
-        "import batch\n"
+        "from framefield_addon import headless\n"
         "bpy.ops.wm.read_factory_settings(use_empty=True)\n"
-        "try:\n    batch.pick_object(bpy, None)\nexcept ValueError as e:\n    print('A', e)\n"
+        "try:\n    headless.pick_object(bpy, None)\nexcept ValueError as e:\n    print('A', e)\n"
         "bpy.ops.object.empty_add()\n"
         "from framefield_addon.blender.geometry import surface_from_object, InputError\n"
         "try:\n    surface_from_object(bpy.context, bpy.context.active_object)\nexcept InputError as e:\n    print('B', e)\n")

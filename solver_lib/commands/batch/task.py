@@ -54,7 +54,7 @@ def _worker_memory_limit():
 
 def _run_child(cmd, cwd, stderr, time_limit, memory_limit):
     """Run ``cmd``; returns (exit code or None if stopped, reason it was stopped, peak RSS in MiB)."""
-    root = str(Path(__file__).resolve().parents[2])  # the folder holding solver_lib
+    root = str(Path(__file__).resolve().parents[3])  # the folder holding solver_lib
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)}
     # Dask's nanny sets a 64 KiB malloc trim threshold for its workers; inherited, it makes glibc
     # return and re-fault numpy's large temporaries on every step (see the README's batch figures).

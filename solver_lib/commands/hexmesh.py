@@ -12,10 +12,10 @@ import sys
 
 import numpy as np
 
-__all__ = ["add_parser", "run", "write_hex_mesh", "load_field", "OUTPUT_SUFFIXES", "format_report",
-           "add_solve_options", "check_solve_options", "hex_mesh_of_field", "stage_printer"]
+from ..fieldio import HEX_MESH_SUFFIXES, load_field, write_hex_mesh
 
-OUTPUT_SUFFIXES = (".vtk", ".vtu", ".mesh")
+__all__ = ["add_parser", "run", "format_report", "add_solve_options", "check_solve_options",
+           "hex_mesh_of_field", "stage_printer"]
 
 
 def add_parser(sub):
@@ -51,9 +51,9 @@ def _check_hex_size(hex_size):
 
 
 def hex_mesh_of_field(mesh, rotations, *, hex_size=None, progress=None):
-    """:func:`mesher.hex_mesh` of the field ``rotations`` (n, 3, 3) on the TetMesh ``mesh``;
+    """:func:`hexmesh.mesher.hex_mesh` of the field ``rotations`` (n, 3, 3) on the TetMesh ``mesh``;
     ValueError if no hex cell comes out."""
-    from .mesher import hex_mesh
+    from ..hexmesh.mesher import hex_mesh
 
     result = hex_mesh(mesh, rotations, hex_size=hex_size, progress=progress)
     if len(result.hexes) == 0:
@@ -66,41 +66,8 @@ def stage_printer(quiet):
     return None if quiet else (lambda stage: print(f"[hexmesh] {stage}", file=sys.stderr, flush=True))
 
 
-def load_field(path):
-    """(TetMesh, rotations (n, 3, 3)) from a field .npz; clear errors for missing arrays."""
-    from ..fieldio import load_npz
-    from ..mesh.tetmesh import TetMesh
-
-    if not os.path.isfile(path):
-        raise ValueError(f"field file not found: {path}")
-    try:
-        data = load_npz(path)
-    except Exception as exc:
-        raise ValueError(f"cannot read {path} as .npz: {exc}") from exc
-    missing = [k for k in ("vertices", "tets", "rotations") if k not in data]
-    if missing:
-        raise ValueError(f"{path} lacks {', '.join(missing)} (write it with the solve command)")
-    vertices, tets, rotations = data["vertices"], data["tets"], data["rotations"]
-    mesh = TetMesh.from_arrays(vertices, tets)
-    if rotations.shape != (len(vertices), 3, 3):
-        raise ValueError(f"rotations have shape {rotations.shape}, expected ({len(vertices)}, 3, 3)")
-    return mesh, rotations[mesh.vertex_map]
-
-
-def write_hex_mesh(path, vertices, hexes, min_scaled_jacobian=None):
-    """Write hexes (k, 8) in VTK order with meshio, atomically; the format follows the suffix."""
-    import meshio
-
-    from ..core.atomic_files import atomic_path
-
-    cell_data = {} if min_scaled_jacobian is None else {"scaled_jacobian_min": [np.asarray(min_scaled_jacobian, float)]}
-    mesh = meshio.Mesh(np.asarray(vertices, float), [("hexahedron", np.asarray(hexes, np.int64))], cell_data=cell_data)
-    with atomic_path(path) as tmp:
-        mesh.write(tmp, file_format="medit" if path.endswith(".mesh") else None)
-
-
 def format_report(report):
-    """Short text of a :func:`mesher.hex_mesh` report."""
+    """Short text of a :func:`hexmesh.mesher.hex_mesh` report."""
     q = report["quality"]
     s = report["singular_edges"]
     lines = [f"hexes: {q['hexes']} (hex size {report['hex_size']:.4g})"]
@@ -126,7 +93,7 @@ def run(args):
     """Run the ``hexmesh`` subcommand; returns the exit status."""
     from ..core.atomic_files import check_output_path
 
-    check_output_path(args.out, "--out", OUTPUT_SUFFIXES)
+    check_output_path(args.out, "--out", HEX_MESH_SUFFIXES)
     if args.report is not None:
         check_output_path(args.report, "--report", ".json")
         if os.path.realpath(args.report) == os.path.realpath(args.out):

@@ -12,7 +12,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..mesh.io import SUPPORTED
+from ...mesh.io import SUPPORTED
 
 __all__ = ["MeshJob", "discover", "earlier_outcome"]
 

@@ -17,14 +17,14 @@ import threading
 import time
 import warnings
 
-from . import fieldio, pipeline
-from .core.atomic_files import check_output_path
-from .core.validation import MeshWarning
-from .mesh import io as mesh_io
-from .mesh.tetrahedralize import tetrahedralize
-from .mesh.weld import tet_mesh
-from .command_options import add_solve_options, exit_status, solve_options, tetrahedralize_options
-from .hexmesh import command as hexmesh_command
+from .. import fieldio, pipeline
+from ..core.atomic_files import check_output_path
+from ..core.validation import MeshWarning
+from ..mesh import io as mesh_io
+from ..mesh.tetrahedralize import tetrahedralize
+from ..mesh.weld import tet_mesh
+from .arguments import add_solve_options, exit_status, solve_options, tetrahedralize_options
+from . import hexmesh as hexmesh_command
 
 
 def _progress_printer(stream, min_interval=0.25):
@@ -105,7 +105,7 @@ def check_outputs(args):
     """Check every output path of ``solve`` and the options that would produce nothing."""
     outputs = [("--out", args.out, ".npz"), ("--summary", args.summary, ".json"),
                ("--curves-obj", args.curves_obj, ".obj"), ("--streamlines-obj", args.streamlines_obj, ".obj"),
-               ("--hex-out", args.hex_out, hexmesh_command.OUTPUT_SUFFIXES)]
+               ("--hex-out", args.hex_out, fieldio.HEX_MESH_SUFFIXES)]
     hexmesh_command.check_solve_options(args)
     outputs = [(option, path, suffix) for option, path, suffix in outputs if path is not None]
     for option in ("--curves-obj", "--streamlines-obj"):
@@ -121,7 +121,7 @@ def check_outputs(args):
 
 
 def _streamlines(result):
-    from .analysis.streamlines import frame_streamlines, seeds_near_curves
+    from ..analysis.streamlines import frame_streamlines, seeds_near_curves
 
     if result.singular is None or not result.singular.curves:
         raise ValueError("--streamlines-obj needs singular curves to seed from (none were found or extraction was skipped)")
@@ -130,7 +130,7 @@ def _streamlines(result):
 
 
 def _solve(args):
-    from .core.atomic_files import atomic_path
+    from ..core.atomic_files import atomic_path
 
     options = solve_options(args)
     surface_options = tetrahedralize_options(args)
@@ -176,7 +176,7 @@ def _solve(args):
             fieldio.write_obj(stack.enter_context(atomic_path(args.streamlines_obj)), streamlines,
                               comment="FrameField streamlines of the frame axes")
         if hexes is not None:
-            hexmesh_command.write_hex_mesh(stack.enter_context(atomic_path(args.hex_out)), hexes.vertices,
+            fieldio.write_hex_mesh(stack.enter_context(atomic_path(args.hex_out)), hexes.vertices,
                                            hexes.hexes, hexes.scaled_jacobian.min(axis=1))
     if not args.quiet:
         print(pipeline.format_summary(summary), file=sys.stderr)

@@ -14,8 +14,8 @@ import os
 import sys
 from pathlib import Path
 
-from ..core.atomic_files import atomic_open
-from ..command_options import (EXIT_BAD_INPUT, EXIT_INTERRUPTED, add_solve_options, exit_status, solve_options,
+from ...core.atomic_files import atomic_open
+from ..arguments import (EXIT_BAD_INPUT, EXIT_INTERRUPTED, add_solve_options, exit_status, solve_options,
                                tetrahedralize_options)
 from .inputs import discover, earlier_outcome
 from .report import ProgressBar, failed_row, mesh_row, write_report

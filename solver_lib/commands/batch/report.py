@@ -4,8 +4,8 @@ import csv
 import json
 import time
 
-from ..core.atomic_files import atomic_open
-from ..analysis.singular_curves import CURVE_TYPES
+from ...core.atomic_files import atomic_open
+from ...analysis.singular_curves import CURVE_TYPES
 
 __all__ = ["STATUSES", "mesh_row", "failed_row", "write_report", "ProgressBar"]
 

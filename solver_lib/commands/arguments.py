@@ -3,7 +3,7 @@ and their checks. Names and defaults come from :mod:`options`."""
 
 import sys
 
-from . import options
+from .. import options
 
 #: exit statuses of every command: bad input or an I/O error, out of memory, interrupted (Ctrl-C)
 EXIT_BAD_INPUT, EXIT_OUT_OF_MEMORY, EXIT_INTERRUPTED = 2, 3, 130

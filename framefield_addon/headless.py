@@ -1,0 +1,198 @@
+"""Compute a frame field without the UI: the add-on's background driver behind ``scripts/batch.py``.
+
+Loads a model (or a built-in one), computes its field with the add-on's own Compute path, saves
+the .blend and renders a preview (:mod:`.blender.preview`). Output paths are checked before any
+work and written atomically; errors are one line and a non-zero exit.
+"""
+
+import argparse
+import math
+import os
+import sys
+import time
+
+from . import compute
+from .solver_lib.core.atomic_files import atomic_path, check_output_path
+
+
+def _positive_float(text):
+    value = float(text)
+    if not value > 0 or not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def _fraction(text):
+    value = float(text)
+    if not 0.0 < value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be in (0, 1], got {text}")
+    return value
+
+
+def _pixels(text):
+    value = int(text)
+    if not 16 <= value <= 16384:
+        raise argparse.ArgumentTypeError(f"must be between 16 and 16384 pixels, got {text}")
+    return value
+
+
+def _count(text):
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
+    return value
+
+
+def _seed(text):
+    value = int(text)
+    if not 0 <= value <= 2 ** 31 - 1:
+        raise argparse.ArgumentTypeError(f"must be an integer in 0..{2 ** 31 - 1}, got {text}")
+    return value
+
+
+def parse_args(argv):
+    parser = argparse.ArgumentParser(prog="batch.py", description="FrameField batch computation")
+    parser.add_argument("--input", help="mesh (.obj/.stl/.ply) or .blend to load")
+    parser.add_argument("--object", help="name of the mesh object (default: the only/active mesh)")
+    parser.add_argument("--model", choices=("prism", "prisms", "suzanne"), default="prism",
+                        help="built-in model used without --input: a triangular prism (one valence-3 "
+                             "curve), a triangular and a pentagonal prism (valence 3 and 5), or "
+                             "Blender's Suzanne (an open surface, filled by the solver)")
+    parser.add_argument("--variety", default="octahedral", choices=compute.VARIETIES)
+    parser.add_argument("--method", default="mmbo+rtr", choices=compute.METHODS)
+    parser.add_argument("--seed", type=_seed, default=0)
+    parser.add_argument("--tet-size", type=_positive_float, default=0.05, help="edge length relative to bbox diagonal")
+    parser.add_argument("--max-iterations", type=_count, default=200)
+    parser.add_argument("--max-tets", type=_count, help="tet budget (default: the solver's limit)")
+    parser.add_argument("--no-refine", action="store_true", help="skip the refinement rounds after RTR")
+    parser.add_argument("--glyph-size", type=_positive_float, help="bar length relative to the local tet spacing")
+    parser.add_argument("--density", type=_fraction, help="fraction of the slice's glyphs shown (default: ~1500 glyphs)")
+    parser.add_argument("--slice-axis", choices=("X", "Y", "Z"), help="world axis of the glyph slice (default Z)")
+    parser.add_argument("--output", help="write the resulting .blend here")
+    parser.add_argument("--render", help="write a preview PNG here")
+    parser.add_argument("--render-engine", default="WORKBENCH", choices=("WORKBENCH", "CYCLES"))
+    parser.add_argument("--resolution", type=_pixels, nargs=2, default=(1280, 960), metavar=("W", "H"))
+    args = parser.parse_args(argv)
+    if args.tet_size > 0.5:
+        parser.error(f"argument --tet-size: must be at most 0.5, got {args.tet_size}")
+    return args
+
+
+def _script_argv():
+    """Arguments meant for this script: after '--' inside Blender, else sys.argv[1:]."""
+    if "--" in sys.argv:
+        return sys.argv[sys.argv.index("--") + 1:]
+    return sys.argv[1:]
+
+
+def load_input(bpy, path):
+    ext = os.path.splitext(path)[1].lower()
+    if not os.path.exists(path):
+        raise ValueError(f"input file not found: {path}")
+    if ext == ".blend":
+        bpy.ops.wm.open_mainfile(filepath=path)
+        return
+    importers = {".obj": bpy.ops.wm.obj_import, ".stl": bpy.ops.wm.stl_import, ".ply": bpy.ops.wm.ply_import}
+    if ext not in importers:
+        raise ValueError(f"unsupported input format {ext!r} (use .obj, .stl, .ply or .blend)")
+    if importers[ext](filepath=path) != {'FINISHED'}:
+        raise ValueError(f"could not import {path}")
+
+
+def pick_object(bpy, name):
+    if name:
+        obj = bpy.data.objects.get(name)
+        if obj is None:
+            raise ValueError(f"no object named {name!r}")
+        return obj
+    active = bpy.context.view_layer.objects.active
+    if active is not None and active.type == 'MESH' and "framefield_role" not in active:
+        return active
+    meshes = [o for o in bpy.context.scene.objects if o.type == 'MESH' and "framefield_role" not in o]
+    if not meshes:
+        raise ValueError("the scene has no mesh object to compute a field in")
+    if len(meshes) > 1:
+        raise ValueError(f"{len(meshes)} mesh objects in the scene: choose one with --object")
+    return meshes[0]
+
+
+def run(argv):
+    import bpy
+
+    from . import register
+    from .blender import demo, preview, results
+
+    args = parse_args(argv)
+    if args.output:
+        check_output_path(args.output, "--output", ".blend")
+    if args.render:
+        check_output_path(args.render, "--render", ".png")
+    if args.input:
+        if not args.input.lower().endswith(".blend"):
+            bpy.ops.wm.read_factory_settings(use_empty=True)
+        load_input(bpy, args.input)
+    elif not bpy.data.filepath:
+        # No file given (bpy module, or blender -b without a .blend): start from an empty scene.
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+    if not hasattr(bpy.types.Scene, "framefield"):
+        register()
+
+    if not args.input and not args.object and not bpy.data.filepath:
+        if args.model == "suzanne":
+            bpy.ops.mesh.primitive_monkey_add()
+        elif args.model == "prisms":
+            demo.add_prism_pair(bpy.context)
+        else:
+            demo.add_triangular_prism(bpy.context)
+    obj = pick_object(bpy, args.object)
+    bpy.context.view_layer.objects.active = obj
+
+    settings = compute.Settings(variety=args.variety, method=args.method, seed=args.seed,
+                                tet_size=args.tet_size, max_iterations=args.max_iterations,
+                                refine=not args.no_refine)
+    display = {}
+    if args.glyph_size is not None:
+        display["Glyph Size"] = args.glyph_size
+    if args.density is not None:
+        display["Density"] = args.density
+    if args.slice_axis is not None:
+        display["Slice Axis"] = args.slice_axis
+    started = time.perf_counter()
+    stages = []
+
+    def progress(message):  # one line per stage, as it starts
+        stage = message.get("stage")
+        if stage and stage not in ("start", "log") and (not stages or stages[-1] != stage):
+            stages.append(stage)
+            print(f"  {time.perf_counter() - started:6.1f} s  {stage}", flush=True)
+
+    coll, data = compute.compute_field(bpy.context, obj, settings, progress=progress,
+                                       max_tets=args.max_tets, display=display)
+    seconds = time.perf_counter() - started
+    for warning in data["warnings"]:
+        print(f"warning: {warning}")
+    print(f"FrameField '{obj.name}': " + compute.format_summary(compute.summary(data), seconds))
+    legend = results.curve_legend(obj)
+    print("singular curves shown: " + ", ".join(f"{kind} {count} (length {length:.3g})"
+                                                for kind, count, length in legend))
+    if args.output:
+        with atomic_path(os.path.abspath(args.output)) as tmp:
+            os.remove(tmp)  # an existing file would make Blender keep a .blend1 backup of it
+            bpy.ops.wm.save_as_mainfile(filepath=tmp, copy=True)
+        print(f"saved {args.output}")
+    if args.render:
+        t0 = time.perf_counter()
+        preview.render_preview(bpy, obj, args.render, args.render_engine, tuple(args.resolution))
+        print(f"rendered {args.render} ({time.perf_counter() - t0:.1f} s)")
+    return data
+
+
+def main(argv=None):
+    try:
+        run(_script_argv() if argv is None else argv)
+    except SystemExit:
+        raise
+    except Exception as exc:  # noqa: BLE001 - one-line message for scripts and CI logs
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(1)
+    return 0
