@@ -305,7 +305,7 @@ def test_unit_cube_gives_512_cubes(divisions):
     assert r.scaled_jacobian.min() > 0.99
     assert np.allclose(r.vertices * 8, np.rint(r.vertices * 8), atol=1e-8)
     assert len(r.vertices) == 9 ** 3
-    assert r.report["extraction"]["skipped_cells"] == {}
+    assert r.report["extraction"].skipped_cells == {}
 
 
 def test_unit_cube_with_a_computed_field():
@@ -319,9 +319,9 @@ def test_unit_cube_with_a_computed_field():
 def test_prism_hex_mesh_is_valid_with_a_valence3_axis(prism):
     mesh, field, r = prism
     rep = r.report
-    assert rep["rounding"]["residual"] < 1e-8 and rep["rounding"]["unrounded"] == 0
-    assert rep["rounding"]["flipped_tets"] == 0
-    assert rep["extraction"]["skipped_cells"] == {} and rep["extraction"]["non_manifold_faces"] == 0
+    assert rep["rounding"].residual < 1e-8 and rep["rounding"].unrounded == 0
+    assert rep["rounding"].flipped_tets == 0
+    assert rep["extraction"].skipped_cells == {} and rep["extraction"].non_manifold_faces == 0
     assert len(r.hexes) > 100
     assert r.scaled_jacobian.min(axis=1).min() > 0
     edges, valence, interior = hex_edge_valences(r.hexes)
@@ -525,5 +525,5 @@ def test_hex_mesh_untangling_keeps_the_cells_and_the_surface(prism):
     assert surface.any()
     assert np.array_equal(r.vertices[surface], plain.vertices[surface])
     moved = np.any(r.vertices != plain.vertices, axis=1)
-    assert moved.sum() == r.report["untangle"]["moved_vertices"]
+    assert moved.sum() == r.report["untangle"].moved_vertices
     assert np.count_nonzero(r.scaled_jacobian.min(axis=1) <= 0) <= np.count_nonzero(plain.scaled_jacobian.min(axis=1) <= 0)

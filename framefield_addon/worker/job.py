@@ -22,13 +22,14 @@ import time
 import numpy as np
 
 from ..solver_lib import options as solver_options
+from ..solver_lib.hexmesh.mesher import STAGE_NAMES
 
 WORKER_SCRIPT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "worker.py")
 
 #: Stages that report one progress line per iteration (their iteration cap is the run's).
 ITERATIVE_STAGES = ("mbo", "mmbo", "hybrid", "rtr", "refine", "ray")
 #: Stages of the hex mesher, in order (progress is the share of stages started before).
-HEX_STAGES = ("frames", "cut", "parametrization", "rounding", "extraction")
+HEX_STAGES = STAGE_NAMES
 #: solver options a WorkerJob fills in when the caller leaves them out
 DEFAULT_OPTIONS = {
     "variety": solver_options.DEFAULT_VARIETY, "method": solver_options.DEFAULT_METHOD,

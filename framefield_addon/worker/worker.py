@@ -154,7 +154,7 @@ def _hex_mesh(args):
                       progress=lambda stage: _emit({"stage": str(stage), "iteration": 0, "energy": None, "tau": None}))
     fieldio.save_arrays(args.output, {"vertices": result.vertices, "hexes": result.hexes,
                                       "scaled_jacobian": result.scaled_jacobian,
-                                      "report_json": np.array(json.dumps(result.report))})
+                                      "report_json": np.array(json.dumps(result.report.as_dict()))})
     _emit({"done": True, "seconds": time.perf_counter() - started,
            "stage_seconds": {str(k): float(v) for k, v in result.stage_seconds.items()}})
     return 0

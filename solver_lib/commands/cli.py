@@ -161,7 +161,7 @@ def _solve(args):
     summary = pipeline.summary(result)
     summary["warnings"] = list(args.warnings)
     if hexes is not None:
-        summary["hex_mesh"] = hexes.report
+        summary["hex_mesh"] = hexes.report.as_dict()
 
     # Every file appears only once all of them have been written (a failure leaves none).
     with contextlib.ExitStack() as stack:

@@ -67,25 +67,26 @@ def stage_printer(quiet):
 
 
 def format_report(report):
-    """Short text of a :func:`hexmesh.mesher.hex_mesh` report."""
-    q = report["quality"]
-    s = report["singular_edges"]
-    lines = [f"hexes: {q['hexes']} (hex size {report['hex_size']:.4g})"]
+    """Short text of a :class:`hexmesh.report.HexMeshReport`."""
+    q = report.quality
+    lines = [f"hexes: {q['hexes']} (hex size {report.hex_size:.4g})"]
     if q["hexes"]:
         lines.append(f"scaled Jacobian: min {q['min']:.3f}, mean of per-hex min {q['mean_min']:.3f}, "
                      f"> 0.5: {100 * q['frac_above_0.5']:.1f}%, > 0: {100 * q['frac_above_0']:.1f}%")
+    s = report["cut"].singular_edges
     lines.append(f"singular edges: valence3 {s['valence3']}, valence5 {s['valence5']}, irregular {s['irregular']}")
-    lines.append(f"flipped tets: {report['parametrization']['flipped_tets']} continuous, "
-                 f"{report['rounding']['flipped_tets']} rounded; rounding residual {report['rounding']['residual']:.2e}")
-    skipped = report["extraction"]["skipped_cells"]
+    lines.append(f"flipped tets: {report['parametrization'].flipped_tets} continuous, "
+                 f"{report['rounding'].flipped_tets} rounded; rounding residual {report['rounding'].residual:.2e}")
+    extraction = report["extraction"]
+    skipped = extraction.skipped_cells
     lines.append("skipped cells: " + (", ".join(f"{k} {v}" for k, v in skipped.items()) if skipped else "none"))
     if "untangle" in report:
         u = report["untangle"]
-        lines.append(f"untangling: {u['moved_vertices']} vertices moved; before it SJ min {u['min_before']:.3f}, "
-                     f"> 0: {100 * u['frac_above_0_before']:.1f}%")
-    if report["extraction"]["non_manifold_faces"]:
-        lines.append(f"non-manifold quads: {report['extraction']['non_manifold_faces']}")
-    lines.append("seconds: " + ", ".join(f"{k} {v:.2f}" for k, v in report["seconds"].items()))
+        lines.append(f"untangling: {u.moved_vertices} vertices moved; before it SJ min {u.min_before:.3f}, "
+                     f"> 0: {100 * u.frac_above_0_before:.1f}%")
+    if extraction.non_manifold_faces:
+        lines.append(f"non-manifold quads: {extraction.non_manifold_faces}")
+    lines.append("seconds: " + ", ".join(f"{k} {v:.2f}" for k, v in report.seconds.items()))
     return "\n".join(lines)
 
 
@@ -106,6 +107,6 @@ def run(args):
         from ..core.atomic_files import atomic_open
 
         with atomic_open(args.report) as fh:
-            json.dump(result.report, fh, indent=2)
+            json.dump(result.report.as_dict(), fh, indent=2)
     print(format_report(result.report))
     return 0

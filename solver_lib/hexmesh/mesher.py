@@ -1,22 +1,33 @@
-"""Frame field -> hex mesh: per-tet frames, cut, seamless map, rounding, extraction, quality."""
+"""Frame field -> hex mesh as a table of stages (:data:`STAGES`), run in order by :func:`hex_mesh`.
+
+frames (per-tet frames, matchings, straightening) -> cut (combing, reduced cut, alignment of
+singular vertices) -> parametrization (seamless map) -> rounding (integer map) -> extraction (hex
+cells) -> untangle (hex vertices out of inverted hexes). Each stage reads and extends one
+:class:`_Run` and returns its typed report (:mod:`.report`).
+"""
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
+from ..core.cube_symmetry import AXIS as _AXIS
 from ..core.rotations import check_rotations
+from ..mesh.tetmesh import TetMesh
 from . import cut as cut_mod
+from .align import align_singular_vertices
 from .extract import extract_hexes
 from .parametrization import build_problem
 from .quality import quality_stats, scaled_jacobians
-from .align import align_singular_vertices
+from .report import (CutReport, ExtractionReport, FramesReport, HexMeshReport, ParametrizationReport,
+                     RoundingReport, UntangleReport)
 from .rounding import round_map
 from .straighten import straighten_singular_edges
-from .untangle import boundary_quad_vertices, on_surface, untangle_hexes
 from .tet_frames import (EDGE_TYPE_NAMES, GROUP, classify_edges, edge_holonomy, edge_stars, face_matchings, tet_frames)
+from .untangle import boundary_quad_vertices, on_surface, untangle_hexes
 
-__all__ = ["HexMeshResult", "hex_mesh", "default_hex_size"]
+__all__ = ["HexMeshResult", "hex_mesh", "default_hex_size", "STAGES", "STAGE_NAMES", "Stage"]
 
 
 @dataclass
@@ -25,8 +36,8 @@ class HexMeshResult:
 
     vertices (n, 3), hexes (k, 8) VTK / Medit order, scaled_jacobian (k, 8) per corner,
     corner_uv (m, 4, 3) the rounded map per tet corner, singular_edges (s, 2) vertex pairs of the
-    tet mesh's singular edges with singular_edge_types (s,) str, report (JSON-ready dict),
-    stage_seconds (dict).
+    tet mesh's singular edges with singular_edge_types (s,) str, report (:class:`HexMeshReport`;
+    ``report.as_dict()`` is its JSON form), stage_seconds (dict).
     """
 
     vertices: np.ndarray
@@ -35,8 +46,8 @@ class HexMeshResult:
     corner_uv: np.ndarray
     singular_edges: np.ndarray
     singular_edge_types: np.ndarray
-    report: dict = field(default_factory=dict)
-    stage_seconds: dict = field(default_factory=dict)
+    report: HexMeshReport
+    stage_seconds: dict
 
 
 def default_hex_size(mesh):
@@ -50,6 +61,137 @@ def _face_edge_ids(mesh):
     f = mesh.faces
     pairs = np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [0, 2]]], axis=1)
     return np.searchsorted(keys, pairs[..., 0] * n + pairs[..., 1])
+
+
+class _Run:
+    """What the stages share: the inputs and options, then what each stage adds."""
+
+    def __init__(self, mesh, rotations, *, hex_size, batch_fraction, straighten, align, free_singular_ends,
+                 untangle):
+        self.mesh, self.rotations, self.hex_size = mesh, rotations, hex_size
+        self.batch_fraction, self.straighten, self.align = batch_fraction, straighten, align
+        self.free_singular_ends, self.untangle = free_singular_ends, untangle
+
+
+def _frames(run):
+    mesh = run.mesh
+    run.frames = tet_frames(mesh.tets, run.rotations)
+    matching = face_matchings(run.frames, mesh.face_tets)
+    run.stars = edge_stars(mesh)
+    holonomy = edge_holonomy(run.stars, mesh.face_tets, matching)
+    run.face_edges = _face_edge_ids(mesh)
+    before, moves = int(np.count_nonzero(holonomy)), 0
+    if run.straighten:
+        matching, holonomy, moves = straighten_singular_edges(mesh, run.frames, run.stars, matching, holonomy,
+                                                              run.face_edges)
+    run.matching, run.holonomy = matching, holonomy
+    return FramesReport(singular_edges_before=before, straightening_moves=int(moves))
+
+
+def _cut(run):
+    mesh, stars = run.mesh, run.stars
+    centroids = mesh.vertices[mesh.tets].mean(axis=1)
+    cut = cut_mod.comb(centroids, mesh.face_tets, run.matching)
+    n_tree_cut = int(cut.cut.sum())
+    cut = cut_mod.reduce_cut(cut, run.face_edges, stars.interior & (run.holonomy == 0))
+    combed = run.frames @ GROUP[cut.combing]
+    combed_holonomy = edge_holonomy(stars, mesh.face_tets, cut.matching)
+    types, axis = classify_edges(mesh.vertices, combed, stars, combed_holonomy)
+    singular = np.flatnonzero(types > 0)
+    on_axis = singular[axis[singular] >= 0]
+    run.singular_rows = np.stack([stars.start_node[on_axis] // 6, stars.edges[on_axis, 0],
+                                  stars.edges[on_axis, 1], axis[on_axis]], axis=1)
+    aligned = 0
+    if run.align and len(singular):
+        start_tet = stars.start_node[singular] // 6
+        axes_world = np.einsum("eij,ej->ei", combed[start_tet], _AXIS[combed_holonomy[singular]])
+        moved = align_singular_vertices(mesh.vertices, mesh.tets, stars.edges[singular], axes_world,
+                                        ~mesh.boundary_vertices)
+        aligned = int(np.count_nonzero(np.any(moved != mesh.vertices, axis=1)))
+        run.mesh = TetMesh.from_arrays(moved, mesh.tets)
+    run.cut, run.combed, run.types, run.singular = cut, combed, types, singular
+    return CutReport(spanning_tree_complement=n_tree_cut, reduced=int(cut.cut.sum()),
+                     singular_edges={name: int(np.count_nonzero(types == i))
+                                     for i, name in enumerate(EDGE_TYPE_NAMES) if i},
+                     off_axis=int(len(singular) - len(on_axis)), aligned_vertices=aligned)
+
+
+def _parametrization(run):
+    mesh, free = run.mesh, None
+    if run.free_singular_ends and len(run.singular):
+        ends = run.stars.edges[run.singular].ravel()
+        free = np.zeros(mesh.n_vertices, dtype=bool)
+        free[ends[mesh.boundary_vertices[ends]]] = True
+    run.problem = build_problem(mesh, run.combed, run.cut, hex_size=run.hex_size, singular_edges=run.singular_rows,
+                                free_boundary_vertices=free)
+    run.continuous = run.problem.solve(probes=2)
+    det = np.linalg.det(run.problem.jacobians(run.continuous.x))
+    return ParametrizationReport(unknowns=int(run.problem.A.shape[1]),
+                                 reduced_unknowns=int(run.problem.basis.shape[1]),
+                                 constraints=int(run.problem.C.shape[0]), integer_forms=int(run.problem.forms.shape[0]),
+                                 residual=run.continuous.residual, iterations=int(run.continuous.iterations),
+                                 flipped_tets=int(np.count_nonzero(det <= 0)),
+                                 boundary_vertices_freed=0 if free is None else int(free.sum()))
+
+
+def _rounding(run):
+    run.rounded = round_map(run.problem, run.continuous, batch_fraction=run.batch_fraction)
+    det = np.linalg.det(run.problem.jacobians(run.rounded.x))
+    r = run.rounded
+    return RoundingReport(rounds=r.rounds, solves=r.solves, unrounded=r.unrounded, residual=r.residual,
+                          form_error=r.form_error, flipped_tets=int(np.count_nonzero(det <= 0)))
+
+
+def _extraction(run):
+    mesh, problem, x = run.mesh, run.problem, run.rounded.x
+    F = len(mesh.faces)
+    face_R = np.broadcast_to(np.eye(3), (F, 3, 3)).copy()
+    face_t = np.zeros((F, 3))
+    face_R[problem.cut_faces] = problem.cut_rotation
+    tr = problem.translations(x)
+    snapped = np.abs(tr - np.rint(tr)) <= 1e-6
+    face_t[problem.cut_faces] = np.where(snapped, np.rint(tr), tr)
+    run.corner_uv = x[problem.groups]
+    run.extraction = extract_hexes(mesh, run.corner_uv, face_R, face_t)
+    run.hex_vertices = run.extraction.vertices
+    return ExtractionReport(skipped_cells=run.extraction.skipped,
+                            non_manifold_faces=run.extraction.non_manifold_faces,
+                            non_integer_translations=int(np.count_nonzero(~snapped.all(axis=1))))
+
+
+def _untangle(run):
+    mesh, hexes = run.mesh, run.extraction.hexes
+    before = quality_stats(scaled_jacobians(run.hex_vertices, hexes))
+    # vertices on boundary quads stay where they lie on the domain surface; the rims of skipped
+    # cells inside the domain may move
+    fixed = boundary_quad_vertices(hexes, len(run.hex_vertices))
+    fixed[fixed] = on_surface(run.hex_vertices[fixed], mesh.vertices, mesh.boundary_faces,
+                              tol=1e-6 * mesh.bbox_diagonal)
+    run.hex_vertices, moved, rounds = untangle_hexes(run.hex_vertices, hexes, fixed=fixed)
+    return UntangleReport(moved_vertices=moved, rounds=rounds, min_before=before["min"],
+                          frac_above_0_before=before["frac_above_0"])
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One step of :func:`hex_mesh`: ``run(run) -> report`` reads and extends the shared
+    :class:`_Run`; ``applies(run)`` says whether it runs."""
+
+    run: Callable
+    applies: Callable = lambda run: True
+
+
+#: stage name -> Stage, in run order
+STAGES = {
+    "frames": Stage(_frames),
+    "cut": Stage(_cut),
+    "parametrization": Stage(_parametrization),
+    "rounding": Stage(_rounding),
+    "extraction": Stage(_extraction),
+    "untangle": Stage(_untangle, applies=lambda run: run.untangle),
+}
+#: the stage names, in run order (what ``progress`` is called with)
+STAGE_NAMES = tuple(STAGES)
 
 
 def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=True, align=True,
@@ -72,8 +214,9 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
         domain and are skipped)
     untangle : bool, then move interior hex vertices of low-quality hexes towards their
         neighbours' mean where that lowers the count of hexes with SJ <= 0 or raises their lowest
-        SJ (:mod:`untangle`, part of the extraction stage; vertices on boundary quads stay)
-    progress : callable(stage: str) or None, called as each stage starts (may raise to cancel)
+        SJ (:mod:`untangle`, the stage of that name; vertices on boundary quads stay)
+    progress : callable(stage: str) or None, called with each name of :data:`STAGE_NAMES` as that
+        stage starts (may raise to cancel)
 
     Returns
     -------
@@ -91,111 +234,21 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
         raise ValueError(f"batch_fraction must be in (0, 1], got {batch_fraction}")
     if mesh.bbox_diagonal / hex_size > 400:
         raise ValueError(f"hex_size {hex_size:g} is too small for a domain of diagonal {mesh.bbox_diagonal:g}")
-    seconds = {}
-    report = {"hex_size": hex_size}
-
-    def stage(name):
+    run = _Run(mesh, rotations, hex_size=hex_size, batch_fraction=batch_fraction, straighten=straighten, align=align,
+               free_singular_ends=free_singular_ends, untangle=untangle)
+    report = HexMeshReport(hex_size=hex_size)
+    for name, stage in STAGES.items():
+        if not stage.applies(run):
+            continue
         if progress is not None:
             progress(name)
-        seconds[name] = time.perf_counter()
-
-    def end(name):
-        seconds[name] = time.perf_counter() - seconds[name]
-
-    stage("frames")
-    frames = tet_frames(mesh.tets, rotations)
-    matching = face_matchings(frames, mesh.face_tets)
-    stars = edge_stars(mesh)
-    holonomy = edge_holonomy(stars, mesh.face_tets, matching)
-    face_edges = _face_edge_ids(mesh)
-    n_singular_raw = int(np.count_nonzero(holonomy))
-    if straighten:
-        matching, holonomy, moves = straighten_singular_edges(mesh, frames, stars, matching, holonomy, face_edges)
-        report["straightening"] = {"singular_edges_before": n_singular_raw, "moves": moves}
-    end("frames")
-
-    stage("cut")
-    centroids = mesh.vertices[mesh.tets].mean(axis=1)
-    cut = cut_mod.comb(centroids, mesh.face_tets, matching)
-    n_tree_cut = int(cut.cut.sum())
-    cut = cut_mod.reduce_cut(cut, face_edges, stars.interior & (holonomy == 0))
-    combed = frames @ GROUP[cut.combing]
-    combed_holonomy = edge_holonomy(stars, mesh.face_tets, cut.matching)
-    types, axis = classify_edges(mesh.vertices, combed, stars, combed_holonomy)
-    singular = np.flatnonzero(types > 0)
-    on_axis = singular[axis[singular] >= 0]
-    sing_rows = np.stack([stars.start_node[on_axis] // 6, stars.edges[on_axis, 0], stars.edges[on_axis, 1],
-                          axis[on_axis]], axis=1)
-    if align and len(singular):
-        from ..core.cube_symmetry import AXIS as _AXIS
-        from ..mesh.tetmesh import TetMesh
-
-        start_tet = stars.start_node[singular] // 6
-        axes_world = np.einsum("eij,ej->ei", combed[start_tet], _AXIS[combed_holonomy[singular]])
-        moved = align_singular_vertices(mesh.vertices, mesh.tets, stars.edges[singular], axes_world,
-                                        ~mesh.boundary_vertices)
-        report["aligned_vertices"] = int(np.count_nonzero(np.any(moved != mesh.vertices, axis=1)))
-        mesh = TetMesh.from_arrays(moved, mesh.tets)
-    report["cut_faces"] = {"spanning_tree_complement": n_tree_cut, "reduced": int(cut.cut.sum())}
-    report["singular_edges"] = {name: int(np.count_nonzero(types == i)) for i, name in enumerate(EDGE_TYPE_NAMES) if i}
-    report["singular_edges_off_axis"] = int(len(singular) - len(on_axis))
-    end("cut")
-
-    stage("parametrization")
-    free = None
-    if free_singular_ends and len(singular):
-        ends = stars.edges[singular].ravel()
-        free = np.zeros(mesh.n_vertices, dtype=bool)
-        free[ends[mesh.boundary_vertices[ends]]] = True
-        report["boundary_vertices_freed"] = int(free.sum())
-    problem = build_problem(mesh, combed, cut, hex_size=hex_size, singular_edges=sing_rows,
-                            free_boundary_vertices=free)
-    continuous = problem.solve(probes=2)
-    det0 = np.linalg.det(problem.jacobians(continuous.x))
-    report["parametrization"] = {"unknowns": int(problem.A.shape[1]), "reduced_unknowns": int(problem.basis.shape[1]),
-                                 "constraints": int(problem.C.shape[0]),
-                                 "integer_forms": int(problem.forms.shape[0]), "residual": continuous.residual,
-                                 "iterations": int(continuous.iterations),
-                                 "flipped_tets": int(np.count_nonzero(det0 <= 0))}
-    end("parametrization")
-
-    stage("rounding")
-    rounded = round_map(problem, continuous, batch_fraction=batch_fraction)
-    x = rounded.x
-    det = np.linalg.det(problem.jacobians(x))
-    report["rounding"] = {"rounds": rounded.rounds, "solves": rounded.solves, "unrounded": rounded.unrounded,
-                          "residual": rounded.residual,
-                          "form_error": rounded.form_error, "flipped_tets": int(np.count_nonzero(det <= 0))}
-    end("rounding")
-
-    stage("extraction")
-    F = len(mesh.faces)
-    face_R = np.broadcast_to(np.eye(3), (F, 3, 3)).copy()
-    face_t = np.zeros((F, 3))
-    face_R[problem.cut_faces] = problem.cut_rotation
-    tr = problem.translations(x)
-    snapped = np.abs(tr - np.rint(tr)) <= 1e-6
-    face_t[problem.cut_faces] = np.where(snapped, np.rint(tr), tr)
-    corner_uv = x[problem.groups]
-    ext = extract_hexes(mesh, corner_uv, face_R, face_t)
-    report["extraction"] = {"skipped_cells": ext.skipped, "non_manifold_faces": ext.non_manifold_faces,
-                            "non_integer_translations": int(np.count_nonzero(~snapped.all(axis=1)))}
-    hex_vertices = ext.vertices
-    if untangle:
-        before = quality_stats(scaled_jacobians(hex_vertices, ext.hexes))
-        # vertices on boundary quads stay where they lie on the domain surface; the rims of
-        # skipped cells inside the domain may move
-        fixed = boundary_quad_vertices(ext.hexes, len(hex_vertices))
-        fixed[fixed] = on_surface(hex_vertices[fixed], mesh.vertices, mesh.boundary_faces,
-                                  tol=1e-6 * mesh.bbox_diagonal)
-        hex_vertices, moved_vertices, untangle_rounds = untangle_hexes(hex_vertices, ext.hexes, fixed=fixed)
-        report["untangle"] = {"moved_vertices": moved_vertices, "rounds": untangle_rounds,
-                              "frac_above_0_before": before["frac_above_0"], "min_before": before["min"]}
-    sj = scaled_jacobians(hex_vertices, ext.hexes)
-    report["quality"] = quality_stats(sj)
-    end("extraction")
-    report["seconds"] = {k: round(v, 3) for k, v in seconds.items()}
-    return HexMeshResult(vertices=hex_vertices, hexes=ext.hexes, scaled_jacobian=sj, corner_uv=corner_uv,
-                         singular_edges=stars.edges[singular], singular_edge_types=np.array(
-                             [EDGE_TYPE_NAMES[c] for c in types[singular]], dtype="<U9").reshape(-1),
-                         report=report, stage_seconds=seconds)
+        started = time.perf_counter()
+        report.stages[name] = stage.run(run)
+        report.seconds[name] = time.perf_counter() - started
+    hexes = run.extraction.hexes
+    sj = scaled_jacobians(run.hex_vertices, hexes)
+    report.quality = quality_stats(sj)
+    return HexMeshResult(vertices=run.hex_vertices, hexes=hexes, scaled_jacobian=sj, corner_uv=run.corner_uv,
+                         singular_edges=run.stars.edges[run.singular], singular_edge_types=np.array(
+                             [EDGE_TYPE_NAMES[c] for c in run.types[run.singular]], dtype="<U9").reshape(-1),
+                         report=report, stage_seconds=dict(report.seconds))

@@ -1,0 +1,111 @@
+"""Typed reports of the hex mesher's stages, one dataclass per stage, and the whole run's report.
+
+Each stage of :data:`mesher.STAGES` returns its report; :class:`HexMeshReport` holds them by stage
+name with the seconds each took. ``HexMeshReport.as_dict()`` is the JSON form written by
+``hexmesh --report`` and ``solve --hex-out --report`` and stored in the add-on's results: one key
+per stage (its fields), plus ``hex_size`` and ``seconds``.
+"""
+
+from dataclasses import asdict, dataclass, field
+
+__all__ = ["FramesReport", "CutReport", "ParametrizationReport", "RoundingReport", "ExtractionReport",
+           "UntangleReport", "HexMeshReport"]
+
+
+@dataclass(frozen=True)
+class FramesReport:
+    """Per-tet frames and face matchings; ``straightening_moves`` re-matched faces
+    (:mod:`straighten`) that took the singular edges from ``singular_edges_before``."""
+
+    singular_edges_before: int
+    straightening_moves: int
+
+
+@dataclass(frozen=True)
+class CutReport:
+    """Combing and the reduced cut: ``spanning_tree_complement`` cut faces before reduction,
+    ``reduced`` after; ``singular_edges`` count by type; ``off_axis`` singular edges whose
+    holonomy has no rotation axis; ``aligned_vertices`` moved onto their singular edges' axes."""
+
+    spanning_tree_complement: int
+    reduced: int
+    singular_edges: dict
+    off_axis: int
+    aligned_vertices: int
+
+
+@dataclass(frozen=True)
+class ParametrizationReport:
+    """The continuous seamless map: system sizes, least-squares residual, solver iterations and
+    the tets whose map Jacobian has det <= 0 (``flipped_tets``)."""
+
+    unknowns: int
+    reduced_unknowns: int
+    constraints: int
+    integer_forms: int
+    residual: float
+    iterations: int
+    flipped_tets: int
+    boundary_vertices_freed: int
+
+
+@dataclass(frozen=True)
+class RoundingReport:
+    """Greedy integer rounding: rounds, re-solves, forms left unrounded, the final residual and
+    largest distance of a rounded form from its integer, and the flipped tets of the rounded map."""
+
+    rounds: int
+    solves: int
+    unrounded: int
+    residual: float
+    form_error: float
+    flipped_tets: int
+
+
+@dataclass(frozen=True)
+class ExtractionReport:
+    """Hex cells of the integer grid: ``skipped_cells`` by reason, quads shared by more than two
+    hexes, and cut-face translations that were not integers."""
+
+    skipped_cells: dict
+    non_manifold_faces: int
+    non_integer_translations: int
+
+
+@dataclass(frozen=True)
+class UntangleReport:
+    """Hex vertices moved out of inverted hexes, in ``rounds``; SJ figures from before it."""
+
+    moved_vertices: int
+    rounds: int
+    min_before: float
+    frac_above_0_before: float
+
+
+@dataclass
+class HexMeshReport:
+    """The report of one :func:`mesher.hex_mesh` run.
+
+    hex_size : float; stages : stage name -> that stage's report (in run order; a stage that did
+    not run has none); quality : :func:`quality.quality_stats` of the result; seconds : stage name
+    -> seconds.
+    """
+
+    hex_size: float
+    stages: dict = field(default_factory=dict)
+    quality: dict = field(default_factory=dict)
+    seconds: dict = field(default_factory=dict)
+
+    def __getitem__(self, stage):
+        return self.stages[stage]
+
+    def __contains__(self, stage):
+        return stage in self.stages
+
+    def as_dict(self):
+        """JSON-ready form: ``{"hex_size", <stage>: {fields}, ..., "quality", "seconds"}``."""
+        out = {"hex_size": self.hex_size}
+        out.update({name: asdict(r) for name, r in self.stages.items()})
+        out["quality"] = dict(self.quality)
+        out["seconds"] = {k: round(v, 3) for k, v in self.seconds.items()}
+        return out
