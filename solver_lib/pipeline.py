@@ -235,14 +235,8 @@ def solve(mesh, *, variety=options.DEFAULT_VARIETY, method=options.DEFAULT_METHO
     from .optimize.result import OptimizationResult
 
     variety = _check_variety(variety)
-    check_choice(method, "method", options.FIELD_METHODS)
-    check_choice(crease_mode, "crease mode", options.CREASE_MODES)
-    if int(max_iterations) < 1:
-        raise ValueError(f"max_iterations must be at least 1, got {max_iterations}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) <= options.SEED_MAX:
-        raise ValueError(f"seed must be an integer in [0, {options.SEED_MAX}], got {seed!r}")
-    if refine_budget is not None and int(refine_budget) < 0:
-        raise ValueError(f"refine_budget must be >= 0, got {refine_budget}")
+    options.SolveOptions.check(method=method, crease_mode=crease_mode, max_iterations=max_iterations, seed=seed,
+                               refine_budget=refine_budget)
     if method in options.RAY_METHODS and not variety.supports_ray_baseline:
         raise ValueError("the Ray et al. baseline supports only the octahedral variety")
 

@@ -66,12 +66,16 @@ def _write_surface(path, vertices, triangles):
 
 # ----------------------------------------------------------------------------------- arguments
 @pytest.mark.parametrize("option, value, message", [
-    ("--seed", 2 ** 63, "--seed must be between 0 and 4294967295 (2^32 - 1), got 9223372036854775808"),
-    ("--seed", -1, "--seed must be between 0 and 4294967295"),
-    ("--max-tets", 0, "--max-tets must be at least 1"),
-    ("--envelope", 0.7, "--envelope must be between 0 and 0.5"),
-    ("--tet-size", 0, "--tet-size must be between 0 and 1"),
-    ("--crease-angle", 200, "--crease-angle must be in [0, 180) degrees"),
+    ("--seed", 2 ** 63, "--seed must be an integer in 0..4294967295, got 9223372036854775808"),
+    ("--seed", -1, "--seed must be an integer in 0..4294967295"),
+    ("--max-tets", 0, "--max-tets must be at least 1, got 0"),
+    ("--max-iterations", 0, "--max-iterations must be at least 1, got 0"),
+    ("--refine-budget", -1, "--refine-budget must be at least 0, got -1"),
+    ("--envelope", 0.7, "--envelope must be less than 0.5 (a fraction of the bounding-box diagonal), got 0.7"),
+    ("--tet-size", 0, "--tet-size must be a positive number (a fraction of the bounding-box diagonal), got 0"),
+    ("--tet-size", 1, "--tet-size must be less than 1 (a fraction of the bounding-box diagonal), got 1"),
+    ("--crease-angle", 200, "--crease-angle must be less than 180 degrees, got 200"),
+    ("--crease-angle", "nan", "--crease-angle must be a finite number, got nan"),
 ])
 def test_option_ranges_refused_before_work(tmp_path, capsys, monkeypatch, existing_out, option, value, message):
     monkeypatch.setattr(mesh_io, "read_input", lambda path: pytest.fail("work started"))

@@ -90,7 +90,7 @@ def test_bad_arguments(sphere):
     with pytest.raises(ValueError, match="max_iterations"):
         pipeline.solve(sphere, max_iterations=0)
     for seed in (-1, 2 ** 63, 1.5, None):
-        with pytest.raises(ValueError, match=r"seed must be an integer in \[0, 4294967295\]"):
+        with pytest.raises(ValueError, match=r"seed must be an integer in 0\.\.4294967295"):
             pipeline.solve(sphere, seed=seed)
     # the tet budget is passed through to tetrahedralize (refused before fTetWild runs)
     with pytest.raises(ValueError, match="above the limit of 10:"):

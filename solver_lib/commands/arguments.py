@@ -1,68 +1,109 @@
-"""The command-line options shared by every command that computes a field (``solve``, ``batch``),
-and their checks. Names and defaults come from :mod:`options`."""
+"""Command-line flags generated from the option schema (:mod:`options`): the ``solve`` flags
+shared by ``solve`` and ``batch``, ``--hex-size``, and the add-on's headless driver's flags.
+Also the exit statuses of every command."""
 
+import argparse
 import sys
 
-from .. import options
+from ..options import CLI, HexOptions, SolveOptions
 
 #: exit statuses of every command: bad input or an I/O error, out of memory, interrupted (Ctrl-C)
 EXIT_BAD_INPUT, EXIT_OUT_OF_MEMORY, EXIT_INTERRUPTED = 2, 3, 130
 
 
+def flag_of(option):
+    """How the commands spell an option in messages: its flag (``--seed``)."""
+    return option.flag
+
+
+def _help(option):
+    text = option.help
+    if option.optional and option.none_means:
+        text += f" (default: {option.none_means})"
+    elif option.type is bool:
+        text += " (on unless this switch is given)" if option.default else ""
+    elif option.choices is None:
+        text += f" (default {option.default:,})" if option.type is int else f" (default {option.default:g})"
+    return text
+
+
+def _checked_type(option, addon):
+    """An argparse ``type`` that converts and checks against the option's (or the add-on's) limits."""
+    def convert(text):
+        try:
+            value = option.type(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(option.requirement(text, addon=addon)) from None
+        problem = option.requirement(value, addon=addon)
+        if problem is not None:
+            raise argparse.ArgumentTypeError(problem)
+        return value
+    convert.__name__ = option.type.__name__  # argparse names the type in its "invalid" message
+    return convert
+
+
+def add_option_flags(parser, schema, frontend=CLI, *, check=False):
+    """Add a flag per option of ``schema`` (an options class) that ``frontend`` offers.
+
+    A str option with choices takes one of them, a bool that is on by default is a ``--no-NAME``
+    switch, and the rest take a value of the option's type; every flag stores into the option's
+    name. ``check``: convert through :meth:`options.Option.requirement` so argparse refuses a bad
+    value itself (with the add-on's limits for ``frontend`` ``HEADLESS``); otherwise values are
+    checked afterwards by :func:`options_from_args` (a one-line error and exit status 2).
+    """
+    addon = frontend != CLI
+    for option in schema.offered(frontend):
+        kwargs = {"dest": option.name, "help": _help(option)}
+        if option.type is bool:
+            parser.add_argument(option.flag, action="store_false" if option.default else "store_true", **kwargs)
+            continue
+        if option.choices is not None:
+            kwargs["choices"] = option.choices
+        else:
+            kwargs["type"] = _checked_type(option, addon) if check else option.type
+        parser.add_argument(option.flag, default=option.default, **kwargs)
+
+
+def options_from_args(args, schema, frontend=CLI):
+    """Validated ``schema`` options from parsed :func:`add_option_flags` flags (ValueError names
+    the flag)."""
+    return schema.from_attributes(args, flag_of, frontend)
+
+
+def option_flags(values, frontend=CLI):
+    """The command-line flags that give options ``values`` (an options instance) to a command
+    whose flags :func:`add_option_flags` made; None values and defaulted switches are left out."""
+    argv = []
+    for option in type(values).offered(frontend):
+        value = getattr(values, option.name)
+        if value is None:
+            continue
+        if option.type is bool:
+            if value != option.default:
+                argv.append(option.flag)
+            continue
+        argv += [option.flag, repr(float(value)) if option.type is float else str(value)]
+    return argv
+
+
 def add_solve_options(parser):
-    """The options shared by every command that computes a field (``solve``, ``batch``)."""
-    parser.add_argument("--variety", choices=options.VARIETIES, default=options.DEFAULT_VARIETY)
-    parser.add_argument("--method", choices=options.FIELD_METHODS, default=options.DEFAULT_METHOD)
-    parser.add_argument("--seed", type=int, default=options.DEFAULT_SEED,
-                        help=f"random initialization seed, 0..{options.SEED_MAX}")
-    parser.add_argument("--max-iterations", type=int, default=options.DEFAULT_MAX_ITERATIONS,
-                        help="iteration cap per optimization stage")
-    parser.add_argument("--refine-budget", type=int, default=None,
-                        help="RTR iterations for the blur-and-polish rounds after RTR (0: none; "
-                             "default: scaled to the mesh size)")
-    parser.add_argument("--tet-size", type=float, default=options.DEFAULT_TET_SIZE,
-                        help="target tet edge length for surfaces, relative to the bounding-box diagonal")
-    parser.add_argument("--max-tets", type=int, default=options.DEFAULT_MAX_TETS,
-                        help="refuse surfaces whose estimated tet count at --tet-size exceeds this "
-                             f"(default {options.DEFAULT_MAX_TETS:,})")
-    parser.add_argument("--envelope", type=float, default=None,
-                        help="how far (fraction of the bounding-box diagonal) fTetWild may move a "
-                             "surface; default a tenth of --tet-size, at most 0.005")
-    parser.add_argument("--crease-mode", choices=options.CREASE_MODES, default=options.DEFAULT_CREASE_MODE,
-                        help="boundary vertices on sharp creases: exclude from alignment, align to the crease tangent, or treat like any boundary vertex")
-    parser.add_argument("--crease-angle", type=float, default=options.DEFAULT_CREASE_ANGLE,
-                        help="dihedral angle (degrees) beyond which a boundary edge is a crease")
-    parser.add_argument("--no-singularities", action="store_true", help="skip singular curve extraction")
+    """The flags shared by every command that computes a field (``solve``, ``batch``)."""
+    add_option_flags(parser, SolveOptions)
 
 
 def solve_options(args):
-    """Validated ``pipeline.solve`` keyword arguments from parsed :func:`add_solve_options` options
-    (the surface options are :func:`tetrahedralize_options`')."""
-    if args.max_iterations < 1:
-        raise ValueError("--max-iterations must be at least 1")
-    if args.refine_budget is not None and args.refine_budget < 0:
-        raise ValueError("--refine-budget must be >= 0")
-    if not 0 <= args.seed <= options.SEED_MAX:
-        raise ValueError(f"--seed must be between 0 and {options.SEED_MAX} (2^32 - 1), got {args.seed}")
-    if not 0 <= args.crease_angle < 180:
-        raise ValueError(f"--crease-angle must be in [0, 180) degrees, got {args.crease_angle:g}")
-    return {"variety": args.variety, "method": args.method, "seed": args.seed,
-            "max_iterations": args.max_iterations, "singularities": not args.no_singularities,
-            "crease_mode": args.crease_mode, "crease_angle_deg": args.crease_angle,
-            "refine_budget": args.refine_budget}
+    """Validated :class:`options.SolveOptions` of parsed :func:`add_solve_options` flags."""
+    return options_from_args(args, SolveOptions)
 
 
-def tetrahedralize_options(args):
-    """Validated ``mesh.tetrahedralize.tetrahedralize`` / ``pipeline.solve_surface`` keyword arguments:
-    ``tet_size``, ``max_tets``, ``epsilon``."""
-    if not 0 < args.tet_size < 1:
-        raise ValueError("--tet-size must be between 0 and 1 (a fraction of the bounding-box diagonal)")
-    if args.max_tets < 1:
-        raise ValueError("--max-tets must be at least 1")
-    if args.envelope is not None and not 0 < args.envelope < 0.5:
-        raise ValueError(f"--envelope must be between 0 and 0.5 (a fraction of the bounding-box diagonal), "
-                         f"got {args.envelope:g}")
-    return {"tet_size": args.tet_size, "max_tets": args.max_tets, "epsilon": args.envelope}
+def add_hex_options(parser):
+    """The hex mesher's flags (``--hex-size``)."""
+    add_option_flags(parser, HexOptions)
+
+
+def hex_options(args):
+    """Validated :class:`options.HexOptions` of parsed :func:`add_hex_options` flags."""
+    return options_from_args(args, HexOptions)
 
 
 def exit_status(exc, *, interrupted="error: interrupted (no output written)"):
@@ -81,3 +122,8 @@ def exit_status(exc, *, interrupted="error: interrupted (no output written)"):
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     raise exc
+
+
+__all__ = ["EXIT_BAD_INPUT", "EXIT_OUT_OF_MEMORY", "EXIT_INTERRUPTED", "add_option_flags", "options_from_args",
+           "option_flags", "add_solve_options", "solve_options", "add_hex_options", "hex_options", "exit_status",
+           "flag_of"]

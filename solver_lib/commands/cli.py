@@ -23,7 +23,7 @@ from ..core.validation import MeshWarning
 from ..mesh import io as mesh_io
 from ..mesh.tetrahedralize import tetrahedralize
 from ..mesh.weld import tet_mesh
-from .arguments import add_solve_options, exit_status, solve_options, tetrahedralize_options
+from .arguments import add_solve_options, exit_status, solve_options
 from . import hexmesh as hexmesh_command
 
 
@@ -109,7 +109,7 @@ def check_outputs(args):
     hexmesh_command.check_solve_options(args)
     outputs = [(option, path, suffix) for option, path, suffix in outputs if path is not None]
     for option in ("--curves-obj", "--streamlines-obj"):
-        if args.no_singularities and getattr(args, option[2:].replace("-", "_")) is not None:
+        if not args.singularities and getattr(args, option[2:].replace("-", "_")) is not None:
             raise ValueError(f"{option} needs the singular curves, which --no-singularities skips: drop one of them")
     seen = {}
     for option, path, suffix in outputs:
@@ -133,7 +133,6 @@ def _solve(args):
     from ..core.atomic_files import atomic_path
 
     options = solve_options(args)
-    surface_options = tetrahedralize_options(args)
     check_outputs(args)
     progress = None if args.quiet else _progress_printer(sys.stderr)
     t0 = time.perf_counter()
@@ -143,12 +142,12 @@ def _solve(args):
         if progress is not None:
             progress("tetrahedralize", 0, None, None)
         t0 = time.perf_counter()
-        mesh = tetrahedralize(vertices, cells, **surface_options)
+        mesh = tetrahedralize(vertices, cells, **options.surface_kwargs())
         seconds["tetrahedralize"] = time.perf_counter() - t0
     else:
         mesh = tet_mesh(vertices, cells)
     try:
-        result = pipeline.solve(mesh, progress=progress, **options)
+        result = pipeline.solve(mesh, progress=progress, **options.solve_kwargs())
     except MemoryError as exc:
         raise MemoryError(f"{str(exc) or 'allocation failed'} (solving on {mesh.n_vertices:,} vertices, "
                           f"{mesh.n_tets:,} tets); use a larger --tet-size") from None
@@ -156,7 +155,8 @@ def _solve(args):
     streamlines = _streamlines(result) if args.streamlines_obj else None
     hexes = None
     if args.hex_out:
-        hexes = hexmesh_command.hex_mesh_of_field(mesh, result.rotations, hex_size=args.hex_size,
+        hex_kwargs = hexmesh_command.hex_options(args).kwargs("hex")
+        hexes = hexmesh_command.hex_mesh_of_field(mesh, result.rotations, **hex_kwargs,
                                                   progress=hexmesh_command.stage_printer(args.quiet))
     summary = pipeline.summary(result)
     summary["warnings"] = list(args.warnings)

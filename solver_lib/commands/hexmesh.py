@@ -10,20 +10,19 @@ import json
 import os
 import sys
 
-import numpy as np
-
 from ..fieldio import HEX_MESH_SUFFIXES, load_field, write_hex_mesh
+from ..options import HexOptions
+from .arguments import add_hex_options, hex_options
 
 __all__ = ["add_parser", "run", "format_report", "add_solve_options", "check_solve_options",
-           "hex_mesh_of_field", "stage_printer"]
+           "hex_mesh_of_field", "stage_printer", "hex_options"]
 
 
 def add_parser(sub):
     """Register the ``hexmesh`` subcommand on an argparse subparsers object."""
     p = sub.add_parser("hexmesh", help="hex mesh from a field .npz (integer-grid map + hex extraction)")
     p.add_argument("field", help="field .npz written by the solve command")
-    p.add_argument("--hex-size", type=float, default=None,
-                   help="target hex edge length in mesh units (default: the mean tet edge length)")
+    add_hex_options(p)
     p.add_argument("--out", required=True, help="output hex mesh (.vtk, .vtu or .mesh)")
     p.add_argument("--report", help="write the JSON report (counts, quality, degeneracies, seconds)")
     p.add_argument("--quiet", action="store_true", help="no stage lines on stderr")
@@ -31,23 +30,18 @@ def add_parser(sub):
 
 
 def add_solve_options(parser):
-    """``--hex-out`` and ``--hex-size`` on the ``solve`` subcommand."""
+    """``--hex-out`` and the hex mesher's options (``--hex-size``) on the ``solve`` subcommand."""
     parser.add_argument("--hex-out", help="also build the hex mesh of the solved field and write it here "
                                           "(.vtk, .vtu or .mesh), as the hexmesh command does")
-    parser.add_argument("--hex-size", type=float, default=None,
-                        help="target hex edge length for --hex-out (default: the mean tet edge length)")
+    add_hex_options(parser)
 
 
 def check_solve_options(args):
-    """Raise ValueError for a ``--hex-size`` that is not positive or is given without ``--hex-out``."""
-    if args.hex_size is not None and args.hex_out is None:
-        raise ValueError("--hex-size needs --hex-out (the hex mesh it sizes)")
-    _check_hex_size(args.hex_size)
-
-
-def _check_hex_size(hex_size):
-    if hex_size is not None and not (np.isfinite(hex_size) and hex_size > 0):
-        raise ValueError("--hex-size must be a positive number")
+    """Raise ValueError for bad hex mesher options, or options given without ``--hex-out``."""
+    given = [option.flag for option in HexOptions.schema() if getattr(args, option.name) != option.default]
+    if given and args.hex_out is None:
+        raise ValueError(f"{', '.join(given)} needs --hex-out (the hex mesh it sizes)")
+    hex_options(args)
 
 
 def hex_mesh_of_field(mesh, rotations, *, hex_size=None, progress=None):
@@ -98,9 +92,9 @@ def run(args):
         check_output_path(args.report, "--report", ".json")
         if os.path.realpath(args.report) == os.path.realpath(args.out):
             raise ValueError(f"--out and --report name the same file {args.out}")
-    _check_hex_size(args.hex_size)
+    options = hex_options(args)
     mesh, rotations = load_field(args.field)
-    result = hex_mesh_of_field(mesh, rotations, hex_size=args.hex_size, progress=stage_printer(args.quiet))
+    result = hex_mesh_of_field(mesh, rotations, **options.kwargs("hex"), progress=stage_printer(args.quiet))
     write_hex_mesh(args.out, result.vertices, result.hexes, result.scaled_jacobian.min(axis=1))
     if args.report:
         from ..core.atomic_files import atomic_open

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core.rotations import check_rotations
+from ..options import HexOptions
 from . import cut as cut_mod
 from .extract import extract_hexes
 from .parametrization import build_problem
@@ -84,13 +85,9 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
         raise ValueError(f"rotations must have shape ({mesh.n_vertices}, 3, 3), got {rotations.shape}")
     if hex_size is None:
         hex_size = default_hex_size(mesh)
-    hex_size = float(hex_size)
-    if not np.isfinite(hex_size) or hex_size <= 0:
-        raise ValueError(f"hex_size must be a positive number, got {hex_size}")
+    hex_size = float(HexOptions(hex_size=hex_size).validate(diagonal=mesh.bbox_diagonal).hex_size)
     if not 0 < batch_fraction <= 1:
         raise ValueError(f"batch_fraction must be in (0, 1], got {batch_fraction}")
-    if mesh.bbox_diagonal / hex_size > 400:
-        raise ValueError(f"hex_size {hex_size:g} is too small for a domain of diagonal {mesh.bbox_diagonal:g}")
     seconds = {}
     report = {"hex_size": hex_size}
 

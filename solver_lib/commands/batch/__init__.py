@@ -15,8 +15,8 @@ import sys
 from pathlib import Path
 
 from ...core.atomic_files import atomic_open
-from ..arguments import (EXIT_BAD_INPUT, EXIT_INTERRUPTED, add_solve_options, exit_status, solve_options,
-                               tetrahedralize_options)
+from ...options import CLI, SolveOptions
+from ..arguments import EXIT_BAD_INPUT, EXIT_INTERRUPTED, add_solve_options, exit_status, option_flags, solve_options
 from .inputs import discover, earlier_outcome
 from .report import ProgressBar, failed_row, mesh_row, write_report
 from .task import solve_mesh
@@ -89,32 +89,17 @@ def _check_out_dir(out_dir):
 
 
 def batch_settings(args):
-    """The settings of parsed ``add_solve_options`` options, as stored in every summary:
-    ``cli.solve_options`` plus the surface options ``tet_size``, ``max_tets`` and ``envelope``."""
-    surface = tetrahedralize_options(args)
-    return {**solve_options(args), "tet_size": surface["tet_size"], "max_tets": surface["max_tets"],
-            "envelope": surface["epsilon"]}
+    """The settings of parsed ``add_solve_options`` flags, as stored in every summary: the
+    :class:`options.SolveOptions` the command line offers, by name."""
+    return solve_options(args).to_dict(CLI)
 
 
 def solve_args(settings):
-    """``solve`` command-line options for ``settings`` (see :func:`batch_settings`)."""
-    settings = dict(settings)
-    args = ["--variety", settings.pop("variety"), "--method", settings.pop("method"),
-            "--seed", str(settings.pop("seed")), "--max-iterations", str(settings.pop("max_iterations")),
-            "--tet-size", repr(float(settings.pop("tet_size"))), "--crease-mode", settings.pop("crease_mode"),
-            "--crease-angle", repr(float(settings.pop("crease_angle_deg")))]
-    args += ["--max-tets", str(settings.pop("max_tets"))]
-    envelope = settings.pop("envelope")
-    if envelope is not None:
-        args += ["--envelope", repr(float(envelope))]
-    budget = settings.pop("refine_budget")
-    if budget is not None:
-        args += ["--refine-budget", str(budget)]
-    if not settings.pop("singularities"):
-        args.append("--no-singularities")
-    if settings:
-        raise ValueError(f"the batch cannot pass these solve options on: {', '.join(sorted(settings))}")
-    return args
+    """``solve`` command-line flags for ``settings`` (see :func:`batch_settings`)."""
+    unknown = sorted(set(settings) - {option.name for option in SolveOptions.offered(CLI)})
+    if unknown:
+        raise ValueError(f"the batch cannot pass these solve options on: {', '.join(unknown)}")
+    return option_flags(SolveOptions.from_dict(settings))
 
 
 def _check_limits(n_workers, memory_limit, time_limit):
@@ -229,7 +214,7 @@ def run_batch(inputs, out_dir, settings, *, scheduler=None, n_workers=None, memo
         Mesh files, folders and glob patterns (see ``inputs.discover``).
     out_dir : str or Path
     settings : dict
-        :func:`batch_settings` (``pipeline.solve`` keyword arguments plus the surface options); stored in every summary, and a mesh
+        :func:`batch_settings` (solve options by name); stored in every summary, and a mesh
         whose stored settings and input hash match is skipped unless ``force``.
     scheduler : str, optional
         Address of a running scheduler; default a LocalCluster of ``n_workers`` single-threaded
