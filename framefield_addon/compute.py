@@ -1,17 +1,18 @@
 """compute_field: surface -> worker process -> result objects. Shared by the modal operator,
 the batch script and the tests (which run without a window, where modal operators can't)."""
 
+import dataclasses
 import hashlib
 import time
-from dataclasses import dataclass, fields
 
 import numpy as np
 
 from .blender import results
 from .blender.geometry import InputError, surface_from_object
-from .worker.job import HexMeshJob, WorkerError, WorkerJob
+from .worker.job import HexMeshJob, SolveJob, WorkerError
 
 from .solver_lib import options
+from .solver_lib.options import ADDON, HexOptions, SolveOptions
 
 #: the solver's choices under the names scripts driving the add-on use
 METHODS, VARIETIES, METHOD_LABELS = options.FIELD_METHODS, options.VARIETIES, options.METHOD_LABELS
@@ -23,24 +24,34 @@ class ComputeCancelled(Exception):
     """The run was cancelled; nothing was created."""
 
 
-@dataclass
-class Settings:
-    """Solver options (mirrors the scene property group FrameFieldSettings)."""
-    variety: str = options.DEFAULT_VARIETY
-    method: str = options.DEFAULT_METHOD
-    tet_size: float = options.DEFAULT_TET_SIZE
-    seed: int = options.DEFAULT_SEED
-    max_iterations: int = options.DEFAULT_MAX_ITERATIONS
-    refine: bool = options.DEFAULT_REFINE
+def _label(option):
+    """How the add-on names an option in messages: its property name ("Tet Size")."""
+    return option.label
 
+
+class _SettingsMethods:
     @classmethod
     def from_properties(cls, props):
-        return cls(**{f.name: getattr(props, f.name) for f in fields(cls)})
+        """Settings from the same-named attributes of ``props`` (the scene's property group, the
+        add-on preferences, the headless driver's parsed flags)."""
+        return cls(**{f.name: getattr(props, f.name) for f in dataclasses.fields(cls)})
 
-    def solver_options(self):
-        return {"variety": self.variety, "method": self.method, "seed": self.seed,
-                "tet_size": self.tet_size, "max_iterations": self.max_iterations,
-                "refine": self.refine}
+    def solve_options(self, **overrides):
+        """The validated ``SolveOptions`` of these settings (and ``overrides``, e.g. ``max_tets``);
+        InputError names the bad setting by its property name."""
+        try:
+            return SolveOptions(**dataclasses.asdict(self), **overrides).validate(_label)
+        except ValueError as exc:
+            raise InputError(str(exc)) from None
+
+
+#: The add-on's solver settings: the ``SolveOptions`` it offers (scene properties, preferences),
+#: with their defaults; generated from the schema, so a new option offered by the add-on appears here.
+Settings = dataclasses.make_dataclass(
+    "Settings", [(o.name, o.type, dataclasses.field(default=o.default)) for o in SolveOptions.offered(ADDON)],
+    bases=(_SettingsMethods,), kw_only=True)
+Settings.__module__ = __name__
+Settings.__doc__ = "Solver settings of the add-on (the SolveOptions it offers; mirrors the scene's FrameFieldSettings)."
 
 
 def _cancelled(cancel):
@@ -81,20 +92,16 @@ def estimate_tets(context, obj, settings):
 
 
 def start_job(context, obj, settings, max_tets=None):
-    """Check obj and start a worker on its evaluated world-space surface. -> WorkerJob
+    """Check obj and the settings and start a worker on obj's evaluated world-space surface. -> SolveJob
 
     If obj's current result was computed on the same world-space surface with the same tet size,
     the worker reuses its tet mesh (fTetWild would give different tets for the same surface).
     max_tets: tet budget passed to the solver (None: the solver's default limit).
     """
     vertices, triangles = surface_from_object(context, obj)
-    if settings.variety not in options.VARIETIES:
-        raise InputError(f"unknown variety {settings.variety!r}")
+    solve_options = settings.solve_options(**({} if max_tets is None else {"max_tets": int(max_tets)}))
     key = surface_key(vertices, triangles, settings.tet_size)
-    solver_options = settings.solver_options()
-    if max_tets is not None:
-        solver_options["max_tets"] = int(max_tets)
-    job = WorkerJob(vertices, triangles, solver_options, tet_mesh=reusable_tet_mesh(obj, key))
+    job = SolveJob(vertices, triangles, solve_options, tet_mesh=reusable_tet_mesh(obj, key))
     job.surface_key = key
     return job.start()
 
@@ -126,9 +133,9 @@ def compute_field(context, obj, settings, progress=None, cancel_event=None, poll
                   max_tets=None, display=None):
     """Solve the field inside obj synchronously (the solver still runs in a worker process).
 
-    progress(message: dict) gets every JSON line of the worker ({"stage", "iteration",
-    "energy", "tau"}, {"warning"} or {"done": True, ...}). cancel_event: threading.Event or a
-    callable returning True to cancel; it is checked after every batch of progress lines.
+    progress(message) gets every message of the worker (``worker.protocol``: Progress, Warning,
+    Done, Error). cancel_event: threading.Event or a callable returning True to cancel; it is
+    checked after every batch of messages.
     Returns (collection, data dict). Raises InputError (bad object), WorkerError (solver
     failed) or ComputeCancelled; in all three cases no object was created.
     """
@@ -144,19 +151,20 @@ def default_hex_size(source):
 
 
 def start_hex_job(source, hex_size=None):
-    """Start the hex mesher on source's packed field. -> HexMeshJob (InputError without a field)."""
+    """Start the hex mesher on source's packed field. -> HexMeshJob (InputError without a field or
+    for a bad hex size)."""
     field = results.field_object(source)
     arrays = results.unpack_field(field) if field is not None else None
     if arrays is None or "rotations" not in arrays:
         raise InputError(f"'{source.name}' has no frame field: run Compute first")
-    if hex_size is None or hex_size <= 0:
+    if hex_size is None or hex_size == HexOptions.option("hex_size").unset:
         hex_size = default_hex_size(source)
-    if not (hex_size is not None and np.isfinite(hex_size) and hex_size > 0):
-        raise InputError(f"Hex Size must be a positive number, got {hex_size}")
     diagonal = float(np.linalg.norm(np.ptp(arrays["vertices"], axis=0)))
-    if diagonal / hex_size > 400:
-        raise InputError(f"Hex Size {hex_size:g} is too small for an object of diagonal {diagonal:.3g}")
-    return HexMeshJob(arrays["vertices"], arrays["tets"], arrays["rotations"], hex_size).start()
+    try:
+        hex_options = HexOptions(hex_size=hex_size).validate(_label, diagonal=diagonal)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    return HexMeshJob(arrays["vertices"], arrays["tets"], arrays["rotations"], hex_options).start()
 
 
 def finish_hex_job(context, source, job):

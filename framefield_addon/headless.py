@@ -12,7 +12,9 @@ import sys
 import time
 
 from . import compute
+from .solver_lib.commands.arguments import add_option_flags
 from .solver_lib.core.atomic_files import atomic_path, check_output_path
+from .solver_lib.options import HEADLESS, SolveOptions
 
 
 def _positive_float(text):
@@ -36,20 +38,6 @@ def _pixels(text):
     return value
 
 
-def _count(text):
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
-    return value
-
-
-def _seed(text):
-    value = int(text)
-    if not 0 <= value <= 2 ** 31 - 1:
-        raise argparse.ArgumentTypeError(f"must be an integer in 0..{2 ** 31 - 1}, got {text}")
-    return value
-
-
 def parse_args(argv):
     parser = argparse.ArgumentParser(prog="batch.py", description="FrameField batch computation")
     parser.add_argument("--input", help="mesh (.obj/.stl/.ply) or .blend to load")
@@ -58,13 +46,8 @@ def parse_args(argv):
                         help="built-in model used without --input: a triangular prism (one valence-3 "
                              "curve), a triangular and a pentagonal prism (valence 3 and 5), or "
                              "Blender's Suzanne (an open surface, filled by the solver)")
-    parser.add_argument("--variety", default="octahedral", choices=compute.VARIETIES)
-    parser.add_argument("--method", default="mmbo+rtr", choices=compute.METHODS)
-    parser.add_argument("--seed", type=_seed, default=0)
-    parser.add_argument("--tet-size", type=_positive_float, default=0.05, help="edge length relative to bbox diagonal")
-    parser.add_argument("--max-iterations", type=_count, default=200)
-    parser.add_argument("--max-tets", type=_count, help="tet budget (default: the solver's limit)")
-    parser.add_argument("--no-refine", action="store_true", help="skip the refinement rounds after RTR")
+    # the add-on's solver settings and the tet budget, with the add-on's limits
+    add_option_flags(parser, SolveOptions, HEADLESS, check=True)
     parser.add_argument("--glyph-size", type=_positive_float, help="bar length relative to the local tet spacing")
     parser.add_argument("--density", type=_fraction, help="fraction of the slice's glyphs shown (default: ~1500 glyphs)")
     parser.add_argument("--slice-axis", choices=("X", "Y", "Z"), help="world axis of the glyph slice (default Z)")
@@ -72,10 +55,7 @@ def parse_args(argv):
     parser.add_argument("--render", help="write a preview PNG here")
     parser.add_argument("--render-engine", default="WORKBENCH", choices=("WORKBENCH", "CYCLES"))
     parser.add_argument("--resolution", type=_pixels, nargs=2, default=(1280, 960), metavar=("W", "H"))
-    args = parser.parse_args(argv)
-    if args.tet_size > 0.5:
-        parser.error(f"argument --tet-size: must be at most 0.5, got {args.tet_size}")
-    return args
+    return parser.parse_args(argv)
 
 
 def _script_argv():
@@ -147,9 +127,7 @@ def run(argv):
     obj = pick_object(bpy, args.object)
     bpy.context.view_layer.objects.active = obj
 
-    settings = compute.Settings(variety=args.variety, method=args.method, seed=args.seed,
-                                tet_size=args.tet_size, max_iterations=args.max_iterations,
-                                refine=not args.no_refine)
+    settings = compute.Settings.from_properties(args)
     display = {}
     if args.glyph_size is not None:
         display["Glyph Size"] = args.glyph_size
@@ -161,7 +139,7 @@ def run(argv):
     stages = []
 
     def progress(message):  # one line per stage, as it starts
-        stage = message.get("stage")
+        stage = getattr(message, "stage", None)  # Progress messages only
         if stage and stage not in ("start", "log") and (not stages or stages[-1] != stage):
             stages.append(stage)
             print(f"  {time.perf_counter() - started:6.1f} s  {stage}", flush=True)

@@ -1,75 +1,63 @@
 """Properties of the add-on: scene solver settings, the source/result links on objects, and the
-add-on preferences (defaults for new scenes)."""
+add-on preferences (defaults for new scenes). The solver and hex settings are generated from the
+option schema (``solver_lib.options``): names, defaults, limits, choices and tooltips."""
 
 import bpy
 
-from .solver_lib import options
+from .solver_lib.options import ADDON, HexOptions, SolveOptions
 
-#: tooltips of the choices whose names and labels live in solver_lib.options
-METHOD_DESCRIPTIONS = {
-    "rtr": "Riemannian trust region from a random start",
-    "mbo": "MBO: alternate diffusion and projection onto the frame variety",
-    "mmbo": "Modified MBO: MBO with a shrinking time step (robust, the usual first stage)",
-    "mbo+rtr": "MBO, then Riemannian trust region to a local minimum",
-    "mmbo+rtr": "Modified MBO, then Riemannian trust region to a local minimum",
-    "hybrid-mbo": "MBO steps interleaved with exact projections",
-    "ray": "Ray et al. 2016: L-BFGS over Euler angles (octahedral only; for comparison)",
-    "ray+rtr": "Ray et al. 2016, then Riemannian trust region",
+#: how a few properties are shown (presentation only; names, limits and tooltips are the schema's)
+DISPLAY = {
+    "tet_size": {"precision": 3},
+    "hex_size": {"precision": 4, "subtype": 'DISTANCE', "soft_max": 10.0},
 }
-VARIETY_DESCRIPTIONS = {
-    "octahedral": "Cube-like frames: three orthogonal unit axes (hex meshing)",
-    "odeco": "Orthogonal frames with a scale per axis (anisotropic; bars show the scales)",
-}
-SOLVER_SETTINGS = ("variety", "method", "tet_size", "seed", "max_iterations", "refine")
-#: IntProperty holds a signed 32-bit integer
-SEED_PROPERTY_MAX = min(options.SEED_MAX, 2 ** 31 - 1)
+#: the scene's solver settings, also the preferences' (defaults for new scenes)
+SOLVER_SETTINGS = tuple(o.name for o in SolveOptions.offered(ADDON))
+#: the scene's hex mesher settings
+HEX_SETTINGS = tuple(o.name for o in HexOptions.offered(ADDON))
 
 
-def _items(names, labels, descriptions, default):
-    """EnumProperty items (identifier, label, tooltip); the default's tooltip says so."""
-    return [(name, labels[name], descriptions[name] + (" (default)" if name == default else ""))
-            for name in names]
+def description(option):
+    """The tooltip of an option: its help, and what the add-on's stand-in for "not set" means."""
+    text = option.help
+    if option.unset is not None and option.none_means:
+        text += f" ({option.unset:g}: {option.none_means})"
+    return text
 
 
-VARIETY_ITEMS = _items(options.VARIETIES, options.VARIETY_LABELS, VARIETY_DESCRIPTIONS,
-                       options.DEFAULT_VARIETY)
-METHOD_ITEMS = _items(options.FIELD_METHODS, options.METHOD_LABELS, METHOD_DESCRIPTIONS,
-                      options.DEFAULT_METHOD)
+def enum_items(option):
+    """EnumProperty items (identifier, label, tooltip) of a choice option; the default's tooltip says so."""
+    labels, helps = option.choice_labels or {}, option.choice_help or {}
+    return [(name, labels.get(name, name), helps.get(name, name) + (" (default)" if name == option.default else ""))
+            for name in option.choices]
 
 
-def _solver_properties():
-    """Annotations shared by the scene settings and the preferences (same names and tooltips)."""
-    return {
-        "variety": bpy.props.EnumProperty(
-            name="Variety", default=options.DEFAULT_VARIETY, items=VARIETY_ITEMS,
-            description="Kind of frame: octahedral (cube symmetry) or odeco (with scales)"),
-        "method": bpy.props.EnumProperty(
-            name="Method", default=options.DEFAULT_METHOD, items=METHOD_ITEMS,
-            description="Optimisation method for the field energy"),
-        "tet_size": bpy.props.FloatProperty(
-            name="Tet Size", default=options.DEFAULT_TET_SIZE, min=0.005, max=0.5, precision=3,
-            description="Target tetrahedron edge length relative to the bounding box diagonal "
-                        "(halving it gives about 8x more tets)"),
-        "seed": bpy.props.IntProperty(
-            name="Seed", default=options.DEFAULT_SEED, min=0, max=SEED_PROPERTY_MAX,
-            description="Random seed of the initial field (same seed and tets: same result)"),
-        "max_iterations": bpy.props.IntProperty(
-            name="Iteration Cap", default=options.DEFAULT_MAX_ITERATIONS, min=1, max=100000,
-            description="Maximum iterations of each optimisation stage (MBO, RTR)"),
-        "refine": bpy.props.BoolProperty(
-            name="Refine", default=options.DEFAULT_REFINE,
-            description="After RTR, try blur-and-polish rounds that move to lower nearby minima "
-                        "(many on small meshes, none on large ones)"),
-    }
+def bpy_property(option):
+    """The bpy property of an option: its label, default, tooltip and the add-on's limits."""
+    common = {"name": option.label, "description": description(option), **DISPLAY.get(option.name, {})}
+    if option.choices is not None:
+        return bpy.props.EnumProperty(items=enum_items(option), default=option.default, **common)
+    if option.type is bool:
+        return bpy.props.BoolProperty(default=option.default, **common)
+    low, high, _, _ = option.limits(addon=True)
+    if option.unset is not None:
+        low = option.unset  # below the limits, meaning "not set"
+    limits = {k: v for k, v in (("min", low), ("max", high)) if v is not None}
+    default = option.unset if option.default is None else option.default
+    if option.type is int:
+        return bpy.props.IntProperty(default=default, **limits, **common)
+    return bpy.props.FloatProperty(default=default, **limits, **common)
 
 
-HEX_SIZE_DESCRIPTION = ("Target hex edge length in world units (0: the mean tet edge length of the "
-                        "result, the hex mesher's default)")
+def _annotations(schema):
+    return {o.name: bpy_property(o) for o in schema.offered(ADDON)}
+
+
+#: the tooltip of the Hex Mesh operator's own hex size
+HEX_SIZE_DESCRIPTION = description(HexOptions.option("hex_size"))
 
 FrameFieldSettings = type("FrameFieldSettings", (bpy.types.PropertyGroup,), {
-    "__annotations__": dict(_solver_properties(), hex_size=bpy.props.FloatProperty(
-        name="Hex Size", default=0.0, min=0.0, soft_max=10.0, precision=4, subtype='DISTANCE',
-        description=HEX_SIZE_DESCRIPTION)),
+    "__annotations__": {**_annotations(SolveOptions), **_annotations(HexOptions)},
     "__doc__": "Solver settings of the scene (Scene.framefield)",
 })
 
@@ -86,7 +74,7 @@ class FrameFieldObjectLink(bpy.types.PropertyGroup):
 
 class FrameFieldPreferences(bpy.types.AddonPreferences):
     bl_idname = __package__
-    __annotations__ = _solver_properties()
+    __annotations__ = _annotations(SolveOptions)
 
     def draw(self, context):
         layout = self.layout

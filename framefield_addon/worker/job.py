@@ -1,11 +1,12 @@
-"""Run the solver worker (worker.py) in a child process and collect its result. No bpy here.
+"""Run the worker (worker.py) in a child process and collect its result. No bpy here.
 
-The parent writes the surface to ``input.npz`` in a fresh temporary directory, starts
-``sys.executable worker.py ...`` with the parent's ``sys.path`` as PYTHONPATH (so wheels
-installed for the extension are found), reads the JSON progress lines from the child's stdout
-on a reader thread and, when the child exited with 0, loads ``field.npz`` (written by
-``fieldio.save_npz``). :class:`StageClock` turns the progress lines into per-stage elapsed
-times and progress for the UI.
+A job writes its input files and one request (:mod:`protocol`) into a fresh temporary directory,
+starts ``sys.executable worker.py request.json`` with the parent's ``sys.path`` as PYTHONPATH (so
+wheels installed for the extension are found), decodes the worker's messages on a reader thread
+and, when the child exited with 0 after its Done message, reads the output npz with
+``fieldio.load_npz``. :class:`SolveJob` and :class:`HexMeshJob` are the two kinds of
+:class:`WorkerJob`. :class:`StageClock` turns the Progress messages into per-stage elapsed times
+and progress for the UI.
 """
 
 import json
@@ -21,24 +22,23 @@ import time
 
 import numpy as np
 
-from ..solver_lib import options as solver_options
+from ..solver_lib import pipeline
+from ..solver_lib.fieldio import load_npz
+from . import protocol
 
 WORKER_SCRIPT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "worker.py")
 
-#: Stages that report one progress line per iteration (their iteration cap is the run's).
-ITERATIVE_STAGES = ("mbo", "mmbo", "hybrid", "rtr", "refine", "ray")
+#: Stages that report one Progress message per iteration: the optimizer stages of the pipeline
+#: (its initialization reports none). All but the refinement, which counts its own rounds, stop
+#: at the run's iteration cap.
+ITERATIVE_STAGES = tuple(name for name in pipeline.STAGES if name != "init")
+UNCAPPED_STAGES = ("refine",)
 #: Stages of the hex mesher, in order (progress is the share of stages started before).
 HEX_STAGES = ("frames", "cut", "parametrization", "rounding", "extraction")
-#: solver options a WorkerJob fills in when the caller leaves them out
-DEFAULT_OPTIONS = {
-    "variety": solver_options.DEFAULT_VARIETY, "method": solver_options.DEFAULT_METHOD,
-    "seed": solver_options.DEFAULT_SEED, "tet_size": solver_options.DEFAULT_TET_SIZE,
-    "max_iterations": solver_options.DEFAULT_MAX_ITERATIONS, "refine": solver_options.DEFAULT_REFINE,
-}
 
 
 class WorkerError(RuntimeError):
-    """The worker process failed (non-zero exit, crash, missing output)."""
+    """The worker process failed (non-zero exit, crash, missing output, protocol mismatch)."""
 
 
 def solver_parent_directory():
@@ -58,10 +58,10 @@ def child_environment():
 
 
 class StageClock:
-    """Elapsed time and progress per stage from the worker's progress lines (parent's clock).
+    """Elapsed time and progress per stage from the worker's Progress messages (parent's clock).
 
-    ``update(message)`` takes one progress dict. Stages met again later (refinement runs MBO
-    and RTR steps) add to their earlier time, like ``FieldResult.stage_seconds``.
+    ``update(progress)`` takes one :class:`protocol.Progress`. Stages met again later (refinement
+    runs MBO and RTR steps) add to their earlier time, like ``FieldResult.stage_seconds``.
     """
 
     def __init__(self, iteration_cap, clock=time.perf_counter):
@@ -71,15 +71,15 @@ class StageClock:
         self.seconds = {}  # stage -> seconds of its finished spans
         self.current = None  # (stage, span start, iteration)
 
-    def update(self, message):
-        stage = message.get("stage")
-        if not stage or stage in ("start", "log"):
+    def update(self, progress):
+        stage = progress.stage
+        if not stage or stage == "start":
             return
         now = self.clock()
         if self.current is None or self.current[0] != stage:
             self._close(now)
             self.current = (stage, now, 0)
-        self.current = (stage, self.current[1], int(message.get("iteration") or 0))
+        self.current = (stage, self.current[1], int(progress.iteration or 0))
 
     def _close(self, now):
         if self.current is not None:
@@ -96,7 +96,7 @@ class StageClock:
         """Progress in [0, 1] of the current stage (of the hex run), or None if not known."""
         if self.current is not None and self.current[0] in HEX_STAGES:
             return HEX_STAGES.index(self.current[0]) / len(HEX_STAGES)
-        if self.current is None or self.current[0] not in ITERATIVE_STAGES or self.current[0] == "refine":
+        if self.current is None or self.current[0] not in ITERATIVE_STAGES or self.current[0] in UNCAPPED_STAGES:
             return None
         return min(1.0, self.current[2] / self.iteration_cap)
 
@@ -108,12 +108,12 @@ class StageClock:
         name, _, iteration = self.current
         part = name
         if name in ITERATIVE_STAGES:
-            part += f" {iteration}" + ("" if name == "refine" else f"/{self.iteration_cap}")
+            part += f" {iteration}" + ("" if name in UNCAPPED_STAGES else f"/{self.iteration_cap}")
         return f"{part}, {self.stage_seconds(name):.1f} s (total {total:.0f} s)"
 
 
 def describe_exit(code, stage):
-    """Reason for a worker that died without writing its own error line."""
+    """Reason for a worker that died without sending its Error message."""
     if code is not None and code < 0:
         try:
             name = signal.Signals(-code).name
@@ -129,61 +129,40 @@ def describe_exit(code, stage):
 
 
 class WorkerJob:
-    """One solver run in a child process.
+    """One worker run in a child process: start, messages, cancel, clean up.
 
-    vertices (n,3) float, triangles (m,3) int: surface in world space.
-    options: dict with any of variety, method, seed, tet_size, max_iterations, refine (the
-    others from DEFAULT_OPTIONS) and max_tets (the tet budget; default: the solver's). The
-    worker checks the names (an unknown one fails the job with the solver's message).
-    tet_mesh: optional (vertices (n,3), tets (m,4)) of an earlier result to solve on instead of
-    tetrahedralizing the surface.
-    ``warnings`` collects the worker's MeshWarning texts, ``clock`` times the stages.
+    A kind of job (:class:`SolveJob`, :class:`HexMeshJob`) writes its input files and returns
+    its request in ``_request()``, and reads its output in ``_read_output(path)``. ``warnings``
+    collects the worker's Warning texts, ``done`` is its Done message, ``clock`` times the stages.
+    ``worker_command`` is the script (and arguments) run before the request file; tests replace
+    it to inject failures.
     """
 
-    def __init__(self, vertices, triangles, options, tet_mesh=None, python=None):
-        self.vertices = np.asarray(vertices, dtype=np.float64)
-        self.triangles = np.asarray(triangles, dtype=np.int32)
-        self.options = dict(DEFAULT_OPTIONS, **options)
-        self.tet_mesh = tet_mesh
+    worker_command = (WORKER_SCRIPT,)
+    output_name = None
+
+    def __init__(self, *, iteration_cap=1, python=None):
         self.warnings = []
-        self.done = None  # the worker's final {"done": ...} line
-        self.clock = StageClock(self.options["max_iterations"])
+        self.done = None
+        self.error = None  # the worker's Error message, or a ProtocolError of its messages
+        self.clock = StageClock(iteration_cap)
         self.python = python or sys.executable
         self.temp_dir = None
         self.process = None
-        self._lines = queue.Queue()
+        self._messages = queue.Queue()
         self._stderr = []
         self._threads = []
         self.last_progress = None
-        self.surface_key = ""  # compute.surface_key of the input, stored with the result
 
-    # -- lifecycle -----------------------------------------------------------------------
-    output_name = "field.npz"
-
-    def _arguments(self):
-        """Worker arguments after --solver-parent; writes the input files into temp_dir."""
-        input_path = self.path("input.npz")
-        np.savez(input_path, vertices=self.vertices, triangles=self.triangles)
-        o = self.options
-        arguments = [
-            "--input", input_path, "--field", self.path(self.output_name),
-            "--variety", str(o["variety"]), "--method", str(o["method"]),
-            "--seed", str(int(o["seed"])), "--tet-size", repr(float(o["tet_size"])),
-            "--max-iterations", str(int(o["max_iterations"])),
-        ] + ([] if o["refine"] else ["--no-refine"])
-        if o.get("max_tets") is not None:
-            arguments += ["--max-tets", str(int(o["max_tets"]))]
-        if self.tet_mesh is not None:
-            np.savez(self.path("tet_mesh.npz"), vertices=np.asarray(self.tet_mesh[0], dtype=np.float64),
-                     tets=np.asarray(self.tet_mesh[1], dtype=np.int64))
-            arguments += ["--tet-mesh", self.path("tet_mesh.npz")]
-        return arguments
+    def path(self, name):
+        return os.path.join(self.temp_dir, name)
 
     def start(self):
         self.temp_dir = tempfile.mkdtemp(prefix="framefield_")
         try:
-            command = [self.python, WORKER_SCRIPT, "--solver-parent", solver_parent_directory()]
-            command += self._arguments()
+            request_path = self.path("request.json")
+            protocol.write_request(request_path, self._request())
+            command = [self.python, *self.worker_command, request_path]
             self.process = subprocess.Popen(
                 command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
                 text=True, env=child_environment(), cwd=self.temp_dir)
@@ -198,76 +177,82 @@ class WorkerJob:
             t.start()
         return self
 
-    def path(self, name):
-        return os.path.join(self.temp_dir, name)
-
     def _read_stdout(self):
         for line in self.process.stdout:
             line = line.strip()
             if not line:
                 continue
             try:
-                self._lines.put(json.loads(line))
-            except json.JSONDecodeError:
-                self._lines.put({"stage": "log", "message": line})
+                self._messages.put(protocol.decode(line))
+            except protocol.ProtocolError as exc:
+                self._messages.put(exc)
 
     def _read_stderr(self):
         for line in self.process.stderr:
             self._stderr.append(line.rstrip("\n"))
 
     def poll(self, timeout=0.0):
-        """Progress messages (dicts) received since the last call; waits up to timeout for one."""
+        """Messages (:mod:`protocol`) received since the last call; waits up to timeout for one.
+
+        A line that is no message of this protocol version fails the job: it is killed, and
+        :meth:`collect` raises WorkerError with the reason.
+        """
         messages = []
         try:
-            messages.append(self._lines.get(timeout=timeout) if timeout > 0 else self._lines.get_nowait())
+            messages.append(self._messages.get(timeout=timeout) if timeout > 0 else self._messages.get_nowait())
             while True:
-                messages.append(self._lines.get_nowait())
+                messages.append(self._messages.get_nowait())
         except queue.Empty:
             pass
+        received = []
         for message in messages:
-            if "warning" in message:
-                self.warnings.append(str(message["warning"]))
-            elif message.get("done"):
+            if isinstance(message, protocol.ProtocolError):
+                if self.error is None:
+                    self.error = message
+                if self.process.poll() is None:
+                    self.process.kill()
+                continue
+            received.append(message)
+            if isinstance(message, protocol.Warning):
+                self.warnings.append(message.text)
+            elif isinstance(message, protocol.Done):
                 self.done = message
-            elif "stage" in message and message.get("stage") != "log":
+            elif isinstance(message, protocol.Error):
+                self.error = self.error or message
+            elif isinstance(message, protocol.Progress):
                 self.last_progress = message
                 self.clock.update(message)
-        return messages
+        return received
 
     @property
     def finished(self):
         """True once the child exited and both pipes were drained."""
         if self.process is None or self.process.poll() is None:
             return False
-        return all(not t.is_alive() for t in self._threads) and self._lines.empty()
+        return all(not t.is_alive() for t in self._threads) and self._messages.empty()
 
     def error_message(self):
-        """One-line reason for a failure, from the worker's stderr."""
-        for line in reversed(self._stderr):
-            if line.startswith("FRAMEFIELD_WORKER_ERROR:"):
-                return line[len("FRAMEFIELD_WORKER_ERROR:"):].strip()
+        """One-line reason for a failure: the worker's Error message, a protocol error, or how it died."""
+        if self.error is not None:
+            return str(self.error)
         code = self.process.returncode if self.process else None
-        stage = self.last_progress.get("stage") if self.last_progress else None
+        stage = self.last_progress.stage if self.last_progress else None
         return describe_exit(code, stage)
 
     def collect(self):
-        """Arrays of the output npz (field.npz: fieldio.save_npz) plus stage_seconds, seconds and warnings.
-
-        Raises WorkerError on failure.
-        """
+        """The job's output (see the kind's ``_read_output``) plus ``stage_seconds``, ``seconds``
+        and ``warnings``. Raises WorkerError on failure."""
         for t in self._threads:
             t.join(timeout=5)
         self.poll()
-        code = self.process.returncode
-        if code != 0:
+        if self.process.returncode != 0 or self.error is not None:
             raise WorkerError(f"solver failed: {self.error_message()}")
         output = self.path(self.output_name)
         if not os.path.exists(output) or self.done is None:
             raise WorkerError("solver exited without writing its result")
-        with np.load(output, allow_pickle=False) as data:
-            result = {k: data[k] for k in data.files}
-        result["stage_seconds"] = dict(self.done.get("stage_seconds", {}))
-        result["seconds"] = float(self.done.get("seconds", float("nan")))
+        result = self._read_output(output)
+        result["stage_seconds"] = dict(self.done.stage_seconds)
+        result["seconds"] = float(self.done.seconds)
         result["warnings"] = list(self.warnings)
         return result
 
@@ -295,30 +280,66 @@ class WorkerJob:
             shutil.rmtree(self.temp_dir, ignore_errors=True)
         self.temp_dir = None
 
+    def _request(self):
+        raise NotImplementedError
+
+    def _read_output(self, path):
+        return load_npz(path)
+
+
+class SolveJob(WorkerJob):
+    """One field computation.
+
+    vertices (n, 3) float, triangles (m, 3) int: the surface in world space; options: a validated
+    ``SolveOptions``; tet_mesh: optional (vertices (n, 3), tets (m, 4)) of an earlier result to
+    solve on instead of tetrahedralizing the surface. ``collect()`` gives the field's arrays
+    (``fieldio.save_npz``). ``surface_key`` (``compute.surface_key``) is stored with the result.
+    """
+
+    output_name = "field.npz"
+
+    def __init__(self, vertices, triangles, options, tet_mesh=None, python=None):
+        super().__init__(iteration_cap=options.max_iterations, python=python)
+        self.vertices = np.asarray(vertices, dtype=np.float64)
+        self.triangles = np.asarray(triangles, dtype=np.int32)
+        self.options = options
+        self.tet_mesh = tet_mesh
+        self.surface_key = ""
+
+    def _request(self):
+        np.savez(self.path("input.npz"), vertices=self.vertices, triangles=self.triangles)
+        tet_mesh = None
+        if self.tet_mesh is not None:
+            tet_mesh = self.path("tet_mesh.npz")
+            np.savez(tet_mesh, vertices=np.asarray(self.tet_mesh[0], dtype=np.float64),
+                     tets=np.asarray(self.tet_mesh[1], dtype=np.int64))
+        return protocol.SolveRequest(solver=solver_parent_directory(), input=self.path("input.npz"),
+                                     output=self.path(self.output_name), options=self.options.to_dict(),
+                                     tet_mesh=tet_mesh)
+
 
 class HexMeshJob(WorkerJob):
-    """One hex meshing run (``worker.py --hexmesh-field``) in a child process.
+    """One hex meshing run.
 
-    vertices (n,3), tets (m,4), rotations (n,3,3): the field arrays of a result; hex_size: the
-    target hex edge length. ``collect()`` gives vertices (k,3), hexes (h,8), scaled_jacobian
-    (h,8) and ``report`` (the mesher's report dict).
+    vertices (n, 3), tets (m, 4), rotations (n, 3, 3): the field arrays of a result; options: a
+    validated ``HexOptions``. ``collect()`` gives vertices (k, 3), hexes (h, 8), scaled_jacobian
+    (h, 8) and ``report`` (the mesher's report dict).
     """
 
     output_name = "hexes.npz"
 
-    def __init__(self, vertices, tets, rotations, hex_size, python=None):
-        super().__init__(np.zeros((0, 3)), np.zeros((0, 3)), {"max_iterations": 1}, python=python)
+    def __init__(self, vertices, tets, rotations, options, python=None):
+        super().__init__(python=python)
         self.field = {"vertices": np.asarray(vertices, dtype=np.float64), "tets": np.asarray(tets, dtype=np.int64),
                       "rotations": np.asarray(rotations, dtype=np.float64)}
-        self.hex_size = float(hex_size)
+        self.options = options
 
-    def _arguments(self):
-        field_path = self.path("field.npz")
-        np.savez(field_path, **self.field)
-        return ["--hexmesh-field", field_path, "--hex-size", repr(self.hex_size),
-                "--output", self.path(self.output_name)]
+    def _request(self):
+        np.savez(self.path("field.npz"), **self.field)
+        return protocol.HexRequest(solver=solver_parent_directory(), field=self.path("field.npz"),
+                                   output=self.path(self.output_name), options=self.options.to_dict())
 
-    def collect(self):
-        result = super().collect()
+    def _read_output(self, path):
+        result = load_npz(path)
         result["report"] = json.loads(str(result.pop("report_json")))
         return result

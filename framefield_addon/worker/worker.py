@@ -1,93 +1,71 @@
-"""FrameField solver worker: runs ``pipeline.solve_surface`` in a process separate from Blender.
+"""FrameField worker: runs a solver job in a process separate from Blender. Never imports bpy.
 
-Never imports bpy. Invoked by the add-on (job.py) as::
+Invoked by the add-on (``job.py``) as ``python worker.py REQUEST.json``: the request
+(:mod:`protocol`: a :class:`~protocol.SolveRequest` or a :class:`~protocol.HexRequest`) names the
+input and output files, the options (``SolveOptions`` / ``HexOptions`` of ``solver_lib.options``,
+validated here again) and the folder of the ``solver_lib`` copy to load.
 
-    python worker.py --solver-parent DIR --input in.npz --field field.npz
-                     [--variety V] [--method M] [--seed S]
-                     [--tet-size T] [--max-iterations N] [--no-refine]
-                     [--max-tets N] [--tet-mesh tets.npz]
-    python worker.py --solver-parent DIR --hexmesh-field field.npz --hex-size H --output hexes.npz
+* ``solve``: ``pipeline.solve_surface`` on the request's surface (or ``pipeline.solve`` on its
+  ``tet_mesh``: fTetWild is not deterministic, so a rerun on the same surface would otherwise get
+  different tets); the field is written by ``fieldio.save_npz``.
+* ``hexmesh``: ``hexmesh.mesher.hex_mesh`` on a field npz; writes ``vertices``, ``hexes`` (VTK
+  order), ``scaled_jacobian`` and ``report_json``.
 
-``DIR`` is the directory that contains the ``solver_lib`` package (the add-on directory);
-it is put first on ``sys.path`` so the vendored copy is imported as a top-level package
-(solver_lib only uses relative imports, and importing it through the add-on package would
-import bpy). ``in.npz`` holds ``vertices`` (n,3) float64 and ``triangles`` (m,3) int32 in
-world space. ``--tet-mesh`` solves on the ``vertices``/``tets`` arrays of that npz instead of
-tetrahedralizing the surface (fTetWild is not deterministic, so a rerun on the same surface would
-otherwise get different tets). ``field.npz`` is written by ``fieldio.save_npz``.
+stdout carries only protocol messages (one JSON line each): Progress (first ``start``), Warning
+(a ``MeshWarning``), then Done, or Error with exit status 1 (130 when interrupted). Anything else
+written to stdout (a library's print, C code) is sent to stderr, which also gets the traceback of
+an error.
 
-``--hexmesh-field`` runs the hex mesher (``solver_lib.hexmesh``) on a field npz (``vertices``,
-``tets``, ``rotations``) and writes ``vertices``, ``hexes`` (VTK order), ``scaled_jacobian``
-and ``report_json`` (the mesher's report) to ``--output``; one progress line per mesher stage.
-
-stdout carries one JSON object per line:
-
-* ``{"stage", "iteration", "energy", "tau"}``: progress (``pipeline`` progress callbacks);
-* ``{"warning": text}``: a ``MeshWarning`` about the input (filled holes, welded
-  vertices, slivers, ...);
-* ``{"done": true, "seconds": s, "stage_seconds": {stage: s}}`` at the end.
-
-Errors go to stderr, the last line ``FRAMEFIELD_WORKER_ERROR: <Type>: <message>``, exit code 1.
-Setting ``FRAMEFIELD_WORKER_TEST_CRASH=1`` makes the worker fail after its first progress line,
-``FRAMEFIELD_WORKER_TEST_HANG=1`` makes it wait after it (both used by the tests).
+The solver is loaded from the request's folder under its own name ``solver_lib`` (it uses only
+relative imports, and importing it through the add-on package would import bpy); the add-on folder
+itself is not put on ``sys.path``, so its other modules cannot shadow top-level ones.
 """
 
-import argparse
-import json
+import importlib.util
 import os
 import sys
 import time
+import traceback
 import warnings
 
+import protocol  # beside this script, which Python puts first on sys.path
 
-def _emit(message):
-    sys.stdout.write(json.dumps(message) + "\n")
+
+def message_channel():
+    """A writer of protocol messages on the real stdout; file descriptor 1 and ``sys.stdout`` go
+    to stderr from now on, so nothing else can land among the messages."""
+    stream = os.fdopen(os.dup(1), "w", buffering=1, encoding="utf-8")
     sys.stdout.flush()
+    os.dup2(2, 1)
+    sys.stdout = sys.stderr
+
+    def send(message):
+        stream.write(protocol.encode(message) + "\n")
+        stream.flush()
+
+    return send
 
 
-def _parse_args(argv):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--solver-parent", required=True)
-    parser.add_argument("--input")
-    parser.add_argument("--field")
-    parser.add_argument("--hexmesh-field", help="hex mesh this field npz instead of solving")
-    parser.add_argument("--hex-size", type=float, help="target hex edge length (hex mode)")
-    parser.add_argument("--output", help="hex mesh npz (hex mode)")
-    # Left out, these take solver_lib.options' defaults (read once solver_lib is importable).
-    parser.add_argument("--variety")
-    parser.add_argument("--method")
-    parser.add_argument("--seed", type=int)
-    parser.add_argument("--tet-size", type=float)
-    parser.add_argument("--max-iterations", type=int)
-    parser.add_argument("--no-refine", action="store_true", help="skip the refinement rounds after RTR")
-    parser.add_argument("--max-tets", type=int, help="tet budget (default: the solver's)")
-    parser.add_argument("--tet-mesh", help="solve on the vertices/tets of this npz")
-    args = parser.parse_args(argv)
-    needed = ("hex_size", "output") if args.hexmesh_field else ("input", "field")
-    missing = [name for name in needed if getattr(args, name) is None]
-    if missing:
-        parser.error("missing " + ", ".join("--" + name.replace("_", "-") for name in missing))
-    return args
+def import_solver(folder):
+    """Import the ``solver_lib`` package inside ``folder`` as the top-level ``solver_lib``."""
+    init = os.path.join(os.path.abspath(folder), "solver_lib", "__init__.py")
+    if not os.path.isfile(init):
+        raise ImportError(f"no solver_lib package in {folder}")
+    spec = importlib.util.spec_from_file_location("solver_lib", init,
+                                                  submodule_search_locations=[os.path.dirname(init)])
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["solver_lib"] = module
+    spec.loader.exec_module(module)
+    return module
 
 
-def _fill_defaults(args):
-    """Solve options not given on the command line take ``solver_lib.options``' defaults."""
-    from solver_lib import options
-
-    for name, default in (("variety", options.DEFAULT_VARIETY), ("method", options.DEFAULT_METHOD),
-                          ("seed", options.DEFAULT_SEED), ("tet_size", options.DEFAULT_TET_SIZE),
-                          ("max_iterations", options.DEFAULT_MAX_ITERATIONS)):
-        if getattr(args, name) is None:
-            setattr(args, name, default)
-
-
-def _forward_mesh_warnings(mesh_warning):
-    """Send MeshWarnings to the parent as JSON lines; other warnings go to stderr as usual."""
+def _forward_mesh_warnings(send, mesh_warning):
+    """Send MeshWarnings to the parent as messages; other warnings go to stderr as usual."""
     default = warnings.showwarning
 
     def show(message, category, filename, lineno, file=None, line=None):
         if issubclass(category, mesh_warning):
-            _emit({"warning": str(message)})
+            send(protocol.Warning(str(message)))
         else:
             default(message, category, filename, lineno, file, line)
 
@@ -95,80 +73,84 @@ def _forward_mesh_warnings(mesh_warning):
     warnings.simplefilter("always", mesh_warning)
 
 
-def main(argv=None):
-    args = _parse_args(sys.argv[1:] if argv is None else argv)
-    _emit({"stage": "start", "iteration": 0, "energy": None, "tau": None})
-    if os.environ.get("FRAMEFIELD_WORKER_TEST_CRASH") == "1":
-        raise RuntimeError("FRAMEFIELD_WORKER_TEST_CRASH is set: failing on purpose")
-    if os.environ.get("FRAMEFIELD_WORKER_TEST_HANG") == "1":
-        time.sleep(600)
-
-    sys.path.insert(0, os.path.abspath(args.solver_parent))
-    _fill_defaults(args)
-    if args.hexmesh_field:
-        return _hex_mesh(args)
+def solve(request, send):
+    """Run a :class:`protocol.SolveRequest`; returns the Done message."""
     import numpy as np
     from solver_lib import fieldio, pipeline
     from solver_lib.core.validation import MeshWarning
+    from solver_lib.options import SolveOptions
 
-    _forward_mesh_warnings(MeshWarning)
-    with np.load(args.input) as data:
-        vertices = np.asarray(data["vertices"], dtype=np.float64)
-        triangles = np.asarray(data["triangles"], dtype=np.int32)
+    options = SolveOptions.from_dict(request.options)
+    _forward_mesh_warnings(send, MeshWarning)
 
     def progress(stage, iteration, energy, tau):
-        _emit({"stage": str(stage), "iteration": int(iteration),
-               "energy": None if energy is None else float(energy),
-               "tau": None if tau is None else float(tau)})
+        send(protocol.Progress(str(stage), int(iteration), None if energy is None else float(energy),
+                               None if tau is None else float(tau)))
 
     started = time.perf_counter()
-    options = dict(variety=args.variety, method=args.method, seed=args.seed,
-                   max_iterations=args.max_iterations, progress=progress, singularities=True,
-                   refine_budget=0 if args.no_refine else None)
-    if args.tet_mesh:
+    if request.tet_mesh:
         from solver_lib.mesh.tetmesh import TetMesh
 
-        with np.load(args.tet_mesh) as earlier:
-            mesh = TetMesh.from_arrays(earlier["vertices"], earlier["tets"])
-        result = pipeline.solve(mesh, **options)
+        earlier = fieldio.load_npz(request.tet_mesh)
+        mesh = TetMesh.from_arrays(earlier["vertices"], earlier["tets"])
+        result = pipeline.solve(mesh, progress=progress, **options.solve_kwargs())
     else:
-        if args.max_tets is not None:
-            options["max_tets"] = args.max_tets
-        result = pipeline.solve_surface(vertices, triangles, tet_size=args.tet_size,
-                                        **options)
-    fieldio.save_npz(result, args.field)
-    _emit({"done": True, "seconds": time.perf_counter() - started,
-           "stage_seconds": {str(k): float(v) for k, v in (result.stage_seconds or {}).items()}})
-    return 0
+        surface = fieldio.load_npz(request.input)
+        result = pipeline.solve_surface(np.asarray(surface["vertices"], dtype=np.float64),
+                                        np.asarray(surface["triangles"], dtype=np.int32), progress=progress,
+                                        **options.surface_kwargs(), **options.solve_kwargs())
+    fieldio.save_npz(result, request.output)
+    return protocol.Done(time.perf_counter() - started,
+                         {str(k): float(v) for k, v in (result.stage_seconds or {}).items()})
 
 
-def _hex_mesh(args):
+def hex_mesh(request, send):
+    """Run a :class:`protocol.HexRequest`; returns the Done message."""
+    import json
+
     import numpy as np
     from solver_lib import fieldio
-    from solver_lib.fieldio import load_field
-    from solver_lib.hexmesh.mesher import hex_mesh
+    from solver_lib.hexmesh.mesher import hex_mesh as mesher
+    from solver_lib.options import HexOptions
 
+    options = HexOptions.from_dict(request.options)
     started = time.perf_counter()
-    mesh, rotations = load_field(args.hexmesh_field)
-    result = hex_mesh(mesh, rotations, hex_size=args.hex_size,
-                      progress=lambda stage: _emit({"stage": str(stage), "iteration": 0, "energy": None, "tau": None}))
-    fieldio.save_arrays(args.output, {"vertices": result.vertices, "hexes": result.hexes,
-                                      "scaled_jacobian": result.scaled_jacobian,
-                                      "report_json": np.array(json.dumps(result.report))})
-    _emit({"done": True, "seconds": time.perf_counter() - started,
-           "stage_seconds": {str(k): float(v) for k, v in result.stage_seconds.items()}})
-    return 0
+    mesh, rotations = fieldio.load_field(request.field)
+    result = mesher(mesh, rotations, **options.kwargs("hex"), progress=lambda stage: send(protocol.Progress(str(stage))))
+    fieldio.save_arrays(request.output, {"vertices": result.vertices, "hexes": result.hexes,
+                                         "scaled_jacobian": result.scaled_jacobian,
+                                         "report_json": np.array(json.dumps(result.report))})
+    return protocol.Done(time.perf_counter() - started, {str(k): float(v) for k, v in result.stage_seconds.items()})
+
+
+#: request kind -> its runner
+RUNNERS = {protocol.SolveRequest.kind: solve, protocol.HexRequest.kind: hex_mesh}
+
+
+def run_job(request, send):
+    """Load the request's solver and run the request (tests replace this to fail or hang)."""
+    import_solver(request.solver)
+    send(RUNNERS[request.kind](request, send))
+
+
+def main(argv=None):
+    """Run the request named by the only argument; returns the exit status."""
+    argv = sys.argv[1:] if argv is None else argv
+    send = message_channel()
+    try:
+        send(protocol.Progress("start"))
+        if len(argv) != 1:
+            raise ValueError(f"usage: worker.py REQUEST.json (got {len(argv)} arguments)")
+        run_job(protocol.read_request(argv[0]), send)
+        return 0
+    except KeyboardInterrupt:
+        send(protocol.Error("KeyboardInterrupt", "interrupted"))
+        return 130
+    except Exception as exc:  # noqa: BLE001 - the parent gets the reason, stderr the traceback
+        traceback.print_exc()
+        send(protocol.Error(type(exc).__name__, str(exc)))
+        return 1
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except Exception as exc:  # noqa: BLE001 - the parent gets a one-line reason plus the traceback
-        import traceback
-
-        traceback.print_exc()
-        sys.stderr.write(f"FRAMEFIELD_WORKER_ERROR: {type(exc).__name__}: {exc}\n")
-        sys.exit(1)
-    except KeyboardInterrupt:
-        sys.stderr.write("FRAMEFIELD_WORKER_ERROR: KeyboardInterrupt: interrupted\n")
-        sys.exit(130)
+    sys.exit(main())

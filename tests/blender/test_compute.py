@@ -7,6 +7,7 @@ from conftest import bar_axes, glyph_bars, solved_arrays
 from framefield_addon.blender import results
 from framefield_addon.compute import Settings, compute_field
 from framefield_addon.solver_lib.core.rotations import rotations_from_quaternions
+from framefield_addon.worker import protocol
 
 ALL_FRAMES = {"Slice": False, "Density": 1.0, "Show Curves": False}
 
@@ -238,9 +239,9 @@ def test_odeco_scales_and_progress_lines(cube, fast_settings):
     fast_settings.method = "mbo"
     seen = []
     coll, data = compute_field(bpy.context, cube, fast_settings, progress=seen.append)
-    stages = [m.get("stage") for m in seen if "stage" in m]
+    stages = [m.stage for m in seen if isinstance(m, protocol.Progress)]
     assert stages[0] == "start" and {"tetrahedralize", "operators", "mbo", "singularities"} <= set(stages)
-    assert seen[-1].get("done") is True and "tetrahedralize" in seen[-1]["stage_seconds"]
+    assert isinstance(seen[-1], protocol.Done) and "tetrahedralize" in seen[-1].stage_seconds
     assert set(data["stage_seconds"]) >= {"tetrahedralize", "operators", "mbo", "build"}
     assert data["coeffs"].shape == (len(data["vertices"]), 15)
     field = results.field_object(cube)

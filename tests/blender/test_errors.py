@@ -10,6 +10,8 @@ import pytest
 from framefield_addon.blender import results
 from framefield_addon.compute import ComputeCancelled, InputError, WorkerError, compute_field
 
+WORKER_HOOKS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "worker_hooks.py")
+
 
 @pytest.fixture(autouse=True)
 def private_temp_dir(tmp_path, monkeypatch):
@@ -106,7 +108,7 @@ def test_cancel_after_first_progress_line(cube, fast_settings):
     seen = []
     with pytest.raises(ComputeCancelled):
         compute_field(bpy.context, cube, fast_settings, progress=seen.append, cancel_event=lambda: bool(seen))
-    assert seen and seen[0]["stage"] == "start"
+    assert seen and seen[0].stage == "start"
     _assert_nothing_made(before, dirs)
     assert results.find_results(cube) is None
 
@@ -124,8 +126,14 @@ def test_cancel_keeps_previous_result(cube, fast_settings):
     assert sorted(o.name for o in results.result_objects(cube)) == names
 
 
+def _inject_worker_hook(monkeypatch, mode):
+    """Run the real worker with its job replaced by ``tests/worker_hooks.py``'s ``mode``."""
+    from framefield_addon.worker import job as job_module
+    monkeypatch.setattr(job_module.WorkerJob, "worker_command", (WORKER_HOOKS, mode))
+
+
 def test_worker_crash_is_an_error(cube, fast_settings, monkeypatch):
-    monkeypatch.setenv("FRAMEFIELD_WORKER_TEST_CRASH", "1")
+    _inject_worker_hook(monkeypatch, "crash")
     before, dirs = _datablock_counts(), _framefield_temp_dirs()
     with pytest.raises(WorkerError, match="failing on purpose"):
         compute_field(bpy.context, cube, fast_settings)
@@ -137,11 +145,11 @@ def test_worker_crash_is_an_error(cube, fast_settings, monkeypatch):
 
 def test_killing_the_worker_mid_solve_is_reported(cube, fast_settings, monkeypatch):
     import signal
-    monkeypatch.setenv("FRAMEFIELD_WORKER_TEST_HANG", "1")
+    _inject_worker_hook(monkeypatch, "hang")
     before, dirs = _datablock_counts(), _framefield_temp_dirs()
 
     def kill_once_started(message):
-        if message.get("stage") == "start":
+        if getattr(message, "stage", None) == "start":
             os.kill(job_pids[-1], signal.SIGKILL)
 
     from framefield_addon.worker import job as job_module
@@ -166,10 +174,22 @@ def test_describe_exit_names_the_tetrahedralizer():
     assert "exit code" not in describe_exit(-11, "rtr")
 
 
-def test_solver_rejecting_arguments_is_an_error(cube, fast_settings):
+def test_bad_settings_are_refused_before_the_worker_starts(cube, fast_settings):
     fast_settings.method = "no-such-method"
     before, dirs = _datablock_counts(), _framefield_temp_dirs()
-    with pytest.raises(WorkerError, match="no-such-method"):
+    with pytest.raises(InputError, match="unknown Method 'no-such-method'; choose one of 'rtr'"):
+        compute_field(bpy.context, cube, fast_settings)
+    fast_settings.method = "mbo"
+    fast_settings.tet_size = 0.0
+    with pytest.raises(InputError, match=r"Tet Size must be a positive number \(a fraction"):
+        compute_field(bpy.context, cube, fast_settings)
+    _assert_nothing_made(before, dirs)
+
+
+def test_worker_of_another_protocol_version_is_refused(cube, fast_settings, monkeypatch):
+    _inject_worker_hook(monkeypatch, "old-protocol")
+    before, dirs = _datablock_counts(), _framefield_temp_dirs()
+    with pytest.raises(WorkerError, match="worker protocol version 0, expected 1 .*reinstall the extension"):
         compute_field(bpy.context, cube, fast_settings)
     _assert_nothing_made(before, dirs)
 

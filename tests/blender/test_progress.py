@@ -1,6 +1,7 @@
-"""Per-stage progress from the worker's progress lines (job.StageClock), with a fake clock."""
+"""Per-stage progress from the worker's Progress messages (job.StageClock), with a fake clock."""
 
 from framefield_addon.worker.job import StageClock
+from framefield_addon.worker.protocol import Progress
 
 
 class FakeClock:
@@ -12,7 +13,7 @@ class FakeClock:
 
 
 def _line(stage, iteration=0):
-    return {"stage": stage, "iteration": iteration, "energy": None, "tau": None}
+    return Progress(stage, iteration)
 
 
 def test_each_stage_has_its_own_time_and_progress():
