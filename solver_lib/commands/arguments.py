@@ -17,14 +17,14 @@ def flag_of(option):
 
 
 def _help(option):
-    text = option.help
-    if option.optional and option.none_means:
-        text += f" (default: {option.none_means})"
-    elif option.type is bool:
-        text += " (on unless this switch is given)" if option.default else ""
-    elif option.choices is None:
-        text += f" (default {option.default:,})" if option.type is int else f" (default {option.default:g})"
-    return text
+    if option.type is bool and option.default:
+        return f"switch off (on by default): {option.help}"
+    if option.optional:
+        return option.help + (f" (default: {option.none_means})" if option.none_means else "")
+    if option.type is int:
+        return f"{option.help} (default {option.default:,})"
+    return f"{option.help} (default {option.default:g})" if option.type is float else \
+        f"{option.help} (default {option.default})"
 
 
 def _checked_type(option, addon):
