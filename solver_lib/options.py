@@ -289,6 +289,11 @@ class SolveOptions(_Schema):
         45.0, "Dihedral angle (degrees) beyond which a boundary edge is a crease", low=0.0, high=180.0,
         high_open=True, unit="degrees", frontends=(CLI,), keyword="crease_angle_deg")
     singularities: bool = _option(True, "Extract the singular curves", frontends=(CLI,))
+    linear_solver: str = _option(
+        "iterative", "How each MBO diffusion step is solved", choices=LINEAR_SOLVERS,
+        choice_labels={"iterative": "Iterative", "direct": "Direct"},
+        choice_help={"iterative": "Preconditioned conjugate gradients, warm-started (fast)",
+                     "direct": "Sparse LU of the diffusion matrix (the exact reference; slow on large meshes)"})
 
     def solve_kwargs(self):
         """Keyword arguments of ``pipeline.solve`` (``refine=False`` is a refinement budget of 0)."""
@@ -336,5 +341,5 @@ DEFAULT_TET_SIZE = _SOLVE_DEFAULTS.tet_size
 DEFAULT_MAX_TETS = _SOLVE_DEFAULTS.max_tets
 #: the blur-and-polish refinement rounds after RTR run unless switched off
 DEFAULT_REFINE = _SOLVE_DEFAULTS.refine
-DEFAULT_LINEAR_SOLVER = "iterative"
+DEFAULT_LINEAR_SOLVER = _SOLVE_DEFAULTS.linear_solver
 DEFAULT_PRECONDITIONER = "jacobi"

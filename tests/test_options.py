@@ -180,3 +180,25 @@ def test_checked_flags_refuse_bad_values_with_the_add_on_limits(capsys):
             parser.parse_args(argv)
         assert message in capsys.readouterr().err
     assert {o.name for o in SolveOptions.offered(HEADLESS)} >= {o.name for o in SolveOptions.offered(ADDON)}
+
+
+@pytest.mark.parametrize("choice", ["direct", "iterative"])
+def test_linear_solver_flag_reaches_mbo(tmp_path, monkeypatch, choice):
+    """The option added through the schema alone: ``solve --linear-solver`` reaches every MBO run."""
+    from solver_lib.mesh import io as mesh_io
+    from solver_lib.mesh.generation import ball_mesh
+    from solver_lib.optimize import mbo
+
+    seen = []
+    run_mbo = mbo.run_mbo
+
+    def spy(*args, linear_solver, **kwargs):
+        seen.append(linear_solver)
+        return run_mbo(*args, linear_solver=linear_solver, **kwargs)
+
+    monkeypatch.setattr(mbo, "run_mbo", spy)
+    path = tmp_path / "ball.mesh"
+    mesh_io.save_medit(ball_mesh(4), path)
+    assert cli.main(["solve", str(path), "--method", "mmbo", "--max-iterations", "3", "--no-singularities",
+                     "--linear-solver", choice, "--out", str(tmp_path / "f.npz"), "--quiet"]) == 0
+    assert seen == [choice]
