@@ -89,10 +89,10 @@ def test_requests_round_trip_and_check_version_and_kind(tmp_path):
             protocol.read_request(tmp_path / "bad.json")
 
 
-def _run_worker(request, tmp_path):
+def _run_worker(request, tmp_path, command=(str(WORKER),)):
     path = tmp_path / "request.json"
     protocol.write_request(path, request)
-    proc = subprocess.run([sys.executable, str(WORKER), str(path)], capture_output=True, text=True, cwd=tmp_path,
+    proc = subprocess.run([sys.executable, *command, str(path)], capture_output=True, text=True, cwd=tmp_path,
                           timeout=300)
     return proc, [protocol.decode(line) for line in proc.stdout.splitlines()]  # only protocol lines
 
@@ -125,3 +125,11 @@ def test_worker_refuses_a_bad_request_with_an_error_message(tmp_path):
     request = protocol.HexRequest(solver=str(tmp_path), field="f.npz", output="h.npz", options={})
     proc, messages = _run_worker(request, tmp_path)
     assert proc.returncode == 1 and messages[-1].kind == "ImportError" and "no solver_lib package" in messages[-1].text
+
+
+def test_other_output_of_the_worker_goes_to_stderr(tmp_path):
+    request = protocol.HexRequest(solver=str(ROOT), field="f.npz", output="h.npz", options={})
+    proc, messages = _run_worker(request, tmp_path, command=(str(ROOT / "tests" / "worker_hooks.py"), "chatty"))
+    assert proc.returncode == 1 and [m.type for m in messages] == ["progress", "error"]
+    assert "failing on purpose" in messages[-1].text
+    assert "a library prints to stdout" in proc.stderr and "C code writes to file descriptor 1" in proc.stderr

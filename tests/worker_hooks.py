@@ -1,7 +1,8 @@
 """The add-on's real worker with its job replaced, for tests: ``python worker_hooks.py MODE REQUEST``.
 
 MODE ``crash`` fails after the worker's start message, ``hang`` waits after it (to be killed),
-``old-protocol`` speaks protocol version 0 (and then hangs). Tests inject it with
+``old-protocol`` speaks protocol version 0 (and then hangs), ``chatty`` writes to stdout
+and file descriptor 1 before failing. Tests inject it with
 ``WorkerJob.worker_command = (this file, MODE)``; production code has no test hooks.
 """
 
@@ -24,7 +25,14 @@ def hang(request, send):
     time.sleep(600)
 
 
-HOOKS = {"crash": crash, "hang": hang, "old-protocol": hang}
+def chatty(request, send):
+    print("a library prints to stdout")
+    sys.stdout.flush()
+    os.write(1, b"C code writes to file descriptor 1\n")
+    crash(request, send)
+
+
+HOOKS = {"crash": crash, "hang": hang, "old-protocol": hang, "chatty": chatty}
 
 if __name__ == "__main__":
     mode = sys.argv.pop(1)
