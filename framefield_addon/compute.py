@@ -51,7 +51,7 @@ Settings = dataclasses.make_dataclass(
     "Settings", [(o.name, o.type, dataclasses.field(default=o.default)) for o in SolveOptions.offered(ADDON)],
     bases=(_SettingsMethods,), kw_only=True)
 Settings.__module__ = __name__
-Settings.__doc__ = "Solver settings of the add-on (the SolveOptions it offers; mirrors the scene's FrameFieldSettings)."
+Settings.__doc__ = "Solver settings of the add-on: the SolveOptions it offers (the scene's FrameFieldSettings)."
 
 
 def _cancelled(cancel):

@@ -133,3 +133,18 @@ def test_other_output_of_the_worker_goes_to_stderr(tmp_path):
     assert proc.returncode == 1 and [m.type for m in messages] == ["progress", "error"]
     assert "failing on purpose" in messages[-1].text
     assert "a library prints to stdout" in proc.stderr and "C code writes to file descriptor 1" in proc.stderr
+
+
+def test_worker_hex_meshes_a_request(tmp_path):
+    ball = ball_mesh(4)
+    rotations = np.tile(np.eye(3), (ball.n_vertices, 1, 1))  # a constant field
+    np.savez(tmp_path / "field.npz", vertices=ball.vertices, tets=ball.tets, rotations=rotations)
+    request = protocol.HexRequest(solver=str(ROOT), field=str(tmp_path / "field.npz"),
+                                  output=str(tmp_path / "hexes.npz"), options=HexOptions(hex_size=0.5).to_dict())
+    proc, messages = _run_worker(request, tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert isinstance(messages[-1], protocol.Done) and {"frames", "extraction"} <= set(messages[-1].stage_seconds)
+    assert [m.stage for m in messages[1:-1]][:2] == ["frames", "cut"]
+    hexes = fieldio.load_npz(tmp_path / "hexes.npz")
+    assert len(hexes["hexes"]) > 0 and hexes["hexes"].shape[1] == 8
+    assert json.loads(str(hexes["report_json"]))["hex_size"] == 0.5

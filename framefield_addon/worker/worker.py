@@ -116,11 +116,13 @@ def hex_mesh(request, send):
     options = HexOptions.from_dict(request.options)
     started = time.perf_counter()
     mesh, rotations = fieldio.load_field(request.field)
-    result = mesher(mesh, rotations, **options.kwargs("hex"), progress=lambda stage: send(protocol.Progress(str(stage))))
+    result = mesher(mesh, rotations, progress=lambda stage: send(protocol.Progress(str(stage))),
+                    **options.kwargs("hex"))
     fieldio.save_arrays(request.output, {"vertices": result.vertices, "hexes": result.hexes,
                                          "scaled_jacobian": result.scaled_jacobian,
                                          "report_json": np.array(json.dumps(result.report))})
-    return protocol.Done(time.perf_counter() - started, {str(k): float(v) for k, v in result.stage_seconds.items()})
+    seconds = {str(k): float(v) for k, v in result.stage_seconds.items()}
+    return protocol.Done(time.perf_counter() - started, seconds)
 
 
 #: request kind -> its runner

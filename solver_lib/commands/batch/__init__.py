@@ -16,7 +16,8 @@ from pathlib import Path
 
 from ...core.atomic_files import atomic_open
 from ...options import CLI, SolveOptions
-from ..arguments import EXIT_BAD_INPUT, EXIT_INTERRUPTED, add_solve_options, exit_status, option_flags, solve_options
+from ..arguments import (EXIT_BAD_INPUT, EXIT_INTERRUPTED, add_solve_options, exit_status, option_flags,
+                         solve_options)
 from .inputs import discover, earlier_outcome
 from .report import ProgressBar, failed_row, mesh_row, write_report
 from .task import solve_mesh
