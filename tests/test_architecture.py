@@ -87,10 +87,11 @@ def test_imports_only_go_down_the_layers():
 
 
 def test_hexmesh_needs_only_core_and_mesh():
-    """The hex mesher is an algorithm on a tet mesh and its frames: no command, file or field code."""
+    """The hex mesher is an algorithm on a tet mesh and its frames: no command, file or field code
+    (options is the schema its hex size is checked by, at layer 0)."""
     _, graph = _internal_graph()
     reached = {_layer(t) for name, edges in graph.items() if _layer(name) == "hexmesh" for t, _ in edges}
-    assert reached <= {"hexmesh", "core", "mesh"}, sorted(reached)
+    assert reached <= {"hexmesh", "core", "mesh", "options"}, sorted(reached)
 
 
 def test_no_import_cycle():

@@ -126,7 +126,7 @@ def test_cancel_leaves_no_hex_objects(computed_cube):
     seen = []
     with pytest.raises(ComputeCancelled):
         hex_mesh_field(bpy.context, cube, HEX_SIZE, progress=seen.append,
-                       cancel_event=lambda: any(m.get("stage") == "frames" for m in seen))
+                       cancel_event=lambda: any(getattr(m, "stage", None) == "frames" for m in seen))
     assert hexmesh_results.hex_objects(cube) == [] and len(bpy.data.objects) == before
 
     # Esc in the modal loop kills the worker and removes its files.
