@@ -50,6 +50,38 @@ def _seed(text):
     return value
 
 
+# -- display and render flags (this block: the Blender display; the solver's flags are above) ---
+def add_display_args(parser):
+    """The display and render flags of batch.py."""
+    parser.add_argument("--glyph-size", type=_positive_float, help="bar length relative to the local tet spacing "
+                        "(default: 0.8, longer where bars would be shorter than a few pixels)")
+    parser.add_argument("--density", type=_fraction, help="fraction of the slice's glyphs shown "
+                        "(default: at most ~1500 glyphs, fewer where they would be too small)")
+    parser.add_argument("--slice-axis", choices=("X", "Y", "Z"),
+                        help="world axis of the glyph slice (default: the largest cross-section, Z unless "
+                             "another extent is much smaller); the preview camera faces it")
+    parser.add_argument("--output", help="write the resulting .blend here")
+    parser.add_argument("--render", help="write a preview PNG here")
+    parser.add_argument("--render-engine", default="WORKBENCH", choices=("WORKBENCH", "EEVEE", "CYCLES"))
+    parser.add_argument("--resolution", type=_pixels, nargs=2, default=(1280, 960), metavar=("W", "H"))
+    parser.add_argument("--transparent", action="store_true", help="render without background (RGBA PNG)")
+
+
+def render_display(field, args):
+    """Display inputs of a batch run: the defaults for the render's size, then the explicit flags."""
+    from .blender import results
+
+    display = results.default_display(field, pixels=min(args.resolution)) if args.render else {}
+    if args.glyph_size is not None:
+        display["Glyph Size"] = args.glyph_size
+    if args.density is not None:
+        display["Density"] = args.density
+    if args.slice_axis is not None:
+        display["Slice Axis"] = args.slice_axis
+    return display
+# -- end of display and render flags -----------------------------------------------------------
+
+
 def parse_args(argv):
     parser = argparse.ArgumentParser(prog="batch.py", description="FrameField batch computation")
     parser.add_argument("--input", help="mesh (.obj/.stl/.ply) or .blend to load")
@@ -65,13 +97,7 @@ def parse_args(argv):
     parser.add_argument("--max-iterations", type=_count, default=200)
     parser.add_argument("--max-tets", type=_count, help="tet budget (default: the solver's limit)")
     parser.add_argument("--no-refine", action="store_true", help="skip the refinement rounds after RTR")
-    parser.add_argument("--glyph-size", type=_positive_float, help="bar length relative to the local tet spacing")
-    parser.add_argument("--density", type=_fraction, help="fraction of the slice's glyphs shown (default: ~1500 glyphs)")
-    parser.add_argument("--slice-axis", choices=("X", "Y", "Z"), help="world axis of the glyph slice (default Z)")
-    parser.add_argument("--output", help="write the resulting .blend here")
-    parser.add_argument("--render", help="write a preview PNG here")
-    parser.add_argument("--render-engine", default="WORKBENCH", choices=("WORKBENCH", "CYCLES"))
-    parser.add_argument("--resolution", type=_pixels, nargs=2, default=(1280, 960), metavar=("W", "H"))
+    add_display_args(parser)
     args = parser.parse_args(argv)
     if args.tet_size > 0.5:
         parser.error(f"argument --tet-size: must be at most 0.5, got {args.tet_size}")
@@ -150,13 +176,6 @@ def run(argv):
     settings = compute.Settings(variety=args.variety, method=args.method, seed=args.seed,
                                 tet_size=args.tet_size, max_iterations=args.max_iterations,
                                 refine=not args.no_refine)
-    display = {}
-    if args.glyph_size is not None:
-        display["Glyph Size"] = args.glyph_size
-    if args.density is not None:
-        display["Density"] = args.density
-    if args.slice_axis is not None:
-        display["Slice Axis"] = args.slice_axis
     started = time.perf_counter()
     stages = []
 
@@ -167,7 +186,8 @@ def run(argv):
             print(f"  {time.perf_counter() - started:6.1f} s  {stage}", flush=True)
 
     coll, data = compute.compute_field(bpy.context, obj, settings, progress=progress,
-                                       max_tets=args.max_tets, display=display)
+                                       max_tets=args.max_tets)
+    results.set_display(results.field_object(obj), render_display(results.field_object(obj), args))
     seconds = time.perf_counter() - started
     for warning in data["warnings"]:
         print(f"warning: {warning}")
@@ -182,7 +202,8 @@ def run(argv):
         print(f"saved {args.output}")
     if args.render:
         t0 = time.perf_counter()
-        preview.render_preview(bpy, obj, args.render, args.render_engine, tuple(args.resolution))
+        preview.render_preview(bpy, obj, args.render, args.render_engine, tuple(args.resolution),
+                               transparent=args.transparent)
         print(f"rendered {args.render} ({time.perf_counter() - t0:.1f} s)")
     return data
 

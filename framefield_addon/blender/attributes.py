@@ -4,6 +4,16 @@ import numpy as np
 
 DENSITY_SEED = 12345
 DEFAULT_GLYPH_COUNT = 1500
+#: the object's bounding-box diagonal in pixels assumed for the display defaults (a viewport or
+#: a 1280 x 960 preview showing the whole object)
+DEFAULT_PIXELS = 900
+#: shortest bar drawn, in pixels: shorter bars are lengthened and thinned out (Density)
+MIN_BAR_PIXELS = 9.0
+#: tube radius of the singular curves in pixels (thin against the body), and its cap in tet edges
+CURVE_RADIUS_PIXELS = 1.8
+MAX_CURVE_RADIUS = 0.2
+#: the Z slab (seen from above) is kept unless another axis' extent is this much smaller
+Z_PREFERENCE = 0.75
 
 
 def density_ranks(n, seed=DENSITY_SEED):
@@ -54,3 +64,35 @@ def default_density(vertices, slab_width, axis=2, target=DEFAULT_GLYPH_COUNT):
     plane = 0.5 * (along.min() + along.max())
     in_slab = np.count_nonzero(np.abs(along - plane) <= 0.5 * slab_width)
     return float(min(1.0, target / max(in_slab, 1)))
+
+
+def slice_axis(vertices):
+    """Index of the world axis whose centred slab has the largest cross-section.
+
+    The axis of the smallest extent, except that Z (a horizontal slab) is kept unless another
+    extent is less than ``Z_PREFERENCE`` times the Z extent.
+    """
+    extents = np.ptp(np.asarray(vertices, dtype=np.float64), axis=0)
+    smallest = int(np.argmin(extents))
+    return 2 if extents[smallest] >= Z_PREFERENCE * extents[2] else smallest
+
+
+def display_defaults(vertices, spacing, tet_edge, *, glyph_size=0.8, slab=1.0, pixels=DEFAULT_PIXELS,
+                     target=DEFAULT_GLYPH_COUNT):
+    """Display inputs that read at the object's projected size (numpy only).
+
+    vertices (n, 3), spacing (n,) local tet spacing, tet_edge the mean tet edge; ``pixels``: the
+    bounding-box diagonal on screen. Bars shorter than MIN_BAR_PIXELS are lengthened to it and
+    thinned out by the square of the factor (the same ink per area); at most ``target`` glyphs
+    are drawn; the curve tubes are CURVE_RADIUS_PIXELS thick (at most MAX_CURVE_RADIUS tet
+    edges). Returns {"Slice Axis": index, "Glyph Size", "Density", "Curve Radius"}.
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    diagonal = float(np.linalg.norm(np.ptp(vertices, axis=0))) if len(vertices) else 1.0
+    pixel = max(diagonal, 1e-12) / pixels
+    bar_pixels = glyph_size * float(np.median(spacing)) / pixel if len(spacing) else MIN_BAR_PIXELS
+    grow = max(1.0, MIN_BAR_PIXELS / max(bar_pixels, 1e-12))
+    axis = slice_axis(vertices)
+    density = min(1.0 / grow ** 2, default_density(vertices, slab * tet_edge, axis=axis, target=target))
+    radius = min(MAX_CURVE_RADIUS, CURVE_RADIUS_PIXELS * pixel / max(tet_edge, 1e-12))
+    return {"Slice Axis": axis, "Glyph Size": glyph_size * grow, "Density": density, "Curve Radius": radius}

@@ -8,10 +8,12 @@ Glyphs: three bars per frame, bar k along frame axis k, of length
 ``Glyph Size * local_spacing * scale_k`` (``local_spacing``: mean length of the tet edges at
 the vertex). "Color By" chooses the bar colour from the point attributes: ``axis_color_k``
 (|x|, |y|, |z| of the bar's world direction, independent of the arbitrary axis order),
-``anisotropy_color`` or ``energy_color``. The instances are realized so that the colour
-(``glyph_color``) and material are per bar in every engine: materials colour bars by the
-world axis they are closest to in the solid view and Workbench, and by ``glyph_color`` in
-Cycles and Eevee.
+``anisotropy_color`` or ``energy_color``, stored per instance as ``glyph_color``. The bars stay
+instances: each picks one of four prototype cubes by material (closest world axis X, Y, Z with
+Color By Direction, else the ramp material), which the solid view and Workbench show, and the
+materials read ``glyph_color`` in Cycles and Eevee through the Attribute node's Instancer type.
+"Realize Glyphs" makes one mesh of them (``glyph_color`` on its points) for the solid view's
+Attribute colours or for applying the modifier; only then are the bars rebuilt as a mesh.
 
 Singular curves: the three curve objects of the result (valence 3, valence 5, irregular) are
 read with Object Info, curves shorter than "Curve Min Length" are dropped, optionally clipped to
@@ -24,7 +26,7 @@ from . import node_layout
 from .materials import material
 
 NODE_GROUP_NAME = "FrameField Display"
-NODE_GROUP_VERSION = 3
+NODE_GROUP_VERSION = 4
 MODIFIER_NAME = "FrameField"
 
 SLICE_AXES = ("X", "Y", "Z")
@@ -44,6 +46,9 @@ INPUTS = {
     "Color By": ("NodeSocketMenu", 0, None, None,
                  "Direction: |x|,|y|,|z| of each bar's world direction as RGB (solid view: the "
                  "closest world axis). Anisotropy: odeco scale spread. Energy Density: log scale"),
+    "Realize Glyphs": ("NodeSocketBool", False, None, None,
+                       "Realize the bars into one mesh (for the solid view's Attribute colours and for "
+                       "Apply; slower: the bars stay instances otherwise)"),
     "Density": ("NodeSocketFloat", 1.0, 0.0, 1.0, "Fraction of the selected frames drawn (a fixed random subset)"),
     "Slice": ("NodeSocketBool", True, None, None, "Draw only the frames in a slab across the object"),
     "Slice Axis": ("NodeSocketMenu", 2, None, None, "World axis the slab is perpendicular to"),
@@ -62,14 +67,15 @@ INPUTS = {
     "Irregular Curves": ("NodeSocketObject", None, None, None, "Curve object with the irregular singular curves"),
 }
 MENU_ITEMS = {"Color By": COLOR_MODES, "Slice Axis": SLICE_AXES}
-PANEL_INPUTS = ("Show Glyphs", "Color By", "Glyph Size", "Bar Thickness", "Density", "Slice", "Slice Axis",
-                "Slice Position", "Slice Thickness", "Show Curves", "Clip Curves", "Curve Min Length",
+PANEL_INPUTS = ("Show Glyphs", "Color By", "Glyph Size", "Bar Thickness", "Density", "Realize Glyphs", "Slice",
+                "Slice Axis", "Slice Position", "Slice Thickness", "Show Curves", "Clip Curves", "Curve Min Length",
                 "Curve Radius")
 
-# Colours of the bars in the solid view (closest world axis) and of the curve types.
-AXIS_COLORS = ((0.9, 0.15, 0.1, 1.0), (0.15, 0.75, 0.15, 1.0), (0.15, 0.35, 0.95, 1.0))
-CURVE_COLORS = {"valence3": (0.9, 0.05, 0.05, 1.0), "valence5": (0.05, 0.2, 0.95, 1.0),
-                "irregular": (0.45, 0.45, 0.45, 1.0)}
+# Colours (linear; saturated, since the sRGB view compresses chroma) of the bars in the solid view
+# (closest world axis) and of the curve types.
+AXIS_COLORS = ((0.80, 0.03, 0.02, 1.0), (0.03, 0.50, 0.03, 1.0), (0.03, 0.10, 0.90, 1.0))
+CURVE_COLORS = {"valence3": (0.85, 0.01, 0.01, 1.0), "valence5": (0.01, 0.06, 0.85, 1.0),
+                "irregular": (0.3, 0.3, 0.3, 1.0)}
 
 
 class _Builder:
@@ -210,6 +216,18 @@ def _glyphs(b, gin, in_slice):
     split = b.add("ShaderNodeSeparateXYZ", label="Scales", frame=f)
     b.link(scale.outputs["Attribute"], split.inputs["Vector"])
     cube = b.add("GeometryNodeMeshCube", label="Unit bar", frame=f)
+    # Four prototypes, one per material: bars closest to X, Y, Z (Color By Direction) and ramp.
+    prototypes = b.add("GeometryNodeGeometryToInstance", label="Bar prototypes", frame=f)
+    for k, name in enumerate(("X", "Y", "Z", None)):
+        setmat = b.add("GeometryNodeSetMaterial", label=f"Axis {name} colour" if name else "Ramp colours", frame=f)
+        b.link(cube.outputs["Mesh"], setmat.inputs["Geometry"])
+        setmat.inputs["Material"].default_value = (
+            material(f"FrameField Axis {name}", AXIS_COLORS[k], "glyph_color") if name else
+            material("FrameField Glyph Ramp", (0.6, 0.6, 0.6, 1.0), "glyph_color"))
+        b.link(setmat.outputs["Geometry"], prototypes.inputs["Geometry"])
+    is_direction = b.add("FunctionNodeCompare", label="Color By Direction", frame=f, data_type='INT',
+                         operation='EQUAL')
+    b.link(mode.outputs["Output"], is_direction.inputs[2])
     ramp_color = [_named(b, "anisotropy_color", 'FLOAT_COLOR', f),
                   _named(b, "energy_color", 'FLOAT_COLOR', f)]
     join = b.add("GeometryNodeJoinGeometry", label="All bars", frame=f)
@@ -219,10 +237,17 @@ def _glyphs(b, gin, in_slice):
         size = b.add("ShaderNodeCombineXYZ", label=f"Bar {k + 1} size", frame=f)
         for c in "XYZ":
             b.link((bar_length if c == comp else width).outputs["Value"], size.inputs[c])
+        axis_class = _named(b, f"axis_class_{k}", 'INT', f)
+        prototype = b.add("GeometryNodeSwitch", label=f"Bar {k + 1} prototype", frame=f, input_type='INT')
+        b.link(is_direction.outputs["Result"], prototype.inputs["Switch"])
+        prototype.inputs["False"].default_value = 3
+        b.link(axis_class.outputs["Attribute"], prototype.inputs["True"])
         inst = b.add("GeometryNodeInstanceOnPoints", label=f"Bar {k + 1} (frame axis {k + 1})", frame=f)
         b.link(gin.outputs["Geometry"], inst.inputs["Points"])
         b.link(selected.outputs["Boolean"], inst.inputs["Selection"])
-        b.link(cube.outputs["Mesh"], inst.inputs["Instance"])
+        b.link(prototypes.outputs["Instances"], inst.inputs["Instance"])
+        inst.inputs["Pick Instance"].default_value = True
+        b.link(prototype.outputs["Output"], inst.inputs["Instance Index"])
         b.link(rotation.outputs["Attribute"], inst.inputs["Rotation"])
         b.link(size.outputs["Vector"], inst.inputs["Scale"])
         direction = _named(b, f"axis_color_{k}", 'FLOAT_COLOR', f)
@@ -236,39 +261,16 @@ def _glyphs(b, gin, in_slice):
         store.inputs["Name"].default_value = "glyph_color"
         b.link(inst.outputs["Instances"], store.inputs["Geometry"])
         b.link(pick.outputs["Output"], store.inputs["Value"])
-        axis_class = _named(b, f"axis_class_{k}", 'INT', f)
-        store_class = b.add("GeometryNodeStoreNamedAttribute", label="glyph_axis", frame=f,
-                            data_type='INT', domain='INSTANCE')
-        store_class.inputs["Name"].default_value = "glyph_axis"
-        b.link(store.outputs["Geometry"], store_class.inputs["Geometry"])
-        b.link(axis_class.outputs["Attribute"], store_class.inputs["Value"])
-        b.link(store_class.outputs["Geometry"], join.inputs["Geometry"])
-    realize = b.add("GeometryNodeRealizeInstances", label="One mesh (per-bar colours)", frame=f)
+        b.link(store.outputs["Geometry"], join.inputs["Geometry"])
+    realize = b.add("GeometryNodeRealizeInstances", label="One mesh", frame=f)
     b.link(join.outputs["Geometry"], realize.inputs["Geometry"])
-    geometry = b.add("GeometryNodeSetMaterial", label="Ramp colours", frame=f)
-    b.link(realize.outputs["Geometry"], geometry.inputs["Geometry"])
-    geometry.inputs["Material"].default_value = material("FrameField Glyph Ramp", (0.6, 0.6, 0.6, 1.0),
-                                                         "glyph_color")
-    is_direction = b.add("FunctionNodeCompare", label="Color By Direction", frame=f, data_type='INT',
-                         operation='EQUAL')
-    b.link(mode.outputs["Output"], is_direction.inputs[2])
-    glyph_axis = _named(b, "glyph_axis", 'INT', f)
-    for k in range(3):
-        closest = b.add("FunctionNodeCompare", label=f"Closest to {'XYZ'[k]}", frame=f,
-                        data_type='INT', operation='EQUAL')
-        b.link(glyph_axis.outputs["Attribute"], closest.inputs[2])
-        closest.inputs[3].default_value = k
-        both = _bool(b, 'AND', closest.outputs["Result"], is_direction.outputs["Result"], f,
-                     label=f"{'XYZ'[k]} bars by direction")
-        setmat = b.add("GeometryNodeSetMaterial", label=f"Axis {'XYZ'[k]} colour", frame=f)
-        b.link(geometry.outputs["Geometry"], setmat.inputs["Geometry"])
-        b.link(both.outputs["Boolean"], setmat.inputs["Selection"])
-        setmat.inputs["Material"].default_value = material(f"FrameField Axis {'XYZ'[k]}", AXIS_COLORS[k],
-                                                           "glyph_color")
-        geometry = setmat
+    geometry = b.add("GeometryNodeSwitch", label="Realize Glyphs", frame=f, input_type='GEOMETRY')
+    b.link(gin.outputs["Realize Glyphs"], geometry.inputs["Switch"])
+    b.link(join.outputs["Geometry"], geometry.inputs["False"])
+    b.link(realize.outputs["Geometry"], geometry.inputs["True"])
     show = b.add("GeometryNodeSwitch", label="Show Glyphs", frame=f, input_type='GEOMETRY')
     b.link(gin.outputs["Show Glyphs"], show.inputs["Switch"])
-    b.link(geometry.outputs["Geometry"], show.inputs["True"])
+    b.link(geometry.outputs["Output"], show.inputs["True"])
     return show
 
 

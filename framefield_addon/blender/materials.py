@@ -5,11 +5,16 @@ import bpy
 from . import node_layout
 
 #: stored in ``framefield_asset``; a material with another value is replaced by a new one
-ASSET_VERSION = 2
+ASSET_VERSION = 3
 
 
 def material(name, color, attribute=None):
-    """A tagged material: viewport colour ``color``; Base Color from ``attribute`` if given."""
+    """A tagged material: viewport colour ``color``; Base Color from ``attribute`` if given.
+
+    The attribute is read both from the geometry (a realized mesh) and from the instancer (an
+    instance attribute, e.g. the glyph bars): the missing one reads as black, so their sum is
+    the colour in either case (Cycles and Eevee; the solid view shows ``color``).
+    """
     mat = bpy.data.materials.get(name)
     if mat is None or mat.get("framefield_asset") != ASSET_VERSION:
         mat = bpy.data.materials.new(name)
@@ -23,8 +28,12 @@ def material(name, color, attribute=None):
         bsdf.inputs["Base Color"].default_value = color
         bsdf.inputs["Roughness"].default_value = 0.5
         if attribute and not any(n.type == 'ATTRIBUTE' for n in tree.nodes):
-            node = tree.nodes.new("ShaderNodeAttribute")
-            node.attribute_name, node.attribute_type = attribute, 'GEOMETRY'
-            tree.links.new(node.outputs["Color"], bsdf.inputs["Base Color"])
+            add = tree.nodes.new("ShaderNodeVectorMath")
+            add.operation = 'ADD'
+            for k, kind in enumerate(('GEOMETRY', 'INSTANCER')):
+                node = tree.nodes.new("ShaderNodeAttribute")
+                node.attribute_name, node.attribute_type = attribute, kind
+                tree.links.new(node.outputs["Color"], add.inputs[k])
+            tree.links.new(add.outputs["Vector"], bsdf.inputs["Base Color"])
             node_layout.arrange(tree)
     return mat

@@ -22,7 +22,7 @@ import bpy
 import numpy as np
 
 from . import glyph_nodes
-from .attributes import default_density, density_ranks, direction_colors, local_spacing, log_ramp, ramp
+from .attributes import DEFAULT_PIXELS, display_defaults, density_ranks, direction_colors, local_spacing, log_ramp, ramp
 from ..solver_lib.core.rotations import quaternions_from_rotations
 from ..solver_lib.analysis.polylines import polyline_length, smooth_polyline
 from ..solver_lib.core.validation import MeshWarning
@@ -194,8 +194,21 @@ def _field_object(source, data, edges, tet_edge):
     obj["framefield_tet_edge"] = tet_edge
     mod = obj.modifiers.new(glyph_nodes.MODIFIER_NAME, 'NODES')
     mod.node_group = glyph_nodes.display_node_group()
-    slab = glyph_nodes.INPUTS["Slice Thickness"][1] * tet_edge
-    return obj, default_density(vertices, slab, axis=glyph_nodes.INPUTS["Slice Axis"][1])
+    return obj
+
+
+def default_display(field, pixels=DEFAULT_PIXELS):
+    """Display inputs of field that read when its bounding-box diagonal spans ``pixels`` on
+    screen (attributes.display_defaults): Slice Axis, Glyph Size, Density, Curve Radius."""
+    mesh = field.data
+    vertices = np.empty(3 * len(mesh.vertices), dtype=np.float32)
+    mesh.vertices.foreach_get("co", vertices)
+    spacing = np.empty(len(mesh.vertices), dtype=np.float32)
+    mesh.attributes["local_spacing"].data.foreach_get("value", spacing)
+    values = display_defaults(vertices.reshape(-1, 3), spacing, float(field["framefield_tet_edge"]),
+                              glyph_size=glyph_nodes.INPUTS["Glyph Size"][1],
+                              slab=glyph_nodes.INPUTS["Slice Thickness"][1], pixels=pixels)
+    return values
 
 
 def _curve_object(source, kind, polylines, tet_edge):
@@ -252,7 +265,8 @@ def build_results(context, source, data, show_tet_mesh=False, display=None):
     """Replace the result of ``source`` by one built from a save_npz dict. -> collection.
 
     display: optional display inputs by name (see glyph_nodes.INPUTS) applied over the
-    defaults; by default a centred Z slab with Density giving about attributes.DEFAULT_GLYPH_COUNT glyphs.
+    defaults; by default a centred slab across the largest cross-section, glyphs and tubes sized
+    for the object seen whole on screen (:func:`default_display`).
     """
     mesh = _tet_mesh(data)  # a bad result is refused before the earlier one is removed
     clear_results(source)
@@ -260,7 +274,7 @@ def build_results(context, source, data, show_tet_mesh=False, display=None):
     coll = bpy.data.collections.new(f"FrameField {source.name}")
     coll["framefield_source"] = source
     context.scene.collection.children.link(coll)
-    field, density = _field_object(source, data, edges, tet_edge)
+    field = _field_object(source, data, edges, tet_edge)
     pack_field(field, data)
     objects = [field]
     grouped = curves_by_type(data)
@@ -271,8 +285,9 @@ def build_results(context, source, data, show_tet_mesh=False, display=None):
         coll.objects.link(obj)
         _parent_to(obj, source)
     source.framefield.results = coll
-    values = {"Tet Edge": tet_edge, "Density": density}
+    values = {"Tet Edge": tet_edge}
     values.update({glyph_nodes.CURVE_INPUTS[k]: o for k, o in curve_objects.items()})
+    values.update(default_display(field))
     values.update(display or {})
     set_display(field, values)
     return coll

@@ -78,12 +78,24 @@ def glyph_bars(field_obj):
     """Bars drawn by a field object's modifier, in world space.
 
     Returns (centres (k,3), unit directions (k,3), lengths (k,), widths (k,), colours (k,4)).
-    The modifier realizes one cube (eight vertices, in order) per bar.
+    The bars are instances; with "Realize Glyphs" (set here for the read, then restored) the
+    modifier gives one cube (eight vertices, in order) per bar.
     """
     import numpy as np
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    evaluated = field_obj.evaluated_get(depsgraph)
-    mesh = evaluated.data
+    from framefield_addon.blender import results
+    realized = results.display_settings(field_obj)["Realize Glyphs"]
+    results.set_display(field_obj, {"Realize Glyphs": True})
+    try:
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+        evaluated = field_obj.evaluated_get(depsgraph)
+        mesh = evaluated.data
+        return _bars_of(mesh, field_obj)
+    finally:
+        results.set_display(field_obj, {"Realize Glyphs": realized})
+
+
+def _bars_of(mesh, field_obj):
+    import numpy as np
     n = len(mesh.vertices)
     co = np.empty(n * 3)
     mesh.vertices.foreach_get("co", co)
