@@ -12,7 +12,7 @@ import bpy
 from bpy.app.handlers import persistent
 
 from .operators import (
-    FRAMEFIELD_OT_clear, FRAMEFIELD_OT_compute, FRAMEFIELD_OT_export, FRAMEFIELD_OT_export_hex_mesh,
+    FRAMEFIELD_OT_apply_hex_mesh, FRAMEFIELD_OT_clear, FRAMEFIELD_OT_compute, FRAMEFIELD_OT_export, FRAMEFIELD_OT_export_hex_mesh,
     FRAMEFIELD_OT_hex_mesh, FRAMEFIELD_OT_make_solid)
 from .properties import (
     FrameFieldObjectLink, FrameFieldPreferences, FrameFieldSettings, apply_preference_defaults)
@@ -24,6 +24,7 @@ classes = (
     FrameFieldObjectLink,
     FRAMEFIELD_OT_compute,
     FRAMEFIELD_OT_hex_mesh,
+    FRAMEFIELD_OT_apply_hex_mesh,
     FRAMEFIELD_OT_clear,
     FRAMEFIELD_OT_export,
     FRAMEFIELD_OT_export_hex_mesh,

@@ -1,4 +1,4 @@
-"""Operators: Compute, Hex Mesh, Clear, Export (field, hex mesh), Make Solid."""
+"""Operators: Compute, Hex Mesh, Apply Hex Mesh, Clear, Export (field, hex mesh), Make Solid."""
 
 import time
 
@@ -251,6 +251,38 @@ class FRAMEFIELD_OT_hex_mesh(_WorkerModal, bpy.types.Operator):
         return {'FINISHED'}
 
 
+def _poll_hex_mesh(cls, context):
+    if hexmesh_results.hex_cells_object(source_object(context)) is None:
+        cls.poll_message_set("The active object has no hex mesh: run Hex Mesh first")
+        return False
+    return True
+
+
+class FRAMEFIELD_OT_apply_hex_mesh(bpy.types.Operator):
+    """Add a plain mesh of the hex cells' faces (boundary faces marked; cell id and scaled Jacobian as face attributes) that stays when the result is cleared"""
+    bl_idname = "framefield.apply_hex_mesh"
+    bl_label = "Apply Hex Mesh as Mesh"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        return _poll_hex_mesh(cls, context)
+
+    def execute(self, context):
+        source = source_object(context)
+        try:
+            obj = hexmesh_results.apply_as_mesh(context, source)
+        except ValueError as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        for other in context.selected_objects:
+            other.select_set(False)
+        obj.select_set(True)
+        context.view_layer.objects.active = obj
+        self.report({'INFO'}, f"Added '{obj.name}': {len(obj.data.polygons)} faces of {obj['hex_count']} hexes")
+        return {'FINISHED'}
+
+
 class FRAMEFIELD_OT_clear(bpy.types.Operator):
     """Remove the frame field result of the active object"""
     bl_idname = "framefield.clear"
@@ -315,24 +347,23 @@ class FRAMEFIELD_OT_export(bpy.types.Operator, _Export):
 
 
 class FRAMEFIELD_OT_export_hex_mesh(bpy.types.Operator, _Export):
-    """Export the active object's hex mesh (.vtk, .vtu or Medit .mesh, through meshio) with the per-hex minimum scaled Jacobian"""
+    """Export the active object's hex mesh (.vtk, .vtu, Medit .mesh, Abaqus .inp or Gmsh .msh, through meshio) with the per-hex minimum scaled Jacobian where the format has cell data"""
     bl_idname = "framefield.export_hex_mesh"
     bl_label = "Export Hex Mesh"
 
     filename_ext = ".vtk"
-    filter_glob: bpy.props.StringProperty(default="*.vtk;*.vtu;*.mesh", options={'HIDDEN'})
+    filter_glob: bpy.props.StringProperty(default="*.vtk;*.vtu;*.mesh;*.inp;*.msh", options={'HIDDEN'})
     file_format: bpy.props.EnumProperty(
         name="Format", default=".vtk", description="File format (the file name's suffix follows it)",
         items=[(".vtk", "VTK (.vtk)", "Legacy VTK unstructured grid of hexahedra"),
                (".vtu", "VTK XML (.vtu)", "VTK XML unstructured grid of hexahedra"),
-               (".mesh", "Medit (.mesh)", "Medit mesh with Hexahedra")])
+               (".mesh", "Medit (.mesh)", "Medit mesh with Hexahedra"),
+               (".inp", "Abaqus (.inp)", "Abaqus input file with C3D8 elements (no cell data)"),
+               (".msh", "Gmsh (.msh)", "Gmsh 4.1 mesh with hexahedra and the scaled Jacobian as element data")])
 
     @classmethod
     def poll(cls, context):
-        if hexmesh_results.hex_cells_object(source_object(context)) is None:
-            cls.poll_message_set("The active object has no hex mesh: run Hex Mesh first")
-            return False
-        return True
+        return _poll_hex_mesh(cls, context)
 
     def check(self, context):
         self.filename_ext = self.file_format

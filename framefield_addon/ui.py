@@ -5,7 +5,7 @@ import bpy
 from .blender import glyph_nodes, hexmesh_results, results
 from .compute import default_hex_size
 from .operators import (
-    FRAMEFIELD_OT_clear, FRAMEFIELD_OT_compute, FRAMEFIELD_OT_export, FRAMEFIELD_OT_export_hex_mesh,
+    FRAMEFIELD_OT_apply_hex_mesh, FRAMEFIELD_OT_clear, FRAMEFIELD_OT_compute, FRAMEFIELD_OT_export, FRAMEFIELD_OT_export_hex_mesh,
     FRAMEFIELD_OT_hex_mesh, FRAMEFIELD_OT_make_solid, source_object)
 from .properties import SOLVER_SETTINGS
 
@@ -140,6 +140,27 @@ class VIEW3D_PT_framefield_hex_mesh(_ResultSubpanel, bpy.types.Panel):
         box.label(text=f"Skipped cells: {cells['skipped_cells']}, flipped tets: {cells['flipped_tets']}",
                   icon='ERROR' if cells['skipped_cells'] or cells['flipped_tets'] else 'CHECKMARK')
         box.label(text="Colour: red SJ <= 0, yellow 0.5, green 1")
+        verdict = hexmesh_results.hex_validity(cells)
+        if verdict is not None:
+            _draw_validity(layout.column(align=True), verdict)
+        layout.operator(FRAMEFIELD_OT_apply_hex_mesh.bl_idname, text="Apply as Mesh", icon='MESH_DATA')
+
+
+def _draw_validity(col, verdict):
+    """The mesher's validity verdict: valid or why not, coverage, inverted hexes, boundary distance."""
+    valid = bool(verdict.get("valid"))
+    reason = str(verdict.get("reason", "") or "")
+    col.label(text="Valid hex mesh" if valid else f"Not valid: {reason or 'no reason given'}",
+              icon='CHECKMARK' if valid else 'ERROR')
+    figures = []
+    if isinstance(verdict.get("coverage"), (int, float)):
+        figures.append(f"coverage {100 * verdict['coverage']:.1f} %")
+    if isinstance(verdict.get("inverted_hexes"), (int, float)):
+        figures.append(f"{int(verdict['inverted_hexes'])} inverted")
+    if isinstance(verdict.get("max_boundary_distance"), (int, float)):
+        figures.append(f"boundary distance {verdict['max_boundary_distance']:.3g}")
+    if figures:
+        col.label(text=", ".join(figures))
 
 
 def draw_object_menu(self, context):
@@ -147,12 +168,13 @@ def draw_object_menu(self, context):
     layout.separator()
     layout.operator(FRAMEFIELD_OT_compute.bl_idname, icon='PLAY')
     layout.operator(FRAMEFIELD_OT_hex_mesh.bl_idname, icon='MESH_CUBE')
+    layout.operator(FRAMEFIELD_OT_apply_hex_mesh.bl_idname, icon='MESH_DATA')
     layout.operator(FRAMEFIELD_OT_clear.bl_idname, icon='TRASH')
 
 
 def draw_export_menu(self, context):
     self.layout.operator(FRAMEFIELD_OT_export.bl_idname, text="Frame Field (.npz, .txt, .obj)")
-    self.layout.operator(FRAMEFIELD_OT_export_hex_mesh.bl_idname, text="FrameField Hex Mesh (.vtk, .vtu, .mesh)")
+    self.layout.operator(FRAMEFIELD_OT_export_hex_mesh.bl_idname, text="FrameField Hex Mesh (.vtk, .vtu, .mesh, .inp, .msh)")
 
 
 PANELS = (VIEW3D_PT_framefield, VIEW3D_PT_framefield_solver, VIEW3D_PT_framefield_display,

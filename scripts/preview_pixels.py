@@ -148,8 +148,14 @@ def run_model(bpy, headless, name, args, out):
         bpy.ops.wm.open_mainfile(filepath=str(cache))
         if not hasattr(bpy.types.Scene, "framefield"):
             framefield_addon.register()
+        from framefield_addon.blender import glyph_nodes
         source = next(o for o in bpy.data.objects if results.field_object(o) is not None)
         field = results.field_object(source)
+        mod = results.display_modifier(field)
+        if mod.node_group.get("framefield_asset") != glyph_nodes.NODE_GROUP_VERSION:  # made by older code
+            kept = results.display_settings(field)
+            mod.node_group = glyph_nodes.display_node_group()
+            results.set_display(field, {k: v for k, v in kept.items() if k in glyph_nodes.INPUTS})
         results.set_display(field, results.default_display(field, pixels=min(args.resolution)))
         preview.render_preview(bpy, source, str(png), "WORKBENCH", tuple(args.resolution), transparent=True)
         meta = json.loads(meta_path.read_text())

@@ -10,10 +10,10 @@ DEFAULT_PIXELS = 900
 #: shortest bar drawn, in pixels: shorter bars are lengthened and thinned out (Density)
 MIN_BAR_PIXELS = 9.0
 #: tube radius of the singular curves in pixels (thin against the body), and its cap in tet edges
-CURVE_RADIUS_PIXELS = 1.8
+CURVE_RADIUS_PIXELS = 1.2
 MAX_CURVE_RADIUS = 0.2
-#: the Z slab (seen from above) is kept unless another axis' extent is this much smaller
-Z_PREFERENCE = 0.75
+#: the Z slab (seen from above) is kept unless another extent is below this fraction of Z's
+Z_PREFERENCE = 0.8
 
 
 def density_ranks(n, seed=DENSITY_SEED):

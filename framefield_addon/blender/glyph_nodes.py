@@ -26,7 +26,7 @@ from . import node_layout
 from .materials import material
 
 NODE_GROUP_NAME = "FrameField Display"
-NODE_GROUP_VERSION = 4
+NODE_GROUP_VERSION = 5
 MODIFIER_NAME = "FrameField"
 
 SLICE_AXES = ("X", "Y", "Z")
@@ -218,7 +218,8 @@ def _glyphs(b, gin, in_slice):
     cube = b.add("GeometryNodeMeshCube", label="Unit bar", frame=f)
     # Four prototypes, one per material: bars closest to X, Y, Z (Color By Direction) and ramp.
     prototypes = b.add("GeometryNodeGeometryToInstance", label="Bar prototypes", frame=f)
-    for k, name in enumerate(("X", "Y", "Z", None)):
+    # The multi-input lists its links last-linked first: link the ramp first so X is instance 0.
+    for k, name in reversed(list(enumerate(("X", "Y", "Z", None)))):
         setmat = b.add("GeometryNodeSetMaterial", label=f"Axis {name} colour" if name else "Ramp colours", frame=f)
         b.link(cube.outputs["Mesh"], setmat.inputs["Geometry"])
         setmat.inputs["Material"].default_value = (

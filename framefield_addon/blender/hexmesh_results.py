@@ -1,11 +1,14 @@
-"""Blender objects of a hex mesh: shrunken hex cells coloured by scaled Jacobian, and the
+"""Blender objects of a hex mesh: shrunken hex cells coloured by scaled Jacobian (a material per
+SJ class for the solid view and Workbench, the exact colour attribute for Cycles and Eevee), the
 integer iso-lines of the parametrization (the hex edges) as a Curves object (one two-point curve
 per hex edge, drawn with a small radius).
 
 The objects join the result collection of their source (results.py), parented like the other
 result objects, with roles "hex_mesh" / "hex_isolines"; a new hex mesh replaces the earlier one.
 The hex cells object keeps the mesher's arrays in custom properties (``hex_vertices``,
-``hex_cells``, ``hex_min_scaled_jacobian``) so Export can write the mesh after a reload.
+``hex_cells``, ``hex_min_scaled_jacobian``) so Export can write the mesh after a reload, and the
+mesher's validity verdict (``hex_validity``) when its report has one. :func:`apply_as_mesh`
+makes a plain mesh of the cells' faces that the user keeps.
 """
 
 import bpy
@@ -20,6 +23,11 @@ ATTRIBUTE = "scaled_jacobian"
 COLOR_ATTRIBUTE = "sj_color"
 ISOLINE_COLOR = (0.05, 0.05, 0.05, 1.0)
 DEFAULT_SHRINK = 0.85
+#: upper edges of the scaled-Jacobian classes drawn with one material each (the solid view and
+#: Workbench show material colours; Cycles and Eevee read the exact ``sj_color``)
+SJ_BINS = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0)
+BOUNDARY_ATTRIBUTE = "hex_boundary"
+CELL_ATTRIBUTE = "hex_cell"
 
 
 def sj_colors(sj):
@@ -28,6 +36,95 @@ def sj_colors(sj):
     red, yellow, green = np.array([0.8, 0.05, 0.05]), np.array([0.95, 0.85, 0.1]), np.array([0.1, 0.6, 0.15])
     rgb = np.where(t < 0.5, red + (yellow - red) * (2 * t), yellow + (green - yellow) * (2 * t - 1))
     return np.concatenate([rgb, np.ones((len(rgb), 1))], axis=1)
+
+
+def sj_class(sj):
+    """(k,) index into SJ_BINS of the class of each scaled Jacobian (<= 0 is class 0)."""
+    return np.minimum(np.searchsorted(np.asarray(SJ_BINS), np.asarray(sj, dtype=np.float64), side="left"),
+                      len(SJ_BINS) - 1)
+
+
+def sj_materials():
+    """One tagged material per class of SJ_BINS, coloured at the class's middle (red to green)."""
+    edges = np.asarray(SJ_BINS)
+    middles = np.concatenate([[0.0], 0.5 * (edges[:-1] + edges[1:])])
+    return [material(f"FrameField Hex SJ {'<= 0' if k == 0 else f'{edges[k - 1]:.1f}-{edges[k]:.1f}'}",
+                     tuple(float(c) for c in sj_colors([m])[0]), COLOR_ATTRIBUTE)
+            for k, m in enumerate(middles)]
+
+
+def _set_sj_display(mesh, face_sj):
+    """Face SJ -> corner colour attribute sj_color and per-face SJ-class materials."""
+    col = mesh.color_attributes.new(COLOR_ATTRIBUTE, 'FLOAT_COLOR', 'CORNER')
+    totals = np.empty(len(mesh.polygons), dtype=np.int32)
+    mesh.polygons.foreach_get("loop_total", totals)
+    col.data.foreach_set("color", np.repeat(sj_colors(face_sj), totals, axis=0).astype(np.float32).ravel())
+    mesh.color_attributes.active_color = col
+    mesh.color_attributes.render_color_index = mesh.color_attributes.active_color_index
+    for mat in sj_materials():
+        mesh.materials.append(mat)
+    mesh.polygons.foreach_set("material_index", sj_class(face_sj).astype(np.int32))
+
+
+def _quad_mesh(mesh, points, quads):
+    """Fill an empty bpy mesh with points (n, 3) and quads (f, 4), in bulk."""
+    mesh.vertices.add(len(points))
+    mesh.vertices.foreach_set("co", np.asarray(points, dtype=np.float32).ravel())
+    mesh.loops.add(4 * len(quads))
+    mesh.loops.foreach_set("vertex_index", np.asarray(quads, dtype=np.int32).ravel())
+    mesh.polygons.add(len(quads))
+    mesh.polygons.foreach_set("loop_start", np.arange(0, 4 * len(quads), 4, dtype=np.int32))
+    mesh.update(calc_edges=True)
+    return mesh
+
+
+def hex_faces(hexes):
+    """The distinct faces of hex cells (k, 8), VTK order.
+
+    Returns (quads (f, 4) oriented as in their first cell, outward for a boundary face,
+    cell (f,) the first cell of each face, other (f,) the second cell or -1, boundary (f,)
+    bool: faces of one cell only).
+    """
+    hexes = np.asarray(hexes, dtype=np.int64).reshape(-1, 8)
+    quads = hexes[:, HEX_FACES].reshape(-1, 4)
+    owner = np.repeat(np.arange(len(hexes)), len(HEX_FACES))
+    _, first, inverse, count = np.unique(np.sort(quads, axis=1), axis=0, return_index=True,
+                                         return_inverse=True, return_counts=True)
+    inverse = inverse.reshape(-1)
+    other = np.full(len(first), -1, dtype=np.int64)
+    second = np.ones(len(quads), dtype=bool)
+    second[first] = False
+    other[inverse[second]] = owner[second]
+    return quads[first], owner[first], other, count == 1
+
+
+def apply_as_mesh(context, source):
+    """A plain mesh object of source's hex mesh: the distinct faces of its cells (world space).
+
+    Face attributes: ``hex_boundary`` (bool, a face of one cell), ``hex_cell`` (int, the first
+    cell of the face), ``scaled_jacobian`` (float, the smaller per-cell minimum of the face's
+    cells), the corner colour ``sj_color`` and one material per SJ class. The object is the
+    user's (not a result object: Clear and a new Hex Mesh leave it), linked to the scene's
+    active collection. -> object
+    """
+    arrays = hex_arrays(source)
+    if arrays is None:
+        name = source.name if source is not None else "the active object"
+        raise ValueError(f"no hex mesh for '{name}': run Hex Mesh first")
+    vertices, hexes, sj_min = arrays
+    quads, cell, other, boundary = hex_faces(hexes)
+    face_sj = np.minimum(sj_min[cell], np.where(other >= 0, sj_min[np.maximum(other, 0)], np.inf))
+    mesh = _quad_mesh(bpy.data.meshes.new(f"{source.name} Hex Mesh"), vertices, quads)
+    for name, kind, values in ((BOUNDARY_ATTRIBUTE, 'BOOLEAN', boundary),
+                               (CELL_ATTRIBUTE, 'INT', cell.astype(np.int32)),
+                               (ATTRIBUTE, 'FLOAT', face_sj.astype(np.float32))):
+        mesh.attributes.new(name, kind, 'FACE').data.foreach_set("value", values)
+    _set_sj_display(mesh, face_sj)
+    obj = bpy.data.objects.new(f"{source.name} Hex Mesh", mesh)
+    obj.matrix_world = hex_cells_object(source).matrix_world.copy()  # where the cells are drawn
+    context.collection.objects.link(obj)
+    obj["hex_count"] = int(len(hexes))
+    return obj
 
 
 def hex_objects(source):
@@ -67,23 +164,13 @@ def _hex_cells_mesh(name, vertices, hexes, sj_min, shrink):
     corners = centre + shrink * (corners - centre)
     k = len(hexes)
     faces = (np.arange(k)[:, None, None] * 8 + HEX_FACES[None]).reshape(-1, 4)
-    mesh = bpy.data.meshes.new(name)
-    mesh.vertices.add(8 * k)
-    mesh.vertices.foreach_set("co", corners.astype(np.float32).ravel())
-    mesh.loops.add(4 * len(faces))
-    mesh.loops.foreach_set("vertex_index", faces.astype(np.int32).ravel())
-    mesh.polygons.add(len(faces))
-    mesh.polygons.foreach_set("loop_start", np.arange(0, 4 * len(faces), 4, dtype=np.int32))
-    mesh.update(calc_edges=True)
+    mesh = _quad_mesh(bpy.data.meshes.new(name), corners.reshape(-1, 3), faces)
     flat = mesh.attributes.new("sharp_face", 'BOOLEAN', 'FACE')  # flat shading shows the cells' faces
     flat.data.foreach_set("value", np.ones(len(faces), dtype=bool))
     face_sj = np.repeat(sj_min, 6)
     attr = mesh.attributes.new(ATTRIBUTE, 'FLOAT', 'FACE')
     attr.data.foreach_set("value", face_sj.astype(np.float32))
-    col = mesh.color_attributes.new(COLOR_ATTRIBUTE, 'FLOAT_COLOR', 'CORNER')
-    col.data.foreach_set("color", np.repeat(sj_colors(face_sj), 4, axis=0).astype(np.float32).ravel())
-    mesh.color_attributes.active_color = col
-    mesh.materials.append(material("FrameField Hex Quality", (1.0, 1.0, 1.0, 1.0), COLOR_ATTRIBUTE))
+    _set_sj_display(mesh, face_sj)
     return mesh
 
 
@@ -131,6 +218,9 @@ def build_hex_objects(source, hex_result, *, shrink=DEFAULT_SHRINK):
     cells["skipped_cells"] = int(sum((report.get("extraction", {}).get("skipped_cells") or {}).values()))
     cells["flipped_tets"] = int(report.get("rounding", {}).get("flipped_tets", 0))
     cells.color = (1.0, 1.0, 1.0, 1.0)
+    if isinstance(report.get("validity"), dict):
+        cells["hex_validity"] = {key: value for key, value in report["validity"].items()
+                                 if isinstance(value, (bool, int, float, str))}
 
     line_data, n_edges = _isoline_curves(f"FrameField Iso-lines {source.name}", vertices, hexes,
                                          0.0015 * diagonal)
@@ -143,6 +233,15 @@ def build_hex_objects(source, hex_result, *, shrink=DEFAULT_SHRINK):
         obj.matrix_parent_inverse = field.matrix_parent_inverse.copy()  # same world frame as the field
         results._tag(obj, source, role)
     return cells, lines
+
+
+def hex_validity(obj):
+    """The mesher's validity verdict stored on a hex cells object (dict), or None."""
+    group = obj.get("hex_validity") if obj is not None else None
+    if group is None:
+        return None
+    verdict = group.to_dict() if hasattr(group, "to_dict") else dict(group)
+    return verdict if "valid" in verdict else None
 
 
 def hex_summary(obj):

@@ -1,10 +1,10 @@
 """The batch preview render: a camera facing the glyph slice and framing the object, a light
-ghost of its surface with a thin outline of its silhouette and sharp edges, a PNG.
+ghost of its surface with a thin dark outline of its silhouette and faint sharp edges, a PNG.
 
 The conventions are those of the frame-field figures of the literature: a light silhouette,
 the field on a slice facing the viewer, singular curves thin against the body. The outline
-is computed for the camera (edges between a front- and a back-facing face, open boundary edges,
-and visible edges sharper than SHARP_ANGLE), never every edge of a dense scan.
+is computed for the camera (dark: edges between a front- and a back-facing face and open
+boundary edges; faint: visible edges sharper than SHARP_ANGLE), never every edge of a dense scan.
 """
 
 import os
@@ -19,7 +19,8 @@ VIEW_DIRECTIONS = {0: (0.82, -0.42, 0.38), 1: (0.42, -0.82, 0.38), 2: (0.32, -0.
 SHARP_ANGLE = 40.0  # degrees between face normals
 OUTLINE_PIXELS = 1.3  # line width
 GHOST_COLOR = (0.88, 0.90, 0.93, 0.14)
-OUTLINE_COLOR = (0.22, 0.24, 0.28, 1.0)
+OUTLINE_COLOR = (0.22, 0.24, 0.28, 1.0)  # silhouette and boundary: dark
+CREASE_COLOR = (0.50, 0.52, 0.56, 1.0)  # sharp edges inside the silhouette: faint
 ENGINES = ("WORKBENCH", "EEVEE", "CYCLES")
 
 
@@ -49,24 +50,25 @@ def frame_camera(rotation, points, fov, aspect, margin=1.06):
 
 
 def outline_edges(edge_faces, normals, centres, eye, *, nonmanifold=None, sharp_angle=SHARP_ANGLE):
-    """Indices of the edges drawn as outline from ``eye`` (3,): silhouette, boundary, visible
-    sharp and non-manifold edges.
+    """The edges drawn from ``eye`` (3,): (silhouette and boundary edges, crease edges).
 
-    edge_faces (e, 2) two faces of each edge (-1: none, a boundary edge); normals and centres
-    (f, 3) of the faces, in world space; nonmanifold (e,) bool: edges of more than two faces.
+    Silhouette: between a front- and a back-facing face; boundary: of one face (open surfaces);
+    crease: sharper than ``sharp_angle`` with a front-facing face, or non-manifold, and not on
+    the silhouette. edge_faces (e, 2) the two faces of each edge (-1: none); normals and
+    centres (f, 3) of the faces, in world space; nonmanifold (e,) bool: edges of more than two
+    faces. Returns two index arrays into the edges.
     """
     normals = np.asarray(normals, dtype=np.float64)
     facing = np.einsum("ij,ij->i", normals, eye - np.asarray(centres, dtype=np.float64)) > 0
     a, b = edge_faces[:, 0], edge_faces[:, 1]
     boundary = (a < 0) | (b < 0)
     fa, fb = facing[np.maximum(a, 0)], facing[np.maximum(b, 0)]
-    silhouette = ~boundary & (fa != fb)
+    silhouette = boundary | (fa != fb)
     cosine = np.einsum("ij,ij->i", normals[np.maximum(a, 0)], normals[np.maximum(b, 0)])
-    sharp = ~boundary & (cosine < np.cos(np.radians(sharp_angle))) & (fa | fb)
-    drawn = boundary | silhouette | sharp
+    crease = ~boundary & (cosine < np.cos(np.radians(sharp_angle))) & (fa | fb)
     if nonmanifold is not None:
-        drawn |= nonmanifold
-    return np.flatnonzero(drawn)
+        crease |= nonmanifold
+    return np.flatnonzero(silhouette), np.flatnonzero(crease & ~silhouette)
 
 
 def edge_faces_of(edge_count, loop_edges, loop_faces):
@@ -214,21 +216,23 @@ def render_preview(bpy, obj, path, engine, resolution, *, transparent=False):
     pixel = 2 * np.tan(cam_data.angle / 2) / max(resolution)  # pixel size at unit distance
 
     ghost_mat = _material(bpy, "FrameField Preview Ghost", GHOST_COLOR)
-    outline_mat = _material(bpy, "FrameField Preview Outline", OUTLINE_COLOR)
-    materials += [ghost_mat, outline_mat]
+    outline_mats = [_material(bpy, "FrameField Preview Outline", OUTLINE_COLOR),
+                    _material(bpy, "FrameField Preview Crease", CREASE_COLOR)]
+    materials += [ghost_mat] + outline_mats
     ghost_mesh = bpy.data.meshes.new_from_object(evaluated)
     ghost_mesh.materials.clear()
     ghost_mesh.materials.append(ghost_mat)
     ghost = link("FrameField Preview Ghost", ghost_mesh)
     ghost.matrix_world = obj.matrix_world
 
-    drawn = outline_edges(edge_faces, normals, centres, eye, nonmanifold=many) if len(edges) else []
-    outline_mesh = bpy.data.meshes.new("FrameField Preview Outline")
-    if len(drawn):
-        points, quads = ribbons(vertices, edges[drawn], eye, pixel)
-        outline_mesh.from_pydata(points.tolist(), [], quads.tolist())
-    outline_mesh.materials.append(outline_mat)
-    link("FrameField Preview Outline", outline_mesh)
+    groups = outline_edges(edge_faces, normals, centres, eye, nonmanifold=many) if len(edges) else ()
+    for drawn, mat in zip(groups, outline_mats):
+        outline_mesh = bpy.data.meshes.new(mat.name)
+        if len(drawn):
+            points, quads = ribbons(vertices, edges[drawn], eye, pixel)
+            outline_mesh.from_pydata(points.tolist(), [], quads.tolist())
+        outline_mesh.materials.append(mat)
+        link(mat.name, outline_mesh)
     if engine != "WORKBENCH":
         light_data = bpy.data.lights.new("FrameField Preview Light", 'SUN')
         light_data.energy = 4.0

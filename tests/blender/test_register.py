@@ -76,6 +76,7 @@ def test_results_stay_as_user_data_after_unregister(computed_cube):
     field = bpy.data.objects["FrameField Cube"]
     mod = field.modifiers["FrameField"]
     assert mod.node_group is not None and mod.node_group.users >= 1
-    # The glyphs still evaluate without any add-on code.
-    evaluated = field.evaluated_get(bpy.context.evaluated_depsgraph_get())
-    assert len(evaluated.data.vertices) > 0
+    # The glyphs (instances) and curve tubes still evaluate without any add-on code.
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    bars = [i for i in depsgraph.object_instances if i.is_instance and i.parent and i.parent.original == field]
+    assert len(bars) > 0
