@@ -115,6 +115,7 @@ def apply_as_mesh(context, source):
     quads, cell, other, boundary = hex_faces(hexes)
     face_sj = np.minimum(sj_min[cell], np.where(other >= 0, sj_min[np.maximum(other, 0)], np.inf))
     mesh = _quad_mesh(bpy.data.meshes.new(f"{source.name} Hex Mesh"), vertices, quads)
+    mesh.attributes.new("sharp_face", 'BOOLEAN', 'FACE').data.foreach_set("value", np.ones(len(quads), dtype=bool))
     for name, kind, values in ((BOUNDARY_ATTRIBUTE, 'BOOLEAN', boundary),
                                (CELL_ATTRIBUTE, 'INT', cell.astype(np.int32)),
                                (ATTRIBUTE, 'FLOAT', face_sj.astype(np.float32))):

@@ -21,6 +21,8 @@ OUTLINE_PIXELS = 1.3  # line width
 GHOST_COLOR = (0.88, 0.90, 0.93, 0.14)
 OUTLINE_COLOR = (0.22, 0.24, 0.28, 1.0)  # silhouette and boundary: dark
 CREASE_COLOR = (0.50, 0.52, 0.56, 1.0)  # sharp edges inside the silhouette: faint
+#: a soft studio light: the bars keep their shading, their shadowed sides stay coloured
+STUDIO_LIGHT = "outdoor.sl"
 ENGINES = ("WORKBENCH", "EEVEE", "CYCLES")
 
 
@@ -168,6 +170,7 @@ def _setup_engine(scene, engine, transparent):
         shading.show_object_outline = False
         shading.show_cavity = False
         shading.show_shadows = False
+        shading.studio_light = STUDIO_LIGHT
         scene.display.render_aa = '8'
     scene.view_settings.view_transform = 'Standard'
 
