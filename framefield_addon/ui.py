@@ -10,6 +10,11 @@ from .operators import (
 from .properties import SOLVER_SETTINGS
 
 
+#: what the default tet size gives, measured on scans and CAD parts (docs/blender_guide.md, Tet size)
+TET_SIZE_NOTE = ("Tet Size 0.05 (default): about 1-2 k frames, 1-4 min",
+                 "on a scan; 0.035 for finer glyphs and curves")
+
+
 class _Sidebar:
     bl_space_type = 'VIEW_3D'
     bl_region_type = 'UI'
@@ -59,6 +64,9 @@ class VIEW3D_PT_framefield_solver(_Sidebar, bpy.types.Panel):
         props = context.scene.framefield
         for name in SOLVER_SETTINGS:
             layout.prop(props, name)
+            if name == "tet_size":
+                for line in TET_SIZE_NOTE:
+                    layout.label(text=line)
         layout.operator(FRAMEFIELD_OT_make_solid.bl_idname, icon='MOD_REMESH')
 
 

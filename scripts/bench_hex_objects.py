@@ -1,7 +1,8 @@
-"""Time building the Blender hex objects (hexmesh_results.build_hex_objects) for growing hex counts.
+"""Time building the Blender hex objects (hexmesh_results.build_hex_objects) and Apply as Mesh
+(hexmesh_results.apply_as_mesh) for growing hex counts.
 
 Uses structured n^3 grids of unit hexes on a cube with a synthetic field result (no solver run),
-so only the Blender side is timed. Prints hexes, seconds and the log-log slope. The add-on is
+so only the Blender side is timed. Prints hexes, seconds of each and the log-log slopes. The add-on is
 found as scripts/batch.py finds it (the enabled extension, else framefield_addon on PYTHONPATH):
 
     PYTHONPATH=. .venv/bin/python scripts/bench_hex_objects.py [--sizes 10 20 30]
@@ -51,11 +52,17 @@ def main():
                       "report": {"hex_size": 1.0 / n}}
         started = time.perf_counter()
         hexmesh_results.build_hex_objects(source, hex_result)
-        rows.append((len(hexes), time.perf_counter() - started))
-        print(f"{rows[-1][0]:8d} hexes  {rows[-1][1]:7.3f} s", flush=True)
+        built = time.perf_counter() - started
+        started = time.perf_counter()
+        applied = hexmesh_results.apply_as_mesh(bpy.context, source)
+        rows.append((len(hexes), built, time.perf_counter() - started))
+        assert len(applied.data.polygons) == 3 * n * n * (n + 1)  # the distinct faces of an n^3 grid
+        print(f"{rows[-1][0]:8d} hexes  build {rows[-1][1]:7.3f} s  apply as mesh {rows[-1][2]:7.3f} s", flush=True)
     if len(rows) > 1:
-        x, y = np.log([r[0] for r in rows]), np.log([r[1] for r in rows])
-        print(f"slope (log seconds / log hexes): {np.polyfit(x, y, 1)[0]:.2f}")
+        x = np.log([r[0] for r in rows])
+        for k, name in ((1, "build"), (2, "apply as mesh")):
+            slope = np.polyfit(x, np.log([r[k] for r in rows]), 1)[0]
+            print(f"{name}: slope (log seconds / log hexes) {slope:.2f}")
 
 
 if __name__ == "__main__":

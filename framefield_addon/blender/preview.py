@@ -249,6 +249,11 @@ def render_preview(bpy, obj, path, engine, resolution, *, transparent=False):
     world = scene.world or bpy.data.worlds.new("FrameField Preview World")
     scene.world = world
     world.color = (1.0, 1.0, 1.0)
+    background = next((n for n in world.node_tree.nodes if n.type == 'BACKGROUND'), None) \
+        if getattr(world, "node_tree", None) is not None else None
+    old_background = tuple(background.inputs["Color"].default_value) if background is not None else None
+    if background is not None:  # Cycles and Eevee light the scene with the world's nodes
+        background.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
     _setup_engine(scene, engine, transparent)
     try:
         with atomic_path(os.path.abspath(path)) as tmp:
@@ -256,6 +261,8 @@ def render_preview(bpy, obj, path, engine, resolution, *, transparent=False):
             bpy.ops.render.render(write_still=True)
     finally:
         obj.hide_render = was_hidden
+        if background is not None:
+            background.inputs["Color"].default_value = old_background
         for helper in helpers:
             bpy.data.objects.remove(helper)
         for data in datablocks:
