@@ -8,5 +8,5 @@ bash "$root/scripts/setup_env.sh"
 cd "$root"
 mkdir -p out
 # the add-on comes from this checkout (scripts/batch.py explains how it finds one)
-PYTHONPATH="$root" exec .venv/bin/python scripts/batch.py --model prisms --tet-size 0.04 \
+PYTHONPATH="$root" exec .venv/bin/python scripts/batch.py --model prisms --tet-size 0.04 --resolution 960 720 \
     --output out/demo.blend --render out/demo.png "$@"
