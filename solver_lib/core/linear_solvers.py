@@ -15,18 +15,28 @@ Here instead:
 * :func:`pcg` is preconditioned conjugate gradients on packed vectors, stopping relative to the
   residual of its (warm) start.
 
+For equality-constrained least squares (the seamless map of the hex mesher):
+
+* :func:`eliminate_constraints` turns ``M x = d`` into ``x = Z z + x0`` by sparse Gaussian
+  elimination (each row solved for one variable, substituted everywhere), so the energy restricted
+  to the constraints is an unconstrained SPD system in z; redundant rows drop out, inconsistent
+  rows are reported.
+* :func:`amg_solve` solves an SPD system by CG with a smoothed-aggregation AMG preconditioner
+  (pyamg), warm-started, calling a cancellation hook between iterations.
+
 When tau is small against h^2 the matrix is mass-dominated (condition number bounded independently
 of the mesh size) and plain Jacobi beats a V-cycle; :meth:`Pencil.stiffness_ratio` measures that
 (``tau`` times the typical ``L_ii / M_ii``).
 """
 
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
 
-__all__ = ["Pencil", "VCycle", "pcg"]
+__all__ = ["Pencil", "VCycle", "pcg", "Elimination", "eliminate_constraints", "amg_solve"]
 #: coarsest AMG level solved by a dense Cholesky factorization
 MAX_COARSE = 400
 #: Jacobi sweeps before and after each coarse correction
@@ -139,7 +149,7 @@ class VCycle:
         return x
 
 
-def pcg(apply, precondition, b, x0, *, rtol, max_iterations):
+def pcg(apply, precondition, b, x0, *, rtol, max_iterations, atol=0.0, callback=None):
     """Preconditioned conjugate gradients for ``apply(x) = b`` (symmetric positive definite).
 
     Stops when ``|r| <= rtol |r_0|``, r_0 the residual of the start ``x0`` (a warm start from the
@@ -153,6 +163,8 @@ def pcg(apply, precondition, b, x0, *, rtol, max_iterations):
     b, x0 : (N,) right-hand side and start.
     rtol : stopping tolerance relative to the start's residual.
     max_iterations : cap on the iterations.
+    atol : also stop once ``|r| <= atol``.
+    callback : optional callable(iteration), called after every iteration (may raise to cancel).
 
     Returns
     -------
@@ -162,7 +174,7 @@ def pcg(apply, precondition, b, x0, *, rtol, max_iterations):
     """
     x = np.array(x0, dtype=np.float64)
     r = b - apply(x)
-    stop = max(rtol * np.linalg.norm(r), RESIDUAL_FLOOR * np.linalg.norm(b))
+    stop = max(rtol * np.linalg.norm(r), RESIDUAL_FLOOR * np.linalg.norm(b), atol)
     if np.linalg.norm(r) <= stop:
         return x, 0, True
     z = precondition(r)
@@ -175,8 +187,155 @@ def pcg(apply, precondition, b, x0, *, rtol, max_iterations):
         r -= alpha * Ap
         if np.linalg.norm(r) <= stop:
             return x, iteration, True
+        if callback is not None:
+            callback(iteration)
         z = precondition(r)
         rz_new = float(r @ z)
         p = z + (rz_new / rz) * p
         rz = rz_new
     return x, int(max_iterations), False
+
+
+@dataclass
+class Elimination:
+    """The solutions of ``M x = d`` (the consistent rows) as ``x = Z z + x0``.
+
+    Z (n, k) csr with ``Z[free] = I``; x0 (n,) with ``x0[free] = 0``; free (k,) the variables left
+    free, in increasing order; inconsistent (r,) indices of the rows that reduced to ``0 = c`` with
+    ``|c|`` above the tolerance (the other rows hold for every z); redundant: rows that reduced
+    to ``0 = 0``.
+    """
+
+    Z: sp.csr_matrix
+    x0: np.ndarray
+    free: np.ndarray
+    inconsistent: np.ndarray
+    redundant: int
+
+
+def eliminate_constraints(M, d, *, tol=1e-12, check=None, check_every=2000):
+    """Sparse Gaussian elimination of the linear constraints ``M x = d``.
+
+    The rows are taken in order. Each is reduced by the expressions of the variables eliminated
+    so far; a row left empty is redundant (or inconsistent, if its right side is not zero), else
+    it is solved for its entry of largest magnitude (ties: the variable in the fewest rows of M,
+    which keeps the fill low), and that expression is substituted into every earlier one.
+    Exact for the signed 0/1 rows of the seamless map, whose reductions cancel exactly.
+
+    Parameters
+    ----------
+    M : (r, n) sparse
+    d : (r,)
+    tol : entries below ``tol`` times the row's largest entry are cancellation and dropped; a
+        right side below ``tol`` times ``max(1, |d|_inf)`` counts as zero
+    check : optional callable(), called every ``check_every`` rows (may raise to cancel)
+
+    Returns
+    -------
+    Elimination
+    """
+    M = sp.csr_matrix(M, dtype=np.float64)
+    n = M.shape[1]
+    d = np.asarray(d, dtype=np.float64)
+    if d.shape != (M.shape[0],):
+        raise ValueError(f"d must have shape ({M.shape[0]},), got {d.shape}")
+    rhs_tol = tol * max(1.0, float(np.abs(d).max()) if len(d) else 1.0)
+    count = np.bincount(M.indices, minlength=n)
+    expr, const, users = {}, {}, {}
+    inconsistent, redundant = [], 0
+    indptr, indices, data = M.indptr, M.indices.tolist(), M.data.tolist()
+    for i in range(M.shape[0]):
+        if check is not None and i % check_every == 0:
+            check()
+        row, c = {}, float(d[i])
+        for k in range(indptr[i], indptr[i + 1]):
+            v, a = indices[k], data[k]
+            e = expr.get(v)
+            if e is None:
+                row[v] = row.get(v, 0.0) + a
+            else:
+                c -= a * const[v]
+                for w, b in e.items():
+                    row[w] = row.get(w, 0.0) + a * b
+        big = max((abs(a) for a in row.values()), default=0.0)
+        row = {w: a for w, a in row.items() if abs(a) > tol * big}
+        if not row:
+            if abs(c) > rhs_tol:
+                inconsistent.append(i)
+            else:
+                redundant += 1
+            continue
+        big = max(abs(a) for a in row.values())
+        p = min((w for w, a in row.items() if abs(a) >= (1 - 1e-12) * big), key=lambda w: (count[w], w))
+        ap = row.pop(p)
+        e_p = {w: -a / ap for w, a in row.items()}
+        c_p = c / ap
+        for u in users.pop(p, ()):  # substitute p into the expressions that hold it
+            e = expr[u]
+            b = e.pop(p)
+            const[u] += b * c_p
+            for w, a in e_p.items():
+                val = e.get(w, 0.0) + b * a
+                if abs(val) > tol:
+                    e[w] = val
+                    users.setdefault(w, set()).add(u)
+                elif w in e:
+                    del e[w]
+                    users[w].discard(u)
+        expr[p], const[p] = e_p, c_p
+        for w in e_p:
+            users.setdefault(w, set()).add(p)
+    eliminated = np.fromiter(expr.keys(), dtype=np.int64, count=len(expr))
+    is_free = np.ones(n, dtype=bool)
+    is_free[eliminated] = False
+    free = np.flatnonzero(is_free)
+    column = np.full(n, -1, dtype=np.int64)
+    column[free] = np.arange(len(free))
+    lengths = np.fromiter((len(expr[v]) for v in eliminated), dtype=np.int64, count=len(eliminated))
+    e_rows = np.repeat(eliminated, lengths)
+    e_cols = np.fromiter((w for v in eliminated for w in expr[v]), dtype=np.int64, count=int(lengths.sum()))
+    e_vals = np.fromiter((a for v in eliminated for a in expr[v].values()), dtype=np.float64, count=int(lengths.sum()))
+    Z = sp.csr_matrix((np.concatenate([np.ones(len(free)), e_vals]),
+                       (np.concatenate([free, e_rows]), np.concatenate([np.arange(len(free)), column[e_cols]]))),
+                      shape=(n, len(free)))
+    x0 = np.zeros(n)
+    x0[eliminated] = np.fromiter((const[v] for v in eliminated), dtype=np.float64, count=len(eliminated))
+    return Elimination(Z=Z, x0=x0, free=free, inconsistent=np.asarray(inconsistent, dtype=np.int64),
+                       redundant=redundant)
+
+
+def amg_solve(K, b, x0=None, *, near_null=None, rtol=1e-12, max_iterations=2000, callback=None, hierarchy=None):
+    """Solve the SPD system ``K x = b`` by CG with a smoothed-aggregation AMG V-cycle (pyamg).
+
+    Parameters
+    ----------
+    K : (n, n) sparse symmetric positive (semi)definite; on a semidefinite K, b must be
+        orthogonal to the kernel
+    b : (n,); x0 : optional (n,) warm start
+    near_null : optional (n, c) vectors K nearly annihilates (the AMG's candidates, e.g. the
+        constants of each component of a vector Laplacian)
+    rtol : stop once ``|K x - b| <= rtol |b|`` (relative to b, not to the warm start's residual)
+    callback : optional callable(iteration), between iterations (may raise to cancel)
+    hierarchy : optional pyamg multilevel solver of K to reuse
+
+    Returns
+    -------
+    x (n,), iterations, converged, hierarchy (the pyamg solver, to pass back for the same K)
+    """
+    import pyamg
+
+    K = sp.csr_matrix(K)
+    b = np.asarray(b, dtype=np.float64)
+    if hierarchy is None:
+        state = np.random.get_state()
+        np.random.seed(0)  # pyamg's spectral-radius estimates draw from numpy's global generator
+        try:
+            hierarchy = pyamg.smoothed_aggregation_solver(K, B=near_null, symmetry="symmetric", max_coarse=MAX_COARSE,
+                                                          keep=False)
+        finally:
+            np.random.set_state(state)
+    precondition = hierarchy.aspreconditioner(cycle="V")
+    x, iterations, converged = pcg(lambda v: K @ v, precondition, b, np.zeros_like(b) if x0 is None else x0,
+                                   rtol=0.0, atol=rtol * float(np.linalg.norm(b)), max_iterations=max_iterations,
+                                   callback=callback)
+    return x, iterations, converged, hierarchy

@@ -16,6 +16,7 @@ from ..core.cube_symmetry import AXIS as _AXIS
 from ..core.rotations import check_rotations
 from ..mesh.tetmesh import TetMesh
 from . import cut as cut_mod
+from .budget import check_budget
 from .align import align_singular_vertices
 from .extract import extract_hexes
 from .parametrization import build_problem
@@ -67,10 +68,11 @@ class _Run:
     """What the stages share: the inputs and options, then what each stage adds."""
 
     def __init__(self, mesh, rotations, *, hex_size, batch_fraction, straighten, align, free_singular_ends,
-                 untangle):
+                 untangle, solver="iterative", check=None):
         self.mesh, self.rotations, self.hex_size = mesh, rotations, hex_size
         self.batch_fraction, self.straighten, self.align = batch_fraction, straighten, align
         self.free_singular_ends, self.untangle = free_singular_ends, untangle
+        self.solver, self.check = solver, check  # the map's linear solver; cancellation hook
 
 
 def _frames(run):
@@ -124,7 +126,7 @@ def _parametrization(run):
         free[ends[mesh.boundary_vertices[ends]]] = True
     run.problem = build_problem(mesh, run.combed, run.cut, hex_size=run.hex_size, singular_edges=run.singular_rows,
                                 free_boundary_vertices=free)
-    run.continuous = run.problem.solve(probes=2)
+    run.continuous = run.problem.solve(probes=2, solver=run.solver, check=run.check)
     det = np.linalg.det(run.problem.jacobians(run.continuous.x))
     return ParametrizationReport(unknowns=int(run.problem.A.shape[1]),
                                  reduced_unknowns=int(run.problem.basis.shape[1]),
@@ -135,7 +137,8 @@ def _parametrization(run):
 
 
 def _rounding(run):
-    run.rounded = round_map(run.problem, run.continuous, batch_fraction=run.batch_fraction)
+    run.rounded = round_map(run.problem, run.continuous, batch_fraction=run.batch_fraction, solver=run.solver,
+                            check=run.check)
     det = np.linalg.det(run.problem.jacobians(run.rounded.x))
     r = run.rounded
     return RoundingReport(rounds=r.rounds, solves=r.solves, unrounded=r.unrounded, residual=r.residual,
@@ -195,7 +198,8 @@ STAGE_NAMES = tuple(STAGES)
 
 
 def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=True, align=True,
-             free_singular_ends=True, untangle=True, progress=None):
+             free_singular_ends=True, untangle=True, progress=None, solver="iterative", check=None,
+             max_hexes=None, max_memory_bytes=None):
     """Hex mesh guided by a vertex frame field.
 
     Parameters
@@ -217,6 +221,12 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
         SJ (:mod:`untangle`, the stage of that name; vertices on boundary quads stay)
     progress : callable(stage: str) or None, called with each name of :data:`STAGE_NAMES` as that
         stage starts (may raise to cancel)
+    solver : the seamless map's linear solver: "iterative" (constraint elimination, AMG-CG) or
+        "direct" (the exact reference; :meth:`parametrization.SeamlessProblem.solve`)
+    check : optional callable(), called between the map solvers' iterations (may raise to cancel)
+    max_hexes, max_memory_bytes : the run is refused (ValueError, with the estimate) when
+        :func:`budget.estimate` says it would make more hexes or need more memory (default: the
+        memory available now; see :func:`budget.check_budget`)
 
     Returns
     -------
@@ -234,8 +244,9 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
         raise ValueError(f"batch_fraction must be in (0, 1], got {batch_fraction}")
     if mesh.bbox_diagonal / hex_size > 400:
         raise ValueError(f"hex_size {hex_size:g} is too small for a domain of diagonal {mesh.bbox_diagonal:g}")
+    check_budget(mesh, hex_size, max_hexes=max_hexes, max_memory_bytes=max_memory_bytes)
     run = _Run(mesh, rotations, hex_size=hex_size, batch_fraction=batch_fraction, straighten=straighten, align=align,
-               free_singular_ends=free_singular_ends, untangle=untangle)
+               free_singular_ends=free_singular_ends, untangle=untangle, solver=solver, check=check)
     report = HexMeshReport(hex_size=hex_size)
     for name, stage in STAGES.items():
         if not stage.applies(run):

@@ -17,8 +17,10 @@ conditions (translations, the two transverse coordinates of singular vertices, t
 coordinates) are linear forms ``L x`` handled by :mod:`rounding`.
 
 Constrained least squares with redundant constraints (they are: e.g. a boundary patch repeats its
-plane on every face) is solved by the method of multipliers on one sparse factorization of
-``A^T A + rho C^T C``; it ends with ``|C x - d|_inf`` below a tolerance, so constraints hold
+plane on every face) is solved by eliminating the constraints and running AMG-preconditioned CG
+on the SPD system left (``solver="iterative"``, :mod:`map_solver`), or, as the exact reference,
+by the method of multipliers on one sparse factorization of ``A^T A + rho C^T C``
+(``solver="direct"``); both end with ``|C x - d|_inf`` below a tolerance, so constraints hold
 exactly up to that tolerance, not as a penalty.
 """
 
@@ -30,11 +32,15 @@ import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
 
 from ..mesh.fem import barycentric_gradients
+from . import map_solver
 from .tet_frames import GROUP
 
-__all__ = ["SeamlessProblem", "Solution", "corner_groups", "build_problem", "identification_basis", "FORM_KINDS"]
+__all__ = ["SeamlessProblem", "Solution", "corner_groups", "build_problem", "identification_basis", "FORM_KINDS",
+           "SOLVERS"]
 
 FORM_KINDS = ("translation", "singular", "boundary")
+#: the linear solvers of :meth:`SeamlessProblem.solve`
+SOLVERS = ("iterative", "direct")
 
 
 def _local_index(tets, t, v):
@@ -95,6 +101,7 @@ class SeamlessProblem:
     cut_rotation: np.ndarray
     basis: sp.csr_matrix = None
     _reduced: tuple = field(default=None, repr=False)
+    _iterative: object = field(default=None, repr=False)
 
     def __post_init__(self):
         if self.basis is None:
@@ -109,14 +116,18 @@ class SeamlessProblem:
         a0, b0 = self.cut_groups[:, 0, 0], self.cut_groups[:, 1, 0]
         return x[b0] - np.einsum("fij,fj->fi", self.cut_rotation, x[a0])
 
-    def solve(self, forms=None, values=None, *, tol=1e-10, max_iterations=400, rho=1e4, stall=5, probes=0,
-              seed=0):
+    def solve(self, forms=None, values=None, *, solver="iterative", tol=1e-10, max_iterations=400, rho=1e4, stall=5,
+              probes=0, seed=0, start=None, check=None):
         """Minimize ``|A x - b|^2`` subject to ``C x = d`` and ``forms x = values``.
 
         Parameters
         ----------
         forms : optional (k, 3N) sparse rows fixed to ``values`` (k,) on top of the problem's own
             constraints (the rounding fixes integer forms this way)
+        solver : "iterative" (constraint elimination and AMG-preconditioned CG, :mod:`map_solver`)
+            or "direct" (the exact reference described below)
+        start : optional (N, 3) map to start CG from (the previous solve's; iterative only)
+        check : optional callable(), called between iterations (may raise to cancel; iterative)
         tol : the solve ends once ``max |M x - (d, values)|`` is below this (M: all constraint rows)
         stall : ... or once that residual has not halved over this many iterations (inconsistent
             constraints)
@@ -132,10 +143,18 @@ class SeamlessProblem:
         that stops shrinking. ``M x - values`` then approximates the least-squares residual of the
         constraints, which is nonzero only on rows that take part in a conflict.
 
+        The iterative solver meets the constraints exactly (by elimination) and returns the same
+        map up to the CG tolerance; on inconsistent constraints it reports the least-squares
+        residual of the fixed forms (the base constraints held exactly).
+
         Returns
         -------
         Solution
         """
+        if solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
+        if solver == "iterative":
+            return self._solve_iterative(forms, values, tol=tol, probes=probes, seed=seed, start=start, check=check)
         B = self.basis
         if forms is None:
             M, d = self.C, self.d
@@ -159,22 +178,57 @@ class SeamlessProblem:
             return B @ np.stack(cols, axis=1)
 
         feasible = residual <= tol
-        return Solution(x=(B @ y).reshape(-1, 3), residual=residual, iterations=it,
+        x = (B @ y).reshape(-1, 3)
+        form_residual = None if forms is None else np.abs(forms @ x.reshape(-1) - d[self.C.shape[0]:])
+        return Solution(x=x, residual=residual, iterations=it,
                         directions=null_directions(probes, seed) if probes and feasible else None,
-                        null_directions=null_directions if feasible else None)
+                        null_directions=null_directions if feasible else None, form_residual=form_residual)
+
+    def _solve_iterative(self, forms, values, *, tol, probes, seed, start, check):
+        if self._iterative is None:
+            self._iterative = map_solver.IterativeState.of(self, check=check)
+        B = self.basis
+        y_start = None
+        if start is not None:
+            y_start = (B.T @ np.asarray(start, float).reshape(-1)) / np.maximum(np.asarray(B.sum(axis=0)).ravel(), 1)
+        y, extra, Z, free, iterations, _ = map_solver.solve_iterative(self, self._iterative, forms, values,
+                                                                      start=y_start, check=check)
+        x = (B @ y).reshape(-1, 3)
+        flat = x.reshape(-1)
+        residual = float(np.abs(self.C @ flat - self.d).max()) if self.C.shape[0] else 0.0
+        form_residual = None
+        if forms is not None:
+            values = np.asarray(values, float)
+            form_residual = np.abs(forms @ flat - values)
+            if extra is not None and len(extra.inconsistent):
+                form_residual = np.abs(map_solver.least_squares_residual(forms @ B @ self._iterative.base.Z,
+                                                                         values - forms @ B @ self._iterative.base.x0))
+            residual = max(residual, float(form_residual.max()) if len(form_residual) else 0.0)
+        feasible = residual <= tol
+
+        def null_directions(k, seed):
+            z = np.random.default_rng(seed).standard_normal((Z.shape[1], k))
+            return B @ (Z @ z)
+
+        return Solution(x=x, residual=residual, iterations=iterations,
+                        directions=null_directions(probes, seed) if probes and feasible else None,
+                        null_directions=null_directions if feasible else None, form_residual=form_residual)
 
 
 @dataclass
 class Solution:
-    """x (N, 3); residual: ``max |M x - (d, values)|`` over all constraint rows; iterations;
-    directions (3N, probes) random null-space directions of the constraints, or None;
-    null_directions(k, seed) -> (3N, k) more of them (None unless the constraints were met)."""
+    """x (N, 3); residual: ``max |M x - (d, values)|`` over all constraint rows; iterations (of the
+    multipliers, or of CG); directions (3N, probes) random null-space directions of the
+    constraints, or None; null_directions(k, seed) -> (3N, k) more of them (None unless the
+    constraints were met); form_residual (k,) ``|forms x - values|`` of the fixed forms (on
+    inconsistent ones: their least-squares residual), or None without forms."""
 
     x: np.ndarray
     residual: float
     iterations: int
     directions: np.ndarray = None
     null_directions: object = field(default=None, repr=False)
+    form_residual: np.ndarray = None
 
 
 def _multipliers(lu, M, rhs0, d, r, tol, max_iterations, stall):

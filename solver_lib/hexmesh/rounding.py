@@ -47,7 +47,7 @@ class RoundingResult:
 
 
 def round_map(problem, initial=None, *, batch_fraction=0.5, near=0.1, snap=1e-6, feasible_tol=1e-7, tol=1e-10,
-              max_solves=24, conflict_share=1e-2, probes=2, seed=0, min_batch=64):
+              max_solves=24, conflict_share=1e-2, probes=2, seed=0, min_batch=64, solver="iterative", check=None):
     """Round the integer forms of ``problem`` greedily, re-solving after each batch.
 
     Parameters
@@ -65,6 +65,9 @@ def round_map(problem, initial=None, *, batch_fraction=0.5, near=0.1, snap=1e-6,
     probes : null-space directions per feasible solve that tell which forms are already fixed
     min_batch : when at most this many forms of the level are left, they are rounded together
     seed : seeds the null-space directions
+    solver : the linear solver of every solve, "iterative" or "direct" (the exact reference; see
+        :meth:`parametrization.SeamlessProblem.solve`); iterative re-solves start from the last map
+    check : optional callable(), called between solver iterations (may raise to cancel)
 
     Returns
     -------
@@ -84,7 +87,7 @@ def round_map(problem, initial=None, *, batch_fraction=0.5, near=0.1, snap=1e-6,
     targets = np.zeros(q)
     solves = 0
     if initial is None:
-        initial = problem.solve(tol=tol, probes=probes, seed=seed)
+        initial = problem.solve(tol=tol, probes=probes, seed=seed, solver=solver, check=check)
         solves += 1
     sol = initial
     x = sol.x
@@ -95,10 +98,11 @@ def round_map(problem, initial=None, *, batch_fraction=0.5, near=0.1, snap=1e-6,
         rows = np.flatnonzero(fixed | choose)
         t = targets.copy()
         t[choose] = values[choose]
-        trial = problem.solve(L[rows], t[rows], tol=tol, probes=probes, seed=seed + solves + 1)
+        trial = problem.solve(L[rows], t[rows], tol=tol, probes=probes, seed=seed + solves + 1, solver=solver,
+                              start=x, check=check)
         form_res = np.zeros(q)
         if trial.residual > feasible_tol:
-            form_res[rows] = np.abs(L[rows] @ trial.x.reshape(-1) - t[rows])
+            form_res[rows] = trial.form_residual
         return trial, t, form_res
 
     while not (fixed | given_up).all():
@@ -177,7 +181,7 @@ def round_map(problem, initial=None, *, batch_fraction=0.5, near=0.1, snap=1e-6,
             stale = stale or bool(choose.any())
     if stale:  # enforce the snapped forms exactly
         rows = np.flatnonzero(fixed)
-        final = problem.solve(L[rows], targets[rows], tol=tol)
+        final = problem.solve(L[rows], targets[rows], tol=tol, solver=solver, start=x, check=check)
         solves += 1
         x = final.x
     C = sp.vstack([problem.C, L[fixed]]).tocsr()
