@@ -112,9 +112,18 @@ def solve_iterative(problem, state, forms, values, *, start=None, check=None):
 
 
 def least_squares_residual(M, d):
-    """``M y - d`` (r,) at a least-squares solution of the (inconsistent) system ``M y = d``."""
+    """``M y - d`` (r,) at a least-squares solution of the (inconsistent) system ``M y = d``.
+
+    That residual is ``-N (N^T N)^-1 N^T d`` for a basis N of the left null space of M, which
+    the elimination of ``M^T w = 0`` gives sparse and exact (its rows are the columns of M that
+    hold an entry)."""
     M = sp.csr_matrix(M)
-    used = np.unique(M.indices)
-    Mu = M[:, used]
-    y = spla.lsqr(Mu, d, atol=1e-15, btol=1e-15, iter_lim=20 * max(Mu.shape))[0]
-    return Mu @ y - d
+    d = np.asarray(d, dtype=float)
+    Mt = M.T.tocsr()
+    Mt = Mt[np.diff(Mt.indptr) > 0]
+    N = eliminate_constraints(Mt, np.zeros(Mt.shape[0])).Z
+    if N.shape[1] == 0:
+        return np.zeros(len(d))
+    G = (N.T @ N).toarray() if N.shape[1] <= 2000 else (N.T @ N).tocsc()
+    w = np.linalg.solve(G, N.T @ d) if isinstance(G, np.ndarray) else spla.spsolve(G, N.T @ d)
+    return -(N @ w)

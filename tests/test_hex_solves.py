@@ -1,0 +1,229 @@
+"""The seamless map's iterative solves (constraint elimination + AMG-preconditioned CG) against the
+exact direct path (method of multipliers on a sparse LU): same map, residuals, rounding and hexes."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from solver_lib import pipeline
+from solver_lib.core.linear_solvers import amg_solve, eliminate_constraints, pcg
+from solver_lib.hexmesh import hex_mesh
+from solver_lib.hexmesh import map_solver, mesher
+from solver_lib.hexmesh.parametrization import build_problem
+from solver_lib.hexmesh.rounding import round_map
+from solver_lib.mesh import fem
+from solver_lib.mesh.generation import ball_mesh
+from solver_lib.mesh.tetmesh import TetMesh, box_mesh
+
+
+# ------------------------------------------------------------------------- constraint elimination
+
+def _random_constraints(seed, n=40, r=30):
+    """Sparse signed 0/1 rows (like the seamless map's), some redundant: (M, d, x_feasible)."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for _ in range(r):
+        cols = rng.choice(n, size=rng.integers(1, 5), replace=False)
+        rows.append(dict(zip(cols.tolist(), rng.choice([-1.0, 1.0], size=len(cols)).tolist())))
+    rows += [{**rows[0], **{k: -v for k, v in rows[1].items()}}, rows[2]]  # dependent rows
+    M = sp.lil_matrix((len(rows), n))
+    for i, row in enumerate(rows):
+        for j, a in row.items():
+            M[i, j] += a
+    M = M.tocsr()
+    x = rng.standard_normal(n)
+    return M, M @ x, x
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_elimination_spans_exactly_the_solutions(seed):
+    M, d, _ = _random_constraints(seed)
+    E = eliminate_constraints(M, d)
+    dense = M.toarray()
+    rank = np.linalg.matrix_rank(dense)
+    assert E.Z.shape == (M.shape[1], M.shape[1] - rank)
+    assert len(E.inconsistent) == 0 and E.redundant == M.shape[0] - rank
+    np.testing.assert_allclose(M @ E.Z.toarray(), 0, atol=1e-12)  # Z in the null space ...
+    assert np.linalg.matrix_rank(E.Z.toarray()) == E.Z.shape[1]  # ... and a basis of it
+    np.testing.assert_allclose(M @ E.x0, d, atol=1e-12)
+    np.testing.assert_array_equal(E.Z[E.free].toarray(), np.eye(len(E.free)))
+    assert np.all(E.x0[E.free] == 0)
+
+
+def test_elimination_reports_inconsistent_rows():
+    M = sp.csr_matrix(np.array([[1.0, -1, 0], [0, 1, -1], [1, 0, -1], [0, 0, 1]]))
+    E = eliminate_constraints(M, np.array([1.0, 1.0, 3.0, 5.0]))  # row 2 says 3, rows 0 + 1 say 2
+    assert E.inconsistent.tolist() == [2] and E.redundant == 0
+    E = eliminate_constraints(M, np.array([1.0, 1.0, 2.0, 5.0]))
+    assert len(E.inconsistent) == 0 and E.redundant == 1 and E.Z.shape[1] == 0
+    np.testing.assert_allclose(E.x0, [7.0, 6.0, 5.0])
+
+
+def test_amg_solve_matches_a_direct_solve_and_can_be_cancelled():
+    mesh = ball_mesh(8)
+    K = (fem.stiffness_matrix(mesh) + fem.mass_matrix(mesh)).tocsr()
+    b = np.random.default_rng(0).standard_normal(K.shape[0])
+    x, iterations, converged, hierarchy = amg_solve(K, b, rtol=1e-12)
+    assert converged and 0 < iterations < 60
+    np.testing.assert_allclose(K @ x, b, atol=1e-10 * np.linalg.norm(b))
+    again, warm_iterations, _, _ = amg_solve(K, b, x, rtol=1e-12, hierarchy=hierarchy)
+    assert warm_iterations == 0 and np.array_equal(again, x)  # a solution is a fixed point
+
+    class Stop(Exception):
+        pass
+
+    def stop(iteration):
+        raise Stop
+
+    with pytest.raises(Stop):
+        pcg(lambda v: K @ v, hierarchy.aspreconditioner(), b, np.zeros_like(b), rtol=1e-12, max_iterations=50,
+            callback=stop)
+
+
+# ------------------------------------------------------------------------ the seamless map
+
+
+def _problem(mesh, rotations, hex_size):
+    """The SeamlessProblem the mesher builds for this field, and the run it came from."""
+    run = mesher._Run(mesh, rotations, hex_size=hex_size, batch_fraction=0.5, straighten=True, align=True,
+                      free_singular_ends=True, untangle=True)
+    for name in ("frames", "cut"):
+        mesher.STAGES[name].run(run)
+    free = None
+    if len(run.singular):
+        ends = run.stars.edges[run.singular].ravel()
+        free = np.zeros(run.mesh.n_vertices, dtype=bool)
+        free[ends[run.mesh.boundary_vertices[ends]]] = True
+    return build_problem(run.mesh, run.combed, run.cut, hex_size=hex_size, singular_edges=run.singular_rows,
+                         free_boundary_vertices=free)
+
+
+@pytest.fixture(scope="module")
+def ball_field():
+    mesh = ball_mesh(10)
+    return mesh, pipeline.solve(mesh, method="mmbo+rtr").rotations
+
+
+@pytest.fixture(scope="module")
+def ball_problem(ball_field):
+    mesh, rotations = ball_field
+    return _problem(mesh, rotations, mesh.mean_edge_length)
+
+
+def _energy(problem, x):
+    return float(np.sum((problem.A @ x.reshape(-1) - problem.b) ** 2))
+
+
+def test_iterative_map_is_the_direct_map(ball_problem):
+    p = ball_problem
+    assert len(p.cut_faces) > 0  # the field is singular: the map has transitions
+    direct, iterative = p.solve(solver="direct"), p.solve(solver="iterative")
+    assert iterative.residual <= 1e-12 and direct.residual <= 1e-10
+    # the energy does not see a constant per component, which the direct path leaves loosely
+    # set (its 1e-9 diagonal shift): compare the maps up to that constant
+    shift = (iterative.x - direct.x).mean(axis=0)
+    scale = np.abs(direct.x).max()
+    np.testing.assert_allclose(iterative.x - shift, direct.x, atol=1e-6 * scale)
+    assert np.abs(shift).max() < 1e-2 * scale
+    assert _energy(p, iterative.x) <= _energy(p, direct.x) * (1 + 1e-10)
+    # the gauge of the iterative map is the least-norm one: over the merged unknowns y, each
+    # component sums to zero
+    B = p.basis
+    y = (B.T @ iterative.x.reshape(-1)) / np.asarray(B.sum(axis=0)).ravel()
+    component = np.asarray(B.T @ np.tile(np.arange(3), p.n_groups)).ravel() / np.asarray(B.sum(axis=0)).ravel()
+    for k in range(3):
+        assert abs(y[component == k].sum()) < 1e-8 * scale * len(y)
+
+
+def test_iterative_rounding_is_the_direct_rounding(ball_problem):
+    p = ball_problem
+    direct = round_map(p, solver="direct")
+    iterative = round_map(p, solver="iterative")
+    assert np.array_equal(direct.fixed, iterative.fixed) and direct.unrounded == iterative.unrounded
+    np.testing.assert_array_equal(direct.targets, iterative.targets)
+    assert iterative.residual <= 1e-9 and iterative.form_error <= 1e-9
+    np.testing.assert_allclose(iterative.x, direct.x, atol=1e-6 * np.abs(direct.x).max())
+
+
+def test_forms_fixed_on_top_agree_and_conflicts_show_in_the_form_residual(ball_problem):
+    p = ball_problem
+    L = p.forms
+    base = p.solve(solver="iterative", probes=1)
+    # values a feasible map takes (the map moved along a null-space direction of the constraints)
+    values = L @ (base.x.reshape(-1) + 0.3 * base.directions[:, 0] / np.abs(base.directions).max())
+    rows = np.arange(0, L.shape[0], 3)
+    d, it = (p.solve(L[rows], values[rows], solver=s, probes=2) for s in ("direct", "iterative"))
+    np.testing.assert_allclose(it.x, d.x, atol=1e-6 * np.abs(d.x).max())
+    assert it.residual <= 1e-10 and np.all(it.form_residual <= 1e-10)
+    assert it.directions.shape == (L.shape[1], 2)
+    np.testing.assert_allclose(p.C @ it.directions, 0, atol=1e-10)
+    np.testing.assert_allclose(L[rows] @ it.directions, 0, atol=1e-10)
+    # a form fixed twice to values a half apart: both solvers put the largest residual on one of
+    # those rows (the iterative one: the least-squares residual of the forms, base constraints held)
+    conflict = sp.vstack([L[rows], L[rows[:1]]]).tocsr()
+    bad = np.concatenate([values[rows], values[rows[:1]] + 0.5])
+    d, it = (p.solve(conflict, bad, solver=s) for s in ("direct", "iterative"))
+    assert d.residual > 1e-3 and it.residual > 1e-3
+    for sol in (d, it):
+        assert np.argmax(sol.form_residual) in (0, len(rows))
+    state = p._iterative
+    Lz, vz = (conflict @ p.basis @ state.base.Z).toarray(), bad - conflict @ p.basis @ state.base.x0
+    reference = Lz @ np.linalg.lstsq(Lz, vz, rcond=None)[0] - vz
+    np.testing.assert_allclose(it.form_residual, np.abs(reference), atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_least_squares_residual_is_exact(seed):
+    M, d, _ = _random_constraints(seed, n=20, r=30)
+    d = d + np.random.default_rng(seed).standard_normal(len(d))  # inconsistent
+    A = M.toarray()
+    reference = A @ np.linalg.lstsq(A, d, rcond=None)[0] - d
+    assert np.abs(reference).max() > 1e-3
+    np.testing.assert_allclose(map_solver.least_squares_residual(M, d), reference, atol=1e-10)
+
+
+def _prism():
+    """Equilateral triangular prism, 3 tets per triangle-prism cell (as tests/test_hexmesh.py)."""
+    n, nz = 6, 4
+    ij = [(i, j) for j in range(n + 1) for i in range(n + 1 - j)]
+    index = {q: k for k, q in enumerate(ij)}
+    ij = np.array(ij, dtype=float)
+    a, b, c = np.array([-1.0, 0.0]), np.array([1.0, 0.0]), np.array([0.0, np.sqrt(3.0)])
+    xy = a + ij[:, :1] / n * (b - a) + ij[:, 1:] / n * (c - a)
+    tris = []
+    for (i, j), k in index.items():
+        if (i + 1, j) in index and (i, j + 1) in index:
+            tris.append((k, index[i + 1, j], index[i, j + 1]))
+        if j > 0 and (i + 1, j - 1) in index and (i + 1, j) in index:
+            tris.append((k, index[i + 1, j - 1], index[i + 1, j]))
+    tris = np.sort(np.array(tris), axis=1)
+    n2 = len(xy)
+    verts = np.concatenate([np.column_stack([xy, np.full(n2, z)]) for z in np.linspace(-1, 1, nz + 1)])
+    tets = []
+    for layer in range(nz):
+        p, q, r = (tris + layer * n2).T
+        tets += [np.stack(t, 1) for t in ((p, q, r, r + n2), (p, q, q + n2, r + n2), (p, p + n2, q + n2, r + n2))]
+    return TetMesh.from_arrays(verts, np.concatenate(tets))
+
+
+@pytest.mark.parametrize("case", ["cube", "prism", "ball"])
+def test_hex_meshes_of_both_solvers_are_identical(case, ball_field):
+    if case == "ball":
+        mesh, rotations = ball_field
+        hex_size = None
+    else:
+        mesh = box_mesh(6) if case == "cube" else _prism()
+        rotations = pipeline.solve(mesh, method="mmbo+rtr").rotations
+        hex_size = 1 / 8 if case == "cube" else 0.25
+    direct = hex_mesh(mesh, rotations, hex_size=hex_size, solver="direct")
+    iterative = hex_mesh(mesh, rotations, hex_size=hex_size, solver="iterative")
+    assert len(iterative.hexes) == len(direct.hexes) > 0
+    assert iterative.report.quality["frac_above_0"] == direct.report.quality["frac_above_0"]
+    assert iterative.report["rounding"].unrounded == direct.report["rounding"].unrounded
+    np.testing.assert_array_equal(iterative.hexes, direct.hexes)
+    np.testing.assert_allclose(iterative.scaled_jacobian, direct.scaled_jacobian, atol=1e-5)
+
+
+def test_unknown_solver_is_refused(ball_problem):
+    with pytest.raises(ValueError, match="solver"):
+        ball_problem.solve(solver="cholmod")
