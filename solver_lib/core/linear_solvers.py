@@ -330,8 +330,12 @@ def amg_solve(K, b, x0=None, *, near_null=None, rtol=1e-12, max_iterations=2000,
         state = np.random.get_state()
         np.random.seed(0)  # pyamg's spectral-radius estimates draw from numpy's global generator
         try:
-            hierarchy = pyamg.smoothed_aggregation_solver(K, B=near_null, symmetry="symmetric", max_coarse=MAX_COARSE,
-                                                          keep=False)
+            # a forward Gauss-Seidel sweep before the coarse correction and a backward one after
+            # keep the V-cycle symmetric at half the cost of symmetric sweeps on both sides
+            hierarchy = pyamg.smoothed_aggregation_solver(
+                K, B=near_null, symmetry="symmetric", max_coarse=MAX_COARSE, keep=False, improve_candidates=None,
+                presmoother=("gauss_seidel", {"sweep": "forward"}), postsmoother=("gauss_seidel", {"sweep": "backward"}),
+                coarse_solver="splu")
         finally:
             np.random.set_state(state)
     precondition = hierarchy.aspreconditioner(cycle="V")

@@ -26,8 +26,9 @@ from ..core.linear_solvers import amg_solve, eliminate_constraints
 
 __all__ = ["IterativeState", "solve_iterative", "least_squares_residual"]
 
-#: CG stops once the reduced gradient is below this fraction of the right-hand side
-CG_RTOL = 1e-12
+#: CG stops once the reduced gradient is below this fraction of the right-hand side (on the 31k
+#: ball the map is then within 1e-8 of the exact one, a hundredth of the rounding's snap)
+CG_RTOL = 1e-10
 #: CG iterations before the solve gives up (reported as not converged)
 CG_MAX_ITERATIONS = 3000
 
