@@ -5,7 +5,8 @@ The hex count is the domain's volume over the hex volume ``h^3`` (the map's inte
 cells of edge h). The memory follows the tets (the map's sparse systems, the per-tet frames and
 the extraction's per-tet cell search) plus the hexes; the coefficients are a fit to the peak
 resident memory of :func:`mesher.hex_mesh` with the iterative solver on compact balls
-(``scripts/bench_scaling.py --hex``, docs/benchmarks/hex_scaling.md), with a margin.
+(``scripts/bench_scaling.py``, docs/benchmarks/hex_scaling.md), with a margin. The direct
+reference solver (``solver="direct"``) needs far more (sparse LU fill) and is not budgeted.
 """
 
 from dataclasses import dataclass
@@ -15,9 +16,11 @@ import numpy as np
 __all__ = ["HexBudget", "estimate", "check_budget", "available_memory_bytes", "MEMORY_BASE_BYTES",
            "MEMORY_BYTES_PER_TET", "MEMORY_BYTES_PER_HEX"]
 
-#: peak memory model of the hex stage (fit, docs/benchmarks/hex_scaling.md)
-MEMORY_BASE_BYTES = 150 * 2 ** 20
-MEMORY_BYTES_PER_TET = 6000
+#: peak memory model of the hex stage with the iterative solver: the process's peak resident memory
+#: was 160, 212, 402 and 703 MB on balls of 10k, 35k, 83k and 162k tets (3.9 kB per tet beyond
+#: ~100 MB, docs/benchmarks/hex_scaling.md); the per-hex term covers extraction at small hex sizes
+MEMORY_BASE_BYTES = 120 * 2 ** 20
+MEMORY_BYTES_PER_TET = 4000
 MEMORY_BYTES_PER_HEX = 4000
 
 
@@ -42,7 +45,7 @@ def estimate(mesh, hex_size):
     if not (np.isfinite(hex_size) and hex_size > 0):
         raise ValueError(f"hex_size must be a positive number, got {hex_size}")
     volume = float(np.sum(mesh.volumes))
-    hexes = int(np.ceil(volume / hex_size ** 3))
+    hexes = int(np.rint(volume / hex_size ** 3))
     memory = MEMORY_BASE_BYTES + MEMORY_BYTES_PER_TET * int(mesh.n_tets) + MEMORY_BYTES_PER_HEX * hexes
     return HexBudget(hexes=hexes, memory_bytes=int(memory), tets=int(mesh.n_tets), hex_size=hex_size)
 
