@@ -8,16 +8,27 @@ per mMBO iteration), and, where the exact diffusion solver (``linear_solver="dir
 of the interior block per time step) was also run, its energy and time. Writes scaling.png and
 the rows as scaling.json into --out (``--out docs/figures`` refreshes the README's plot).
 
+With ``--hex``, the octahedral field of every size is saved and hex meshed (``hexmesh.hex_mesh``,
+iterative map solver) in a process of its own, so the hex stage's peak memory is its own: prints
+per size the hex stage's seconds (per stage), hexes, peak memory, the rounding's solves and the
+hex verdict, and the log-log slopes of the hex stage against vertices; ``--hex-reference-max N``
+also runs the exact direct solver (``solver="direct"``) up to N vertices, to compare hexes and
+times. ``--hex-md FILE`` writes that table and the slopes as markdown.
+
 Usage: python scripts/bench_scaling.py [--vertices 6000 30000 60000 120000]
        [--varieties octahedral odeco] [--odeco-vertices N ...] [--reference-max 8000] [--out DIR]
+       [--hex] [--hex-reference-max 7000] [--hex-md FILE]
        python scripts/bench_scaling.py --plot rows.json [more.json ...] [--out DIR]
 """
 
 import argparse
+import datetime
 import json
+import os
 import resource
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -27,9 +38,9 @@ import _common
 from solver_lib import options
 
 
-def worker(divisions, variety, linear_solver):
-    """One run; prints a JSON line."""
-    from solver_lib import pipeline
+def worker(divisions, variety, linear_solver, field_out=None):
+    """One run; prints a JSON line (and saves the field to ``field_out`` if given)."""
+    from solver_lib import fieldio, pipeline
     from solver_lib.mesh.generation import ball_mesh, dihedral_angles
 
     t = time.perf_counter()
@@ -39,6 +50,8 @@ def worker(divisions, variety, linear_solver):
     t = time.perf_counter()
     result = pipeline.solve(mesh, variety=variety, method="mmbo+rtr", seed=0, linear_solver=linear_solver)
     seconds = time.perf_counter() - t
+    if field_out:
+        fieldio.save_npz(result, field_out)
     mmbo = [h for h in result.history if h["stage"] == "mmbo" and h["iteration"] > 0]
     rtr = [h for h in result.history if h["stage"] == "rtr" and h["iteration"] > 0]
     print(json.dumps({
@@ -53,12 +66,69 @@ def worker(divisions, variety, linear_solver):
     }))
 
 
-def run(divisions, variety, linear_solver):
-    out = subprocess.run([sys.executable, __file__, "--worker", str(divisions), variety, linear_solver],
-                         capture_output=True, text=True)
+def hex_worker(field_path, solver):
+    """The hex stage alone on a saved field; prints a JSON line."""
+    from solver_lib.fieldio import load_field
+    from solver_lib.hexmesh import hex_mesh
+
+    mesh, rotations = load_field(field_path)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    t = time.perf_counter()
+    result = hex_mesh(mesh, rotations, solver=solver)
+    seconds = time.perf_counter() - t
+    report = result.report
+    print(json.dumps({
+        "vertices": mesh.n_vertices, "tets": mesh.n_tets, "solver": solver, "seconds": seconds,
+        "stage_seconds": dict(report.seconds), "hexes": int(len(result.hexes)),
+        "frac_above_0": report.quality["frac_above_0"], "sj_min": report.quality["min"],
+        "solves": report["rounding"].solves, "unrounded": report["rounding"].unrounded,
+        "cg_iterations": report["parametrization"].iterations,
+        "rss_before_mb": before, "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "load": os.getloadavg()[0],
+    }))
+
+
+def _subprocess(args, what):
+    out = subprocess.run([sys.executable, __file__, *args], capture_output=True, text=True)
     if out.returncode != 0:
-        raise RuntimeError(f"worker failed ({divisions}, {variety}, {linear_solver}):\n{out.stderr}")
+        raise RuntimeError(f"worker failed ({what}):\n{out.stderr}")
     return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def run(divisions, variety, linear_solver, field_out=None):
+    extra = ["--field-out", str(field_out)] if field_out else []
+    return _subprocess(["--worker", str(divisions), variety, linear_solver, *extra],
+                       (divisions, variety, linear_solver))
+
+
+def run_hex(field_path, solver):
+    return _subprocess(["--hex-worker", str(field_path), solver], (field_path, solver))
+
+
+HEX_STAGES = ("frames", "cut", "parametrization", "rounding", "extraction", "untangle")
+
+
+def hex_table(rows):
+    """Markdown lines: one row per hex run, then the slopes."""
+    lines = ["| vertices | tets | solver | hex stage s | " + " | ".join(HEX_STAGES) + " | hexes | SJ > 0 | solves "
+             "| CG it | peak MB | load |",
+             "|" + "---|" * (10 + len(HEX_STAGES))]
+    for r in rows:
+        st = r["stage_seconds"]
+        lines.append(f"| {r['vertices']} | {r['tets']} | {r['solver']} | {r['seconds']:.1f} | "
+                     + " | ".join(f"{st.get(k, 0):.1f}" for k in HEX_STAGES)
+                     + f" | {r['hexes']} | {100 * r['frac_above_0']:.1f}% | {r['solves']} | {r['cg_iterations']} "
+                       f"| {r['peak_rss_mb']:.0f} | {r['load']:.1f} |")
+    lines.append("")
+    for solver in ("iterative", "direct"):
+        sel = [r for r in rows if r["solver"] == solver]
+        if len(sel) > 1:
+            lines.append(f"- {solver}: log-log slope of time vs vertices: hex stage "
+                         f"{slope(sel, lambda r: r['seconds']):.2f}, parametrization + rounding "
+                         f"{slope(sel, lambda r: r['stage_seconds']['parametrization'] + r['stage_seconds']['rounding']):.2f}, "
+                         f"peak memory {slope(sel, lambda r: r['peak_rss_mb']):.2f} "
+                         f"({sel[0]['vertices']}-{sel[-1]['vertices']} vertices)")
+    return lines
 
 
 def slope(rows, key):
@@ -106,11 +176,20 @@ def main(argv=None):
     _common.add_out(ap, __file__)
     ap.add_argument("--plot", type=Path, nargs="+", default=None, metavar="JSON",
                     help="only plot the rows of scaling.json files (one plot for all)")
+    ap.add_argument("--hex", action="store_true", help="also hex mesh the octahedral field of every size")
+    ap.add_argument("--hex-reference-max", type=int, default=0,
+                    help="also hex mesh with the exact direct map solver up to this many vertices")
+    ap.add_argument("--hex-md", type=Path, default=None, help="write the hex table and slopes as markdown here")
     ap.add_argument("--worker", nargs=3, metavar=("DIVISIONS", "VARIETY", "SOLVER"), help=argparse.SUPPRESS)
+    ap.add_argument("--field-out", help=argparse.SUPPRESS)
+    ap.add_argument("--hex-worker", nargs=2, metavar=("FIELD", "SOLVER"), help=argparse.SUPPRESS)
     args = _common.parse_args(ap, argv)
     png = args.out / "scaling.png"
     if args.worker:
-        worker(int(args.worker[0]), args.worker[1], args.worker[2])
+        worker(int(args.worker[0]), args.worker[1], args.worker[2], args.field_out)
+        return
+    if args.hex_worker:
+        hex_worker(args.hex_worker[0], args.hex_worker[1])
         return
     if args.plot:
         plot([row for path in args.plot for row in json.loads(path.read_text())], png)
@@ -118,7 +197,8 @@ def main(argv=None):
         return
     from solver_lib.mesh.generation import ball_divisions_for
 
-    rows = []
+    rows, hex_rows = [], []
+    scratch = tempfile.TemporaryDirectory(prefix="bench_scaling_")
     header = (f"{'variety':10s} {'solver':9s} {'vertices':>8s} {'tets':>7s} {'dihedral':>11s} {'total s':>8s} "
               f"{'ops':>5s} {'mmbo':>6s} {'it':>3s} {'s/it':>6s} {'CG':>5s} {'rtr':>6s} {'it':>3s} {'refine':>6s} "
               f"{'sing':>5s} {'energy':>10s} {'peak MB':>8s}")
@@ -129,7 +209,10 @@ def main(argv=None):
             divisions = ball_divisions_for(target)
             solvers = ["iterative"] + (["direct"] if (divisions + 1) ** 3 <= args.reference_max else [])
             for solver in solvers:
-                r = run(divisions, variety, solver)
+                field = None
+                if args.hex and variety == "octahedral" and solver == "iterative":
+                    field = Path(scratch.name) / f"ball{divisions}.npz"
+                r = run(divisions, variety, solver, field)
                 rows.append(r)
                 st = r["stage_seconds"]
                 print(f"{variety:10s} {solver:9s} {r['vertices']:8d} {r['tets']:7d} "
@@ -138,6 +221,15 @@ def main(argv=None):
                       f"{r['mmbo_seconds_per_iteration']:6.3f} {r['cg_iterations_mean']:5.1f} {st.get('rtr', 0):6.1f} "
                       f"{r['rtr_iterations']:3d} {st.get('refine', 0):6.1f} {st.get('singularities', 0):5.1f} "
                       f"{r['energy']:10.6g} {r['peak_rss_mb']:8.0f}", flush=True)
+                if field is not None:
+                    for hex_solver in ["iterative"] + (["direct"] if r["vertices"] <= args.hex_reference_max else []):
+                        h = run_hex(field, hex_solver)
+                        hex_rows.append(h)
+                        st = h["stage_seconds"]
+                        print(f"  hex stage ({hex_solver}): {h['seconds']:.1f} s (parametrization "
+                              f"{st['parametrization']:.1f}, rounding {st['rounding']:.1f}), {h['hexes']} hexes, "
+                              f"SJ > 0 {100 * h['frac_above_0']:.1f}%, {h['solves']} solves, peak {h['peak_rss_mb']:.0f} MB",
+                              flush=True)
     print()
     for variety in args.varieties:
         sel = [r for r in rows if r["variety"] == variety and r["linear_solver"] == "iterative"]
@@ -150,6 +242,18 @@ def main(argv=None):
             print(f"  {ref['vertices']} vertices: energy iterative {it['energy']:.9g} vs direct {ref['energy']:.9g} "
                   f"({100 * (it['energy'] / ref['energy'] - 1):+.3f} %), time {it['seconds']:.1f} s vs {ref['seconds']:.1f} s, "
                   f"per mMBO iteration {it['mmbo_seconds_per_iteration']:.3f} s vs {ref['mmbo_seconds_per_iteration']:.3f} s")
+    if hex_rows:
+        hex_rows.sort(key=lambda r: (r["solver"], r["vertices"]))
+        lines = hex_table(hex_rows)
+        print("\n".join(lines))
+        (args.out / "hex_scaling.json").write_text(json.dumps(hex_rows, indent=1))
+        if args.hex_md:
+            head = [f"Measured {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, load average "
+                    f"{os.getloadavg()[0]:.1f} at the end (per row: at the run's end), command: "
+                    f"`python scripts/bench_scaling.py {' '.join(sys.argv[1:])}`", ""]
+            args.hex_md.parent.mkdir(parents=True, exist_ok=True)
+            args.hex_md.write_text("\n".join(head + lines) + "\n")
+    scratch.cleanup()
     plot(rows, png)
     (args.out / "scaling.json").write_text(json.dumps(rows, indent=1))
     print(f"wrote {png} and {args.out / 'scaling.json'}")
