@@ -21,8 +21,8 @@ For equality-constrained least squares (the seamless map of the hex mesher):
   elimination (each row solved for one variable, substituted everywhere), so the energy restricted
   to the constraints is an unconstrained SPD system in z; redundant rows drop out, inconsistent
   rows are reported.
-* :func:`amg_solve` solves an SPD system by CG with a smoothed-aggregation AMG preconditioner
-  (pyamg), warm-started, calling a cancellation hook between iterations.
+* :func:`amg_solve` solves an SPD system by CG with an aggregation AMG preconditioner (pyamg),
+  warm-started, calling a cancellation hook between iterations.
 
 When tau is small against h^2 the matrix is mass-dominated (condition number bounded independently
 of the mesh size) and plain Jacobi beats a V-cycle; :meth:`Pencil.stiffness_ratio` measures that
@@ -305,7 +305,7 @@ def eliminate_constraints(M, d, *, tol=1e-12, check=None, check_every=2000):
 
 
 def amg_solve(K, b, x0=None, *, near_null=None, rtol=1e-12, max_iterations=2000, callback=None, hierarchy=None):
-    """Solve the SPD system ``K x = b`` by CG with a smoothed-aggregation AMG V-cycle (pyamg).
+    """Solve the SPD system ``K x = b`` by CG with an aggregation AMG V-cycle (pyamg).
 
     Parameters
     ----------
@@ -330,10 +330,14 @@ def amg_solve(K, b, x0=None, *, near_null=None, rtol=1e-12, max_iterations=2000,
         state = np.random.get_state()
         np.random.seed(0)  # pyamg's spectral-radius estimates draw from numpy's global generator
         try:
-            # a forward Gauss-Seidel sweep before the coarse correction and a backward one after
-            # keep the V-cycle symmetric at half the cost of symmetric sweeps on both sides
+            # plain (unsmoothed) aggregation: the map's systems have a few dense rows (a boundary
+            # patch's plane, a cut patch's translation) that a smoothed prolongator spreads into
+            # dense coarse levels (operator complexity 1.8 against 1.04, 3x the time on the 15k
+            # ball); a forward Gauss-Seidel sweep before the coarse correction and a backward one
+            # after keep the V-cycle symmetric at half the cost of symmetric sweeps on both sides
             hierarchy = pyamg.smoothed_aggregation_solver(
                 K, B=near_null, symmetry="symmetric", max_coarse=MAX_COARSE, keep=False, improve_candidates=None,
+                smooth=None,
                 presmoother=("gauss_seidel", {"sweep": "forward"}), postsmoother=("gauss_seidel", {"sweep": "backward"}),
                 coarse_solver="splu")
         finally:
