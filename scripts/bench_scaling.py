@@ -66,6 +66,12 @@ def worker(divisions, variety, linear_solver, field_out=None):
     }))
 
 
+def _cpu_seconds():
+    """User + system CPU seconds of this process (less sensitive to a loaded machine than wall time)."""
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
 def hex_worker(field_path, solver):
     """The hex stage alone on a saved field; prints a JSON line."""
     from solver_lib.fieldio import load_field
@@ -73,12 +79,14 @@ def hex_worker(field_path, solver):
 
     mesh, rotations = load_field(field_path)
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    cpu = _cpu_seconds()
     t = time.perf_counter()
     result = hex_mesh(mesh, rotations, solver=solver)
     seconds = time.perf_counter() - t
+    cpu = _cpu_seconds() - cpu
     report = result.report
     print(json.dumps({
-        "vertices": mesh.n_vertices, "tets": mesh.n_tets, "solver": solver, "seconds": seconds,
+        "vertices": mesh.n_vertices, "tets": mesh.n_tets, "solver": solver, "seconds": seconds, "cpu_seconds": cpu,
         "stage_seconds": dict(report.seconds), "hexes": int(len(result.hexes)),
         "frac_above_0": report.quality["frac_above_0"], "sj_min": report.quality["min"],
         "solves": report["rounding"].solves, "unrounded": report["rounding"].unrounded,
@@ -110,12 +118,12 @@ HEX_STAGES = ("frames", "cut", "parametrization", "rounding", "extraction", "unt
 
 def hex_table(rows):
     """Markdown lines: one row per hex run, then the slopes."""
-    lines = ["| vertices | tets | solver | hex stage s | " + " | ".join(HEX_STAGES) + " | hexes | SJ > 0 | solves "
-             "| CG it | peak MB | load |",
-             "|" + "---|" * (10 + len(HEX_STAGES))]
+    lines = ["| vertices | tets | solver | hex stage s | CPU s | " + " | ".join(HEX_STAGES) + " | hexes | SJ > 0 "
+             "| solves | CG it | peak MB | load |",
+             "|" + "---|" * (11 + len(HEX_STAGES))]
     for r in rows:
         st = r["stage_seconds"]
-        lines.append(f"| {r['vertices']} | {r['tets']} | {r['solver']} | {r['seconds']:.1f} | "
+        lines.append(f"| {r['vertices']} | {r['tets']} | {r['solver']} | {r['seconds']:.1f} | {r['cpu_seconds']:.1f} | "
                      + " | ".join(f"{st.get(k, 0):.1f}" for k in HEX_STAGES)
                      + f" | {r['hexes']} | {100 * r['frac_above_0']:.1f}% | {r['solves']} | {r['cg_iterations']} "
                        f"| {r['peak_rss_mb']:.0f} | {r['load']:.1f} |")
@@ -124,7 +132,8 @@ def hex_table(rows):
         sel = [r for r in rows if r["solver"] == solver]
         if len(sel) > 1:
             lines.append(f"- {solver}: log-log slope of time vs vertices: hex stage "
-                         f"{slope(sel, lambda r: r['seconds']):.2f}, parametrization + rounding "
+                         f"{slope(sel, lambda r: r['seconds']):.2f} (CPU time {slope(sel, lambda r: r['cpu_seconds']):.2f}), "
+                         f"parametrization + rounding "
                          f"{slope(sel, lambda r: r['stage_seconds']['parametrization'] + r['stage_seconds']['rounding']):.2f}, "
                          f"peak memory {slope(sel, lambda r: r['peak_rss_mb']):.2f} "
                          f"({sel[0]['vertices']}-{sel[-1]['vertices']} vertices)")
