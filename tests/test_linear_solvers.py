@@ -1,12 +1,14 @@
-"""Multigrid V-cycle and PCG of the pencil M + tau L (solver_lib.core.linear_solvers), the LOBPCG
-lambda_1, and the deterministic ball meshes (solver_lib.mesh.generation)."""
+"""Multigrid V-cycle and PCG of the pencil M + tau L (solver_lib.core.linear_solvers), constraint
+elimination and AMG-CG (the seamless map's solvers), the LOBPCG lambda_1, and the deterministic
+ball meshes (solver_lib.mesh.generation)."""
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from solver_lib.mesh import fem
-from solver_lib.core.linear_solvers import Pencil, pcg
+from solver_lib.core.linear_solvers import Pencil, amg_solve, eliminate_constraints, least_squares_residual, pcg
 from solver_lib.mesh.generation import ball_divisions_for, ball_mesh, dihedral_angles
 
 
@@ -100,3 +102,77 @@ def test_hierarchy_is_reproducible_whatever_numpy_global_state(ball):
     assert len(first) == len(second) > 1
     for (P1, M1, L1), (P2, M2, L2) in zip(first[1:], second[1:]):
         assert (P1 != P2).nnz == 0 and (L1 != L2).nnz == 0 and (M1 != M2).nnz == 0
+
+
+# ------------------------------------------------------------------------- constraint elimination
+
+def _random_constraints(seed, n=40, r=30):
+    """Sparse signed 0/1 rows (like the seamless map's), some redundant: (M, d, x_feasible)."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for _ in range(r):
+        cols = rng.choice(n, size=rng.integers(1, 5), replace=False)
+        rows.append(dict(zip(cols.tolist(), rng.choice([-1.0, 1.0], size=len(cols)).tolist())))
+    rows += [{**rows[0], **{k: -v for k, v in rows[1].items()}}, rows[2]]  # dependent rows
+    M = sp.lil_matrix((len(rows), n))
+    for i, row in enumerate(rows):
+        for j, a in row.items():
+            M[i, j] += a
+    M = M.tocsr()
+    x = rng.standard_normal(n)
+    return M, M @ x, x
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_elimination_spans_exactly_the_solutions(seed):
+    M, d, _ = _random_constraints(seed)
+    E = eliminate_constraints(M, d)
+    dense = M.toarray()
+    rank = np.linalg.matrix_rank(dense)
+    assert E.Z.shape == (M.shape[1], M.shape[1] - rank)
+    assert len(E.inconsistent) == 0 and E.redundant == M.shape[0] - rank
+    np.testing.assert_allclose(M @ E.Z.toarray(), 0, atol=1e-12)  # Z in the null space ...
+    assert np.linalg.matrix_rank(E.Z.toarray()) == E.Z.shape[1]  # ... and a basis of it
+    np.testing.assert_allclose(M @ E.x0, d, atol=1e-12)
+    np.testing.assert_array_equal(E.Z[E.free].toarray(), np.eye(len(E.free)))
+    assert np.all(E.x0[E.free] == 0)
+
+
+def test_elimination_reports_inconsistent_rows():
+    M = sp.csr_matrix(np.array([[1.0, -1, 0], [0, 1, -1], [1, 0, -1], [0, 0, 1]]))
+    E = eliminate_constraints(M, np.array([1.0, 1.0, 3.0, 5.0]))  # row 2 says 3, rows 0 + 1 say 2
+    assert E.inconsistent.tolist() == [2] and E.redundant == 0
+    E = eliminate_constraints(M, np.array([1.0, 1.0, 2.0, 5.0]))
+    assert len(E.inconsistent) == 0 and E.redundant == 1 and E.Z.shape[1] == 0
+    np.testing.assert_allclose(E.x0, [7.0, 6.0, 5.0])
+
+
+def test_amg_solve_matches_a_direct_solve_and_can_be_cancelled():
+    mesh = ball_mesh(8)
+    K = (fem.stiffness_matrix(mesh) + fem.mass_matrix(mesh)).tocsr()
+    b = np.random.default_rng(0).standard_normal(K.shape[0])
+    x, iterations, converged, hierarchy = amg_solve(K, b, rtol=1e-12)
+    assert converged and 0 < iterations < 60
+    np.testing.assert_allclose(K @ x, b, atol=1e-10 * np.linalg.norm(b))
+    again, warm_iterations, _, _ = amg_solve(K, b, x, rtol=1e-12, hierarchy=hierarchy)
+    assert warm_iterations == 0 and np.array_equal(again, x)  # a solution is a fixed point
+
+    class Stop(Exception):
+        pass
+
+    def stop(iteration):
+        raise Stop
+
+    with pytest.raises(Stop):
+        pcg(lambda v: K @ v, hierarchy.aspreconditioner(), b, np.zeros_like(b), rtol=1e-12, max_iterations=50,
+            callback=stop)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_least_squares_residual_is_exact(seed):
+    M, d, _ = _random_constraints(seed, n=20, r=30)
+    d = d + np.random.default_rng(seed).standard_normal(len(d))  # inconsistent
+    A = M.toarray()
+    reference = A @ np.linalg.lstsq(A, d, rcond=None)[0] - d
+    assert np.abs(reference).max() > 1e-3
+    np.testing.assert_allclose(least_squares_residual(M, d), reference, atol=1e-10)

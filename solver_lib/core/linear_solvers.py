@@ -20,7 +20,7 @@ For equality-constrained least squares (the seamless map of the hex mesher):
 * :func:`eliminate_constraints` turns ``M x = d`` into ``x = Z z + x0`` by sparse Gaussian
   elimination (each row solved for one variable, substituted everywhere), so the energy restricted
   to the constraints is an unconstrained SPD system in z; redundant rows drop out, inconsistent
-  rows are reported.
+  rows are reported; :func:`least_squares_residual` is the exact residual of inconsistent ones.
 * :func:`amg_solve` solves an SPD system by CG with an aggregation AMG preconditioner (pyamg),
   warm-started, calling a cancellation hook between iterations.
 
@@ -35,8 +35,9 @@ from functools import cached_property
 import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
-__all__ = ["Pencil", "VCycle", "pcg", "Elimination", "eliminate_constraints", "amg_solve"]
+__all__ = ["Pencil", "VCycle", "pcg", "Elimination", "eliminate_constraints", "least_squares_residual", "amg_solve"]
 #: coarsest AMG level solved by a dense Cholesky factorization
 MAX_COARSE = 400
 #: Jacobi sweeps before and after each coarse correction
@@ -302,6 +303,24 @@ def eliminate_constraints(M, d, *, tol=1e-12, check=None, check_every=2000):
     x0[eliminated] = np.fromiter((const[v] for v in eliminated), dtype=np.float64, count=len(eliminated))
     return Elimination(Z=Z, x0=x0, free=free, inconsistent=np.asarray(inconsistent, dtype=np.int64),
                        redundant=redundant)
+
+
+def least_squares_residual(M, d):
+    """``M y - d`` (r,) at a least-squares solution of the (inconsistent) system ``M y = d``.
+
+    That residual is ``-N (N^T N)^-1 N^T d`` for a basis N of the left null space of M, which
+    the elimination of ``M^T w = 0`` gives sparse and exact (its rows are the columns of M that
+    hold an entry)."""
+    M = sp.csr_matrix(M)
+    d = np.asarray(d, dtype=float)
+    Mt = M.T.tocsr()
+    Mt = Mt[np.diff(Mt.indptr) > 0]
+    N = eliminate_constraints(Mt, np.zeros(Mt.shape[0])).Z
+    if N.shape[1] == 0:
+        return np.zeros(len(d))
+    G = (N.T @ N).toarray() if N.shape[1] <= 2000 else (N.T @ N).tocsc()
+    w = np.linalg.solve(G, N.T @ d) if isinstance(G, np.ndarray) else spla.spsolve(G, N.T @ d)
+    return -(N @ w)
 
 
 def amg_solve(K, b, x0=None, *, near_null=None, rtol=1e-12, max_iterations=2000, callback=None, hierarchy=None):

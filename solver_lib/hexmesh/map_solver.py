@@ -20,11 +20,10 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from ..core.linear_solvers import amg_solve, eliminate_constraints
 
-__all__ = ["IterativeState", "solve_iterative", "least_squares_residual"]
+__all__ = ["IterativeState", "solve_iterative"]
 
 #: CG stops once the reduced gradient is below this fraction of the right-hand side (on the 31k
 #: ball the map is then within 1e-8 of the exact one, a hundredth of the rounding's snap)
@@ -110,21 +109,3 @@ def solve_iterative(problem, state, forms, values, *, start=None, check=None):
     if kernel.shape[1]:  # the least |y| among the maps that differ by a kernel constant
         y -= kernel @ np.linalg.lstsq(kernel, y, rcond=None)[0]
     return y, extra, Z, free, int(iterations), bool(converged)
-
-
-def least_squares_residual(M, d):
-    """``M y - d`` (r,) at a least-squares solution of the (inconsistent) system ``M y = d``.
-
-    That residual is ``-N (N^T N)^-1 N^T d`` for a basis N of the left null space of M, which
-    the elimination of ``M^T w = 0`` gives sparse and exact (its rows are the columns of M that
-    hold an entry)."""
-    M = sp.csr_matrix(M)
-    d = np.asarray(d, dtype=float)
-    Mt = M.T.tocsr()
-    Mt = Mt[np.diff(Mt.indptr) > 0]
-    N = eliminate_constraints(Mt, np.zeros(Mt.shape[0])).Z
-    if N.shape[1] == 0:
-        return np.zeros(len(d))
-    G = (N.T @ N).toarray() if N.shape[1] <= 2000 else (N.T @ N).tocsc()
-    w = np.linalg.solve(G, N.T @ d) if isinstance(G, np.ndarray) else spla.spsolve(G, N.T @ d)
-    return -(N @ w)
