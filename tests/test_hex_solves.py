@@ -148,6 +148,8 @@ def test_hex_meshes_of_both_solvers_are_identical(case, ball_field):
     np.testing.assert_allclose(iterative.scaled_jacobian, direct.scaled_jacobian, atol=1e-5)
 
 
-def test_unknown_solver_is_refused(ball_problem):
+def test_unknown_solver_is_refused(ball_problem, ball_field):
     with pytest.raises(ValueError, match="solver"):
         ball_problem.solve(solver="cholmod")
+    with pytest.raises(ValueError, match="solver"):
+        hex_mesh(*ball_field, solver="cholmod")

@@ -19,7 +19,7 @@ from . import cut as cut_mod
 from .budget import check_budget
 from .align import align_singular_vertices
 from .extract import extract_hexes
-from .parametrization import build_problem
+from .parametrization import SOLVERS, build_problem
 from .quality import quality_stats, scaled_jacobians
 from .report import (CutReport, ExtractionReport, FramesReport, HexMeshReport, ParametrizationReport,
                      RoundingReport, UntangleReport)
@@ -244,6 +244,8 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
         raise ValueError(f"batch_fraction must be in (0, 1], got {batch_fraction}")
     if mesh.bbox_diagonal / hex_size > 400:
         raise ValueError(f"hex_size {hex_size:g} is too small for a domain of diagonal {mesh.bbox_diagonal:g}")
+    if solver not in SOLVERS:
+        raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
     check_budget(mesh, hex_size, max_hexes=max_hexes, max_memory_bytes=max_memory_bytes)
     run = _Run(mesh, rotations, hex_size=hex_size, batch_fraction=batch_fraction, straighten=straighten, align=align,
                free_singular_ends=free_singular_ends, untangle=untangle, solver=solver, check=check)
