@@ -172,11 +172,12 @@ class SeamlessProblem:
         K = (H_eps + r * (Mr.T @ Mr)).tocsc()
         lu = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
         y, residual, it = _multipliers(lu, Mr, rhs0, d, r, tol, max_iterations, stall)
-        def null_directions(k, seed):
+        def null_directions(k, seed, forms=None):
             z = np.random.default_rng(seed).standard_normal((H.shape[0], k))
             cols = [_multipliers(lu, Mr, H_eps @ z[:, j], np.zeros(len(d)), r, tol, max_iterations, stall)[0]
                     for j in range(k)]
-            return B @ np.stack(cols, axis=1)
+            out = B @ np.stack(cols, axis=1)
+            return out if forms is None else np.asarray(forms @ out)
 
         feasible = residual <= tol
         x = (B @ y).reshape(-1, 3)
@@ -207,9 +208,10 @@ class SeamlessProblem:
             residual = max(residual, float(form_residual.max()) if len(form_residual) else 0.0)
         feasible = residual <= tol
 
-        def null_directions(k, seed):
+        def null_directions(k, seed, forms=None):
             z = np.random.default_rng(seed).standard_normal((Z.shape[1], k))
-            return B @ (Z @ z)
+            # with forms, (forms B Z) z: never the (3N, k) directions themselves
+            return B @ (Z @ z) if forms is None else np.asarray(((forms @ B) @ Z) @ z)
 
         return Solution(x=x, residual=residual, iterations=iterations,
                         directions=null_directions(probes, seed) if probes and feasible else None,
@@ -220,8 +222,8 @@ class SeamlessProblem:
 class Solution:
     """x (N, 3); residual: ``max |M x - (d, values)|`` over all constraint rows; iterations (of the
     multipliers, or of CG); directions (3N, probes) random null-space directions of the
-    constraints, or None; null_directions(k, seed) -> (3N, k) more of them (None unless the
-    constraints were met); form_residual (k,) ``|forms x - values|`` of the fixed forms (on
+    constraints, or None; null_directions(k, seed, forms=None) -> (3N, k) more of them, or
+    ``forms`` (p, 3N) applied to them, (p, k) (None unless the constraints were met); form_residual (k,) ``|forms x - values|`` of the fixed forms (on
     inconsistent ones: their least-squares residual), or None without forms."""
 
     x: np.ndarray

@@ -197,8 +197,7 @@ def _independent(L, order, solution, seed, rtol=1e-6):
     """The forms of ``order`` (indices, in priority order) that are independent on the null space
     of ``solution``'s constraints and of each other, kept greedily in that order: fixing them to
     any values keeps the constraints feasible."""
-    Z = solution.null_directions(len(order) + 2, seed)
-    S = np.asarray(L[order] @ Z)  # (p, k) each form on random null-space directions
+    S = solution.null_directions(len(order) + 2, seed, forms=L[order])  # (p, k) forms on null-space directions
     scale = max(float(np.abs(S).max()), 1e-300)
     keep, basis = [], np.zeros((0, S.shape[1]))
     for i, row in enumerate(S):
