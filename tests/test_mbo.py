@@ -11,31 +11,18 @@ from solver_lib.optimize.result import CHANGE_TOLERANCE, ITERATION_CAP
 
 @pytest.mark.parametrize("variety,mult", [("octahedral", 50.0), ("octahedral", 1.0), ("octahedral", 0.01),
                                           ("odeco", 50.0), ("odeco", 0.01)])
-@pytest.mark.parametrize("preconditioner", ["jacobi", "amg"])
-def test_iterative_solve_matches_direct(problems, variety, mult, preconditioner):
+def test_iterative_solve_matches_direct(problems, variety, mult):
     p = problems[variety]
     q_prev = random_initialization(p, seed=2)
-    step = mbo.DiffusionStep(p, mult / p.lambda_1, preconditioner=preconditioner)
+    step = mbo.DiffusionStep(p, mult / p.lambda_1)
     q_direct, _ = step.solve(q_prev, method="direct")
     errors = []
     for rtol in (1e-4, 1e-8):
         q_iter, info = step.solve(q_prev, rtol=rtol)
-        assert info["cg_converged"] and info["cg_iterations"] > 0 and info["preconditioner"] == preconditioner
+        assert info["cg_converged"] and info["cg_iterations"] > 0
         # the error is bounded by the tolerance times the size of the update (warm start = q_prev)
         errors.append(np.abs(q_iter - q_direct).max() / np.abs(q_direct - q_prev).max())
     assert errors[1] < 1e-6 and errors[1] < errors[0] < 1e-1
-
-
-def test_amg_preconditioner_needs_fewer_iterations_when_stiff(problems):
-    p = problems["octahedral"]
-    q_prev = random_initialization(p, seed=3)
-    assert mbo.DiffusionStep(p, 1.0).preconditioner == "jacobi"
-    # stiffness ratio ~ tau / h^2 >> 1: the multigrid V-cycle needs fewer CG iterations than Jacobi
-    tau = 50.0 / p.lambda_1
-    assert p.pencil.stiffness_ratio(tau) > 1e3
-    counts = {pre: mbo.DiffusionStep(p, tau, preconditioner=pre).solve(q_prev, rtol=1e-8)[1]["cg_iterations"]
-              for pre in ("jacobi", "amg")}
-    assert counts["amg"] < counts["jacobi"]
 
 
 def test_warm_start_reduces_iterations(problems):
@@ -174,8 +161,8 @@ def test_bad_inputs(problems):
         mbo.DiffusionStep(p, 0.0)
     with pytest.raises(ValueError, match="cg_rtol"):
         mbo.run_mbo(p, q0, cg_rtol=0.0)
-    with pytest.raises(ValueError, match="preconditioner"):
-        mbo.DiffusionStep(p, 1.0, preconditioner="ilu")
+    with pytest.raises(TypeError):
+        mbo.DiffusionStep(p, 1.0, preconditioner="amg")  # the multigrid path lost every measurement
     with pytest.raises(TypeError):
         mbo.run_mbo(p, q0, "mmbo")  # options are keyword-only
 

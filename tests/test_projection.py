@@ -64,7 +64,7 @@ def test_funk_hecke_frame_coefficients_match_the_frame_modules():
     # Gram matrix of the three axes is the same for every frame
     for Ri in R[:5]:
         C = np.stack([objective.frame_coeffs(Ri[None], np.eye(3)[k][None])[0] for k in range(3)], 1)
-        np.testing.assert_allclose(C.T @ C, objective.ODECO_GRAM, atol=1e-13)
+        np.testing.assert_allclose(C.T @ C, objective.axis_gram(ODECO), atol=1e-13)
 
 
 @pytest.mark.parametrize("variety", ["octahedral", "odeco"])
@@ -77,7 +77,7 @@ def test_objective_value_gradient_hessian(variety):
     if variety == "octahedral":
         np.testing.assert_allclose(F, np.sum(oc.coeffs_from_rotations(R) * y, axis=1), atol=1e-13)
     else:
-        q = od.coeffs_from_frames(R, b @ np.linalg.inv(objective.ODECO_GRAM))
+        q = od.coeffs_from_frames(R, b @ np.linalg.inv(objective.axis_gram(ODECO)))
         np.testing.assert_allclose(F, np.sum(y * y, 1) - np.sum((q - y) ** 2, 1), atol=1e-13)
     f = lambda w: objective.objective(as_variety(variety), y, exp_so3(w) @ R)[0]  # noqa: E731
     h = 1e-4

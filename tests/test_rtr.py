@@ -8,6 +8,7 @@ from solver_lib.optimize.problem import FieldProblem
 from solver_lib.optimize.initialization import random_initialization
 from solver_lib.optimize.result import GRADIENT_TOLERANCE, ITERATION_CAP, TRUST_REGION_MINIMUM
 from solver_lib.varieties import OCTAHEDRAL
+from solver_lib.varieties.octahedral import OctahedralManifold
 from solver_lib.mesh.tetmesh import TetMesh
 
 
@@ -115,13 +116,13 @@ def test_stop_reasons(problems, monkeypatch):
     capped = rtr.run_rtr(p, q0, max_iterations=1)
     assert capped.stop_reason == ITERATION_CAP and not capped.converged and capped.iterations == 1
 
-    class Uphill(rtr.OctahedralManifold):
+    class Uphill(OctahedralManifold):
         """Every retraction doubles the field: the energy only rises, every step is rejected."""
 
         def retract(self, state, v):
             return {"q": 2.0 * state["q"]}
 
-    monkeypatch.setitem(rtr.MANIFOLDS, OCTAHEDRAL, Uphill)
+    monkeypatch.setattr(OCTAHEDRAL, "manifold", Uphill)
     stuck = rtr.run_rtr(p, q0, max_iterations=100)
     assert stuck.stop_reason == TRUST_REGION_MINIMUM and not stuck.converged
     assert stuck.iterations < 100 and not any(h.get("accepted") for h in stuck.history[1:])

@@ -11,13 +11,13 @@ only couple through K, constrained rows couple channels through ``basis_j``.
 
 Solvers:
 
-* ``"iterative"`` (default): preconditioned CG on the whole system (free and constrained
-  unknowns together), warm-started from the previous field. ``A`` has orthonormal columns, so the
-  preconditioners are scalar ones lifted through it, ``A^T B A`` with B acting on every channel of
-  an (n, d) block: Jacobi (``B = diag(K)^-1``, exact on the diagonal of ``A^T K A``; the default)
-  or the multigrid V-cycle of ``M + tau L`` (``linear_solvers``), whose hierarchy is built once per
-  problem and reused for every tau. The tolerance is relative to the warm start's
-  residual, i.e. to the size of the update.
+* ``"iterative"`` (default): Jacobi-preconditioned CG on the whole system (free and constrained
+  unknowns together), warm-started from the previous field. ``A`` has orthonormal columns, so
+  ``diag(A^T K A)`` is K's diagonal on every free channel and on each constrained coordinate.
+  The tolerance is relative to the warm start's residual, i.e. to the size of the update. (A
+  multigrid V-cycle of ``M + tau L`` lifted through the constraints was measured too and lost to
+  Jacobi at every tau and mesh: each iteration costs ~2.5 Jacobi ones, and the lift mismatches
+  the constrained rows.)
 * ``"direct"``: the exact reference: the free block (I) eliminated by a sparse LU of the
   scalar block K_II, CG on the constrained (B) Schur complement to rounding (``_SchurSolver``).
   The LU's fill grows much faster than n on compact meshes and must be redone for every tau.
@@ -66,23 +66,16 @@ class DiffusionStep:
 
     Parameters
     ----------
-    problem : FieldProblem (its ``pencil`` carries the operators and the multigrid hierarchy).
+    problem : FieldProblem (its ``pencil`` carries the operators).
     tau : positive time step.
-    preconditioner : "jacobi" (default) or "amg" (the V-cycle of ``M + tau L`` lifted through the
-        constraints: fewer iterations on compact meshes at large tau, but each costs ~2.5 Jacobi
-        iterations and the lift mismatches the constrained rows, so on meshes with many
-        constrained vertices it needs more iterations than Jacobi; Jacobi was faster at every
-        measured tau and mesh).
     """
 
-    def __init__(self, problem, tau, *, preconditioner=options.DEFAULT_PRECONDITIONER):
+    def __init__(self, problem, tau):
         if not (np.isfinite(tau) and tau > 0):
             raise ValueError(f"tau must be a positive number, got {tau}")
-        check_choice(preconditioner, "preconditioner", options.PRECONDITIONERS)
         self.problem = problem
         self.tau = float(tau)
         self.pencil = problem.pencil
-        self.preconditioner = preconditioner
         self.K = self.pencil.matrix(self.tau)
 
     # -- packed vectors [x_free.ravel(), s.ravel()]; (n, d) blocks in problem.vertex_order
@@ -118,7 +111,6 @@ class DiffusionStep:
         """The eliminated operator A^T K A on a packed vector."""
         return self._restrict(self.K @ self._lift(v))
 
-    # -- preconditioners A^T B A
     @cached_property
     def _jacobi(self):
         """diag(A^T K A): K_ii on every free channel, K_jj on each (orthonormal) constrained coordinate."""
@@ -127,15 +119,9 @@ class DiffusionStep:
         return 1.0 / np.concatenate([np.repeat(diag[:p.n_free], p.dim),
                                      np.repeat(diag[p.n_free:], p.reduced_dim)])
 
-    @cached_property
-    def _vcycle(self):
-        return self.pencil.vcycle(self.tau)
-
     def precondition(self, r):
-        """The preconditioner of this step applied to a packed residual."""
-        if self.preconditioner == "jacobi":
-            return self._jacobi * r
-        return self._restrict(self._vcycle(self._lift(r)))
+        """The Jacobi preconditioner of this step applied to a packed residual."""
+        return self._jacobi * r
 
     @cached_property
     def _direct(self):
@@ -147,19 +133,17 @@ class DiffusionStep:
 
         ``x0`` (n, d) is the iterative solver's start (default ``q_prev``, its aligned part);
         ``rtol`` and ``max_iterations`` are CG's (see ``linear_solvers.pcg``). ``info`` has
-        ``cg_iterations``, ``cg_converged`` and ``preconditioner``.
+        ``cg_iterations`` and ``cg_converged``.
         """
         check_choice(method, "linear solver", options.LINEAR_SOLVERS)
         b, c = self._rhs(q_prev)
         if method == "direct":
             x, iterations = self._direct.solve(b)
-            return self._unpermute(self._lift(x) + c), {
-                "cg_iterations": iterations, "cg_converged": True, "preconditioner": None}
+            return self._unpermute(self._lift(x) + c), {"cg_iterations": iterations, "cg_converged": True}
         start = self._pack(q_prev if x0 is None else x0)
         x, iterations, converged = pcg(self.apply, self.precondition, b, start, rtol=rtol,
                                        max_iterations=max_iterations)
-        return self._unpermute(self._lift(x) + c), {"cg_iterations": iterations, "cg_converged": converged,
-                                                    "preconditioner": self.preconditioner}
+        return self._unpermute(self._lift(x) + c), {"cg_iterations": iterations, "cg_converged": converged}
 
 
 class _SchurSolver:
@@ -228,7 +212,7 @@ def _boundary_block_matrix(A_BB, basis):
 
 def run_mbo(problem, q_init, *, variant="mmbo", tau_mult=None, max_iterations=options.DEFAULT_MAX_ITERATIONS,
             tol=1e-5, schedule=None, min_iterations=None, linear_solver=options.DEFAULT_LINEAR_SOLVER,
-            preconditioner=options.DEFAULT_PRECONDITIONER, cg_rtol=DEFAULT_CG_RTOL, projection=None,
+            cg_rtol=DEFAULT_CG_RTOL, projection=None,
             progress=None, callback=None):
     """Run MBO / mMBO / hybrid MBO from ``q_init``.
 
@@ -246,7 +230,6 @@ def run_mbo(problem, q_init, *, variant="mmbo", tau_mult=None, max_iterations=op
         schedule, whose first steps with huge tau repeat nearly the same field, else 1).
     linear_solver : "iterative" (PCG, warm-started) or "direct" (the exact reference: sparse LU of
         the free block, CG on the Schur complement of the constrained vertices).
-    preconditioner : the iterative solver's, "jacobi" or "amg" (``DiffusionStep``).
     cg_rtol : CG stops when its residual is this fraction of the warm start's (the update's).
     projection : the free vertices' projection method (default "ray" for hybrid, else "fast").
     progress : ``progress(stage, iteration, energy, tau)`` once per iteration (stage = variant).
@@ -264,7 +247,6 @@ def run_mbo(problem, q_init, *, variant="mmbo", tau_mult=None, max_iterations=op
     schedule = DEFAULT_SCHEDULE[variant] if schedule is None else check_choice(schedule, "schedule", SCHEDULES)
     projection = ("ray" if variant == "hybrid" else "fast") if projection is None else projection
     check_choice(linear_solver, "linear solver", options.LINEAR_SOLVERS)
-    check_choice(preconditioner, "preconditioner", options.PRECONDITIONERS)
     mult = DEFAULT_TAU_MULT[variant] if tau_mult is None else float(tau_mult)
     if not (np.isfinite(mult) and mult > 0):
         raise ValueError(f"tau_mult must be positive, got {tau_mult}")
@@ -289,7 +271,7 @@ def run_mbo(problem, q_init, *, variant="mmbo", tau_mult=None, max_iterations=op
     for k in range(1, int(max_iterations) + 1):
         tau = tau_schedule(k, tau_0, schedule)
         if step is None or step.tau != tau:
-            step = DiffusionStep(problem, tau, preconditioner=preconditioner)
+            step = DiffusionStep(problem, tau)
         y, info = step.solve(q, method=linear_solver, rtol=cg_rtol)
         q_new = problem.project(y, method=projection)
         energy_new = problem.energy(q_new)
@@ -299,8 +281,7 @@ def run_mbo(problem, q_init, *, variant="mmbo", tau_mult=None, max_iterations=op
         history.append({"iteration": k, "energy": energy, "grad_norm": None, "tau": tau,
                         "seconds": time.perf_counter() - start,
                         "alignment_residual": problem.alignment_residual(q),
-                        "cg_iterations": info["cg_iterations"], "preconditioner": info["preconditioner"],
-                        "relative_change": change})
+                        "cg_iterations": info["cg_iterations"], "relative_change": change})
         if progress is not None:
             progress(variant, k, energy, tau)
         if callback is not None:

@@ -8,7 +8,7 @@ By Funk-Hecke, the frame with axes r_1, r_2, r_3 (columns of R) has coefficients
 * varieties without weights (octahedral): |rho(R) q0| = 1, so the nearest frame maximizes
   ``F(R) = sum_k b_k``;
 * varieties with weights (odeco): q = sum_k lam_k c(r_k) is linear in lam with a Gram matrix
-  G = AXIS_COEFFS^T AXIS_COEFFS that does not depend on R, so the optimal weights are lam = G^-1 b
+  G = C^T C (C = ``variety.axis_coeffs``, :func:`axis_gram`) that does not depend on R, so the optimal weights are lam = G^-1 b
   and the nearest frame maximizes ``F(R) = b^T G^-1 b`` (|q - y|^2 = |y|^2 - F).
 
 Both F are invariant under the cube group acting on the right. Value, gradient and Hessian in
@@ -27,10 +27,9 @@ import numpy as np
 
 from ..core import spherical_harmonics as sh
 from ..varieties.octahedral import BAND4_SCALE
-from ..varieties.odeco import AXIS_COEFFS
 
 __all__ = [
-    "AXIS_WEIGHTS", "ODECO_GRAM", "ODECO_GRAM_INV", "HESSIAN_PAIRS", "frame_coeffs", "monomials",
+    "AXIS_WEIGHTS", "axis_gram", "axis_gram_inverse", "HESSIAN_PAIRS", "frame_coeffs", "monomials",
     "target_operators", "monomial_operators", "evaluate", "evaluate_single", "combine_weighted",
     "objective", "hessian_matrix", "normalize", "frames_from_axis_values",
 ]
@@ -40,11 +39,33 @@ __all__ = [
 _LAMBDA = {0: 4 * np.pi / 5, 2: 16 * np.pi / 35, 4: 32 * np.pi / 315}
 AXIS_WEIGHTS = np.concatenate([np.full(2 * l + 1, _LAMBDA[l]) for l in (0, 2, 4)]) / BAND4_SCALE
 AXIS_WEIGHTS.setflags(write=False)
-#: Gram matrix <c(r_k), c(r_l)> of the three axes of any frame (rotation invariant), (3, 3)
-ODECO_GRAM = AXIS_COEFFS.T @ AXIS_COEFFS
-ODECO_GRAM_INV = np.linalg.inv(ODECO_GRAM)
-_GRAM_INV_R = float(ODECO_GRAM_INV[0, 1])  # G^-1 = p I + r 1 1^T (the three axes are interchangeable)
-_GRAM_INV_P = float(ODECO_GRAM_INV[0, 0] - _GRAM_INV_R)
+
+
+@functools.lru_cache(maxsize=None)
+def axis_gram(variety):
+    """Gram matrix (3, 3) <c(r_k), c(r_l)> of the three axes of any frame of ``variety`` (rotation
+    invariant), from its ``axis_coeffs``."""
+    C = np.asarray(variety.axis_coeffs, dtype=np.float64)
+    G = C.T @ C
+    G.setflags(write=False)
+    return G
+
+
+@functools.lru_cache(maxsize=None)
+def axis_gram_inverse(variety):
+    """Inverse (3, 3) of :func:`axis_gram`: the optimal weights of a frame are ``G^-1 b``."""
+    G_inv = np.linalg.inv(axis_gram(variety))
+    G_inv.setflags(write=False)
+    return G_inv
+
+
+@functools.lru_cache(maxsize=None)
+def _gram_inverse_parts(variety):
+    """(p, r) with G^-1 = p I + r 1 1^T (the three axes are interchangeable)."""
+    G_inv = axis_gram_inverse(variety)
+    r = float(G_inv[0, 1])
+    return float(G_inv[0, 0]) - r, r
+
 _BAND4 = sh.ODECO_SLICES[4]
 #: order of the six Hessian entries: 11, 22, 33, 12, 13, 23
 HESSIAN_PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
@@ -148,7 +169,7 @@ def evaluate(variety, Zm, R, k):
         return out[0], out[1:4], out[4:], None
     out = np.matmul(mono.reshape(15, 3, n, k).transpose(2, 1, 3, 0).reshape(n, 3 * k, 15), Zm)
     out = out.reshape(n, 3, k, 10).transpose(3, 1, 0, 2).reshape(10, 3, M)  # [entry, axis, m]
-    return combine_weighted(out[0], out[1:4], out[4:])
+    return combine_weighted(variety, out[0], out[1:4], out[4:])
 
 
 def evaluate_single(variety, Zm, R):
@@ -160,16 +181,16 @@ def evaluate_single(variety, Zm, R):
         out = np.matmul(msum.T[:, None, :], Zm)[:, 0].T  # (10, n)
         return out[0], out[1:4], out[4:], None
     out = np.stack([np.matmul(mono[:, a].T[:, None, :], Zm)[:, 0].T for a in range(3)], axis=1)  # (10, 3, n)
-    return combine_weighted(out[0], out[1:4], out[4:])
+    return combine_weighted(variety, out[0], out[1:4], out[4:])
 
 
-def combine_weighted(b, g, h_axes):
-    """F = b^T G^-1 b and its derivatives from axis values b (3, M), axis gradients g (3 comp, 3 axes,
+def combine_weighted(variety, b, g, h_axes):
+    """F = b^T G^-1 b (G = :func:`axis_gram` of ``variety``) and its derivatives from axis values b (3, M), axis gradients g (3 comp, 3 axes,
     M) and axis Hessian entries h_axes (6, 3 axes, M); returns (F, grad, hess, b).
 
     The axes are interchangeable, so G^-1 = p I + r 1 1^T and the weights are u = p b + r (sum b).
     """
-    p, r = _GRAM_INV_P, _GRAM_INV_R
+    p, r = _gram_inverse_parts(variety)
     s = b[0] + b[1] + b[2]
     u = p * b + r * s
     F = p * (b * b).sum(axis=0) + r * s * s
@@ -221,6 +242,6 @@ def frames_from_axis_values(variety, R, b, norms, zero):
     R[zero] = np.eye(3)
     if not variety.has_weights:
         return frame_coeffs(R), None
-    lam = (b @ ODECO_GRAM_INV) * norms[:, None]
+    lam = (b @ axis_gram_inverse(variety)) * norms[:, None]
     lam[zero] = 0.0
     return frame_coeffs(R, lam), lam

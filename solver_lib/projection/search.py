@@ -44,7 +44,7 @@ def _exhaustive_chunk(variety, y, scores, seeds, candidates, keep, iterations, p
     else:
         out = np.matmul(C_seed[top].reshape(n, 3 * k, 15), Z).reshape(n, k, 3, 10)
         out = out.transpose(3, 2, 0, 1).reshape(10, 3, n * k)
-        start = combine_weighted(out[0], out[1:4], out[4:])
+        start = combine_weighted(variety, out[0], out[1:4], out[4:])
     R0 = np.ascontiguousarray(np.moveaxis(R_seed[top], 0, -1))
     Zm = monomial_operators(variety, y)
     R, F, b, k, grad = polish(variety, Zm, R0, k, start=start, iterations=iterations, keep=keep,

@@ -7,7 +7,7 @@ import numpy as np
 
 from ..core import spherical_harmonics as sh
 from ..core.rotations import rotations_from_quaternions
-from .objective import AXIS_WEIGHTS, ODECO_GRAM_INV, frame_coeffs
+from .objective import AXIS_WEIGHTS, axis_gram_inverse, frame_coeffs
 
 __all__ = ["NEIGHBOUR_RADIUS", "seed_rotations", "seed_features", "seed_neighbours", "seed_neighbour_lists",
            "diverse_top", "seed_scores"]
@@ -97,12 +97,12 @@ def diverse_top(scores, k, seeds, radius, pool=16):
 
 
 @functools.lru_cache(maxsize=None)
-def _weighted_score_matrix(count):
-    """(15, 3 S) matrix P with F_s = |y @ P[:, a S + s]|^2 summed over a = 0, 1, 2: b^T G^-1 b with
+def _weighted_score_matrix(variety, count):
+    """(D, 3 S) matrix P with F_s = |y @ P[:, a S + s]|^2 summed over a = 0, 1, 2: b^T G^-1 b with
     G^-1 = L L^T, so the weighted seed scores are one GEMM, squares and two adds."""
-    C = seed_features(count)[1]  # (S, 3 axes, 15)
-    L = np.linalg.cholesky(ODECO_GRAM_INV)
-    P = np.ascontiguousarray(np.einsum("ba,sbc->cas", L, C).reshape(15, 3 * count))
+    C = seed_features(count)[1][..., variety.coefficient_slice]  # (S, 3 axes, D)
+    L = np.linalg.cholesky(axis_gram_inverse(variety))
+    P = np.ascontiguousarray(np.einsum("ba,sbc->cas", L, C).reshape(C.shape[-1], 3 * count))
     P.setflags(write=False)
     return P
 
@@ -111,6 +111,6 @@ def seed_scores(variety, y, seeds):
     """Search objective at every seed rotation, unit targets y (n, D) -> (n, S): one BLAS product."""
     if not variety.has_weights:
         return y @ seed_features(seeds)[2].T  # <rho(R_s) q0, y>
-    v = y @ _weighted_score_matrix(seeds)
+    v = y @ _weighted_score_matrix(variety, seeds)
     v *= v
     return v[:, :seeds] + v[:, seeds:2 * seeds] + v[:, 2 * seeds:]

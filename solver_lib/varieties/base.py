@@ -1,5 +1,7 @@
 """The :class:`Variety` interface: what the optimizers, projections and analysis need to know
-about a frame variety, so that none of them branches on its name.
+about a frame variety, so that none of them branches on its name. A new variety is one module
+with a subclass and its :class:`~.manifold.FrameManifold`, registered in ``varieties/__init__``
+(docs/recipes_variety.md).
 
 A variety is a set of frames embedded in a coefficient space R^d (d = 9 for octahedral frames,
 band-4 spherical-harmonic coefficients; d = 15 for odeco frames, bands 0, 2 and 4). A frame is a
@@ -50,6 +52,17 @@ class Variety(abc.ABC):
     aligned_offset: np.ndarray
     #: ``b_z`` (d, reduced_dim): +z-aligned frames are ``q_z + b_z @ s``
     aligned_basis: np.ndarray
+    #: (d, 3): column k holds the coefficients of the axis quartic x_k^4 (odeco scaling, see
+    #: ``odeco``); a frame is ``rho(R) axis_coeffs @ weights``. The fast projection derives its
+    #: weight Gram matrix ``axis_coeffs^T axis_coeffs`` from it
+    axis_coeffs: np.ndarray
+
+    # -- geometry for the Riemannian optimizers ------------------------------------------------
+    @abc.abstractmethod
+    def manifold(self, problem):
+        """The :class:`~.manifold.FrameManifold` of this variety over the vertices of ``problem``
+        (an ``optimize.problem.FieldProblem``): the state, tangent coordinates, derivatives and
+        retraction that ``optimize.rtr`` works with."""
 
     @abc.abstractmethod
     def wigner(self, rotations):

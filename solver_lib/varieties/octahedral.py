@@ -19,11 +19,12 @@ from ..core.validation import as_float_array
 from ..core.rotations import check_rotations, random_rotations, rotations_z_to
 from .quadrics import cached_family, null_space_quadrics
 from .base import Variety
+from .manifold import FrameManifold, generator_action
 
 __all__ = [
     "Q0", "ALPHA", "canonical_frame", "coeffs_from_rotations", "rotations_from_coeffs",
     "exp_map", "expm_generator_action", "tangent_vectors", "Q_Z", "B_Z", "aligned_coeffs",
-    "aligned_angles", "alignment_residuals", "is_aligned", "OCTAHEDRAL",
+    "aligned_angles", "alignment_residuals", "is_aligned", "AXIS_COEFFS", "OctahedralManifold", "OCTAHEDRAL",
 ]
 
 
@@ -50,6 +51,22 @@ ALPHA = float(_canonical()[1])
 #: |band-4 part| and band-0 coefficient of x^4+y^4+z^4, linking unit q to the actual polynomial.
 BAND4_SCALE = float(_canonical()[2])
 BAND0_COEFF = float(_canonical()[3])
+
+
+@functools.lru_cache(maxsize=None)
+def _axis_coeffs():
+    cols = []
+    for k in range(3):
+        c = sh.quartic_coefficients(lambda p, k=k: p[:, k] ** 4)[sh.ODECO_SLICES[4]]
+        c[np.abs(c) < 1e-12] = 0.0
+        cols.append(c / BAND4_SCALE)
+    out = np.stack(cols, axis=1)
+    out.setflags(write=False)
+    return out
+
+
+#: (9, 3): column k holds the band-4 coefficients of x_k^4 / BAND4_SCALE; the columns sum to Q0
+AXIS_COEFFS = _axis_coeffs()
 
 
 def _check_coeffs(q, name="q"):
@@ -99,18 +116,76 @@ def _projector_polynomials():
     return coeffs
 
 
+def _taylor_order(theta_max, spectral_radius=4.0):
+    """Terms K of the Taylor series of expm(A) with |A| <= spectral_radius * theta_max whose
+    remainder (r theta)^(K+1) / (K+1)! is below 1e-17 (at most 12, enough for theta < 1e-3)."""
+    x = spectral_radius * float(theta_max)
+    order, term = 1, x * x / 2.0
+    while term > 1e-17 and order < 12:
+        order += 1
+        term *= x / (order + 1)
+    return order
+
+
 def expm_generator_action(w, q, generators):
     """expm(sum_k w_k G_k) q for generators G with integer spectrum |m| <= 4 (bands <= 4).
 
     w (N, 3), q (N, d), generators (3, d, d) -> (N, d). Closed form; no matrix exponential.
+
+    With theta = |w| and A = Ahat theta, expm(A) q = sum_j c_j(theta) Ahat^j q (j <= 9) with
+    c_2k = sum_m P[m, k] cos(m theta), c_2k+1 = sum_m P[m, k] sin(m theta) / m, evaluated by
+    Horner's rule; small theta (< 1e-3) uses the Taylor series, cut where its remainder is below
+    rounding. The work is component-major: Ahat v = sum_k u_k (G_k v) for all frames at once is
+    one (3d x d) @ (d x N) product, no per-frame matrix. :func:`_expm_generator_action_reference`
+    is the term-by-term formula this is tested against.
     """
+    w = np.asarray(w, dtype=np.float64)
+    q = np.asarray(q, dtype=np.float64)
+    d = q.shape[1]
+    stacked = generators.reshape(3 * d, d)  # rows (k, i)
+    theta = np.sqrt(np.einsum("nk,nk->n", w, w))
+    out = np.empty((d, len(q)))
+
+    def act(v, u):  # (sum_k u_k G_k) v for v (d, M), u (3, M)
+        x = (stacked @ v).reshape(3, d, -1)
+        return x[0] * u[0] + x[1] * u[1] + x[2] * u[2]
+
+    small = theta < 1e-3
+    big = np.flatnonzero(~small)
+    if len(big):
+        th = theta[big]
+        v = q[big].T
+        u = w[big].T / th
+        m = np.arange(5)
+        c_even = (np.cos(np.outer(m, th)).T @ _projector_polynomials()).T  # (5, M): c_0, c_2, ..
+        c_odd = ((np.sin(np.outer(m[1:], th)) / m[1:, None]).T @ _projector_polynomials()[1:]).T
+        acc = c_odd[4] * v
+        for k in range(4, -1, -1):
+            acc = act(acc, u) + c_even[k] * v
+            if k:
+                acc = act(acc, u) + c_odd[k - 1] * v
+        out[:, big] = acc
+    small = np.flatnonzero(small)
+    if len(small):
+        v = q[small].T
+        u = w[small].T
+        acc = v
+        for k in range(_taylor_order(theta[small].max()), 0, -1):
+            acc = v + act(acc, u) / k
+        out[:, small] = acc
+    return out.T.copy()
+
+
+def _expm_generator_action_reference(w, q, generators):
+    """The closed form term by term (powers of Ahat per frame; Taylor to 12 terms for theta < 1e-3):
+    the slow reference of :func:`expm_generator_action`."""
     w = np.asarray(w, dtype=np.float64)
     q = np.asarray(q, dtype=np.float64)
     theta = np.linalg.norm(w, axis=-1)
     A = np.einsum("nk,kij->nij", w, generators)
     out = np.empty_like(q)
     small = theta < 1e-3
-    if np.any(small):  # Taylor series: theta^k 4^k / k! is negligible for k > 12
+    if np.any(small):
         v = q[small]
         Asm = A[small]
         acc = v.copy()
@@ -131,8 +206,7 @@ def expm_generator_action(w, q, generators):
         for m in range(5):
             even = sum(P[m, k] * powers[2 * k] for k in range(5))
             odd = sum(P[m, k] * powers[2 * k + 1] for k in range(5))
-            c = np.cos(m * th)[:, None]
-            acc += c * even
+            acc += np.cos(m * th)[:, None] * even
             if m > 0:
                 acc += (np.sin(m * th) / m)[:, None] * odd
         out[big] = acc
@@ -211,6 +285,36 @@ def is_aligned(q, normals, *, tol=1e-8):
     return alignment_residuals(q, normals) <= tol
 
 
+class OctahedralManifold(FrameManifold):
+    """State ``{"q": (n, 9)}``; coordinates (n, 3) angular velocities w, q -> rho(exp(w)) q
+    (:func:`exp_map`); a constrained vertex turns only about its normal n (E = [n, 0, 0])."""
+
+    width = 3
+
+    def constrained_basis(self, normals):
+        E = np.zeros((len(normals), 3, 3))
+        E[:, :, 0] = normals
+        return E
+
+    def initial_state(self, q):
+        return {"q": np.array(q, dtype=np.float64)}
+
+    def coeffs(self, state):
+        return state["q"]
+
+    def full_tangent_data(self, state):
+        """T[:, :, k] = L_k q."""
+        return generator_action(sh.generators(4), state["q"])
+
+    def full_second_order(self, state, T, G):
+        """S_kl = 0.5 <G, (L_k L_l + L_l L_k) q>; L_k skew gives <G, L_k L_l q> = -<L_k G, L_l q>."""
+        S = -np.swapaxes(generator_action(sh.generators(4), G), 1, 2) @ T
+        return 0.5 * (S + np.swapaxes(S, 1, 2))
+
+    def full_retract(self, state, v):
+        return {"q": exp_map(state["q"], v)}
+
+
 class OctahedralVariety(Variety):
     """Octahedral frames: rho(R) Q0 for rotations R, in band-4 coefficients (d = 9)."""
 
@@ -229,9 +333,13 @@ class OctahedralVariety(Variety):
     canonical = Q0
     aligned_offset = Q_Z
     aligned_basis = B_Z
+    axis_coeffs = AXIS_COEFFS
 
     def wigner(self, rotations):
         return sh.wigner(rotations, 4)
+
+    def manifold(self, problem):
+        return OctahedralManifold(problem)
 
     def frames(self, q):
         rotations = rotations_from_coeffs(q)

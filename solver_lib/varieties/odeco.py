@@ -18,14 +18,15 @@ import numpy as np
 from ..core import spherical_harmonics as sh
 from ..core.quartic_tensor import decompose_odeco
 from ..core.validation import as_float_array
-from ..core.rotations import check_rotations, random_rotations, rotation_about_z, rotations_z_to
+from ..core.rotations import check_rotations, exp_so3, random_rotations, rotation_about_z, rotations_z_to
 from .base import Variety
+from .manifold import FrameManifold, generator_action
 from .quadrics import cached_family, null_space_quadrics
 from .octahedral import BAND4_SCALE, expm_generator_action
 
 __all__ = [
     "AXIS_COEFFS", "coeffs_from_frames", "frames_from_coeffs", "exp_map", "tangent_vectors",
-    "Q_Z", "B_Z", "aligned_coeffs", "is_aligned", "anisotropy", "ODECO",
+    "Q_Z", "B_Z", "aligned_coeffs", "is_aligned", "anisotropy", "OdecoManifold", "ODECO",
 ]
 
 
@@ -139,6 +140,68 @@ def anisotropy(q):
 CANONICAL = coeffs_from_frames(np.eye(3)[None], np.ones((1, 3)))[0]
 
 
+class OdecoManifold(FrameManifold):
+    """State ``{"D": (n, 15, 3), "lam": (n, 3)}`` with q_i = D_i lam_i, D_i = rho(R_i) C the rotated
+    axis quartics (C = :data:`AXIS_COEFFS`); coordinates (n, 6) = (w, delta), retracted as
+    R_i -> exp(w_i) R_i, lam_i -> lam_i + delta_i (the paper's retraction). A constrained vertex keeps
+    R_i e_z = n_i and lam_i[2] = 1: w along n_i, delta_i[2] = 0 (E = [n, 0, 0] (+) diag(1, 1, 0)).
+
+    Second order: S_ww = sym(-(L_k G)^T L_l q) as for octahedral frames, S_{w_k, delta_j} =
+    <G, L_k D_ij>, S_{delta, delta} = 0 (q is linear in lam)."""
+
+    width = 6
+
+    def constrained_basis(self, normals):
+        E = np.zeros((len(normals), 6, 6))
+        E[:, :3, 0] = normals
+        E[:, 3, 3] = E[:, 4, 4] = 1.0
+        return E
+
+    def initial_state(self, q):
+        p = self.problem
+        q = np.asarray(q, dtype=np.float64)
+        R = np.empty((p.n_vertices, 3, 3))
+        lam = np.empty((p.n_vertices, 3))
+        if p.n_free:
+            R[p.free_indices], lam[p.free_indices] = frames_from_coeffs(q[p.free_indices])
+        if p.n_constrained:
+            # frame in the normal's local coordinates; put the axis nearest e_z last, weight 1
+            local = np.einsum("bji,bj->bi", p.normal_wigner, q[p.constrained_indices])
+            Rl, laml = frames_from_coeffs(local)
+            kz = np.argmax(np.abs(Rl[:, 2, :]), axis=1)
+            others = np.sort(np.where(np.arange(3)[None, :] == kz[:, None], 3, np.arange(3)[None, :]), axis=1)[:, :2]
+            u = np.take_along_axis(Rl, others[:, None, :1].repeat(3, axis=1), axis=2)[:, :, 0]
+            angle = np.arctan2(u[:, 1], u[:, 0])
+            R[p.constrained_indices] = p.normal_rotations @ rotation_about_z(angle)
+            lam[p.constrained_indices] = np.column_stack([np.take_along_axis(laml, others, axis=1),
+                                                          np.ones(p.n_constrained)])
+        D = np.einsum("nij,jk->nik", sh.wigner_odeco(R), AXIS_COEFFS)
+        return {"D": D, "lam": lam}
+
+    def coeffs(self, state):
+        return np.einsum("nik,nk->ni", state["D"], state["lam"])
+
+    def full_tangent_data(self, state):
+        rot = generator_action(sh.generators_odeco(), self.coeffs(state))
+        return np.concatenate([rot, state["D"]], axis=2)  # (n, 15, 6)
+
+    def full_second_order(self, state, T, G):
+        S = np.zeros((T.shape[0], 6, 6))
+        LG_t = -np.swapaxes(generator_action(sh.generators_odeco(), G), 1, 2)  # rows -(L_k G)^T
+        Sww = LG_t @ T[:, :, :3]
+        S[:, :3, :3] = 0.5 * (Sww + np.swapaxes(Sww, 1, 2))
+        Swd = LG_t @ state["D"]
+        S[:, :3, 3:] = Swd
+        S[:, 3:, :3] = np.swapaxes(Swd, 1, 2)
+        return S
+
+    def full_retract(self, state, v):
+        # expm(sum_k w_k G_k) = rho(exp(w)) (checked in the tests); one (15, 15) Wigner matrix per
+        # vertex moves its three axis columns at once, cheaper than the closed-form action on each.
+        D_new = np.matmul(sh.wigner_odeco(exp_so3(v[:, :3])), state["D"])
+        return {"D": D_new, "lam": state["lam"] + v[:, 3:]}
+
+
 class OdecoVariety(Variety):
     """Odeco frames: three orthogonal axes with weights, in band-2 and band-4 coefficients
     (d = 15). The aligned set at a normal is affine (eq. 13): the normal's axis has weight 1."""
@@ -158,9 +221,13 @@ class OdecoVariety(Variety):
     canonical = CANONICAL
     aligned_offset = Q_Z
     aligned_basis = B_Z
+    axis_coeffs = AXIS_COEFFS
 
     def wigner(self, rotations):
         return sh.wigner_odeco(rotations)
+
+    def manifold(self, problem):
+        return OdecoManifold(problem)
 
     def frames(self, q):
         return frames_from_coeffs(q)
