@@ -1,8 +1,11 @@
+import math
+
 import numpy as np
 import pytest
 from scipy.linalg import expm
 
 from solver_lib.varieties import octahedral as oc
+from solver_lib.varieties import odeco as od
 from solver_lib.core import spherical_harmonics as sh
 from solver_lib.core.rotations import cube_group, exp_so3, random_rotations
 
@@ -75,6 +78,34 @@ def test_exp_map_matches_generic_matrix_exponential(scale):
     np.testing.assert_allclose(oc.exp_map(q, w), expected, atol=1e-11 * max(1, scale))
     # geodesic = rotating the frame: rho(exp(w)) q
     np.testing.assert_allclose(oc.exp_map(q, w), np.einsum("nij,nj->ni", sh.wigner(exp_so3(w), 4), q), atol=1e-11 * max(1, scale))
+
+
+@pytest.mark.parametrize("band", ["octahedral", "odeco"])
+def test_horner_exp_map_matches_the_term_by_term_reference(band):
+    # the fast kernel (Horner, component-major, Taylor cut at rounding) against the old formula, on
+    # both branches at once, the switch at theta = 1e-3 and a zero step
+    rng = np.random.default_rng(11)
+    L = sh.generators(4) if band == "octahedral" else sh.generators_odeco()
+    q = rng.standard_normal((400, L.shape[1]))
+    w = rng.standard_normal((400, 3)) * np.repeat([0.0, 1e-9, 1e-5, 9.9e-4, 1.01e-3, 0.3, 2.0, 7.0], 50)[:, None]
+    reference = oc._expm_generator_action_reference(w, q, L)
+    np.testing.assert_allclose(oc.expm_generator_action(w, q, L), reference, atol=1e-12 * np.abs(q).max())
+    np.testing.assert_array_equal(oc.expm_generator_action(w[:50], q[:50], L), q[:50])  # w = 0
+    # only small angles: the Taylor series alone, cut to few terms, still exact to rounding
+    np.testing.assert_allclose(oc.expm_generator_action(w[50:100], q[50:100], L), reference[50:100], atol=1e-15)
+
+
+def test_taylor_order_bounds_the_remainder():
+    for theta in (0.0, 1e-12, 1e-8, 1e-5, 1e-3):
+        K = oc._taylor_order(theta)
+        x = 4.0 * theta
+        assert 1 <= K <= 12 and x ** (K + 1) / math.factorial(K + 1) <= 1e-17
+    assert oc._taylor_order(1e-3) > oc._taylor_order(1e-8) > oc._taylor_order(0.0) - 1
+
+
+def test_axis_coefficients_sum_to_the_canonical_frame():
+    np.testing.assert_allclose(oc.AXIS_COEFFS.sum(axis=1), oc.Q0, atol=1e-13)
+    np.testing.assert_allclose(oc.AXIS_COEFFS, od.AXIS_COEFFS[sh.ODECO_SLICES[4]], atol=1e-13)
 
 
 def test_tangent_vectors_are_derivatives():

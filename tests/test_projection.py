@@ -67,6 +67,16 @@ def test_funk_hecke_frame_coefficients_match_the_frame_modules():
         np.testing.assert_allclose(C.T @ C, objective.axis_gram(ODECO), atol=1e-13)
 
 
+def test_weight_gram_comes_from_the_variety_axis_coefficients():
+    # the constants the objective used to hold: G = C^T C of odeco's axis quartics, G^-1 = p I + r 1 1^T
+    G = od.AXIS_COEFFS.T @ od.AXIS_COEFFS
+    np.testing.assert_allclose(objective.axis_gram(ODECO), G, atol=1e-15)
+    np.testing.assert_allclose(objective.axis_gram_inverse(ODECO), np.linalg.inv(G), atol=1e-12)
+    p, r = objective._gram_inverse_parts(ODECO)
+    np.testing.assert_allclose(p * np.eye(3) + r, np.linalg.inv(G), atol=1e-12)
+    assert objective.axis_gram(ODECO) is objective.axis_gram(ODECO)  # cached per variety
+
+
 @pytest.mark.parametrize("variety", ["octahedral", "odeco"])
 def test_objective_value_gradient_hessian(variety):
     rng = np.random.default_rng(1)

@@ -56,6 +56,53 @@ def test_gradient_and_hessian_match_finite_differences(problems, variety):
 
 
 @pytest.mark.parametrize("variety", ["octahedral", "odeco"])
+def test_padded_coordinates_match_the_projected_full_formulas(problems, variety):
+    # the slow exact reference: the variety's full coordinates with the orthogonal projector P onto
+    # the admissible directions, g = P A^T G and H = P (A^T L A + S) P (the formulation before the
+    # padded bases); the padded coordinates v stand for E v, so E g' = g and E H' v = H E v
+    p = problems[variety]
+    man = rtr.make_manifold(p)
+    state = man.initial_state(random_initialization(p, seed=3))
+    model = rtr._Model(p, man, state)
+    T = man.full_tangent_data(state)
+    G = p.L @ man.coeffs(state)
+    S = man.full_second_order(state, T, G)
+    b = p.constrained_indices
+    projector = man.basis @ np.swapaxes(man.basis, 1, 2)
+
+    def P(v):
+        out = v.copy()
+        out[b] = (projector @ v[b][:, :, None])[:, :, 0]
+        return out
+
+    def hessian_full(v):
+        v = P(v)
+        return P(np.einsum("ndk,nd->nk", T, p.L @ np.einsum("ndk,nk->nd", T, v)) + np.einsum("nkl,nl->nk", S, v))
+
+    rng = np.random.default_rng(4)
+    v = man.project(rng.standard_normal((p.n_vertices, man.width)))
+    lift = man.full_coordinates
+    np.testing.assert_allclose(lift(model.grad), P(np.einsum("ndk,nd->nk", T, G)), atol=1e-12)
+    H_v = hessian_full(lift(v))
+    np.testing.assert_allclose(lift(model.hessian(v)), H_v, atol=1e-10 * np.abs(H_v).max())
+    np.testing.assert_array_equal(model.hessian_admissible(v), model.hessian(v))
+    # padding stays zero, the coordinates are an isometry, and the dimension counts what is free
+    assert np.all(model.hessian(v)[man.mask == 0] == 0) and np.all(model.grad[man.mask == 0] == 0)
+    assert rtr._dot(lift(v), lift(v)) == pytest.approx(rtr._dot(v, v), rel=1e-12)
+    per_vertex = {"octahedral": (3, 1), "odeco": (6, 3)}[variety]
+    assert man.dimension() == per_vertex[0] * p.n_free + per_vertex[1] * p.n_constrained
+
+
+def test_manifold_is_the_variety_hook(problems):
+    from solver_lib.varieties.manifold import FrameManifold
+
+    for variety, p in problems.items():
+        man = rtr.make_manifold(p)
+        assert isinstance(man, FrameManifold) and man is not rtr.make_manifold(p)
+        assert type(man) is type(p.variety.manifold(p)) and man.problem is p
+
+
+@pytest.mark.parametrize("variety", ["octahedral", "odeco"])
 def test_superlinear_convergence_after_mmbo(problems, variety):
     p = problems[variety]
     start = mbo.run_mbo(p, random_initialization(p, seed=0), variant="mmbo", max_iterations=15).coeffs
