@@ -2,8 +2,9 @@
 
 Each case runs in a subprocess of its own (so one run's caches and memory do not touch the next).
 A case is a generated compact ball (``mesh.generation.ball_mesh``, ``--vertices``) or a tet mesh
-(``--mesh``). Prints per case the vertex count, the stage seconds, the total, the energy and the
-RTR / mMBO iteration counts; with ``--profile``, also the functions with the most own time and
+(``--mesh``). Prints per case the vertex count, the stage seconds, the total (wall clock, and the
+process CPU time, which a loaded machine distorts less), the energy and the RTR / mMBO iteration
+counts; with ``--profile``, also the functions with the most own time and
 the most cumulative time (cProfile, which adds some overhead). Ends with the log-log slope of the
 total time against the vertex count over the balls. ``--json`` writes the rows.
 
@@ -42,6 +43,7 @@ def worker(kind, value, variety, method, profile, top):
         name = _common.mesh_name(value)
     mesh_seconds = time.perf_counter() - t
     profiler = cProfile.Profile() if profile else None
+    cpu = time.process_time()
     t = time.perf_counter()
     if profiler is not None:
         profiler.enable()
@@ -49,6 +51,7 @@ def worker(kind, value, variety, method, profile, top):
     if profiler is not None:
         profiler.disable()
     seconds = time.perf_counter() - t
+    cpu = time.process_time() - cpu
     if profiler is not None:
         for key in ("tottime", "cumulative"):
             text = io.StringIO()
@@ -59,7 +62,7 @@ def worker(kind, value, variety, method, profile, top):
             print("\n".join(lines[start:start + top + 1]))
     counts = result.iterations
     print(json.dumps({"name": name, "kind": kind, "vertices": mesh.n_vertices, "tets": mesh.n_tets,
-                      "mesh_seconds": mesh_seconds, "seconds": seconds, "energy": result.energy,
+                      "mesh_seconds": mesh_seconds, "seconds": seconds, "cpu_seconds": cpu, "energy": result.energy,
                       "stage_seconds": result.stage_seconds, "iterations": counts,
                       "stop_reasons": result.stop_reasons}))
 
@@ -76,11 +79,11 @@ def run(kind, value, args):
     return json.loads(lines[-1])
 
 
-def slope(rows):
+def slope(rows, key="seconds"):
     if len(rows) < 2:
         return float("nan")
     n = np.log([r["vertices"] for r in rows])
-    return float(np.polyfit(n, np.log([r["seconds"] for r in rows]), 1)[0])
+    return float(np.polyfit(n, np.log([r[key] for r in rows]), 1)[0])
 
 
 def main(argv=None):
@@ -105,11 +108,12 @@ def main(argv=None):
         rows.append(row)
         stages = "  ".join(f"{k} {v:.2f}" for k, v in row["stage_seconds"].items())
         iters = ", ".join(f"{k} {v}" for k, v in row["iterations"].items())
-        print(f"{row['name']:>14}: {row['vertices']:7d} vertices  {row['seconds']:8.2f} s  "
+        print(f"{row['name']:>14}: {row['vertices']:7d} vertices  {row['seconds']:8.2f} s "
+              f"(cpu {row['cpu_seconds']:8.2f} s)  "
               f"energy {row['energy']:.6f}  [{stages}]  ({iters})", flush=True)
     balls = [r for r in rows if r["kind"] == "ball"]
     if len(balls) > 1:
-        print(f"log-log slope of the total time over the balls: {slope(balls):.2f}")
+        print(f"log-log slope over the balls: wall {slope(balls):.2f}, cpu {slope(balls, 'cpu_seconds'):.2f}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=1)

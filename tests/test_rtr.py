@@ -118,6 +118,32 @@ def test_superlinear_convergence_after_mmbo(problems, variety):
     np.testing.assert_allclose(p.coeffs_from_frames(R, scales), result.coeffs, atol=1e-7)
 
 
+def test_replayed_hessian_products_change_nothing(problems, monkeypatch):
+    # after a rejected step tCG reads the same model's products back: the same iterates bit for bit,
+    # with fewer products computed
+    p = problems["octahedral"]
+    q0 = random_initialization(p, seed=2)
+    count = [0]
+    product = rtr._Model.hessian_admissible
+
+    def counted(self, v):
+        count[0] += 1
+        return product(self, v)
+
+    monkeypatch.setattr(rtr._Model, "hessian_admissible", counted)
+    runs = {}
+    for budget in (0, rtr._REPLAY_BUDGET):
+        monkeypatch.setattr(rtr, "_REPLAY_BUDGET", budget)
+        count[0] = 0
+        runs[budget] = (rtr.run_rtr(p, q0, max_iterations=40), count[0])
+    (plain, plain_count), (replayed, replayed_count) = runs[0], runs[rtr._REPLAY_BUDGET]
+    assert any(not h["accepted"] for h in plain.history[1:])  # the case the replay is for
+    np.testing.assert_array_equal(replayed.coeffs, plain.coeffs)
+    assert [h["energy"] for h in replayed.history] == [h["energy"] for h in plain.history]
+    assert [h["inner_iterations"] for h in replayed.history[1:]] == [h["inner_iterations"] for h in plain.history[1:]]
+    assert replayed_count < plain_count
+
+
 def test_reduces_energy_from_random_init(problems):
     p = problems["octahedral"]
     q0 = random_initialization(p, seed=2)

@@ -29,6 +29,8 @@ __all__ = ["run_rtr", "make_manifold"]
 
 #: tCG stops when its residual is below this fraction of the outer gradient tolerance
 _TARGET_FRACTION = 0.1
+#: Hessian-vector products a model keeps for the next tCG after a rejected step (float64 values)
+_REPLAY_BUDGET = 8_000_000
 
 
 def make_manifold(problem):
@@ -47,6 +49,10 @@ class _Model:
         self.q = manifold.coeffs(state)
         self.G = problem.L @ self.q
         self.energy = 0.5 * float(np.einsum("ij,ij->", self.q, self.G))
+        # H delta_j of the last tCG: after a rejected step tCG restarts on this same model with a
+        # smaller radius, and its iterates repeat the last run's bit for bit up to the new
+        # boundary, so its products are read back instead of recomputed
+        self.replay = []
 
     @cached_property
     def _derivatives(self):
@@ -69,7 +75,7 @@ class _Model:
         return (self._derivatives[0] @ v[:, :, None])[:, :, 0]
 
     def adjoint(self, r):
-        return (self._derivatives[1] @ r[:, :, None])[:, :, 0]
+        return np.einsum("nkd,nd->nk", self._derivatives[1], r)
 
     def hessian(self, v):
         """H v for any coordinates v (n, p) (projected first)."""
@@ -79,7 +85,7 @@ class _Model:
         """H v for admissible coordinates v (zero padding), as tCG's iterates are."""
         T, Tt, S = self._derivatives
         LAv = self.problem.L @ (T @ v[:, :, None])[:, :, 0]
-        return (Tt @ LAv[:, :, None])[:, :, 0] + (S @ v[:, :, None])[:, :, 0]
+        return np.einsum("nkd,nd->nk", Tt, LAv) + np.einsum("nkl,nl->nk", S, v)
 
 
 def _dot(a, b):
@@ -88,7 +94,9 @@ def _dot(a, b):
 
 def _truncated_cg(model, radius, max_inner, theta=1.0, kappa=0.1, target=0.0):
     """Steihaug-Toint tCG for min <g,eta> + 0.5 <eta, H eta>, |eta| <= radius; also stops when
-    |r| <= ``target``.
+    |r| <= ``target``. Products H delta_j already in ``model.replay`` (the same model's previous
+    run, whose iterates these repeat exactly) are reused; new ones are kept there within
+    ``_REPLAY_BUDGET``.
 
     Returns (eta, H eta, inner iterations, stop reason).
     """
@@ -103,7 +111,12 @@ def _truncated_cg(model, radius, max_inner, theta=1.0, kappa=0.1, target=0.0):
     reason = "max_inner"
     j = 0
     for j in range(1, max_inner + 1):
-        Hd = model.hessian_admissible(delta)
+        if j <= len(model.replay):
+            Hd = model.replay[j - 1]
+        else:
+            Hd = model.hessian_admissible(delta)
+            if len(model.replay) == j - 1 and j * Hd.size <= _REPLAY_BUDGET:
+                model.replay.append(Hd)
         d_Hd = _dot(delta, Hd)
         alpha = r_r / d_Hd if d_Hd != 0 else np.inf
         e_Pe_new = e_Pe + 2.0 * alpha * e_Pd + alpha * alpha * d_Pd
