@@ -144,6 +144,28 @@ def test_replayed_hessian_products_change_nothing(problems, monkeypatch):
     assert replayed_count < plain_count
 
 
+@pytest.mark.parametrize("variety", ["octahedral", "odeco"])
+def test_newton_steps_reach_the_plain_tcg_minimum(problems, variety):
+    # the block-Jacobi Newton step of the final phase lands on the minimum plain tCG reaches
+    p = problems[variety]
+    start = mbo.run_mbo(p, random_initialization(p, seed=0), variant="mmbo", max_iterations=15).coeffs
+    plain = rtr.run_rtr(p, start, max_iterations=200, newton=False)
+    fast = rtr.run_rtr(p, start, max_iterations=200)
+    assert plain.converged and fast.converged
+    assert any(h["newton_iterations"] for h in fast.history[1:])
+    assert not any(h["newton_iterations"] for h in plain.history[1:])
+    assert fast.energy == pytest.approx(plain.energy, rel=1e-10)
+    np.testing.assert_allclose(fast.coeffs, plain.coeffs, atol=1e-6)
+    # the preconditioner is symmetric positive definite on the admissible coordinates, zero on padding
+    man = rtr.make_manifold(p)
+    model = rtr._Model(p, man, man.initial_state(fast.coeffs))
+    P = rtr._BlockJacobi(model)
+    rng = np.random.default_rng(1)
+    u, v = (man.project(rng.standard_normal((p.n_vertices, man.width))) for _ in range(2))
+    assert rtr._dot(u, P(v)) == pytest.approx(rtr._dot(v, P(u)), rel=1e-10)
+    assert rtr._dot(v, P(v)) > 0 and np.all(P(v)[man.mask == 0] == 0)
+
+
 def test_reduces_energy_from_random_init(problems):
     p = problems["octahedral"]
     q0 = random_initialization(p, seed=2)
