@@ -95,6 +95,15 @@ def test_horner_exp_map_matches_the_term_by_term_reference(band):
     np.testing.assert_allclose(oc.expm_generator_action(w[50:100], q[50:100], L), reference[50:100], atol=1e-15)
 
 
+def test_coefficients_from_axes_match_the_wigner_formula():
+    R = random_rotations(200, rng=12)
+    np.testing.assert_allclose(oc.coeffs_from_axes(R), oc.coeffs_from_rotations(R), atol=1e-14)
+    # the RTR retraction R -> exp(w) R read off the axes is the exponential map of the coefficients
+    w = np.random.default_rng(13).standard_normal((200, 3))
+    np.testing.assert_allclose(oc.coeffs_from_axes(exp_so3(w) @ R), oc.exp_map(oc.coeffs_from_rotations(R), w),
+                               atol=1e-12)
+
+
 def test_taylor_order_bounds_the_remainder():
     for theta in (0.0, 1e-12, 1e-8, 1e-5, 1e-3):
         K = oc._taylor_order(theta)

@@ -16,14 +16,14 @@ import numpy as np
 from ..core import spherical_harmonics as sh
 from ..core.quartic_tensor import decompose_odeco
 from ..core.validation import as_float_array
-from ..core.rotations import check_rotations, random_rotations, rotations_z_to
+from ..core.rotations import check_rotations, exp_so3, random_rotations, rotations_z_to
 from .quadrics import cached_family, null_space_quadrics
 from .base import Variety
 from .manifold import FrameManifold, generator_action
 
 __all__ = [
     "Q0", "ALPHA", "canonical_frame", "coeffs_from_rotations", "rotations_from_coeffs",
-    "exp_map", "expm_generator_action", "tangent_vectors", "Q_Z", "B_Z", "aligned_coeffs",
+    "coeffs_from_axes", "exp_map", "expm_generator_action", "tangent_vectors", "Q_Z", "B_Z", "aligned_coeffs",
     "aligned_angles", "alignment_residuals", "is_aligned", "AXIS_COEFFS", "OctahedralManifold", "OCTAHEDRAL",
 ]
 
@@ -78,6 +78,19 @@ def coeffs_from_rotations(R):
     """Rotations (N, 3, 3) (columns = axes) -> octahedral coefficients (N, 9)."""
     R = check_rotations(R, "R")
     return sh.wigner(R, 4) @ Q0
+
+
+@functools.lru_cache(maxsize=None)
+def _axis_weight():
+    """c with rho(R) q0 = c sum_k Y4(r_k) over the axes r_k (Funk-Hecke), fitted at R = I."""
+    s = sh.basis(np.eye(3), (4,)).sum(axis=0)
+    return float(Q0 @ s / (s @ s))
+
+
+def coeffs_from_axes(R):
+    """:func:`coeffs_from_rotations` without validation, summing the band-4 harmonics of the three
+    axes (no Wigner matrix; several times faster): R (N, 3, 3) -> (N, 9)."""
+    return sh.basis(np.swapaxes(R, -1, -2), (4,)).sum(axis=-2) * _axis_weight()
 
 
 def rotations_from_coeffs(q):
@@ -286,8 +299,10 @@ def is_aligned(q, normals, *, tol=1e-8):
 
 
 class OctahedralManifold(FrameManifold):
-    """State ``{"q": (n, 9)}``; coordinates (n, 3) angular velocities w, q -> rho(exp(w)) q
-    (:func:`exp_map`); a constrained vertex turns only about its normal n (E = [n, 0, 0])."""
+    """State ``{"q": (n, 9), "R": (n, 3, 3)}`` with q = rho(R) q0; coordinates (n, 3) angular
+    velocities w, retracted as R -> exp(w) R, i.e. q -> rho(exp(w)) q (:func:`exp_map`), with q
+    read off the new axes (:func:`coeffs_from_axes`, cheaper than the exponential's action); a
+    constrained vertex turns only about its normal n (E = [n, 0, 0])."""
 
     width = 3
 
@@ -297,7 +312,8 @@ class OctahedralManifold(FrameManifold):
         return E
 
     def initial_state(self, q):
-        return {"q": np.array(q, dtype=np.float64)}
+        q = np.array(q, dtype=np.float64)
+        return {"q": q, "R": rotations_from_coeffs(q)}
 
     def coeffs(self, state):
         return state["q"]
@@ -312,7 +328,8 @@ class OctahedralManifold(FrameManifold):
         return 0.5 * (S + np.swapaxes(S, 1, 2))
 
     def full_retract(self, state, v):
-        return {"q": exp_map(state["q"], v)}
+        R = exp_so3(v) @ state["R"]
+        return {"q": coeffs_from_axes(R), "R": R}
 
 
 class OctahedralVariety(Variety):
