@@ -8,6 +8,10 @@ counts; with ``--profile``, also the functions with the most own time and
 the most cumulative time (cProfile, which adds some overhead). Ends with the log-log slope of the
 total time against the vertex count over the balls. ``--json`` writes the rows.
 
+On a machine shared with other jobs, run it with ``OPENBLAS_NUM_THREADS=1``: with more runnable
+threads than cores, OpenBLAS's worker threads turn every small BLAS call (CG's dot products, the
+tangent-map products) into a wait for a time slice, which dwarfs the work measured here.
+
 Usage: python scripts/bench_field_profile.py [--vertices 2000 8000 31000] [--mesh prism gear genus3]
        [--variety octahedral] [--method mmbo+rtr] [--profile] [--top 25] [--json rows.json]
 """
