@@ -8,6 +8,7 @@ from solver_lib.optimize.problem import FieldProblem
 from solver_lib.optimize.initialization import random_initialization
 from solver_lib.optimize.result import GRADIENT_TOLERANCE, ITERATION_CAP, TRUST_REGION_MINIMUM
 from solver_lib.varieties import OCTAHEDRAL
+from solver_lib.varieties.octahedral import OctahedralManifold
 from solver_lib.mesh.tetmesh import TetMesh
 
 
@@ -55,6 +56,53 @@ def test_gradient_and_hessian_match_finite_differences(problems, variety):
 
 
 @pytest.mark.parametrize("variety", ["octahedral", "odeco"])
+def test_padded_coordinates_match_the_projected_full_formulas(problems, variety):
+    # the slow exact reference: the variety's full coordinates with the orthogonal projector P onto
+    # the admissible directions, g = P A^T G and H = P (A^T L A + S) P (the formulation before the
+    # padded bases); the padded coordinates v stand for E v, so E g' = g and E H' v = H E v
+    p = problems[variety]
+    man = rtr.make_manifold(p)
+    state = man.initial_state(random_initialization(p, seed=3))
+    model = rtr._Model(p, man, state)
+    T = man.full_tangent_data(state)
+    G = p.L @ man.coeffs(state)
+    S = man.full_second_order(state, T, G)
+    b = p.constrained_indices
+    projector = man.basis @ np.swapaxes(man.basis, 1, 2)
+
+    def P(v):
+        out = v.copy()
+        out[b] = (projector @ v[b][:, :, None])[:, :, 0]
+        return out
+
+    def hessian_full(v):
+        v = P(v)
+        return P(np.einsum("ndk,nd->nk", T, p.L @ np.einsum("ndk,nk->nd", T, v)) + np.einsum("nkl,nl->nk", S, v))
+
+    rng = np.random.default_rng(4)
+    v = man.project(rng.standard_normal((p.n_vertices, man.width)))
+    lift = man.full_coordinates
+    np.testing.assert_allclose(lift(model.grad), P(np.einsum("ndk,nd->nk", T, G)), atol=1e-12)
+    H_v = hessian_full(lift(v))
+    np.testing.assert_allclose(lift(model.hessian(v)), H_v, atol=1e-10 * np.abs(H_v).max())
+    np.testing.assert_array_equal(model.hessian_admissible(v), model.hessian(v))
+    # padding stays zero, the coordinates are an isometry, and the dimension counts what is free
+    assert np.all(model.hessian(v)[man.mask == 0] == 0) and np.all(model.grad[man.mask == 0] == 0)
+    assert rtr._dot(lift(v), lift(v)) == pytest.approx(rtr._dot(v, v), rel=1e-12)
+    per_vertex = {"octahedral": (3, 1), "odeco": (6, 3)}[variety]
+    assert man.dimension() == per_vertex[0] * p.n_free + per_vertex[1] * p.n_constrained
+
+
+def test_manifold_is_the_variety_hook(problems):
+    from solver_lib.varieties.manifold import FrameManifold
+
+    for variety, p in problems.items():
+        man = rtr.make_manifold(p)
+        assert isinstance(man, FrameManifold) and man is not rtr.make_manifold(p)
+        assert type(man) is type(p.variety.manifold(p)) and man.problem is p
+
+
+@pytest.mark.parametrize("variety", ["octahedral", "odeco"])
 def test_superlinear_convergence_after_mmbo(problems, variety):
     p = problems[variety]
     start = mbo.run_mbo(p, random_initialization(p, seed=0), variant="mmbo", max_iterations=15).coeffs
@@ -68,6 +116,54 @@ def test_superlinear_convergence_after_mmbo(problems, variety):
     assert p.alignment_residual(result.coeffs) < 1e-9
     R, scales = p.frames(result.coeffs)
     np.testing.assert_allclose(p.coeffs_from_frames(R, scales), result.coeffs, atol=1e-7)
+
+
+def test_replayed_hessian_products_change_nothing(problems, monkeypatch):
+    # after a rejected step tCG reads the same model's products back: the same iterates bit for bit,
+    # with fewer products computed
+    p = problems["octahedral"]
+    q0 = random_initialization(p, seed=2)
+    count = [0]
+    product = rtr._Model.hessian_admissible
+
+    def counted(self, v):
+        count[0] += 1
+        return product(self, v)
+
+    monkeypatch.setattr(rtr._Model, "hessian_admissible", counted)
+    runs = {}
+    for budget in (0, rtr._REPLAY_BUDGET):
+        monkeypatch.setattr(rtr, "_REPLAY_BUDGET", budget)
+        count[0] = 0
+        runs[budget] = (rtr.run_rtr(p, q0, max_iterations=40), count[0])
+    (plain, plain_count), (replayed, replayed_count) = runs[0], runs[rtr._REPLAY_BUDGET]
+    assert any(not h["accepted"] for h in plain.history[1:])  # the case the replay is for
+    np.testing.assert_array_equal(replayed.coeffs, plain.coeffs)
+    assert [h["energy"] for h in replayed.history] == [h["energy"] for h in plain.history]
+    assert [h["inner_iterations"] for h in replayed.history[1:]] == [h["inner_iterations"] for h in plain.history[1:]]
+    assert replayed_count < plain_count
+
+
+@pytest.mark.parametrize("variety", ["octahedral", "odeco"])
+def test_newton_steps_reach_the_plain_tcg_minimum(problems, variety):
+    # the block-Jacobi Newton step of the final phase lands on the minimum plain tCG reaches
+    p = problems[variety]
+    start = mbo.run_mbo(p, random_initialization(p, seed=0), variant="mmbo", max_iterations=15).coeffs
+    plain = rtr.run_rtr(p, start, max_iterations=200, newton=False)
+    fast = rtr.run_rtr(p, start, max_iterations=200)
+    assert plain.converged and fast.converged
+    assert any(h["newton_iterations"] for h in fast.history[1:])
+    assert not any(h["newton_iterations"] for h in plain.history[1:])
+    assert fast.energy == pytest.approx(plain.energy, rel=1e-10)
+    np.testing.assert_allclose(fast.coeffs, plain.coeffs, atol=1e-6)
+    # the preconditioner is symmetric positive definite on the admissible coordinates, zero on padding
+    man = rtr.make_manifold(p)
+    model = rtr._Model(p, man, man.initial_state(fast.coeffs))
+    P = rtr._BlockJacobi(model)
+    rng = np.random.default_rng(1)
+    u, v = (man.project(rng.standard_normal((p.n_vertices, man.width))) for _ in range(2))
+    assert rtr._dot(u, P(v)) == pytest.approx(rtr._dot(v, P(u)), rel=1e-10)
+    assert rtr._dot(v, P(v)) > 0 and np.all(P(v)[man.mask == 0] == 0)
 
 
 def test_reduces_energy_from_random_init(problems):
@@ -115,13 +211,13 @@ def test_stop_reasons(problems, monkeypatch):
     capped = rtr.run_rtr(p, q0, max_iterations=1)
     assert capped.stop_reason == ITERATION_CAP and not capped.converged and capped.iterations == 1
 
-    class Uphill(rtr.OctahedralManifold):
+    class Uphill(OctahedralManifold):
         """Every retraction doubles the field: the energy only rises, every step is rejected."""
 
         def retract(self, state, v):
             return {"q": 2.0 * state["q"]}
 
-    monkeypatch.setitem(rtr.MANIFOLDS, OCTAHEDRAL, Uphill)
+    monkeypatch.setattr(OCTAHEDRAL, "manifold", Uphill)
     stuck = rtr.run_rtr(p, q0, max_iterations=100)
     assert stuck.stop_reason == TRUST_REGION_MINIMUM and not stuck.converged
     assert stuck.iterations < 100 and not any(h.get("accepted") for h in stuck.history[1:])
