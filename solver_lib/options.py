@@ -44,7 +44,6 @@ RAY_METHODS = ("ray", "ray+rtr")
 PROJECTION_METHODS = ("fast", "sdp", "ray")
 #: how each diffusion step of MBO is solved: preconditioned CG, or the sparse-LU reference
 LINEAR_SOLVERS = ("iterative", "direct")
-PRECONDITIONERS = ("jacobi", "amg")
 #: boundary vertices on sharp creases: excluded from alignment, aligned to the crease tangent, or
 #: treated like any other boundary vertex
 CREASE_MODES = ("exclude", "tangent", "none")
@@ -342,4 +341,3 @@ DEFAULT_MAX_TETS = _SOLVE_DEFAULTS.max_tets
 #: the blur-and-polish refinement rounds after RTR run unless switched off
 DEFAULT_REFINE = _SOLVE_DEFAULTS.refine
 DEFAULT_LINEAR_SOLVER = _SOLVE_DEFAULTS.linear_solver
-DEFAULT_PRECONDITIONER = "jacobi"

@@ -6,7 +6,7 @@ two-term constraints have merged unknowns (``x = B y``), the remaining constrain
 (:func:`core.linear_solvers.eliminate_constraints`): ``y = Z z + y0``, with hardly any fill, as
 each eliminated unknown is its partner across the cut plus the cut patch's translation. The map
 then minimizes an unconstrained SPD energy ``z^T Z^T H Z z / 2 - ...``, a vector Laplacian
-solved by CG with a smoothed-aggregation AMG preconditioner. The integer forms fixed by the
+solved by CG with a plain-aggregation AMG preconditioner. The integer forms fixed by the
 rounding are eliminated on top of that (most fix a single unknown), and each re-solve starts
 from the previous map, so no factorization is ever made.
 
