@@ -40,12 +40,15 @@ DET_TOL = 1e-12
 @dataclass
 class HexExtraction:
     """vertices (n, 3), hexes (k, 8) VTK order, skipped: dict reason -> count of skipped cells,
-    non_manifold_faces: quads in > 2 hexes (the map's flipped tets are in the mesher's report)."""
+    non_manifold_faces: quads in > 2 hexes (the map's flipped tets are in the mesher's report),
+    extrapolated_vertices: vertices beyond the domain's boundary, placed by extrapolating the map
+    of the nearest tet (the boundary fitting moves them onto the surface)."""
 
     vertices: np.ndarray
     hexes: np.ndarray
     skipped: dict = field(default_factory=dict)
     non_manifold_faces: int = 0
+    extrapolated_vertices: int = 0
 
 
 def _merge_points(points, tol):
@@ -120,7 +123,8 @@ def _cell_centres(ch):
 
 def _walk(ch, t, p, q):
     """Straight walk from p (in tet t's chart) to q; returns (tet, barycentric of q, status)
-    with status 0 arrived, 1 left the domain, 2 crossed a flipped/degenerate tet, 3 step limit."""
+    with status 0 arrived, 1 left the domain (tet and barycentric coordinates, some negative, of
+    the last tet inside), 2 crossed a flipped/degenerate tet, 3 step limit."""
     w = len(t)
     t = t.copy()
     p = p.copy()
@@ -149,7 +153,9 @@ def _walk(ch, t, p, q):
         exit_p = p[active] + np.clip(sk, 0.0, 1.0)[:, None] * (q[active] - p[active])
         nbr, (np_, nq) = ch.cross(ta, k, [exit_p, q[active]])
         out = nbr < 0
+        # a corner beyond the domain's boundary: extrapolated by the affine map of the last tet
         status[active[out]] = 1
+        lam_out[active[out]] = ch.bary(ta[out], q[active[out]])
         bad = ~out & ~ch.positive[np.where(out, 0, nbr)]
         status[active[bad]] = 2
         go = ~out & ~bad
@@ -160,7 +166,7 @@ def _walk(ch, t, p, q):
     return t, lam_out, status
 
 
-def extract_hexes(mesh, corner_uv, face_R, face_t):
+def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_merge=0.35):
     """Hex cells of an integer-grid map.
 
     Parameters
@@ -169,6 +175,11 @@ def extract_hexes(mesh, corner_uv, face_R, face_t):
     corner_uv : (m, 4, 3) parameter values at each tet's corners
     face_R : (F, 3, 3), face_t : (F, 3) transition ``u_t1 = R u_t0 + t`` per face (t0, t1) =
         ``mesh.face_tets[f]``; identity and zero on glued faces
+    hex_size : float, the map's hex edge length in space (default: the median edge of the cells
+        whose corners all lie in the domain)
+    outside_merge : corners beyond the domain's boundary (where the map's boundary is not on an
+        integer plane) are extrapolated from the last tet of their walk; such corners closer than
+        this times ``hex_size`` to each other or to a corner in the domain are one vertex
 
     Returns
     -------
@@ -188,17 +199,23 @@ def extract_hexes(mesh, corner_uv, face_R, face_t):
     qq = corners_q.reshape(-1, 3)
     tend, lam_end, status = _walk(ch, tt, pp, qq)
     status = status.reshape(n_cells, 8)
-    reasons = {1: "corner outside the domain", 2: "walk through a flipped tet", 3: "walk did not arrive"}
-    cell_status = status.max(axis=1)
-    for code, name in reasons.items():
+    # a cell whose centre is in the domain is kept when some corners are beyond its boundary
+    cell_status = np.where(status == 1, 0, status).max(axis=1)
+    for code, name in {2: "walk through a flipped tet", 3: "walk did not arrive"}.items():
         cnt = int(np.count_nonzero(cell_status == code))
         if cnt:
             skipped[name] = cnt
     good = cell_status == 0
-    corner_world = ch.world(tend, lam_end).reshape(n_cells, 8, 3)[good]
-    vlabels, vfirst = _merge_points(corner_world.reshape(-1, 3), tol)
+    corner_world = ch.world(tend, lam_end).reshape(n_cells, 8, 3)[good].reshape(-1, 3)
+    outside = (status[good] == 1).reshape(-1)
+    if hex_size is None:
+        inner = ~(status[good] == 1).any(axis=1)
+        cw = corner_world.reshape(-1, 8, 3)[inner]
+        hex_size = float(np.median(np.linalg.norm(cw[:, 1] - cw[:, 0], axis=1))) if len(cw) else 0.0
+    vlabels = _merge_corners(corner_world, outside, tol, outside_merge * hex_size)
+    _, vfirst = np.unique(vlabels, return_index=True)
     hexes = vlabels.reshape(-1, 8)
-    vertices = corner_world.reshape(-1, 3)[vfirst]
+    vertices = corner_world[vfirst]
     s = np.sort(hexes, axis=1)
     repeated = np.any(s[:, 1:] == s[:, :-1], axis=1)
     if repeated.any():
@@ -215,4 +232,29 @@ def extract_hexes(mesh, corner_uv, face_R, face_t):
     else:
         non_manifold = 0
     return HexExtraction(vertices=vertices, hexes=hexes.astype(np.int64), skipped=skipped,
-                         non_manifold_faces=non_manifold)
+                         non_manifold_faces=non_manifold,
+                         extrapolated_vertices=int(len(np.unique(vlabels[outside]))))
+
+
+def _merge_corners(points, outside, tol, outside_tol):
+    """Vertex labels (k,) 0..n-1 of corner points (k, 3): corners in the domain (``~outside``)
+    closer than ``tol`` are one vertex; an extrapolated corner joins the nearest such vertex within
+    ``outside_tol``, else the extrapolated corners within ``outside_tol`` of each other are one."""
+    labels = np.zeros(len(points), dtype=np.int64)
+    inside = np.flatnonzero(~outside)
+    lab_in, first_in = _merge_points(points[inside], tol)
+    labels[inside] = lab_in
+    n = len(first_in)
+    out = np.flatnonzero(outside)
+    if out.size == 0:
+        return labels
+    to_inside = np.full(out.size, -1, dtype=np.int64)
+    if n and outside_tol > 0:
+        dist, nearest = cKDTree(points[inside[first_in]]).query(points[out], distance_upper_bound=outside_tol)
+        to_inside = np.where(np.isfinite(dist), nearest, -1)
+    rest = out[to_inside < 0]
+    labels[out[to_inside >= 0]] = to_inside[to_inside >= 0]
+    lab_out, _ = _merge_points(points[rest], max(outside_tol, tol))
+    labels[rest] = n + lab_out
+    _, labels = np.unique(labels, return_inverse=True)
+    return labels.reshape(-1)

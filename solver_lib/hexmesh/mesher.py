@@ -1,13 +1,14 @@
 """Frame field -> hex mesh as a table of stages (:data:`STAGES`), run in order by :func:`hex_mesh`.
 
 frames (per-tet frames, matchings, straightening) -> cut (combing, reduced cut, alignment of
-singular vertices) -> parametrization (seamless map) -> rounding (integer map) -> extraction (hex
-cells) -> untangle (hex vertices out of inverted hexes). Each stage reads and extends one
-:class:`_Run` and returns its typed report (:mod:`.report`).
+singular vertices) -> parametrization (seamless map) -> rounding (integer map) -> untangle_map
+(the map's flipped tets untangled, :mod:`foldover`) -> extraction (hex cells) -> fit_boundary
+(boundary vertices onto the surface) -> untangle (hex vertices out of inverted hexes). Each stage
+reads and extends one :class:`_Run` and returns its typed report (:mod:`.report`).
 """
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -17,7 +18,9 @@ from ..core.rotations import check_rotations
 from ..mesh.tetmesh import TetMesh
 from . import cut as cut_mod
 from .align import align_singular_vertices
+from .boundary_fit import fit_boundary
 from .extract import extract_hexes
+from .foldover import UntangleMapReport, untangle_map
 from .parametrization import build_problem
 from .quality import quality_stats, scaled_jacobians
 from .report import (CutReport, ExtractionReport, FramesReport, HexMeshReport, ParametrizationReport,
@@ -67,10 +70,11 @@ class _Run:
     """What the stages share: the inputs and options, then what each stage adds."""
 
     def __init__(self, mesh, rotations, *, hex_size, batch_fraction, straighten, align, free_singular_ends,
-                 untangle):
+                 untangle, untangle_map=True, fit_boundary=True):
         self.mesh, self.rotations, self.hex_size = mesh, rotations, hex_size
         self.batch_fraction, self.straighten, self.align = batch_fraction, straighten, align
         self.free_singular_ends, self.untangle = free_singular_ends, untangle
+        self.untangle_map, self.fit_boundary = untangle_map, fit_boundary
 
 
 def _frames(run):
@@ -142,6 +146,13 @@ def _rounding(run):
                           form_error=r.form_error, flipped_tets=int(np.count_nonzero(det <= 0)))
 
 
+def _untangle_map(run):
+    # the rounded map's flipped tets, untangled with every constraint held (:mod:`foldover`)
+    result = untangle_map(run.problem, run.rounded, mesh=run.mesh, hex_size=run.hex_size)
+    run.rounded = replace(run.rounded, x=result.x)
+    return UntangleMapReport(**{k: getattr(result, k) for k in UntangleMapReport.__dataclass_fields__})
+
+
 def _extraction(run):
     mesh, problem, x = run.mesh, run.problem, run.rounded.x
     F = len(mesh.faces)
@@ -152,11 +163,18 @@ def _extraction(run):
     snapped = np.abs(tr - np.rint(tr)) <= 1e-6
     face_t[problem.cut_faces] = np.where(snapped, np.rint(tr), tr)
     run.corner_uv = x[problem.groups]
-    run.extraction = extract_hexes(mesh, run.corner_uv, face_R, face_t)
+    run.extraction = extract_hexes(mesh, run.corner_uv, face_R, face_t, hex_size=run.hex_size)
     run.hex_vertices = run.extraction.vertices
     return ExtractionReport(skipped_cells=run.extraction.skipped,
                             non_manifold_faces=run.extraction.non_manifold_faces,
                             non_integer_translations=int(np.count_nonzero(~snapped.all(axis=1))))
+
+
+def _fit_boundary(run):
+    # boundary hex vertices onto the domain's surface, then smoothed (:mod:`boundary_fit`)
+    fitted = fit_boundary(run.hex_vertices, run.extraction.hexes, run.mesh, hex_size=run.hex_size)
+    run.hex_vertices = fitted.vertices
+    return fitted.report
 
 
 def _untangle(run):
@@ -187,7 +205,9 @@ STAGES = {
     "cut": Stage(_cut),
     "parametrization": Stage(_parametrization),
     "rounding": Stage(_rounding),
+    "untangle_map": Stage(_untangle_map, applies=lambda run: run.untangle_map),
     "extraction": Stage(_extraction),
+    "fit_boundary": Stage(_fit_boundary, applies=lambda run: run.fit_boundary),
     "untangle": Stage(_untangle, applies=lambda run: run.untangle),
 }
 #: the stage names, in run order (what ``progress`` is called with)
@@ -195,7 +215,7 @@ STAGE_NAMES = tuple(STAGES)
 
 
 def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=True, align=True,
-             free_singular_ends=True, untangle=True, progress=None):
+             free_singular_ends=True, untangle=True, untangle_map=True, fit_boundary=True, progress=None):
     """Hex mesh guided by a vertex frame field.
 
     Parameters
@@ -215,6 +235,10 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
     untangle : bool, then move interior hex vertices of low-quality hexes towards their
         neighbours' mean where that lowers the count of hexes with SJ <= 0 or raises their lowest
         SJ (:mod:`untangle`, the stage of that name; vertices on boundary quads stay)
+    untangle_map : bool, untangle the rounded map's flipped tets with its constraints held before
+        extraction (:mod:`foldover`, the stage ``untangle_map``)
+    fit_boundary : bool, move the hex mesh's boundary vertices onto the domain's surface and smooth
+        them (:mod:`boundary_fit`, the stage ``fit_boundary``)
     progress : callable(stage: str) or None, called with each name of :data:`STAGE_NAMES` as that
         stage starts (may raise to cancel)
 
@@ -235,7 +259,8 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
     if mesh.bbox_diagonal / hex_size > 400:
         raise ValueError(f"hex_size {hex_size:g} is too small for a domain of diagonal {mesh.bbox_diagonal:g}")
     run = _Run(mesh, rotations, hex_size=hex_size, batch_fraction=batch_fraction, straighten=straighten, align=align,
-               free_singular_ends=free_singular_ends, untangle=untangle)
+               free_singular_ends=free_singular_ends, untangle=untangle, untangle_map=untangle_map,
+               fit_boundary=fit_boundary)
     report = HexMeshReport(hex_size=hex_size)
     for name, stage in STAGES.items():
         if not stage.applies(run):

@@ -1,0 +1,184 @@
+"""Boundary fitting of an extracted hex mesh: its boundary vertices onto the domain's surface.
+
+Where the map's boundary is on integer planes the hex mesh's boundary quads already lie on the
+surface; elsewhere (boundary faces left without a plane, corners extrapolated beyond the surface)
+they lie a little inside or outside. Every vertex of a boundary quad within ``reach`` hex sizes
+of the surface moves to its closest surface point; vertices farther away are the rims of holes
+inside the domain and stay. Then a few rounds of smoothing slide the boundary vertices towards
+the mean of their boundary-edge neighbours, projected back onto the surface, and the interior
+vertices next to them towards their neighbours' mean; a round's move of a vertex is undone where
+it lowers the minimum scaled Jacobian of one of its hexes below ``keep_quality``.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .quality import HEX_EDGES, HEX_FACES, scaled_jacobians
+
+__all__ = ["closest_points_on_triangles", "fit_boundary", "BoundaryFit", "BoundaryFitReport"]
+
+
+@dataclass(frozen=True)
+class BoundaryFitReport:
+    """The mesher's ``fit_boundary`` stage: boundary vertices moved onto the surface, the largest
+    distance of a boundary-quad vertex from the surface before and after (in hex sizes), vertices
+    left off the surface (rims of holes), and smoothing moves undone for quality. (Belongs in
+    :mod:`.report` beside the other stage reports.)"""
+
+    projected_vertices: int
+    max_distance_before: float
+    max_distance_after: float
+    rim_vertices: int
+    undone_moves: int
+
+
+@dataclass
+class BoundaryFit:
+    """vertices (n, 3) fitted; report: :class:`BoundaryFitReport`."""
+
+    vertices: np.ndarray
+    report: BoundaryFitReport
+
+
+def closest_points_on_triangles(points, vertices, triangles, *, candidates=16):
+    """Closest point of a triangle surface to each point, among the ``candidates`` triangles whose
+    centroids are nearest (exact when the surface's triangles are small against their distance).
+
+    points : (p, 3); vertices : (n, 3); triangles : (t, 3) int.
+    Returns (closest (p, 3), distance (p,)).
+    """
+    points = np.asarray(points, dtype=np.float64)
+    T = np.asarray(vertices, dtype=np.float64)[np.asarray(triangles, dtype=np.int64)]
+    if len(points) == 0:
+        return points.copy(), np.zeros(0)
+    k = min(candidates, len(T))
+    _, near = cKDTree(T.mean(axis=1)).query(points, k=k)
+    near = near.reshape(len(points), k)
+    q = _closest_on_triangle(np.broadcast_to(points[:, None], (len(points), k, 3)),
+                             T[near, 0], T[near, 1], T[near, 2])
+    d = np.linalg.norm(q - points[:, None], axis=-1)
+    best = np.argmin(d, axis=1)
+    rows = np.arange(len(points))
+    return q[rows, best], d[rows, best]
+
+
+def _closest_on_triangle(p, a, b, c):
+    """Closest point to p on triangle abc, all (..., 3) (Ericson, Real-Time Collision Detection
+    5.1.5, by Voronoi region; degenerate triangles fall back to their edges)."""
+    ab, ac, ap = b - a, c - a, p - a
+
+    def dot(u, v):
+        return np.einsum("...i,...i->...", u, v)
+
+    d1, d2 = dot(ab, ap), dot(ac, ap)
+    bp, cp = p - b, p - c
+    d3, d4 = dot(ab, bp), dot(ac, bp)
+    d5, d6 = dot(ab, cp), dot(ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    denom = va + vb + vc
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = np.where(denom != 0, vb / denom, 0.0)
+        w = np.where(denom != 0, vc / denom, 0.0)
+        out = a + v[..., None] * ab + w[..., None] * ac  # interior
+        # edges
+        t_ab = np.clip(np.where(d1 - d3 != 0, d1 / (d1 - d3), 0.0), 0, 1)
+        t_ac = np.clip(np.where(d2 - d6 != 0, d2 / (d2 - d6), 0.0), 0, 1)
+        t_bc = np.clip(np.where((d4 - d3) + (d5 - d6) != 0, (d4 - d3) / ((d4 - d3) + (d5 - d6)), 0.0), 0, 1)
+    on_ab, on_ac = (vc <= 0) & (d1 >= 0) & (d3 <= 0), (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+    on_bc = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
+    out = np.where(on_bc[..., None], b + t_bc[..., None] * (c - b), out)
+    out = np.where(on_ac[..., None], a + t_ac[..., None] * ac, out)
+    out = np.where(on_ab[..., None], a + t_ab[..., None] * ab, out)
+    out = np.where(((d6 >= 0) & (d5 <= d6))[..., None], c, out)
+    out = np.where(((d3 >= 0) & (d4 <= d3))[..., None], b, out)
+    out = np.where(((d1 <= 0) & (d2 <= 0))[..., None], a, out)
+    return out
+
+
+def _boundary_quads(hexes):
+    quads = hexes[:, HEX_FACES].reshape(-1, 4)
+    _, inv, cnt = np.unique(np.sort(quads, axis=1), axis=0, return_inverse=True, return_counts=True)
+    return quads[cnt[inv.reshape(-1)] == 1]
+
+
+def _neighbour_mean(V, edges, n):
+    """(n, 3) mean of each vertex's neighbours along ``edges`` (e, 2), and the degree (n,)."""
+    deg = np.bincount(edges.ravel(), minlength=n).astype(np.float64)
+    s = np.zeros((n, 3))
+    for c in range(3):
+        s[:, c] = (np.bincount(edges[:, 0], weights=V[edges[:, 1], c], minlength=n)
+                   + np.bincount(edges[:, 1], weights=V[edges[:, 0], c], minlength=n))
+    return s / np.maximum(deg, 1)[:, None], deg
+
+
+def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=0.75, smooth_rounds=3, step=0.5, keep_quality=0.2):
+    """Move the hex mesh's boundary vertices onto the tet mesh's surface, then smooth.
+
+    Parameters
+    ----------
+    vertices : (n, 3); hexes : (k, 8) int VTK order
+    mesh : tetmesh.TetMesh, the domain
+    hex_size : float, h
+    reach : boundary-quad vertices within ``reach * h`` of the surface are fitted; farther ones
+        (rims of holes inside the domain) stay
+    smooth_rounds, step : rounds of smoothing, each moving ``step`` of the way to the neighbour mean
+    keep_quality : a smoothing move is undone where it takes a hex's min scaled Jacobian below
+        this and below its value before the move
+
+    Returns
+    -------
+    BoundaryFit
+    """
+    V = np.array(vertices, dtype=np.float64)
+    hexes = np.asarray(hexes, dtype=np.int64)
+    n = len(V)
+    surface_v, surface_t = mesh.vertices, mesh.boundary_faces
+    if len(hexes) == 0:
+        return BoundaryFit(V, BoundaryFitReport(0, 0.0, 0.0, 0, 0))
+    bq = _boundary_quads(hexes)
+    on_bq = np.zeros(n, dtype=bool)
+    on_bq[bq.ravel()] = True
+    idx = np.flatnonzero(on_bq)
+    closest, dist = closest_points_on_triangles(V[idx], surface_v, surface_t)
+    fit = dist <= reach * hex_size
+    before = float(dist[fit].max() / hex_size) if fit.any() else 0.0
+    V[idx[fit]] = closest[fit]
+    fitted = np.zeros(n, dtype=bool)
+    fitted[idx[fit]] = True
+    # smoothing: boundary vertices along boundary-quad edges, interior ones along hex edges
+    bedges = np.unique(np.sort(bq[:, [[0, 1], [1, 2], [2, 3], [3, 0]]].reshape(-1, 2), axis=1), axis=0)
+    bedges = bedges[fitted[bedges].all(axis=1)]
+    hedges = np.unique(np.sort(hexes[:, HEX_EDGES].reshape(-1, 2), axis=1), axis=0)
+    near_boundary = np.zeros(n, dtype=bool)
+    near_boundary[hedges[fitted[hedges].any(axis=1)].ravel()] = True
+    inner_move = near_boundary & ~on_bq
+    undone = 0
+    hex_min = scaled_jacobians(V, hexes).min(axis=1)
+    for _ in range(smooth_rounds):
+        mean_b, deg_b = _neighbour_mean(V, bedges, n)
+        mean_h, _ = _neighbour_mean(V, hedges, n)
+        new = V.copy()
+        mb = fitted & (deg_b > 0)
+        new[mb] = V[mb] + step * (mean_b[mb] - V[mb])
+        new[mb], _ = closest_points_on_triangles(new[mb], surface_v, surface_t)
+        new[inner_move] = V[inner_move] + step * (mean_h[inner_move] - V[inner_move])
+        moved = mb | inner_move
+        for _ in range(4):  # undo the moves around hexes that got worse (a few passes: undoing can chain)
+            new_min = scaled_jacobians(new, hexes).min(axis=1)
+            worse = (new_min < keep_quality) & (new_min < hex_min - 1e-12)
+            back = np.zeros(n, dtype=bool)
+            back[hexes[worse].ravel()] = True
+            back &= moved & np.any(new != V, axis=1)
+            if not back.any():
+                break
+            undone += int(back.sum())
+            new[back] = V[back]
+        V = new
+        hex_min = scaled_jacobians(V, hexes).min(axis=1)
+    _, dist_after = closest_points_on_triangles(V[idx[fit]], surface_v, surface_t)
+    after = float(dist_after.max() / hex_size) if fit.any() else 0.0
+    return BoundaryFit(V, BoundaryFitReport(projected_vertices=int(fit.sum()), max_distance_before=before,
+                                            max_distance_after=after, rim_vertices=int((~fit).sum()),
+                                            undone_moves=undone))
