@@ -4,9 +4,9 @@ Where the map's boundary is on integer planes the hex mesh's boundary quads alre
 surface; elsewhere (boundary faces left without a plane, corners extrapolated beyond the surface)
 they lie a little inside or outside. Every vertex of a boundary quad within ``reach`` hex sizes
 of the surface moves to its closest surface point; vertices farther away are the rims of holes
-inside the domain and stay. Then a few rounds of smoothing slide the boundary vertices towards
-the mean of their boundary-edge neighbours, projected back onto the surface, and the interior
-vertices next to them towards their neighbours' mean; a round's move of a vertex is undone where
+inside the domain and stay. Then a few rounds of smoothing slide the boundary vertices that were
+off the surface towards the mean of their boundary-edge neighbours, projected back onto the
+surface, and the interior vertices next to them towards their neighbours' mean; a round's move of a vertex is undone where
 it lowers the minimum scaled Jacobian of one of its hexes below ``keep_quality``.
 """
 
@@ -147,12 +147,16 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=0.75, smooth_rounds=3
     V[idx[fit]] = closest[fit]
     fitted = np.zeros(n, dtype=bool)
     fitted[idx[fit]] = True
+    # only vertices that were off the surface are smoothed (on integer planes the grid already
+    # lies on the surface, with its corners on the features), with the interior ones next to them
+    off = np.zeros(n, dtype=bool)
+    off[idx[fit & (dist > 1e-6 * hex_size)]] = True
     # smoothing: boundary vertices along boundary-quad edges, interior ones along hex edges
     bedges = np.unique(np.sort(bq[:, [[0, 1], [1, 2], [2, 3], [3, 0]]].reshape(-1, 2), axis=1), axis=0)
     bedges = bedges[fitted[bedges].all(axis=1)]
     hedges = np.unique(np.sort(hexes[:, HEX_EDGES].reshape(-1, 2), axis=1), axis=0)
     near_boundary = np.zeros(n, dtype=bool)
-    near_boundary[hedges[fitted[hedges].any(axis=1)].ravel()] = True
+    near_boundary[hedges[off[hedges].any(axis=1)].ravel()] = True
     inner_move = near_boundary & ~on_bq
     undone = 0
     hex_min = scaled_jacobians(V, hexes).min(axis=1)
@@ -160,7 +164,7 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=0.75, smooth_rounds=3
         mean_b, deg_b = _neighbour_mean(V, bedges, n)
         mean_h, _ = _neighbour_mean(V, hedges, n)
         new = V.copy()
-        mb = fitted & (deg_b > 0)
+        mb = off & (deg_b > 0)
         new[mb] = V[mb] + step * (mean_b[mb] - V[mb])
         new[mb], _ = closest_points_on_triangles(new[mb], surface_v, surface_t)
         new[inner_move] = V[inner_move] + step * (mean_h[inner_move] - V[inner_move])

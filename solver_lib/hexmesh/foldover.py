@@ -83,7 +83,8 @@ def map_energy(J, weights, eps, *, theta=THETA, gradient=True):
     J : (m, 3, 3); weights : (m,) (tet volumes); eps : float > 0.
     Returns (energy float, dE/dJ (m, 3, 3) or None).
     """
-    D = np.linalg.det(J)
+    cof = _cofactor(J)
+    D = np.einsum("mi,mi->m", J[:, :, 0], cof[:, :, 0])
     root = np.sqrt(eps * eps + D * D)
     chi = 0.5 * (D + root)
     T = np.einsum("mij,mij->m", J, J)
@@ -95,7 +96,7 @@ def map_energy(J, weights, eps, *, theta=THETA, gradient=True):
     dchi = chi / root  # d chi / d D
     dfdD = ((1 - theta) * (-2.0 / 3.0) * T / (3 * c23 * chi) * dchi
             + theta * (D / chi - (D * D + 1) / (2 * chi * chi) * dchi))
-    G = (weights * (1 - theta) * 2 / (3 * c23))[:, None, None] * J + (weights * dfdD)[:, None, None] * _cofactor(J)
+    G = (weights * (1 - theta) * 2 / (3 * c23))[:, None, None] * J + (weights * dfdD)[:, None, None] * cof
     return E, G
 
 
@@ -137,7 +138,7 @@ def _rings(tets, seed, rings):
     return region
 
 
-def untangle_map(problem, rounded, *, mesh, hex_size, theta=THETA, rings=4, max_iterations=1000, max_rounds=30,
+def untangle_map(problem, rounded, *, mesh, hex_size, theta=THETA, rings=4, max_iterations=400, max_rounds=30,
                  memory=8, degenerate_tol=1e-10):
     """Untangle the rounded map with its seamless and integer constraints held.
 
@@ -172,7 +173,7 @@ def untangle_map(problem, rounded, *, mesh, hex_size, theta=THETA, rings=4, max_
 
     def jac(yv, tets=slice(None)):
         x = (B @ yv).reshape(-1, 3)
-        return hex_size * np.einsum("tki,tkj->tij", x[groups[tets]], grads[tets])
+        return hex_size * np.matmul(np.swapaxes(x[groups[tets]], 1, 2), grads[tets])
 
     D0 = np.linalg.det(jac(y0))
     min_before = float(D0.min()) if len(D0) else 0.0
@@ -203,14 +204,14 @@ def untangle_map(problem, rounded, *, mesh, hex_size, theta=THETA, rings=4, max_
     degenerate = bad & stays
     et = et[~degenerate[et]]
     weights = vol[et] / vol[et].sum()
-    gi_e = gi[et]
+    gi_e, grads_e = gi[et], grads[et]
 
     def energy(z, eps):
         yv = y0.copy()
         yv[free] += z
         E, G = map_energy(jac(yv, et), weights, eps, theta=theta)
         # dE/dx[g(t,k), i] = h sum_j G[t, i, j] grads[t, k, j]
-        gx = np.bincount(gi_e.ravel(), weights=hex_size * np.einsum("tij,tkj->tki", G, grads[et]).ravel(),
+        gx = np.bincount(gi_e.ravel(), weights=hex_size * np.matmul(grads_e, np.swapaxes(G, 1, 2)).ravel(),
                          minlength=B.shape[0])
         return E, Bf.T @ gx
 
