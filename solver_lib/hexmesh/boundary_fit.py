@@ -42,26 +42,34 @@ class BoundaryFit:
     report: BoundaryFitReport
 
 
-def closest_points_on_triangles(points, vertices, triangles, *, candidates=16):
+def closest_points_on_triangles(points, vertices, triangles, *, candidates=16, normals=None, min_cos=0.5):
     """Closest point of a triangle surface to each point, among the ``candidates`` triangles whose
     centroids are nearest (exact when the surface's triangles are small against their distance).
 
     points : (p, 3); vertices : (n, 3); triangles : (t, 3) int.
-    Returns (closest (p, 3), distance (p,)).
+    normals : optional (p, 3) unit vectors: only triangles whose normal is within ``min_cos`` of
+        the point's are taken (the nearest of all where none is)
+    Returns (closest (p, 3), distance (p,), triangle (p,) index of the triangle it lies on).
     """
     points = np.asarray(points, dtype=np.float64)
     T = np.asarray(vertices, dtype=np.float64)[np.asarray(triangles, dtype=np.int64)]
     if len(points) == 0:
-        return points.copy(), np.zeros(0)
+        return points.copy(), np.zeros(0), np.zeros(0, dtype=np.int64)
     k = min(candidates, len(T))
     _, near = cKDTree(T.mean(axis=1)).query(points, k=k)
     near = near.reshape(len(points), k)
     q = _closest_on_triangle(np.broadcast_to(points[:, None], (len(points), k, 3)),
                              T[near, 0], T[near, 1], T[near, 2])
     d = np.linalg.norm(q - points[:, None], axis=-1)
+    if normals is not None:
+        tn = np.cross(T[near, 1] - T[near, 0], T[near, 2] - T[near, 0])
+        tn /= np.maximum(np.linalg.norm(tn, axis=-1), 1e-300)[..., None]
+        aligned = np.einsum("pki,pi->pk", tn, normals) >= min_cos
+        aligned |= ~aligned.any(axis=1, keepdims=True)
+        d = np.where(aligned, d, np.inf)
     best = np.argmin(d, axis=1)
     rows = np.arange(len(points))
-    return q[rows, best], d[rows, best]
+    return q[rows, best], np.linalg.norm(q[rows, best] - points, axis=1), near[rows, best]
 
 
 def _closest_on_triangle(p, a, b, c):
@@ -95,6 +103,48 @@ def _closest_on_triangle(p, a, b, c):
     out = np.where(((d3 >= 0) & (d4 <= d3))[..., None], b, out)
     out = np.where(((d1 <= 0) & (d2 <= 0))[..., None], a, out)
     return out
+
+
+def _fit_points(points, surface_v, surface_t):
+    return closest_points_on_triangles(points, surface_v, surface_t)[0]
+
+
+def _fit_to_planes(V, quads, idx, nearest, surface_v, surface_t, *, feature_ratio=0.25):
+    """New positions (len(idx), 3) of the boundary vertices idx: each boundary quad gives the
+    plane of the surface triangle closest to its centre among those facing its way; a vertex goes to the least-squares point
+    of its quads' planes in the directions they fix, and stays at its ``nearest`` surface point
+    in the others (the directions whose eigenvalue of ``sum n n^T`` exceeds ``feature_ratio`` of
+    the largest: one on a smooth surface, two on a crease, three at a corner, where the planes'
+    intersection puts the vertex on the feature instead of on one side of it), then onto the
+    surface. Returns (positions, smooth (len(idx),) bool: one direction only)."""
+    n = len(V)
+    P = V[quads]
+    centre = P.mean(axis=1)
+    qn = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])  # outward (HEX_FACES order)
+    qn /= np.maximum(np.linalg.norm(qn, axis=1), 1e-300)[:, None]
+    c, _, tri = closest_points_on_triangles(centre, surface_v, surface_t, normals=qn)
+    T = surface_v[surface_t[tri]]
+    normal = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
+    normal /= np.maximum(np.linalg.norm(normal, axis=1), 1e-300)[:, None]
+    nn = normal[:, :, None] * normal[:, None, :]  # (q, 3, 3)
+    rhs = np.einsum("qij,qj->qi", nn, c)
+    N = np.zeros((n, 3, 3))
+    r = np.zeros((n, 3))
+    count = np.zeros(n)
+    for k in range(4):
+        np.add.at(N, quads[:, k], nn)
+        np.add.at(r, quads[:, k], rhs)
+        np.add.at(count, quads[:, k], 1.0)
+    Ni, ri = N[idx], r[idx]
+    ev, vec = np.linalg.eigh(Ni)  # ascending
+    # least squares in the directions the planes fix (eigenvalues above feature_ratio of the
+    # largest), the nearest point in the others
+    use = ev > feature_ratio * np.maximum(ev[:, 2:], 1e-300)
+    resid = np.einsum("pji,pj->pi", vec, ri - np.einsum("pij,pj->pi", Ni, nearest))
+    coef = np.where(use, resid / np.where(use, ev, 1.0), 0.0)
+    x = nearest + np.einsum("pij,pj->pi", vec, coef)
+    # onto the surface: a point on a crease is its own closest point, one off it is pulled back
+    return _fit_points(x, surface_v, surface_t), ~use[:, 1]
 
 
 def _boundary_quads(hexes):
@@ -141,10 +191,12 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=0.75, smooth_rounds=3
     on_bq = np.zeros(n, dtype=bool)
     on_bq[bq.ravel()] = True
     idx = np.flatnonzero(on_bq)
-    closest, dist = closest_points_on_triangles(V[idx], surface_v, surface_t)
+    closest, dist, _ = closest_points_on_triangles(V[idx], surface_v, surface_t)
     fit = dist <= reach * hex_size
     before = float(dist[fit].max() / hex_size) if fit.any() else 0.0
-    V[idx[fit]] = closest[fit]
+    V[idx[fit]], smooth = _fit_to_planes(V, bq, idx[fit], closest[fit], surface_v, surface_t)
+    on_feature = np.zeros(n, dtype=bool)
+    on_feature[idx[fit][~smooth]] = True
     fitted = np.zeros(n, dtype=bool)
     fitted[idx[fit]] = True
     # only vertices that were off the surface are smoothed (on integer planes the grid already
@@ -164,9 +216,9 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=0.75, smooth_rounds=3
         mean_b, deg_b = _neighbour_mean(V, bedges, n)
         mean_h, _ = _neighbour_mean(V, hedges, n)
         new = V.copy()
-        mb = off & (deg_b > 0)
+        mb = off & ~on_feature & (deg_b > 0)  # vertices on creases and corners stay on them
         new[mb] = V[mb] + step * (mean_b[mb] - V[mb])
-        new[mb], _ = closest_points_on_triangles(new[mb], surface_v, surface_t)
+        new[mb] = _fit_points(new[mb], surface_v, surface_t)
         new[inner_move] = V[inner_move] + step * (mean_h[inner_move] - V[inner_move])
         moved = mb | inner_move
         for _ in range(4):  # undo the moves around hexes that got worse (a few passes: undoing can chain)
@@ -181,7 +233,7 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=0.75, smooth_rounds=3
             new[back] = V[back]
         V = new
         hex_min = scaled_jacobians(V, hexes).min(axis=1)
-    _, dist_after = closest_points_on_triangles(V[idx[fit]], surface_v, surface_t)
+    _, dist_after, _ = closest_points_on_triangles(V[idx[fit]], surface_v, surface_t)
     after = float(dist_after.max() / hex_size) if fit.any() else 0.0
     return BoundaryFit(V, BoundaryFitReport(projected_vertices=int(fit.sum()), max_distance_before=before,
                                             max_distance_after=after, rim_vertices=int((~fit).sum()),

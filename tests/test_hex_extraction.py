@@ -1,0 +1,123 @@
+"""Hex extraction that loses nothing (:mod:`solver_lib.hexmesh.extract`) and the boundary fitting
+(:mod:`solver_lib.hexmesh.boundary_fit`), on maps whose hex mesh is known."""
+
+import numpy as np
+import pytest
+
+from solver_lib import pipeline
+from solver_lib.hexmesh import hex_mesh
+from solver_lib.hexmesh.boundary_fit import closest_points_on_triangles, fit_boundary
+from solver_lib.hexmesh.extract import extract_hexes
+from solver_lib.hexmesh.quality import HEX_FACES, scaled_jacobians
+from solver_lib.hexmesh.tet_frames import GROUP
+from solver_lib.hexmesh.untangle import on_surface
+from solver_lib.mesh.generation import ball_mesh
+from solver_lib.mesh.tetmesh import box_mesh
+
+
+def hex_volumes(v, hexes):
+    p = v[hexes]
+    vol = np.zeros(len(hexes))
+    for a, b, c, d in [(0, 1, 2, 6), (0, 2, 3, 6), (0, 3, 7, 6), (0, 7, 4, 6), (0, 4, 5, 6), (0, 5, 1, 6)]:
+        vol += np.einsum("ij,ij->i", np.cross(p[:, b] - p[:, a], p[:, c] - p[:, a]), p[:, d] - p[:, a]) / 6
+    return vol
+
+
+def boundary_quads(hexes):
+    quads = hexes[:, HEX_FACES].reshape(-1, 4)
+    _, inv, cnt = np.unique(np.sort(quads, axis=1), axis=0, return_inverse=True, return_counts=True)
+    return quads[cnt[inv.reshape(-1)] == 1]
+
+
+def identity_transitions(mesh):
+    F = len(mesh.faces)
+    return np.broadcast_to(np.eye(3), (F, 3, 3)).copy(), np.zeros((F, 3))
+
+
+@pytest.mark.parametrize("divisions", [4, 5, 8])
+def test_a_pure_grid_map_gives_exactly_its_cells(divisions):
+    mesh = box_mesh(divisions)  # 4, 8: tet corners on grid points, centres and walks on tet faces
+    R, t = identity_transitions(mesh)
+    ext = extract_hexes(mesh, 4.0 * mesh.vertices[mesh.tets], R, t, hex_size=0.25)
+    assert ext.hexes.shape == (64, 8) and len(ext.vertices) == 125
+    assert ext.skipped == {} and ext.non_manifold_faces == 0 and ext.extrapolated_vertices == 0
+    assert np.allclose(ext.vertices * 4, np.rint(ext.vertices * 4), atol=1e-9)
+    assert scaled_jacobians(ext.vertices, ext.hexes).min() > 1 - 1e-9
+
+
+def test_cells_are_traced_across_a_quarter_turn_transition():
+    mesh = box_mesh(5)
+    tets = mesh.tets
+    right = mesh.vertices[tets].mean(axis=1)[:, 0] > 0.5  # the tets right of the plane x = 0.5 ...
+    Rz = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    shift = np.array([7.0, -3.0, 2.0])
+    uv = 4.0 * mesh.vertices[tets]
+    uv[right] = uv[right] @ Rz.T + shift  # ... have their own chart u' = Rz u + shift
+    R, t = identity_transitions(mesh)
+    ft = mesh.face_tets
+    interior = ft[:, 1] >= 0
+    a = np.where(interior, right[ft[:, 0]], False)
+    b = np.where(interior, right[np.maximum(ft[:, 1], 0)], False)
+    fwd, bwd = interior & ~a & b, interior & a & ~b
+    R[fwd], t[fwd] = Rz, shift
+    R[bwd], t[bwd] = Rz.T, -Rz.T @ shift
+    assert (fwd | bwd).sum() > 20
+    ext = extract_hexes(mesh, uv, R, t, hex_size=0.25)
+    assert ext.hexes.shape == (64, 8) and ext.skipped == {} and ext.non_manifold_faces == 0
+    assert len(ext.vertices) == 125
+    assert np.isclose(hex_volumes(ext.vertices, ext.hexes).sum(), 1.0)
+
+
+def test_cells_crossing_a_boundary_off_the_grid_are_kept_and_fitted_onto_the_surface():
+    mesh = box_mesh(6)
+    R, t = identity_transitions(mesh)
+    # the boundary at u = 0.3 and 4.3: every cell whose centre is inside is kept (4 per axis; a
+    # cell is lost at each side if corners beyond the boundary drop it: 3 per axis)
+    ext = extract_hexes(mesh, 4.0 * mesh.vertices[mesh.tets] + 0.3, R, t, hex_size=0.25)
+    assert ext.hexes.shape == (64, 8) and ext.skipped == {} and ext.non_manifold_faces == 0
+    assert len(ext.vertices) == 125
+    assert ext.extrapolated_vertices == 125 - 64  # the vertices at u = 0 lie beyond x = 0
+    fitted = fit_boundary(ext.vertices, ext.hexes, mesh, hex_size=0.25)
+    v = fitted.vertices
+    assert fitted.report.projected_vertices == 98 and fitted.report.rim_vertices == 0
+    assert np.isclose(hex_volumes(v, ext.hexes).sum(), 1.0, rtol=1e-9)
+    assert on_surface(v[boundary_quads(ext.hexes).ravel()], mesh.vertices, mesh.boundary_faces, tol=1e-9).all()
+    assert scaled_jacobians(v, ext.hexes).min() > 0
+
+
+def test_closest_points_agree_with_a_dense_sampling():
+    mesh = ball_mesh(4)
+    rng = np.random.default_rng(0)
+    p = rng.normal(size=(40, 3)) * 0.7
+    q, d, _ = closest_points_on_triangles(p, mesh.vertices, mesh.boundary_faces, candidates=len(mesh.boundary_faces))
+    T = mesh.vertices[mesh.boundary_faces]
+    w = rng.dirichlet(np.ones(3), size=400)
+    samples = np.einsum("sk,tki->tsi", w, T).reshape(-1, 3)
+    corners = T.reshape(-1, 3)
+    dense = np.linalg.norm(np.concatenate([samples, corners])[None] - p[:, None], axis=-1).min(axis=1)
+    assert np.all(d <= dense + 1e-12) and np.all(d >= dense - 0.05)
+    assert np.allclose(np.linalg.norm(q - p, axis=1), d)
+    assert on_surface(q, mesh.vertices, mesh.boundary_faces, tol=1e-9).all()
+
+
+def test_a_ball_gives_a_hex_mesh_that_fills_it_with_its_boundary_on_the_surface():
+    mesh = ball_mesh(8)
+    field = pipeline.solve(mesh, method="mmbo+rtr")
+    h = mesh.mean_edge_length
+    r = hex_mesh(mesh, field.rotations, hex_size=h)
+    assert len(r.hexes) > 100
+    assert r.report["extraction"].skipped_cells == {}
+    assert r.report["untangle_map"].flipped_after == 0
+    # every cell is there; what is missing is the chords of an inscribed polyhedron of ~170
+    # vertices (3.8 % here, 0.8 % on the 6.9k-vertex ball of the benchmark)
+    assert np.isclose(hex_volumes(r.vertices, r.hexes).sum(), mesh.total_volume, rtol=0.05)
+    bq = boundary_quads(r.hexes)
+    assert on_surface(r.vertices[bq.ravel()], mesh.vertices, mesh.boundary_faces, tol=1e-6 * h).all()
+
+
+def test_the_mesher_on_a_cube_with_a_scrambled_constant_field_is_still_the_exact_grid():
+    mesh = box_mesh(5)
+    rotations = GROUP[np.random.default_rng(2).integers(0, 24, mesh.n_vertices)]
+    r = hex_mesh(mesh, rotations, hex_size=0.25)
+    assert len(r.hexes) == 64 and r.report["fit_boundary"].max_distance_before < 1e-9
+    assert np.allclose(r.vertices * 4, np.rint(r.vertices * 4), atol=1e-8)
