@@ -35,7 +35,10 @@ def test_energy_gradient_matches_finite_differences(eps):
     E, G = map_energy(J, w, eps)
     dJ = rng.normal(size=J.shape)
     s = 1e-5
-    fd = (map_energy(J + s * dJ, w, eps, gradient=False)[0] - map_energy(J - s * dJ, w, eps, gradient=False)[0]) / (2 * s)
+    def energy(J):
+        return map_energy(J, w, eps, gradient=False)[0]
+
+    fd = (energy(J + s * dJ) - energy(J - s * dJ)) / (2 * s)
     assert np.isclose(fd, np.sum(G * dJ), rtol=1e-4)
     # rotations times a scale minimize the shape term: the identity's gradient is a multiple of it
     _, G1 = map_energy(np.eye(3)[None], np.ones(1), 1e-12)

@@ -3,11 +3,14 @@
 Where the map's boundary is on integer planes the hex mesh's boundary quads already lie on the
 surface; elsewhere (boundary faces left without a plane, corners extrapolated beyond the surface)
 they lie a little inside or outside. Every vertex of a boundary quad within ``reach`` hex sizes
-of the surface moves to its closest surface point; vertices farther away are the rims of holes
-inside the domain and stay. Then a few rounds of smoothing slide the boundary vertices that were
-off the surface towards the mean of their boundary-edge neighbours, projected back onto the
-surface, and the interior vertices next to them towards their neighbours' mean; a round's move of a vertex is undone where
-it lowers the minimum scaled Jacobian of one of its hexes below ``keep_quality``.
+of the surface is fitted; vertices farther away are the rims of holes inside the domain and
+stay. Each boundary quad takes the plane of the nearest surface triangle that faces its way; a
+vertex goes to the least-squares point of its quads' planes in the directions they fix (one on
+a smooth surface, two on a crease, three at a corner, so vertices land on the surface's features
+rather than beside them), then onto the surface. A few rounds of smoothing then slide the fitted
+vertices off the features towards the mean of their boundary-edge neighbours (back onto the
+surface), and the interior vertices next to them towards their neighbours' mean; a round's move
+is undone where it takes a hex's minimum scaled Jacobian below ``keep_quality``.
 """
 
 from dataclasses import dataclass
@@ -110,13 +113,13 @@ def _fit_points(points, surface_v, surface_t):
 
 
 def _fit_to_planes(V, quads, idx, nearest, surface_v, surface_t, *, feature_ratio=0.25):
-    """New positions (len(idx), 3) of the boundary vertices idx: each boundary quad gives the
-    plane of the surface triangle closest to its centre among those facing its way; a vertex goes to the least-squares point
-    of its quads' planes in the directions they fix, and stays at its ``nearest`` surface point
-    in the others (the directions whose eigenvalue of ``sum n n^T`` exceeds ``feature_ratio`` of
-    the largest: one on a smooth surface, two on a crease, three at a corner, where the planes'
-    intersection puts the vertex on the feature instead of on one side of it), then onto the
-    surface. Returns (positions, smooth (len(idx),) bool: one direction only)."""
+    """New positions (len(idx), 3) of the boundary vertices idx, and smooth (len(idx),) bool.
+
+    Each quad's plane is that of the surface triangle nearest its centre among those facing its
+    way. The directions fixed by a vertex's planes are the eigenvectors of ``sum n n^T`` whose
+    eigenvalue exceeds ``feature_ratio`` of the largest; along them the vertex goes to the planes'
+    least-squares point, along the others it stays at its ``nearest`` surface point; then onto
+    the surface. ``smooth``: one direction only (not on a crease or corner)."""
     n = len(V)
     P = V[quads]
     centre = P.mean(axis=1)
@@ -163,7 +166,7 @@ def _neighbour_mean(V, edges, n):
     return s / np.maximum(deg, 1)[:, None], deg
 
 
-def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=0.75, smooth_rounds=3, step=0.5, keep_quality=0.2):
+def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3, step=0.5, keep_quality=0.2):
     """Move the hex mesh's boundary vertices onto the tet mesh's surface, then smooth.
 
     Parameters
@@ -194,7 +197,15 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=0.75, smooth_rounds=3
     closest, dist, _ = closest_points_on_triangles(V[idx], surface_v, surface_t)
     fit = dist <= reach * hex_size
     before = float(dist[fit].max() / hex_size) if fit.any() else 0.0
+    hex_min0 = scaled_jacobians(V, hexes).min(axis=1)
     V[idx[fit]], smooth = _fit_to_planes(V, bq, idx[fit], closest[fit], surface_v, surface_t)
+    # where the planes' point inverts a hex that was not, its vertices take their nearest point
+    worse = (scaled_jacobians(V, hexes).min(axis=1) <= 0) & (hex_min0 > 0)
+    back = np.zeros(n, dtype=bool)
+    back[hexes[worse].ravel()] = True
+    back_fit = back[idx[fit]]
+    V[idx[fit][back_fit]] = closest[fit][back_fit]
+    smooth[back_fit] = True
     on_feature = np.zeros(n, dtype=bool)
     on_feature[idx[fit][~smooth]] = True
     fitted = np.zeros(n, dtype=bool)

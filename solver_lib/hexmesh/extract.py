@@ -13,11 +13,22 @@ Tolerance policy
     side. Points (cell centres, corners) closer than ``MERGE_RTOL`` times the bounding-box diagonal
     in space are one point.
 
+Cells at the boundary
+    A cell is kept when its centre lies in the domain. Where the map's boundary is not on an
+    integer plane (boundary faces left without a plane constraint) some of its corners lie beyond
+    the surface: their walk leaves the domain, and they are placed by the affine map of the last
+    tet the walk crossed (extrapolated; ``extrapolated_vertices`` counts them). Such corners are
+    one vertex when closer than ``outside_merge`` hex sizes. The boundary fitting
+    (:mod:`boundary_fit`) then moves them onto the surface, so the boundary keeps no notch.
+
 Degenerate regions
-    A cell is skipped, and counted by reason, when its centre lies in a tet whose map is flipped
-    or degenerate (``det(grad u) <= 0``), when a corner walk crosses such a tet, leaves the domain
-    or does not arrive within ``MAX_STEPS`` tets, or when two of its corners coincide. Nothing is
-    output silently broken; inverted but complete cells are kept and show in the quality.
+    A cell is skipped, and counted by reason, when its centre lies only in tets whose map is
+    flipped or degenerate (``det(grad u) <= 0``), when a corner walk crosses such a tet or does
+    not arrive within ``MAX_STEPS`` tets, or when two of its corners coincide. The mesher's
+    ``untangle_map`` stage (:mod:`foldover`) removes flipped tets first; tets its constraints keep
+    flat have a flat image on the boundary, which walks inside the domain rarely cross (none on
+    the benchmark meshes). Nothing is output silently broken; inverted but complete cells are kept
+    and show in the quality.
 """
 
 from dataclasses import dataclass, field
