@@ -17,6 +17,12 @@ forms fixed by rounding ``L x = k``. The unknowns are the problem's merged unkno
 inverse Hessian is the constrained solve with ``H0 = 2 h^2 B^T A^T A B`` (A the parametrization's
 gradient operator, the Hessian of the shape term at J = I), computed by the method of multipliers
 on one sparse factorization. A last projection puts the constraints back to round-off.
+
+Only the unknowns of the tets within ``rings`` vertex rings of a flipped tet move (the energy
+covers every tet they touch), so a map with a few flips costs little. Tets whose four corners
+the constraints keep flat (e.g. all on one boundary plane: det is 0 on every feasible map, told
+by random feasible directions) are left out of the energy and counted apart: no untangling can
+open them, and their flat image lies in the boundary, where no cell needs them.
 """
 
 from dataclasses import dataclass
