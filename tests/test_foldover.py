@@ -71,7 +71,7 @@ def test_flipped_map_becomes_flip_free_with_constraints_held():
 def test_a_flip_free_map_is_left_alone_and_the_stage_reports_it():
     run = _rounded_run(4, 1 / 4)
     res = untangle_map(run.problem, run.rounded, mesh=run.mesh, hex_size=1 / 4)
-    assert res.iterations == 0 and res.flipped_after == 0
+    assert res.iterations == 0 and res.flipped_after == 0 and res.fixed_by_constraints == 0
     assert np.array_equal(res.x, run.rounded.x)
     mesh = box_mesh(4)
     r = hex_mesh(mesh, GROUP[np.zeros(mesh.n_vertices, dtype=np.int64)], hex_size=1 / 4)

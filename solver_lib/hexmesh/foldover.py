@@ -19,10 +19,10 @@ gradient operator, the Hessian of the shape term at J = I), computed by the meth
 on one sparse factorization. A last projection puts the constraints back to round-off.
 
 Only the unknowns of the tets within ``rings`` vertex rings of a flipped tet move (the energy
-covers every tet they touch), so a map with a few flips costs little. Tets whose four corners
-the constraints keep flat (e.g. all on one boundary plane: det is 0 on every feasible map, told
-by random feasible directions) are left out of the energy and counted apart: no untangling can
-open them, and their flat image lies in the boundary, where no cell needs them.
+covers every tet they touch), so a map with a few flips costs little. Flat or flipped tets whose
+map the constraints determine (e.g. four corners on one boundary plane: det is 0 on every
+feasible map; told by random feasible directions) are left out of the energy and counted apart:
+no untangling can open them (flat ones lie in the boundary, where no cell needs them).
 """
 
 from dataclasses import dataclass
@@ -40,15 +40,15 @@ THETA = 0.5
 @dataclass
 class FoldoverResult:
     """x (N, 3) the untangled map; flipped_before / flipped_after tets with det(grad u) <= 0 that
-    the constraints do not keep flat; degenerate: tets the constraints keep flat (det 0 on every
-    map that meets them); min_det_before (all tets) / min_det_after (all but those) of
+    the constraints do not determine; fixed_by_constraints: flat or flipped tets whose map the
+    constraints determine (the same det on every map that meets them); min_det_before (all tets) / min_det_after (all but those) of
     ``det(h grad u)``; constraint_residual ``max |M x - g|`` over the seamless and the fixed
     integer rows; iterations of L-BFGS; continuation rounds."""
 
     x: np.ndarray
     flipped_before: int
     flipped_after: int
-    degenerate: int
+    fixed_by_constraints: int
     min_det_before: float
     min_det_after: float
     constraint_residual: float
@@ -58,14 +58,14 @@ class FoldoverResult:
 
 @dataclass(frozen=True)
 class UntangleMapReport:
-    """The mesher's ``untangle_map`` stage: tets with det(grad u) <= 0 before and after, tets the
-    constraints keep flat, the lowest ``det(h grad u)`` before and after, the constraint residual
+    """The mesher's ``untangle_map`` stage: tets with det(grad u) <= 0 before and after, flat or
+    flipped tets the constraints determine, the lowest ``det(h grad u)`` before and after, the constraint residual
     after, L-BFGS iterations and continuation rounds. (Belongs in :mod:`.report` beside the other
     stage reports.)"""
 
     flipped_before: int
     flipped_after: int
-    degenerate: int
+    fixed_by_constraints: int
     min_det_before: float
     min_det_after: float
     constraint_residual: float
@@ -160,9 +160,10 @@ def untangle_map(problem, rounded, *, mesh, hex_size, theta=THETA, rings=4, max_
         tets their values touch enter the energy); None: every unknown
     max_iterations : L-BFGS iterations in all; max_rounds : epsilon continuation rounds
     memory : L-BFGS pairs kept
-    degenerate_tol : tets with ``|det(h grad u)|`` below this that stay so along random
-        directions the constraints allow are degenerate by the constraints (e.g. four corners on
-        one boundary plane): no map meeting them can open them, so they are left out and counted
+    degenerate_tol : flipped tets (``det(h grad u)`` below this) whose det changes by less than
+        this along random directions the constraints allow are determined by the constraints
+        (flat: e.g. four corners on one boundary plane; or flipped): no map meeting them can open
+        them, so they are left out of the energy and counted apart
 
     Returns
     -------
@@ -185,7 +186,7 @@ def untangle_map(problem, rounded, *, mesh, hex_size, theta=THETA, rings=4, max_
     min_before = float(D0.min()) if len(D0) else 0.0
     bad = D0 <= degenerate_tol
     if not bad.any():  # nothing to untangle: the map is kept as it is
-        return FoldoverResult(x=rounded.x.copy(), flipped_before=0, flipped_after=0, degenerate=0,
+        return FoldoverResult(x=rounded.x.copy(), flipped_before=0, flipped_after=0, fixed_by_constraints=0,
                               min_det_before=min_before, min_det_after=min_before,
                               constraint_residual=_residual(M, rounded.x, g), iterations=0, rounds=0)
     # the free unknowns: those of the region's tets; the energy: every tet they touch
@@ -200,15 +201,16 @@ def untangle_map(problem, rounded, *, mesh, hex_size, theta=THETA, rings=4, max_
     AB = (problem.A @ Bf).tocsr()
     K = (2.0 * hex_size ** 2 / (3.0 * vol[et].sum())) * (AB.T @ AB).tocsc()
     solve = _ConstrainedSolve(K, Mf)
-    # tets the constraints keep flat: det stays ~0 along random feasible directions
+    # tets the constraints determine (flat ones, e.g. four corners on one boundary plane, or
+    # flipped ones): det does not change along random feasible directions
     probe = [solve(np.random.default_rng(k).standard_normal(len(free))) for k in range(2)]
     stays = np.ones(len(groups), dtype=bool)
     for z in probe:
         yp = y0.copy()
         yp[free] += 0.3 * z / max(np.abs(z).max(), 1e-300)
-        stays &= np.abs(np.linalg.det(jac(yp))) <= degenerate_tol
-    degenerate = bad & stays
-    et = et[~degenerate[et]]
+        stays &= np.abs(np.linalg.det(jac(yp)) - D0) <= degenerate_tol
+    determined = bad & stays
+    et = et[~determined[et]]
     weights = vol[et] / vol[et].sum()
     gi_e, grads_e = gi[et], grads[et]
 
@@ -227,7 +229,7 @@ def untangle_map(problem, rounded, *, mesh, hex_size, theta=THETA, rings=4, max_
         return np.linalg.det(jac(yv, et))
 
     z = np.zeros(len(free))
-    flipped_before = int(np.count_nonzero(bad & ~degenerate))
+    flipped_before = int(np.count_nonzero(bad & ~determined))
     eps = float(np.sqrt(1e-12 + 0.04 * min(float(dets(z).min()), 0.0) ** 2))
     iterations = rounds = 0
     E, grad = energy(z, eps)
@@ -253,9 +255,9 @@ def untangle_map(problem, rounded, *, mesh, hex_size, theta=THETA, rings=4, max_
     x = (B @ y).reshape(-1, 3)
     D = np.linalg.det(jac(y))
     return FoldoverResult(x=x, flipped_before=flipped_before,
-                          flipped_after=int(np.count_nonzero((D <= degenerate_tol) & ~degenerate)),
-                          degenerate=int(degenerate.sum()), min_det_before=min_before,
-                          min_det_after=float(D[~degenerate].min()) if (~degenerate).any() else 0.0,
+                          flipped_after=int(np.count_nonzero((D <= degenerate_tol) & ~determined)),
+                          fixed_by_constraints=int(determined.sum()), min_det_before=min_before,
+                          min_det_after=float(D[~determined].min()) if (~determined).any() else 0.0,
                           constraint_residual=_residual(M, x, g), iterations=iterations, rounds=rounds)
 
 
@@ -264,6 +266,7 @@ def _lbfgs(f, z, E, grad, solve, *, memory, max_iterations, armijo=1e-4):
     Returns (z, E, grad, iterations)."""
     S, Y = [], []
     it = 0
+    first = 1.0  # the line search starts from twice the last accepted step (at most 1)
     for it in range(1, max_iterations + 1):
         d = -_two_loop(grad, S, Y, solve)
         slope = float(grad @ d)
@@ -273,7 +276,7 @@ def _lbfgs(f, z, E, grad, solve, *, memory, max_iterations, armijo=1e-4):
             slope = float(grad @ d)
             if slope >= 0:
                 break
-        step = 1.0
+        step = first
         for _ in range(30):
             z_new = z + step * d
             E_new, grad_new = f(z_new)
@@ -282,6 +285,7 @@ def _lbfgs(f, z, E, grad, solve, *, memory, max_iterations, armijo=1e-4):
             step *= 0.5
         else:
             break
+        first = min(1.0, 2.0 * step)
         s, yy = z_new - z, grad_new - grad
         if float(s @ yy) > 0:
             S.append(s)
