@@ -121,3 +121,18 @@ def test_the_mesher_on_a_cube_with_a_scrambled_constant_field_is_still_the_exact
     r = hex_mesh(mesh, rotations, hex_size=0.25)
     assert len(r.hexes) == 64 and r.report["fit_boundary"].max_distance_before < 1e-9
     assert np.allclose(r.vertices * 4, np.rint(r.vertices * 4), atol=1e-8)
+
+
+def test_the_rim_of_a_hole_inside_the_domain_stays_where_it_is():
+    mesh = box_mesh(4)
+    R, t = identity_transitions(mesh)
+    ext = extract_hexes(mesh, 4.0 * mesh.vertices[mesh.tets] + 0.25, R, t, hex_size=0.25)
+    centre = ext.vertices[ext.hexes].mean(axis=1)
+    hole = np.argmin(np.linalg.norm(centre - 0.5 + 0.0625, axis=1))  # a cell away from the surface
+    hexes = np.delete(ext.hexes, hole, axis=0)
+    fitted = fit_boundary(ext.vertices, hexes, mesh, hex_size=0.25)
+    rim = np.unique(ext.hexes[hole])
+    assert np.array_equal(fitted.vertices[rim], ext.vertices[rim])
+    assert fitted.report.rim_vertices == 8
+    others = np.setdiff1d(np.unique(boundary_quads(hexes)), rim)
+    assert on_surface(fitted.vertices[others], mesh.vertices, mesh.boundary_faces, tol=1e-9).all()

@@ -2,9 +2,9 @@
 
 Where the map's boundary is on integer planes the hex mesh's boundary quads already lie on the
 surface; elsewhere (boundary faces left without a plane, corners extrapolated beyond the surface)
-they lie a little inside or outside. Every vertex of a boundary quad within ``reach`` hex sizes
-of the surface is fitted; vertices farther away are the rims of holes inside the domain and
-stay. Each boundary quad takes the plane of the nearest surface triangle that faces its way; a
+they lie a little inside or outside. Every vertex of a boundary quad that faces out of the
+domain, within ``reach`` hex sizes of the surface, is fitted; the rims of holes (quads that face
+into the domain: a half-h step out of them stays inside) and vertices farther away stay. Each boundary quad takes the plane of the nearest surface triangle that faces its way; a
 vertex goes to the least-squares point of its quads' planes in the directions they fix (one on
 a smooth surface, two on a crease, three at a corner, so vertices land on the surface's features
 rather than beside them), then onto the surface. A few rounds of smoothing then slide the fitted
@@ -150,6 +150,20 @@ def _fit_to_planes(V, quads, idx, nearest, surface_v, surface_t, *, feature_rati
     return _fit_points(x, surface_v, surface_t), ~use[:, 1]
 
 
+def _inside(points, mesh, *, candidates=16, eps=1e-9):
+    """(p,) bool: the point lies in one of the ``candidates`` tets whose centroids are nearest."""
+    if len(points) == 0:
+        return np.zeros(0, dtype=bool)
+    T = mesh.vertices[mesh.tets]
+    k = min(candidates, len(T))
+    _, near = cKDTree(T.mean(axis=1)).query(points, k=k)
+    near = near.reshape(len(points), k)
+    E = np.swapaxes(T[near, 1:] - T[near, :1], -1, -2)  # (p, k, 3, 3)
+    lam = np.linalg.solve(E, (points[:, None] - T[near, 0])[..., None])[..., 0]
+    lam = np.concatenate([1 - lam.sum(axis=-1, keepdims=True), lam], axis=-1)
+    return np.any(lam.min(axis=-1) >= -eps, axis=1)
+
+
 def _boundary_quads(hexes):
     quads = hexes[:, HEX_FACES].reshape(-1, 4)
     _, inv, cnt = np.unique(np.sort(quads, axis=1), axis=0, return_inverse=True, return_counts=True)
@@ -174,8 +188,8 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3
     vertices : (n, 3); hexes : (k, 8) int VTK order
     mesh : tetmesh.TetMesh, the domain
     hex_size : float, h
-    reach : boundary-quad vertices within ``reach * h`` of the surface are fitted; farther ones
-        (rims of holes inside the domain) stay
+    reach : vertices of boundary quads that face out of the domain within ``reach * h`` of the
+        surface are fitted; farther ones, and the rims of holes inside the domain, stay
     smooth_rounds, step : rounds of smoothing, each moving ``step`` of the way to the neighbour mean
     keep_quality : a smoothing move is undone where it takes a hex's min scaled Jacobian below
         this and below its value before the move
@@ -193,9 +207,17 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3
     bq = _boundary_quads(hexes)
     on_bq = np.zeros(n, dtype=bool)
     on_bq[bq.ravel()] = True
+    # the rim of a hole faces into the domain: a step out of its quad stays inside
+    P = V[bq]
+    qn = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
+    qn /= np.maximum(np.linalg.norm(qn, axis=1), 1e-300)[:, None]
+    rim_quad = _inside(P.mean(axis=1) + 0.5 * hex_size * qn, mesh)
+    on_surface_quad = np.zeros(n, dtype=bool)
+    on_surface_quad[bq[~rim_quad].ravel()] = True
+    bq = bq[~rim_quad]
     idx = np.flatnonzero(on_bq)
     closest, dist, _ = closest_points_on_triangles(V[idx], surface_v, surface_t)
-    fit = dist <= reach * hex_size
+    fit = (dist <= reach * hex_size) & on_surface_quad[idx]
     before = float(dist[fit].max() / hex_size) if fit.any() else 0.0
     hex_min0 = scaled_jacobians(V, hexes).min(axis=1)
     V[idx[fit]], smooth = _fit_to_planes(V, bq, idx[fit], closest[fit], surface_v, surface_t)
