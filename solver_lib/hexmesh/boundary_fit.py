@@ -1,0 +1,273 @@
+"""Boundary fitting of an extracted hex mesh: its boundary vertices onto the domain's surface.
+
+Where the map's boundary is on integer planes the hex mesh's boundary quads already lie on the
+surface; elsewhere (boundary faces left without a plane, corners extrapolated beyond the surface)
+they lie a little inside or outside. Every vertex of a boundary quad that faces out of the
+domain, within ``reach`` hex sizes of the surface, is fitted; the rims of holes (quads that face
+into the domain: a half-h step out of them stays inside) and vertices farther away stay. Each boundary quad takes the plane of the nearest surface triangle that faces its way; a
+vertex goes to the least-squares point of its quads' planes in the directions they fix (one on
+a smooth surface, two on a crease, three at a corner, so vertices land on the surface's features
+rather than beside them), then onto the surface. A few rounds of smoothing then slide the fitted
+vertices off the features towards the mean of their boundary-edge neighbours (back onto the
+surface), and the interior vertices next to them towards their neighbours' mean; a round's move
+is undone where it takes a hex's minimum scaled Jacobian below ``keep_quality``.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .quality import HEX_EDGES, HEX_FACES, scaled_jacobians
+
+__all__ = ["closest_points_on_triangles", "fit_boundary", "BoundaryFit", "BoundaryFitReport"]
+
+
+@dataclass(frozen=True)
+class BoundaryFitReport:
+    """The mesher's ``fit_boundary`` stage: boundary vertices moved onto the surface, the largest
+    distance of a boundary-quad vertex from the surface before and after (in hex sizes), vertices
+    left off the surface (rims of holes), and smoothing moves undone for quality. (Belongs in
+    :mod:`.report` beside the other stage reports.)"""
+
+    projected_vertices: int
+    max_distance_before: float
+    max_distance_after: float
+    rim_vertices: int
+    undone_moves: int
+
+
+@dataclass
+class BoundaryFit:
+    """vertices (n, 3) fitted; report: :class:`BoundaryFitReport`."""
+
+    vertices: np.ndarray
+    report: BoundaryFitReport
+
+
+def closest_points_on_triangles(points, vertices, triangles, *, candidates=16, normals=None, min_cos=0.5):
+    """Closest point of a triangle surface to each point, among the ``candidates`` triangles whose
+    centroids are nearest (exact when the surface's triangles are small against their distance).
+
+    points : (p, 3); vertices : (n, 3); triangles : (t, 3) int.
+    normals : optional (p, 3) unit vectors: only triangles whose normal is within ``min_cos`` of
+        the point's are taken (the nearest of all where none is)
+    Returns (closest (p, 3), distance (p,), triangle (p,) index of the triangle it lies on).
+    """
+    points = np.asarray(points, dtype=np.float64)
+    T = np.asarray(vertices, dtype=np.float64)[np.asarray(triangles, dtype=np.int64)]
+    if len(points) == 0:
+        return points.copy(), np.zeros(0), np.zeros(0, dtype=np.int64)
+    k = min(candidates, len(T))
+    _, near = cKDTree(T.mean(axis=1)).query(points, k=k)
+    near = near.reshape(len(points), k)
+    q = _closest_on_triangle(np.broadcast_to(points[:, None], (len(points), k, 3)),
+                             T[near, 0], T[near, 1], T[near, 2])
+    d = np.linalg.norm(q - points[:, None], axis=-1)
+    if normals is not None:
+        tn = np.cross(T[near, 1] - T[near, 0], T[near, 2] - T[near, 0])
+        tn /= np.maximum(np.linalg.norm(tn, axis=-1), 1e-300)[..., None]
+        aligned = np.einsum("pki,pi->pk", tn, normals) >= min_cos
+        aligned |= ~aligned.any(axis=1, keepdims=True)
+        d = np.where(aligned, d, np.inf)
+    best = np.argmin(d, axis=1)
+    rows = np.arange(len(points))
+    return q[rows, best], np.linalg.norm(q[rows, best] - points, axis=1), near[rows, best]
+
+
+def _closest_on_triangle(p, a, b, c):
+    """Closest point to p on triangle abc, all (..., 3) (Ericson, Real-Time Collision Detection
+    5.1.5, by Voronoi region; degenerate triangles fall back to their edges)."""
+    ab, ac, ap = b - a, c - a, p - a
+
+    def dot(u, v):
+        return np.einsum("...i,...i->...", u, v)
+
+    d1, d2 = dot(ab, ap), dot(ac, ap)
+    bp, cp = p - b, p - c
+    d3, d4 = dot(ab, bp), dot(ac, bp)
+    d5, d6 = dot(ab, cp), dot(ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    denom = va + vb + vc
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = np.where(denom != 0, vb / denom, 0.0)
+        w = np.where(denom != 0, vc / denom, 0.0)
+        out = a + v[..., None] * ab + w[..., None] * ac  # interior
+        # edges
+        t_ab = np.clip(np.where(d1 - d3 != 0, d1 / (d1 - d3), 0.0), 0, 1)
+        t_ac = np.clip(np.where(d2 - d6 != 0, d2 / (d2 - d6), 0.0), 0, 1)
+        t_bc = np.clip(np.where((d4 - d3) + (d5 - d6) != 0, (d4 - d3) / ((d4 - d3) + (d5 - d6)), 0.0), 0, 1)
+    on_ab, on_ac = (vc <= 0) & (d1 >= 0) & (d3 <= 0), (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+    on_bc = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
+    out = np.where(on_bc[..., None], b + t_bc[..., None] * (c - b), out)
+    out = np.where(on_ac[..., None], a + t_ac[..., None] * ac, out)
+    out = np.where(on_ab[..., None], a + t_ab[..., None] * ab, out)
+    out = np.where(((d6 >= 0) & (d5 <= d6))[..., None], c, out)
+    out = np.where(((d3 >= 0) & (d4 <= d3))[..., None], b, out)
+    out = np.where(((d1 <= 0) & (d2 <= 0))[..., None], a, out)
+    return out
+
+
+def _fit_points(points, surface_v, surface_t):
+    return closest_points_on_triangles(points, surface_v, surface_t)[0]
+
+
+def _fit_to_planes(V, quads, idx, nearest, surface_v, surface_t, *, feature_ratio=0.25):
+    """New positions (len(idx), 3) of the boundary vertices idx, and smooth (len(idx),) bool.
+
+    Each quad's plane is that of the surface triangle nearest its centre among those facing its
+    way. The directions fixed by a vertex's planes are the eigenvectors of ``sum n n^T`` whose
+    eigenvalue exceeds ``feature_ratio`` of the largest; along them the vertex goes to the planes'
+    least-squares point, along the others it stays at its ``nearest`` surface point; then onto
+    the surface. ``smooth``: one direction only (not on a crease or corner)."""
+    n = len(V)
+    P = V[quads]
+    centre = P.mean(axis=1)
+    qn = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])  # outward (HEX_FACES order)
+    qn /= np.maximum(np.linalg.norm(qn, axis=1), 1e-300)[:, None]
+    c, _, tri = closest_points_on_triangles(centre, surface_v, surface_t, normals=qn)
+    T = surface_v[surface_t[tri]]
+    normal = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
+    normal /= np.maximum(np.linalg.norm(normal, axis=1), 1e-300)[:, None]
+    nn = normal[:, :, None] * normal[:, None, :]  # (q, 3, 3)
+    rhs = np.einsum("qij,qj->qi", nn, c)
+    N = np.zeros((n, 3, 3))
+    r = np.zeros((n, 3))
+    count = np.zeros(n)
+    for k in range(4):
+        np.add.at(N, quads[:, k], nn)
+        np.add.at(r, quads[:, k], rhs)
+        np.add.at(count, quads[:, k], 1.0)
+    Ni, ri = N[idx], r[idx]
+    ev, vec = np.linalg.eigh(Ni)  # ascending
+    # least squares in the directions the planes fix (eigenvalues above feature_ratio of the
+    # largest), the nearest point in the others
+    use = ev > feature_ratio * np.maximum(ev[:, 2:], 1e-300)
+    resid = np.einsum("pji,pj->pi", vec, ri - np.einsum("pij,pj->pi", Ni, nearest))
+    coef = np.where(use, resid / np.where(use, ev, 1.0), 0.0)
+    x = nearest + np.einsum("pij,pj->pi", vec, coef)
+    # onto the surface: a point on a crease is its own closest point, one off it is pulled back
+    return _fit_points(x, surface_v, surface_t), ~use[:, 1]
+
+
+def _inside(points, mesh, *, candidates=16, eps=1e-9):
+    """(p,) bool: the point lies in one of the ``candidates`` tets whose centroids are nearest."""
+    if len(points) == 0:
+        return np.zeros(0, dtype=bool)
+    T = mesh.vertices[mesh.tets]
+    k = min(candidates, len(T))
+    _, near = cKDTree(T.mean(axis=1)).query(points, k=k)
+    near = near.reshape(len(points), k)
+    E = np.swapaxes(T[near, 1:] - T[near, :1], -1, -2)  # (p, k, 3, 3)
+    lam = np.linalg.solve(E, (points[:, None] - T[near, 0])[..., None])[..., 0]
+    lam = np.concatenate([1 - lam.sum(axis=-1, keepdims=True), lam], axis=-1)
+    return np.any(lam.min(axis=-1) >= -eps, axis=1)
+
+
+def _boundary_quads(hexes):
+    quads = hexes[:, HEX_FACES].reshape(-1, 4)
+    _, inv, cnt = np.unique(np.sort(quads, axis=1), axis=0, return_inverse=True, return_counts=True)
+    return quads[cnt[inv.reshape(-1)] == 1]
+
+
+def _neighbour_mean(V, edges, n):
+    """(n, 3) mean of each vertex's neighbours along ``edges`` (e, 2), and the degree (n,)."""
+    deg = np.bincount(edges.ravel(), minlength=n).astype(np.float64)
+    s = np.zeros((n, 3))
+    for c in range(3):
+        s[:, c] = (np.bincount(edges[:, 0], weights=V[edges[:, 1], c], minlength=n)
+                   + np.bincount(edges[:, 1], weights=V[edges[:, 0], c], minlength=n))
+    return s / np.maximum(deg, 1)[:, None], deg
+
+
+def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3, step=0.5, keep_quality=0.2):
+    """Move the hex mesh's boundary vertices onto the tet mesh's surface, then smooth.
+
+    Parameters
+    ----------
+    vertices : (n, 3); hexes : (k, 8) int VTK order
+    mesh : tetmesh.TetMesh, the domain
+    hex_size : float, h
+    reach : vertices of boundary quads that face out of the domain within ``reach * h`` of the
+        surface are fitted; farther ones, and the rims of holes inside the domain, stay
+    smooth_rounds, step : rounds of smoothing, each moving ``step`` of the way to the neighbour mean
+    keep_quality : a smoothing move is undone where it takes a hex's min scaled Jacobian below
+        this and below its value before the move
+
+    Returns
+    -------
+    BoundaryFit
+    """
+    V = np.array(vertices, dtype=np.float64)
+    hexes = np.asarray(hexes, dtype=np.int64)
+    n = len(V)
+    surface_v, surface_t = mesh.vertices, mesh.boundary_faces
+    if len(hexes) == 0:
+        return BoundaryFit(V, BoundaryFitReport(0, 0.0, 0.0, 0, 0))
+    bq = _boundary_quads(hexes)
+    on_bq = np.zeros(n, dtype=bool)
+    on_bq[bq.ravel()] = True
+    # the rim of a hole faces into the domain: a step out of its quad stays inside
+    P = V[bq]
+    qn = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
+    qn /= np.maximum(np.linalg.norm(qn, axis=1), 1e-300)[:, None]
+    rim_quad = _inside(P.mean(axis=1) + 0.5 * hex_size * qn, mesh)
+    on_surface_quad = np.zeros(n, dtype=bool)
+    on_surface_quad[bq[~rim_quad].ravel()] = True
+    bq = bq[~rim_quad]
+    idx = np.flatnonzero(on_bq)
+    closest, dist, _ = closest_points_on_triangles(V[idx], surface_v, surface_t)
+    fit = (dist <= reach * hex_size) & on_surface_quad[idx]
+    before = float(dist[fit].max() / hex_size) if fit.any() else 0.0
+    hex_min0 = scaled_jacobians(V, hexes).min(axis=1)
+    V[idx[fit]], smooth = _fit_to_planes(V, bq, idx[fit], closest[fit], surface_v, surface_t)
+    # where the planes' point inverts a hex that was not, its vertices take their nearest point
+    worse = (scaled_jacobians(V, hexes).min(axis=1) <= 0) & (hex_min0 > 0)
+    back = np.zeros(n, dtype=bool)
+    back[hexes[worse].ravel()] = True
+    back_fit = back[idx[fit]]
+    V[idx[fit][back_fit]] = closest[fit][back_fit]
+    smooth[back_fit] = True
+    on_feature = np.zeros(n, dtype=bool)
+    on_feature[idx[fit][~smooth]] = True
+    fitted = np.zeros(n, dtype=bool)
+    fitted[idx[fit]] = True
+    # only vertices that were off the surface are smoothed (on integer planes the grid already
+    # lies on the surface, with its corners on the features), with the interior ones next to them
+    off = np.zeros(n, dtype=bool)
+    off[idx[fit & (dist > 1e-6 * hex_size)]] = True
+    # smoothing: boundary vertices along boundary-quad edges, interior ones along hex edges
+    bedges = np.unique(np.sort(bq[:, [[0, 1], [1, 2], [2, 3], [3, 0]]].reshape(-1, 2), axis=1), axis=0)
+    bedges = bedges[fitted[bedges].all(axis=1)]
+    hedges = np.unique(np.sort(hexes[:, HEX_EDGES].reshape(-1, 2), axis=1), axis=0)
+    near_boundary = np.zeros(n, dtype=bool)
+    near_boundary[hedges[off[hedges].any(axis=1)].ravel()] = True
+    inner_move = near_boundary & ~on_bq
+    undone = 0
+    hex_min = scaled_jacobians(V, hexes).min(axis=1)
+    for _ in range(smooth_rounds):
+        mean_b, deg_b = _neighbour_mean(V, bedges, n)
+        mean_h, _ = _neighbour_mean(V, hedges, n)
+        new = V.copy()
+        mb = off & ~on_feature & (deg_b > 0)  # vertices on creases and corners stay on them
+        new[mb] = V[mb] + step * (mean_b[mb] - V[mb])
+        new[mb] = _fit_points(new[mb], surface_v, surface_t)
+        new[inner_move] = V[inner_move] + step * (mean_h[inner_move] - V[inner_move])
+        moved = mb | inner_move
+        for _ in range(4):  # undo the moves around hexes that got worse (a few passes: undoing can chain)
+            new_min = scaled_jacobians(new, hexes).min(axis=1)
+            worse = (new_min < keep_quality) & (new_min < hex_min - 1e-12)
+            back = np.zeros(n, dtype=bool)
+            back[hexes[worse].ravel()] = True
+            back &= moved & np.any(new != V, axis=1)
+            if not back.any():
+                break
+            undone += int(back.sum())
+            new[back] = V[back]
+        V = new
+        hex_min = scaled_jacobians(V, hexes).min(axis=1)
+    _, dist_after, _ = closest_points_on_triangles(V[idx[fit]], surface_v, surface_t)
+    after = float(dist_after.max() / hex_size) if fit.any() else 0.0
+    return BoundaryFit(V, BoundaryFitReport(projected_vertices=int(fit.sum()), max_distance_before=before,
+                                            max_distance_after=after, rim_vertices=int((~fit).sum()),
+                                            undone_moves=undone))
