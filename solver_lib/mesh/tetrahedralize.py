@@ -6,6 +6,7 @@
 sheets made of open surfaces). Non-fatal findings are :class:`MeshWarning` warnings.
 """
 
+import time
 import warnings
 
 import numpy as np
@@ -33,6 +34,11 @@ MEMORY_BYTES_PER_TET = 5000
 ENVELOPE_PER_EDGE = 0.1
 MIN_ENVELOPE = 1e-4
 MAX_ENVELOPE = 5e-3
+#: The input surface is simplified (:func:`.simplify.simplify_surface`) to within this fraction of
+#: fTetWild's envelope before fTetWild sees it. fTetWild's own envelope test (stage 2) uses about
+#: 0.55 of the envelope it is given (its log's ``eps``), so the two together stay inside it; the
+#: tests measure the result's boundary against the input.
+SIMPLIFY_SHARE = 0.4
 #: A closed surface's tetrahedralization may differ in volume by this fraction plus the envelope.
 VOLUME_RTOL = 0.02
 #: Sample points times triangles for the winding-number volume of open surfaces.
@@ -155,7 +161,7 @@ def envelope_for(tet_size):
 
 
 def tetrahedralize(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, max_tets=DEFAULT_MAX_TETS,
-                   optimize=True, epsilon=None, weld=True):
+                   optimize=True, epsilon=None, weld=True, simplify=True, stats=None):
     """Tetrahedralize the volume enclosed by a triangle surface with fTetWild (pytetwild).
 
     The surface is centred and scaled to a unit box for fTetWild and the result mapped back, so
@@ -177,6 +183,13 @@ def tetrahedralize(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, ma
         diagonal of the input surface. Default :func:`envelope_for` ``(tet_size)``.
     weld : bool
         Merge coincident vertices first (with a :class:`MeshWarning`).
+    simplify : bool
+        Give fTetWild a simplified surface (:func:`.simplify.simplify_surface`): within
+        :data:`SIMPLIFY_SHARE` of the envelope of the input, no edge longer than the target edge.
+        fTetWild's time follows its input triangles, its tet mesh the target edge length.
+    stats : dict or None
+        Filled, when given, with ``input_triangles``, ``simplified_triangles``,
+        ``simplify_seconds`` and ``tetwild_seconds``.
 
     Returns
     -------
@@ -242,8 +255,23 @@ def tetrahedralize(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, ma
             f"(about {estimate_memory_bytes(estimate) / 2 ** 30:.1f} GiB), above the limit of "
             f"{int(max_tets):,}: choose a larger tet size, or raise the limit (--max-tets)")
 
-    out_vertices, out_tets = _run_tetwild(unit, triangles, tet_size=tet_size, epsilon=epsilon,
-                                          optimize=optimize, estimate=estimate)
+    tetwild_vertices, tetwild_triangles = unit, triangles
+    t0 = time.perf_counter()
+    if simplify:
+        from .simplify import simplify_surface
+
+        proper = (triangles[:, 0] != triangles[:, 1]) & (triangles[:, 1] != triangles[:, 2]) & (triangles[:, 2] != triangles[:, 0])
+        simple = simplify_surface(unit, triangles[proper], tolerance=SIMPLIFY_SHARE * epsilon * diag,
+                                  max_edge=tet_size * diag)
+        tetwild_vertices, tetwild_triangles = simple.vertices, simple.triangles
+    t1 = time.perf_counter()
+    # fTetWild takes both lengths relative to its input's diagonal, which simplifying may shrink a little
+    scale = diag / float(np.linalg.norm(tetwild_vertices.max(0) - tetwild_vertices.min(0))) if simplify else 1.0
+    out_vertices, out_tets = _run_tetwild(tetwild_vertices, tetwild_triangles, tet_size=tet_size * scale,
+                                          epsilon=epsilon * scale, optimize=optimize, estimate=estimate)
+    if stats is not None:
+        stats.update(input_triangles=int(len(triangles)), simplified_triangles=int(len(tetwild_triangles)),
+                     simplify_seconds=t1 - t0, tetwild_seconds=time.perf_counter() - t1)
     if len(out_tets) == 0:
         raise ValueError("tetrahedralization produced no tets: the surface encloses no volume (open or flat?)")
     # fTetWild works in exact rationals and may round a sliver to zero volume; such tets carry no
