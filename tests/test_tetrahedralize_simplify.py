@@ -1,0 +1,140 @@
+"""The surface simplified before fTetWild stays inside fTetWild's envelope, and so does the tet mesh."""
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from solver_lib.mesh.simplify import simplify_surface
+from solver_lib.mesh.surface_distance import (barycentric_grid, distance_to_surface, hausdorff_distance,
+                                              point_triangle_distance)
+from solver_lib.mesh.tetrahedralize import envelope_for, surface_topology, tetrahedralize
+
+# dense samples (resolution 6: 28 a triangle, 32 nearest triangles) for the checks, far denser than
+# the simplifier's own (10 a triangle of the input, 6 nearest triangles)
+DENSE = 6
+
+
+def _subdivide(vertices, triangles):
+    edges = np.sort(triangles[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2), axis=1)
+    unique, inverse = np.unique(edges, axis=0, return_inverse=True)
+    mid = len(vertices) + inverse.reshape(-1, 3)
+    vertices = np.vstack([vertices, vertices[unique].mean(1)])
+    a, b, c = triangles.T
+    ab, bc, ca = mid.T
+    return vertices, np.concatenate([np.stack(t, 1) for t in ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))])
+
+
+def bumpy_sphere(levels):
+    """Octahedron subdivided ``levels`` times (8 * 4**levels triangles), pushed onto a bumpy sphere."""
+    v = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+    f = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+    for _ in range(levels):
+        v, f = _subdivide(v, f)
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    r = 1 + 0.15 * np.sin(3 * v[:, 0]) * np.sin(4 * v[:, 1]) + 0.05 * np.cos(7 * v[:, 2])
+    return v * r[:, None], f
+
+
+def _euler(vertices, triangles):
+    edges = np.unique(np.sort(triangles[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2), axis=1), axis=0)
+    return len(np.unique(triangles)) - len(edges) + len(triangles)
+
+
+def test_point_triangle_distance_known_answers_and_dense_reference():
+    a, b, c = np.array([0.0, 0, 0]), np.array([1.0, 0, 0]), np.array([0.0, 1, 0])
+    assert point_triangle_distance(np.array([0.2, 0.2, 0.7]), a, b, c) == pytest.approx(0.7)
+    assert point_triangle_distance(np.array([-3.0, -4, 0]), a, b, c) == pytest.approx(5.0)
+    assert point_triangle_distance(np.array([1.0, 1, 0]), a, b, c) == pytest.approx(np.sqrt(0.5))
+    rng = np.random.default_rng(0)
+    p = rng.normal(size=(200, 3))
+    tri = rng.normal(size=(200, 3, 3))
+    exact = point_triangle_distance(p, tri[:, 0], tri[:, 1], tri[:, 2])
+    grid = barycentric_grid(60)
+    dense = np.linalg.norm(np.einsum("sk,tkd->tsd", grid, tri) - p[:, None], axis=2).min(1)
+    # the grid's nearest point is at most a grid cell from the true nearest point
+    cell = np.max(np.linalg.norm(tri - tri[:, [1, 2, 0]], axis=2), axis=1) / 60
+    assert np.all(exact <= dense + 1e-12)
+    assert np.all(exact >= dense - cell)
+
+
+def test_distance_to_surface_is_exact_on_a_fine_surface():
+    v, f = bumpy_sphere(3)
+    rng = np.random.default_rng(1)
+    p = rng.uniform(-1.2, 1.2, size=(50, 3))
+    fast, _ = distance_to_surface(p, v, f, k=16)
+    tri = v[f]
+    brute = point_triangle_distance(p[:, None], tri[None, :, 0], tri[None, :, 1], tri[None, :, 2]).min(1)
+    np.testing.assert_allclose(fast, brute, rtol=0, atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def simplified():
+    v, f = bumpy_sphere(5)  # 8192 triangles, edges ~ 0.03 of the diagonal
+    diag = float(np.linalg.norm(v.max(0) - v.min(0)))
+    tolerance, max_edge = 2e-3 * diag, 0.05 * diag
+    return v, f, simplify_surface(v, f, tolerance=tolerance, max_edge=max_edge), tolerance, max_edge
+
+
+def test_simplified_surface_within_tolerance_both_ways(simplified):
+    v, f, s, tolerance, _ = simplified
+    assert len(s.triangles) < 0.6 * len(f)
+    to_input, from_input = hausdorff_distance(s.vertices, s.triangles, v, f, resolution=DENSE)
+    assert to_input <= tolerance
+    assert from_input <= tolerance
+    assert s.max_distance_to_input <= tolerance and s.max_distance_from_input <= tolerance
+
+
+def test_simplified_surface_is_a_closed_sphere_made_of_input_vertices(simplified):
+    v, f, s, _, max_edge = simplified
+    topo = surface_topology(s.triangles, len(s.vertices))
+    assert topo == {"boundary_edges": 0, "nonmanifold_edges": 0, "shells": 1}
+    assert _euler(s.vertices, s.triangles) == _euler(v, f) == 2
+    # half-edge collapses keep input positions
+    d, _ = cKDTree(v).query(s.vertices)
+    assert np.all(d == 0)
+    edges = s.vertices[s.triangles] - s.vertices[s.triangles[:, [1, 2, 0]]]
+    longest_input = np.max(np.linalg.norm(v[f] - v[f[:, [1, 2, 0]]], axis=2))
+    assert np.linalg.norm(edges, axis=2).max() <= max(max_edge, longest_input) + 1e-12
+    # orientation kept: the same signed volume, to within the tolerance times the area
+    def volume(x, t):
+        p = x[t]
+        return np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6
+
+    assert volume(s.vertices, s.triangles) == pytest.approx(volume(v, f), rel=0.02)
+
+
+def test_open_surface_keeps_its_boundary():
+    v, f = bumpy_sphere(4)
+    f = f[v[f].mean(1)[:, 2] < 0.5]  # cut a cap off
+    diag = float(np.linalg.norm(v.max(0) - v.min(0)))
+    s = simplify_surface(v, f, tolerance=3e-3 * diag, max_edge=0.1 * diag)
+    assert len(s.triangles) < len(f)
+
+    def boundary(x, t):
+        e = np.sort(t[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2), axis=1)
+        u, counts = np.unique(e, axis=0, return_counts=True)
+        return {tuple(map(tuple, np.round(x[pair], 12))) for pair in u[counts == 1]}
+
+    assert boundary(s.vertices, s.triangles) == boundary(v, f)
+
+
+def test_bad_tolerance_refused():
+    v, f = bumpy_sphere(1)
+    with pytest.raises(ValueError, match="positive"):
+        simplify_surface(v, f, tolerance=0.0, max_edge=1.0)
+
+
+def test_tet_mesh_boundary_stays_within_the_envelope_of_the_input():
+    # fTetWild's optimization on (the default): unoptimized meshes may have a zero-volume tet,
+    # which tetrahedralize drops, leaving a cavity whose faces are boundary faces
+    v, f = bumpy_sphere(4)
+    tet_size = 0.08
+    stats = {}
+    mesh = tetrahedralize(v, f, tet_size=tet_size, stats=stats)
+    assert stats["input_triangles"] == len(f)
+    assert stats["simplified_triangles"] < 0.8 * len(f)
+    diag = float(np.linalg.norm(v.max(0) - v.min(0)))
+    envelope = envelope_for(tet_size) * diag
+    to_input, from_input = hausdorff_distance(mesh.vertices, mesh.boundary_faces, v, f, resolution=4)
+    assert to_input <= envelope
+    assert from_input <= envelope
