@@ -36,17 +36,28 @@ def point_triangle_distance(p, a, b, c):
     -------
     (...) float
     """
-    n = np.cross(b - a, c - a)
+    p, a, b, c = np.broadcast_arrays(p, a, b, c)
+    ab, ac = b - a, c - a
+    n = _cross(ab, ac)
     nn = _dot(n, n)
     safe = np.maximum(nn, 1e-300)
-    d = _dot(p - a, n) / safe
-    q = p - d[..., None] * n  # projection onto the plane
-    inside = nn > 0
-    for u, v in ((a, b), (b, c), (c, a)):
-        inside = inside & (_dot(np.cross(v - u, q - u), n) >= 0)
-    plane = np.abs(d) * np.sqrt(safe)
-    edges = np.minimum(np.minimum(_segment_distance(p, a, b), _segment_distance(p, b, c)), _segment_distance(p, c, a))
-    return np.where(inside, plane, edges)
+    ap = p - a
+    d = _dot(ap, n) / safe
+    q = ap - d[..., None] * n  # projection onto the plane, relative to a
+    inside = (nn > 0) & (_dot(_cross(ab, q), n) >= 0) & (_dot(_cross(c - b, q - ab), n) >= 0) \
+        & (_dot(_cross(q, ac), n) >= 0)
+    out = np.array(np.abs(d) * np.sqrt(safe))
+    # only the points whose projection falls outside need the distance to the edges
+    o = ~inside
+    po, ao, bo, co = p[o], a[o], b[o], c[o]
+    out[o] = np.minimum(np.minimum(_segment_distance(po, ao, bo), _segment_distance(po, bo, co)),
+                        _segment_distance(po, co, ao))
+    return out
+
+
+def _cross(x, y):
+    return np.stack([x[..., 1] * y[..., 2] - x[..., 2] * y[..., 1], x[..., 2] * y[..., 0] - x[..., 0] * y[..., 2],
+                     x[..., 0] * y[..., 1] - x[..., 1] * y[..., 0]], -1)
 
 
 def distance_to_surface(points, vertices, triangles, *, k=16, tree=None, chunk=200_000):
