@@ -48,11 +48,33 @@ def bumpy_torus(n_triangles):
     return vertices.reshape(-1, 3), triangles
 
 
+def suzanne(subdivisions):
+    """Blender's Suzanne (bpy), subdivided ``subdivisions`` times, triangulated: (vertices, triangles)."""
+    import bpy  # noqa: F401 - before bmesh, which bpy provides
+    import bmesh
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    mesh = bpy.data.meshes.new("suzanne")
+    bm = bmesh.new()
+    bmesh.ops.create_monkey(bm)
+    for _ in range(subdivisions):
+        bmesh.ops.subdivide_edges(bm, edges=bm.edges[:], cuts=1, use_grid_fill=True)
+    bmesh.ops.triangulate(bm, faces=bm.faces[:])
+    bm.to_mesh(mesh)
+    bm.free()
+    vertices = np.array([v.co[:] for v in mesh.vertices])
+    triangles = np.array([p.vertices[:] for p in mesh.polygons], dtype=np.int64)
+    return vertices, triangles
+
+
 def load_surface(spec, libigl_git):
-    """(name, vertices, triangles) of ``torus:N``, ``libigl:NAME`` or a file path."""
+    """(name, vertices, triangles) of ``torus:N``, ``suzanne:S`` (S subdivisions), ``libigl:NAME`` or
+    a file path."""
     from solver_lib.mesh.io import read_input
 
     kind, _, value = spec.partition(":")
+    if kind == "suzanne":
+        return ("suzanne",) + suzanne(int(value or 0))
     if kind == "torus":
         v, f = bumpy_torus(int(value))
         return f"torus{len(f)}", v, f
@@ -118,6 +140,8 @@ def main():
     parser.add_argument("--libigl-git", type=Path, default=LIBIGL_GIT, help="(default: %(default)s)")
     parser.add_argument("--torus", nargs="*", type=int, default=[], metavar="N",
                         help="generated bumpy tori of about N triangles")
+    parser.add_argument("--suzanne", nargs="*", type=int, default=[], metavar="S",
+                        help="Blender's Suzanne (needs bpy) subdivided S times (0: as Blender adds it)")
     parser.add_argument("--modes", nargs="+", choices=("after", "before"), default=["after", "before"])
     parser.add_argument("--timeout", type=float, default=900, help="seconds per surface and mode")
     parser.add_argument("--json", type=Path, help="also write the rows to this JSON file")
@@ -126,9 +150,9 @@ def main():
     if args.one:
         print(json.dumps(run_one(args.one[0], args.one[1], args.libigl_git)))
         return
-    specs = ([f"torus:{n}" for n in args.torus] + [f"libigl:{n}" for n in args.libigl] + list(args.surface))
+    specs = ([f"suzanne:{n}" for n in args.suzanne] + [f"torus:{n}" for n in args.torus] + [f"libigl:{n}" for n in args.libigl] + list(args.surface))
     if not specs:
-        parser.error("give at least one --surface, --libigl or --torus")
+        parser.error("give at least one --surface, --libigl, --torus or --suzanne")
     print(f"# {time.strftime('%Y-%m-%d %H:%M:%S %Z')}, load {os.getloadavg()[0]:.1f}, {os.cpu_count()} cores", flush=True)
     print(HEADER, flush=True)
     rows = []
