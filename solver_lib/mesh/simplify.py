@@ -162,7 +162,7 @@ def _max_per_candidate(values, cand, n_cand):
     return out
 
 
-def simplify_surface(vertices, triangles, *, tolerance, max_edge, max_rounds=500, k_nearest=6):
+def simplify_surface(vertices, triangles, *, tolerance, max_edge, max_rounds=500, k_nearest=4):
     """Simplify a triangle surface so that it stays within ``tolerance`` of the input.
 
     Parameters
@@ -197,8 +197,13 @@ def simplify_surface(vertices, triangles, *, tolerance, max_edge, max_rounds=500
     input_tree = cKDTree(points[triangles].mean(1))
     quadric, area = _quadrics(points, triangles)
     locked = _locked_vertices(triangles, n)
-    samples = np.einsum("sk,tkd->tsd", SAMPLE_BARYCENTRIC, points[triangles]).reshape(-1, 3)
-    witness = np.repeat(np.arange(len(triangles)), len(SAMPLE_BARYCENTRIC))
+    # input samples: every vertex once (witnessed by one of its triangles), then the triangles' inner points
+    inner = SAMPLE_BARYCENTRIC[np.all(SAMPLE_BARYCENTRIC < 1, axis=1)]
+    corner_of = np.full(n, -1)
+    corner_of[triangles.reshape(-1)] = np.repeat(np.arange(len(triangles)), 3)
+    has = np.flatnonzero(corner_of >= 0)
+    samples = np.concatenate([points[has], np.einsum("sk,tkd->tsd", inner, points[triangles]).reshape(-1, 3)])
+    witness = np.concatenate([corner_of[has], np.repeat(np.arange(len(triangles)), len(inner))])
     witness_distance = np.zeros(len(samples))
     triangle_distance = np.zeros(len(triangles))  # checked distance of each triangle to the input
     failed = np.zeros(0, dtype=np.int64)  # keys a * n + b of collapses refused for good
@@ -269,19 +274,20 @@ def simplify_surface(vertices, triangles, *, tolerance, max_edge, max_rounds=500
         owner = star_of[witness]
         moved = np.flatnonzero(owner >= 0)
         fan_size = np.bincount(fan_cand, minlength=len(a))
-        width = int(fan_size.max())
         fan_order = np.argsort(fan_cand, kind="stable")
         slot_start = np.r_[0, np.cumsum(fan_size)[:-1]]
-        table = np.empty((len(a), width), dtype=np.int64)  # fan rows per candidate, padded
-        slot = np.arange(width)[None, :]
-        table[:] = fan_order[np.minimum(slot_start[:, None] + np.minimum(slot, fan_size[:, None] - 1),
-                                        len(fan_order) - 1)]
         c = owner[moved]
-        fan_corners = corners[table[c]]  # (s, width, 3, 3)
-        d = point_triangle_distance(samples[moved][:, None], fan_corners[:, :, 0], fan_corners[:, :, 1],
-                                    fan_corners[:, :, 2])
-        best = np.argmin(d, axis=1)
-        best_distance = d[np.arange(len(moved)), best]
+        best_row = np.empty(len(moved), dtype=np.int64)  # fan row of each moved sample's new witness
+        best_distance = np.empty(len(moved))
+        sample_width = fan_size[c]
+        for width in np.unique(sample_width):  # samples grouped by their fan's size: no padding
+            group = np.flatnonzero(sample_width == width)
+            rows_of = fan_order[slot_start[c[group]][:, None] + np.arange(width)[None, :]]  # (g, width)
+            fc = corners[rows_of]
+            d = point_triangle_distance(samples[moved[group]][:, None], fc[:, :, 0], fc[:, :, 1], fc[:, :, 2])
+            j = np.argmin(d, axis=1)
+            best_row[group] = rows_of[np.arange(len(group)), j]
+            best_distance[group] = d[np.arange(len(group)), j]
         near = _max_per_candidate(best_distance, c, len(a)) <= checked
         # then the new triangles of those candidates, sampled, against the input surface
         fan_distance = np.zeros(len(fan_tri))
@@ -304,7 +310,7 @@ def simplify_surface(vertices, triangles, *, tolerance, max_edge, max_rounds=500
         idle = 0
         # apply: move a onto b in the kept star triangles, drop the two that contained the edge
         take = accepted[c]
-        witness[moved[take]] = fan_tri[table[c[take], best[take]]]
+        witness[moved[take]] = fan_tri[best_row[take]]
         witness_distance[moved[take]] = best_distance[take]
         keep_rows = accepted[fan_cand]
         triangles[fan_tri[keep_rows], pos[new][keep_rows]] = b[fan_cand[keep_rows]]
