@@ -116,6 +116,7 @@ def run_one(spec, mode, libigl_git):
     to_input, from_input = hausdorff_distance(mesh.vertices, mesh.boundary_faces, vertices, triangles, resolution=3)
     return {"surface": name, "mode": mode, "triangles": int(len(triangles)),
             "tetwild_triangles": stats["simplified_triangles"], "simplify_s": stats["simplify_seconds"],
+            "simplify_cpu_s": stats["simplify_cpu_seconds"],
             "tetwild_s": stats["tetwild_seconds"], "tetwild_cpu_s": children.ru_utime + children.ru_stime,
             "tetrahedralize_s": t1 - t0, "tet_vertices": int(len(mesh.vertices)), "tets": int(mesh.n_tets),
             "total_s": total, "total_cpu_s": own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime, "peak_mib": peak / 2 ** 20, "energy": float(result.energy),

@@ -189,7 +189,7 @@ def tetrahedralize(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, ma
         fTetWild's time follows its input triangles, its tet mesh the target edge length.
     stats : dict or None
         Filled, when given, with ``input_triangles``, ``simplified_triangles``,
-        ``simplify_seconds`` and ``tetwild_seconds``.
+        ``simplify_seconds`` (and ``simplify_cpu_seconds``) and ``tetwild_seconds``.
 
     Returns
     -------
@@ -256,7 +256,7 @@ def tetrahedralize(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, ma
             f"{int(max_tets):,}: choose a larger tet size, or raise the limit (--max-tets)")
 
     tetwild_vertices, tetwild_triangles = unit, triangles
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     if simplify:
         from .simplify import simplify_surface
 
@@ -264,14 +264,15 @@ def tetrahedralize(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, ma
         simple = simplify_surface(unit, triangles[proper], tolerance=SIMPLIFY_SHARE * epsilon * diag,
                                   max_edge=tet_size * diag)
         tetwild_vertices, tetwild_triangles = simple.vertices, simple.triangles
-    t1 = time.perf_counter()
+    t1, cpu1 = time.perf_counter(), time.process_time()
     # fTetWild takes both lengths relative to its input's diagonal, which simplifying may shrink a little
     scale = diag / float(np.linalg.norm(tetwild_vertices.max(0) - tetwild_vertices.min(0))) if simplify else 1.0
     out_vertices, out_tets = _run_tetwild(tetwild_vertices, tetwild_triangles, tet_size=tet_size * scale,
                                           epsilon=epsilon * scale, optimize=optimize, estimate=estimate)
     if stats is not None:
         stats.update(input_triangles=int(len(triangles)), simplified_triangles=int(len(tetwild_triangles)),
-                     simplify_seconds=t1 - t0, tetwild_seconds=time.perf_counter() - t1)
+                     simplify_seconds=t1 - t0, simplify_cpu_seconds=cpu1 - cpu0,
+                     tetwild_seconds=time.perf_counter() - t1)
     if len(out_tets) == 0:
         raise ValueError("tetrahedralization produced no tets: the surface encloses no volume (open or flat?)")
     # fTetWild works in exact rationals and may round a sliver to zero volume; such tets carry no
