@@ -12,57 +12,17 @@ import time
 import warnings
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 import _common
 from solver_lib.core.validation import MeshWarning
 from solver_lib.mesh import io as mesh_io
+from solver_lib.mesh.surface_distance import hausdorff_distance
 from solver_lib.mesh.tetrahedralize import enclosed_volume, tetrahedralize
-
-# barycentric sample points per triangle: corners, edge midpoints, centre and the inner points
-_BARY = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [.5, .5, 0], [0, .5, .5], [.5, 0, .5], [1 / 3, 1 / 3, 1 / 3],
-                  [2 / 3, 1 / 6, 1 / 6], [1 / 6, 2 / 3, 1 / 6], [1 / 6, 1 / 6, 2 / 3]])
-
-
-def _segment_distance(p, a, b):
-    ab = b - a
-    t = np.clip(np.einsum("...i,...i->...", p - a, ab) / np.maximum(np.einsum("...i,...i->...", ab, ab), 1e-300), 0, 1)
-    return np.linalg.norm(p - (a + t[..., None] * ab), axis=-1)
-
-
-def point_triangle_distance(p, a, b, c):
-    """Exact distance from points p (..., 3) to triangles (a, b, c) (..., 3)."""
-    n = np.cross(b - a, c - a)
-    nn = np.maximum(np.einsum("...i,...i->...", n, n), 1e-300)
-    d = np.einsum("...i,...i->...", p - a, n) / nn
-    q = p - d[..., None] * n  # projection onto the plane
-    # inside test by barycentric signs
-    inside = np.ones(np.broadcast_shapes(p.shape, a.shape)[:-1], dtype=bool)
-    for u, v in ((a, b), (b, c), (c, a)):
-        inside &= np.einsum("...i,...i->...", np.cross(v - u, q - u), n) >= 0
-    plane = np.abs(d) * np.sqrt(nn)
-    edges = np.minimum(np.minimum(_segment_distance(p, a, b), _segment_distance(p, b, c)), _segment_distance(p, c, a))
-    return np.where(inside, plane, edges)
-
-
-def distance_to_surface(points, vertices, triangles, k=24):
-    """Distance from each point to the surface: exact against the k triangles with nearest centroids."""
-    tri = vertices[triangles]
-    _, idx = cKDTree(tri.mean(1)).query(points, k=min(k, len(triangles)))
-    idx = idx.reshape(len(points), -1)
-    t = tri[idx]  # (p, k, 3, 3)
-    return point_triangle_distance(points[:, None], t[:, :, 0], t[:, :, 1], t[:, :, 2]).min(1)
-
-
-def surface_samples(vertices, triangles):
-    return np.einsum("sk,tkd->tsd", _BARY, vertices[triangles]).reshape(-1, 3)
 
 
 def hausdorff(a_vertices, a_triangles, b_vertices, b_triangles):
     """Two-sided: samples of each surface against the other surface's triangles."""
-    ab = distance_to_surface(surface_samples(a_vertices, a_triangles), b_vertices, b_triangles).max()
-    ba = distance_to_surface(surface_samples(b_vertices, b_triangles), a_vertices, a_triangles).max()
-    return max(ab, ba)
+    return max(hausdorff_distance(a_vertices, a_triangles, b_vertices, b_triangles))
 
 
 def subdivide(vertices, triangles):
