@@ -119,7 +119,9 @@ def run_one(spec, mode, libigl_git):
             "simplify_cpu_s": stats["simplify_cpu_seconds"],
             "tetwild_s": stats["tetwild_seconds"], "tetwild_cpu_s": children.ru_utime + children.ru_stime,
             "tetrahedralize_s": t1 - t0, "tet_vertices": int(len(mesh.vertices)), "tets": int(mesh.n_tets),
-            "total_s": total, "total_cpu_s": own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime, "peak_mib": peak / 2 ** 20, "energy": float(result.energy),
+            "total_s": total,
+            "total_cpu_s": own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime,
+            "peak_mib": peak / 2 ** 20, "energy": float(result.energy),
             "boundary_to_input": to_input / envelope, "input_to_boundary": from_input / envelope}
 
 
@@ -129,7 +131,8 @@ HEADER = (f"{'surface':<14}{'mode':<7}{'tris':>7}{'fTW tris':>9}{'simp s':>7}{'f
 
 def format_row(r):
     return (f"{r['surface']:<14}{r['mode']:<7}{r['triangles']:>7}{r['tetwild_triangles']:>9}{r['simplify_s']:>7.2f}"
-            f"{r['tetwild_s']:>7.1f}{r['tetwild_cpu_s']:>8.1f}{r['tet_vertices']:>7}{r['tets']:>7}{r['total_s']:>8.1f}{r.get('total_cpu_s', float('nan')):>7.1f}"
+            f"{r['tetwild_s']:>7.1f}{r['tetwild_cpu_s']:>8.1f}{r['tet_vertices']:>7}{r['tets']:>7}{r['total_s']:>8.1f}"
+            f"{r.get('total_cpu_s', float('nan')):>7.1f}"
             f"{r['peak_mib']:>6.0f}{r['energy']:>10.5g}{max(r['boundary_to_input'], r['input_to_boundary']):>8.2f}")
 
 
@@ -151,18 +154,20 @@ def main():
     if args.one:
         print(json.dumps(run_one(args.one[0], args.one[1], args.libigl_git)))
         return
-    specs = ([f"suzanne:{n}" for n in args.suzanne] + [f"torus:{n}" for n in args.torus] + [f"libigl:{n}" for n in args.libigl] + list(args.surface))
+    specs = ([f"suzanne:{n}" for n in args.suzanne] + [f"torus:{n}" for n in args.torus]
+             + [f"libigl:{n}" for n in args.libigl] + list(args.surface))
     if not specs:
         parser.error("give at least one --surface, --libigl, --torus or --suzanne")
-    print(f"# {time.strftime('%Y-%m-%d %H:%M:%S %Z')}, load {os.getloadavg()[0]:.1f}, {os.cpu_count()} cores", flush=True)
+    stamp = time.strftime("%Y-%m-%d %H:%M:%S %Z")
+    print(f"# {stamp}, load {os.getloadavg()[0]:.1f}, {os.cpu_count()} cores", flush=True)
     print(HEADER, flush=True)
     rows = []
     for spec in specs:
         for mode in args.modes:
             load = os.getloadavg()[0]
             try:
-                proc = subprocess.run([sys.executable, __file__, "--one", spec, mode, "--libigl-git", str(args.libigl_git)],
-                                      capture_output=True, text=True, timeout=args.timeout)
+                command = [sys.executable, __file__, "--one", spec, mode, "--libigl-git", str(args.libigl_git)]
+                proc = subprocess.run(command, capture_output=True, text=True, timeout=args.timeout)
             except subprocess.TimeoutExpired:
                 print(f"{spec:<14}{mode:<7} timed out after {args.timeout:g} s", flush=True)
                 continue

@@ -260,7 +260,7 @@ def tetrahedralize(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, ma
     if simplify:
         from .simplify import simplify_surface
 
-        proper = (triangles[:, 0] != triangles[:, 1]) & (triangles[:, 1] != triangles[:, 2]) & (triangles[:, 2] != triangles[:, 0])
+        proper = np.all(triangles != np.roll(triangles, 1, axis=1), axis=1)  # weld=False may leave some
         simple = simplify_surface(unit, triangles[proper], tolerance=SIMPLIFY_SHARE * epsilon * diag,
                                   max_edge=tet_size * diag)
         tetwild_vertices, tetwild_triangles = simple.vertices, simple.triangles
