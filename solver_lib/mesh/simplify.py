@@ -38,6 +38,8 @@ MAX_SAMPLE_RESOLUTION = 6
 #: Samples are checked against this fraction of the tolerance, so that the surface between the
 #: samples stays within the tolerance too (measured with dense samples, tests).
 CHECK_MARGIN = 0.85
+#: Selection passes per round (each adds the proposals two rings away from those already chosen).
+LUBY_PASSES = 3
 #: Rounds without any applied collapse after which the simplification stops.
 MAX_IDLE_ROUNDS = 3
 
@@ -104,6 +106,31 @@ def _ring_min(indptr, indices, values, alive):
         out[nonempty] = np.minimum(out[nonempty], mins)
     out[~alive] = values[~alive]
     return out
+
+
+def _independent_minima(rnd, a, valid, ranks, alive):
+    """Valid proposals (vertex a[i], rank ranks[i]) two rings apart, chosen as in Luby's algorithm:
+    the minima within two rings, then again among those not within two rings of a chosen one."""
+    indptr, indices = rnd.adjacency.indptr, rnd.adjacency.indices
+    n = len(alive)
+    big = np.iinfo(np.int64).max
+    chosen = np.zeros(len(a), dtype=bool)
+    open_ = valid.copy()
+    for _ in range(LUBY_PASSES):
+        rank = np.full(n, big)
+        rank[a[open_]] = ranks[open_]
+        ring = _ring_min(indptr, indices, _ring_min(indptr, indices, rank, alive), alive)
+        new = open_ & (rank[a] == ring[a])
+        if not np.any(new):
+            break
+        chosen |= new
+        # block everything within two rings of a chosen vertex
+        mark = np.zeros(n, dtype=np.int64)
+        mark[a[chosen]] = 1
+        for _ in range(2):
+            mark = mark + (rnd.adjacency @ mark > 0)
+        open_ &= ~chosen & (mark[a] == 0)
+    return chosen
 
 
 class _Round:
@@ -249,14 +276,10 @@ def simplify_surface(vertices, triangles, *, tolerance, max_edge, max_rounds=500
         valid &= _all_per_candidate(removed | ((cos >= cos_turn) & shaped & short), cand, len(a))
         failed = np.union1d(failed, a[~valid] * n + b[~valid])
         # 2. apply together the valid proposals minimal within two rings
-        rank = np.full(n, np.iinfo(np.int64).max)
         by_cost = np.argsort(cost, kind="stable")
         ranks = np.empty(len(a), dtype=np.int64)
         ranks[by_cost] = np.arange(len(a))
-        rank[a[valid]] = ranks[valid]
-        ring = _ring_min(rnd.adjacency.indptr, rnd.adjacency.indices, rank, alive)
-        ring = _ring_min(rnd.adjacency.indptr, rnd.adjacency.indices, ring, alive)
-        chosen = valid & (rank[a] == ring[a])
+        chosen = _independent_minima(rnd, a, valid, ranks, alive)
         if not np.any(chosen):
             idle += 1
             continue
