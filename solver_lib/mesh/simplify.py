@@ -8,7 +8,8 @@ neighbour, so every remaining vertex is an input vertex), many at once per round
 1. each free vertex proposes its cheapest collapse (quadric error, then edge length) that keeps the
    surface a manifold (link condition), flips no triangle, keeps triangles well shaped and makes
    no edge longer than ``max_edge``;
-2. proposals that are minimal within two rings are applied together (their stars are disjoint);
+2. proposals minimal within two rings are applied together (their stars are disjoint), then, in
+   up to :data:`LUBY_PASSES` passes, those minimal among the rest two rings away from them;
 3. a proposal is applied only when the new triangles' samples are within ``tolerance`` of the
    input surface, and every sample of the input surface that the removed triangles stood for is
    within ``tolerance`` of the new ones (each input sample keeps a "witness" triangle of the
