@@ -276,6 +276,9 @@ class SolveOptions(_Schema):
     max_tets: int = _option(
         2_000_000, "Refuse surfaces whose estimated tet count at the tet size exceeds this",
         label="Tet Budget", low=1, frontends=(CLI, HEADLESS), feeds="surface")
+    simplify: bool = _option(
+        True, "Simplify the surface within 0.4 of fTetWild's envelope before fTetWild (fTetWild's cost "
+              "follows the input triangles)", feeds="surface")
     envelope: float | None = _option(
         None, "How far (fraction of the bounding-box diagonal) fTetWild may move a surface",
         none_means="a tenth of the tet size, at most 0.005", low=0.0, high=0.5, low_open=True,
@@ -302,7 +305,7 @@ class SolveOptions(_Schema):
         return kwargs
 
     def surface_kwargs(self):
-        """Keyword arguments of ``mesh.tetrahedralize.tetrahedralize``: tet_size, max_tets, epsilon."""
+        """Keyword arguments of ``mesh.tetrahedralize.tetrahedralize``: tet_size, max_tets, simplify, epsilon."""
         return self.kwargs("surface")
 
 

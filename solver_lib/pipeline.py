@@ -340,15 +340,15 @@ def _map_back(structure, scale, offset):
 
 
 def solve_surface(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, max_tets=None, epsilon=None,
-                  optimize=True, progress=None, **solve_options):
+                  optimize=True, simplify=True, progress=None, **solve_options):
     """Tetrahedralize a triangle surface with fTetWild (``mesh.io.tetrahedralize``), then :func:`solve`.
 
     Parameters
     ----------
     vertices : (k, 3) array.
     triangles : (t, 3) int array.
-    tet_size, max_tets, epsilon, optimize : go to ``mesh.io.tetrahedralize`` (``max_tets`` default
-        ``options.DEFAULT_MAX_TETS``).
+    tet_size, max_tets, epsilon, optimize, simplify : go to ``mesh.tetrahedralize.tetrahedralize``
+        (``max_tets`` default ``options.DEFAULT_MAX_TETS``).
     progress : as in :func:`solve`; the stage ``tetrahedralize`` is reported first.
     **solve_options : keyword options of :func:`solve`.
 
@@ -364,7 +364,7 @@ def solve_surface(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, max
     t0 = time.perf_counter()
     mesh = tetrahedralize(vertices, triangles, tet_size=tet_size,
                           max_tets=options.DEFAULT_MAX_TETS if max_tets is None else max_tets,
-                          epsilon=epsilon, optimize=optimize)
+                          epsilon=epsilon, optimize=optimize, simplify=simplify)
     seconds = time.perf_counter() - t0
     result = solve(mesh, progress=progress, **solve_options)
     result.stage_seconds = {"tetrahedralize": seconds, **result.stage_seconds}
