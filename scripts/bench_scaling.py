@@ -6,7 +6,7 @@ memory is that run's. Prints per run the stage seconds, mMBO iterations and seco
 the energy and peak memory; then the fitted log-log slopes of time against vertices (whole solve and
 per mMBO iteration), and, where the exact diffusion solver (``linear_solver="direct"``: sparse LU
 of the interior block per time step) was also run, its energy and time. Writes scaling.png and
-the rows as scaling.json into --out (``--out docs/figures`` refreshes the README's plot).
+the rows as scaling.json into --out (``--out docs/figures`` refreshes docs/figures/scaling.png).
 
 With ``--hex``, the octahedral field of every size is saved and hex meshed (``hexmesh.hex_mesh``,
 iterative map solver) in a process of its own, so the hex stage's peak memory is its own: prints

@@ -26,7 +26,7 @@ OFFSET_LIMIT = 1e3
 #: MBO stopping tolerance when it runs alone (the paper's 1e-5) and when RTR refines its result.
 MBO_TOL = 1e-5
 MBO_TOL_BEFORE_RTR = 1e-3
-#: iteration cap of an MBO stage followed by RTR (RTR converges from there; see README)
+#: iteration cap of an MBO stage followed by RTR (RTR converges from there; see docs/decisions.md, "Fewer mMBO iterations before RTR")
 MBO_ITERATIONS_BEFORE_RTR = 60
 #: L-BFGS iteration cap of the Ray et al. baseline (its iterations are cheap; it needs hundreds)
 RAY_MAX_ITERATIONS = 2000

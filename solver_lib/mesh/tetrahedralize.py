@@ -24,13 +24,13 @@ DEFAULT_MAX_TETS = options.DEFAULT_MAX_TETS
 # Results of open surfaces thinner than this fraction of the bbox diagonal are rejected as sheets.
 OPEN_SHEET_THICKNESS_FAC = 0.05
 #: fTetWild's tet count ~ a V / (regular tet volume) + b A / (equilateral triangle area) at the
-#: target edge: least-squares fit over 5 shapes and tet sizes 0.05-0.015 (README).
+#: target edge: least-squares fit over 5 shapes and tet sizes 0.05-0.015 (docs/benchmarks.md, "Tet budget").
 TET_COUNT_PER_VOLUME = 1.04
 TET_COUNT_PER_AREA = 0.375
-#: Peak memory model of fTetWild plus the solver (calibrated, README).
+#: Peak memory model of fTetWild plus the solver (calibrated, docs/benchmarks.md, "Tet budget").
 MEMORY_BASE_BYTES = 100 * 2 ** 20
 MEMORY_BYTES_PER_TET = 5000
-#: fTetWild's envelope as a fraction of the target edge length, and its bounds (README).
+#: fTetWild's envelope as a fraction of the target edge length, and its bounds (docs/benchmarks.md, "Tetrahedralization").
 ENVELOPE_PER_EDGE = 0.1
 MIN_ENVELOPE = 1e-4
 MAX_ENVELOPE = 5e-3
@@ -124,7 +124,7 @@ def estimate_tet_count(vertices, triangles, *, tet_size):
 
     A fit in the enclosed volume (:func:`enclosed_volume`) over the volume of a regular tet whose
     edge is ``tet_size`` times the bounding-box diagonal, plus the surface area over an
-    equilateral triangle's. It is only an estimate (the README gives its spread): fTetWild
+    equilateral triangle's. It is only an estimate (docs/benchmarks.md gives its spread): fTetWild
     refines in steps, and more around thin features.
     """
     vertices = np.asarray(vertices, dtype=np.float64)
@@ -150,7 +150,7 @@ def _tet_count(volume, area, edge):
 def estimate_memory_bytes(n_tets):
     """Estimated peak resident memory of solving on ``n_tets`` tets (fTetWild's own peak is lower).
 
-    A linear fit to the CLI's peak with the direct solver (README).
+    A linear fit to the CLI's peak with the direct solver (docs/benchmarks.md, "Tet budget").
     """
     return int(MEMORY_BASE_BYTES + MEMORY_BYTES_PER_TET * int(n_tets))
 

@@ -57,7 +57,7 @@ def _run_child(cmd, cwd, stderr, time_limit, memory_limit):
     root = str(Path(__file__).resolve().parents[3])  # the folder holding solver_lib
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)}
     # Dask's nanny sets a 64 KiB malloc trim threshold for its workers; inherited, it makes glibc
-    # return and re-fault numpy's large temporaries on every step (see the README's batch figures).
+    # return and re-fault numpy's large temporaries on every step (docs/benchmarks.md, "Batch").
     env.pop("MALLOC_TRIM_THRESHOLD_", None)
     proc = subprocess.Popen(cmd, cwd=cwd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                             stderr=stderr, preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
