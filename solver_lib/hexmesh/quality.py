@@ -1,12 +1,18 @@
-"""Hex quality: scaled Jacobian at the eight corners, VTK / Medit vertex order.
+"""Hex quality: scaled Jacobian at the eight corners, VTK / Medit vertex order, and the one judge
+of a valid hex mesh (:func:`judge_validity`, its verdict a :class:`Validity`).
 
 VTK order: 0-3 the bottom face counterclockwise seen from the top, 4-7 the top face above them,
 i.e. parameter offsets (0,0,0) (1,0,0) (1,1,0) (0,1,0) (0,0,1) (1,0,1) (1,1,1) (0,1,1).
 """
 
-import numpy as np
+from dataclasses import dataclass
 
-__all__ = ["HEX_CORNER_OFFSETS", "HEX_FACES", "HEX_EDGES", "scaled_jacobians", "quality_stats", "hex_edge_valences"]
+import numpy as np
+from scipy.spatial import cKDTree
+
+__all__ = ["HEX_CORNER_OFFSETS", "HEX_FACES", "HEX_EDGES", "scaled_jacobians", "quality_stats", "hex_edge_valences",
+           "hex_volumes", "point_triangle_distances", "surface_distances", "Validity", "judge_validity",
+           "BOUNDARY_TOLERANCE", "COVERAGE_TOLERANCE"]
 
 HEX_CORNER_OFFSETS = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
                                [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], dtype=np.int64)
@@ -66,3 +72,209 @@ def hex_edge_valences(hexes):
         be = np.sort(boundary_quads[:, [[0, 1], [1, 2], [2, 3], [3, 0]]].reshape(-1, 2), axis=1)
         interior[np.searchsorted(uniq, be[:, 0] * n + be[:, 1])] = False
     return edges, valence, interior
+
+
+# ------------------------------------------------------------------------------ the judge of validity
+#: a boundary quad of a valid mesh lies on the domain's surface within this fraction of h (see
+#: docs/hexmesh_validity.md: a missing or notched cell exposes quads about h deep, a quad on a
+#: surface of radius R >= 2.5 h strays at most h^2 / 4R <= 0.1 h)
+BOUNDARY_TOLERANCE = 0.1
+#: a valid mesh's hex volume is within this fraction of the tet mesh's volume
+COVERAGE_TOLERANCE = 0.01
+#: bilinear sample points of a quad, (s, t) in [0, 1]^2: corners, edge midpoints, centre
+_QUAD_SAMPLES = np.array([(s, t) for t in (0.0, 0.5, 1.0) for s in (0.0, 0.5, 1.0)])
+#: 2-point Gauss rule on [0, 1]: det J of a trilinear map has degree 2 per variable, so 2^3
+#: points integrate it exactly
+_GAUSS = (0.5 - 0.5 / np.sqrt(3.0), 0.5 + 0.5 / np.sqrt(3.0))
+
+
+def hex_volumes(vertices, hexes):
+    """Signed volume of each trilinear hex (m,), exact (2 x 2 x 2 Gauss rule on det J); negative
+    for an inside-out hex. vertices (n, 3), hexes (m, 8) VTK order."""
+    p = np.asarray(vertices, dtype=np.float64)[np.asarray(hexes, dtype=np.int64)]  # (m, 8, 3)
+    o = HEX_CORNER_OFFSETS.astype(np.float64)
+    vol = np.zeros(len(p))
+    for x in _GAUSS:
+        for y in _GAUSS:
+            for z in _GAUSS:
+                q = np.array([x, y, z])
+                # d/dq_k of the trilinear shape functions prod_j (o_j q_j + (1 - o_j)(1 - q_j))
+                w = np.where(o == 1, q, 1 - q)  # (8, 3)
+                dw = np.where(o == 1, 1.0, -1.0)
+                grads = np.stack([dw[:, k] * np.prod(np.delete(w, k, axis=1), axis=1) for k in range(3)], 1)
+                jac = np.einsum("mci,ck->mik", p, grads)  # (m, 3, 3)
+                vol += np.linalg.det(jac) / 8.0
+    return vol
+
+
+def _segment_distances(p, a, b):
+    ab = b - a
+    t = np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
+    return np.linalg.norm(a + np.clip(t, 0, 1)[:, None] * ab - p, axis=1)
+
+
+def point_triangle_distances(points, a, b, c):
+    """Exact Euclidean distance from each point (k, 3) to its triangle (a, b, c each (k, 3)): the
+    distance to the plane where the point projects inside, else to the nearest edge."""
+    points, a, b, c = (np.asarray(x, dtype=np.float64) for x in (points, a, b, c))
+    n = np.cross(b - a, c - a)
+    nn = np.einsum("ij,ij->i", n, n)
+    d = points - a
+    # barycentric coordinates of the projection (Cramer on the triangle's plane)
+    u = np.einsum("ij,ij->i", np.cross(d, c - a), n)  # weight of b times nn
+    v = np.einsum("ij,ij->i", np.cross(b - a, d), n)  # weight of c times nn
+    inside = (nn > 0) & (u >= 0) & (v >= 0) & (u + v <= nn)
+    edge = np.minimum(np.minimum(_segment_distances(points, a, b), _segment_distances(points, b, c)),
+                      _segment_distances(points, c, a))
+    plane = np.abs(np.einsum("ij,ij->i", d, n)) / np.sqrt(np.where(nn > 0, nn, 1.0))
+    return np.where(inside, plane, edge)
+
+
+def surface_distances(points, vertices, triangles, *, k=8):
+    """Exact distance from each point (p, 3) to the triangle surface (vertices (n, 3), triangles
+    (t, 3)), (p,).
+
+    Candidates come from a cKDTree over triangle centroids: with the ``k`` nearest centroids a
+    point's answer ``d`` is exact once ``d <= (k-th centroid distance) - r``, ``r`` the largest
+    centroid-to-corner distance (no farther triangle can come closer); points not yet settled ask
+    for twice as many candidates.
+    """
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    tri = np.asarray(vertices, dtype=np.float64)[np.asarray(triangles, dtype=np.int64)]  # (t, 3, 3)
+    out = np.full(len(points), np.inf)
+    if len(points) == 0 or len(tri) == 0:
+        return out
+    centroids = tri.mean(axis=1)
+    radius = float(np.linalg.norm(tri - centroids[:, None], axis=2).max())
+    tree = cKDTree(centroids)
+    todo = np.arange(len(points))
+    while len(todo):
+        kk = min(k, len(tri))
+        cd, ci = tree.query(points[todo], k=kk)
+        cd, ci = cd.reshape(len(todo), kk), ci.reshape(len(todo), kk)
+        t = tri[ci.ravel()]
+        d = point_triangle_distances(np.repeat(points[todo], kk, axis=0), t[:, 0], t[:, 1], t[:, 2])
+        out[todo] = d.reshape(len(todo), kk).min(axis=1)
+        settled = (kk == len(tri)) | (out[todo] <= cd[:, -1] - radius)
+        todo, k = todo[~settled], 2 * k
+    return out
+
+
+def _boundary_quads(hexes):
+    """Quads of exactly one hex (outward order) and the count of quads shared by > 2 hexes."""
+    quads = hexes[:, HEX_FACES].reshape(-1, 4)
+    if len(quads) == 0:
+        return quads, 0
+    _, inverse, count = np.unique(np.sort(quads, axis=1), axis=0, return_inverse=True, return_counts=True)
+    return quads[count[inverse.reshape(-1)] == 1], int(np.count_nonzero(count > 2))
+
+
+@dataclass(frozen=True)
+class Validity:
+    """The verdict of :func:`judge_validity` on a hex mesh.
+
+    valid : bool, every criterion holds; reason : str, the first criterion that fails, in the order
+    below ("" if valid); criterion : its short name ("" if valid): ``"cells"`` (no hex at all),
+    ``"inverted"`` (a hex with scaled Jacobian <= 0 at a corner), ``"non_manifold"`` (a quad of more
+    than two hexes, or a hex repeated), ``"boundary"`` (a boundary quad farther than
+    ``boundary_tolerance`` h from the domain's surface), ``"coverage"`` (hex volume off the tet
+    volume by more than ``coverage_tolerance``).
+    hexes : int; coverage : hex volume / tet volume; inverted_hexes; non_manifold_faces;
+    duplicate_hexes (copies beyond the first); boundary_faces; boundary_faces_off_surface;
+    max_boundary_distance : largest distance of a boundary quad's sample point from the surface, in
+    units of h; max_boundary_distance_abs : the same in mesh units; min_scaled_jacobian and
+    mean_scaled_jacobian : of the per-hex minimum; hex_volume, tet_volume; where : (3,) list, the
+    location of the first failure (an inverted hex's centre, the farthest boundary quad's centre),
+    or None.
+    """
+
+    valid: bool
+    reason: str
+    criterion: str
+    hexes: int
+    coverage: float
+    inverted_hexes: int
+    non_manifold_faces: int
+    duplicate_hexes: int
+    boundary_faces: int
+    boundary_faces_off_surface: int
+    max_boundary_distance: float
+    max_boundary_distance_abs: float
+    min_scaled_jacobian: float
+    mean_scaled_jacobian: float
+    hex_volume: float
+    tet_volume: float
+    hex_size: float
+    boundary_tolerance: float
+    coverage_tolerance: float
+    where: object = None
+
+
+def judge_validity(vertices, hexes, mesh, *, hex_size, scaled_jacobian=None, boundary_tolerance=BOUNDARY_TOLERANCE,
+                   coverage_tolerance=COVERAGE_TOLERANCE):
+    """Judge whether a hex mesh is a valid mesh of the tet mesh's domain.
+
+    Parameters
+    ----------
+    vertices : (n, 3) hex vertices; hexes : (m, 8) VTK order
+    mesh : tetmesh.TetMesh, the domain (its boundary triangles are the surface, its volume the
+        volume to cover)
+    hex_size : float, h (the unit of the boundary tolerance)
+    scaled_jacobian : (m, 8) per-corner SJ if already computed (:func:`scaled_jacobians`)
+    boundary_tolerance : float, the largest distance of a boundary quad from the surface, in h
+    coverage_tolerance : float, the largest relative difference of hex and tet volume
+
+    Returns
+    -------
+    Validity
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    hexes = np.asarray(hexes, dtype=np.int64).reshape(-1, 8)
+    h = float(hex_size)
+    sj = scaled_jacobians(vertices, hexes) if scaled_jacobian is None else np.asarray(scaled_jacobian).reshape(-1, 8)
+    hmin = sj.min(axis=1) if len(hexes) else np.zeros(0)
+    inverted = np.flatnonzero(hmin <= 0)
+    _, dup_count = np.unique(np.sort(hexes, axis=1), axis=0, return_counts=True)
+    duplicates = int((dup_count - 1).sum())
+    quads, non_manifold = _boundary_quads(hexes)
+    p = vertices[quads]  # (q, 4, 3) bilinear samples of each quad
+    s, t = _QUAD_SAMPLES[:, 0, None], _QUAD_SAMPLES[:, 1, None]
+    samples = ((1 - s) * (1 - t) * p[:, None, 0] + s * (1 - t) * p[:, None, 1] + s * t * p[:, None, 2]
+               + (1 - s) * t * p[:, None, 3])  # (q, 9, 3)
+    dist = surface_distances(samples.reshape(-1, 3), mesh.vertices, mesh.boundary_faces).reshape(len(quads), len(_QUAD_SAMPLES))
+    quad_dist = dist.max(axis=1) if len(quads) else np.zeros(0)
+    off = np.flatnonzero(quad_dist > boundary_tolerance * h)
+    hex_volume = float(hex_volumes(vertices, hexes).sum())
+    tet_volume = float(mesh.total_volume)
+    coverage = hex_volume / tet_volume
+    max_dist = float(quad_dist.max()) if len(quads) else 0.0
+
+    failures = []
+    if len(hexes) == 0:
+        failures.append(("cells", "no hex cells", None))
+    if len(inverted):
+        failures.append(("inverted", f"{len(inverted)} inverted hexes (scaled Jacobian <= 0; lowest "
+                                     f"{hmin.min():.3f})", vertices[hexes[inverted[0]]].mean(axis=0)))
+    if non_manifold or duplicates:
+        failures.append(("non_manifold", f"{non_manifold} quads shared by more than two hexes, "
+                                         f"{duplicates} repeated hexes", None))
+    if len(off):
+        worst = int(np.argmax(quad_dist))
+        failures.append(("boundary", f"{len(off)} of {len(quads)} boundary quads lie off the surface "
+                                     f"(> {boundary_tolerance:g} h; farthest {max_dist / h:.2f} h)",
+                         vertices[quads[worst]].mean(axis=0)))
+    if len(hexes) and abs(coverage - 1) > coverage_tolerance:
+        failures.append(("coverage", f"hex volume is {100 * coverage:.1f}% of the domain's "
+                                     f"(allowed {100 * (1 - coverage_tolerance):g}-"
+                                     f"{100 * (1 + coverage_tolerance):g}%)", None))
+    criterion, reason, where = failures[0] if failures else ("", "", None)
+    return Validity(valid=not failures, reason=reason, criterion=criterion, hexes=int(len(hexes)),
+                    coverage=coverage, inverted_hexes=int(len(inverted)), non_manifold_faces=non_manifold,
+                    duplicate_hexes=duplicates, boundary_faces=int(len(quads)),
+                    boundary_faces_off_surface=int(len(off)), max_boundary_distance=max_dist / h,
+                    max_boundary_distance_abs=max_dist,
+                    min_scaled_jacobian=float(hmin.min()) if len(hmin) else float("nan"),
+                    mean_scaled_jacobian=float(hmin.mean()) if len(hmin) else float("nan"),
+                    hex_volume=hex_volume, tet_volume=tet_volume, hex_size=h,
+                    boundary_tolerance=float(boundary_tolerance), coverage_tolerance=float(coverage_tolerance),
+                    where=None if where is None else [float(x) for x in where])
