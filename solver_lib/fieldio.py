@@ -249,11 +249,31 @@ def load_field(path):
     return mesh, rotations[mesh.vertex_map]
 
 
-def write_hex_mesh(path, vertices, hexes, min_scaled_jacobian=None):
-    """Write hexes (k, 8) in VTK order with meshio, atomically; the format follows the suffix."""
+def write_hex_mesh(path, vertices, hexes, min_scaled_jacobian=None, *, cell_flags=None):
+    """Write hexes (k, 8) in VTK order with meshio, atomically; the format follows the suffix.
+
+    min_scaled_jacobian : (k,) per-hex minimum SJ, written as cell data ``scaled_jacobian_min``
+    with the flag ``inverted`` (SJ <= 0) beside it; cell_flags : dict name -> (k,) bool, more
+    flags of bad cells (e.g. the mesher's ``HexMeshResult.cell_flags``), written as 0/1 cell data.
+    """
     import meshio
 
-    cell_data = {} if min_scaled_jacobian is None else {"scaled_jacobian_min": [np.asarray(min_scaled_jacobian, float)]}
-    mesh = meshio.Mesh(np.asarray(vertices, float), [("hexahedron", np.asarray(hexes, np.int64))], cell_data=cell_data)
+    hexes = np.asarray(hexes, np.int64).reshape(-1, 8)
+    flags = {}
+    if min_scaled_jacobian is not None:
+        sj = np.asarray(min_scaled_jacobian, float).reshape(-1)
+        flags["scaled_jacobian_min"] = sj
+        flags["inverted"] = (sj <= 0).astype(np.int8)
+    for name, flag in (cell_flags or {}).items():
+        flag = np.asarray(flag).reshape(-1)
+        if len(flag) != len(hexes):
+            raise ValueError(f"cell flag {name!r} has {len(flag)} values for {len(hexes)} hexes")
+        flags[name] = flag.astype(np.int8)
+    # Medit keeps one integer reference per cell: the inverted flag, when there is one
+    medit = str(path).endswith(".mesh")
+    cell_data = {k: [v] for k, v in flags.items()}
+    if medit:
+        cell_data = {"medit:ref": [flags["inverted"]]} if "inverted" in flags else {}
+    mesh = meshio.Mesh(np.asarray(vertices, float), [("hexahedron", hexes)], cell_data=cell_data)
     with atomic_path(path) as tmp:
-        mesh.write(tmp, file_format="medit" if path.endswith(".mesh") else None)
+        mesh.write(tmp, file_format="medit" if medit else None)

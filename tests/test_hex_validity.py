@@ -142,3 +142,73 @@ def test_surface_distances_match_brute_force(box):
     inside = np.all((pts > 0) & (pts < 1), axis=1)
     box_d = np.minimum(pts, 1 - pts).min(axis=1)
     assert np.allclose(fast[inside], box_d[inside])
+
+
+# ------------------------------------------------------------------- the mesher's validity stage
+def _wedge(n=(4, 8, 4)):
+    """A flat truncated wedge like HexMe's transition prism: bottom face x = 1, two sides 16 deg
+    from it (acute creases), a narrow top face x = 0, ends z = 0 and z = 2."""
+    from solver_lib.mesh.tetmesh import TetMesh
+
+    b = box_mesh(n)
+    x, y, z = b.vertices.T
+    return TetMesh.from_arrays(np.stack([x, (2 * y - 1) * (0.3 + 3.43 * x), 2 * z], 1), b.tets)
+
+
+def test_mesher_reports_the_verdict_of_a_valid_box():
+    from solver_lib.hexmesh import hex_mesh
+
+    box = box_mesh(3)
+    result = hex_mesh(box, np.broadcast_to(np.eye(3), (box.n_vertices, 3, 3)), hex_size=0.25)
+    v = result.report.validity
+    assert v.valid and v.verdict == "valid" and v.failed_stage == "" and len(result.hexes) == 64
+    d = result.report.as_dict()["validity"]
+    assert {"valid", "reason", "coverage", "inverted_hexes", "max_boundary_distance"} <= set(d)
+    assert d["valid"] is True and d["coverage"] == pytest.approx(1.0)
+    assert not result.cell_flags["inverted"].any() and not result.cell_flags["off_surface"].any()
+
+
+def test_collapsed_map_of_an_acute_wedge_is_blamed_on_the_parametrization():
+    """The transition-prism failure: with the two faces of an acute crease holding the same map
+    coordinate, that coordinate is one constant on the boundary and the map collapses."""
+    from solver_lib.hexmesh import hex_mesh
+
+    wedge = _wedge()
+    result = hex_mesh(wedge, np.broadcast_to(np.eye(3), (wedge.n_vertices, 3, 3)), hex_size=0.25)
+    v = result.report.validity
+    assert len(result.hexes) == 0 and not v.valid and v.criterion == "cells"
+    assert v.failed_stage == "parametrization"
+    assert "collapse to rank 2" in v.cause and "acute creases" in v.cause and "axis u" in v.cause
+
+
+def test_hexmesh_command_prints_the_verdict_and_stores_it(tmp_path, capsys):
+    import json
+
+    from solver_lib import fieldio
+    from solver_lib.commands.cli import main
+    from solver_lib.commands.hexmesh import EXIT_NOT_VALID
+
+    def field(mesh, name):
+        path = tmp_path / f"{name}.npz"
+        fieldio.save_arrays(path, {"vertices": mesh.vertices, "tets": mesh.tets,
+                                   "rotations": np.broadcast_to(np.eye(3), (mesh.n_vertices, 3, 3))})
+        return path
+
+    out, report = tmp_path / "box.vtk", tmp_path / "box.json"
+    assert main(["hexmesh", str(field(box_mesh(3), "box")), "--hex-size", "0.25", "--out", str(out),
+                 "--report", str(report), "--quiet"]) == 0
+    assert "verdict: valid" in capsys.readouterr().out
+    assert json.loads(report.read_text())["validity"]["valid"] is True
+    import meshio
+
+    cells = meshio.read(out).cell_data
+    assert set(cells) >= {"scaled_jacobian_min", "inverted", "off_surface"} and not cells["inverted"][0].any()
+
+    out, report = tmp_path / "wedge.vtk", tmp_path / "wedge.json"
+    assert main(["hexmesh", str(field(_wedge(), "wedge")), "--hex-size", "0.25", "--out", str(out),
+                 "--report", str(report), "--quiet"]) == EXIT_NOT_VALID
+    captured = capsys.readouterr()
+    assert "NOT VALID: no hex cells" in captured.out and "parametrization stage failed" in captured.err
+    assert not out.exists()  # no cell, no mesh; the report says why
+    stored = json.loads(report.read_text())["validity"]
+    assert stored["valid"] is False and stored["failed_stage"] == "parametrization"

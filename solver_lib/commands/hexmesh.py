@@ -3,7 +3,14 @@
 
 Reads a field written by ``python -m solver_lib solve`` (vertices, tets, rotations), builds the
 hex mesh and writes it through meshio (VTK ``hexahedron`` / Medit ``Hexahedra``) atomically, with
-the per-hex minimum scaled Jacobian as cell data. Prints the hex count, quality and degeneracies.
+the per-hex minimum scaled Jacobian and the flags of bad cells (``inverted``, ``off_surface``) as
+cell data. Prints the verdict of the judge (``valid`` or ``NOT VALID: reason``, and the stage to
+blame), the hex count, quality and degeneracies.
+
+Exit status: 0 for a valid mesh; :data:`EXIT_NOT_VALID` (4) when the mesh is not valid: the best
+mesh is still written (with its bad cells flagged) and the report says why, but a script must not
+take it for a usable mesh. A run with no cell at all writes no mesh (there is none), only the
+report, and also exits with 4. Errors keep their statuses (2 bad input, 3 out of memory).
 """
 
 import json
@@ -15,7 +22,10 @@ import numpy as np
 from ..fieldio import HEX_MESH_SUFFIXES, load_field, write_hex_mesh
 
 __all__ = ["add_parser", "run", "format_report", "add_solve_options", "check_solve_options",
-           "hex_mesh_of_field", "stage_printer"]
+           "hex_mesh_of_field", "stage_printer", "format_verdict", "no_cells_message", "EXIT_NOT_VALID"]
+
+#: exit status of ``hexmesh`` for a mesh the judge finds not valid
+EXIT_NOT_VALID = 4
 
 
 def add_parser(sub):
@@ -50,15 +60,21 @@ def _check_hex_size(hex_size):
         raise ValueError("--hex-size must be a positive number")
 
 
-def hex_mesh_of_field(mesh, rotations, *, hex_size=None, progress=None):
+def hex_mesh_of_field(mesh, rotations, *, hex_size=None, progress=None, allow_empty=False):
     """:func:`hexmesh.mesher.hex_mesh` of the field ``rotations`` (n, 3, 3) on the TetMesh ``mesh``;
-    ValueError if no hex cell comes out."""
+    ValueError naming the stage and the cause if no hex cell comes out (unless ``allow_empty``)."""
     from ..hexmesh.mesher import hex_mesh
 
     result = hex_mesh(mesh, rotations, hex_size=hex_size, progress=progress)
-    if len(result.hexes) == 0:
-        raise ValueError("no hex cells were extracted (is the hex size larger than the domain?)")
+    if len(result.hexes) == 0 and not allow_empty:
+        raise ValueError(no_cells_message(result.report))
     return result
+
+
+def no_cells_message(report):
+    """The sentence a run with no hex cell ends with: the stage to blame and why."""
+    v = report.validity
+    return f"no hex cells: the {v.failed_stage} stage failed: {v.cause}"
 
 
 def stage_printer(quiet):
@@ -66,10 +82,26 @@ def stage_printer(quiet):
     return None if quiet else (lambda stage: print(f"[hexmesh] {stage}", file=sys.stderr, flush=True))
 
 
+def format_verdict(validity):
+    """Lines of a :class:`hexmesh.report.ValidityReport`: the verdict, then the figures behind it
+    and, when not valid, the stage to blame."""
+    v = validity
+    lines = [f"verdict: {v.verdict}",
+             f"  coverage {100 * v.coverage:.2f}% of the tet volume, {v.inverted_hexes} inverted hexes, "
+             f"{v.non_manifold_faces} non-manifold quads, {v.boundary_faces_off_surface} of {v.boundary_faces} "
+             f"boundary quads off the surface (farthest {v.max_boundary_distance:.3f} h = "
+             f"{v.max_boundary_distance_abs:.3g})"]
+    if not v.valid:
+        where = "" if v.where is None else " at (" + ", ".join(f"{c:.3g}" for c in v.where) + ")"
+        lines.append(f"  failed stage: {v.failed_stage}{where}: {v.cause}")
+    return lines
+
+
 def format_report(report):
-    """Short text of a :class:`hexmesh.report.HexMeshReport`."""
+    """Short text of a :class:`hexmesh.report.HexMeshReport`, the verdict first."""
     q = report.quality
-    lines = [f"hexes: {q['hexes']} (hex size {report.hex_size:.4g})"]
+    lines = format_verdict(report.validity) if report.validity is not None else []
+    lines.append(f"hexes: {q['hexes']} (hex size {report.hex_size:.4g})")
     if q["hexes"]:
         lines.append(f"scaled Jacobian: min {q['min']:.3f}, mean of per-hex min {q['mean_min']:.3f}, "
                      f"> 0.5: {100 * q['frac_above_0.5']:.1f}%, > 0: {100 * q['frac_above_0']:.1f}%")
@@ -101,12 +133,17 @@ def run(args):
             raise ValueError(f"--out and --report name the same file {args.out}")
     _check_hex_size(args.hex_size)
     mesh, rotations = load_field(args.field)
-    result = hex_mesh_of_field(mesh, rotations, hex_size=args.hex_size, progress=stage_printer(args.quiet))
-    write_hex_mesh(args.out, result.vertices, result.hexes, result.scaled_jacobian.min(axis=1))
+    result = hex_mesh_of_field(mesh, rotations, hex_size=args.hex_size, progress=stage_printer(args.quiet),
+                               allow_empty=True)
+    if len(result.hexes):
+        write_hex_mesh(args.out, result.vertices, result.hexes, result.scaled_jacobian.min(axis=1),
+                       cell_flags={"off_surface": result.cell_flags["off_surface"]})
     if args.report:
         from ..core.atomic_files import atomic_open
 
         with atomic_open(args.report) as fh:
             json.dump(result.report.as_dict(), fh, indent=2)
     print(format_report(result.report))
-    return 0
+    if len(result.hexes) == 0:
+        print(f"error: {no_cells_message(result.report)}; no mesh written to {args.out}", file=sys.stderr)
+    return 0 if result.report.validity.valid else EXIT_NOT_VALID

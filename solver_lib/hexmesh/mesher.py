@@ -2,7 +2,8 @@
 
 frames (per-tet frames, matchings, straightening) -> cut (combing, reduced cut, alignment of
 singular vertices) -> parametrization (seamless map) -> rounding (integer map) -> extraction (hex
-cells) -> untangle (hex vertices out of inverted hexes). Each stage reads and extends one
+cells) -> untangle (hex vertices out of inverted hexes) -> validity (the judge's verdict,
+:func:`quality.judge_validity`, and the stage to blame, :func:`diagnosis.failure_cause`). Each stage reads and extends one
 :class:`_Run` and returns its typed report (:mod:`.report`).
 """
 
@@ -17,11 +18,12 @@ from ..core.rotations import check_rotations
 from ..mesh.tetmesh import TetMesh
 from . import cut as cut_mod
 from .align import align_singular_vertices
+from .diagnosis import failure_cause
 from .extract import extract_hexes
 from .parametrization import build_problem
-from .quality import quality_stats, scaled_jacobians
+from .quality import judge_validity, quality_stats, scaled_jacobians
 from .report import (CutReport, ExtractionReport, FramesReport, HexMeshReport, ParametrizationReport,
-                     RoundingReport, UntangleReport)
+                     RoundingReport, UntangleReport, ValidityReport)
 from .rounding import round_map
 from .straighten import straighten_singular_edges
 from .tet_frames import (EDGE_TYPE_NAMES, GROUP, classify_edges, edge_holonomy, edge_stars, face_matchings, tet_frames)
@@ -37,7 +39,9 @@ class HexMeshResult:
     vertices (n, 3), hexes (k, 8) VTK / Medit order, scaled_jacobian (k, 8) per corner,
     corner_uv (m, 4, 3) the rounded map per tet corner, singular_edges (s, 2) vertex pairs of the
     tet mesh's singular edges with singular_edge_types (s,) str, report (:class:`HexMeshReport`;
-    ``report.as_dict()`` is its JSON form), stage_seconds (dict).
+    ``report.as_dict()`` is its JSON form; ``report.validity`` the verdict), stage_seconds (dict),
+    cell_flags (dict name -> (k,) bool: ``inverted`` hexes, ``off_surface`` hexes with a boundary
+    quad off the domain's surface; written as cell data by ``fieldio.write_hex_mesh``).
     """
 
     vertices: np.ndarray
@@ -48,6 +52,7 @@ class HexMeshResult:
     singular_edge_types: np.ndarray
     report: HexMeshReport
     stage_seconds: dict
+    cell_flags: dict = None
 
 
 def default_hex_size(mesh):
@@ -172,6 +177,16 @@ def _untangle(run):
                           frac_above_0_before=before["frac_above_0"])
 
 
+def _validity(run):
+    hexes = run.extraction.hexes
+    run.scaled_jacobian = scaled_jacobians(run.hex_vertices, hexes)
+    verdict, run.cell_flags = judge_validity(run.hex_vertices, hexes, run.mesh, hex_size=run.hex_size,
+                                             scaled_jacobian=run.scaled_jacobian, return_cell_flags=True)
+    stage, cause = failure_cause(verdict, run.reports, mesh=run.mesh, problem=run.problem,
+                                 x_continuous=run.continuous.x, x_rounded=run.rounded.x, hex_size=run.hex_size)
+    return ValidityReport(**vars(verdict), failed_stage=stage, cause=cause)
+
+
 @dataclass(frozen=True)
 class Stage:
     """One step of :func:`hex_mesh`: ``run(run) -> report`` reads and extends the shared
@@ -189,6 +204,7 @@ STAGES = {
     "rounding": Stage(_rounding),
     "extraction": Stage(_extraction),
     "untangle": Stage(_untangle, applies=lambda run: run.untangle),
+    "validity": Stage(_validity),
 }
 #: the stage names, in run order (what ``progress`` is called with)
 STAGE_NAMES = tuple(STAGES)
@@ -237,6 +253,7 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
     run = _Run(mesh, rotations, hex_size=hex_size, batch_fraction=batch_fraction, straighten=straighten, align=align,
                free_singular_ends=free_singular_ends, untangle=untangle)
     report = HexMeshReport(hex_size=hex_size)
+    run.reports = report.stages
     for name, stage in STAGES.items():
         if not stage.applies(run):
             continue
@@ -245,10 +262,9 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
         started = time.perf_counter()
         report.stages[name] = stage.run(run)
         report.seconds[name] = time.perf_counter() - started
-    hexes = run.extraction.hexes
-    sj = scaled_jacobians(run.hex_vertices, hexes)
+    hexes, sj = run.extraction.hexes, run.scaled_jacobian
     report.quality = quality_stats(sj)
     return HexMeshResult(vertices=run.hex_vertices, hexes=hexes, scaled_jacobian=sj, corner_uv=run.corner_uv,
                          singular_edges=run.stars.edges[run.singular], singular_edge_types=np.array(
                              [EDGE_TYPE_NAMES[c] for c in run.types[run.singular]], dtype="<U9").reshape(-1),
-                         report=report, stage_seconds=dict(report.seconds))
+                         report=report, stage_seconds=dict(report.seconds), cell_flags=run.cell_flags)

@@ -161,12 +161,14 @@ def surface_distances(points, vertices, triangles, *, k=8):
 
 
 def _boundary_quads(hexes):
-    """Quads of exactly one hex (outward order) and the count of quads shared by > 2 hexes."""
+    """Quads of exactly one hex (q, 4) in outward order, the hex of each (q,), and the count of
+    quads shared by more than two hexes."""
     quads = hexes[:, HEX_FACES].reshape(-1, 4)
     if len(quads) == 0:
-        return quads, 0
+        return quads, np.zeros(0, dtype=np.int64), 0
     _, inverse, count = np.unique(np.sort(quads, axis=1), axis=0, return_inverse=True, return_counts=True)
-    return quads[count[inverse.reshape(-1)] == 1], int(np.count_nonzero(count > 2))
+    single = np.flatnonzero(count[inverse.reshape(-1)] == 1)
+    return quads[single], single // 6, int(np.count_nonzero(count > 2))
 
 
 @dataclass(frozen=True)
@@ -211,7 +213,7 @@ class Validity:
 
 
 def judge_validity(vertices, hexes, mesh, *, hex_size, scaled_jacobian=None, boundary_tolerance=BOUNDARY_TOLERANCE,
-                   coverage_tolerance=COVERAGE_TOLERANCE):
+                   coverage_tolerance=COVERAGE_TOLERANCE, return_cell_flags=False):
     """Judge whether a hex mesh is a valid mesh of the tet mesh's domain.
 
     Parameters
@@ -223,10 +225,12 @@ def judge_validity(vertices, hexes, mesh, *, hex_size, scaled_jacobian=None, bou
     scaled_jacobian : (m, 8) per-corner SJ if already computed (:func:`scaled_jacobians`)
     boundary_tolerance : float, the largest distance of a boundary quad from the surface, in h
     coverage_tolerance : float, the largest relative difference of hex and tet volume
+    return_cell_flags : bool, also return the bad cells
 
     Returns
     -------
-    Validity
+    Validity, and with ``return_cell_flags`` a dict of (m,) bool: ``inverted`` (SJ <= 0 at a
+    corner), ``off_surface`` (a boundary quad farther than the tolerance from the surface)
     """
     vertices = np.asarray(vertices, dtype=np.float64)
     hexes = np.asarray(hexes, dtype=np.int64).reshape(-1, 8)
@@ -236,7 +240,7 @@ def judge_validity(vertices, hexes, mesh, *, hex_size, scaled_jacobian=None, bou
     inverted = np.flatnonzero(hmin <= 0)
     _, dup_count = np.unique(np.sort(hexes, axis=1), axis=0, return_counts=True)
     duplicates = int((dup_count - 1).sum())
-    quads, non_manifold = _boundary_quads(hexes)
+    quads, owner, non_manifold = _boundary_quads(hexes)
     p = vertices[quads]  # (q, 4, 3) bilinear samples of each quad
     s, t = _QUAD_SAMPLES[:, 0, None], _QUAD_SAMPLES[:, 1, None]
     samples = ((1 - s) * (1 - t) * p[:, None, 0] + s * (1 - t) * p[:, None, 1] + s * t * p[:, None, 2]
@@ -268,7 +272,7 @@ def judge_validity(vertices, hexes, mesh, *, hex_size, scaled_jacobian=None, bou
                                      f"(allowed {100 * (1 - coverage_tolerance):g}-"
                                      f"{100 * (1 + coverage_tolerance):g}%)", None))
     criterion, reason, where = failures[0] if failures else ("", "", None)
-    return Validity(valid=not failures, reason=reason, criterion=criterion, hexes=int(len(hexes)),
+    verdict = Validity(valid=not failures, reason=reason, criterion=criterion, hexes=int(len(hexes)),
                     coverage=coverage, inverted_hexes=int(len(inverted)), non_manifold_faces=non_manifold,
                     duplicate_hexes=duplicates, boundary_faces=int(len(quads)),
                     boundary_faces_off_surface=int(len(off)), max_boundary_distance=max_dist / h,
@@ -278,3 +282,8 @@ def judge_validity(vertices, hexes, mesh, *, hex_size, scaled_jacobian=None, bou
                     hex_volume=hex_volume, tet_volume=tet_volume, hex_size=h,
                     boundary_tolerance=float(boundary_tolerance), coverage_tolerance=float(coverage_tolerance),
                     where=None if where is None else [float(x) for x in where])
+    if not return_cell_flags:
+        return verdict
+    off_surface = np.zeros(len(hexes), dtype=bool)
+    off_surface[owner[off]] = True
+    return verdict, {"inverted": hmin <= 0, "off_surface": off_surface}

@@ -3,13 +3,16 @@
 Each stage of :data:`mesher.STAGES` returns its report; :class:`HexMeshReport` holds them by stage
 name with the seconds each took. ``HexMeshReport.as_dict()`` is the JSON form written by
 ``hexmesh --report`` and ``solve --hex-out --report`` and stored in the add-on's results: one key
-per stage (its fields), plus ``hex_size`` and ``seconds``.
+per stage (its fields), plus ``hex_size`` and ``seconds``. The last stage, ``validity``, is the
+verdict: ``report["validity"]["valid"]``, ``["reason"]``, ``["coverage"]``, ...
 """
 
 from dataclasses import asdict, dataclass, field
 
+from .quality import Validity
+
 __all__ = ["FramesReport", "CutReport", "ParametrizationReport", "RoundingReport", "ExtractionReport",
-           "UntangleReport", "HexMeshReport"]
+           "UntangleReport", "ValidityReport", "HexMeshReport"]
 
 
 @dataclass(frozen=True)
@@ -82,6 +85,22 @@ class UntangleReport:
     frac_above_0_before: float
 
 
+@dataclass(frozen=True)
+class ValidityReport(Validity):
+    """The judge's verdict on the result (:class:`quality.Validity`: ``valid``, ``reason``,
+    ``coverage``, ``inverted_hexes``, ``max_boundary_distance`` in h, ...) and, when it is not
+    valid, the stage to blame and why (:func:`diagnosis.failure_cause`): ``failed_stage`` a stage
+    name, ``cause`` a sentence with counts and locations."""
+
+    failed_stage: str = ""
+    cause: str = ""
+
+    @property
+    def verdict(self):
+        """``"valid"`` or ``"NOT VALID: <reason>"``."""
+        return "valid" if self.valid else f"NOT VALID: {self.reason}"
+
+
 @dataclass
 class HexMeshReport:
     """The report of one :func:`mesher.hex_mesh` run.
@@ -101,6 +120,11 @@ class HexMeshReport:
 
     def __contains__(self, stage):
         return stage in self.stages
+
+    @property
+    def validity(self):
+        """The :class:`ValidityReport` of the run (its ``validity`` stage), or None."""
+        return self.stages.get("validity")
 
     def as_dict(self):
         """JSON-ready form: ``{"hex_size", <stage>: {fields}, ..., "quality", "seconds"}``."""

@@ -1,0 +1,110 @@
+"""Which stage made a hex mesh fail the judge (:func:`quality.judge_validity`), where and why.
+
+The stages run in order, each on what the one before made, so the stage to blame is the first
+whose output is already broken in a way that explains the failure:
+
+1. ``parametrization``: the seamless map is not a map (tets flipped, or collapsed to rank 2, where
+   the smallest singular value of grad u is below ``COLLAPSE_SV`` / h while the target is 1 / h).
+   A collapse along one map axis with the boundary planes of that axis meeting across acute
+   creases (dihedral < 90 degrees) is named: that axis is then one constant on the whole boundary.
+2. ``rounding``: the integer map has flipped tets the continuous one did not have.
+3. ``extraction``: cells skipped (by reason) or quads shared by more than two hexes.
+4. ``untangle``: inverted hexes left in a complete mesh.
+Otherwise the extraction lost cells without counting them (``extraction``).
+"""
+
+import numpy as np
+
+__all__ = ["COLLAPSE_SV", "FLIPPED_SHARE", "failure_cause", "collapsed_map"]
+
+#: a tet's map is collapsed when its smallest singular value of grad u is below this, in 1 / h
+COLLAPSE_SV = 0.1
+#: share of flipped or collapsed tets above which the map itself is blamed
+FLIPPED_SHARE = 0.01
+
+
+def collapsed_map(mesh, problem, x, hex_size):
+    """Tets where the map ``x`` collapses: ``(collapsed (m,) bool, map axis (m,) int, world
+    direction (m, 3))``, the axis and direction being the left and right singular vectors of the
+    smallest singular value of grad u."""
+    jac = problem.jacobians(x)  # (m, 3, 3): d u / d p
+    u, s, vt = np.linalg.svd(jac)
+    collapsed = s[:, 2] * hex_size < COLLAPSE_SV
+    return collapsed, np.argmax(np.abs(u[:, :, 2]), axis=1), vt[:, 2, :]
+
+
+def _acute_creases_of_axis(mesh, problem, x, axis):
+    """Boundary edges of dihedral angle < 90 degrees whose two faces both hold map coordinate
+    ``axis`` constant: ``(count, mean location (3,), (min, max) dihedral in degrees)``."""
+    tris = mesh.boundary_faces
+    tb = mesh.face_tets[mesh.boundary_face_indices, 0]
+    local = np.argmax(mesh.tets[tb][:, None, :] == tris[:, :, None], axis=2)  # (k, 3) corner of each vertex
+    uv = x[problem.groups[tb[:, None], local]]  # (k, 3 corners, 3 coords)
+    spread = np.ptp(uv[:, :, axis], axis=1)
+    flat = spread <= 1e-6 * max(1.0, float(np.abs(uv).max()))
+    # boundary edges with their two faces
+    e = np.sort(tris[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2), axis=1)
+    face = np.repeat(np.arange(len(tris)), 3)
+    order = np.lexsort((e[:, 1], e[:, 0]))
+    e, face = e[order], face[order]
+    same = np.all(e[1:] == e[:-1], axis=1)
+    f0, f1 = face[:-1][same], face[1:][same]
+    n = mesh.boundary_face_normals
+    cos = np.einsum("ij,ij->i", n[f0], n[f1])
+    acute = flat[f0] & flat[f1] & (cos < 0)  # normals more than 90 degrees apart: dihedral < 90
+    if not acute.any():
+        return 0, None, None
+    mid = mesh.vertices[e[:-1][same][acute]].mean(axis=1)
+    dihedral = 180 - np.degrees(np.arccos(np.clip(cos[acute], -1, 1)))
+    return int(acute.sum()), mid.mean(axis=0), (float(dihedral.min()), float(dihedral.max()))
+
+
+def _fmt(p):
+    return "(" + ", ".join(f"{c:.3g}" for c in p) + ")"
+
+
+def failure_cause(verdict, reports, *, mesh, problem, x_continuous, x_rounded, hex_size):
+    """``(stage, cause)`` for a verdict that is not valid (``("", "")`` for a valid one).
+
+    verdict : quality.Validity; reports : stage name -> stage report of the run (the mesher's
+    ``HexMeshReport.stages``); mesh : the tet mesh the map lives on; problem :
+    parametrization.SeamlessProblem; x_continuous, x_rounded : (N, 3) the maps before and after
+    rounding; hex_size : h.
+    """
+    if verdict.valid:
+        return "", ""
+    m = mesh.n_tets
+    det_c = np.linalg.det(problem.jacobians(x_continuous))
+    collapsed, axis, direction = collapsed_map(mesh, problem, x_continuous, hex_size)
+    flipped_c = int(np.count_nonzero(det_c <= 0))
+    if collapsed.mean() > FLIPPED_SHARE or flipped_c > FLIPPED_SHARE * m:
+        parts = [f"the seamless map is degenerate: {flipped_c} of {m} tets flipped"]
+        if collapsed.any():
+            a = int(np.bincount(axis[collapsed], minlength=3).argmax())
+            d = direction[collapsed & (axis == a)]
+            d = d * np.sign(d @ d[0])[:, None]
+            dmean = d.mean(axis=0) / np.linalg.norm(d.mean(axis=0))
+            where = mesh.vertices[mesh.tets[collapsed]].mean(axis=(0, 1))
+            parts.append(f"{int(collapsed.sum())} collapse to rank 2 (smallest singular value < {COLLAPSE_SV:g}/h), "
+                         f"most along map axis {'uvw'[a]}, world direction {_fmt(dmean)}, around {_fmt(where)}")
+            count, mid, dihedral = _acute_creases_of_axis(mesh, problem, x_continuous, a)
+            if count:
+                parts.append(f"the boundary planes of axis {'uvw'[a]} meet across {count} edges of acute creases "
+                             f"(dihedral {dihedral[0]:.0f}-{dihedral[1]:.0f} deg, around {_fmt(mid)}), so "
+                             f"{'uvw'[a]} is held to one value on both sides of them and the map cannot open "
+                             f"the wedge between them")
+        return "parametrization", "; ".join(parts)
+    flipped_r = reports["rounding"].flipped_tets if "rounding" in reports else 0
+    if flipped_r > flipped_c:
+        return "rounding", (f"rounding to integers folded the map: {flipped_r} flipped tets after it, {flipped_c} "
+                            f"before")
+    extraction = reports.get("extraction")
+    if extraction is not None and (extraction.skipped_cells or extraction.non_manifold_faces):
+        skipped = ", ".join(f"{k} {v}" for k, v in extraction.skipped_cells.items()) or "none"
+        return "extraction", (f"extraction skipped cells ({skipped}) and made {extraction.non_manifold_faces} "
+                              f"quads of more than two hexes; the rounded map has {flipped_r} flipped tets")
+    if verdict.criterion == "inverted":
+        stage = "untangle" if "untangle" in reports else "extraction"
+        return stage, f"{verdict.inverted_hexes} hexes are still inverted in a mesh of {verdict.hexes}"
+    return "extraction", (f"the hex mesh fails '{verdict.criterion}' although no cell was counted as skipped "
+                          f"and the rounded map has {flipped_r} flipped tets")
