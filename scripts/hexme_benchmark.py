@@ -214,6 +214,22 @@ def _f(x, fmt):
     return "-" if x is None or (isinstance(x, float) and not np.isfinite(x)) else format(x, fmt)
 
 
+def markdown_table(rows):
+    """The results as a Markdown table (for docs/hexmesh_validity.md)."""
+    lines = ["| mesh | field | vertices | verdict | hexes | SJ min | SJ mean | coverage | max dist (h) | field s | hex s "
+             "| MiB | failed stage: reason |", "|" + "---|" * 13]
+    for r in rows:
+        sec = r.get("seconds", {})
+        hex_s = sum(v for k, v in sec.items() if k not in ("tet_mesh", "field"))
+        lines.append(f"| {r['name']} | {r['method']} | {_f(r.get('vertices'), 'd')} | "
+                     f"{'valid' if r['valid'] else 'NOT VALID'} | {r.get('hexes', 0)} | {_f(r.get('sj_min'), '.3f')} | "
+                     f"{_f(r.get('sj_mean'), '.3f')} | {_f(r.get('coverage'), '.3f')} | "
+                     f"{_f(r.get('max_boundary_distance'), '.2f')} | {_f(sec.get('field'), '.1f')} | "
+                     f"{_f(hex_s, '.1f')} | {_f(r.get('peak_mib'), '.0f')} | "
+                     f"{'' if r['valid'] else r['failed_stage'] + ': ' + r['reason']} |")
+    return "\n".join(lines)
+
+
 def print_table(rows):
     head = (f"{'mesh':28s} {'method':9s} {'verts':>6s} {'verdict':9s} {'hexes':>6s} {'SJmin':>6s} {'SJmean':>6s} "
             f"{'cover':>6s} {'bdist':>5s} {'MiB':>6s} {'field s':>7s} {'hex s':>6s}  stage / reason")
@@ -259,6 +275,7 @@ def main(argv=None):
                                                 "(default: OUT/results.json)")
     p.add_argument("--cache", type=Path, default=_common.cache_dir("hexme"), help="tet mesh cache folder")
     p.add_argument("--table", action="store_true", help="only print the table of --results")
+    p.add_argument("--markdown", action="store_true", help="with --table: as Markdown")
     p.add_argument("--one", help=argparse_hidden())
     p.add_argument("--one-method", help=argparse_hidden())
     p.add_argument("--one-out", help=argparse_hidden())
@@ -268,7 +285,7 @@ def main(argv=None):
     results = args.results or args.out / "results.json"
     rows = load_results(results)
     if args.table:
-        print_table(rows)
+        print(markdown_table(rows)) if args.markdown else print_table(rows)
         return 0
     names = []
     if args.hexme is not None:
