@@ -137,7 +137,9 @@ def run_one(name, method, *, hexme, cache, data_dir, seed):
             "cause": v.cause, "hexes": v.hexes, "sj_min": v.min_scaled_jacobian, "sj_mean": v.mean_scaled_jacobian,
             "coverage": v.coverage, "inverted_hexes": v.inverted_hexes, "max_boundary_distance": v.max_boundary_distance,
             "boundary_faces_off_surface": v.boundary_faces_off_surface, "hex_size": result.report.hex_size,
+            "flipped_tets_continuous": result.report["parametrization"].flipped_tets,
             "flipped_tets_rounded": result.report["rounding"].flipped_tets,
+            "skipped_cells": result.report["extraction"].skipped_cells,
             "seconds": {k: round(s, 2) for k, s in seconds.items()}}
 
 

@@ -7,8 +7,11 @@ whose output is already broken in a way that explains the failure:
    the smallest singular value of grad u is below ``COLLAPSE_SV`` / h while the target is 1 / h).
    A collapse along one map axis with the boundary planes of that axis meeting across acute
    creases (dihedral < 90 degrees) is named: that axis is then one constant on the whole boundary.
-2. ``rounding``: the integer map has flipped tets the continuous one did not have.
-3. ``extraction``: cells skipped (by reason) or quads shared by more than two hexes.
+2. ``rounding``: the integer map has flipped tets the continuous one did not have, and the hexes
+   there are inverted or the cells there were skipped (most skipped cells walked through a flipped
+   tet).
+3. ``extraction``: cells skipped (by reason: a corner outside the domain means the map's boundary
+   is off its integer planes there) or quads shared by more than two hexes.
 4. ``untangle``: inverted hexes left in a complete mesh.
 Otherwise the extraction lost cells without counting them (``extraction``).
 """
@@ -95,16 +98,24 @@ def failure_cause(verdict, reports, *, mesh, problem, x_continuous, x_rounded, h
                              f"the wedge between them")
         return "parametrization", "; ".join(parts)
     flipped_r = reports["rounding"].flipped_tets if "rounding" in reports else 0
-    if flipped_r > flipped_c:
-        return "rounding", (f"rounding to integers folded the map: {flipped_r} flipped tets after it, {flipped_c} "
-                            f"before")
     extraction = reports.get("extraction")
-    if extraction is not None and (extraction.skipped_cells or extraction.non_manifold_faces):
-        skipped = ", ".join(f"{k} {v}" for k, v in extraction.skipped_cells.items()) or "none"
-        return "extraction", (f"extraction skipped cells ({skipped}) and made {extraction.non_manifold_faces} "
-                              f"quads of more than two hexes; the rounded map has {flipped_r} flipped tets")
+    skipped = dict(extraction.skipped_cells) if extraction is not None else {}
+    n_skipped = sum(skipped.values())
+    listed = ", ".join(f"{k} {v}" for k, v in sorted(skipped.items(), key=lambda kv: -kv[1]))
+    folded = f"{flipped_r} flipped tets in the integer map ({flipped_c} before rounding)"
     if verdict.criterion == "inverted":
+        if flipped_r > flipped_c:
+            return "rounding", f"{verdict.inverted_hexes} hexes inverted where rounding folded the map: {folded}"
         stage = "untangle" if "untangle" in reports else "extraction"
-        return stage, f"{verdict.inverted_hexes} hexes are still inverted in a mesh of {verdict.hexes}"
-    return "extraction", (f"the hex mesh fails '{verdict.criterion}' although no cell was counted as skipped "
-                          f"and the rounded map has {flipped_r} flipped tets")
+        return stage, (f"{verdict.inverted_hexes} hexes are still inverted in a mesh of {verdict.hexes}; "
+                       f"{folded}")
+    if n_skipped or (extraction is not None and extraction.non_manifold_faces):
+        worst = max(skipped, key=skipped.get) if skipped else ""
+        if worst == "walk through a flipped tet" and flipped_r > flipped_c:
+            return "rounding", f"extraction skipped {n_skipped} cells ({listed}) where rounding folded the map: {folded}"
+        why = (" (the map's boundary is off its integer planes there: free or unaligned boundary faces)"
+               if worst == "corner outside the domain" else "")
+        return "extraction", (f"extraction skipped {n_skipped} cells ({listed or 'none'}){why}; "
+                              f"{extraction.non_manifold_faces} quads of more than two hexes; {folded}")
+    return "extraction", (f"the hex mesh fails '{verdict.criterion}' although no cell was counted as skipped; "
+                          f"{folded}")
