@@ -212,3 +212,23 @@ def test_hexmesh_command_prints_the_verdict_and_stores_it(tmp_path, capsys):
     assert not out.exists()  # no cell, no mesh; the report says why
     stored = json.loads(report.read_text())["validity"]
     assert stored["valid"] is False and stored["failed_stage"] == "parametrization"
+
+
+def test_write_hex_mesh_flags_the_bad_cells(tmp_path):
+    import meshio
+
+    from solver_lib.fieldio import write_hex_mesh
+
+    v, h = grid_hexes(2)
+    sj = np.array([1.0, -0.2, 0.0, 0.5, 1.0, 1.0, 1.0, 1.0])
+    off = np.zeros(8, bool)
+    off[3] = True
+    write_hex_mesh(str(tmp_path / "h.vtk"), v, h, sj, cell_flags={"off_surface": off})
+    data = meshio.read(tmp_path / "h.vtk").cell_data
+    assert list(data["inverted"][0]) == [0, 1, 1, 0, 0, 0, 0, 0]
+    assert list(data["off_surface"][0]) == list(off.astype(int))
+    assert np.allclose(data["scaled_jacobian_min"][0], sj)
+    write_hex_mesh(str(tmp_path / "h.mesh"), v, h, sj)  # Medit: the inverted flag is the cell reference
+    assert list(meshio.read(tmp_path / "h.mesh").cell_data["medit:ref"][0]) == [0, 1, 1, 0, 0, 0, 0, 0]
+    with pytest.raises(ValueError, match="cell flag"):
+        write_hex_mesh(str(tmp_path / "g.vtk"), v, h, sj, cell_flags={"off_surface": off[:3]})
