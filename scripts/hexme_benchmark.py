@@ -19,7 +19,7 @@ cube), ``prism`` (the shared prism), ``ball:K`` (``generation.ball_mesh(K)``), `
 (``cad_parts.PARTS``, or ``part:all``). ``--table`` only prints the table of the results file.
 Printed: per run, verdict, reason, hexes, min / mean SJ (of the per-hex minimum), coverage,
 seconds per stage, peak memory; then the success rate per method and the failures counted by
-the stage to blame.
+the stage to blame. Each hex mesh is kept as ``OUT/meshes/<name>_<method>.vtk`` with its cell flags.
 """
 
 import json
@@ -112,8 +112,9 @@ def extra_tet_mesh(name, data_dir):
 
 
 # --------------------------------------------------------------------------- one run (child side)
-def run_one(name, method, *, hexme, cache, data_dir, seed):
-    """The result row of one mesh and field method (runs in the child process)."""
+def run_one(name, method, *, hexme, cache, data_dir, seed, save=None):
+    """The result row of one mesh and field method (runs in the child process); with ``save`` (a
+    folder) the hex mesh is written there as ``<name>_<method>.vtk`` with its cell flags."""
     from solver_lib import pipeline
     from solver_lib.hexmesh import hex_mesh
     from solver_lib.mesh.tetmesh import TetMesh
@@ -132,6 +133,12 @@ def run_one(name, method, *, hexme, cache, data_dir, seed):
     result = hex_mesh(mesh, field.rotations)
     seconds.update(result.report.seconds)
     v = result.report.validity
+    if save is not None and len(result.hexes):
+        from solver_lib.fieldio import write_hex_mesh
+
+        os.makedirs(save, exist_ok=True)
+        write_hex_mesh(os.path.join(save, f"{name.replace(':', '_')}_{method}.vtk"), result.vertices, result.hexes,
+                       result.scaled_jacobian.min(axis=1), cell_flags={"off_surface": result.cell_flags["off_surface"]})
     return {"name": name, "method": method, "vertices": mesh.n_vertices, "tets": mesh.n_tets,
             "valid": v.valid, "criterion": v.criterion, "reason": v.reason, "failed_stage": v.failed_stage,
             "cause": v.cause, "hexes": v.hexes, "sj_min": v.min_scaled_jacobian, "sj_mean": v.mean_scaled_jacobian,
@@ -144,7 +151,8 @@ def run_one(name, method, *, hexme, cache, data_dir, seed):
 
 
 def _child_main(args):
-    row = run_one(args.one, args.one_method, hexme=args.hexme, cache=args.cache, data_dir=args.data, seed=args.seed)
+    row = run_one(args.one, args.one_method, hexme=args.hexme, cache=args.cache, data_dir=args.data, seed=args.seed,
+                  save=args.out / "meshes")
     Path(args.one_out).write_text(json.dumps(row))
     return 0
 
@@ -176,7 +184,7 @@ def run_in_child(name, method, args):
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "row.json"
         cmd = [sys.executable, __file__, "--one", name, "--one-method", method, "--one-out", str(out),
-               "--cache", str(args.cache), "--data", str(args.data), "--seed", str(args.seed)]
+               "--cache", str(args.cache), "--data", str(args.data), "--seed", str(args.seed), "--out", str(args.out)]
         if args.hexme is not None:
             cmd += ["--hexme", str(args.hexme)]
         t0 = time.monotonic()
