@@ -151,6 +151,10 @@ def run_one(name, method, *, hexme, cache, data_dir, seed, save=None):
 
 
 def _child_main(args):
+    if args.one_method == "tet_mesh":  # only make (and cache) the tet mesh: the scope needs its size
+        vertices, _ = hexme_tet_mesh(HexMe(args.hexme), args.one, args.cache)
+        Path(args.one_out).write_text(json.dumps({"vertices": len(vertices)}))
+        return 0
     row = run_one(args.one, args.one_method, hexme=args.hexme, cache=args.cache, data_dir=args.data, seed=args.seed,
                   save=args.out / "meshes")
     Path(args.one_out).write_text(json.dumps(row))
@@ -309,9 +313,13 @@ def main(argv=None):
     done = {(r["name"], r["method"]) for r in rows}
     for name in names:
         if name[0] == "i" and args.hexme is not None and name not in extra:
-            vertices, _ = hexme_tet_mesh(hexme, name, args.cache)  # the scope: industrial under the cap
-            if len(vertices) > args.max_vertices:
-                print(f"{name}: {len(vertices)} vertices > {args.max_vertices}, out of scope", flush=True)
+            # the scope: industrial meshes under the vertex cap; gmsh runs in a child under the limit
+            size = run_in_child(name, "tet_mesh", args)
+            if "vertices" not in size:
+                print(f"{name}: no tet mesh: {size['reason']}", flush=True)
+                continue
+            if size["vertices"] > args.max_vertices:
+                print(f"{name}: {size['vertices']} vertices > {args.max_vertices}, out of scope", flush=True)
                 continue
         for method in args.methods:
             if (name, method) in done:
