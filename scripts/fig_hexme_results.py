@@ -62,7 +62,7 @@ def main(argv=None):
         data = {name: np.asarray(v[0]) for name, v in m.cell_data.items()}
         quads, owner = boundary_quads(hexes)
         sj = data["scaled_jacobian_min"][owner]
-            colours = cmap(0.25 + 0.45 * np.clip(sj, 0, 1))
+        colours = cmap(0.25 + 0.45 * np.clip(sj, 0, 1))
         colours[data["off_surface"][owner] > 0] = (0.85, 0.1, 0.1, 1)
         colours[data["inverted"][owner] > 0] = (0, 0, 0, 1)
         ax = fig.add_subplot(rows_n, cols, k + 1, projection="3d")
