@@ -258,7 +258,7 @@ def judge_validity(vertices, hexes, mesh, *, hex_size, scaled_jacobian=None, bou
         failures.append(("cells", "no hex cells", None))
     if len(inverted):
         failures.append(("inverted", f"{len(inverted)} inverted hexes (scaled Jacobian <= 0; lowest "
-                                     f"{hmin.min():.3f})", vertices[hexes[inverted[0]]].mean(axis=0)))
+                                     f"{hmin.min():.3g})", vertices[hexes[inverted[0]]].mean(axis=0)))
     if non_manifold or duplicates:
         failures.append(("non_manifold", f"{non_manifold} quads shared by more than two hexes, "
                                          f"{duplicates} repeated hexes", None))
