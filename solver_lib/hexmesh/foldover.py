@@ -74,7 +74,10 @@ class UntangleMapReport:
 
 
 def _chi(D, eps):
-    return 0.5 * (D + np.sqrt(eps * eps + D * D))
+    # (D + root) / 2 without the cancellation that makes it 0 for D << -eps: eps^2 / (2 (root - D))
+    D = np.asarray(D, dtype=np.float64)
+    root = np.sqrt(eps * eps + D * D)
+    return np.where(D >= 0, 0.5 * (D + root), eps * eps / (2.0 * (root - np.minimum(D, 0.0))))
 
 
 def _cofactor(J):
@@ -92,7 +95,7 @@ def map_energy(J, weights, eps, *, theta=THETA, gradient=True):
     cof = _cofactor(J)
     D = np.einsum("mi,mi->m", J[:, :, 0], cof[:, :, 0])
     root = np.sqrt(eps * eps + D * D)
-    chi = 0.5 * (D + root)
+    chi = _chi(D, eps)
     T = np.einsum("mij,mij->m", J, J)
     c23 = chi ** (2.0 / 3.0)
     f = (1 - theta) * T / (3 * c23) + theta * (D * D + 1) / (2 * chi)
