@@ -37,7 +37,7 @@ from .core.validation import as_float_array
 
 __all__ = ["CURVE_PREFIX", "field_arrays", "curve_arrays", "pack_polylines", "unpack_polylines",
            "curves_by_type", "save_arrays", "save_npz", "load_npz", "write_obj", "write_frames",
-           "HEX_MESH_SUFFIXES", "load_field", "write_hex_mesh"]
+           "HEX_MESH_FORMATS", "HEX_MESH_SUFFIXES", "load_field", "write_hex_mesh"]
 
 #: Prefix of the singular-structure keys of a field npz.
 CURVE_PREFIX = "singular_"
@@ -225,8 +225,10 @@ def write_frames(path, coeffs):
         np.savetxt(tmp, coeffs, fmt="%.9g", header=f"{coeffs.shape[1]} coefficients per frame, one frame per line")
 
 
-#: the hex mesh formats :func:`write_hex_mesh` writes (meshio picks the writer by suffix)
-HEX_MESH_SUFFIXES = (".vtk", ".vtu", ".mesh")
+#: the hex mesh formats :func:`write_hex_mesh` writes: suffix -> meshio writer (VTK, VTU, Medit,
+#: Abaqus with C3D8 elements, Gmsh 4.1)
+HEX_MESH_FORMATS = {".vtk": "vtk", ".vtu": "vtu", ".mesh": "medit", ".inp": "abaqus", ".msh": "gmsh"}
+HEX_MESH_SUFFIXES = tuple(HEX_MESH_FORMATS)
 
 
 def load_field(path):
@@ -269,11 +271,14 @@ def write_hex_mesh(path, vertices, hexes, min_scaled_jacobian=None, *, cell_flag
         if len(flag) != len(hexes):
             raise ValueError(f"cell flag {name!r} has {len(flag)} values for {len(hexes)} hexes")
         flags[name] = flag.astype(np.int8)
-    # Medit keeps one integer reference per cell: the inverted flag, when there is one
-    medit = str(path).endswith(".mesh")
+    file_format = HEX_MESH_FORMATS.get(os.path.splitext(str(path))[1].lower())
+    if file_format is None:
+        raise ValueError(f"{path}: a hex mesh file must end in one of {', '.join(HEX_MESH_SUFFIXES)}")
     cell_data = {k: [v] for k, v in flags.items()}
-    if medit:
+    if file_format == "medit":  # one integer reference per cell: the inverted flag, when there is one
         cell_data = {"medit:ref": [flags["inverted"]]} if "inverted" in flags else {}
+    elif file_format == "abaqus":  # meshio's Abaqus writer has no cell data
+        cell_data = {}
     mesh = meshio.Mesh(np.asarray(vertices, float), [("hexahedron", hexes)], cell_data=cell_data)
     with atomic_path(path) as tmp:
-        mesh.write(tmp, file_format="medit" if medit else None)
+        mesh.write(tmp, file_format=file_format)

@@ -359,7 +359,7 @@ def test_bad_inputs_fail_early():
 
 # ---------------------------------------------------------------------------------------- CLI
 
-@pytest.mark.parametrize("suffix", [".vtk", ".mesh"])
+@pytest.mark.parametrize("suffix", [".vtk", ".vtu", ".mesh", ".inp", ".msh"])
 def test_cli_hex_mesh_loads_back_with_positive_jacobians(tmp_path, suffix, capsys):
     import meshio
 

@@ -1,16 +1,7 @@
 """Export a computed field: npz, frames as text and singular curves as .obj (``solver_lib.fieldio``'s
-schema and writers); and a hex mesh as .vtk / .vtu / .mesh (solver_lib's meshio writer) or as
-Abaqus .inp / Gmsh .msh (meshio's "abaqus" and "gmsh" writers, here until fieldio's writer
-knows them). The arrays come from the result objects (packed in the .blend), so Export works
-after the file was saved and reopened."""
-
-import os
-
-import numpy as np
-
-#: hex mesh formats beyond fieldio.HEX_MESH_SUFFIXES: suffix -> meshio format name
-FE_FORMATS = {".inp": "abaqus", ".msh": "gmsh"}
-
+schema and writers); and a hex mesh as .vtk / .vtu / .mesh / Abaqus .inp / Gmsh .msh
+(``fieldio.write_hex_mesh``, through meshio). The arrays come from the result objects (packed in
+the .blend), so Export works after the file was saved and reopened."""
 
 from . import hexmesh_results, results
 from ..solver_lib import fieldio
@@ -63,24 +54,7 @@ def export_hex_mesh(source, path):
         raise ValueError(f"no hex mesh for '{name}': run Hex Mesh first")
     if not path:
         raise ValueError("no export file given")
-    check_output_path(path, "hex mesh file", tuple(HEX_MESH_SUFFIXES) + tuple(FE_FORMATS))
+    check_output_path(path, "hex mesh file", HEX_MESH_SUFFIXES)
     vertices, hexes, sj_min = arrays
-    file_format = FE_FORMATS.get(os.path.splitext(path)[1].lower())
-    if file_format is None:
-        write_hex_mesh(path, vertices, hexes, sj_min)
-    else:
-        _write_fe_mesh(path, file_format, vertices, hexes, sj_min)
+    write_hex_mesh(path, vertices, hexes, sj_min)
     return path
-
-
-def _write_fe_mesh(path, file_format, vertices, hexes, sj_min):
-    """Hexes (k, 8) in VTK order (also Abaqus C3D8 and Gmsh type-5 order) with meshio, atomically."""
-    import meshio
-
-    cell_data = {"scaled_jacobian_min": [np.asarray(sj_min, dtype=np.float64)]}
-    if file_format == "abaqus":
-        cell_data = {}  # meshio's Abaqus writer has no cell data (the SJ goes to .vtk / .vtu / .msh)
-    mesh = meshio.Mesh(np.asarray(vertices, dtype=np.float64), [("hexahedron", np.asarray(hexes, np.int64))],
-                       cell_data=cell_data)
-    with atomic_path(path) as tmp:
-        mesh.write(tmp, file_format=file_format)

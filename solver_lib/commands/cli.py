@@ -177,9 +177,10 @@ def _solve(args):
                               comment="FrameField streamlines of the frame axes")
         if hexes is not None:
             fieldio.write_hex_mesh(stack.enter_context(atomic_path(args.hex_out)), hexes.vertices,
-                                           hexes.hexes, hexes.scaled_jacobian.min(axis=1))
+                                   hexes.hexes, hexes.scaled_jacobian.min(axis=1),
+                                   cell_flags={"off_surface": hexes.cell_flags["off_surface"]})
     if not args.quiet:
         print(pipeline.format_summary(summary), file=sys.stderr)
         if hexes is not None:
             print(hexmesh_command.format_report(hexes.report), file=sys.stderr)
-    return 0
+    return 0 if hexes is None or hexes.report.validity.valid else hexmesh_command.EXIT_NOT_VALID

@@ -34,7 +34,7 @@ def add_parser(sub):
     p = sub.add_parser("hexmesh", help="hex mesh from a field .npz (integer-grid map + hex extraction)")
     p.add_argument("field", help="field .npz written by the solve command")
     add_hex_options(p)
-    p.add_argument("--out", required=True, help="output hex mesh (.vtk, .vtu or .mesh)")
+    p.add_argument("--out", required=True, help="output hex mesh (" + ", ".join(HEX_MESH_SUFFIXES) + ")")
     p.add_argument("--report", help="write the JSON report (counts, quality, degeneracies, seconds)")
     p.add_argument("--quiet", action="store_true", help="no stage lines on stderr")
     return p
@@ -43,7 +43,7 @@ def add_parser(sub):
 def add_solve_options(parser):
     """``--hex-out`` and the hex mesher's options (``--hex-size``) on the ``solve`` subcommand."""
     parser.add_argument("--hex-out", help="also build the hex mesh of the solved field and write it here "
-                                          "(.vtk, .vtu or .mesh), as the hexmesh command does")
+                                          f"({', '.join(HEX_MESH_SUFFIXES)}), as the hexmesh command does")
     add_hex_options(parser)
 
 
@@ -104,9 +104,18 @@ def format_report(report):
     lines.append(f"singular edges: valence3 {s['valence3']}, valence5 {s['valence5']}, irregular {s['irregular']}")
     lines.append(f"flipped tets: {report['parametrization'].flipped_tets} continuous, "
                  f"{report['rounding'].flipped_tets} rounded; rounding residual {report['rounding'].residual:.2e}")
+    if "untangle_map" in report:
+        m = report["untangle_map"]
+        lines.append(f"map untangling: flipped tets {m.flipped_before} -> {m.flipped_after} "
+                     f"({m.fixed_by_constraints} held flat by the constraints), constraint residual "
+                     f"{m.constraint_residual:.1e}")
     extraction = report["extraction"]
     skipped = extraction.skipped_cells
     lines.append("skipped cells: " + (", ".join(f"{k} {v}" for k, v in skipped.items()) if skipped else "none"))
+    if "fit_boundary" in report:
+        b = report["fit_boundary"]
+        lines.append(f"boundary fit: {b.projected_vertices} vertices onto the surface (farthest before "
+                     f"{b.max_distance_before:.3f} h, after {b.max_distance_after:.3f} h), {b.rim_vertices} on hole rims")
     if "untangle" in report:
         u = report["untangle"]
         lines.append(f"untangling: {u.moved_vertices} vertices moved; before it SJ min {u.min_before:.3f}, "

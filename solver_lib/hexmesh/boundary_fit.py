@@ -19,22 +19,9 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .quality import HEX_EDGES, HEX_FACES, scaled_jacobians
+from .report import BoundaryFitReport
 
-__all__ = ["closest_points_on_triangles", "fit_boundary", "BoundaryFit", "BoundaryFitReport"]
-
-
-@dataclass(frozen=True)
-class BoundaryFitReport:
-    """The mesher's ``fit_boundary`` stage: boundary vertices moved onto the surface, the largest
-    distance of a boundary-quad vertex from the surface before and after (in hex sizes), vertices
-    left off the surface (rims of holes), and smoothing moves undone for quality. (Belongs in
-    :mod:`.report` beside the other stage reports.)"""
-
-    projected_vertices: int
-    max_distance_before: float
-    max_distance_after: float
-    rim_vertices: int
-    undone_moves: int
+__all__ = ["closest_points_on_triangles", "fit_boundary", "BoundaryFit"]
 
 
 @dataclass

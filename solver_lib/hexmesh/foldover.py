@@ -31,7 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-__all__ = ["FoldoverResult", "UntangleMapReport", "untangle_map", "map_energy", "THETA"]
+__all__ = ["FoldoverResult", "untangle_map", "map_energy", "THETA"]
 
 #: weight of the volume term against the shape term
 THETA = 0.5
@@ -46,23 +46,6 @@ class FoldoverResult:
     integer rows; iterations of L-BFGS; continuation rounds."""
 
     x: np.ndarray
-    flipped_before: int
-    flipped_after: int
-    fixed_by_constraints: int
-    min_det_before: float
-    min_det_after: float
-    constraint_residual: float
-    iterations: int
-    rounds: int
-
-
-@dataclass(frozen=True)
-class UntangleMapReport:
-    """The mesher's ``untangle_map`` stage: tets with det(grad u) <= 0 before and after, flat or
-    flipped tets the constraints determine, the lowest ``det(h grad u)`` before and after, the constraint residual
-    after, L-BFGS iterations and continuation rounds. (Belongs in :mod:`.report` beside the other
-    stage reports.)"""
-
     flipped_before: int
     flipped_after: int
     fixed_by_constraints: int

@@ -25,11 +25,11 @@ from .align import align_singular_vertices
 from .boundary_fit import fit_boundary
 from .diagnosis import failure_cause
 from .extract import extract_hexes
-from .foldover import UntangleMapReport, untangle_map
+from .foldover import untangle_map
 from .parametrization import SOLVERS, build_problem
 from .quality import judge_validity, quality_stats, scaled_jacobians
 from .report import (CutReport, ExtractionReport, FramesReport, HexMeshReport, ParametrizationReport,
-                     RoundingReport, UntangleReport, ValidityReport)
+                     RoundingReport, UntangleMapReport, UntangleReport, ValidityReport)
 from .rounding import round_map
 from .straighten import straighten_singular_edges
 from .tet_frames import (EDGE_TYPE_NAMES, GROUP, classify_edges, edge_holonomy, edge_stars, face_matchings, tet_frames)
@@ -177,6 +177,7 @@ def _extraction(run):
     run.hex_vertices = run.extraction.vertices
     return ExtractionReport(skipped_cells=run.extraction.skipped,
                             non_manifold_faces=run.extraction.non_manifold_faces,
+                            extrapolated_vertices=int(run.extraction.extrapolated_vertices),
                             non_integer_translations=int(np.count_nonzero(~snapped.all(axis=1))))
 
 

@@ -11,7 +11,8 @@ from dataclasses import asdict, dataclass, field
 
 from .quality import Validity
 
-__all__ = ["FramesReport", "CutReport", "ParametrizationReport", "RoundingReport", "ExtractionReport",
+__all__ = ["FramesReport", "CutReport", "ParametrizationReport", "RoundingReport", "UntangleMapReport",
+           "ExtractionReport", "BoundaryFitReport",
            "UntangleReport", "ValidityReport", "HexMeshReport"]
 
 
@@ -66,13 +67,44 @@ class RoundingReport:
 
 
 @dataclass(frozen=True)
+class UntangleMapReport:
+    """The mesher's ``untangle_map`` stage: tets with det(grad u) <= 0 before and after, flat or
+    flipped tets the constraints determine, the lowest ``det(h grad u)`` before and after, the constraint residual
+    after, L-BFGS iterations and continuation rounds."""
+
+    flipped_before: int
+    flipped_after: int
+    fixed_by_constraints: int
+    min_det_before: float
+    min_det_after: float
+    constraint_residual: float
+    iterations: int
+    rounds: int
+
+
+@dataclass(frozen=True)
 class ExtractionReport:
     """Hex cells of the integer grid: ``skipped_cells`` by reason, quads shared by more than two
-    hexes, and cut-face translations that were not integers."""
+    hexes, hex vertices placed beyond the surface by extrapolating the map of the last tet, and
+    cut-face translations that were not integers."""
 
     skipped_cells: dict
     non_manifold_faces: int
+    extrapolated_vertices: int
     non_integer_translations: int
+
+
+@dataclass(frozen=True)
+class BoundaryFitReport:
+    """The mesher's ``fit_boundary`` stage: boundary vertices moved onto the surface, the largest
+    distance of a boundary-quad vertex from the surface before and after (in hex sizes), vertices
+    left off the surface (rims of holes), and smoothing moves undone for quality."""
+
+    projected_vertices: int
+    max_distance_before: float
+    max_distance_after: float
+    rim_vertices: int
+    undone_moves: int
 
 
 @dataclass(frozen=True)
