@@ -22,7 +22,7 @@ from ..options import HexOptions
 from . import cut as cut_mod
 from .budget import check_budget
 from .align import align_singular_vertices
-from .boundary_fit import fit_boundary
+from .boundary_fit import closest_points_on_triangles, fit_boundary
 from .diagnosis import failure_cause
 from .extract import extract_hexes
 from .foldover import untangle_map
@@ -196,7 +196,10 @@ def _untangle(run):
     fixed = boundary_quad_vertices(hexes, len(run.hex_vertices))
     fixed[fixed] = on_surface(run.hex_vertices[fixed], mesh.vertices, mesh.boundary_faces,
                               tol=1e-6 * mesh.bbox_diagonal)
-    run.hex_vertices, moved, rounds = untangle_hexes(run.hex_vertices, hexes, fixed=fixed)
+    # vertices on the surface may slide along it where their hexes are inverted or poor
+    run.hex_vertices, moved, rounds = untangle_hexes(
+        run.hex_vertices, hexes, fixed=fixed, slide=fixed,
+        project=lambda p: closest_points_on_triangles(p, mesh.vertices, mesh.boundary_faces)[0])
     return UntangleReport(moved_vertices=moved, rounds=rounds, min_before=before["min"],
                           frac_above_0_before=before["frac_above_0"])
 

@@ -57,7 +57,7 @@ def on_surface(points, vertices, triangles, *, tol, candidates=16):
     return np.any(inside & (height <= tol) & (area2 > 0), axis=1)
 
 
-def untangle_hexes(vertices, hexes, *, fixed=None, target=0.2, max_rounds=50):
+def untangle_hexes(vertices, hexes, *, fixed=None, target=0.2, max_rounds=50, slide=None, project=None):
     """Move interior vertices so that inverted hexes untangle, never adding a hex with SJ <= 0.
 
     Parameters
@@ -67,6 +67,9 @@ def untangle_hexes(vertices, hexes, *, fixed=None, target=0.2, max_rounds=50):
     fixed : optional (n,) bool, vertices that must stay (default: the vertices on boundary quads)
     target : float, vertices of hexes whose min scaled Jacobian is below this are moved
     max_rounds : int, cap on the rounds of simultaneous moves
+    slide : optional (n,) bool, fixed vertices that may still move along the domain's surface: each
+        trial position of theirs is put back on it by ``project`` ((p, 3) -> (p, 3) closest surface
+        points), so they stay on the surface while they untangle the hexes around them
 
     Returns
     -------
@@ -80,6 +83,9 @@ def untangle_hexes(vertices, hexes, *, fixed=None, target=0.2, max_rounds=50):
     fixed = boundary_quad_vertices(hexes, n) if fixed is None else np.asarray(fixed, dtype=bool)
     if fixed.shape != (n,):
         raise ValueError(f"fixed must have shape ({n},), got {fixed.shape}")
+    slide = np.zeros(n, dtype=bool) if slide is None else np.asarray(slide, dtype=bool) & fixed
+    if slide.any() and project is None:
+        raise ValueError("slide needs project, the closest points on the surface")
     e = np.unique(np.sort(hexes[:, HEX_EDGES].reshape(-1, 2), axis=1), axis=0)
     degree = np.bincount(e.ravel(), minlength=n).astype(np.float64)
     hv = hexes.ravel()
@@ -92,7 +98,7 @@ def untangle_hexes(vertices, hexes, *, fixed=None, target=0.2, max_rounds=50):
         low = hex_min < target
         cand = np.zeros(n, dtype=bool)
         cand[hexes[low].ravel()] = True
-        cand &= ~fixed
+        cand &= ~fixed | slide
         pairs = np.flatnonzero(cand[hv])
         if pairs.size == 0:
             rounds -= 1
@@ -112,6 +118,9 @@ def untangle_hexes(vertices, hexes, *, fixed=None, target=0.2, max_rounds=50):
         flat = np.arange(8 * len(pairs)).reshape(-1, 8)
         for s in _STEPS:
             pos = V + s * (mean - V)
+            sliding = np.flatnonzero(cand & slide)
+            if sliding.size:
+                pos[sliding] = project(pos[sliding])
             P = P0.copy()
             P[np.arange(len(pairs)), pc] = pos[pv]
             new = scaled_jacobians(P.reshape(-1, 3), flat).min(axis=1)
