@@ -10,8 +10,8 @@ from solver_lib.hexmesh import hex_mesh
 from solver_lib.hexmesh import mesher
 from solver_lib.hexmesh.parametrization import build_problem
 from solver_lib.hexmesh.rounding import round_map
-from solver_lib.mesh.generation import ball_mesh
-from solver_lib.mesh.tetmesh import TetMesh, box_mesh
+from solver_lib.mesh.generation import ball_mesh, prism_mesh
+from solver_lib.mesh.tetmesh import box_mesh
 
 
 # ------------------------------------------------------------------------ the seamless map
@@ -106,37 +106,13 @@ def test_forms_fixed_on_top_agree_and_conflicts_show_in_the_form_residual(ball_p
     np.testing.assert_allclose(it.form_residual, np.abs(reference), atol=1e-9)
 
 
-def _prism():
-    """Equilateral triangular prism, 3 tets per triangle-prism cell (as tests/test_hexmesh.py)."""
-    n, nz = 6, 4
-    ij = [(i, j) for j in range(n + 1) for i in range(n + 1 - j)]
-    index = {q: k for k, q in enumerate(ij)}
-    ij = np.array(ij, dtype=float)
-    a, b, c = np.array([-1.0, 0.0]), np.array([1.0, 0.0]), np.array([0.0, np.sqrt(3.0)])
-    xy = a + ij[:, :1] / n * (b - a) + ij[:, 1:] / n * (c - a)
-    tris = []
-    for (i, j), k in index.items():
-        if (i + 1, j) in index and (i, j + 1) in index:
-            tris.append((k, index[i + 1, j], index[i, j + 1]))
-        if j > 0 and (i + 1, j - 1) in index and (i + 1, j) in index:
-            tris.append((k, index[i + 1, j - 1], index[i + 1, j]))
-    tris = np.sort(np.array(tris), axis=1)
-    n2 = len(xy)
-    verts = np.concatenate([np.column_stack([xy, np.full(n2, z)]) for z in np.linspace(-1, 1, nz + 1)])
-    tets = []
-    for layer in range(nz):
-        p, q, r = (tris + layer * n2).T
-        tets += [np.stack(t, 1) for t in ((p, q, r, r + n2), (p, q, q + n2, r + n2), (p, p + n2, q + n2, r + n2))]
-    return TetMesh.from_arrays(verts, np.concatenate(tets))
-
-
 @pytest.mark.parametrize("case", ["cube", "prism", "ball"])
 def test_hex_meshes_of_both_solvers_are_identical(case, ball_field):
     if case == "ball":
         mesh, rotations = ball_field
         hex_size = None
     else:
-        mesh = box_mesh(6) if case == "cube" else _prism()
+        mesh = box_mesh(6) if case == "cube" else prism_mesh(6, 4)
         rotations = pipeline.solve(mesh, method="mmbo+rtr").rotations
         hex_size = 1 / 8 if case == "cube" else 0.25
     direct = hex_mesh(mesh, rotations, hex_size=hex_size, solver="direct")

@@ -13,33 +13,8 @@ from solver_lib.hexmesh.quality import HEX_CORNER_OFFSETS, HEX_FACES, hex_edge_v
 from solver_lib.hexmesh.untangle import on_surface, untangle_hexes
 from solver_lib.core.rotations import exp_so3, rotation_about_z
 from solver_lib.analysis.singularities import extract_singularities
+from solver_lib.mesh.generation import prism_mesh
 from solver_lib.mesh.tetmesh import TetMesh, box_mesh
-
-
-def prism_mesh(n, nz):
-    """Equilateral triangular prism (corners (-1,0), (1,0), (0,sqrt 3), z in [-1, 1]): the
-    triangle cut into n^2 triangles, nz layers, each prism split into 3 tets by the global vertex
-    order (so the quad diagonals agree between neighbours). n divisible by 3 puts the axis on
-    vertices."""
-    ij = [(i, j) for j in range(n + 1) for i in range(n + 1 - j)]
-    index = {p: k for k, p in enumerate(ij)}
-    ij = np.array(ij, dtype=float)
-    a, b, c = np.array([-1.0, 0.0]), np.array([1.0, 0.0]), np.array([0.0, np.sqrt(3.0)])
-    xy = a + ij[:, :1] / n * (b - a) + ij[:, 1:] / n * (c - a)
-    tris = []
-    for (i, j), k in index.items():
-        if (i + 1, j) in index and (i, j + 1) in index:
-            tris.append((k, index[i + 1, j], index[i, j + 1]))
-        if j > 0 and (i + 1, j - 1) in index and (i + 1, j) in index:
-            tris.append((k, index[i + 1, j - 1], index[i + 1, j]))
-    tris = np.sort(np.array(tris), axis=1)
-    n2 = len(xy)
-    verts = np.concatenate([np.column_stack([xy, np.full(n2, z)]) for z in np.linspace(-1, 1, nz + 1)])
-    tets = []
-    for layer in range(nz):
-        p, q, r = (tris + layer * n2).T
-        tets += [np.stack(t, 1) for t in ((p, q, r, r + n2), (p, q, q + n2, r + n2), (p, p + n2, q + n2, r + n2))]
-    return TetMesh.from_arrays(verts, np.concatenate(tets))
 
 
 def scrambled_identity(n, seed=0):

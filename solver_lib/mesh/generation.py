@@ -1,4 +1,4 @@
-"""Deterministic tet meshes of compact volumes, for benchmarks and tests (no mesher involved).
+"""Deterministic tet meshes of compact volumes (balls) and triangular prisms, for benchmarks and tests (no mesher involved).
 
 fTetWild gives different tets on every run, so a scaling measurement on its meshes mixes mesh
 noise into the timings. :func:`ball_mesh` instead maps a structured cube mesh onto the ball: the
@@ -10,7 +10,7 @@ import numpy as np
 from ..core.validation import as_float_array
 from .tetmesh import TetMesh, dihedral_angles_deg
 
-__all__ = ["ball_mesh", "ball_divisions_for", "dihedral_angles"]
+__all__ = ["ball_mesh", "ball_divisions_for", "prism_mesh", "dihedral_angles"]
 
 #: the 6 monotone corner paths 000 -> 111 of a cube cell (the Kuhn tets around its diagonal)
 _KUHN_PERMUTATIONS = ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0))
@@ -62,6 +62,32 @@ def ball_mesh(divisions, *, radius=1.0, center=(0.0, 0.0, 0.0)):
     negative = orientation < 0
     tets[negative] = tets[negative][:, [0, 1, 3, 2]]
     return TetMesh.from_arrays(vertices, tets)
+
+
+def prism_mesh(n, nz):
+    """Equilateral triangular prism (corners (-1,0), (1,0), (0,sqrt 3), z in [-1, 1]): the
+    triangle cut into n^2 triangles, nz layers, each prism split into 3 tets by the global vertex
+    order (so the quad diagonals agree between neighbours). n divisible by 3 puts the axis on
+    vertices."""
+    ij = [(i, j) for j in range(n + 1) for i in range(n + 1 - j)]
+    index = {p: k for k, p in enumerate(ij)}
+    ij = np.array(ij, dtype=float)
+    a, b, c = np.array([-1.0, 0.0]), np.array([1.0, 0.0]), np.array([0.0, np.sqrt(3.0)])
+    xy = a + ij[:, :1] / n * (b - a) + ij[:, 1:] / n * (c - a)
+    tris = []
+    for (i, j), k in index.items():
+        if (i + 1, j) in index and (i, j + 1) in index:
+            tris.append((k, index[i + 1, j], index[i, j + 1]))
+        if j > 0 and (i + 1, j - 1) in index and (i + 1, j) in index:
+            tris.append((k, index[i + 1, j - 1], index[i + 1, j]))
+    tris = np.sort(np.array(tris), axis=1)
+    n2 = len(xy)
+    verts = np.concatenate([np.column_stack([xy, np.full(n2, z)]) for z in np.linspace(-1, 1, nz + 1)])
+    tets = []
+    for layer in range(nz):
+        p, q, r = (tris + layer * n2).T
+        tets += [np.stack(t, 1) for t in ((p, q, r, r + n2), (p, q, q + n2, r + n2), (p, p + n2, q + n2, r + n2))]
+    return TetMesh.from_arrays(verts, np.concatenate(tets))
 
 
 def _orientations(vertices, tets):
