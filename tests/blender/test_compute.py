@@ -193,8 +193,9 @@ def test_source_unchanged_rerun_replaces_and_reuses_the_tet_mesh(cube, fast_sett
 
 
 def test_prism_curve_is_smooth_red_and_in_the_legend(prism):
-    # fTetWild is not deterministic, so the bounds hold for any tet mesh of this size.
-    coll, data = compute_field(bpy.context, prism, Settings(tet_size=0.09, max_iterations=60))
+    # fTetWild is not deterministic, so the bounds hold for any tet mesh of this size: at 0.07 the
+    # curve lies within 0.02 of the axis (0.09, about 370 vertices, resolved it to 0.06-0.14).
+    coll, data = compute_field(bpy.context, prism, Settings(tet_size=0.07, max_iterations=60))
     curves = {o["singularity_type"]: o for o in results.result_objects(prism, "singular_curves")}
     assert set(curves) == {"valence3", "valence5", "irregular"}
     c3 = curves["valence3"]
