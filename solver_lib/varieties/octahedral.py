@@ -24,7 +24,7 @@ from .manifold import FrameManifold, generator_action
 __all__ = [
     "Q0", "ALPHA", "canonical_frame", "coeffs_from_rotations", "rotations_from_coeffs",
     "coeffs_from_axes", "exp_map", "expm_generator_action", "tangent_vectors", "Q_Z", "B_Z", "aligned_coeffs",
-    "aligned_angles", "alignment_residuals", "is_aligned", "AXIS_COEFFS", "OctahedralManifold", "OCTAHEDRAL",
+    "aligned_angles", "alignment_residuals", "is_aligned", "AXIS_COEFFS", "AXIS_QUARTICS", "OctahedralManifold", "OCTAHEDRAL",
 ]
 
 
@@ -53,11 +53,10 @@ BAND4_SCALE = float(_canonical()[2])
 BAND0_COEFF = float(_canonical()[3])
 
 
-@functools.lru_cache(maxsize=None)
-def _axis_coeffs():
+def _axis_quartics():
     cols = []
     for k in range(3):
-        c = sh.quartic_coefficients(lambda p, k=k: p[:, k] ** 4)[sh.ODECO_SLICES[4]]
+        c = sh.quartic_coefficients(lambda p, k=k: p[:, k] ** 4)
         c[np.abs(c) < 1e-12] = 0.0
         cols.append(c / BAND4_SCALE)
     out = np.stack(cols, axis=1)
@@ -65,8 +64,11 @@ def _axis_coeffs():
     return out
 
 
-#: (9, 3): column k holds the band-4 coefficients of x_k^4 / BAND4_SCALE; the columns sum to Q0
-AXIS_COEFFS = _axis_coeffs()
+#: (15, 3): column k holds the [band 0, 2, 4] coefficients of x_k^4 / BAND4_SCALE, the axis
+#: quartics of a frame (odeco's ``AXIS_COEFFS``)
+AXIS_QUARTICS = _axis_quartics()
+#: (9, 3): their band-4 part; the columns sum to Q0
+AXIS_COEFFS = AXIS_QUARTICS[sh.ODECO_SLICES[4]]
 
 
 def _check_coeffs(q, name="q"):

@@ -22,7 +22,7 @@ from ..core.rotations import check_rotations, exp_so3, random_rotations, rotatio
 from .base import Variety
 from .manifold import FrameManifold, generator_action
 from .quadrics import cached_family, null_space_quadrics
-from .octahedral import BAND4_SCALE, expm_generator_action
+from .octahedral import AXIS_QUARTICS, BAND4_SCALE, expm_generator_action
 
 __all__ = [
     "AXIS_COEFFS", "coeffs_from_frames", "frames_from_coeffs", "exp_map", "tangent_vectors",
@@ -30,20 +30,8 @@ __all__ = [
 ]
 
 
-@functools.lru_cache(maxsize=None)
-def _axis_coeffs():
-    cols = []
-    for k in range(3):
-        c = sh.quartic_coefficients(lambda p, k=k: p[:, k] ** 4)
-        c[np.abs(c) < 1e-12] = 0.0
-        cols.append(c / BAND4_SCALE)
-    out = np.stack(cols, axis=1)
-    out.setflags(write=False)
-    return out
-
-
 #: (15, 3): column k holds the coefficients of x_k^4 (odeco scaling)
-AXIS_COEFFS = _axis_coeffs()
+AXIS_COEFFS = AXIS_QUARTICS
 
 
 def coeffs_from_frames(R, weights=None):
