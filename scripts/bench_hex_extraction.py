@@ -21,7 +21,7 @@ import numpy as np
 import _common
 from solver_lib import fieldio, pipeline
 from solver_lib.hexmesh import default_hex_size, hex_mesh
-from solver_lib.hexmesh.quality import HEX_FACES
+from solver_lib.hexmesh.quality import HEX_FACES, hex_volumes
 from solver_lib.hexmesh.untangle import on_surface
 from solver_lib.mesh.generation import ball_divisions_for, ball_mesh
 from solver_lib.mesh.io import load_mesh
@@ -49,15 +49,6 @@ def field_rotations(mesh, cache):
     rotations = pipeline.solve(mesh, method="mmbo+rtr").rotations
     fieldio.save_arrays(cache, {"vertices": mesh.vertices, "tets": mesh.tets, "rotations": rotations})
     return rotations
-
-
-def hex_volumes(v, hexes):
-    """Volume of each hex as 6 tets around its 0-6 diagonal."""
-    p = v[hexes]
-    vol = np.zeros(len(hexes))
-    for a, b, c, d in [(0, 1, 2, 6), (0, 2, 3, 6), (0, 3, 7, 6), (0, 7, 4, 6), (0, 4, 5, 6), (0, 5, 1, 6)]:
-        vol += np.einsum("ij,ij->i", np.cross(p[:, b] - p[:, a], p[:, c] - p[:, a]), p[:, d] - p[:, a]) / 6
-    return vol
 
 
 def inner_boundary_quads(mesh, v, hexes, h):

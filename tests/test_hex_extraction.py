@@ -8,19 +8,11 @@ from solver_lib import pipeline
 from solver_lib.hexmesh import hex_mesh
 from solver_lib.hexmesh.boundary_fit import closest_points_on_triangles, fit_boundary
 from solver_lib.hexmesh.extract import extract_hexes
-from solver_lib.hexmesh.quality import HEX_FACES, scaled_jacobians
+from solver_lib.hexmesh.quality import HEX_FACES, hex_volumes, scaled_jacobians
 from solver_lib.hexmesh.tet_frames import GROUP
 from solver_lib.hexmesh.untangle import on_surface
 from solver_lib.mesh.generation import ball_mesh
 from solver_lib.mesh.tetmesh import box_mesh
-
-
-def hex_volumes(v, hexes):
-    p = v[hexes]
-    vol = np.zeros(len(hexes))
-    for a, b, c, d in [(0, 1, 2, 6), (0, 2, 3, 6), (0, 3, 7, 6), (0, 7, 4, 6), (0, 4, 5, 6), (0, 5, 1, 6)]:
-        vol += np.einsum("ij,ij->i", np.cross(p[:, b] - p[:, a], p[:, c] - p[:, a]), p[:, d] - p[:, a]) / 6
-    return vol
 
 
 def boundary_quads(hexes):
