@@ -61,17 +61,17 @@ def test_flipped_map_becomes_flip_free_with_constraints_held():
     assert np.abs(M @ x.ravel() - g).max() < 1e-9
     rounded.x = x
     res = untangle_map(problem, rounded, mesh=run.mesh, hex_size=1 / 6)
-    assert res.flipped_before == np.count_nonzero(det <= 0)
-    assert res.flipped_after == 0
+    assert res.report.flipped_before == np.count_nonzero(det <= 0)
+    assert res.report.flipped_after == 0
     assert np.linalg.det(problem.jacobians(res.x)).min() > 0
-    assert res.constraint_residual < 1e-9
+    assert res.report.constraint_residual < 1e-9
     assert np.abs(M @ res.x.ravel() - g).max() < 1e-9
 
 
 def test_a_flip_free_map_is_left_alone_and_the_stage_reports_it():
     run = _rounded_run(4, 1 / 4)
     res = untangle_map(run.problem, run.rounded, mesh=run.mesh, hex_size=1 / 4)
-    assert res.iterations == 0 and res.flipped_after == 0 and res.fixed_by_constraints == 0
+    assert res.report.iterations == 0 and res.report.flipped_after == 0 and res.report.fixed_by_constraints == 0
     assert np.array_equal(res.x, run.rounded.x)
     mesh = box_mesh(4)
     r = hex_mesh(mesh, GROUP[np.zeros(mesh.n_vertices, dtype=np.int64)], hex_size=1 / 4)

@@ -31,6 +31,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .report import UntangleMapReport
+
 __all__ = ["FoldoverResult", "untangle_map", "map_energy", "THETA"]
 
 #: weight of the volume term against the shape term
@@ -39,21 +41,12 @@ THETA = 0.5
 
 @dataclass
 class FoldoverResult:
-    """x (N, 3) the untangled map; flipped_before / flipped_after tets with det(grad u) <= 0 that
-    the constraints do not determine; fixed_by_constraints: flat or flipped tets whose map the
-    constraints determine (the same det on every map that meets them); min_det_before (all tets) / min_det_after (all but those) of
-    ``det(h grad u)``; constraint_residual ``max |M x - g|`` over the seamless and the fixed
-    integer rows; iterations of L-BFGS; continuation rounds."""
+    """x (N, 3) the untangled map; report: its :class:`.report.UntangleMapReport` (flipped tets
+    before and after, those the constraints determine, the lowest ``det(h grad u)`` before and
+    after, the constraint residual ``max |M x - g|``, L-BFGS iterations, continuation rounds)."""
 
     x: np.ndarray
-    flipped_before: int
-    flipped_after: int
-    fixed_by_constraints: int
-    min_det_before: float
-    min_det_after: float
-    constraint_residual: float
-    iterations: int
-    rounds: int
+    report: UntangleMapReport
 
 
 def _chi(D, eps):
@@ -172,9 +165,9 @@ def untangle_map(problem, rounded, *, mesh, hex_size, theta=THETA, rings=4, max_
     min_before = float(D0.min()) if len(D0) else 0.0
     bad = D0 <= degenerate_tol
     if not bad.any():  # nothing to untangle: the map is kept as it is
-        return FoldoverResult(x=rounded.x.copy(), flipped_before=0, flipped_after=0, fixed_by_constraints=0,
-                              min_det_before=min_before, min_det_after=min_before,
-                              constraint_residual=_residual(M, rounded.x, g), iterations=0, rounds=0)
+        return FoldoverResult(x=rounded.x.copy(), report=UntangleMapReport(
+            flipped_before=0, flipped_after=0, fixed_by_constraints=0, min_det_before=min_before,
+            min_det_after=min_before, constraint_residual=_residual(M, rounded.x, g), iterations=0, rounds=0))
     # the free unknowns: those of the region's tets; the energy: every tet they touch
     region = np.ones(len(groups), dtype=bool) if rings is None else _rings(mesh.tets, bad, rings)
     entries = np.zeros(B.shape[0], dtype=bool)
@@ -240,11 +233,12 @@ def untangle_map(problem, rounded, *, mesh, hex_size, theta=THETA, rings=4, max_
     y[free] += solve(np.zeros(len(free)), g - M @ (B @ y), scale=max(np.abs(y).max(), 1.0))
     x = (B @ y).reshape(-1, 3)
     D = np.linalg.det(jac(y))
-    return FoldoverResult(x=x, flipped_before=flipped_before,
-                          flipped_after=int(np.count_nonzero((D <= degenerate_tol) & ~determined)),
-                          fixed_by_constraints=int(determined.sum()), min_det_before=min_before,
-                          min_det_after=float(D[~determined].min()) if (~determined).any() else 0.0,
-                          constraint_residual=_residual(M, x, g), iterations=iterations, rounds=rounds)
+    report = UntangleMapReport(flipped_before=flipped_before,
+                               flipped_after=int(np.count_nonzero((D <= degenerate_tol) & ~determined)),
+                               fixed_by_constraints=int(determined.sum()), min_det_before=min_before,
+                               min_det_after=float(D[~determined].min()) if (~determined).any() else 0.0,
+                               constraint_residual=_residual(M, x, g), iterations=iterations, rounds=rounds)
+    return FoldoverResult(x=x, report=report)
 
 
 def _lbfgs(f, z, E, grad, solve, *, memory, max_iterations, armijo=1e-4):

@@ -29,7 +29,7 @@ from .foldover import untangle_map
 from .parametrization import SOLVERS, build_problem
 from .quality import judge_validity, quality_stats, scaled_jacobians
 from .report import (CutReport, ExtractionReport, FramesReport, HexMeshReport, ParametrizationReport,
-                     RoundingReport, UntangleMapReport, UntangleReport, ValidityReport)
+                     RoundingReport, UntangleReport, ValidityReport)
 from .rounding import round_map
 from .straighten import straighten_singular_edges
 from .tet_frames import (EDGE_TYPE_NAMES, GROUP, classify_edges, edge_holonomy, edge_stars, face_matchings, tet_frames)
@@ -160,7 +160,7 @@ def _untangle_map(run):
     # the rounded map's flipped tets, untangled with every constraint held (:mod:`foldover`)
     result = untangle_map(run.problem, run.rounded, mesh=run.mesh, hex_size=run.hex_size)
     run.rounded = replace(run.rounded, x=result.x)
-    return UntangleMapReport(**{k: getattr(result, k) for k in UntangleMapReport.__dataclass_fields__})
+    return result.report
 
 
 def _extraction(run):
