@@ -10,7 +10,7 @@ rewritten atomically after every run) and a rerun resumes: runs already there ar
 
     python scripts/hexme_benchmark.py --hexme DIR [--category simple nasty industrial] [--kind u]
         [--names s01u_cube ...] [--limit N] [--methods mmbo+rtr ray] [--max-vertices 50000]
-        [--timeout 900] [--results FILE] [--table]
+        [--timeout 900] [--results FILE] [--fields DIR] [--table]
     python scripts/hexme_benchmark.py --extra cube prism ball:16 part:box_hole ...
 
 ``--hexme DIR`` is a checkout of the HexMe repository (or a bare git directory of it, whose files
@@ -112,9 +112,11 @@ def extra_tet_mesh(name, data_dir):
 
 
 # --------------------------------------------------------------------------- one run (child side)
-def run_one(name, method, *, hexme, cache, data_dir, seed, save=None):
+def run_one(name, method, *, hexme, cache, data_dir, seed, save=None, fields=None):
     """The result row of one mesh and field method (runs in the child process); with ``save`` (a
-    folder) the hex mesh is written there as ``<name>_<method>.vtk`` with its cell flags."""
+    folder) the hex mesh is written there as ``<name>_<method>.vtk`` with its cell flags; with
+    ``fields`` (a folder) the field is read from ``<name>_<method>.npz`` there when that file holds
+    this tet mesh, else solved and stored there (so a rerun of the hex stage skips the field)."""
     from solver_lib import pipeline
     from solver_lib.hexmesh import hex_mesh
     from solver_lib.mesh.tetmesh import TetMesh
@@ -128,9 +130,13 @@ def run_one(name, method, *, hexme, cache, data_dir, seed, save=None):
     mesh = TetMesh.from_arrays(vertices, tets)
     seconds["tet_mesh"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    field = pipeline.solve(mesh, method=method, seed=seed)
-    seconds["field"] = time.perf_counter() - t0
-    result = hex_mesh(mesh, field.rotations)
+    rotations, field_seconds = _cached_field(fields, name, method, mesh, seed)
+    if rotations is None:
+        rotations = pipeline.solve(mesh, method=method, seed=seed).rotations
+        field_seconds = time.perf_counter() - t0
+        _store_field(fields, name, method, mesh, rotations, seed, field_seconds)
+    seconds["field"] = field_seconds  # of the solve, also when the field came from the cache
+    result = hex_mesh(mesh, rotations)
     seconds.update(result.report.seconds)
     v = result.report.validity
     if save is not None and len(result.hexes):
@@ -150,13 +156,38 @@ def run_one(name, method, *, hexme, cache, data_dir, seed, save=None):
             "seconds": {k: round(s, 2) for k, s in seconds.items()}}
 
 
+def _field_path(fields, name, method):
+    return Path(fields) / f"{name.replace(':', '_')}_{method}.npz"
+
+
+def _cached_field(fields, name, method, mesh, seed):
+    """(rotations (n, 3, 3), seconds the solve took) stored for this mesh, method and seed, or
+    (None, None)."""
+    if fields is None or not _field_path(fields, name, method).exists():
+        return None, None
+    data = np.load(_field_path(fields, name, method))
+    same = (data["vertices"].shape == mesh.vertices.shape and np.array_equal(data["vertices"], mesh.vertices)
+            and np.array_equal(data["tets"], mesh.tets) and int(data["seed"]) == seed)
+    return (data["rotations"], float(data["seconds"])) if same else (None, None)
+
+
+def _store_field(fields, name, method, mesh, rotations, seed, seconds):
+    if fields is None:
+        return
+    from solver_lib.core.atomic_files import atomic_path
+
+    os.makedirs(fields, exist_ok=True)
+    with atomic_path(str(_field_path(fields, name, method))) as tmp:
+        np.savez(tmp, vertices=mesh.vertices, tets=mesh.tets, rotations=rotations, seed=seed, seconds=seconds)
+
+
 def _child_main(args):
     if args.one_method == "tet_mesh":  # only make (and cache) the tet mesh: the scope needs its size
         vertices, _ = hexme_tet_mesh(HexMe(args.hexme), args.one, args.cache)
         Path(args.one_out).write_text(json.dumps({"vertices": len(vertices)}))
         return 0
     row = run_one(args.one, args.one_method, hexme=args.hexme, cache=args.cache, data_dir=args.data, seed=args.seed,
-                  save=args.out / "meshes")
+                  save=args.out / "meshes", fields=args.fields)
     Path(args.one_out).write_text(json.dumps(row))
     return 0
 
@@ -189,6 +220,8 @@ def run_in_child(name, method, args):
         out = Path(tmp) / "row.json"
         cmd = [sys.executable, __file__, "--one", name, "--one-method", method, "--one-out", str(out),
                "--cache", str(args.cache), "--data", str(args.data), "--seed", str(args.seed), "--out", str(args.out)]
+        if args.fields is not None:
+            cmd += ["--fields", str(args.fields)]
         if args.hexme is not None:
             cmd += ["--hexme", str(args.hexme)]
         t0 = time.monotonic()
@@ -288,6 +321,9 @@ def main(argv=None):
     p.add_argument("--results", type=Path, help="results JSON to append to and resume from "
                                                 "(default: OUT/results.json)")
     p.add_argument("--cache", type=Path, default=_common.cache_dir("hexme"), help="tet mesh cache folder")
+    p.add_argument("--fields", type=Path, help="field cache folder: fields solved before are read from it "
+                                               "(same tet mesh and seed), new ones stored, so a rerun of the "
+                                               "hex stage skips the field solves")
     p.add_argument("--table", action="store_true", help="only print the table of --results")
     p.add_argument("--markdown", action="store_true", help="with --table: as Markdown")
     p.add_argument("--one", help=argparse_hidden())
