@@ -8,7 +8,7 @@ from solver_lib import pipeline
 from solver_lib.hexmesh import hex_mesh
 from solver_lib.hexmesh.boundary_fit import closest_points_on_triangles, fit_boundary
 from solver_lib.hexmesh.extract import extract_hexes
-from solver_lib.hexmesh.quality import HEX_FACES, hex_volumes, scaled_jacobians
+from solver_lib.hexmesh.quality import HEX_FACES, hex_volumes, scaled_jacobians, surface_distances
 from solver_lib.hexmesh.tet_frames import GROUP
 from solver_lib.hexmesh.untangle import on_surface
 from solver_lib.mesh.generation import ball_mesh
@@ -100,11 +100,13 @@ def test_a_ball_gives_a_hex_mesh_that_fills_it_with_its_boundary_on_the_surface(
     assert len(r.hexes) > 100
     assert r.report["extraction"].skipped_cells == {}
     assert r.report["untangle_map"].flipped_after == 0
-    # every cell is there; what is missing is the chords of an inscribed polyhedron of ~170
-    # vertices (3.8 % here, 0.8 % on the 6.9k-vertex ball of the benchmark)
-    assert np.isclose(hex_volumes(r.vertices, r.hexes).sum(), mesh.total_volume, rtol=0.05)
+    # every cell is there; the boundary quads straddle the surface (the straddle stage), so what
+    # is missing is less than the 3.8 % of the inscribed polyhedron of ~170 vertices they were
+    assert np.isclose(hex_volumes(r.vertices, r.hexes).sum(), mesh.total_volume, rtol=0.02)
     bq = boundary_quads(r.hexes)
-    assert on_surface(r.vertices[bq.ravel()], mesh.vertices, mesh.boundary_faces, tol=1e-6 * h).all()
+    near = surface_distances(r.vertices[bq.ravel()], mesh.vertices, mesh.boundary_faces)
+    assert near.max() <= 0.1 * h
+    assert r.report["straddle"].moved_vertices > 0
 
 
 def test_the_mesher_on_a_cube_with_a_scrambled_constant_field_is_still_the_exact_grid():

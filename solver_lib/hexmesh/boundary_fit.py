@@ -21,7 +21,7 @@ from scipy.spatial import cKDTree
 from .quality import HEX_EDGES, HEX_FACES, scaled_jacobians
 from .report import BoundaryFitReport
 
-__all__ = ["closest_points_on_triangles", "fit_boundary", "BoundaryFit"]
+__all__ = ["closest_points_on_triangles", "fit_boundary", "BoundaryFit", "straddle_surface"]
 
 
 @dataclass
@@ -258,3 +258,87 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3
     return BoundaryFit(V, BoundaryFitReport(projected_vertices=int(fit.sum()), max_distance_before=before,
                                             max_distance_after=after, rim_vertices=int((~fit).sum()),
                                             undone_moves=undone))
+
+
+#: bilinear sample points (s, t) of a quad, as the judge takes them (:func:`quality.judge_validity`)
+_STRADDLE_SAMPLES = np.array([(s, t) for t in (0.0, 0.5, 1.0) for s in (0.0, 0.5, 1.0)])
+
+
+def _quad_samples(P):
+    s, t = _STRADDLE_SAMPLES[:, 0, None], _STRADDLE_SAMPLES[:, 1, None]
+    return (1 - s) * (1 - t) * P[:, None, 0] + s * (1 - t) * P[:, None, 1] + s * t * P[:, None, 2] + (1 - s) * t * P[:, None, 3]
+
+
+def straddle_surface(vertices, hexes, mesh, *, hex_size, rounds=6, smooth_cos=0.8, near=0.25, cap=0.1,
+                     keep_quality=0.2):
+    """Move boundary vertices along their normals so each boundary quad straddles the surface.
+
+    A bilinear quad whose corners lie on a curved surface is inscribed: its middle lies inside,
+    by about h^2 / 4R, and the hex mesh loses that volume all over a curved boundary (about 1 %
+    on a ball of 5k vertices at the default hex size). Each round, every quad's signed offset from
+    the surface is the midrange of its nine judge samples (positive outside); a vertex moves along
+    its mean quad normal by minus the mean of its quads' offsets, so the quad's extreme samples
+    become equally far out and in. Only vertices on smooth parts of the boundary move (the normals
+    of their quads within ``smooth_cos`` of their mean: creases and corners keep their fitted
+    positions), only where all their quads are within ``near`` h of the surface (not the rims of
+    holes), by at most ``cap`` h in all; a round's move is undone around hexes whose minimum scaled
+    Jacobian it takes below ``keep_quality`` and below its value before.
+
+    vertices (n, 3), hexes (k, 8) VTK order, mesh the domain (tetmesh.TetMesh, boundary faces
+    oriented outward), hex_size h. Returns (vertices (n, 3) new array, moved vertices int, largest
+    move in h float).
+    """
+    from .quality import HEX_FACES as _FACES
+
+    V = np.array(vertices, dtype=np.float64)
+    hexes = np.asarray(hexes, dtype=np.int64)
+    n, h = len(V), float(hex_size)
+    if len(hexes) == 0:
+        return V, 0, 0.0
+    quads = hexes[:, _FACES].reshape(-1, 4)
+    _, inv, cnt = np.unique(np.sort(quads, axis=1), axis=0, return_inverse=True, return_counts=True)
+    bq = quads[cnt[inv.reshape(-1)] == 1]
+    corners = bq.ravel()
+    P = V[bq]
+    qn = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
+    qn /= np.maximum(np.linalg.norm(qn, axis=1), 1e-300)[:, None]
+    normal = np.zeros((n, 3))
+    np.add.at(normal, corners, np.repeat(qn, 4, axis=0))
+    normal /= np.maximum(np.linalg.norm(normal, axis=1), 1e-300)[:, None]
+    min_cos = np.full(n, 2.0)
+    np.minimum.at(min_cos, corners, np.einsum("ij,ij->i", np.repeat(qn, 4, axis=0), normal[corners]))
+    _, dist, _ = closest_points_on_triangles(_quad_samples(P).reshape(-1, 3), mesh.vertices, mesh.boundary_faces)
+    near_quad = dist.reshape(-1, 9).max(axis=1) <= near * h
+    all_near = np.ones(n, dtype=bool)
+    np.logical_and.at(all_near, corners, np.repeat(near_quad, 4))
+    on_boundary = np.zeros(n, dtype=bool)
+    on_boundary[corners] = True
+    ids = np.flatnonzero(on_boundary & all_near & (min_cos > smooth_cos))
+    if len(ids) == 0:
+        return V, 0, 0.0
+    used = bq[near_quad].ravel()
+    total = np.zeros(n)
+    hex_min = scaled_jacobians(V, hexes).min(axis=1)
+    for _ in range(rounds):
+        samples = _quad_samples(V[bq[near_quad]]).reshape(-1, 3)
+        closest, _, tri = closest_points_on_triangles(samples, mesh.vertices, mesh.boundary_faces)
+        T = mesh.vertices[mesh.boundary_faces[tri]]
+        tn = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
+        tn /= np.maximum(np.linalg.norm(tn, axis=1), 1e-300)[:, None]
+        offset = np.einsum("ij,ij->i", samples - closest, tn).reshape(-1, 9)
+        midrange = 0.5 * (offset.max(axis=1) + offset.min(axis=1))
+        acc = np.bincount(used, weights=np.repeat(midrange, 4), minlength=n)
+        count = np.bincount(used, minlength=n)
+        shift = np.clip(-acc / np.maximum(count, 1), -cap * h - total, cap * h - total)[ids]
+        new = V.copy()
+        new[ids] += shift[:, None] * normal[ids]
+        new_min = scaled_jacobians(new, hexes).min(axis=1)
+        worse = (new_min < keep_quality) & (new_min < hex_min - 1e-12)
+        back = np.zeros(n, dtype=bool)
+        back[hexes[worse].ravel()] = True
+        new[back] = V[back]
+        total[ids] += np.where(back[ids], 0.0, shift)
+        V = new
+        hex_min = scaled_jacobians(V, hexes).min(axis=1)
+    moved = np.abs(total[ids]) > 1e-12 * h
+    return V, int(moved.sum()), float(np.abs(total[ids]).max() / h)

@@ -3,7 +3,8 @@
 frames (per-tet frames, matchings, straightening) -> cut (combing, reduced cut, alignment of
 singular vertices) -> parametrization (seamless map) -> rounding (integer map) -> untangle_map
 (the map's flipped tets untangled, :mod:`foldover`) -> extraction (hex cells) -> fit_boundary
-(boundary vertices onto the surface) -> untangle (hex vertices out of inverted hexes) -> validity
+(boundary vertices onto the surface) -> untangle (hex vertices out of inverted hexes) -> straddle
+(boundary quads on curved parts straddle the surface rather than lie inscribed) -> validity
 (the judge's verdict, :func:`quality.judge_validity`, and the stage to blame,
 :func:`diagnosis.failure_cause`). Each stage reads and extends one :class:`_Run` and returns its
 typed report (:mod:`.report`).
@@ -22,14 +23,14 @@ from ..options import HexOptions
 from . import cut as cut_mod
 from .budget import check_budget
 from .align import align_singular_vertices
-from .boundary_fit import closest_points_on_triangles, fit_boundary
+from .boundary_fit import closest_points_on_triangles, fit_boundary, straddle_surface
 from .diagnosis import failure_cause
 from .extract import extract_hexes
 from .foldover import untangle_map
 from .parametrization import SOLVERS, build_problem
 from .quality import judge_validity, quality_stats, scaled_jacobians
 from .report import (CutReport, ExtractionReport, FramesReport, HexMeshReport, ParametrizationReport,
-                     RoundingReport, UntangleReport, ValidityReport)
+                     RoundingReport, StraddleReport, UntangleReport, ValidityReport)
 from .rounding import round_map
 from .straighten import straighten_singular_edges
 from .tet_frames import (EDGE_TYPE_NAMES, GROUP, classify_edges, edge_holonomy, edge_stars, face_matchings, tet_frames)
@@ -204,6 +205,14 @@ def _untangle(run):
                           frac_above_0_before=before["frac_above_0"])
 
 
+def _straddle(run):
+    # last, after the untangling (which holds vertices that lie exactly on the surface): quads on
+    # curved parts straddle the surface instead of being inscribed (:func:`boundary_fit.straddle_surface`)
+    run.hex_vertices, moved, max_move = straddle_surface(run.hex_vertices, run.extraction.hexes, run.mesh,
+                                                         hex_size=run.hex_size)
+    return StraddleReport(moved_vertices=moved, max_move=max_move)
+
+
 def _validity(run):
     hexes = run.extraction.hexes
     run.scaled_jacobian = scaled_jacobians(run.hex_vertices, hexes)
@@ -233,6 +242,7 @@ STAGES = {
     "extraction": Stage(_extraction),
     "fit_boundary": Stage(_fit_boundary, applies=lambda run: run.fit_boundary),
     "untangle": Stage(_untangle, applies=lambda run: run.untangle),
+    "straddle": Stage(_straddle, applies=lambda run: run.fit_boundary),
     "validity": Stage(_validity),
 }
 #: the stage names, in run order (what ``progress`` is called with)
@@ -264,7 +274,8 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
     untangle_map : bool, untangle the rounded map's flipped tets with its constraints held before
         extraction (:mod:`foldover`, the stage ``untangle_map``)
     fit_boundary : bool, move the hex mesh's boundary vertices onto the domain's surface and smooth
-        them (:mod:`boundary_fit`, the stage ``fit_boundary``)
+        them (:mod:`boundary_fit`, the stage ``fit_boundary``), and at the end move those on curved
+        parts along their normals so their quads straddle the surface (the stage ``straddle``)
     progress : callable(stage: str) or None, called with each name of :data:`STAGE_NAMES` as that
         stage starts (may raise to cancel)
     solver : the seamless map's linear solver: "iterative" (constraint elimination, AMG-CG) or

@@ -13,7 +13,7 @@ from .quality import Validity
 
 __all__ = ["FramesReport", "CutReport", "ParametrizationReport", "RoundingReport", "UntangleMapReport",
            "ExtractionReport", "BoundaryFitReport",
-           "UntangleReport", "ValidityReport", "HexMeshReport"]
+           "UntangleReport", "StraddleReport", "ValidityReport", "HexMeshReport"]
 
 
 @dataclass(frozen=True)
@@ -115,6 +115,15 @@ class UntangleReport:
     rounds: int
     min_before: float
     frac_above_0_before: float
+
+
+@dataclass(frozen=True)
+class StraddleReport:
+    """The mesher's ``straddle`` stage: boundary vertices moved along their normals so their quads
+    straddle the surface instead of lying inscribed, and the largest move (in hex sizes)."""
+
+    moved_vertices: int
+    max_move: float
 
 
 @dataclass(frozen=True)
