@@ -10,7 +10,7 @@ rewritten atomically after every run) and a rerun resumes: runs already there ar
 
     python scripts/hexme_benchmark.py --hexme DIR [--category simple nasty industrial] [--kind u]
         [--names s01u_cube ...] [--limit N] [--methods mmbo+rtr ray] [--max-vertices 50000]
-        [--timeout 900] [--results FILE] [--fields DIR] [--table]
+        [--timeout 900] [--jobs 1] [--results FILE] [--fields DIR] [--table]
     python scripts/hexme_benchmark.py --extra cube prism ball:16 part:box_hole ...
 
 ``--hexme DIR`` is a checkout of the HexMe repository (or a bare git directory of it, whose files
@@ -28,7 +28,9 @@ import re
 import subprocess
 import sys
 import tempfile
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -318,6 +320,9 @@ def main(argv=None):
     p.add_argument("--max-vertices", type=int, default=DEFAULT_MAX_VERTICES,
                    help="skip industrial meshes with more vertices (default: %(default)s)")
     p.add_argument("--timeout", type=float, default=900.0, help="seconds per run (default: %(default)s)")
+    p.add_argument("--jobs", type=int, default=1, help="runs at the same time, each in its own process "
+                                                       "(default: %(default)s; times are then taken under "
+                                                       "that load)")
     p.add_argument("--results", type=Path, help="results JSON to append to and resume from "
                                                 "(default: OUT/results.json)")
     p.add_argument("--cache", type=Path, default=_common.cache_dir("hexme"), help="tet mesh cache folder")
@@ -347,6 +352,7 @@ def main(argv=None):
     if args.limit is not None:
         names = names[:args.limit]
     done = {(r["name"], r["method"]) for r in rows}
+    runs = []
     for name in names:
         if name[0] == "i" and args.hexme is not None and name not in extra:
             # the scope: industrial meshes under the vertex cap; gmsh runs in a child under the limit
@@ -357,14 +363,20 @@ def main(argv=None):
             if size["vertices"] > args.max_vertices:
                 print(f"{name}: {size['vertices']} vertices > {args.max_vertices}, out of scope", flush=True)
                 continue
-        for method in args.methods:
-            if (name, method) in done:
-                continue
-            row = run_in_child(name, method, args)
+        runs += [(name, method) for method in args.methods if (name, method) not in done]
+    lock = threading.Lock()
+
+    def run(task):
+        row = run_in_child(*task, args)
+        with lock:
             rows.append(row)
             save_results(results, rows)
-            print(f"{name} {method}: {'valid' if row['valid'] else 'NOT VALID: ' + row['reason']} "
+            print(f"{task[0]} {task[1]}: {'valid' if row['valid'] else 'NOT VALID: ' + row['reason']} "
                   f"({row.get('hexes', 0)} hexes, {row['wall_seconds']} s, {row['peak_mib']} MiB)", flush=True)
+
+    # each run is its own process; the threads only wait for them
+    with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+        list(pool.map(run, runs))
     print_table(rows)
     return 0
 
