@@ -25,6 +25,22 @@ def test_iterative_solve_matches_direct(problems, variety, mult):
     assert errors[1] < 1e-6 and errors[1] < errors[0] < 1e-1
 
 
+@pytest.mark.parametrize("variety,mult", [("octahedral", 50.0), ("octahedral", 0.01), ("odeco", 50.0)])
+def test_vertex_space_cg_is_the_packed_iteration(problems, variety, mult):
+    # solve's CG runs on the lifted vectors A x; A has orthonormal columns, so it is pcg on the packed
+    # unknowns (the reference) to rounding: the same iteration count and the same field
+    p = problems[variety]
+    q_prev = random_initialization(p, seed=3)
+    step = mbo.DiffusionStep(p, mult / p.lambda_1)
+    for rtol in (1e-4, 1e-8):
+        fast, fast_info = step.solve(q_prev, rtol=rtol)
+        packed, packed_info = step.solve_packed(q_prev, rtol=rtol)
+        assert fast_info == packed_info and fast_info["cg_iterations"] > 0
+        np.testing.assert_allclose(fast, packed, atol=1e-10 * np.abs(packed - q_prev).max())
+        _, residual = p.reduced_coordinates(fast)
+        assert residual.max() < 1e-12  # the constrained vertices stay in their aligned spans
+
+
 def test_warm_start_reduces_iterations(problems):
     # a start close to the solution (the previous step's) needs fewer iterations for the same accuracy
     p = problems["octahedral"]

@@ -35,7 +35,7 @@ import scipy.sparse.linalg as spla
 
 from .. import options
 from ..core.validation import check_choice
-from ..core.linear_solvers import pcg
+from ..core.linear_solvers import RESIDUAL_FLOOR, pcg
 from .result import CHANGE_TOLERANCE, ITERATION_CAP, OptimizationResult
 
 __all__ = ["run_mbo", "DiffusionStep", "tau_schedule", "VARIANTS", "DEFAULT_TAU_MULT"]
@@ -136,14 +136,88 @@ class DiffusionStep:
         ``cg_iterations`` and ``cg_converged``.
         """
         check_choice(method, "linear solver", options.LINEAR_SOLVERS)
+        p = self.problem
         b, c = self._rhs(q_prev)
         if method == "direct":
             x, iterations = self._direct.solve(b)
             return self._unpermute(self._lift(x) + c), {"cg_iterations": iterations, "cg_converged": True}
+        x, iterations, converged = self._vertex_space_cg(q_prev if x0 is None else x0, b, rtol=rtol,
+                                                         max_iterations=max_iterations)
+        x[p.n_free:] += p.constrained_offset
+        return self._unpermute(x), {"cg_iterations": iterations, "cg_converged": converged}
+
+    def solve_packed(self, q_prev, *, rtol=DEFAULT_CG_RTOL, max_iterations=MAX_CG_ITERATIONS, x0=None):
+        """The iterative solve by ``linear_solvers.pcg`` on the packed unknowns (:meth:`apply`,
+        :meth:`precondition`): the reference of :meth:`solve`'s vertex-space CG, which runs the
+        same iteration without packing; same return values."""
+        b, c = self._rhs(q_prev)
         start = self._pack(q_prev if x0 is None else x0)
         x, iterations, converged = pcg(self.apply, self.precondition, b, start, rtol=rtol,
                                        max_iterations=max_iterations)
         return self._unpermute(self._lift(x) + c), {"cg_iterations": iterations, "cg_converged": converged}
+
+    def _admissible(self, v):
+        """A A^T v in place: the constrained rows of v (n, d) (vertex order) onto span(basis_j)."""
+        p = self.problem
+        if p.n_constrained:
+            U = self._basis_columns
+            vc = v[p.n_free:]
+            s = [np.einsum("bd,bd->b", u, vc)[:, None] for u in U]
+            np.multiply(U[0], s[0], out=vc)
+            for u, s_k in zip(U[1:], s[1:]):
+                vc += u * s_k
+        return v
+
+    @cached_property
+    def _basis_columns(self):
+        """The constrained bases column by column, (k, c, d) contiguous."""
+        return np.ascontiguousarray(np.moveaxis(self.problem.constrained_basis, 2, 0))
+
+    def _vertex_space_cg(self, start, b_packed, *, rtol, max_iterations):
+        """Jacobi-preconditioned CG on A^T K A, run on the lifted vectors A x (n, d) in vertex
+        order instead of the packed x: A has orthonormal columns, so every inner product, norm and
+        iterate is the packed iteration's (``linear_solvers.pcg`` with :meth:`apply` and
+        :meth:`precondition`), to rounding, without packing and unpacking twice per iteration.
+        The operator is A A^T K on the lifted space; Jacobi is K_ii per vertex (on a constrained
+        vertex it is K_jj on its orthonormal coordinates, which lifts to K_jj on its span).
+        In-place updates (no temporaries of the (n, d) size) and einsum inner products (numpy's
+        own loop, so no OpenBLAS threads that stall on a loaded machine).
+
+        Returns (x (n, d) lifted solution without the offset, iterations, converged)."""
+        p = self.problem
+        K = self.K
+        x = np.array(np.asarray(start, dtype=np.float64)[p.vertex_order])
+        x[p.n_free:] -= p.constrained_offset
+        self._admissible(x)
+        b = self._lift(b_packed)
+        d_inv = (1.0 / K.diagonal())[:, None]
+
+        def dot(u, v):
+            return float(np.einsum("ij,ij->", u, v))
+
+        r = b - self._admissible(K @ x)
+        r_norm = np.sqrt(dot(r, r))
+        stop = max(rtol * r_norm, RESIDUAL_FLOOR * np.sqrt(dot(b, b)))
+        if r_norm <= stop:
+            return x, 0, True
+        z = d_inv * r
+        direction = z.copy()
+        rz = dot(r, z)
+        for iteration in range(1, int(max_iterations) + 1):
+            Ap = self._admissible(K @ direction)
+            alpha = rz / dot(direction, Ap)
+            np.multiply(direction, alpha, out=z)
+            x += z
+            np.multiply(Ap, alpha, out=Ap)
+            r -= Ap
+            if np.sqrt(dot(r, r)) <= stop:
+                return x, iteration, True
+            np.multiply(r, d_inv, out=z)
+            rz_new = dot(r, z)
+            direction *= rz_new / rz
+            direction += z
+            rz = rz_new
+        return x, int(max_iterations), False
 
 
 class _SchurSolver:

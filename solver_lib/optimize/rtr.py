@@ -63,8 +63,10 @@ class _Model:
 
     @cached_property
     def _derivatives(self):
+        """T (n, d, p), S (n, p, p) and their component-major copies T_k (p, n, d) and
+        S_kl (p, p, n) for the Hessian products (contiguous rows, no small batched products)."""
         T, S = self.manifold.derivatives(self.state, self.G)
-        return T, np.ascontiguousarray(np.swapaxes(T, 1, 2)), S
+        return T, np.ascontiguousarray(np.moveaxis(T, 2, 0)), S, np.ascontiguousarray(np.moveaxis(S, 0, -1))
 
     @property
     def T(self):
@@ -82,7 +84,7 @@ class _Model:
         return (self._derivatives[0] @ v[:, :, None])[:, :, 0]
 
     def adjoint(self, r):
-        return np.einsum("nkd,nd->nk", self._derivatives[1], r)
+        return np.einsum("knd,nd->nk", self._derivatives[1], r)
 
     def hessian(self, v):
         """H v for any coordinates v (n, p) (projected first)."""
@@ -90,9 +92,16 @@ class _Model:
 
     def hessian_admissible(self, v):
         """H v for admissible coordinates v (zero padding), as tCG's iterates are."""
-        T, Tt, S = self._derivatives
+        T, T_k, _, S_kl = self._derivatives
         LAv = self.problem.L @ (T @ v[:, :, None])[:, :, 0]
-        return np.einsum("nkd,nd->nk", Tt, LAv) + np.einsum("nkl,nl->nk", S, v)
+        v_l = v.T
+        width = len(T_k)
+        out = np.empty((width, len(v)))
+        for k in range(width):  # (T^T L A v)_k + (S v)_k, one coordinate at a time
+            np.einsum("nd,nd->n", T_k[k], LAv, out=out[k])
+            for l in range(width):
+                out[k] += S_kl[k, l] * v_l[l]
+        return out.T
 
 
 def _dot(a, b):
@@ -155,8 +164,8 @@ class _BlockJacobi:
     symmetric positive definite on the admissible coordinates."""
 
     def __init__(self, model):
-        T, Tt, S = model._derivatives
-        blocks = model.problem.L.diagonal()[:, None, None] * (Tt @ T) + S
+        T, _, S, _ = model._derivatives
+        blocks = model.problem.L.diagonal()[:, None, None] * (np.swapaxes(T, 1, 2) @ T) + S
         values, vectors = np.linalg.eigh(blocks)
         values = np.abs(values)
         keep = values > 1e-12 * values.max(axis=1, keepdims=True)

@@ -89,9 +89,49 @@ def _axis_weight():
     return float(Q0 @ s / (s @ s))
 
 
+#: the 15 quartic monomials x^a y^b z^c as products of two of the quadratic ones (xx, yy, zz, xy, xz, yz)
+_QUARTIC_AS_QUADRATICS = ((0, 0), (0, 3), (0, 4), (0, 1), (0, 5), (0, 2), (1, 3), (1, 4), (2, 3), (2, 4),
+                          (1, 1), (1, 5), (1, 2), (2, 5), (2, 2))
+
+
+@functools.lru_cache(maxsize=None)
+def _monomial_frame_matrix():
+    """(15, 9) A with c * Y4(r) = m(r) @ A for unit r (m: the quartic monomials of
+    ``_QUARTIC_AS_QUADRATICS``, c = ``_axis_weight``); fitted exactly (a degree-4 identity) on
+    random unit points."""
+    pts = np.random.default_rng(5).standard_normal((80, 3))
+    pts /= np.linalg.norm(pts, axis=1, keepdims=True)
+    x, y, z = pts.T
+    quad = (x * x, y * y, z * z, x * y, x * z, y * z)
+    mono = np.stack([quad[i] * quad[j] for i, j in _QUARTIC_AS_QUADRATICS], axis=1)
+    A = np.linalg.lstsq(mono, sh.basis(pts, (4,)) * _axis_weight(), rcond=None)[0]
+    A.setflags(write=False)
+    return A
+
+
 def coeffs_from_axes(R):
-    """:func:`coeffs_from_rotations` without validation, summing the band-4 harmonics of the three
-    axes (no Wigner matrix; several times faster): R (N, 3, 3) -> (N, 9)."""
+    """:func:`coeffs_from_rotations` without validation, from the band-4 harmonics of the three
+    axes (no Wigner matrix): R (N, 3, 3) -> (N, 9).
+
+    The harmonics are quartics, so their sum over the axes is the axes' summed quartic monomials
+    times a fixed (15, 9) matrix: 15 fused products over the axes and one small GEMM, several times
+    faster than evaluating the harmonics axis by axis (:func:`_coeffs_from_axes_reference`)."""
+    R = np.asarray(R, dtype=np.float64)
+    shape = R.shape[:-2]
+    # component-major (9, N): rows 3 i + a hold component i of axis a for every frame
+    C = np.ascontiguousarray(np.moveaxis(R.reshape(-1, 3, 3), 0, -1).reshape(9, -1))
+    x, y, z = C[0:3], C[3:6], C[6:9]
+    quad = (x * x, y * y, z * z, x * y, x * z, y * z)
+    mono = np.empty((15, C.shape[1]))
+    for j, (a, b) in enumerate(_QUARTIC_AS_QUADRATICS):
+        t = quad[a] * quad[b]
+        np.add(t[0], t[1], out=mono[j])
+        mono[j] += t[2]
+    return (mono.T @ _monomial_frame_matrix()).reshape(shape + (9,))
+
+
+def _coeffs_from_axes_reference(R):
+    """:func:`coeffs_from_axes` by evaluating the band-4 harmonics of each axis (the reference)."""
     return sh.basis(np.swapaxes(R, -1, -2), (4,)).sum(axis=-2) * _axis_weight()
 
 
