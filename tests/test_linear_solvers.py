@@ -8,6 +8,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from solver_lib.mesh import fem
+from solver_lib.core import linear_solvers
 from solver_lib.core.linear_solvers import Pencil, amg_solve, eliminate_constraints, least_squares_residual, pcg
 from solver_lib.mesh.generation import ball_divisions_for, ball_mesh, dihedral_angles
 
@@ -176,3 +177,20 @@ def test_least_squares_residual_is_exact(seed):
     reference = A @ np.linalg.lstsq(A, d, rcond=None)[0] - d
     assert np.abs(reference).max() > 1e-3
     np.testing.assert_allclose(least_squares_residual(M, d), reference, atol=1e-10)
+
+
+def test_row_blocks_multiply_bit_for_bit():
+    # the threaded row-block product forms every row's sum as the whole matrix does
+    rng = np.random.default_rng(5)
+    A = sp.random(3000, 2500, density=0.01, random_state=6, format="csr") + sp.eye(3000, 2500)
+    for workers in (1, 2, 3):
+        blocks = linear_solvers.RowBlocks(A, workers=workers)
+        assert blocks.shape == A.shape
+        for x in (rng.standard_normal(2500), rng.standard_normal((2500, 9)), rng.standard_normal((2500, 1))):
+            np.testing.assert_array_equal(blocks @ x, A @ x)
+    # the split follows the nonzeros: a matrix with all its entries in the first rows still splits there
+    skewed = sp.csr_matrix((np.ones(2000), (np.repeat(np.arange(10), 200), np.arange(2000))), shape=(3000, 2000))
+    blocks = linear_solvers.RowBlocks(skewed, workers=2)
+    x = rng.standard_normal((2000, 300))
+    np.testing.assert_array_equal(blocks @ x, skewed @ x)
+    assert blocks.blocks[0][1] <= 10

@@ -13,7 +13,7 @@ from solver_lib.commands import cli
 from solver_lib.mesh import fem, io as mesh_io
 from solver_lib.varieties import octahedral
 from solver_lib.mesh.tetmesh import box_mesh
-from solver_lib.optimize import result as stop
+from solver_lib.optimize import result as stop, rtr
 from solver_lib.varieties import ODECO
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -49,7 +49,7 @@ def test_result_is_consistent(sphere, sphere_result):
     assert r.stop_reasons["mmbo"] in (stop.CHANGE_TOLERANCE, stop.ITERATION_CAP)
     # RTR ends at a critical point far below the initial gradient
     grads = [h["grad_norm"] for h in r.history if h["stage"] == "rtr"]
-    assert grads[-1] < 1e-8 * grads[0]
+    assert grads[-1] <= rtr.GRAD_TOL * grads[0]
     assert r.singular is not None and r.singular.summary()["dangling_ends"] == 0
 
 

@@ -44,7 +44,7 @@ def test_refinement_history_and_budget(problems, refined):
     best = [e["energy"] for e in h]
     assert all(b <= a for a, b in zip(best, best[1:]))  # best so far never rises
     rounds = h[1:]
-    assert len(rounds) == refined.info["rounds"] > len(refinement.DEFAULT_SCALES)
+    assert len(rounds) == refined.info["rounds"] > refinement.DEFAULT_PATIENCE
     assert any(e["accepted"] for e in rounds)
     for prev, e in zip(h, rounds):
         if e["accepted"]:
@@ -53,13 +53,29 @@ def test_refinement_history_and_budget(problems, refined):
             assert e["energy"] == prev["energy"]
     assert sum(e["rtr_iterations"] for e in rounds) == refined.info["rtr_iterations"]
     assert refined.info["rtr_iterations"] <= refinement.default_rtr_budget(problems["octahedral"])
-    # stopped because every scale failed in a row, not by the budget
-    assert refined.converged and not any(e["accepted"] for e in rounds[-len(refinement.DEFAULT_SCALES):])
+    # stopped because DEFAULT_PATIENCE scales failed in a row, not by the budget
+    assert refined.converged and not any(e["accepted"] for e in rounds[-refinement.DEFAULT_PATIENCE:])
+    assert rounds[-refinement.DEFAULT_PATIENCE - 1]["accepted"] or len(rounds) == refinement.DEFAULT_PATIENCE
     assert refined.stop_reason == NO_SCALE_IMPROVES
     scales = [e["scale"] for e in rounds]
     assert scales == [refinement.DEFAULT_SCALES[i % len(refinement.DEFAULT_SCALES)] for i in range(len(rounds))]
     h2 = problems["octahedral"].mesh.mean_edge_length ** 2
     np.testing.assert_allclose([e["tau"] for e in rounds], np.array(scales) * h2)
+
+
+def test_patience_only_cuts_the_failing_tail(problems, local_minimum, refined):
+    # waiting for every scale to fail (the full search) runs the same rounds first, then only
+    # failing ones: the patient search's history is a prefix of it, with the same field
+    q, rtr_iterations = local_minimum
+    full = refinement.refine(problems["octahedral"], q, first_polish_iterations=rtr_iterations,
+                             patience=len(refinement.DEFAULT_SCALES))
+    n = len(refined.history)
+    assert len(full.history) >= n
+    for a, b in zip(refined.history[1:], full.history[1:n]):
+        assert (a["scale"], a["accepted"], a["candidate_energy"]) == (b["scale"], b["accepted"], b["candidate_energy"])
+    assert not any(e["accepted"] for e in full.history[n:])
+    np.testing.assert_array_equal(full.coeffs, refined.coeffs)
+    assert refinement.refine(problems["octahedral"], q, rtr_budget=0, patience=99).info["rounds"] == 0
 
 
 def test_refinement_is_deterministic(problems, local_minimum, refined):
@@ -120,6 +136,8 @@ def test_bad_arguments(mesh, problems, local_minimum):
         refinement.refine(p, q, scales=(1.0, -2.0))
     with pytest.raises(ValueError, match="mbo_steps"):
         refinement.refine(p, q, mbo_steps=0)
+    with pytest.raises(ValueError, match="patience"):
+        refinement.refine(p, q, patience=0)
     with pytest.raises(ValueError, match="refine_budget"):
         pipeline.solve(mesh, refine_budget=-5)
 
@@ -129,6 +147,6 @@ def test_constant_field_is_a_fixed_point_and_costs_no_rtr():
     mesh = box_mesh((4, 3, 3), (0, 0, 0), (1.0, 0.8, 0.6))
     r = pipeline.solve(mesh, method="mmbo+rtr", seed=3, singularities=False)
     rounds = [e for e in r.history if e["stage"] == "refine"]
-    assert len(rounds) == len(refinement.DEFAULT_SCALES)
+    assert len(rounds) == refinement.DEFAULT_PATIENCE
     assert all(e["rtr_iterations"] == 0 and not e["accepted"] for e in rounds)
     assert r.energy < 1e-8

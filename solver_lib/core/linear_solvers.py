@@ -14,6 +14,9 @@ Here instead:
   preconditioner for CG.
 * :func:`pcg` is preconditioned conjugate gradients on packed vectors, stopping relative to the
   residual of its (warm) start.
+* :class:`RowBlocks` multiplies a sparse matrix by (n, c) blocks on two threads (scipy's sparse
+  products release the GIL), one row block each: the same sums, so the same bits, in about half
+  the wall time on an idle two-core machine (the diffusion CG's and RTR's dominant product).
 
 For equality-constrained least squares (the seamless map of the hex mesher):
 
@@ -29,6 +32,9 @@ of the mesh size) and plain Jacobi beats a V-cycle; :meth:`Pencil.stiffness_rati
 (``tau`` times the typical ``L_ii / M_ii``).
 """
 
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -37,7 +43,7 @@ import scipy.linalg
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-__all__ = ["Pencil", "VCycle", "pcg", "Elimination", "eliminate_constraints", "least_squares_residual", "amg_solve"]
+__all__ = ["Pencil", "VCycle", "RowBlocks", "pcg", "Elimination", "eliminate_constraints", "least_squares_residual", "amg_solve"]
 #: coarsest AMG level solved by a dense Cholesky factorization
 MAX_COARSE = 400
 #: Jacobi sweeps before and after each coarse correction
@@ -46,6 +52,63 @@ SMOOTHING_SWEEPS = 2
 RESIDUAL_FLOOR = 1e-13
 #: power iterations that estimate rho(D^-1 A) on each level
 POWER_ITERATIONS = 15
+#: threads of :class:`RowBlocks` (the machines we target share two cores)
+PRODUCT_WORKERS = min(2, os.cpu_count() or 1)
+#: products with fewer multiply-adds (nonzeros x columns) than this run on the calling thread
+#: (a thread hand-off costs tens of microseconds)
+PARALLEL_PRODUCT_MIN = 500_000
+
+
+class RowBlocks:
+    """A sparse (n, m) matrix whose products with (m,) or (m, c) arrays run on
+    :data:`PRODUCT_WORKERS` threads, one contiguous block of rows each.
+
+    Every row's sum is the one scipy forms for the whole matrix, so ``A @ x`` is bit for bit the
+    product of the unsplit matrix; only the wall time changes (scipy releases the GIL in its
+    sparse products). Small products stay on the calling thread.
+    """
+
+    def __init__(self, A, *, workers=None):
+        A = sp.csr_matrix(A)
+        self.matrix = A
+        self.shape = A.shape
+        workers = PRODUCT_WORKERS if workers is None else int(workers)
+        self.blocks = []
+        if workers > 1 and A.shape[0] >= 2 * workers:
+            # split where the nonzeros (the work) halve, not the rows
+            cuts = np.searchsorted(A.indptr, np.linspace(0, A.nnz, workers + 1)[1:-1])
+            bounds = [0, *sorted(set(int(c) for c in cuts)), A.shape[0]]
+            self.blocks = [(a, b, A[a:b]) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+
+    def __matmul__(self, x):
+        x = np.asarray(x)
+        columns = x.shape[1] if x.ndim == 2 else 1
+        if len(self.blocks) < 2 or self.matrix.nnz * columns < PARALLEL_PRODUCT_MIN:
+            return self.matrix @ x
+        out = np.empty((self.shape[0],) + x.shape[1:], dtype=np.result_type(self.matrix.dtype, x.dtype))
+
+        def run(block):
+            a, b, A_ab = block
+            out[a:b] = A_ab @ x
+
+        futures = [_pool().submit(run, block) for block in self.blocks[1:]]
+        run(self.blocks[0])
+        for f in futures:
+            f.result()
+        return out
+
+
+_POOL = None
+_POOL_LOCK = threading.Lock()
+
+
+def _pool():
+    """The threads of :class:`RowBlocks`, started on first use and shared."""
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None:
+            _POOL = ThreadPoolExecutor(max(PRODUCT_WORKERS - 1, 1), thread_name_prefix="row-blocks")
+        return _POOL
 
 
 class Pencil:

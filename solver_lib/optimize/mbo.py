@@ -35,7 +35,7 @@ import scipy.sparse.linalg as spla
 
 from .. import options
 from ..core.validation import check_choice
-from ..core.linear_solvers import RESIDUAL_FLOOR, pcg
+from ..core.linear_solvers import RESIDUAL_FLOOR, RowBlocks, pcg
 from .result import CHANGE_TOLERANCE, ITERATION_CAP, OptimizationResult
 
 __all__ = ["run_mbo", "DiffusionStep", "tau_schedule", "VARIANTS", "DEFAULT_TAU_MULT"]
@@ -77,6 +77,7 @@ class DiffusionStep:
         self.tau = float(tau)
         self.pencil = problem.pencil
         self.K = self.pencil.matrix(self.tau)
+        self._K_blocks = RowBlocks(self.K)  # the CG's products on two threads, the same bits
 
     # -- packed vectors [x_free.ravel(), s.ravel()]; (n, d) blocks in problem.vertex_order
     def _lift(self, v):
@@ -185,12 +186,12 @@ class DiffusionStep:
 
         Returns (x (n, d) lifted solution without the offset, iterations, converged)."""
         p = self.problem
-        K = self.K
+        K = self._K_blocks
         x = np.array(np.asarray(start, dtype=np.float64)[p.vertex_order])
         x[p.n_free:] -= p.constrained_offset
         self._admissible(x)
         b = self._lift(b_packed)
-        d_inv = (1.0 / K.diagonal())[:, None]
+        d_inv = (1.0 / self.K.diagonal())[:, None]
 
         def dot(u, v):
             return float(np.einsum("ij,ij->", u, v))

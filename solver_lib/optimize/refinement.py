@@ -10,9 +10,14 @@ of a percent to 2 % apart in energy, and no descent method crosses between them.
 2. polish: RTR from the blurred field to a local minimum;
 3. keep the polished field if its energy is strictly lower than the best so far.
 
-The scales ``c`` are tried in turn; the search stops once every scale has failed in a row, or when
-the RTR iteration budget would not cover another round (its cost is estimated by the median of
-the earlier polishes). Deterministic: no random numbers are drawn.
+The scales ``c`` are tried in turn; the search stops once ``DEFAULT_PATIENCE`` scales (3 of the
+6) have failed in a row, or when the RTR iteration budget would not cover another round (its cost
+is estimated by the median of the earlier polishes). Deterministic: no random numbers are drawn.
+Waiting for all six scales to fail (the earlier rule) gave the same energy, bit for bit, on every
+mesh of the benchmark family in docs/benchmarks/field.md (balls of 729-4 913 vertices, the
+790- and 2 045-vertex spheres, fTetWild prism, cube and cylinder): there no round after two
+failures in a row was ever accepted, and the last three failing rounds cost a quarter to a third
+of a small mesh's field.
 
 The default budget is a fixed amount of work (``DEFAULT_WORK`` vertex-channel RTR iterations),
 so small meshes, where these junction minima decide the energy, get many rounds and large meshes
@@ -26,12 +31,14 @@ import numpy as np
 from .. import options
 from .result import BUDGET_EXHAUSTED, NO_SCALE_IMPROVES, OptimizationResult
 
-__all__ = ["refine", "default_rtr_budget", "DEFAULT_SCALES", "DEFAULT_MBO_STEPS",
+__all__ = ["refine", "default_rtr_budget", "DEFAULT_SCALES", "DEFAULT_MBO_STEPS", "DEFAULT_PATIENCE",
            "DEFAULT_WORK"]
 
 #: blur time steps in units of h^2, tried in this order
 DEFAULT_SCALES = (4.0, 16.0, 1.0, 8.0, 2.0, 32.0)
 DEFAULT_MBO_STEPS = 5
+#: scales failing in a row that end the search
+DEFAULT_PATIENCE = 3
 #: refinement work: RTR iterations x vertices x coefficients per vertex (6e6: ~440 RTR iterations on
 #: a 1 500-vertex octahedral field, none on the 19 901-vertex hilbert mesh)
 DEFAULT_WORK = 6.0e6
@@ -47,7 +54,7 @@ def default_rtr_budget(problem, *, work=DEFAULT_WORK):
 
 
 def refine(problem, q, *, rtr_budget=None, scales=DEFAULT_SCALES, mbo_steps=DEFAULT_MBO_STEPS,
-           first_polish_iterations=None, linear_solver=options.DEFAULT_LINEAR_SOLVER, progress=None):
+           patience=DEFAULT_PATIENCE, first_polish_iterations=None, linear_solver=options.DEFAULT_LINEAR_SOLVER, progress=None):
     """Improve a local minimum ``q`` by blur-and-polish rounds (module docstring).
 
     Parameters
@@ -59,6 +66,8 @@ def refine(problem, q, *, rtr_budget=None, scales=DEFAULT_SCALES, mbo_steps=DEFA
         no round.
     scales : blur time steps in units of h^2 (h = ``TetMesh.mean_edge_length``), tried cyclically.
     mbo_steps : MBO steps per blur.
+    patience : the search ends once this many rounds in a row failed (at most ``len(scales)``:
+        more would retry a scale on the same field).
     first_polish_iterations : cost estimate of one polish before any has run (e.g. the iterations
         the RTR that produced ``q`` took); default ``rtr_budget`` (the first round always runs).
     linear_solver : the blur's diffusion solver (``mbo.run_mbo``).
@@ -71,7 +80,7 @@ def refine(problem, q, *, rtr_budget=None, scales=DEFAULT_SCALES, mbo_steps=DEFA
         ``coeffs`` (n, d), the best field; ``history[0]`` is ``q``, then one entry per round
         (``energy`` is the best so far, ``candidate_energy`` the polished one, ``tau``, ``scale``,
         ``accepted``, ``rtr_iterations``, ``rtr_converged``). ``stop_reason`` is
-        ``NO_SCALE_IMPROVES`` when every scale failed in a row (``converged`` True) or
+        ``NO_SCALE_IMPROVES`` when ``patience`` scales failed in a row (``converged`` True) or
         ``BUDGET_EXHAUSTED`` when the RTR budget would not cover another round.
     """
     from . import mbo, rtr
@@ -82,6 +91,9 @@ def refine(problem, q, *, rtr_budget=None, scales=DEFAULT_SCALES, mbo_steps=DEFA
         raise ValueError(f"scales must be positive numbers, got {scales}")
     if int(mbo_steps) < 1:
         raise ValueError(f"mbo_steps must be at least 1, got {mbo_steps}")
+    if int(patience) < 1:
+        raise ValueError(f"patience must be at least 1, got {patience}")
+    patience = min(int(patience), len(scales))
     budget = default_rtr_budget(problem) if rtr_budget is None else int(rtr_budget)
     if budget < 0:
         raise ValueError(f"rtr_budget must be >= 0, got {rtr_budget}")
@@ -94,7 +106,7 @@ def refine(problem, q, *, rtr_budget=None, scales=DEFAULT_SCALES, mbo_steps=DEFA
     failures = 0
     remaining = budget
     round_index = 0
-    while failures < len(scales):
+    while failures < patience:
         estimate = np.median(polish_counts) if polish_counts else (
             budget if first_polish_iterations is None else int(first_polish_iterations))
         if remaining < 1 or remaining < estimate:
@@ -130,7 +142,7 @@ def refine(problem, q, *, rtr_budget=None, scales=DEFAULT_SCALES, mbo_steps=DEFA
                         "seconds": time.perf_counter() - start})
         if progress is not None:
             progress("refine", round_index, best, tau)
-    converged = failures >= len(scales)
+    converged = failures >= patience
     return OptimizationResult(best_q, history, stage="refine", converged=converged,
                               stop_reason=NO_SCALE_IMPROVES if converged else BUDGET_EXHAUSTED,
                               info={"rtr_budget": budget, "rtr_iterations": budget - remaining,

@@ -23,7 +23,7 @@ TRUST_REGION_MINIMUM = "trust region below minimum"
 REJECTED_STEPS = "too many rejected steps"
 #: L-BFGS's line search found no decrease
 LINE_SEARCH_FAILED = "line search failed"
-#: refinement: every blur scale failed in a row to lower the energy
+#: refinement: ``refinement.DEFAULT_PATIENCE`` blur scales in a row failed to lower the energy
 NO_SCALE_IMPROVES = "no blur scale improves"
 #: refinement: its RTR budget would not cover another round
 BUDGET_EXHAUSTED = "RTR budget exhausted"

@@ -29,6 +29,7 @@ from functools import cached_property
 
 import numpy as np
 
+from ..core.linear_solvers import RowBlocks
 from .result import (GRADIENT_TOLERANCE, ITERATION_CAP, REJECTED_STEPS, TRUST_REGION_MINIMUM,
                      OptimizationResult)
 
@@ -36,6 +37,10 @@ __all__ = ["run_rtr", "make_manifold"]
 
 #: tCG stops when its residual is below this fraction of the outer gradient tolerance
 _TARGET_FRACTION = 0.1
+#: default relative gradient tolerance: past it RTR converges quadratically, so the energy is
+#: already exact to rounding (31k ball: 1e-7 against 1e-9 changes the energy by 2e-16 relative,
+#: the field by 2e-8, and saves the last Newton step's final ~60 % of CG products)
+GRAD_TOL = 1e-7
 #: Hessian-vector products a model keeps for the next tCG after a rejected step (float64 values)
 _REPLAY_BUDGET = 8_000_000
 
@@ -49,12 +54,14 @@ class _Model:
     """Energy at the current state; gradient and Hessian of the pullback, built on first use (a
     rejected candidate only needs its energy)."""
 
-    def __init__(self, problem, manifold, state):
+    def __init__(self, problem, manifold, state, stiffness=None):
         self.problem = problem
         self.manifold = manifold
         self.state = state
+        # L, or its RowBlocks (the same products on two threads)
+        self.L = problem.L if stiffness is None else stiffness
         self.q = manifold.coeffs(state)
-        self.G = problem.L @ self.q
+        self.G = self.L @ self.q
         self.energy = 0.5 * float(np.einsum("ij,ij->", self.q, self.G))
         # H delta_j of the last tCG: after a rejected step tCG restarts on this same model with a
         # smaller radius, and its iterates repeat the last run's bit for bit up to the new
@@ -93,7 +100,7 @@ class _Model:
     def hessian_admissible(self, v):
         """H v for admissible coordinates v (zero padding), as tCG's iterates are."""
         T, T_k, _, S_kl = self._derivatives
-        LAv = self.problem.L @ (T @ v[:, :, None])[:, :, 0]
+        LAv = self.L @ (T @ v[:, :, None])[:, :, 0]
         v_l = v.T
         width = len(T_k)
         out = np.empty((width, len(v)))
@@ -209,7 +216,7 @@ def _newton_pcg(model, radius, max_inner, precondition, theta=1.0, kappa=0.1, ta
     return None, None, max_inner, "max_inner"
 
 
-def run_rtr(problem, q_init, *, max_iterations=100, grad_tol=1e-9, min_iterations=0, max_inner=None,
+def run_rtr(problem, q_init, *, max_iterations=100, grad_tol=GRAD_TOL, min_iterations=0, max_inner=None,
             radius_max=None, newton=True, progress=None):
     """Minimize the Dirichlet energy from ``q_init`` by Riemannian trust regions.
 
@@ -218,7 +225,8 @@ def run_rtr(problem, q_init, *, max_iterations=100, grad_tol=1e-9, min_iteration
     problem : FieldProblem with n vertices and coefficient dimension d.
     q_init : (n, d) array on the variety, constrained vertices aligned.
     max_iterations : cap on outer trust-region iterations.
-    grad_tol : stop when the Riemannian gradient norm is <= grad_tol * (initial gradient norm).
+    grad_tol : stop when the Riemannian gradient norm is <= grad_tol * (initial gradient norm)
+        (default :data:`GRAD_TOL`).
     min_iterations : the gradient test starts at this iteration.
     max_inner : cap on tCG iterations per outer iteration (default: the manifold dimension, max 2000).
     radius_max : largest trust radius (default (pi/4) sqrt(n)); the initial radius is radius_max / 8.
@@ -244,7 +252,8 @@ def run_rtr(problem, q_init, *, max_iterations=100, grad_tol=1e-9, min_iteration
     start = time.perf_counter()
     manifold = make_manifold(problem)
     state = manifold.initial_state(q_init)
-    model = _Model(problem, manifold, state)
+    stiffness = RowBlocks(problem.L)
+    model = _Model(problem, manifold, state, stiffness)
     dim = manifold.dimension()
     max_inner = min(dim, 2000) if max_inner is None else int(max_inner)
     radius_max = (np.pi / 4) * np.sqrt(problem.n_vertices) if radius_max is None else float(radius_max)
@@ -275,7 +284,7 @@ def run_rtr(problem, q_init, *, max_iterations=100, grad_tol=1e-9, min_iteration
             inner, reason = 0, "converged"
         model_decrease = -(_dot(model.grad, eta) + 0.5 * _dot(eta, Heta))
         candidate_state = manifold.retract(model.state, eta)
-        candidate = _Model(problem, manifold, candidate_state)
+        candidate = _Model(problem, manifold, candidate_state, stiffness)
         reg = max(1.0, abs(model.energy)) * np.finfo(float).eps * 1e3
         rho = (model.energy - candidate.energy + reg) / (model_decrease + reg)
         eta_norm = np.sqrt(_dot(eta, eta))
