@@ -3,8 +3,8 @@
 Each case runs in a subprocess of its own (so one run's caches and memory do not touch the next).
 A case is a generated compact ball (``mesh.generation.ball_mesh``, ``--vertices``) or a tet mesh
 (``--mesh``). Prints per case the vertex count, the stage seconds, the total (wall clock, and the
-process CPU time, which a loaded machine distorts less), the energy and the RTR / mMBO iteration
-counts; with ``--profile``, also the functions with the most own time and
+process CPU time, which a loaded machine distorts less), the 1-minute load average at its end, the
+energy and the RTR / mMBO iteration counts; with ``--profile``, also the functions with the most own time and
 the most cumulative time (cProfile, which adds some overhead). Ends with the log-log slope of the
 total time against the vertex count over the balls. ``--json`` writes the rows.
 
@@ -20,6 +20,7 @@ import argparse
 import cProfile
 import io
 import json
+import os
 import pstats
 import subprocess
 import sys
@@ -65,7 +66,7 @@ def worker(kind, value, variety, method, profile, top):
             print(f"--- {name}: top {top} by {key}")
             print("\n".join(lines[start:start + top + 1]))
     counts = result.iterations
-    print(json.dumps({"name": name, "kind": kind, "vertices": mesh.n_vertices, "tets": mesh.n_tets,
+    print(json.dumps({"load": os.getloadavg()[0], "name": name, "kind": kind, "vertices": mesh.n_vertices, "tets": mesh.n_tets,
                       "mesh_seconds": mesh_seconds, "seconds": seconds, "cpu_seconds": cpu, "energy": result.energy,
                       "stage_seconds": result.stage_seconds, "iterations": counts,
                       "stop_reasons": result.stop_reasons}))
@@ -113,7 +114,7 @@ def main(argv=None):
         stages = "  ".join(f"{k} {v:.2f}" for k, v in row["stage_seconds"].items())
         iters = ", ".join(f"{k} {v}" for k, v in row["iterations"].items())
         print(f"{row['name']:>14}: {row['vertices']:7d} vertices  {row['seconds']:8.2f} s "
-              f"(cpu {row['cpu_seconds']:8.2f} s)  "
+              f"(cpu {row['cpu_seconds']:8.2f} s, load {row['load']:.1f})  "
               f"energy {row['energy']:.6f}  [{stages}]  ({iters})", flush=True)
     balls = [r for r in rows if r["kind"] == "ball"]
     if len(balls) > 1:

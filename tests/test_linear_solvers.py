@@ -194,3 +194,11 @@ def test_row_blocks_multiply_bit_for_bit():
     x = rng.standard_normal((2000, 300))
     np.testing.assert_array_equal(blocks @ x, skewed @ x)
     assert blocks.blocks[0][1] <= 10
+
+
+def test_row_blocks_thread_only_with_a_spare_core(monkeypatch):
+    A = sp.eye(4000, format="csr")
+    monkeypatch.setattr(linear_solvers, "spare_cores", lambda: 0)
+    assert linear_solvers.RowBlocks(A).blocks == []  # busy machine: the calling thread alone
+    monkeypatch.setattr(linear_solvers, "spare_cores", lambda: 1)
+    assert len(linear_solvers.RowBlocks(A).blocks) == linear_solvers.PRODUCT_WORKERS or linear_solvers.PRODUCT_WORKERS == 1

@@ -15,8 +15,11 @@ Here instead:
 * :func:`pcg` is preconditioned conjugate gradients on packed vectors, stopping relative to the
   residual of its (warm) start.
 * :class:`RowBlocks` multiplies a sparse matrix by (n, c) blocks on two threads (scipy's sparse
-  products release the GIL), one row block each: the same sums, so the same bits, in about half
-  the wall time on an idle two-core machine (the diffusion CG's and RTR's dominant product).
+  products release the GIL), one row block each: the same sums, so the same bits, in less wall
+  time when a core is free (the diffusion CG's and RTR's dominant product). On a machine whose
+  cores are all busy the second thread only waits for a time slice (measured on the 118k ball at
+  load 11: 8 % more CPU, 15 % more wall per CG iteration), so it runs only when the load average
+  leaves a core spare.
 
 For equality-constrained least squares (the seamless map of the hex mesher):
 
@@ -59,20 +62,35 @@ PRODUCT_WORKERS = min(2, os.cpu_count() or 1)
 PARALLEL_PRODUCT_MIN = 500_000
 
 
+def spare_cores():
+    """Cores the 1-minute load average leaves free (this process's own thread counts in the
+    load); ``os.cpu_count()`` where the platform has no load average."""
+    count = os.cpu_count() or 1
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return count
+    return max(int(count - load + 0.5), 0)
+
+
 class RowBlocks:
     """A sparse (n, m) matrix whose products with (m,) or (m, c) arrays run on
     :data:`PRODUCT_WORKERS` threads, one contiguous block of rows each.
 
     Every row's sum is the one scipy forms for the whole matrix, so ``A @ x`` is bit for bit the
     product of the unsplit matrix; only the wall time changes (scipy releases the GIL in its
-    sparse products). Small products stay on the calling thread.
+    sparse products). Small products stay on the calling thread. ``workers`` defaults to
+    :data:`PRODUCT_WORKERS` when :func:`spare_cores` finds a core free besides this thread, else 1
+    (decided once, here).
     """
 
     def __init__(self, A, *, workers=None):
         A = sp.csr_matrix(A)
         self.matrix = A
         self.shape = A.shape
-        workers = PRODUCT_WORKERS if workers is None else int(workers)
+        if workers is None:
+            workers = PRODUCT_WORKERS if spare_cores() >= 1 else 1
+        workers = int(workers)
         self.blocks = []
         if workers > 1 and A.shape[0] >= 2 * workers:
             # split where the nonzeros (the work) halve, not the rows

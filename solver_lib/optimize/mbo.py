@@ -14,7 +14,10 @@ Solvers:
 * ``"iterative"`` (default): Jacobi-preconditioned CG on the whole system (free and constrained
   unknowns together), warm-started from the previous field. ``A`` has orthonormal columns, so
   ``diag(A^T K A)`` is K's diagonal on every free channel and on each constrained coordinate.
-  The tolerance is relative to the warm start's residual, i.e. to the size of the update. (A
+  The tolerance is relative to the warm start's residual, i.e. to the size of the update. The
+  iteration runs on the lifted vectors A x (n, d) rather than the packed x (``solve_packed`` is
+  the packed reference, same iterates to rounding), its sparse products on two threads
+  (``linear_solvers.RowBlocks``). (A
   multigrid V-cycle of ``M + tau L`` lifted through the constraints was measured too and lost to
   Jacobi at every tau and mesh: each iteration costs ~2.5 Jacobi ones, and the lift mismatches
   the constrained rows.)
