@@ -16,8 +16,8 @@ Solvers:
   ``diag(A^T K A)`` is K's diagonal on every free channel and on each constrained coordinate.
   The tolerance is relative to the warm start's residual, i.e. to the size of the update. The
   iteration runs on the lifted vectors A x (n, d) rather than the packed x (``solve_packed`` is
-  the packed reference, same iterates to rounding), its sparse products on two threads
-  (``linear_solvers.RowBlocks``). (A
+  the packed reference, same iterates to rounding), its sparse products on two threads when the
+  load leaves a core spare (``linear_solvers.RowBlocks``). (A
   multigrid V-cycle of ``M + tau L`` lifted through the constraints was measured too and lost to
   Jacobi at every tau and mesh: each iteration costs ~2.5 Jacobi ones, and the lift mismatches
   the constrained rows.)
@@ -80,7 +80,7 @@ class DiffusionStep:
         self.tau = float(tau)
         self.pencil = problem.pencil
         self.K = self.pencil.matrix(self.tau)
-        self._K_blocks = RowBlocks(self.K)  # the CG's products on two threads, the same bits
+        self._K_blocks = RowBlocks(self.K)  # the CG's products, on two threads if a core is spare
 
     # -- packed vectors [x_free.ravel(), s.ravel()]; (n, d) blocks in problem.vertex_order
     def _lift(self, v):

@@ -38,8 +38,8 @@ __all__ = ["run_rtr", "make_manifold"]
 #: tCG stops when its residual is below this fraction of the outer gradient tolerance
 _TARGET_FRACTION = 0.1
 #: default relative gradient tolerance: past it RTR converges quadratically, so the energy is
-#: already exact to rounding (31k ball: 1e-7 against 1e-9 changes the energy by 2e-16 relative,
-#: the field by 2e-8, and saves the last Newton step's final ~60 % of CG products)
+#: already exact to rounding (31k ball: 1e-7 against 1e-9 changes the energy by 2e-16 relative
+#: and the field by 2e-8; the last Newton step's CG stops 100x earlier, RTR 8.2 -> 7.1 s CPU)
 GRAD_TOL = 1e-7
 #: Hessian-vector products a model keeps for the next tCG after a rejected step (float64 values)
 _REPLAY_BUDGET = 8_000_000
@@ -58,7 +58,7 @@ class _Model:
         self.problem = problem
         self.manifold = manifold
         self.state = state
-        # L, or its RowBlocks (the same products on two threads)
+        # L, or its RowBlocks (the same products, on two threads when a core is spare)
         self.L = problem.L if stiffness is None else stiffness
         self.q = manifold.coeffs(state)
         self.G = self.L @ self.q
