@@ -14,10 +14,10 @@ The scales ``c`` are tried in turn; the search stops once ``DEFAULT_PATIENCE`` s
 6) have failed in a row, or when the RTR iteration budget would not cover another round (its cost
 is estimated by the median of the earlier polishes). Deterministic: no random numbers are drawn.
 Waiting for all six scales to fail (the earlier rule) gave the same energy, bit for bit, on every
-mesh of the benchmark family in docs/benchmarks/field.md (balls of 729-4 913 vertices, the
-790- and 2 045-vertex spheres, fTetWild prism, cube and cylinder): there no round after two
-failures in a row was ever accepted, and the last three failing rounds cost a quarter to a third
-of a small mesh's field.
+mesh of the benchmark family in docs/benchmarks/field.md (balls of 729-4 913 vertices, eight
+spheres of 790-3 501 vertices, fTetWild prism, cube and cylinder): an acceptance came at most two
+failures after the last one, and the last three failing rounds cost a quarter to a third of a
+small mesh's field.
 
 The default budget is a fixed amount of work (``DEFAULT_WORK`` vertex-channel RTR iterations),
 so small meshes, where these junction minima decide the energy, get many rounds and large meshes
