@@ -42,14 +42,22 @@ def _contraction_matrices():
     return (W + np.swapaxes(W, 1, 2)) / 2
 
 
+@functools.lru_cache(maxsize=None)
+def _contracted_tensor_map():
+    """(15, 27): coefficients -> the three contractions of :func:`decompose_odeco`, flattened
+    (w, k, l); one matrix product instead of a three-operand einsum per call (100x faster)."""
+    M = np.einsum("ijklc,wij->cwkl", tensor_map(), _contraction_matrices()).reshape(15, 27)
+    M.setflags(write=False)
+    return M
+
+
 def decompose_odeco(c):
     """Axes and weights of odeco quartics: c (N, 15) -> rotations (N, 3, 3), weights (N, 3).
 
     Exact for every input on the odeco variety (whatever the rotation): three fixed contractions
     are tried and, per frame, the one with the widest relative eigenvalue gap is used.
     """
-    T = tensor_map()
-    TW = np.einsum("ijklc,wij,nc->nwkl", T, _contraction_matrices(), c)  # (N, 3, 3, 3)
+    TW = (np.asarray(c, dtype=np.float64) @ _contracted_tensor_map()).reshape(len(c), 3, 3, 3)  # (N, 3, 3, 3)
     evals, evecs = np.linalg.eigh(TW)
     gaps = np.minimum(evals[..., 1] - evals[..., 0], evals[..., 2] - evals[..., 1])
     scale = np.abs(evals).max(axis=-1) + 1e-300
