@@ -7,7 +7,7 @@ import pytest
 from solver_lib import pipeline
 from solver_lib.hexmesh import hex_mesh
 from solver_lib.hexmesh.boundary_fit import closest_points_on_triangles, fit_boundary
-from solver_lib.hexmesh.extract import extract_hexes
+from solver_lib.hexmesh.extract import _corner_vertices, extract_hexes
 from solver_lib.hexmesh.quality import HEX_FACES, hex_volumes, scaled_jacobians
 from solver_lib.hexmesh.tet_frames import GROUP
 from solver_lib.hexmesh.untangle import on_surface
@@ -128,3 +128,44 @@ def test_the_rim_of_a_hole_inside_the_domain_stays_where_it_is():
     assert fitted.report.rim_vertices == 8
     others = np.setdiff1d(np.unique(boundary_quads(hexes)), rim)
     assert on_surface(fitted.vertices[others], mesh.vertices, mesh.boundary_faces, tol=1e-9).all()
+
+
+def test_a_map_squashed_across_a_boundary_off_the_grid_keeps_every_cell():
+    mesh = box_mesh(6)
+    R, t = identity_transitions(mesh)
+    # cells a quarter of h tall (16 per unit in z), the boundary at u = 0.3 in x and y: the corners
+    # beyond x = 0 or y = 0 of one cell are extrapolated 0.25 h apart, nearer than outside_merge
+    # (0.35 h), yet distinct grid points; joining them dropped every cell of those two sides
+    uv = mesh.vertices[mesh.tets] * np.array([4.0, 4.0, 16.0]) + np.array([0.3, 0.3, 0.0])
+    ext = extract_hexes(mesh, uv, R, t, hex_size=0.25)
+    assert ext.hexes.shape == (4 * 4 * 16, 8) and ext.skipped == {} and ext.non_manifold_faces == 0
+    assert len(ext.vertices) == 5 * 5 * 17
+    assert ext.extrapolated_vertices == 5 * 5 * 17 - 4 * 4 * 17
+    # the map is affine, so the extrapolated corners are its exact grid points
+    u = ext.vertices * np.array([4.0, 4.0, 16.0]) + 0.3 * np.array([1.0, 1.0, 0.0])
+    assert np.allclose(u, np.rint(u), atol=1e-9)
+    assert scaled_jacobians(ext.vertices, ext.hexes).min() > 1 - 1e-9
+    fitted = fit_boundary(ext.vertices, ext.hexes, mesh, hex_size=0.25)
+    assert on_surface(fitted.vertices[boundary_quads(ext.hexes).ravel()], mesh.vertices, mesh.boundary_faces,
+                      tol=1e-9).all()
+
+
+def test_copies_of_a_grid_point_are_one_vertex_and_corners_of_one_cell_never_are():
+    h = 1.0
+    p = np.array([[0.0, 0.0, 0.0],   # cell 0, in the domain, lattice point A
+                  [0.5, 0.0, 0.0],   # cell 1, in the domain, A: a copy in another sheet of a fold
+                  [3.0, 0.0, 0.0],   # cell 2, in the domain, A: 3 h away, another grid point
+                  [9.0, 0.0, 0.0],   # cell 3, extrapolated, lattice point B
+                  [9.6, 0.0, 0.0],   # cell 4, extrapolated, B from another tet (beyond outside_tol)
+                  [9.1, 0.0, 0.0],   # cell 3 again, extrapolated, lattice point C: near B, same cell
+                  [20.0, 0.0, 0.0],  # cell 5, in the domain, D
+                  [20.0, 0.0, 0.0]])  # cell 6, in the domain, E: the same point of the map
+    outside = np.array([False, False, False, True, True, True, False, False])
+    keys = np.array([[0, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0], [0, 1, 0, 0], [0, 1, 0, 0], [0, 1, 1, 0],
+                     [0, 5, 5, 5], [0, 6, 6, 6]], dtype=float)
+    cells = np.array([0, 1, 2, 3, 4, 3, 5, 6])
+    lab = _corner_vertices(p, outside, keys, cells, tol=1e-9, outside_tol=0.35 * h, same_point_tol=1.0 * h)
+    assert lab[0] == lab[1] != lab[2]
+    assert lab[3] == lab[4] != lab[5]
+    assert lab[6] == lab[7]
+    assert len(np.unique(lab)) == 5

@@ -3,8 +3,15 @@
 Each hex cell is a unit cube of the parameter lattice. Its centre, a half-integer point, lies in
 the parametric image of (generically) one tet; we find the centres in every tet's image, then
 locate the eight corners by walking from the centre along the straight parameter segment to each
-corner, tet by tet, crossing faces with their transitions (``u' = R u + t`` on cut faces). The
-corners found from different cells are the same grid point when their positions coincide.
+corner, tet by tet, crossing faces with their transitions (``u' = R u + t`` on cut faces).
+
+Grid points
+    The corners found from different cells are one grid point (one hex vertex) when their
+    positions coincide, or when their walks end on the same lattice point of the same chart (the
+    tets joined by faces without a transition) closer than ``same_point_merge`` hex sizes: copies
+    of a corner beyond the surface extrapolated from different tets, and copies found in two
+    sheets where the map folds near a flipped tet, lie apart although they are the same grid
+    point (``separated_copies`` counts them). Two corners of one cell are never joined.
 
 Tolerance policy
     After rounding, the integer constraints hold to ~1e-10, and grid points that lie on a tet's
@@ -17,17 +24,21 @@ Cells at the boundary
     A cell is kept when its centre lies in the domain. Where the map's boundary is not on an
     integer plane (boundary faces left without a plane constraint) some of its corners lie beyond
     the surface: their walk leaves the domain, and they are placed by the affine map of the last
-    tet the walk crossed (extrapolated; ``extrapolated_vertices`` counts them). Such corners are
-    one vertex when closer than ``outside_merge`` hex sizes. The boundary fitting
-    (:mod:`boundary_fit`) then moves them onto the surface, so the boundary keeps no notch.
+    tet the walk crossed (extrapolated; ``extrapolated_vertices`` counts them). Besides their
+    lattice point, such a corner joins a corner closer than ``outside_merge`` hex sizes (its copy
+    across a cut, whose lattice point differs by the transition) unless that joins two corners of
+    one cell (where the map squashes cells to less than ``outside_merge`` h, joining by distance
+    alone dropped them as "coincident corners" and left notches in the boundary layer). The
+    boundary fitting (:mod:`boundary_fit`) then moves them onto the surface, so the boundary
+    keeps no notch.
 
 Degenerate regions
     A cell is skipped, and counted by reason, when its centre lies only in tets whose map is
     flipped or degenerate (``det(grad u) <= 0``), when a corner walk crosses such a tet or does
     not arrive within ``MAX_STEPS`` tets, or when two of its corners coincide. The mesher's
     ``untangle_map`` stage (:mod:`foldover`) removes flipped tets first; tets its constraints keep
-    flat have a flat image on the boundary, which walks inside the domain rarely cross (none on
-    the benchmark meshes). Nothing is output silently broken; inverted but complete cells are kept
+    flat have a flat image on the boundary, which walks inside the domain rarely cross (a few cells
+    on the HexMe meshes, e.g. 7 of about 5000 on s09u_bridge). Nothing is output silently broken; inverted but complete cells are kept
     and show in the quality.
 """
 
@@ -53,13 +64,19 @@ class HexExtraction:
     """vertices (n, 3), hexes (k, 8) VTK order, skipped: dict reason -> count of skipped cells,
     non_manifold_faces: quads in > 2 hexes (the map's flipped tets are in the mesher's report),
     extrapolated_vertices: vertices beyond the domain's boundary, placed by extrapolating the map
-    of the nearest tet (the boundary fitting moves them onto the surface)."""
+    of the nearest tet (the boundary fitting moves them onto the surface), separated_copies:
+    vertices whose copies from different cells lay farther apart than the merge tolerance and
+    were joined as one grid point, cell_tets (k,) and cell_centres (k, 3): the tet whose chart
+    holds each hex's parameter centre, and that centre."""
 
     vertices: np.ndarray
     hexes: np.ndarray
     skipped: dict = field(default_factory=dict)
     non_manifold_faces: int = 0
     extrapolated_vertices: int = 0
+    separated_copies: int = 0
+    cell_tets: np.ndarray = None
+    cell_centres: np.ndarray = None
 
 
 def _merge_points(points, tol):
@@ -133,9 +150,9 @@ def _cell_centres(ch):
 
 
 def _walk(ch, t, p, q):
-    """Straight walk from p (in tet t's chart) to q; returns (tet, barycentric of q, status)
-    with status 0 arrived, 1 left the domain (tet and barycentric coordinates, some negative, of
-    the last tet inside), 2 crossed a flipped/degenerate tet, 3 step limit."""
+    """Straight walk from p (in tet t's chart) to q; returns (tet, barycentric of q, status, q in
+    that tet's chart) with status 0 arrived, 1 left the domain (tet and barycentric coordinates,
+    some negative, of the last tet inside), 2 crossed a flipped/degenerate tet, 3 step limit."""
     w = len(t)
     t = t.copy()
     p = p.copy()
@@ -174,10 +191,10 @@ def _walk(ch, t, p, q):
         t[a], p[a], q[a] = nbr[go], np_[go], nq[go]
         active = a
     status[status < 0] = 3
-    return t, lam_out, status
+    return t, lam_out, status, q
 
 
-def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_merge=0.35):
+def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_merge=0.35, same_point_merge=1.0):
     """Hex cells of an integer-grid map.
 
     Parameters
@@ -190,7 +207,11 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
         whose corners all lie in the domain)
     outside_merge : corners beyond the domain's boundary (where the map's boundary is not on an
         integer plane) are extrapolated from the last tet of their walk; such corners closer than
-        this times ``hex_size`` to each other or to a corner in the domain are one vertex
+        this times ``hex_size`` to each other or to a corner in the domain are one vertex, unless
+        that joins two corners of one cell
+    same_point_merge : corners whose walks end on the same lattice point of the same chart are
+        one vertex when closer than this times ``hex_size`` (the copies of a grid point beyond
+        the surface, extrapolated from different tets, lie apart)
 
     Returns
     -------
@@ -208,7 +229,7 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
     tt = np.repeat(t, 8)
     pp = np.repeat(c, 8, axis=0)
     qq = corners_q.reshape(-1, 3)
-    tend, lam_end, status = _walk(ch, tt, pp, qq)
+    tend, lam_end, status, q_end = _walk(ch, tt, pp, qq)
     status = status.reshape(n_cells, 8)
     # a cell whose centre is in the domain is kept when some corners are beyond its boundary
     cell_status = np.where(status == 1, 0, status).max(axis=1)
@@ -217,25 +238,37 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
         if cnt:
             skipped[name] = cnt
     good = cell_status == 0
-    corner_world = ch.world(tend, lam_end).reshape(n_cells, 8, 3)[good].reshape(-1, 3)
+    cell_t, cell_c = t[good], c[good]
+    slots = np.repeat(good, 8)
+    corner_world = ch.world(tend[slots], lam_end[slots])
     outside = (status[good] == 1).reshape(-1)
     if hex_size is None:
         inner = ~(status[good] == 1).any(axis=1)
         cw = corner_world.reshape(-1, 8, 3)[inner]
         hex_size = float(np.median(np.linalg.norm(cw[:, 1] - cw[:, 0], axis=1))) if len(cw) else 0.0
-    vlabels = _merge_corners(corner_world, outside, tol, outside_merge * hex_size)
-    _, vfirst = np.unique(vlabels, return_index=True)
+    # the grid point of each corner: its lattice point in the chart of the tet its walk ended in
+    keys = np.concatenate([_chart_ids(mesh, face_R, face_t)[tend[slots], None].astype(np.float64),
+                           np.round(q_end[slots], 6)], axis=1)
+    vlabels = _corner_vertices(corner_world, outside, keys, np.repeat(np.arange(int(good.sum())), 8), tol=tol,
+                               outside_tol=outside_merge * hex_size, same_point_tol=same_point_merge * hex_size)
     hexes = vlabels.reshape(-1, 8)
-    vertices = corner_world[vfirst]
+    vertices = _vertex_positions(corner_world, outside, vlabels)
+    spread = np.zeros(len(vertices))
+    np.maximum.at(spread, vlabels, np.linalg.norm(corner_world - vertices[vlabels], axis=1))
+    separated = int(np.count_nonzero(spread > tol))
+    # vertices placed by extrapolation only (no copy of theirs was found in the domain)
+    found_inside = np.zeros(len(vertices), dtype=bool)
+    found_inside[vlabels[~outside]] = True
     s = np.sort(hexes, axis=1)
     repeated = np.any(s[:, 1:] == s[:, :-1], axis=1)
     if repeated.any():
         skipped["coincident corners"] = int(np.count_nonzero(repeated))
         hexes = hexes[~repeated]
+        cell_t, cell_c = cell_t[~repeated], cell_c[~repeated]
         used = np.unique(hexes)
         remap = np.full(len(vertices), -1, dtype=np.int64)
         remap[used] = np.arange(len(used))
-        vertices, hexes = vertices[used], remap[hexes]
+        vertices, hexes, found_inside = vertices[used], remap[hexes], found_inside[used]
     quads = np.sort(hexes[:, HEX_FACES].reshape(-1, 4), axis=1)
     if len(quads):
         _, counts = np.unique(quads, axis=0, return_counts=True)
@@ -244,28 +277,80 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
         non_manifold = 0
     return HexExtraction(vertices=vertices, hexes=hexes.astype(np.int64), skipped=skipped,
                          non_manifold_faces=non_manifold,
-                         extrapolated_vertices=int(len(np.unique(vlabels[outside]))))
+                         extrapolated_vertices=int(np.count_nonzero(~found_inside)),
+                         separated_copies=separated, cell_tets=cell_t, cell_centres=cell_c)
 
 
-def _merge_corners(points, outside, tol, outside_tol):
-    """Vertex labels (k,) 0..n-1 of corner points (k, 3): corners in the domain (``~outside``)
-    closer than ``tol`` are one vertex; an extrapolated corner joins the nearest such vertex within
-    ``outside_tol``, else the extrapolated corners within ``outside_tol`` of each other are one."""
-    labels = np.zeros(len(points), dtype=np.int64)
+def _chart_ids(mesh, face_R, face_t):
+    """(m,) chart of each tet: the components of tets joined by faces with the identity transition."""
+    ft = mesh.face_tets
+    glued = (ft[:, 1] >= 0) & np.all(face_R == np.eye(3), axis=(1, 2)) & np.all(face_t == 0, axis=1)
+    m = mesh.n_tets
+    g = sp.coo_matrix((np.ones(int(glued.sum())), (ft[glued, 0], ft[glued, 1])), shape=(m, m))
+    return csgraph.connected_components(g, directed=False)[1]
+
+
+def _pairs_within(points, tol):
+    if len(points) < 2 or tol <= 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    return cKDTree(points).query_pairs(tol, output_type="ndarray").astype(np.int64)
+
+
+def _components(n, pairs):
+    if len(pairs) == 0:
+        return np.arange(n)
+    g = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    return csgraph.connected_components(g, directed=False)[1]
+
+
+def _conflicted(labels, cells):
+    """(labels.max() + 1,) bool: the label holds two corners of one cell."""
+    order = np.lexsort((cells, labels))
+    l, c = labels[order], cells[order]
+    dup = (l[1:] == l[:-1]) & (c[1:] == c[:-1])
+    bad = np.zeros(labels.max() + 1 if len(labels) else 0, dtype=bool)
+    bad[l[1:][dup]] = True
+    return bad
+
+
+def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_point_tol):
+    """Vertex labels (k,) 0..n-1 of corner points (k, 3).
+
+    Links, from the most trusted: corners in the domain closer than ``tol`` (the same point of the
+    map); corners with the same ``keys`` row (chart, lattice point) closer than ``same_point_tol``
+    (copies of a grid point extrapolated from different tets, or reached in two sheets of a map
+    folded near a flipped tet); an extrapolated corner and any corner closer than ``outside_tol``
+    (copies across a cut, whose lattice points differ by the transition). A set of links that would join two corners of
+    one cell (``cells`` (k,): distinct grid points) is dropped in the components it joins so."""
+    k = len(points)
     inside = np.flatnonzero(~outside)
-    lab_in, first_in = _merge_points(points[inside], tol)
-    labels[inside] = lab_in
-    n = len(first_in)
-    out = np.flatnonzero(outside)
-    if out.size == 0:
-        return labels
-    to_inside = np.full(out.size, -1, dtype=np.int64)
-    if n and outside_tol > 0:
-        dist, nearest = cKDTree(points[inside[first_in]]).query(points[out], distance_upper_bound=outside_tol)
-        to_inside = np.where(np.isfinite(dist), nearest, -1)
-    rest = out[to_inside < 0]
-    labels[out[to_inside >= 0]] = to_inside[to_inside >= 0]
-    lab_out, _ = _merge_points(points[rest], max(outside_tol, tol))
-    labels[rest] = n + lab_out
-    _, labels = np.unique(labels, return_inverse=True)
-    return labels.reshape(-1)
+    exact = inside[_pairs_within(points[inside], tol)]
+    # same lattice point: points lifted into separate slabs per key, so pairs only form within one
+    _, key_id = np.unique(keys, axis=0, return_inverse=True)
+    key_id = key_id.reshape(-1)
+    span = float(np.ptp(points, axis=0).max()) if k else 0.0
+    lifted = np.concatenate([points, (key_id * 4.0 * (span + same_point_tol + 1.0))[:, None]], axis=1)
+    same = _pairs_within(lifted, same_point_tol)
+    near = _pairs_within(points, outside_tol)
+    near = near[outside[near].any(axis=1)]
+    pairs = exact
+    for extra in (same, near):
+        trial = np.concatenate([pairs, extra])
+        labels = _components(k, trial)
+        bad = _conflicted(labels, cells)
+        if bad.any():
+            extra = extra[~bad[labels[extra[:, 0]]]]
+            trial = np.concatenate([pairs, extra])
+        pairs = trial
+    return _components(k, pairs)
+
+
+def _vertex_positions(points, outside, labels):
+    """(n, 3) position of each vertex label: the mean of its corners in the domain (they agree to
+    the merge tolerance), else of its extrapolated copies."""
+    n = int(labels.max()) + 1 if len(labels) else 0
+    w = np.where(outside, 0.0, 1.0)
+    has_inside = np.bincount(labels, weights=w, minlength=n) > 0
+    w = np.where(has_inside[labels], w, 1.0)
+    tot = np.bincount(labels, weights=w, minlength=n)
+    return np.stack([np.bincount(labels, weights=w * points[:, i], minlength=n) for i in range(3)], 1) / tot[:, None]

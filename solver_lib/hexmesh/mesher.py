@@ -178,7 +178,8 @@ def _extraction(run):
     return ExtractionReport(skipped_cells=run.extraction.skipped,
                             non_manifold_faces=run.extraction.non_manifold_faces,
                             extrapolated_vertices=int(run.extraction.extrapolated_vertices),
-                            non_integer_translations=int(np.count_nonzero(~snapped.all(axis=1))))
+                            non_integer_translations=int(np.count_nonzero(~snapped.all(axis=1))),
+                            separated_copies=int(run.extraction.separated_copies))
 
 
 def _fit_boundary(run):

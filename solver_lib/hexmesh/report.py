@@ -85,13 +85,16 @@ class UntangleMapReport:
 @dataclass(frozen=True)
 class ExtractionReport:
     """Hex cells of the integer grid: ``skipped_cells`` by reason, quads shared by more than two
-    hexes, hex vertices placed beyond the surface by extrapolating the map of the last tet, and
-    cut-face translations that were not integers."""
+    hexes, hex vertices placed beyond the surface by extrapolating the map of the last tet,
+    cut-face translations that were not integers, and ``separated_copies``: hex vertices whose
+    copies (the corner found from each of its cells) lay apart and were joined as one grid point
+    (extrapolated from different tets, or found in two sheets where the map folds)."""
 
     skipped_cells: dict
     non_manifold_faces: int
     extrapolated_vertices: int
     non_integer_translations: int
+    separated_copies: int = 0
 
 
 @dataclass(frozen=True)
