@@ -7,8 +7,8 @@ import pytest
 from solver_lib import pipeline
 from solver_lib.hexmesh import hex_mesh
 from solver_lib.hexmesh.boundary_fit import closest_points_on_triangles, fit_boundary
-from solver_lib.hexmesh.extract import _corner_vertices, extract_hexes
-from solver_lib.hexmesh.quality import HEX_FACES, hex_volumes, scaled_jacobians
+from solver_lib.hexmesh.extract import _Charts, _corner_vertices, _walk, extract_hexes
+from solver_lib.hexmesh.quality import HEX_CORNER_OFFSETS, HEX_FACES, hex_volumes, scaled_jacobians
 from solver_lib.hexmesh.tet_frames import GROUP
 from solver_lib.hexmesh.untangle import on_surface
 from solver_lib.mesh.generation import ball_mesh
@@ -148,6 +148,28 @@ def test_a_map_squashed_across_a_boundary_off_the_grid_keeps_every_cell():
     fitted = fit_boundary(ext.vertices, ext.hexes, mesh, hex_size=0.25)
     assert on_surface(fitted.vertices[boundary_quads(ext.hexes).ravel()], mesh.vertices, mesh.boundary_faces,
                       tol=1e-9).all()
+
+
+def test_a_corner_whose_walk_a_flat_tet_blocks_is_found_from_the_neighbouring_cells():
+    mesh = box_mesh(4)
+    R, t = identity_transitions(mesh)
+    centroids = mesh.vertices[mesh.tets].mean(axis=1)
+    inner_cube = np.flatnonzero(np.all((centroids > 0.25) & (centroids < 0.5), axis=1))
+    corners = np.array([1.0, 1.0, 1.0]) + HEX_CORNER_OFFSETS
+    blocked = 0
+    for tet in inner_cube:
+        uv = 4.0 * mesh.vertices[mesh.tets]
+        uv[tet, 3] = uv[tet, :3].mean(axis=0)  # a flat image: walks stop before it
+        charts = _Charts(mesh, uv, R, t)
+        start = next(k for k in inner_cube if k != tet and charts.bary(np.array([k]), np.array([[1.5] * 3])).min() > -1e-9)
+        status = _walk(charts, np.full(8, start), np.full((8, 3), 1.5), corners.astype(float))[2]
+        blocked += bool(np.any(status == 2))
+        ext = extract_hexes(mesh, uv, R, t, hex_size=0.25)
+        # the inner cell's corners are corners of its neighbours too, whose walks find them
+        assert ext.hexes.shape == (64, 8) and len(ext.vertices) == 125 and ext.skipped == {}
+        assert np.allclose(ext.vertices * 4, np.rint(ext.vertices * 4), atol=1e-9)
+        assert scaled_jacobians(ext.vertices, ext.hexes).min() > 1 - 1e-9
+    assert blocked >= 4  # most flat tets block a walk of the inner cell (the old code skipped it)
 
 
 def test_copies_of_a_grid_point_are_one_vertex_and_corners_of_one_cell_never_are():

@@ -33,13 +33,15 @@ Cells at the boundary
     keeps no notch.
 
 Degenerate regions
-    A cell is skipped, and counted by reason, when its centre lies only in tets whose map is
-    flipped or degenerate (``det(grad u) <= 0``), when a corner walk crosses such a tet or does
-    not arrive within ``MAX_STEPS`` tets, or when two of its corners coincide. The mesher's
-    ``untangle_map`` stage (:mod:`foldover`) removes flipped tets first; tets its constraints keep
-    flat have a flat image on the boundary, which walks inside the domain rarely cross (a few cells
-    on the HexMe meshes, e.g. 7 of about 5000 on s09u_bridge). Nothing is output silently broken; inverted but complete cells are kept
-    and show in the quality.
+    A walk stops before a tet whose map is flipped or degenerate (``det(grad u) <= 0``). Such a
+    blocked corner takes the position of its copies found by other cells' walks (joined as
+    above); a cell is skipped, and counted by reason, when its centre lies only in such tets,
+    when a blocked corner has no copy found by another walk ("walk through a flipped tet"), when a
+    corner walk does not arrive within ``MAX_STEPS`` tets, or when two of its corners coincide.
+    The mesher's ``untangle_map`` stage (:mod:`foldover`) removes flipped tets first; tets its
+    constraints keep flat remain (a few cells on the HexMe meshes, e.g. 4 of about 5000 on
+    s09u_bridge). Nothing is output silently broken; inverted but complete cells are kept and
+    show in the quality.
 """
 
 from dataclasses import dataclass, field
@@ -186,6 +188,7 @@ def _walk(ch, t, p, q):
         lam_out[active[out]] = ch.bary(ta[out], q[active[out]])
         bad = ~out & ~ch.positive[np.where(out, 0, nbr)]
         status[active[bad]] = 2
+        lam_out[active[bad]] = ch.bary(ta[bad], q[active[bad]])
         go = ~out & ~bad
         a = active[go]
         t[a], p[a], q[a] = nbr[go], np_[go], nq[go]
@@ -231,17 +234,17 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
     qq = corners_q.reshape(-1, 3)
     tend, lam_end, status, q_end = _walk(ch, tt, pp, qq)
     status = status.reshape(n_cells, 8)
-    # a cell whose centre is in the domain is kept when some corners are beyond its boundary
-    cell_status = np.where(status == 1, 0, status).max(axis=1)
-    for code, name in {2: "walk through a flipped tet", 3: "walk did not arrive"}.items():
-        cnt = int(np.count_nonzero(cell_status == code))
-        if cnt:
-            skipped[name] = cnt
+    # a cell whose centre is in the domain is kept when some corners are beyond its boundary, and
+    # when a corner's walk is blocked by a flipped tet but another cell's walk finds that corner
+    cell_status = np.where((status == 1) | (status == 2), 0, status).max(axis=1)
+    if np.any(cell_status == 3):
+        skipped["walk did not arrive"] = int(np.count_nonzero(cell_status == 3))
     good = cell_status == 0
     cell_t, cell_c = t[good], c[good]
     slots = np.repeat(good, 8)
     corner_world = ch.world(tend[slots], lam_end[slots])
     outside = (status[good] == 1).reshape(-1)
+    blocked = (status[good] == 2).reshape(-1)
     if hex_size is None:
         inner = ~(status[good] == 1).any(axis=1)
         cw = corner_world.reshape(-1, 8, 3)[inner]
@@ -249,16 +252,28 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
     # the grid point of each corner: its lattice point in the chart of the tet its walk ended in
     keys = np.concatenate([_chart_ids(mesh, face_R, face_t)[tend[slots], None].astype(np.float64),
                            np.round(q_end[slots], 6)], axis=1)
-    vlabels = _corner_vertices(corner_world, outside, keys, np.repeat(np.arange(int(good.sum())), 8), tol=tol,
-                               outside_tol=outside_merge * hex_size, same_point_tol=same_point_merge * hex_size)
+    vlabels = _corner_vertices(corner_world, outside | blocked, keys, np.repeat(np.arange(int(good.sum())), 8),
+                               tol=tol, outside_tol=outside_merge * hex_size,
+                               same_point_tol=same_point_merge * hex_size)
+    # a blocked corner's position is known only from a copy found by an unblocked walk
+    found = np.zeros(int(vlabels.max()) + 1 if len(vlabels) else 0, dtype=bool)
+    found[vlabels[~blocked]] = True
+    lost = ~found[vlabels].reshape(-1, 8).all(axis=1)
+    if lost.any():
+        skipped["walk through a flipped tet"] = int(np.count_nonzero(lost))
+        keep = np.repeat(~lost, 8)
+        cell_t, cell_c = cell_t[~lost], cell_c[~lost]
+        corner_world, outside, blocked = corner_world[keep], outside[keep], blocked[keep]
+        _, vlabels = np.unique(vlabels[keep], return_inverse=True)
+        vlabels = vlabels.reshape(-1)
     hexes = vlabels.reshape(-1, 8)
-    vertices = _vertex_positions(corner_world, outside, vlabels)
+    vertices = _vertex_positions(corner_world, outside | blocked, vlabels)
     spread = np.zeros(len(vertices))
     np.maximum.at(spread, vlabels, np.linalg.norm(corner_world - vertices[vlabels], axis=1))
     separated = int(np.count_nonzero(spread > tol))
     # vertices placed by extrapolation only (no copy of theirs was found in the domain)
     found_inside = np.zeros(len(vertices), dtype=bool)
-    found_inside[vlabels[~outside]] = True
+    found_inside[vlabels[~outside & ~blocked]] = True
     s = np.sort(hexes, axis=1)
     repeated = np.any(s[:, 1:] == s[:, :-1], axis=1)
     if repeated.any():
