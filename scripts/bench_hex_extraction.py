@@ -3,8 +3,9 @@
 For each mesh: the mmbo+rtr field (cached under ``out/cache/hex_fields/``), then the hex mesher at
 the default hex size; prints flipped tets of the rounded map (and after ``untangle_map`` where
 that stage runs), hexes, skipped cells by reason, hexes with min scaled Jacobian <= 0, hex volume
-over tet volume (coverage) and boundary quads that are not on the domain surface (any vertex
-farther than 0.05 h from it), with the seconds of every stage.
+over tet volume (coverage), boundary quads that are not on the domain surface (any vertex
+farther than 0.05 h from it) and the extraction's ``separated_copies`` (vertices whose copies from
+different cells lay apart and were joined), with the seconds of every stage.
 
     python scripts/bench_hex_extraction.py [--mesh cube prism ball2k ball6k gear genus3] [--json PATH]
 
@@ -78,6 +79,7 @@ def run(name, data):
            "flipped_after": getattr(rep.stages.get("untangle_map"), "flipped_after", None),
            "hexes": len(r.hexes), "skipped": int(sum(rep["extraction"].skipped_cells.values())),
            "skipped_by_reason": rep["extraction"].skipped_cells,
+           "separated_copies": rep["extraction"].separated_copies,
            "inverted": int(np.count_nonzero(r.scaled_jacobian.min(axis=1) <= 0)) if len(r.hexes) else 0,
            "coverage": float(hex_volumes(r.vertices, r.hexes).sum() / mesh.total_volume),
            "inner_boundary_quads": inner_boundary_quads(mesh, r.vertices, r.hexes, h),
@@ -94,13 +96,14 @@ def main():
     rows = []
     print(f"load: {os.getloadavg()[0]:.1f}")
     print(f"{'mesh':8s} {'verts':>6s} {'flipR':>6s} {'flipU':>6s} {'hexes':>6s} {'skip':>5s} {'inv':>4s} "
-          f"{'cover':>6s} {'innerQ':>6s} {'sec':>6s}  skipped by reason / stage seconds")
+          f"{'cover':>6s} {'innerQ':>6s} {'sepC':>5s} {'sec':>6s}  skipped by reason / stage seconds")
     for name in args.mesh:
         row = run(name, args.data)
         rows.append(row)
         print(f"{name:8s} {row['vertices']:6d} {row['flipped_rounded']:6d} {str(row['flipped_after']):>6s} "
               f"{row['hexes']:6d} {row['skipped']:5d} {row['inverted']:4d} {row['coverage']:6.3f} "
-              f"{row['inner_boundary_quads']:6d} {row['seconds']:6.1f}  {row['skipped_by_reason']} "
+              f"{row['inner_boundary_quads']:6d} {row['separated_copies']:5d} {row['seconds']:6.1f}  "
+              f"{row['skipped_by_reason']} "
               f"{row['stage_seconds']}", flush=True)
     print(f"load: {os.getloadavg()[0]:.1f}")
     if args.json:
