@@ -161,7 +161,8 @@ def test_a_corner_whose_walk_a_flat_tet_blocks_is_found_from_the_neighbouring_ce
         uv = 4.0 * mesh.vertices[mesh.tets]
         uv[tet, 3] = uv[tet, :3].mean(axis=0)  # a flat image: walks stop before it
         charts = _Charts(mesh, uv, R, t)
-        start = next(k for k in inner_cube if k != tet and charts.bary(np.array([k]), np.array([[1.5] * 3])).min() > -1e-9)
+        holds_centre = charts.bary(inner_cube, np.full((len(inner_cube), 3), 1.5)).min(axis=1) > -1e-9
+        start = inner_cube[holds_centre & (inner_cube != tet)][0]
         status = _walk(charts, np.full(8, start), np.full((8, 3), 1.5), corners.astype(float))[2]
         blocked += bool(np.any(status == 2))
         ext = extract_hexes(mesh, uv, R, t, hex_size=0.25)

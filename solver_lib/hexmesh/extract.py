@@ -335,8 +335,9 @@ def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_poi
     map); corners with the same ``keys`` row (chart, lattice point) closer than ``same_point_tol``
     (copies of a grid point extrapolated from different tets, or reached in two sheets of a map
     folded near a flipped tet); an extrapolated corner and any corner closer than ``outside_tol``
-    (copies across a cut, whose lattice points differ by the transition). A set of links that would join two corners of
-    one cell (``cells`` (k,): distinct grid points) is dropped in the components it joins so."""
+    (copies across a cut, whose lattice points differ by the transition). A set of links that
+    would join two corners of one cell (``cells`` (k,): distinct grid points) is dropped in the
+    components it would join so."""
     k = len(points)
     inside = np.flatnonzero(~outside)
     exact = inside[_pairs_within(points[inside], tol)]
@@ -361,8 +362,8 @@ def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_poi
 
 
 def _vertex_positions(points, outside, labels):
-    """(n, 3) position of each vertex label: the mean of its corners in the domain (they agree to
-    the merge tolerance), else of its extrapolated copies."""
+    """(n, 3) position of each vertex label: the mean of its copies found in the domain (apart only
+    where the map folds), else of its extrapolated copies."""
     n = int(labels.max()) + 1 if len(labels) else 0
     w = np.where(outside, 0.0, 1.0)
     has_inside = np.bincount(labels, weights=w, minlength=n) > 0
