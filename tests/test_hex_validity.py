@@ -155,6 +155,14 @@ def _wedge(n=(4, 8, 4)):
     return TetMesh.from_arrays(np.stack([x, (2 * y - 1) * (0.3 + 3.43 * x), 2 * z], 1), b.tets)
 
 
+def _nearest_axes(mesh, faces, frames, **_):
+    """The parametrization's former boundary rule (every face holds the axis nearest its normal),
+    under which the wedge's acute creases collapse the map; stands in for
+    ``parametrization.boundary_axes`` where a test needs a map that gives no cell."""
+    normals = mesh.boundary_face_normals[faces]
+    return np.argmax(np.abs(np.einsum("fji,fj->fi", frames, normals)), axis=1), np.zeros(len(faces), bool)
+
+
 def test_mesher_reports_the_verdict_of_a_valid_box():
     from solver_lib.hexmesh import hex_mesh
 
@@ -168,10 +176,13 @@ def test_mesher_reports_the_verdict_of_a_valid_box():
     assert not result.cell_flags["inverted"].any() and not result.cell_flags["off_surface"].any()
 
 
-def test_collapsed_map_of_an_acute_wedge_is_blamed_on_the_parametrization():
+def test_collapsed_map_of_an_acute_wedge_is_blamed_on_the_parametrization(monkeypatch):
     """The transition-prism failure: with the two faces of an acute crease holding the same map
-    coordinate, that coordinate is one constant on the boundary and the map collapses."""
-    from solver_lib.hexmesh import hex_mesh
+    coordinate, that coordinate is one constant on the boundary and the map collapses (the
+    former boundary rule; ``crease_axes`` now separates them, tests/test_hex_crease.py)."""
+    from solver_lib.hexmesh import hex_mesh, parametrization
+
+    monkeypatch.setattr(parametrization, "boundary_axes", _nearest_axes)
 
     wedge = _wedge()
     result = hex_mesh(wedge, np.broadcast_to(np.eye(3), (wedge.n_vertices, 3, 3)), hex_size=0.25)
@@ -181,7 +192,7 @@ def test_collapsed_map_of_an_acute_wedge_is_blamed_on_the_parametrization():
     assert "collapse to rank 2" in v.cause and "acute creases" in v.cause and "axis u" in v.cause
 
 
-def test_hexmesh_command_prints_the_verdict_and_stores_it(tmp_path, capsys):
+def test_hexmesh_command_prints_the_verdict_and_stores_it(tmp_path, capsys, monkeypatch):
     import json
 
     from solver_lib import fieldio
@@ -204,6 +215,9 @@ def test_hexmesh_command_prints_the_verdict_and_stores_it(tmp_path, capsys):
     cells = meshio.read(out).cell_data
     assert set(cells) >= {"scaled_jacobian_min", "inverted", "off_surface"} and not cells["inverted"][0].any()
 
+    from solver_lib.hexmesh import parametrization
+
+    monkeypatch.setattr(parametrization, "boundary_axes", _nearest_axes)  # a map that gives no cell
     out, report = tmp_path / "wedge.vtk", tmp_path / "wedge.json"
     assert main(["hexmesh", str(field(_wedge(), "wedge")), "--hex-size", "0.25", "--out", str(out),
                  "--report", str(report), "--quiet"]) == EXIT_NOT_VALID

@@ -34,6 +34,7 @@ import scipy.sparse.linalg as spla
 from ..core.linear_solvers import least_squares_residual
 from ..mesh.fem import barycentric_gradients
 from . import map_solver
+from .crease_axes import boundary_axes
 from .tet_frames import GROUP
 
 __all__ = ["SeamlessProblem", "Solution", "corner_groups", "build_problem", "identification_basis", "FORM_KINDS",
@@ -343,7 +344,9 @@ def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None, tet_weigh
     alignment = np.abs(np.einsum("fji,fj->fi", frames[tb], normals))
     aligned = alignment.max(axis=1) >= min_boundary_alignment
     bf, tb, alignment = bf[aligned], tb[aligned], alignment[aligned]
-    axis = np.argmax(alignment, axis=1)
+    axis, free = boundary_axes(mesh, np.searchsorted(mesh.boundary_face_indices, bf), frames[tb],
+                               hex_size=hex_size)
+    bf, tb, axis = bf[~free], tb[~free], axis[~free]
     gv = np.stack([groups[tb, _local_index(tets, tb, faces[bf, c])] for c in range(3)], axis=1)
     nb = len(bf)
     for kk in (1, 2):

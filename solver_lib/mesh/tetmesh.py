@@ -318,6 +318,13 @@ class TetMesh:
         pair[two, 1] = face_of_half[order[starts[two] + 1]]
         return edges, counts, pair
 
+    @property
+    def boundary_edge_faces(self):
+        """``(edges (b, 2), faces (b, 2))``: the boundary edges and the two boundary faces at each
+        (indices into ``boundary_faces``); the second is -1 on edges not on exactly two faces."""
+        edges, _, pair = self._boundary_edge_data
+        return edges, pair
+
     def dihedral_deviation_deg(self):
         """(b,) angle in degrees between the normals of the two boundary faces at each boundary edge.
 
