@@ -22,7 +22,7 @@ import scipy.sparse.csgraph as csgraph
 
 from ..mesh.tetmesh import DEFAULT_CREASE_ANGLE_DEG
 
-__all__ = ["boundary_axes", "SHARP_DEVIATION_DEG", "SMOOTH_DEVIATION_DEG"]
+__all__ = ["boundary_axes", "SHARP_DEVIATION_DEG", "SMOOTH_DEVIATION_DEG", "MIN_CHANGED_ALIGNMENT"]
 
 #: creases whose normals are farther apart than this (interior dihedral below 135 degrees) are met
 #: by one hex edge, so their two faces need different axes
@@ -30,9 +30,14 @@ SHARP_DEVIATION_DEG = DEFAULT_CREASE_ANGLE_DEG
 #: a patch (the faces whose axis changes together) spans edges whose normals are at most this far
 #: apart: a patch stops at a feature line even where the feature is not sharp
 SMOOTH_DEVIATION_DEG = 10.0
+#: a patch changes only to an axis at most ~78 degrees from its normals on average (the wedge's
+#: 16 degree sides hold y at 0.28); a field aligned to the faces leaves their other axes in the
+#: plane (about 0), and holding one of those constant collapses the map across the patch
+MIN_CHANGED_ALIGNMENT = 0.2
 
 
-def boundary_axes(mesh, faces, frames, *, hex_size, sharp_deg=SHARP_DEVIATION_DEG, smooth_deg=SMOOTH_DEVIATION_DEG):
+def boundary_axes(mesh, faces, frames, *, hex_size, sharp_deg=SHARP_DEVIATION_DEG, smooth_deg=SMOOTH_DEVIATION_DEG,
+                  min_alignment=MIN_CHANGED_ALIGNMENT):
     """The map axis (0, 1, 2) each boundary face holds constant, and the faces left free.
 
     Parameters
@@ -45,6 +50,8 @@ def boundary_axes(mesh, faces, frames, *, hex_size, sharp_deg=SHARP_DEVIATION_DE
     sharp_deg : edges whose two normals are farther apart than this are sharp creases
     smooth_deg : edges whose normals are at most this far apart are flat: a patch joins faces
         across them, and a change of axis across them is a seam
+    min_alignment : a patch may change to an axis only where its area-weighted mean ``|F^T n|``
+        on that axis is at least this
 
     Returns
     -------
@@ -105,6 +112,11 @@ def boundary_axes(mesh, faces, frames, *, hex_size, sharp_deg=SHARP_DEVIATION_DE
     best = alignment.max(axis=1)
     lost = area[:, None] * (best[:, None] - np.take_along_axis(alignment, options, axis=1))
     cost = np.stack([np.bincount(patch, weights=lost[:, l], minlength=n_patches) for l in range(3)], axis=1)
+    # an option whose axis lies nearly in the patch (mean |n . axis| below the minimum) would hold
+    # constant a coordinate the patch spans: the map collapses across it
+    held = np.take_along_axis(alignment, options, axis=1)
+    mean_held = np.stack([np.bincount(patch, weights=area * held[:, l], minlength=n_patches) for l in range(3)], axis=1)
+    allowed = mean_held >= min_alignment * np.bincount(patch, weights=area, minlength=n_patches)[:, None]
     # the edges that count: sharp ones (clash where both faces hold one axis) and flat ones between
     # patches (a seam where the axes differ)
     counted = sharp | (patch[a] != patch[b])
@@ -139,7 +151,7 @@ def boundary_axes(mesh, faces, frames, *, hex_size, sharp_deg=SHARP_DEVIATION_DE
                 if phase == "sharp" and c0 == 0:
                     continue
                 for l in range(3):
-                    if l == choice[p]:
+                    if l == choice[p] or not allowed[p, l]:
                         continue
                     trial = choice.copy()
                     trial[p] = l
