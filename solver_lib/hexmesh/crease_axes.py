@@ -7,13 +7,17 @@ sides must hold different coordinates. On an acute crease (dihedral < 90, e.g. H
 prism, 15-50 degrees) the normals of both faces are nearest the same axis, and with one coordinate
 constant on both, the map cannot open the wedge between them and collapses.
 
-:func:`boundary_axes` assigns the axes per patch (faces joined across smooth edges that share the
-nearest axis), then, while two patches on the sides of a sharp crease share an axis, gives one of
-them the next-best axis that none of its sharp neighbours holds, choosing the change that loses
-the least alignment (area times the drop of ``|F^T n|``). A patch that no change can separate from
-a sharp neighbour is left without plane constraints (freed), the smaller-area one of the pair: a
-coordinate left free bends the map's boundary off its plane there, which costs cells near it,
-instead of collapsing the whole map.
+:func:`boundary_axes` starts from the nearest axes. Two faces across an edge *clash* when they
+hold the same world axis across a sharp crease, or hold it with their normals on opposite sides
+of it (one plane seen from both sides: a fold). Where nothing clashes nothing changes. Otherwise
+faces are grouped into patches (joined across flat edges where their axes agree), and a greedy
+descent changes whole patches to another axis while a change shortens the clashing length,
+taking the change that loses the least per length removed: alignment lost (area times the drop of
+``|F^T n|``) plus seams made (axis changes across flat edges, h per unit length). A patch takes
+only an axis its normals are not nearly perpendicular to. If the changes cannot remove every
+clash, they are undone and the smaller patch of each clashing pair is left without plane
+constraints (freed): a coordinate left free bends the map's boundary off its plane there, which
+costs cells near it instead of collapsing the whole map.
 """
 
 import numpy as np
@@ -109,6 +113,7 @@ def boundary_axes(mesh, faces, frames, *, hex_size, sharp_deg=SHARP_DEVIATION_DE
     # every face its own nearest axis, also where its frame is turned from the root's)
     choice = np.argmax(options[root] == axis[root][:, None], axis=1)
     options[np.arange(k), choice[patch]] = axis
+    initial = choice
     best = alignment.max(axis=1)
     lost = area[:, None] * (best[:, None] - np.take_along_axis(alignment, options, axis=1))
     cost = np.stack([np.bincount(patch, weights=lost[:, l], minlength=n_patches) for l in range(3)], axis=1)
@@ -137,45 +142,37 @@ def boundary_axes(mesh, faces, frames, *, hex_size, sharp_deg=SHARP_DEVIATION_DE
         seam = is_flat[e] & ~same_axis(la, lb, ea[e], eb[e])
         return float(length[e][folds].sum()), float(length[e][seam].sum())
 
-    def descend(choice, phase):
-        """Greedy patch changes. Phase "flat": changes that add no sharp clash and lower seams
-        (h per length) plus lost alignment; phase "sharp": changes that shorten the sharp clashes,
-        the one losing the least (seams and alignment) per length removed first."""
-        for _ in range(3 * n_patches):
-            best_move = None
-            for p in range(n_patches):
-                e = inc_edge[start[p]:start[p + 1]]
-                if not len(e):
-                    continue
-                c0, s0 = badness(e, choice)
-                if phase == "sharp" and c0 == 0:
-                    continue
-                for l in range(3):
-                    if l == choice[p] or not allowed[p, l]:
-                        continue
-                    trial = choice.copy()
-                    trial[p] = l
-                    c1, s1 = badness(e, trial)
-                    soft = hex_size * (s1 - s0) + cost[p, l] - cost[p, choice[p]]
-                    if phase == "flat":
-                        key = soft if c1 <= c0 and soft < -1e-12 * hex_size ** 2 else None
-                    else:
-                        key = soft / (c0 - c1) if c1 < c0 else None
-                    if key is not None and (best_move is None or key < best_move[0]):
-                        best_move = (key, p, l)
-            if best_move is None:
-                return choice
-            choice = choice.copy()
-            choice[best_move[1]] = best_move[2]
-        return choice
+    def clashing(choice):
+        """(c,) bool: the counted edges that clash under the patch options ``choice``."""
+        return clash(options[ea, choice[pa]], options[eb, choice[pb]], ea, eb, is_sharp)
 
-    choice = descend(choice, "flat")
-    separated = descend(choice, "sharp")
-    all_edges = np.arange(len(ea))
-    if badness(all_edges, separated)[0] == 0:
-        choice = separated
-    # else no set of changes separates every sharp crease: keep the flat phase's axes, free where
-    # they clash
+    # greedy descent: while a patch change shortens the clashing length, make the one that loses
+    # the least (h per length of seam made, plus alignment) per length of clash removed
+    for _ in range(3 * n_patches):
+        now = clashing(choice)
+        if not now.any():
+            break
+        best_move = None
+        for p in np.unique(np.concatenate([pa[now], pb[now]])):
+            e = inc_edge[start[p]:start[p + 1]]
+            c0, s0 = badness(e, choice)
+            for l in range(3):
+                if l == choice[p] or not allowed[p, l]:
+                    continue
+                trial = choice.copy()
+                trial[p] = l
+                c1, s1 = badness(e, trial)
+                if c1 < c0:
+                    key = (hex_size * (s1 - s0) + cost[p, l] - cost[p, choice[p]]) / (c0 - c1)
+                    if best_move is None or key < best_move[0]:
+                        best_move = (key, p, l)
+        if best_move is None:
+            break
+        choice = choice.copy()
+        choice[best_move[1]] = best_move[2]
+    if clashing(choice).any():
+        choice = initial
+    # (no set of changes separates every sharp crease: the nearest axes, freed where they clash)
     axis = options[np.arange(k), choice[patch]]
     folds = clash(options[ea, choice[pa]], options[eb, choice[pb]], ea, eb, is_sharp)
     if folds.any():

@@ -10,7 +10,9 @@ map is linear on each tet, ``u_t(p) = sum_k lambda_k(p) x[group[t, k]]``, and mi
 
 * each cut face f with tets (t0, t1) carries a transition ``u_t1 = R_f u_t0 + t_f`` with ``R_f`` its
   combed matching; ``t_f`` is eliminated, leaving the rotated edge-vector equations;
-* on each boundary face the coordinate along the frame axis closest to the normal is constant.
+* on each boundary face one coordinate is constant: the one along the frame axis closest to the
+  normal, except where the two faces of a sharp crease would hold the same one
+  (:mod:`crease_axes` gives one of them another axis, or leaves it free).
 
 Singular edges follow a rotation axis by the transition equations around them. The integer
 conditions (translations, the two transverse coordinates of singular vertices, the boundary
@@ -273,6 +275,9 @@ def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None, tet_weigh
     min_boundary_alignment : boundary faces whose normal is farther from every frame axis
         (``max |F^T n|`` below this, e.g. on creases the field is not aligned to) get no plane
         constraint: a plane across the field would fold the map
+
+    The other boundary faces hold the coordinate :func:`crease_axes.boundary_axes` assigns them
+    (the nearest axis, changed or freed where two faces of a sharp crease would hold the same).
 
     Returns
     -------
