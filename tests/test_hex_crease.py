@@ -97,3 +97,17 @@ def test_triangle_with_no_separating_axes_frees_a_face_instead_of_collapsing():
     v = result.report.validity
     assert len(result.hexes) > 0 and v.coverage > 0.9
     assert v.min_scaled_jacobian > -1e-9  # degenerate corners where the freed side bends, none inverted
+
+
+def test_axes_do_not_depend_on_the_world_orientation():
+    """Rotating the wedge and its frames together gives every face the same axis (the rule reads
+    world directions only through the frames and normals)."""
+    from scipy.spatial.transform import Rotation
+
+    wedge = _wedge()
+    R = Rotation.from_rotvec([0.3, -0.7, 0.5]).as_matrix()
+    turned = TetMesh.from_arrays(wedge.vertices @ R.T, wedge.tets)
+    k = len(wedge.boundary_faces)
+    axis, free = boundary_axes(wedge, np.arange(k), np.broadcast_to(np.eye(3), (k, 3, 3)), hex_size=0.25)
+    axis_r, free_r = boundary_axes(turned, np.arange(k), np.broadcast_to(R, (k, 3, 3)), hex_size=0.25)
+    assert np.array_equal(axis, axis_r) and np.array_equal(free, free_r)
