@@ -10,7 +10,9 @@ map is linear on each tet, ``u_t(p) = sum_k lambda_k(p) x[group[t, k]]``, and mi
 
 * each cut face f with tets (t0, t1) carries a transition ``u_t1 = R_f u_t0 + t_f`` with ``R_f`` its
   combed matching; ``t_f`` is eliminated, leaving the rotated edge-vector equations;
-* on each boundary face the coordinate along the frame axis closest to the normal is constant.
+* on each boundary face one coordinate is constant: the one along the frame axis closest to the
+  normal, except where the two faces of a sharp crease would hold the same one
+  (:mod:`crease_axes` gives one of them another axis, or leaves it free).
 
 Singular edges follow a rotation axis by the transition equations around them. The integer
 conditions (translations, the two transverse coordinates of singular vertices, the boundary
@@ -34,6 +36,7 @@ import scipy.sparse.linalg as spla
 from ..core.linear_solvers import least_squares_residual
 from ..mesh.fem import barycentric_gradients
 from . import map_solver
+from .crease_axes import boundary_axes
 from .tet_frames import GROUP
 
 __all__ = ["SeamlessProblem", "Solution", "corner_groups", "build_problem", "identification_basis", "FORM_KINDS",
@@ -273,6 +276,9 @@ def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None, tet_weigh
         (``max |F^T n|`` below this, e.g. on creases the field is not aligned to) get no plane
         constraint: a plane across the field would fold the map
 
+    The other boundary faces hold the coordinate :func:`crease_axes.boundary_axes` assigns them
+    (the nearest axis, changed or freed where two faces of a sharp crease would hold the same).
+
     Returns
     -------
     SeamlessProblem
@@ -343,7 +349,9 @@ def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None, tet_weigh
     alignment = np.abs(np.einsum("fji,fj->fi", frames[tb], normals))
     aligned = alignment.max(axis=1) >= min_boundary_alignment
     bf, tb, alignment = bf[aligned], tb[aligned], alignment[aligned]
-    axis = np.argmax(alignment, axis=1)
+    axis, free = boundary_axes(mesh, np.searchsorted(mesh.boundary_face_indices, bf), frames[tb],
+                               hex_size=hex_size)
+    bf, tb, axis = bf[~free], tb[~free], axis[~free]
     gv = np.stack([groups[tb, _local_index(tets, tb, faces[bf, c])] for c in range(3)], axis=1)
     nb = len(bf)
     for kk in (1, 2):
