@@ -33,7 +33,7 @@ from .report import (CutReport, ExtractionReport, FramesReport, HexMeshReport, P
 from .rounding import round_map
 from .straighten import straighten_singular_edges
 from .tet_frames import (EDGE_TYPE_NAMES, GROUP, classify_edges, edge_holonomy, edge_stars, face_matchings, tet_frames)
-from .untangle import boundary_quad_vertices, on_surface, untangle_hexes
+from .untangle import boundary_quad_vertices, on_surface, untangle_hexes, untangle_hexes_slab
 
 __all__ = ["HexMeshResult", "hex_mesh", "default_hex_size", "STAGES", "STAGE_NAMES", "Stage"]
 
@@ -200,8 +200,12 @@ def _untangle(run):
     run.hex_vertices, moved, rounds = untangle_hexes(
         run.hex_vertices, hexes, fixed=fixed, slide=fixed,
         project=lambda p: closest_points_on_triangles(p, mesh.vertices, mesh.boundary_faces)[0])
+    # the hexes left inverted: their vertices move together, the surface ones within a slab of it
+    run.hex_vertices, left, after = untangle_hexes_slab(
+        run.hex_vertices, hexes, hex_size=run.hex_size, surface=(mesh.vertices, mesh.boundary_faces))
     return UntangleReport(moved_vertices=moved, rounds=rounds, min_before=before["min"],
-                          frac_above_0_before=before["frac_above_0"])
+                          frac_above_0_before=before["frac_above_0"], inverted_after_greedy=left,
+                          inverted_after=after)
 
 
 def _validity(run):

@@ -109,12 +109,16 @@ class BoundaryFitReport:
 
 @dataclass(frozen=True)
 class UntangleReport:
-    """Hex vertices moved out of inverted hexes, in ``rounds``; SJ figures from before it."""
+    """Hex vertices moved out of inverted hexes one at a time (``moved_vertices``, in ``rounds``),
+    the inverted hexes left then and after the joint move of their vertices
+    (:func:`untangle.untangle_hexes_slab`); SJ figures from before the stage."""
 
     moved_vertices: int
     rounds: int
     min_before: float
     frac_above_0_before: float
+    inverted_after_greedy: int = 0
+    inverted_after: int = 0
 
 
 @dataclass(frozen=True)

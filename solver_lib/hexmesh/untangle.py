@@ -7,16 +7,21 @@ if, over the hexes around the vertex, no more hexes end with min scaled Jacobian
 lowest min scaled Jacobian rises. Vertices on the domain surface never move (by default all
 vertices on boundary quads; :func:`on_surface` tells the rims of skipped cells inside the domain
 from the surface), and the moves of one round touch disjoint hexes, so the number of hexes with
-SJ <= 0 never grows.
+SJ <= 0 never grows (:func:`untangle_hexes`).
+
+The boundary hexes this leaves inverted (after ``fit_boundary``: hexes folded flat over a smooth
+surface, squeezed at creases) need several vertices to move at once, some a little off the
+surface: :func:`untangle_hexes_slab` minimizes the foldover-free energy of the hexes around them
+with the surface vertices kept within a slab of the surface thinner than the judge's tolerance.
 """
 
 import numpy as np
 
 from scipy.spatial import cKDTree
 
-from .quality import HEX_EDGES, HEX_FACES, scaled_jacobians
+from .quality import _CORNER_NEIGHBOURS, _QUAD_SAMPLES, HEX_EDGES, HEX_FACES, scaled_jacobians, surface_distances
 
-__all__ = ["untangle_hexes", "on_surface", "boundary_quad_vertices"]
+__all__ = ["untangle_hexes", "untangle_hexes_slab", "quad_surface_distances", "on_surface", "boundary_quad_vertices"]
 
 _STEPS = (1.0, 0.5, 0.25)
 
@@ -149,3 +154,178 @@ def untangle_hexes(vertices, hexes, *, fixed=None, target=0.2, max_rounds=50, sl
         touched = np.unique(hh[np.isin(hv, chosen)])
         hex_min[touched] = scaled_jacobians(V, hexes[touched]).min(axis=1)
     return V, int(moved.sum()), rounds
+
+
+def quad_surface_distances(vertices, quads, surface_vertices, surface_triangles):
+    """(q,) the largest distance from the surface of a quad's nine bilinear samples (corners, edge
+    midpoints, centre: the judge's samples, :func:`quality.judge_validity`). quads (q, 4) int."""
+    p = np.asarray(vertices, dtype=np.float64)[np.asarray(quads, dtype=np.int64)]
+    s, t = _QUAD_SAMPLES[:, 0, None], _QUAD_SAMPLES[:, 1, None]
+    samples = ((1 - s) * (1 - t) * p[:, None, 0] + s * (1 - t) * p[:, None, 1] + s * t * p[:, None, 2]
+               + (1 - s) * t * p[:, None, 3])
+    d = surface_distances(samples.reshape(-1, 3), surface_vertices, surface_triangles)
+    return d.reshape(len(p), len(_QUAD_SAMPLES)).max(axis=1) if len(p) else np.zeros(0)
+
+
+def _components(hexes, move, n):
+    """(n,) int label per vertex: the moving vertices joined through the hexes they share (-1 for
+    the others)."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    hv = hexes[np.any(move[hexes], axis=1)]
+    first = np.argmax(move[hv], axis=1)  # a moving corner of each hex links its moving corners
+    a = np.repeat(hv[np.arange(len(hv)), first], 8)
+    b = hv.ravel()
+    keep = move[a] & move[b]
+    g = sp.coo_matrix((np.ones(int(keep.sum())), (a[keep], b[keep])), shape=(n, n))
+    _, label = connected_components(g, directed=False)
+    return np.where(move, label, -1)
+
+
+def untangle_hexes_slab(vertices, hexes, *, hex_size, surface, slacks=(0.05, 0.03, 0.015), tolerance=0.1,
+                        rings=2, rounds=8, iterations=100):
+    """Untangle inverted hexes by moving the vertices around them together, letting the surface
+    vertices leave the surface by at most ``slack * hex_size``.
+
+    Some inverted boundary hexes need several vertices to move at once, and some need a vertex off
+    the surface: a hex with two boundary quads on one smooth piece of surface (a "doublet") has a
+    dihedral angle of 180 degrees at their common edge whatever its vertices do on the surface,
+    and opens (SJ about ``2 slack``) when that edge stands ``slack * h`` out of it. Every vertex
+    within ``rings`` vertex rings of an inverted hex moves: L-BFGS-B on the foldover-free energy
+    (:func:`foldover.map_energy`, Garanzha et al.'s eps continuation) of all eight corners of the
+    hexes around them, each corner's three edges over h its Jacobian (a cube of edge h ideal).
+    The vertices of boundary quads within ``tolerance * h`` of the surface (the judge's test,
+    :func:`quad_surface_distances`) stay near it: from its closest surface point such a vertex
+    moves freely in the directions its boundary quads leave free (tangent plane, crease line) and
+    within ``slack * h`` in the others (bounds), and after each round it goes back to within
+    ``slack * h`` of its closest surface point. The other vertices (interior ones, rims of holes
+    inside the domain) move freely.
+
+    The moving vertices split into groups joined by shared hexes; a group's move is kept only if
+    its hexes end with fewer inverted ones (or as many and a higher lowest SJ) and none of its
+    boundary quads within the tolerance ends beyond it. The hexes still inverted are tried again
+    with the next, smaller, slack of ``slacks``.
+
+    vertices (n, 3); hexes (k, 8) VTK order; hex_size h; surface (vertices (s, 3), triangles (t, 3)),
+    the domain's surface. Returns (vertices (n, 3) new array, inverted hexes before, after).
+    """
+    V = np.array(vertices, dtype=np.float64)
+    hexes = np.asarray(hexes, dtype=np.int64)
+    h = float(hex_size)
+    if any(not 0 <= s < tolerance for s in slacks):
+        raise ValueError(f"slacks must lie in [0, tolerance={tolerance}), got {slacks}")
+    sv, st = (np.asarray(a) for a in surface)
+    before = int(np.count_nonzero(scaled_jacobians(V, hexes).min(axis=1) <= 0))
+    if before == 0:
+        return V, 0, 0
+    quads = hexes[:, HEX_FACES].reshape(-1, 4)
+    _, inv, cnt = np.unique(np.sort(quads, axis=1), axis=0, return_inverse=True, return_counts=True)
+    bq = quads[cnt[inv.reshape(-1)] == 1]
+    after = before
+    for slack in slacks:
+        V, after = _slab_pass(V, hexes, bq, h, sv, st, slack=slack, tolerance=tolerance, rings=rings,
+                              rounds=rounds, iterations=iterations)
+        if after == 0:
+            break
+    return V, before, after
+
+
+def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, rings, rounds, iterations):
+    """One try of :func:`untangle_hexes_slab` with one slack: (vertices, inverted hexes after)."""
+    from scipy.optimize import minimize
+
+    from .boundary_fit import closest_points_on_triangles
+    from .foldover import map_energy
+
+    n = len(V0)
+    hmin0 = scaled_jacobians(V0, hexes).min(axis=1)
+    bad = hmin0 <= 0
+    move = np.zeros(n, dtype=bool)
+    move[hexes[bad].ravel()] = True
+    for _ in range(rings):
+        move[hexes[np.any(move[hexes], axis=1)].ravel()] = True
+    H = hexes[np.any(move[hexes], axis=1)]
+    idx = np.flatnonzero(move)
+    bq = bq[np.any(move[bq], axis=1)]  # the boundary quads a move can change
+    d0 = quad_surface_distances(V0, bq, sv, st)
+    near = np.zeros(n, dtype=bool)
+    near[bq[d0 <= tolerance * h].ravel()] = True
+    surf = near[idx]
+    r = slack * h
+
+    def frames(V):
+        """Per moving vertex: base point, orthonormal directions (p, 3, 3) as columns, and which
+        of them are bounded (p, 3)."""
+        P = V[bq]
+        qn = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
+        qn /= np.maximum(np.linalg.norm(qn, axis=1), 1e-300)[:, None]
+        N = np.zeros((n, 3, 3))
+        for k in range(4):
+            np.add.at(N, bq[:, k], qn[:, :, None] * qn[:, None, :])
+        ev, vec = np.linalg.eigh(N[idx])
+        bounded = (ev > 0.25 * np.maximum(ev[:, 2:], 1e-300)) & surf[:, None]
+        base = V[idx].copy()
+        if surf.any():
+            base[surf] = closest_points_on_triangles(V[idx[surf]], sv, st)[0]
+        return base, vec, bounded
+
+    corner_v = H[:, :, None]
+    nbr_v = H[:, _CORNER_NEIGHBOURS]
+
+    def energy(z, V, base, B, eps):
+        W = V.copy()
+        W[idx] = base + np.einsum("pij,pj->pi", B, z.reshape(-1, 3))
+        J = (W[nbr_v] - W[corner_v]).reshape(-1, 3, 3).transpose(0, 2, 1) / h  # columns: the edges
+        E, G = map_energy(J, np.ones(len(J)), eps)
+        G = G.transpose(0, 2, 1).reshape(len(H), 8, 3, 3) / h  # d E / d edge vector
+        grad = np.zeros((n, 3))
+        np.add.at(grad, nbr_v.reshape(-1), G.reshape(-1, 3))
+        np.add.at(grad, np.repeat(H.reshape(-1), 3), -G.reshape(-1, 3))
+        return E, np.einsum("pij,pi->pj", B, grad[idx]).ravel()
+
+    V = V0.copy()
+    eps = max(0.1, 2 * abs(min(float(scaled_jacobians(V, H).min()), 0.0)))
+    for _ in range(rounds):
+        base, B, bounded = frames(V)
+        z0 = np.einsum("pij,pi->pj", B, V[idx] - base)  # the current offsets from the base points
+        lim = np.broadcast_to(r / np.sqrt(np.maximum(bounded.sum(axis=1, keepdims=True), 1)), bounded.shape)
+        z0 = np.where(bounded, np.clip(z0, -lim, lim), z0)
+        bounds = [(-l, l) if b else (None, None) for l, b in zip(lim.ravel(), bounded.ravel())]
+        res = minimize(energy, z0.ravel(), args=(V, base, B, eps), jac=True, method="L-BFGS-B", bounds=bounds,
+                       options={"maxiter": iterations})
+        V = V.copy()
+        V[idx] = base + np.einsum("pij,pj->pi", B, res.x.reshape(-1, 3))
+        if surf.any():  # the free directions leave a curved surface: back to within r of it
+            s = idx[surf]
+            c = closest_points_on_triangles(V[s], sv, st)[0]
+            off = V[s] - c
+            d = np.linalg.norm(off, axis=1)
+            V[s] = c + off * np.minimum(1.0, r / np.maximum(d, 1e-300))[:, None]
+        if scaled_jacobians(V, H).min() > 0:
+            break
+        eps *= 0.3
+    # keep the groups whose move helps and keeps their boundary quads on the surface
+    label = _components(hexes, move, n)
+    m = int(label.max()) + 1
+    hex_label = label[hexes].max(axis=1)  # a hex touches the moving vertices of one group at most
+    g = hex_label >= 0
+    bad0 = np.bincount(hex_label[g], weights=hmin0[g] <= 0, minlength=m)
+    low0 = np.full(m, np.inf)
+    np.minimum.at(low0, hex_label[g], hmin0[g])
+    for _ in range(4):  # the vertices of quads the move took off the surface go back (undoing can chain)
+        newly_off = (quad_surface_distances(V, bq, sv, st) > tolerance * h) & (d0 <= tolerance * h)
+        if not newly_off.any():
+            break
+        undo = bq[newly_off].ravel()
+        V[undo] = V0[undo]
+    quad_label = label[bq].max(axis=1)
+    spoilt = np.bincount(quad_label[quad_label >= 0], weights=newly_off[quad_label >= 0], minlength=m) > 0
+    hmin1 = scaled_jacobians(V, hexes).min(axis=1)
+    bad1 = np.bincount(hex_label[g], weights=hmin1[g] <= 0, minlength=m)
+    low1 = np.full(m, np.inf)
+    np.minimum.at(low1, hex_label[g], hmin1[g])
+    keep = ((bad1 < bad0) | ((bad1 == bad0) & (low1 > low0))) & ~spoilt
+    back = (label >= 0) & ~keep[np.maximum(label, 0)]
+    V[back] = V0[back]
+    return V, int(np.count_nonzero(scaled_jacobians(V, hexes).min(axis=1) <= 0))
