@@ -6,7 +6,7 @@ every boundary quad stays within the judge's tolerance."""
 import numpy as np
 import pytest
 
-from solver_lib.hexmesh.quality import scaled_jacobians, surface_distances
+from solver_lib.hexmesh.quality import hex_volumes, scaled_jacobians, surface_distances
 from solver_lib.hexmesh.untangle import (boundary_quad_vertices, quad_surface_distances, untangle_hexes,
                                          untangle_hexes_slab)
 
@@ -63,6 +63,7 @@ def test_the_slab_opens_it_within_the_tolerance(slack):
     _, inv, cnt = np.unique(np.sort(quads, axis=1), axis=0, return_inverse=True, return_counts=True)
     dist = quad_surface_distances(out, quads[cnt[inv.reshape(-1)] == 1], _BOX_V, _BOX_T)
     assert dist.max() <= 0.1
+    assert hex_volumes(out, hexes).sum() >= (1 - 0.002) * hex_volumes(vertices, hexes).sum()  # the coverage stays
 
 
 def test_nothing_to_do_leaves_the_mesh():

@@ -19,7 +19,8 @@ import numpy as np
 
 from scipy.spatial import cKDTree
 
-from .quality import _CORNER_NEIGHBOURS, _QUAD_SAMPLES, HEX_EDGES, HEX_FACES, scaled_jacobians, surface_distances
+from .quality import (_CORNER_NEIGHBOURS, _QUAD_SAMPLES, HEX_EDGES, HEX_FACES, hex_volumes, scaled_jacobians,
+                      surface_distances)
 
 __all__ = ["untangle_hexes", "untangle_hexes_slab", "quad_surface_distances", "on_surface", "boundary_quad_vertices"]
 
@@ -184,7 +185,7 @@ def _components(hexes, move, n):
 
 
 def untangle_hexes_slab(vertices, hexes, *, hex_size, surface, slacks=(0.05, 0.03, 0.015), tolerance=0.1,
-                        rings=2, rounds=8, iterations=100):
+                        shrink=0.002, rings=2, rounds=8, iterations=100):
     """Untangle inverted hexes by moving the vertices around them together, letting the surface
     vertices leave the surface by at most ``slack * hex_size``.
 
@@ -199,12 +200,13 @@ def untangle_hexes_slab(vertices, hexes, *, hex_size, surface, slacks=(0.05, 0.0
     :func:`quad_surface_distances`) stay near it: from its closest surface point such a vertex
     moves freely in the directions its boundary quads leave free (tangent plane, crease line) and
     within ``slack * h`` in the others (bounds), and after each round it goes back to within
-    ``slack * h`` of its closest surface point. The other vertices (interior ones, rims of holes
-    inside the domain) move freely.
+    ``slack * h`` of its closest surface point. The other vertices (interior ones, those of boundary
+    quads off the surface only, rims of holes inside the domain) move freely.
 
     The moving vertices split into groups joined by shared hexes; a group's move is kept only if
     its hexes end with fewer inverted ones (or as many and a higher lowest SJ) and none of its
-    boundary quads within the tolerance ends beyond it. The hexes still inverted are tried again
+    boundary quads within the tolerance ends beyond it, and its hexes' volume shrinks by at most
+    ``shrink`` of it (the judge's coverage). The hexes still inverted are tried again
     with the next, smaller, slack of ``slacks``.
 
     vertices (n, 3); hexes (k, 8) VTK order; hex_size h; surface (vertices (s, 3), triangles (t, 3)),
@@ -224,14 +226,14 @@ def untangle_hexes_slab(vertices, hexes, *, hex_size, surface, slacks=(0.05, 0.0
     bq = quads[cnt[inv.reshape(-1)] == 1]
     after = before
     for slack in slacks:
-        V, after = _slab_pass(V, hexes, bq, h, sv, st, slack=slack, tolerance=tolerance, rings=rings,
-                              rounds=rounds, iterations=iterations)
+        V, after = _slab_pass(V, hexes, bq, h, sv, st, slack=slack, tolerance=tolerance, shrink=shrink,
+                              rings=rings, rounds=rounds, iterations=iterations)
         if after == 0:
             break
     return V, before, after
 
 
-def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, rings, rounds, iterations):
+def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rounds, iterations):
     """One try of :func:`untangle_hexes_slab` with one slack: (vertices, inverted hexes after)."""
     from scipy.optimize import minimize
 
@@ -245,12 +247,12 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, rings, rounds, ite
     move[hexes[bad].ravel()] = True
     for _ in range(rings):
         move[hexes[np.any(move[hexes], axis=1)].ravel()] = True
-    H = hexes[np.any(move[hexes], axis=1)]
-    idx = np.flatnonzero(move)
     bq = bq[np.any(move[bq], axis=1)]  # the boundary quads a move can change
     d0 = quad_surface_distances(V0, bq, sv, st)
     near = np.zeros(n, dtype=bool)
     near[bq[d0 <= tolerance * h].ravel()] = True
+    H = hexes[np.any(move[hexes], axis=1)]
+    idx = np.flatnonzero(move)
     surf = near[idx]
     r = slack * h
 
@@ -273,7 +275,7 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, rings, rounds, ite
     corner_v = H[:, :, None]
     nbr_v = H[:, _CORNER_NEIGHBOURS]
 
-    def energy(z, V, base, B, eps):
+    def energy(z, V, base, B, eps, pen):
         W = V.copy()
         W[idx] = base + np.einsum("pij,pj->pi", B, z.reshape(-1, 3))
         J = (W[nbr_v] - W[corner_v]).reshape(-1, 3, 3).transpose(0, 2, 1) / h  # columns: the edges
@@ -282,7 +284,9 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, rings, rounds, ite
         grad = np.zeros((n, 3))
         np.add.at(grad, nbr_v.reshape(-1), G.reshape(-1, 3))
         np.add.at(grad, np.repeat(H.reshape(-1), 3), -G.reshape(-1, 3))
-        return E, np.einsum("pij,pi->pj", B, grad[idx]).ravel()
+        # leaving the surface costs about one corner's ideal energy at the slab's edge: the
+        # vertices leave it where a hex needs it, not to shrink the hexes
+        return E + float(pen @ (z * z)), np.einsum("pij,pi->pj", B, grad[idx]).ravel() + 2 * pen * z
 
     V = V0.copy()
     eps = max(0.1, 2 * abs(min(float(scaled_jacobians(V, H).min()), 0.0)))
@@ -292,7 +296,8 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, rings, rounds, ite
         lim = np.broadcast_to(r / np.sqrt(np.maximum(bounded.sum(axis=1, keepdims=True), 1)), bounded.shape)
         z0 = np.where(bounded, np.clip(z0, -lim, lim), z0)
         bounds = [(-l, l) if b else (None, None) for l, b in zip(lim.ravel(), bounded.ravel())]
-        res = minimize(energy, z0.ravel(), args=(V, base, B, eps), jac=True, method="L-BFGS-B", bounds=bounds,
+        pen = np.where(bounded, 1.0 / (r * r), 0.0).ravel() if r > 0 else np.zeros(bounded.size)
+        res = minimize(energy, z0.ravel(), args=(V, base, B, eps, pen), jac=True, method="L-BFGS-B", bounds=bounds,
                        options={"maxiter": iterations})
         V = V.copy()
         V[idx] = base + np.einsum("pij,pj->pi", B, res.x.reshape(-1, 3))
@@ -325,7 +330,10 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, rings, rounds, ite
     bad1 = np.bincount(hex_label[g], weights=hmin1[g] <= 0, minlength=m)
     low1 = np.full(m, np.inf)
     np.minimum.at(low1, hex_label[g], hmin1[g])
-    keep = ((bad1 < bad0) | ((bad1 == bad0) & (low1 > low0))) & ~spoilt
+    # nor shrinks its hexes' volume (the judge's coverage) by more than ``shrink`` of it
+    vol0 = np.bincount(hex_label[g], weights=hex_volumes(V0, hexes[g]), minlength=m)
+    vol1 = np.bincount(hex_label[g], weights=hex_volumes(V, hexes[g]), minlength=m)
+    keep = ((bad1 < bad0) | ((bad1 == bad0) & (low1 > low0))) & ~spoilt & (vol1 >= (1 - shrink) * vol0)
     back = (label >= 0) & ~keep[np.maximum(label, 0)]
     V[back] = V0[back]
     return V, int(np.count_nonzero(scaled_jacobians(V, hexes).min(axis=1) <= 0))
