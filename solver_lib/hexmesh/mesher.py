@@ -196,13 +196,15 @@ def _untangle(run):
     fixed = boundary_quad_vertices(hexes, len(run.hex_vertices))
     fixed[fixed] = on_surface(run.hex_vertices[fixed], mesh.vertices, mesh.boundary_faces,
                               tol=1e-6 * mesh.bbox_diagonal)
+    start = run.hex_vertices
     # vertices on the surface may slide along it where their hexes are inverted or poor
-    run.hex_vertices, moved, rounds = untangle_hexes(
+    run.hex_vertices, _, rounds = untangle_hexes(
         run.hex_vertices, hexes, fixed=fixed, slide=fixed,
         project=lambda p: closest_points_on_triangles(p, mesh.vertices, mesh.boundary_faces)[0])
     # the hexes left inverted: their vertices move together, the surface ones within a slab of it
     run.hex_vertices, left, after = untangle_hexes_slab(
         run.hex_vertices, hexes, hex_size=run.hex_size, surface=(mesh.vertices, mesh.boundary_faces))
+    moved = int(np.count_nonzero(np.any(run.hex_vertices != start, axis=1)))
     return UntangleReport(moved_vertices=moved, rounds=rounds, min_before=before["min"],
                           frac_above_0_before=before["frac_above_0"], inverted_after_greedy=left,
                           inverted_after=after)

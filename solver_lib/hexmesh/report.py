@@ -109,9 +109,10 @@ class BoundaryFitReport:
 
 @dataclass(frozen=True)
 class UntangleReport:
-    """Hex vertices moved out of inverted hexes one at a time (``moved_vertices``, in ``rounds``),
-    the inverted hexes left then and after the joint move of their vertices
-    (:func:`untangle.untangle_hexes_slab`); SJ figures from before the stage."""
+    """Hex vertices moved by the stage (``moved_vertices``): one at a time (:func:`untangle.untangle_hexes`,
+    in ``rounds``), then together around the hexes left inverted (``inverted_after_greedy``;
+    :func:`untangle.untangle_hexes_slab`), ``inverted_after`` the hexes inverted at the end; SJ
+    figures from before the stage."""
 
     moved_vertices: int
     rounds: int
