@@ -112,12 +112,17 @@ class BoundaryFitReport:
 
 @dataclass(frozen=True)
 class UntangleReport:
-    """Hex vertices moved out of inverted hexes, in ``rounds``; SJ figures from before it."""
+    """Hex vertices moved by the stage (``moved_vertices``): one at a time (:func:`untangle.untangle_hexes`,
+    in ``rounds``), then together around the hexes left inverted (``inverted_after_greedy``;
+    :func:`untangle.untangle_hexes_slab`), ``inverted_after`` the hexes inverted at the end; SJ
+    figures from before the stage."""
 
     moved_vertices: int
     rounds: int
     min_before: float
     frac_above_0_before: float
+    inverted_after_greedy: int = 0
+    inverted_after: int = 0
 
 
 @dataclass(frozen=True)
