@@ -4,11 +4,12 @@ For each surface (a file by path; a libigl tutorial model read from a fetched gi
 generated bumpy torus of a given triangle count) and each mode (``after``: the default, the
 surface simplified before fTetWild; ``before``: ``--no-simplify``), in its own process, prints:
 input triangles, the triangles fTetWild is given, seconds of the simplification and of fTetWild
-(wall, and fTetWild's CPU), tet vertices and tets, seconds to a field with default settings
-(``tetrahedralize`` then ``pipeline.solve``, as ``pipeline.solve_surface`` does; wall, and the CPU
-seconds of the process and its fTetWild child, the figure to compare on a loaded machine), peak resident
-memory (the larger of the solver process and fTetWild's child), the field energy and the sampled
-two-sided distance of the tet mesh's boundary to the input over fTetWild's envelope.
+(wall, and fTetWild's CPU), tet vertices and tets, seconds of the field alone (``pipeline.solve``;
+wall and CPU), seconds to a field with default settings (``tetrahedralize`` then
+``pipeline.solve``, as ``pipeline.solve_surface`` does; wall, and the CPU seconds of the process
+and its fTetWild child, the figure to compare on a loaded machine), peak resident memory (the
+larger of the solver process and fTetWild's child), the field energy and the sampled two-sided
+distance of the tet mesh's boundary to the input over fTetWild's envelope.
 
     python scripts/bench_surfaces.py --torus 2000 8000 32000 \\
         --libigl bunny.off fertility.off elephant.obj --modes after before
@@ -105,9 +106,10 @@ def run_one(spec, mode, libigl_git):
         warnings.simplefilter("ignore", MeshWarning)
         mesh = tetrahedralize(vertices, triangles, tet_size=options.DEFAULT_TET_SIZE,
                               max_tets=options.DEFAULT_MAX_TETS, simplify=mode == "after", stats=stats)
-    t1 = time.perf_counter()
+    t1, cpu1 = time.perf_counter(), time.process_time()
     result = pipeline.solve(mesh)
     total = time.perf_counter() - t0
+    field_cpu = time.process_time() - cpu1
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
     own = resource.getrusage(resource.RUSAGE_SELF)
     peak = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, children.ru_maxrss) * 1024
@@ -119,19 +121,20 @@ def run_one(spec, mode, libigl_git):
             "simplify_cpu_s": stats["simplify_cpu_seconds"],
             "tetwild_s": stats["tetwild_seconds"], "tetwild_cpu_s": children.ru_utime + children.ru_stime,
             "tetrahedralize_s": t1 - t0, "tet_vertices": int(len(mesh.vertices)), "tets": int(mesh.n_tets),
-            "total_s": total,
+            "field_s": total - (t1 - t0), "field_cpu_s": field_cpu, "total_s": total,
             "total_cpu_s": own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime,
             "peak_mib": peak / 2 ** 20, "energy": float(result.energy),
             "boundary_to_input": to_input / envelope, "input_to_boundary": from_input / envelope}
 
 
 HEADER = (f"{'surface':<14}{'mode':<7}{'tris':>7}{'fTW tris':>9}{'simp s':>7}{'fTW s':>7}{'fTW cpu':>8}"
-          f"{'tet v':>7}{'tets':>7}{'total s':>8}{'cpu s':>7}{'MiB':>6}{'energy':>10}{'bnd/eps':>8}")
+          f"{'tet v':>7}{'tets':>7}{'field s':>8}{'f cpu':>6}{'total s':>8}{'cpu s':>7}{'MiB':>6}{'energy':>10}{'bnd/eps':>8}")
 
 
 def format_row(r):
     return (f"{r['surface']:<14}{r['mode']:<7}{r['triangles']:>7}{r['tetwild_triangles']:>9}{r['simplify_s']:>7.2f}"
-            f"{r['tetwild_s']:>7.1f}{r['tetwild_cpu_s']:>8.1f}{r['tet_vertices']:>7}{r['tets']:>7}{r['total_s']:>8.1f}"
+            f"{r['tetwild_s']:>7.1f}{r['tetwild_cpu_s']:>8.1f}{r['tet_vertices']:>7}{r['tets']:>7}"
+            f"{r.get('field_s', float('nan')):>8.1f}{r.get('field_cpu_s', float('nan')):>6.1f}{r['total_s']:>8.1f}"
             f"{r.get('total_cpu_s', float('nan')):>7.1f}"
             f"{r['peak_mib']:>6.0f}{r['energy']:>10.5g}{max(r['boundary_to_input'], r['input_to_boundary']):>8.2f}")
 

@@ -1,13 +1,16 @@
-"""The surface simplified before fTetWild stays inside fTetWild's envelope, and so does the tet mesh."""
+"""The surface simplified before fTetWild stays inside fTetWild's envelope, and so does the tet mesh;
+the winding numbers that fill open surfaces agree with their direct formula."""
 
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
+from solver_lib.core.validation import MeshWarning
 from solver_lib.mesh.simplify import simplify_surface
 from solver_lib.mesh.surface_distance import (barycentric_grid, distance_to_surface, hausdorff_distance,
                                               point_triangle_distance)
-from solver_lib.mesh.tetrahedralize import envelope_for, surface_topology, tetrahedralize
+from solver_lib.mesh.tetrahedralize import (_winding_numbers, enclosed_volume, envelope_for, surface_topology,
+                                            tetrahedralize)
 
 # dense samples (resolution 6: 28 a triangle, 32 nearest triangles) for the checks, far denser than
 # the simplifier's own (10 a triangle of the input, 6 nearest triangles)
@@ -133,8 +136,57 @@ def test_tet_mesh_boundary_stays_within_the_envelope_of_the_input():
     mesh = tetrahedralize(v, f, tet_size=tet_size, stats=stats)
     assert stats["input_triangles"] == len(f)
     assert stats["simplified_triangles"] < 0.8 * len(f)
+    assert not stats["tetwild_simplify"]  # closed: ours alone, so the envelope below is all ours and fTetWild's
     diag = float(np.linalg.norm(v.max(0) - v.min(0)))
     envelope = envelope_for(tet_size) * diag
     to_input, from_input = hausdorff_distance(mesh.vertices, mesh.boundary_faces, v, f, resolution=4)
     assert to_input <= envelope
     assert from_input <= envelope
+
+
+def test_open_surface_is_simplified_by_ftetwild_too():
+    # ours keeps an open surface's boundary vertices (slivers fan to them): fTetWild's own collapses run as well
+    v, f = bumpy_sphere(3)
+    f = f[v[f].mean(1)[:, 2] < 0.6]  # a hole at the top
+    stats = {}
+    with pytest.warns(MeshWarning, match="open"):
+        mesh = tetrahedralize(v, f, tet_size=0.1, stats=stats)
+    assert stats["tetwild_simplify"]
+    assert stats["simplified_triangles"] < len(f)
+    assert mesh.total_volume == pytest.approx(enclosed_volume(v, f), rel=0.1)
+
+
+def _direct(points, vertices, triangles):
+    """Van Oosterom-Strackee solid angles summed per point, one point at a time (the reference)."""
+    tri = vertices[triangles]
+    out = np.empty(len(points))
+    for i, p in enumerate(points):
+        a, b, c = (tri[:, j] - p for j in range(3))
+        la, lb, lc = (np.linalg.norm(x, axis=1) for x in (a, b, c))
+        det = np.einsum("ti,ti->t", a, np.cross(b, c))
+        den = (la * lb * lc + np.einsum("ti,ti->t", a, b) * lc + np.einsum("ti,ti->t", b, c) * la
+               + np.einsum("ti,ti->t", c, a) * lb)
+        out[i] = np.arctan2(det, den).sum() / (2 * np.pi)
+    return out
+
+
+def test_winding_numbers_match_the_direct_formula_on_an_open_surface():
+    v, f = bumpy_sphere(3)
+    f = f[v[f].mean(1)[:, 2] < 0.6]  # open: winding numbers between 0 and 1 near the hole
+    points = np.random.default_rng(1).uniform(-1.4, 1.4, (400, 3))
+    direct = _direct(points, v, f)
+    assert np.ptp(direct) > 0.5 and np.any((direct > 0.1) & (direct < 0.9))
+    np.testing.assert_allclose(_winding_numbers(points, v, f), direct, atol=1e-9)
+    # far from the origin the expansion is taken about the surface's own box: no cancellation
+    offset = np.array([3e6, -1e6, 2e6])
+    np.testing.assert_allclose(_winding_numbers(points + offset, v + offset, f), direct, atol=1e-6)
+
+
+def test_winding_numbers_of_a_closed_surface_are_one_inside_zero_outside():
+    v, f = bumpy_sphere(2)
+    inside = 0.5 * np.random.default_rng(2).uniform(-1, 1, (50, 3)) / np.sqrt(3)
+    outside = np.random.default_rng(3).normal(size=(50, 3))
+    outside *= 3.0 / np.linalg.norm(outside, axis=1, keepdims=True)
+    np.testing.assert_allclose(_winding_numbers(inside, v, f), 1.0, atol=1e-9)
+    np.testing.assert_allclose(_winding_numbers(outside, v, f), 0.0, atol=1e-9)
+    np.testing.assert_allclose(_winding_numbers(inside, v, f[:, ::-1]), -1.0, atol=1e-9)

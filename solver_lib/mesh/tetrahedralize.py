@@ -43,6 +43,8 @@ SIMPLIFY_SHARE = 0.4
 VOLUME_RTOL = 0.02
 #: Sample points times triangles for the winding-number volume of open surfaces.
 WINDING_SAMPLE_WORK = 2e7
+# Points times triangles per chunk of the winding numbers: arrays of a few MB, cache-sized.
+WINDING_CHUNK_ELEMENTS = 2 ** 17
 
 
 def surface_topology(triangles, n_vertices):
@@ -77,22 +79,47 @@ def _divergence_volume(vertices, triangles):
     return float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0)
 
 
+def _winding_numbers(points, vertices, triangles):
+    """Generalized winding numbers (m,) at points (m, 3) of the triangles (k, 3) over vertices (n, 3).
+
+    Each triangle's solid angle by Van Oosterom and Strackee. Every term of its formula at a point
+    q is expanded about the corners (e.g. (A - q).(B - q) = A.B - q.A - q.B + q.q, and the
+    triple product A.(B x C) - q.(A x B + B x C + C x A)), so a chunk of points costs a few
+    (points x 3) @ (3 x triangles) products and element-wise work on (points, triangles) arrays,
+    in coordinates centred and scaled to the unit box (no cancellation from a far offset).
+    """
+    corners = vertices[triangles]
+    lo, hi = corners.reshape(-1, 3).min(0), corners.reshape(-1, 3).max(0)
+    center, scale = 0.5 * (lo + hi), max(float(np.max(hi - lo)), 1e-300)
+    a, b, c = ((corners[:, j] - center) / scale for j in range(3))
+    q_all = (np.asarray(points, dtype=np.float64) - center) / scale
+    det0 = np.einsum("ij,ij->i", a, np.cross(b, c))
+    normal = np.cross(a, b) + np.cross(b, c) + np.cross(c, a)
+    aa, bb, cc = (np.einsum("ij,ij->i", x, x) for x in (a, b, c))
+    ab, bc, ca = (np.einsum("ij,ij->i", x, y) for x, y in ((a, b), (b, c), (c, a)))
+    corners_t = np.stack([a.T, b.T, c.T])  # (3 corners, 3, k)
+    winding = np.empty(len(q_all))
+    chunk = max(1, WINDING_CHUNK_ELEMENTS // len(triangles))
+    for start in range(0, len(q_all), chunk):
+        q = q_all[start:start + chunk]
+        qq = np.einsum("ij,ij->i", q, q)[:, None]
+        qa, qb, qc = q @ corners_t[0], q @ corners_t[1], q @ corners_t[2]
+        la = np.sqrt(np.maximum(aa - 2.0 * qa + qq, 0.0))
+        lb = np.sqrt(np.maximum(bb - 2.0 * qb + qq, 0.0))
+        lc = np.sqrt(np.maximum(cc - 2.0 * qc + qq, 0.0))
+        det = det0 - q @ normal.T
+        den = la * lb * lc + (ab - qa - qb + qq) * lc + (bc - qb - qc + qq) * la + (ca - qc - qa + qq) * lb
+        winding[start:start + chunk] = np.arctan2(det, den).sum(1) / (2 * np.pi)
+    return winding
+
+
 def _winding_number_volume(vertices, triangles, max_work=WINDING_SAMPLE_WORK):
     """Volume where the generalized winding number exceeds 1/2, sampled on a grid in the bbox."""
     lo, hi = vertices.min(0), vertices.max(0)
     per_axis = int(np.clip(round((max_work / len(triangles)) ** (1 / 3)), 6, 24))
     axes = [lo[d] + (np.arange(per_axis) + 0.5) / per_axis * (hi[d] - lo[d]) for d in range(3)]
     points = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-    tri = vertices[triangles]
-    winding = np.zeros(len(points))
-    chunk = max(1, int(4e6 // len(triangles)))
-    for start in range(0, len(points), chunk):
-        a, b, c = (tri[None, :, j] - points[start:start + chunk, None] for j in range(3))
-        la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
-        det = np.einsum("pti,pti->pt", a, np.cross(b, c))
-        den = (la * lb * lc + np.einsum("pti,pti->pt", a, b) * lc + np.einsum("pti,pti->pt", b, c) * la
-               + np.einsum("pti,pti->pt", c, a) * lb)
-        winding[start:start + chunk] = np.arctan2(det, den).sum(1) / (2 * np.pi)
+    winding = _winding_numbers(points, vertices, triangles)
     return float(np.count_nonzero(np.abs(winding) > 0.5) / len(points) * np.prod(hi - lo))
 
 
@@ -185,11 +212,13 @@ def tetrahedralize(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, ma
         Merge coincident vertices first (with a :class:`MeshWarning`).
     simplify : bool
         Give fTetWild a simplified surface (:func:`.simplify.simplify_surface`): within
-        :data:`SIMPLIFY_SHARE` of the envelope of the input, no edge longer than the target edge.
-        fTetWild's time follows its input triangles, its tet mesh the target edge length.
+        :data:`SIMPLIFY_SHARE` of the envelope of the input, no edge longer than the target edge;
+        fTetWild's own simplification is then skipped on closed surfaces. fTetWild's time follows
+        its input, its tet mesh the target edge length.
     stats : dict or None
         Filled, when given, with ``input_triangles``, ``simplified_triangles``,
-        ``simplify_seconds`` (and ``simplify_cpu_seconds``) and ``tetwild_seconds``.
+        ``tetwild_simplify`` (whether fTetWild's own simplification ran), ``simplify_seconds``
+        (and ``simplify_cpu_seconds``) and ``tetwild_seconds``.
 
     Returns
     -------
@@ -267,10 +296,17 @@ def tetrahedralize(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, ma
     t1, cpu1 = time.perf_counter(), time.process_time()
     # fTetWild takes both lengths relative to its input's diagonal, which simplifying may shrink a little
     scale = diag / float(np.linalg.norm(tetwild_vertices.max(0) - tetwild_vertices.min(0))) if simplify else 1.0
+    # After ours, fTetWild's own simplification of a closed surface only repeats it, serially
+    # (fertility: 3 582 -> 1 914 triangles in 4-5 of its 11-14 CPU s). Ours keeps an open
+    # surface's boundary vertices, leaving slivers fanned to them that fTetWild's collapses remove
+    # and its insertion would pay for (docs/benchmarks/surfaces.md): there it stays on.
+    tetwild_simplify = not (simplify and closed)
     out_vertices, out_tets = _run_tetwild(tetwild_vertices, tetwild_triangles, tet_size=tet_size * scale,
-                                          epsilon=epsilon * scale, optimize=optimize, estimate=estimate)
+                                          epsilon=epsilon * scale, optimize=optimize,
+                                          simplify=tetwild_simplify, estimate=estimate)
     if stats is not None:
         stats.update(input_triangles=int(len(triangles)), simplified_triangles=int(len(tetwild_triangles)),
+                     tetwild_simplify=tetwild_simplify,
                      simplify_seconds=t1 - t0, simplify_cpu_seconds=cpu1 - cpu0,
                      tetwild_seconds=time.perf_counter() - t1)
     if len(out_tets) == 0:
@@ -339,12 +375,12 @@ def _check_against_surface(mesh, surface_points, volume_in, closed, envelope, ex
                 "try a smaller tet size or a tighter envelope")
 
 
-def _run_tetwild(unit_vertices, triangles, *, tet_size, epsilon, optimize, estimate):
+def _run_tetwild(unit_vertices, triangles, *, tet_size, epsilon, optimize, simplify, estimate):
     from ._tetwild_process import run_tetwild
 
     try:
         return run_tetwild(unit_vertices, triangles, edge_length_fac=tet_size, epsilon=epsilon,
-                           optimize=optimize)
+                           optimize=optimize, simplify=simplify)
     except MemoryError:
         raise MemoryError(
             f"fTetWild ran out of memory tetrahedralizing {len(triangles):,} triangles at tet size "
