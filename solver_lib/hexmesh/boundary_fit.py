@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .quality import HEX_EDGES, HEX_FACES, scaled_jacobians
+from .quality import _QUAD_SAMPLES, HEX_EDGES, HEX_FACES, scaled_jacobians
 from .report import BoundaryFitReport
 
 __all__ = ["closest_points_on_triangles", "fit_boundary", "BoundaryFit", "straddle_surface"]
@@ -260,12 +260,9 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3
                                             undone_moves=undone))
 
 
-#: bilinear sample points (s, t) of a quad, as the judge takes them (:func:`quality.judge_validity`)
-_STRADDLE_SAMPLES = np.array([(s, t) for t in (0.0, 0.5, 1.0) for s in (0.0, 0.5, 1.0)])
-
-
 def _quad_samples(P):
-    s, t = _STRADDLE_SAMPLES[:, 0, None], _STRADDLE_SAMPLES[:, 1, None]
+    """(q, 9, 3) the judge's bilinear samples (:data:`quality._QUAD_SAMPLES`) of quads P (q, 4, 3)."""
+    s, t = _QUAD_SAMPLES[:, 0, None], _QUAD_SAMPLES[:, 1, None]
     return (1 - s) * (1 - t) * P[:, None, 0] + s * (1 - t) * P[:, None, 1] + s * t * P[:, None, 2] + (1 - s) * t * P[:, None, 3]
 
 
@@ -288,14 +285,12 @@ def straddle_surface(vertices, hexes, mesh, *, hex_size, rounds=6, smooth_cos=0.
     oriented outward), hex_size h. Returns (vertices (n, 3) new array, moved vertices int, largest
     move in h float).
     """
-    from .quality import HEX_FACES as _FACES
-
     V = np.array(vertices, dtype=np.float64)
     hexes = np.asarray(hexes, dtype=np.int64)
     n, h = len(V), float(hex_size)
     if len(hexes) == 0:
         return V, 0, 0.0
-    quads = hexes[:, _FACES].reshape(-1, 4)
+    quads = hexes[:, HEX_FACES].reshape(-1, 4)
     _, inv, cnt = np.unique(np.sort(quads, axis=1), axis=0, return_inverse=True, return_counts=True)
     bq = quads[cnt[inv.reshape(-1)] == 1]
     corners = bq.ravel()
