@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .quality import _QUAD_SAMPLES, HEX_EDGES, HEX_FACES, scaled_jacobians
+from .quality import HEX_EDGES, boundary_quads, quad_samples, scaled_jacobians
 from .report import BoundaryFitReport
 
 __all__ = ["closest_points_on_triangles", "fit_boundary", "BoundaryFit", "straddle_surface"]
@@ -151,12 +151,6 @@ def _inside(points, mesh, *, candidates=16, eps=1e-9):
     return np.any(lam.min(axis=-1) >= -eps, axis=1)
 
 
-def _boundary_quads(hexes):
-    quads = hexes[:, HEX_FACES].reshape(-1, 4)
-    _, inv, cnt = np.unique(np.sort(quads, axis=1), axis=0, return_inverse=True, return_counts=True)
-    return quads[cnt[inv.reshape(-1)] == 1]
-
-
 def _neighbour_mean(V, edges, n):
     """(n, 3) mean of each vertex's neighbours along ``edges`` (e, 2), and the degree (n,)."""
     deg = np.bincount(edges.ravel(), minlength=n).astype(np.float64)
@@ -191,7 +185,7 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3
     surface_v, surface_t = mesh.vertices, mesh.boundary_faces
     if len(hexes) == 0:
         return BoundaryFit(V, BoundaryFitReport(0, 0.0, 0.0, 0, 0))
-    bq = _boundary_quads(hexes)
+    bq = boundary_quads(hexes)[0]
     on_bq = np.zeros(n, dtype=bool)
     on_bq[bq.ravel()] = True
     # the rim of a hole faces into the domain: a step out of its quad stays inside
@@ -260,12 +254,6 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3
                                             undone_moves=undone))
 
 
-def _quad_samples(P):
-    """(q, 9, 3) the judge's bilinear samples (:data:`quality._QUAD_SAMPLES`) of quads P (q, 4, 3)."""
-    s, t = _QUAD_SAMPLES[:, 0, None], _QUAD_SAMPLES[:, 1, None]
-    return (1 - s) * (1 - t) * P[:, None, 0] + s * (1 - t) * P[:, None, 1] + s * t * P[:, None, 2] + (1 - s) * t * P[:, None, 3]
-
-
 def straddle_surface(vertices, hexes, mesh, *, hex_size, rounds=6, smooth_cos=0.8, near=0.25, cap=0.1,
                      keep_quality=0.2):
     """Move boundary vertices along their normals so each boundary quad straddles the surface.
@@ -290,9 +278,7 @@ def straddle_surface(vertices, hexes, mesh, *, hex_size, rounds=6, smooth_cos=0.
     n, h = len(V), float(hex_size)
     if len(hexes) == 0:
         return V, 0, 0.0
-    quads = hexes[:, HEX_FACES].reshape(-1, 4)
-    _, inv, cnt = np.unique(np.sort(quads, axis=1), axis=0, return_inverse=True, return_counts=True)
-    bq = quads[cnt[inv.reshape(-1)] == 1]
+    bq = boundary_quads(hexes)[0]
     corners = bq.ravel()
     P = V[bq]
     qn = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
@@ -302,7 +288,7 @@ def straddle_surface(vertices, hexes, mesh, *, hex_size, rounds=6, smooth_cos=0.
     normal /= np.maximum(np.linalg.norm(normal, axis=1), 1e-300)[:, None]
     min_cos = np.full(n, 2.0)
     np.minimum.at(min_cos, corners, np.einsum("ij,ij->i", np.repeat(qn, 4, axis=0), normal[corners]))
-    _, dist, _ = closest_points_on_triangles(_quad_samples(P).reshape(-1, 3), mesh.vertices, mesh.boundary_faces)
+    _, dist, _ = closest_points_on_triangles(quad_samples(P).reshape(-1, 3), mesh.vertices, mesh.boundary_faces)
     near_quad = dist.reshape(-1, 9).max(axis=1) <= near * h
     all_near = np.ones(n, dtype=bool)
     np.logical_and.at(all_near, corners, np.repeat(near_quad, 4))
@@ -315,7 +301,7 @@ def straddle_surface(vertices, hexes, mesh, *, hex_size, rounds=6, smooth_cos=0.
     total = np.zeros(n)
     hex_min = scaled_jacobians(V, hexes).min(axis=1)
     for _ in range(rounds):
-        samples = _quad_samples(V[bq[near_quad]]).reshape(-1, 3)
+        samples = quad_samples(V[bq[near_quad]]).reshape(-1, 3)
         closest, _, tri = closest_points_on_triangles(samples, mesh.vertices, mesh.boundary_faces)
         T = mesh.vertices[mesh.boundary_faces[tri]]
         tn = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])

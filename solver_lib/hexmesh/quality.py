@@ -11,7 +11,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 __all__ = ["HEX_CORNER_OFFSETS", "HEX_FACES", "HEX_EDGES", "scaled_jacobians", "quality_stats", "hex_edge_valences",
-           "hex_volumes", "point_triangle_distances", "surface_distances", "Validity", "judge_validity",
+           "hex_volumes", "point_triangle_distances", "surface_distances", "quad_samples", "boundary_quads", "Validity", "judge_validity",
            "BOUNDARY_TOLERANCE", "COVERAGE_TOLERANCE"]
 
 HEX_CORNER_OFFSETS = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
@@ -160,7 +160,15 @@ def surface_distances(points, vertices, triangles, *, k=8):
     return out
 
 
-def _boundary_quads(hexes):
+def quad_samples(P):
+    """(q, 9, 3) the judge's bilinear sample points (:data:`_QUAD_SAMPLES`: corners, edge
+    midpoints, centre) of quads P (q, 4, 3)."""
+    s, t = _QUAD_SAMPLES[:, 0, None], _QUAD_SAMPLES[:, 1, None]
+    return ((1 - s) * (1 - t) * P[:, None, 0] + s * (1 - t) * P[:, None, 1] + s * t * P[:, None, 2]
+            + (1 - s) * t * P[:, None, 3])
+
+
+def boundary_quads(hexes):
     """Quads of exactly one hex (q, 4) in outward order, the hex of each (q,), and the count of
     quads shared by more than two hexes."""
     quads = hexes[:, HEX_FACES].reshape(-1, 4)
@@ -240,11 +248,8 @@ def judge_validity(vertices, hexes, mesh, *, hex_size, scaled_jacobian=None, bou
     inverted = np.flatnonzero(hmin <= 0)
     _, dup_count = np.unique(np.sort(hexes, axis=1), axis=0, return_counts=True)
     duplicates = int((dup_count - 1).sum())
-    quads, owner, non_manifold = _boundary_quads(hexes)
-    p = vertices[quads]  # (q, 4, 3) bilinear samples of each quad
-    s, t = _QUAD_SAMPLES[:, 0, None], _QUAD_SAMPLES[:, 1, None]
-    samples = ((1 - s) * (1 - t) * p[:, None, 0] + s * (1 - t) * p[:, None, 1] + s * t * p[:, None, 2]
-               + (1 - s) * t * p[:, None, 3])  # (q, 9, 3)
+    quads, owner, non_manifold = boundary_quads(hexes)
+    samples = quad_samples(vertices[quads])  # (q, 9, 3)
     dist = surface_distances(samples.reshape(-1, 3), mesh.vertices, mesh.boundary_faces).reshape(len(quads), len(_QUAD_SAMPLES))
     quad_dist = dist.max(axis=1) if len(quads) else np.zeros(0)
     off = np.flatnonzero(quad_dist > boundary_tolerance * h)

@@ -19,8 +19,8 @@ import numpy as np
 
 from scipy.spatial import cKDTree
 
-from .quality import (_CORNER_NEIGHBOURS, _QUAD_SAMPLES, HEX_EDGES, HEX_FACES, hex_volumes, scaled_jacobians,
-                      surface_distances)
+from .quality import (_CORNER_NEIGHBOURS, HEX_EDGES, HEX_FACES, boundary_quads, hex_volumes, quad_samples,
+                      scaled_jacobians, surface_distances)
 
 __all__ = ["untangle_hexes", "untangle_hexes_slab", "quad_surface_distances", "on_surface", "boundary_quad_vertices"]
 
@@ -161,11 +161,9 @@ def quad_surface_distances(vertices, quads, surface_vertices, surface_triangles)
     """(q,) the largest distance from the surface of a quad's nine bilinear samples (corners, edge
     midpoints, centre: the judge's samples, :func:`quality.judge_validity`). quads (q, 4) int."""
     p = np.asarray(vertices, dtype=np.float64)[np.asarray(quads, dtype=np.int64)]
-    s, t = _QUAD_SAMPLES[:, 0, None], _QUAD_SAMPLES[:, 1, None]
-    samples = ((1 - s) * (1 - t) * p[:, None, 0] + s * (1 - t) * p[:, None, 1] + s * t * p[:, None, 2]
-               + (1 - s) * t * p[:, None, 3])
+    samples = quad_samples(p)
     d = surface_distances(samples.reshape(-1, 3), surface_vertices, surface_triangles)
-    return d.reshape(len(p), len(_QUAD_SAMPLES)).max(axis=1) if len(p) else np.zeros(0)
+    return d.reshape(samples.shape[:2]).max(axis=1) if len(p) else np.zeros(0)
 
 
 def _components(hexes, move, n):
@@ -221,9 +219,7 @@ def untangle_hexes_slab(vertices, hexes, *, hex_size, surface, slacks=(0.05, 0.0
     before = int(np.count_nonzero(scaled_jacobians(V, hexes).min(axis=1) <= 0))
     if before == 0:
         return V, 0, 0
-    quads = hexes[:, HEX_FACES].reshape(-1, 4)
-    _, inv, cnt = np.unique(np.sort(quads, axis=1), axis=0, return_inverse=True, return_counts=True)
-    bq = quads[cnt[inv.reshape(-1)] == 1]
+    bq = boundary_quads(hexes)[0]
     after = before
     for slack in slacks:
         V, after = _slab_pass(V, hexes, bq, h, sv, st, slack=slack, tolerance=tolerance, shrink=shrink,
