@@ -85,10 +85,8 @@ def _merge_points(points, tol):
     """Labels (k,) joining points closer than tol, and the representative index of each label."""
     if len(points) == 0:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    pairs = cKDTree(points).query_pairs(tol, output_type="ndarray")
     k = len(points)
-    g = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(k, k)) if len(pairs) else sp.coo_matrix((k, k))
-    _, labels = csgraph.connected_components(g, directed=False)
+    labels = _components(k, _pairs_within(points, tol))
     first = np.full(labels.max() + 1, k, dtype=np.int64)
     np.minimum.at(first, labels, np.arange(k))
     return labels, first
