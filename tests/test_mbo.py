@@ -41,6 +41,20 @@ def test_vertex_space_cg_is_the_packed_iteration(problems, variety, mult):
         assert residual.max() < 1e-12  # the constrained vertices stay in their aligned spans
 
 
+@pytest.mark.parametrize("variety", ["octahedral", "odeco"])
+def test_admissible_is_the_projector_onto_the_aligned_spans(problems, variety):
+    # the CG's in-place projection A A^T of lifted vectors (vertex order) against the packed
+    # reference: restrict (A^T) then lift (A); free rows untouched, idempotent
+    p = problems[variety]
+    step = mbo.DiffusionStep(p, 1.0 / p.lambda_1)
+    v = np.random.default_rng(7).standard_normal((p.n_vertices, p.dim))
+    projected = step._admissible(v.copy())
+    np.testing.assert_allclose(projected, step._lift(step._restrict(v)), atol=1e-14)
+    np.testing.assert_array_equal(projected[:p.n_free], v[:p.n_free])
+    np.testing.assert_allclose(step._admissible(projected.copy()), projected, atol=1e-14)
+    assert p.n_constrained > 0 and np.abs(projected - v).max() > 0.1
+
+
 def test_warm_start_reduces_iterations(problems):
     # a start close to the solution (the previous step's) needs fewer iterations for the same accuracy
     p = problems["octahedral"]

@@ -97,7 +97,8 @@ def test_horner_exp_map_matches_the_term_by_term_reference(band):
 
 def test_coefficients_from_axes_match_the_wigner_formula():
     R = random_rotations(200, rng=12)
-    np.testing.assert_allclose(oc.coeffs_from_axes(R), oc.coeffs_from_rotations(R), atol=1e-14)
+    np.testing.assert_allclose(oc.coeffs_from_rotations(R), oc._coeffs_from_rotations_reference(R), atol=1e-14)
+    np.testing.assert_allclose(oc.coeffs_from_rotations(R[3]), oc._coeffs_from_rotations_reference(R[3]), atol=1e-14)
     # the monomial form against the harmonics evaluated axis by axis, on any batch shape
     np.testing.assert_allclose(oc.coeffs_from_axes(R), oc._coeffs_from_axes_reference(R), atol=1e-14)
     np.testing.assert_allclose(oc.coeffs_from_axes(R.reshape(4, 50, 3, 3)),

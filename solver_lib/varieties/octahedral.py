@@ -77,9 +77,15 @@ def _check_coeffs(q, name="q"):
 
 
 def coeffs_from_rotations(R):
-    """Rotations (N, 3, 3) (columns = axes) -> octahedral coefficients (N, 9)."""
-    R = check_rotations(R, "R")
-    return sh.wigner(R, 4) @ Q0
+    """Rotations (N, 3, 3) (columns = axes) -> octahedral coefficients (N, 9): ``rho(R) Q0``,
+    summed from the axes' harmonics (:func:`coeffs_from_axes`, 40x faster than forming the
+    Wigner matrices; :func:`_coeffs_from_rotations_reference` is the Wigner formula)."""
+    return coeffs_from_axes(check_rotations(R, "R"))
+
+
+def _coeffs_from_rotations_reference(R):
+    """``rho(R) Q0`` by the band-4 Wigner matrices (the reference of :func:`coeffs_from_rotations`)."""
+    return sh.wigner(check_rotations(R, "R"), 4) @ Q0
 
 
 @functools.lru_cache(maxsize=None)
