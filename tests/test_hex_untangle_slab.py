@@ -77,3 +77,13 @@ def test_bad_slack_is_refused():
     vertices, hexes, _ = _doublet()
     with pytest.raises(ValueError, match="slacks"):
         untangle_hexes_slab(vertices, hexes, hex_size=1.0, surface=(_BOX_V, _BOX_T), slacks=(0.2,))
+
+
+def test_a_group_larger_than_max_group_is_left_as_it_is():
+    vertices, hexes, d = _doublet()  # all 14 vertices lie within two rings of the doublet: one group
+    out, before, after = untangle_hexes_slab(vertices, hexes, hex_size=1.0, surface=(_BOX_V, _BOX_T),
+                                             max_group=13)
+    assert (before, after) == (1, 1) and np.array_equal(out, vertices)
+    out, before, after = untangle_hexes_slab(vertices, hexes, hex_size=1.0, surface=(_BOX_V, _BOX_T),
+                                             max_group=14)
+    assert (before, after) == (1, 0)

@@ -195,7 +195,8 @@ def _walk(ch, t, p, q):
     return t, lam_out, status, q
 
 
-def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_merge=0.35, same_point_merge=1.0):
+def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_merge=0.35, same_point_merge=1.0,
+                  found_point_merge=3.0):
     """Hex cells of an integer-grid map.
 
     Parameters
@@ -213,6 +214,9 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
     same_point_merge : corners whose walks end on the same lattice point of the same chart are
         one vertex when closer than this times ``hex_size`` (the copies of a grid point beyond
         the surface, extrapolated from different tets, lie apart)
+    found_point_merge : a corner beyond the surface (or behind a flat tet) whose lattice point and
+        chart another cell's walk found in the domain joins the nearest such copy closer than this
+        times ``hex_size`` (next to squashed tets the extrapolation lands up to a few h away)
 
     Returns
     -------
@@ -252,7 +256,8 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
                            np.round(q_end[slots], 6)], axis=1)
     vlabels = _corner_vertices(corner_world, outside | blocked, keys, np.repeat(np.arange(int(good.sum())), 8),
                                tol=tol, outside_tol=outside_merge * hex_size,
-                               same_point_tol=same_point_merge * hex_size)
+                               same_point_tol=same_point_merge * hex_size,
+                               found_tol=found_point_merge * hex_size)
     # a blocked corner's position is known only from a copy found by an unblocked walk
     found = np.zeros(int(vlabels.max()) + 1 if len(vlabels) else 0, dtype=bool)
     found[vlabels[~blocked]] = True
@@ -326,13 +331,27 @@ def _conflicted(labels, cells):
     return bad
 
 
-def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_point_tol):
+def _nearest_found(lifted, outside, found_tol):
+    """(p, 2) links of each extrapolated point (``outside``) to the nearest point in the domain of
+    its own slab of ``lifted`` (the same lattice point) within ``found_tol``."""
+    out, inside = np.flatnonzero(outside), np.flatnonzero(~outside)
+    if len(out) == 0 or len(inside) == 0 or found_tol <= 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    d, j = cKDTree(lifted[inside]).query(lifted[out], distance_upper_bound=found_tol)
+    hit = np.isfinite(d)
+    return np.stack([out[hit], inside[j[hit]]], axis=1).astype(np.int64)
+
+
+def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_point_tol, found_tol=0.0):
     """Vertex labels (k,) 0..n-1 of corner points (k, 3).
 
     Links, from the most trusted: corners in the domain closer than ``tol`` (the same point of the
     map); corners with the same ``keys`` row (chart, lattice point) closer than ``same_point_tol``
     (copies of a grid point extrapolated from different tets, or reached in two sheets of a map
-    folded near a flipped tet); an extrapolated corner and any corner closer than ``outside_tol``
+    folded near a flipped tet); an extrapolated corner and the nearest corner in the domain with
+    its ``keys`` row closer than ``found_tol`` (a walk that left the domain, or a flat tet stopped,
+    next to squashed tets, whose affine extrapolation lands far from the grid point another cell's
+    walk found); an extrapolated corner and any corner closer than ``outside_tol``
     (copies across a cut, whose lattice points differ by the transition). A set of links that
     would join two corners of one cell (``cells`` (k,): distinct grid points) is dropped in the
     components it would join so."""
@@ -343,12 +362,14 @@ def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_poi
     _, key_id = np.unique(keys, axis=0, return_inverse=True)
     key_id = key_id.reshape(-1)
     span = float(np.ptp(points, axis=0).max()) if k else 0.0
-    lifted = np.concatenate([points, (key_id * 4.0 * (span + same_point_tol + 1.0))[:, None]], axis=1)
+    reach = max(same_point_tol, found_tol)
+    lifted = np.concatenate([points, (key_id * 4.0 * (span + reach + 1.0))[:, None]], axis=1)
     same = _pairs_within(lifted, same_point_tol)
+    found = _nearest_found(lifted, outside, found_tol)
     near = _pairs_within(points, outside_tol)
     near = near[outside[near].any(axis=1)]
     pairs = exact
-    for extra in (same, near):
+    for extra in (same, found, near):
         trial = np.concatenate([pairs, extra])
         labels = _components(k, trial)
         bad = _conflicted(labels, cells)

@@ -183,7 +183,7 @@ def _components(hexes, move, n):
 
 
 def untangle_hexes_slab(vertices, hexes, *, hex_size, surface, slacks=(0.05, 0.03, 0.015), tolerance=0.1,
-                        shrink=0.002, rings=2, rounds=8, iterations=100):
+                        shrink=0.002, rings=2, rounds=8, iterations=100, max_group=2000):
     """Untangle inverted hexes by moving the vertices around them together, letting the surface
     vertices leave the surface by at most ``slack * hex_size``.
 
@@ -205,7 +205,10 @@ def untangle_hexes_slab(vertices, hexes, *, hex_size, surface, slacks=(0.05, 0.0
     its hexes end with fewer inverted ones (or as many and a higher lowest SJ) and none of its
     boundary quads within the tolerance ends beyond it, and its hexes' volume shrinks by at most
     ``shrink`` of it (the judge's coverage). The hexes still inverted are tried again
-    with the next, smaller, slack of ``slacks``.
+    with the next, smaller, slack of ``slacks``. Groups of more than ``max_group`` moving vertices
+    (large tangled regions: 3k-5k vertices around 57-185 inverted hexes on HexMe n01u and s16u,
+    where L-BFGS untangled none at 10-90 CPU s) are left as they are; the largest that gained on
+    the HexMe fields had 839 vertices (s11u, 15 inverted hexes to none).
 
     vertices (n, 3); hexes (k, 8) VTK order; hex_size h; surface (vertices (s, 3), triangles (t, 3)),
     the domain's surface. Returns (vertices (n, 3) new array, inverted hexes before, after).
@@ -223,13 +226,13 @@ def untangle_hexes_slab(vertices, hexes, *, hex_size, surface, slacks=(0.05, 0.0
     after = before
     for slack in slacks:
         V, after = _slab_pass(V, hexes, bq, h, sv, st, slack=slack, tolerance=tolerance, shrink=shrink,
-                              rings=rings, rounds=rounds, iterations=iterations)
+                              rings=rings, rounds=rounds, iterations=iterations, max_group=max_group)
         if after == 0:
             break
     return V, before, after
 
 
-def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rounds, iterations):
+def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rounds, iterations, max_group):
     """One try of :func:`untangle_hexes_slab` with one slack: (vertices, inverted hexes after)."""
     from scipy.optimize import minimize
 
@@ -243,6 +246,13 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rou
     move[hexes[bad].ravel()] = True
     for _ in range(rings):
         move[hexes[np.any(move[hexes], axis=1)].ravel()] = True
+    # the groups of moving vertices (joined by shared hexes); too large ones stay
+    label = _components(hexes, move, n)
+    size = np.bincount(label[move])
+    move &= size[np.maximum(label, 0)] <= max_group
+    if not move.any():
+        return V0.copy(), int(np.count_nonzero(bad))
+    label = np.where(move, label, -1)
     bq = bq[np.any(move[bq], axis=1)]  # the boundary quads a move can change
     d0 = quad_surface_distances(V0, bq, sv, st)
     near = np.zeros(n, dtype=bool)
@@ -307,7 +317,6 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rou
             break
         eps *= 0.3
     # keep the groups whose move helps and keeps their boundary quads on the surface
-    label = _components(hexes, move, n)
     m = int(label.max()) + 1
     hex_label = label[hexes].max(axis=1)  # a hex touches the moving vertices of one group at most
     g = hex_label >= 0
