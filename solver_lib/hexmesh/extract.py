@@ -69,7 +69,8 @@ class HexExtraction:
     of the nearest tet (the boundary fitting moves them onto the surface), separated_copies:
     vertices whose copies from different cells lay farther apart than the merge tolerance and
     were joined as one grid point, cell_tets (k,) and cell_centres (k, 3): the tet whose chart
-    holds each hex's parameter centre, and that centre."""
+    holds each hex's parameter centre, and that centre (-1 and NaN for the filled cells),
+    filled_cells: hexes added in cavities of one cell (:func:`_fill_cavities`)."""
 
     vertices: np.ndarray
     hexes: np.ndarray
@@ -79,6 +80,7 @@ class HexExtraction:
     separated_copies: int = 0
     cell_tets: np.ndarray = None
     cell_centres: np.ndarray = None
+    filled_cells: int = 0
 
 
 def _merge_points(points, tol):
@@ -195,7 +197,8 @@ def _walk(ch, t, p, q):
     return t, lam_out, status, q
 
 
-def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_merge=0.35, same_point_merge=1.0):
+def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_merge=0.35, same_point_merge=1.0,
+                  found_point_merge=3.0):
     """Hex cells of an integer-grid map.
 
     Parameters
@@ -213,6 +216,9 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
     same_point_merge : corners whose walks end on the same lattice point of the same chart are
         one vertex when closer than this times ``hex_size`` (the copies of a grid point beyond
         the surface, extrapolated from different tets, lie apart)
+    found_point_merge : a corner beyond the surface (or behind a flat tet) whose lattice point and
+        chart another cell's walk found in the domain joins the nearest such copy closer than this
+        times ``hex_size`` (next to squashed tets the extrapolation lands up to a few h away)
 
     Returns
     -------
@@ -252,7 +258,8 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
                            np.round(q_end[slots], 6)], axis=1)
     vlabels = _corner_vertices(corner_world, outside | blocked, keys, np.repeat(np.arange(int(good.sum())), 8),
                                tol=tol, outside_tol=outside_merge * hex_size,
-                               same_point_tol=same_point_merge * hex_size)
+                               same_point_tol=same_point_merge * hex_size,
+                               found_tol=found_point_merge * hex_size)
     # a blocked corner's position is known only from a copy found by an unblocked walk
     found = np.zeros(int(vlabels.max()) + 1 if len(vlabels) else 0, dtype=bool)
     found[vlabels[~blocked]] = True
@@ -282,6 +289,11 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
         remap = np.full(len(vertices), -1, dtype=np.int64)
         remap[used] = np.arange(len(used))
         vertices, hexes, found_inside = vertices[used], remap[hexes], found_inside[used]
+    filled = _fill_cavities(vertices, hexes)
+    if len(filled):
+        hexes = np.concatenate([hexes, filled])
+        cell_t = np.concatenate([cell_t, np.full(len(filled), -1, dtype=cell_t.dtype)])
+        cell_c = np.concatenate([cell_c, np.full((len(filled), 3), np.nan)])
     quads = np.sort(hexes[:, HEX_FACES].reshape(-1, 4), axis=1)
     if len(quads):
         _, counts = np.unique(quads, axis=0, return_counts=True)
@@ -291,7 +303,75 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
     return HexExtraction(vertices=vertices, hexes=hexes.astype(np.int64), skipped=skipped,
                          non_manifold_faces=non_manifold,
                          extrapolated_vertices=int(np.count_nonzero(~found_inside)),
-                         separated_copies=separated, cell_tets=cell_t, cell_centres=cell_c)
+                         separated_copies=separated, cell_tets=cell_t, cell_centres=cell_c,
+                         filled_cells=int(len(filled)))
+
+
+def _fill_cavities(vertices, hexes):
+    """(c, 8) hexes that fill the cavities of exactly one missing cell, VTK order.
+
+    A cell skipped next to a flipped tet whose six neighbours were all extracted leaves a cavity:
+    six boundary quads, each of another hex, that close up like a cube's surface (8 vertices, 12
+    edges of two quads each, three quads at each vertex) and face into it. The cell is theirs: its
+    bottom is one of the quads (whose outward normal points into the cavity, i.e. up into the new
+    hex), and each bottom corner's top corner is its one cavity-edge neighbour off that quad. Only
+    cells whose scaled Jacobian is positive at every corner are returned (a lone hex's own
+    surface, which faces out, gives an inverted one and is never filled)."""
+    from .quality import boundary_quads
+
+    bq, owner, non_manifold = boundary_quads(hexes)
+    if len(bq) < 6 or non_manifold:
+        return np.zeros((0, 8), dtype=np.int64)
+    n = len(vertices)
+    # boundary edges, and the two boundary quads of each
+    e = np.sort(bq[:, [[0, 1], [1, 2], [2, 3], [3, 0]]].reshape(-1, 2), axis=1)
+    key = e[:, 0] * n + e[:, 1]
+    uniq, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+    inv = inv.reshape(-1)
+    owner_q = np.repeat(np.arange(len(bq)), 4)
+    order = np.argsort(inv, kind="stable")
+    pairs_ok = cnt == 2
+    first = np.searchsorted(inv[order], np.arange(len(uniq)))
+    a = owner_q[order[first[pairs_ok]]]
+    b = owner_q[order[first[pairs_ok] + 1]]
+    comp = _components(len(bq), np.stack([a, b], axis=1))
+    size = np.bincount(comp)
+    # a cube's surface: 6 quads, 8 vertices, each edge in two of them, each quad of its own hex
+    vert_keys = np.unique(np.stack([np.repeat(comp, 4), bq.ravel()], axis=1), axis=0)
+    nverts = np.bincount(vert_keys[:, 0], minlength=len(size))
+    edge_comp = comp[owner_q]
+    bad_edge = np.zeros(len(size), dtype=bool)
+    bad_edge[edge_comp[~pairs_ok[inv]]] = True
+    hex_keys = np.unique(np.stack([comp, owner], axis=1), axis=0)
+    nhex = np.bincount(hex_keys[:, 0], minlength=len(size))
+    cube = (size == 6) & (nverts == 8) & ~bad_edge & (nhex == 6)
+    if not cube.any():
+        return np.zeros((0, 8), dtype=np.int64)
+    cubes = np.flatnonzero(cube)
+    qs = np.flatnonzero(cube[comp])
+    qs = qs[np.argsort(comp[qs], kind="stable")].reshape(-1, 6)  # the six quads of each cavity
+    bottom = bq[qs[:, 0]]  # (c, 4)
+    # every cavity edge (both directions) tagged by its cavity
+    ce = bq[qs.reshape(-1)][:, [[0, 1], [1, 2], [2, 3], [3, 0]]].reshape(-1, 2)
+    cid = np.repeat(np.arange(len(cubes)), 24)
+    d = np.concatenate([ce, ce[:, ::-1]])
+    did = np.concatenate([cid, cid])
+    in_bottom = lambda c, v: np.any(bottom[c] == v[:, None], axis=1)  # noqa: E731
+    up = in_bottom(did, d[:, 0]) & ~in_bottom(did, d[:, 1])
+    d, did = d[up], did[up]
+    top_of = np.unique(np.stack([did, d[:, 0], d[:, 1]], axis=1), axis=0)  # (cavity, bottom corner, top)
+    if len(top_of) != 4 * len(cubes):
+        return np.zeros((0, 8), dtype=np.int64)
+    # the top corner of each bottom corner, in the bottom's order
+    look = top_of[:, 0] * n + top_of[:, 1]
+    o = np.argsort(look)
+    pos = o[np.searchsorted(look[o], (np.arange(len(cubes))[:, None] * n + bottom).ravel())]
+    top = top_of[pos, 2].reshape(-1, 4)
+    cells = np.concatenate([bottom, top], axis=1).astype(np.int64)
+    from .quality import scaled_jacobians
+
+    ok = scaled_jacobians(vertices, cells).min(axis=1) > 0
+    return cells[ok]
 
 
 def _chart_ids(mesh, face_R, face_t):
@@ -326,13 +406,27 @@ def _conflicted(labels, cells):
     return bad
 
 
-def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_point_tol):
+def _nearest_found(lifted, outside, found_tol):
+    """(p, 2) links of each extrapolated point (``outside``) to the nearest point in the domain of
+    its own slab of ``lifted`` (the same lattice point) within ``found_tol``."""
+    out, inside = np.flatnonzero(outside), np.flatnonzero(~outside)
+    if len(out) == 0 or len(inside) == 0 or found_tol <= 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    d, j = cKDTree(lifted[inside]).query(lifted[out], distance_upper_bound=found_tol)
+    hit = np.isfinite(d)
+    return np.stack([out[hit], inside[j[hit]]], axis=1).astype(np.int64)
+
+
+def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_point_tol, found_tol=0.0):
     """Vertex labels (k,) 0..n-1 of corner points (k, 3).
 
     Links, from the most trusted: corners in the domain closer than ``tol`` (the same point of the
     map); corners with the same ``keys`` row (chart, lattice point) closer than ``same_point_tol``
     (copies of a grid point extrapolated from different tets, or reached in two sheets of a map
-    folded near a flipped tet); an extrapolated corner and any corner closer than ``outside_tol``
+    folded near a flipped tet); an extrapolated corner and the nearest corner in the domain with
+    its ``keys`` row closer than ``found_tol`` (a walk that left the domain, or a flat tet stopped,
+    next to squashed tets, whose affine extrapolation lands far from the grid point another cell's
+    walk found); an extrapolated corner and any corner closer than ``outside_tol``
     (copies across a cut, whose lattice points differ by the transition). A set of links that
     would join two corners of one cell (``cells`` (k,): distinct grid points) is dropped in the
     components it would join so."""
@@ -343,12 +437,14 @@ def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_poi
     _, key_id = np.unique(keys, axis=0, return_inverse=True)
     key_id = key_id.reshape(-1)
     span = float(np.ptp(points, axis=0).max()) if k else 0.0
-    lifted = np.concatenate([points, (key_id * 4.0 * (span + same_point_tol + 1.0))[:, None]], axis=1)
+    reach = max(same_point_tol, found_tol)
+    lifted = np.concatenate([points, (key_id * 4.0 * (span + reach + 1.0))[:, None]], axis=1)
     same = _pairs_within(lifted, same_point_tol)
+    found = _nearest_found(lifted, outside, found_tol)
     near = _pairs_within(points, outside_tol)
     near = near[outside[near].any(axis=1)]
     pairs = exact
-    for extra in (same, near):
+    for extra in (same, found, near):
         trial = np.concatenate([pairs, extra])
         labels = _components(k, trial)
         bad = _conflicted(labels, cells)
