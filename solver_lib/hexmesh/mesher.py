@@ -180,7 +180,8 @@ def _extraction(run):
                             non_manifold_faces=run.extraction.non_manifold_faces,
                             extrapolated_vertices=int(run.extraction.extrapolated_vertices),
                             non_integer_translations=int(np.count_nonzero(~snapped.all(axis=1))),
-                            separated_copies=int(run.extraction.separated_copies))
+                            separated_copies=int(run.extraction.separated_copies),
+                            filled_cells=int(run.extraction.filled_cells))
 
 
 def _fit_boundary(run):

@@ -88,13 +88,15 @@ class ExtractionReport:
     hexes, hex vertices placed beyond the surface by extrapolating the map of the last tet,
     cut-face translations that were not integers, and ``separated_copies``: hex vertices whose
     copies (the corner found from each of its cells) lay apart and were joined as one grid point
-    (extrapolated from different tets, or found in two sheets where the map folds)."""
+    (extrapolated from different tets, or found in two sheets where the map folds), and
+    ``filled_cells``: cells the walks lost, filled as the one cell of a closed cavity."""
 
     skipped_cells: dict
     non_manifold_faces: int
     extrapolated_vertices: int
     non_integer_translations: int
     separated_copies: int = 0
+    filled_cells: int = 0
 
 
 @dataclass(frozen=True)
