@@ -45,6 +45,12 @@ __all__ = ["SeamlessProblem", "Solution", "corner_groups", "build_problem", "ide
 FORM_KINDS = ("translation", "singular", "boundary")
 #: the linear solvers of :meth:`SeamlessProblem.solve`
 SOLVERS = ("iterative", "direct")
+#: a tet is strictly flipped when det(h grad u) is below minus this (flat boundary tets are not)
+FLIP_DET = 1e-3
+#: build_problem(tangential_ends="auto") keeps the planes at tangential curve ends when the flipped
+#: tets grow at most to this share (+2) of their count without them (measured on HexMe: 0.9-1.1x
+#: where keeping helps, 5-75x where it folds the map)
+TANGENTIAL_FLIP_SLACK = 1.25
 
 
 def _local_index(tets, t, v):
@@ -104,6 +110,8 @@ class SeamlessProblem:
     cut_groups: np.ndarray
     cut_rotation: np.ndarray
     basis: sp.csr_matrix = None
+    #: what build_problem(tangential_ends="auto") decided (None: no tangential curve ends)
+    tangential_planes: dict = None
     _reduced: tuple = field(default=None, repr=False)
     _iterative: object = field(default=None, repr=False)
 
@@ -258,7 +266,7 @@ def _multipliers(lu, M, rhs0, d, r, tol, max_iterations, stall):
 
 
 def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None, tet_weights=None,
-                  free_boundary_vertices=None, min_boundary_alignment=0.9):
+                  free_boundary_vertices=None, tangential_ends="auto", min_boundary_alignment=0.9):
     """Assemble the :class:`SeamlessProblem`.
 
     Parameters
@@ -272,6 +280,12 @@ def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None, tet_weigh
     tet_weights : optional (m,) positive weights multiplying each tet's volume in the energy
     free_boundary_vertices : optional (n,) bool; boundary faces touching these vertices get no
         plane constraint
+    tangential_ends : "auto", "free" or "keep": the faces around free vertices where every
+        singular edge ending there is on-axis and runs along the surface (its rotation axis more
+        than 45 degrees from the face's held axis: a curve touching the boundary tangentially)
+        are freed with the others ("free"), or keep their planes ("keep"), or ("auto") keep them
+        when the continuous map with them has at most ``1.25 k + 2`` strictly flipped tets, k
+        the count without them (two extra solves; see :data:`TANGENTIAL_FLIP_SLACK`)
     min_boundary_alignment : boundary faces whose normal is farther from every frame axis
         (``max |F^T n|`` below this, e.g. on creases the field is not aligned to) get no plane
         constraint: a plane across the field would fold the map
@@ -283,6 +297,36 @@ def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None, tet_weigh
     -------
     SeamlessProblem
     """
+    if tangential_ends not in ("auto", "free", "keep"):
+        raise ValueError(f"tangential_ends must be 'auto', 'free' or 'keep', got {tangential_ends!r}")
+    kept_bf = np.zeros(0, dtype=np.int64)
+    if free_boundary_vertices is not None and tangential_ends != "free":
+        bf = mesh.boundary_face_indices
+        bf = bf[np.any(np.asarray(free_boundary_vertices, dtype=bool)[mesh.faces[bf]], axis=1)]
+        kept_bf = bf[_tangential_end_faces(mesh, frames, bf, singular_edges, free_boundary_vertices,
+                                           min_boundary_alignment)]
+    common = dict(hex_size=hex_size, singular_edges=singular_edges, tet_weights=tet_weights,
+                  free_boundary_vertices=free_boundary_vertices, min_boundary_alignment=min_boundary_alignment)
+    if not len(kept_bf):
+        return _assemble(mesh, frames, cut, kept_bf=kept_bf, **common)
+    if tangential_ends == "keep":
+        return _assemble(mesh, frames, cut, kept_bf=kept_bf, **common)
+    # auto: a tangential touch admits no integer-grid map either way (Liu and Bommes 2023); the
+    # plane is kept where the map it gives is not folded more than the one without it
+    freed = _assemble(mesh, frames, cut, kept_bf=kept_bf[:0], **common)
+    kept = _assemble(mesh, frames, cut, kept_bf=kept_bf, **common)
+    flips = [int(np.count_nonzero(np.linalg.det(hex_size * p.jacobians(p.solve().x)) < -FLIP_DET))
+             for p in (freed, kept)]
+    choice = kept if flips[1] <= TANGENTIAL_FLIP_SLACK * flips[0] + 2 else freed
+    choice.tangential_planes = {"faces": int(len(kept_bf)), "kept": choice is kept,
+                                "flipped_freed": flips[0], "flipped_kept": flips[1]}
+    return choice
+
+
+def _assemble(mesh, frames, cut, *, hex_size, singular_edges, tet_weights, free_boundary_vertices,
+              min_boundary_alignment, kept_bf):
+    """:func:`build_problem` with the boundary faces ``kept_bf`` (indices into ``mesh.faces``,
+    touching free vertices) holding their nearest axis's plane after all."""
     tets, faces, face_tets = mesh.tets, mesh.faces, mesh.face_tets
     m = len(tets)
     glued = (face_tets[:, 1] >= 0) & ~cut.cut
@@ -352,6 +396,11 @@ def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None, tet_weigh
     axis, free = boundary_axes(mesh, np.searchsorted(mesh.boundary_face_indices, bf), frames[tb],
                                hex_size=hex_size)
     bf, tb, axis = bf[~free], tb[~free], axis[~free]
+    if len(kept_bf):  # the planes of faces around the ends of curves that touch the surface
+        tk = face_tets[kept_bf, 0]
+        nk = mesh.boundary_face_normals[np.searchsorted(mesh.boundary_face_indices, kept_bf)]
+        bf, tb = np.concatenate([bf, kept_bf]), np.concatenate([tb, tk])
+        axis = np.concatenate([axis, np.argmax(np.abs(np.einsum("fji,fj->fi", frames[tk], nk)), axis=1)])
     gv = np.stack([groups[tb, _local_index(tets, tb, faces[bf, c])] for c in range(3)], axis=1)
     nb = len(bf)
     for kk in (1, 2):
@@ -385,6 +434,50 @@ def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None, tet_weigh
         groups=groups, n_groups=n_groups, grads=grads, cut_faces=cf,
         cut_groups=np.stack([ga, gb], axis=1), cut_rotation=R, basis=basis,
     )
+
+
+def _tangential_end_faces(mesh, frames, faces_idx, singular_edges, free_vertices, min_alignment):
+    """(f,) bool over the boundary faces ``faces_idx`` that touch free vertices: those where the
+    singular curves ending there run along the surface.
+
+    A face qualifies when its normal is within ``min_alignment`` of a frame axis of its tet, and
+    for each of its free vertices, every singular edge ending there is on-axis (a row of
+    ``singular_edges``: tet, lo, hi, axis) with its world rotation axis more than 45 degrees from
+    that frame axis. Free vertices with no on-axis singular edge (irregular or off-axis curves)
+    keep their faces free."""
+    f = len(faces_idx)
+    if f == 0 or singular_edges is None or not len(singular_edges):
+        return np.zeros(f, dtype=bool)
+    se = np.asarray(singular_edges, dtype=np.int64)
+    free_vertices = np.asarray(free_vertices, dtype=bool)
+    w = frames[se[:, 0], :, se[:, 3]]  # (s, 3) world rotation axes
+    ends = np.concatenate([se[:, 1], se[:, 2]])
+    axes = np.concatenate([w, w])
+    on_free = free_vertices[ends]
+    ends, axes = ends[on_free], axes[on_free]
+    has_row = np.zeros(mesh.n_vertices, dtype=bool)
+    has_row[ends] = True
+    tb = mesh.face_tets[faces_idx, 0]
+    normals = mesh.boundary_face_normals[np.searchsorted(mesh.boundary_face_indices, faces_idx)]
+    align = np.einsum("fji,fj->fi", frames[tb], normals)
+    best = np.argmax(np.abs(align), axis=1)
+    ok = np.abs(align[np.arange(f), best]) >= min_alignment
+    plane_axis = frames[tb, :, best]  # (f, 3) world direction of the held coordinate
+    corners = mesh.faces[faces_idx]  # (f, 3)
+    free_c = free_vertices[corners]
+    ok &= np.all(~free_c | has_row[corners], axis=1)
+    # every (face, free corner, singular edge ending at that corner) must run along the surface
+    order = np.argsort(ends, kind="stable")
+    ends, axes = ends[order], axes[order]
+    start = np.searchsorted(ends, corners[free_c], side="left")
+    count = np.searchsorted(ends, corners[free_c], side="right") - start
+    face_of = np.repeat(np.arange(f)[:, None], 3, axis=1)[free_c]
+    pair_face = np.repeat(face_of, count)
+    pair_end = np.repeat(start - np.cumsum(count) + count, count) + np.arange(count.sum())
+    cos = np.abs(np.einsum("pi,pi->p", plane_axis[pair_face], axes[pair_end]))
+    across = np.zeros(f, dtype=bool)
+    across[pair_face[cos >= np.sqrt(0.5)]] = True
+    return ok & ~across
 
 
 def _row_keys(M):
