@@ -80,3 +80,25 @@ def test_a_flip_free_map_is_left_alone_and_the_stage_reports_it():
     assert len(r.hexes) == 64
     r2 = hex_mesh(mesh, GROUP[np.zeros(mesh.n_vertices, dtype=np.int64)], hex_size=1 / 4, untangle_map=False)
     assert "untangle_map" not in r2.report
+
+
+@pytest.mark.parametrize("iterations", [1, 2, 5])
+def test_the_stage_never_adds_flipped_tets(iterations):
+    # a tangle far from any flip-free map, cut short: unguarded, the L-BFGS steps end with more
+    # flipped tets (536 -> 566..591 here); the map returned has at most the rounded map's flips
+    run = _rounded_run(6, 1 / 6, seed=2)
+    problem, rounded = run.problem, run.rounded
+    M, g = _constraints(problem, rounded)
+    used = np.zeros(M.shape[1], dtype=bool)
+    used[sp.csr_matrix(sp.vstack([M, problem.forms])).indices] = True
+    free = ~used.reshape(-1, 3).any(axis=1)
+    x = rounded.x.copy()
+    x[free] += np.random.default_rng(9).normal(scale=3.0, size=(free.sum(), 3))
+    rounded.x = x
+    before = np.count_nonzero(np.linalg.det(problem.jacobians(x)) <= 1e-10 / (1 / 6) ** 3)
+    res = untangle_map(problem, rounded, mesh=run.mesh, hex_size=1 / 6, max_iterations=iterations, max_rounds=1,
+                       rings=1)
+    after = np.count_nonzero(np.linalg.det(problem.jacobians(res.x)) <= 1e-10 / (1 / 6) ** 3)
+    assert res.report.flipped_after <= res.report.flipped_before
+    assert after <= before
+    assert np.abs(M @ res.x.ravel() - g).max() < 1e-9

@@ -23,6 +23,7 @@ covers every tet they touch), so a map with a few flips costs little. Flat or fl
 map the constraints determine (e.g. four corners on one boundary plane: det is 0 on every
 feasible map; told by random feasible directions) are left out of the energy and counted apart:
 no untangling can open them (flat ones lie in the boundary, where no cell needs them).
+A result with more flipped tets than the rounded map is rejected: the rounded map is returned.
 """
 
 from dataclasses import dataclass
@@ -233,8 +234,13 @@ def untangle_map(problem, rounded, *, mesh, hex_size, theta=THETA, rings=4, max_
     y[free] += solve(np.zeros(len(free)), g - M @ (B @ y), scale=max(np.abs(y).max(), 1.0))
     x = (B @ y).reshape(-1, 3)
     D = np.linalg.det(jac(y))
+    flipped_after = int(np.count_nonzero((D <= degenerate_tol) & ~determined))
+    if flipped_after > flipped_before:
+        # the continuation can end in a worse fold where no flip-free map is near (HexMe n08u: 19
+        # flipped tets became 125): then the rounded map is kept, so the stage never adds flips
+        x, D, flipped_after = rounded.x.copy(), D0, flipped_before
     report = UntangleMapReport(flipped_before=flipped_before,
-                               flipped_after=int(np.count_nonzero((D <= degenerate_tol) & ~determined)),
+                               flipped_after=flipped_after,
                                fixed_by_constraints=int(determined.sum()), min_det_before=min_before,
                                min_det_after=float(D[~determined].min()) if (~determined).any() else 0.0,
                                constraint_residual=_residual(M, x, g), iterations=iterations, rounds=rounds)
