@@ -7,6 +7,7 @@ import pytest
 
 from solver_lib import pipeline
 from solver_lib.hexmesh import mesher
+from solver_lib.hexmesh import curve_ends
 from solver_lib.hexmesh import parametrization as P
 from solver_lib.mesh.generation import ball_mesh
 
@@ -57,7 +58,7 @@ def test_tangential_faces_match_the_loop():
     bf = mesh.boundary_face_indices
     bf = bf[free[mesh.faces[bf]].any(axis=1)]
     for min_alignment in (0.0, 0.9):
-        fast = P._tangential_end_faces(mesh, frames, bf, rows, free, min_alignment)
+        fast = curve_ends.tangential_end_faces(mesh, frames, bf, rows, free, min_alignment)
         slow = _reference(mesh, frames, bf, rows, free, min_alignment)
         np.testing.assert_array_equal(fast, slow)
         assert fast.any() and not fast.all()  # the case is not trivial either way
@@ -96,13 +97,13 @@ def test_planes_kept_or_freed_as_asked(ball_run):
     # the ball's curves meet the sphere at right angles: nothing is tangential, all three agree
     bf = mesh.boundary_face_indices
     bf = bf[free[mesh.faces[bf]].any(axis=1)]
-    assert not P._tangential_end_faces(mesh, run.combed, bf, rows, free, 0.9).any()
+    assert not curve_ends.tangential_end_faces(mesh, run.combed, bf, rows, free, 0.9).any()
     base = P.build_problem(mesh, run.combed, run.cut, **kw)
     assert base.tangential_planes is None
     # turn the curves' axes (as if they ran along the surface): now their end faces qualify
     turned = rows.copy()
     turned[:, 3] = (turned[:, 3] + 1) % 3
-    tangential = bf[P._tangential_end_faces(mesh, run.combed, bf, turned, free, 0.9)]
+    tangential = bf[curve_ends.tangential_end_faces(mesh, run.combed, bf, turned, free, 0.9)]
     assert len(tangential)
     kw["singular_edges"] = turned
     freed = P.build_problem(mesh, run.combed, run.cut, tangential_ends="free", **kw)
@@ -114,11 +115,11 @@ def test_planes_kept_or_freed_as_asked(ball_run):
     auto = P.build_problem(mesh, run.combed, run.cut, tangential_ends="auto", **kw)
     tp = auto.tangential_planes
     assert tp["faces"] == len(tangential)
-    flips = [int(np.count_nonzero(np.linalg.det(h * p.jacobians(x)) < -P.FLIP_DET)) for p, x in
+    flips = [int(np.count_nonzero(np.linalg.det(h * p.jacobians(x)) < -curve_ends.FLIP_DET)) for p, x in
              ((freed, xf), (kept, xk))]
     assert [tp["flipped_freed"], tp["flipped_kept"]] == flips
     chosen = kept if tp["kept"] else freed
-    assert tp["kept"] == (flips[1] <= P.TANGENTIAL_FLIP_SLACK * flips[0] + 2)
+    assert tp["kept"] == (flips[1] <= curve_ends.TANGENTIAL_FLIP_SLACK * flips[0] + 2)
     assert auto.C.shape == chosen.C.shape and auto.forms.shape == chosen.forms.shape
 
 

@@ -37,6 +37,7 @@ from ..core.linear_solvers import least_squares_residual
 from ..mesh.fem import barycentric_gradients
 from . import map_solver
 from .crease_axes import boundary_axes
+from .curve_ends import FLIP_DET, TANGENTIAL_FLIP_SLACK, tangential_end_faces
 from .tet_frames import GROUP
 
 __all__ = ["SeamlessProblem", "Solution", "corner_groups", "build_problem", "identification_basis", "FORM_KINDS",
@@ -45,12 +46,6 @@ __all__ = ["SeamlessProblem", "Solution", "corner_groups", "build_problem", "ide
 FORM_KINDS = ("translation", "singular", "boundary")
 #: the linear solvers of :meth:`SeamlessProblem.solve`
 SOLVERS = ("iterative", "direct")
-#: a tet is strictly flipped when det(h grad u) is below minus this (flat boundary tets are not)
-FLIP_DET = 1e-3
-#: build_problem(tangential_ends="auto") keeps the planes at tangential curve ends when the flipped
-#: tets grow at most to this share (+2) of their count without them (measured on HexMe: 0.9-1.1x
-#: where keeping helps, 5-75x where it folds the map)
-TANGENTIAL_FLIP_SLACK = 1.25
 
 
 def _local_index(tets, t, v):
@@ -285,7 +280,7 @@ def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None, tet_weigh
         than 45 degrees from the face's held axis: a curve touching the boundary tangentially)
         are freed with the others ("free"), or keep their planes ("keep"), or ("auto") keep them
         when the continuous map with them has at most ``1.25 k + 2`` strictly flipped tets, k
-        the count without them (two extra solves; see :data:`TANGENTIAL_FLIP_SLACK`)
+        the count without them (two extra solves; see :data:`curve_ends.TANGENTIAL_FLIP_SLACK`)
     min_boundary_alignment : boundary faces whose normal is farther from every frame axis
         (``max |F^T n|`` below this, e.g. on creases the field is not aligned to) get no plane
         constraint: a plane across the field would fold the map
@@ -303,7 +298,7 @@ def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None, tet_weigh
     if free_boundary_vertices is not None and tangential_ends != "free":
         bf = mesh.boundary_face_indices
         bf = bf[np.any(np.asarray(free_boundary_vertices, dtype=bool)[mesh.faces[bf]], axis=1)]
-        kept_bf = bf[_tangential_end_faces(mesh, frames, bf, singular_edges, free_boundary_vertices,
+        kept_bf = bf[tangential_end_faces(mesh, frames, bf, singular_edges, free_boundary_vertices,
                                            min_boundary_alignment)]
     common = dict(hex_size=hex_size, singular_edges=singular_edges, tet_weights=tet_weights,
                   free_boundary_vertices=free_boundary_vertices, min_boundary_alignment=min_boundary_alignment)
@@ -434,50 +429,6 @@ def _assemble(mesh, frames, cut, *, hex_size, singular_edges, tet_weights, free_
         groups=groups, n_groups=n_groups, grads=grads, cut_faces=cf,
         cut_groups=np.stack([ga, gb], axis=1), cut_rotation=R, basis=basis,
     )
-
-
-def _tangential_end_faces(mesh, frames, faces_idx, singular_edges, free_vertices, min_alignment):
-    """(f,) bool over the boundary faces ``faces_idx`` that touch free vertices: those where the
-    singular curves ending there run along the surface.
-
-    A face qualifies when its normal is within ``min_alignment`` of a frame axis of its tet, and
-    for each of its free vertices, every singular edge ending there is on-axis (a row of
-    ``singular_edges``: tet, lo, hi, axis) with its world rotation axis more than 45 degrees from
-    that frame axis. Free vertices with no on-axis singular edge (irregular or off-axis curves)
-    keep their faces free."""
-    f = len(faces_idx)
-    if f == 0 or singular_edges is None or not len(singular_edges):
-        return np.zeros(f, dtype=bool)
-    se = np.asarray(singular_edges, dtype=np.int64)
-    free_vertices = np.asarray(free_vertices, dtype=bool)
-    w = frames[se[:, 0], :, se[:, 3]]  # (s, 3) world rotation axes
-    ends = np.concatenate([se[:, 1], se[:, 2]])
-    axes = np.concatenate([w, w])
-    on_free = free_vertices[ends]
-    ends, axes = ends[on_free], axes[on_free]
-    has_row = np.zeros(mesh.n_vertices, dtype=bool)
-    has_row[ends] = True
-    tb = mesh.face_tets[faces_idx, 0]
-    normals = mesh.boundary_face_normals[np.searchsorted(mesh.boundary_face_indices, faces_idx)]
-    align = np.einsum("fji,fj->fi", frames[tb], normals)
-    best = np.argmax(np.abs(align), axis=1)
-    ok = np.abs(align[np.arange(f), best]) >= min_alignment
-    plane_axis = frames[tb, :, best]  # (f, 3) world direction of the held coordinate
-    corners = mesh.faces[faces_idx]  # (f, 3)
-    free_c = free_vertices[corners]
-    ok &= np.all(~free_c | has_row[corners], axis=1)
-    # every (face, free corner, singular edge ending at that corner) must run along the surface
-    order = np.argsort(ends, kind="stable")
-    ends, axes = ends[order], axes[order]
-    start = np.searchsorted(ends, corners[free_c], side="left")
-    count = np.searchsorted(ends, corners[free_c], side="right") - start
-    face_of = np.repeat(np.arange(f)[:, None], 3, axis=1)[free_c]
-    pair_face = np.repeat(face_of, count)
-    pair_end = np.repeat(start - np.cumsum(count) + count, count) + np.arange(count.sum())
-    cos = np.abs(np.einsum("pi,pi->p", plane_axis[pair_face], axes[pair_end]))
-    across = np.zeros(f, dtype=bool)
-    across[pair_face[cos >= np.sqrt(0.5)]] = True
-    return ok & ~across
 
 
 def _row_keys(M):
