@@ -140,12 +140,15 @@ def _parametrization(run):
                                 free_boundary_vertices=free)
     run.continuous = run.problem.solve(probes=2, solver=run.solver, check=run.check)
     det = np.linalg.det(run.problem.jacobians(run.continuous.x))
+    tangential = run.problem.tangential_planes or {"faces": 0, "kept": False}
     return ParametrizationReport(unknowns=int(run.problem.A.shape[1]),
                                  reduced_unknowns=int(run.problem.basis.shape[1]),
                                  constraints=int(run.problem.C.shape[0]), integer_forms=int(run.problem.forms.shape[0]),
                                  residual=run.continuous.residual, iterations=int(run.continuous.iterations),
                                  flipped_tets=int(np.count_nonzero(det <= 0)),
-                                 boundary_vertices_freed=0 if free is None else int(free.sum()))
+                                 boundary_vertices_freed=0 if free is None else int(free.sum()),
+                                 tangential_end_faces=tangential["faces"],
+                                 tangential_planes_kept=tangential["faces"] if tangential["kept"] else 0)
 
 
 def _rounding(run):

@@ -40,8 +40,10 @@ class CutReport:
 
 @dataclass(frozen=True)
 class ParametrizationReport:
-    """The continuous seamless map: system sizes, least-squares residual, solver iterations and
-    the tets whose map Jacobian has det <= 0 (``flipped_tets``)."""
+    """The continuous seamless map: system sizes, least-squares residual, solver iterations, the
+    tets whose map Jacobian has det <= 0 (``flipped_tets``), and the boundary faces at the ends of
+    singular curves that run along the surface (``tangential_end_faces``) with how many of them
+    kept their planes (``tangential_planes_kept``: all or none, whichever map folds less)."""
 
     unknowns: int
     reduced_unknowns: int
@@ -51,6 +53,8 @@ class ParametrizationReport:
     iterations: int
     flipped_tets: int
     boundary_vertices_freed: int
+    tangential_end_faces: int = 0
+    tangential_planes_kept: int = 0
 
 
 @dataclass(frozen=True)
