@@ -311,7 +311,8 @@ def main(argv=None):
     _common.add_out(p, __file__)
     _common.add_seed(p)
     p.add_argument("--hexme", type=Path, help="HexMe checkout or bare git directory")
-    p.add_argument("--category", nargs="+", choices=tuple(CATEGORIES.values()), default=list(CATEGORIES.values()))
+    p.add_argument("--category", nargs="+", choices=tuple(CATEGORIES.values()),
+                   help="HexMe categories (default: all, or none when only --extra is given)")
     p.add_argument("--kind", default="u", help="mesh kinds among c, u, b (default: u)")
     p.add_argument("--names", nargs="+", help="only these meshes (full names or ids such as s01)")
     p.add_argument("--extra", nargs="+", default=[], help="non-HexMe meshes: cube, prism, ball:K, part:NAME, part:all")
@@ -343,6 +344,9 @@ def main(argv=None):
         print(markdown_table(rows)) if args.markdown else print_table(rows)
         return 0
     names = []
+    if args.category is None:
+        # --extra alone runs only the extra meshes, not a scan of every HexMe category
+        args.category = [] if args.extra and not args.names else list(CATEGORIES.values())
     if args.hexme is not None:
         hexme = HexMe(args.hexme)
         names = select_hexme(hexme.names(), args)
