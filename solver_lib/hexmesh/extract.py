@@ -198,7 +198,7 @@ def _walk(ch, t, p, q):
 
 
 def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_merge=0.35, same_point_merge=1.0,
-                  found_point_merge=3.0):
+                  found_point_merge=3.0, wrapped_merge=1.0, wrapped_face_reach=2.0):
     """Hex cells of an integer-grid map.
 
     Parameters
@@ -219,6 +219,9 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
     found_point_merge : a corner beyond the surface (or behind a flat tet) whose lattice point and
         chart another cell's walk found in the domain joins the nearest such copy closer than this
         times ``hex_size`` (next to squashed tets the extrapolation lands up to a few h away)
+    wrapped_merge : two corners closer than this times ``hex_size`` whose keys are related by the
+        transition of a cut face near them (within ``wrapped_merge`` h of the corner) are one
+        vertex: copies found on either side of a cut where a chart wraps around a singular curve
 
     Returns
     -------
@@ -254,12 +257,14 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
         cw = corner_world.reshape(-1, 8, 3)[inner]
         hex_size = float(np.median(np.linalg.norm(cw[:, 1] - cw[:, 0], axis=1))) if len(cw) else 0.0
     # the grid point of each corner: its lattice point in the chart of the tet its walk ended in
-    keys = np.concatenate([_chart_ids(mesh, face_R, face_t)[tend[slots], None].astype(np.float64),
-                           np.round(q_end[slots], 6)], axis=1)
+    chart = _chart_ids(mesh, face_R, face_t)
+    keys = np.concatenate([chart[tend[slots], None].astype(np.float64), np.round(q_end[slots], 6)], axis=1)
+    wrapped = _wrapped_pairs(mesh, chart, face_R, face_t, corner_world, keys, tol=wrapped_merge * hex_size,
+                             face_reach=wrapped_face_reach * hex_size)
     vlabels = _corner_vertices(corner_world, outside | blocked, keys, np.repeat(np.arange(int(good.sum())), 8),
                                tol=tol, outside_tol=outside_merge * hex_size,
                                same_point_tol=same_point_merge * hex_size,
-                               found_tol=found_point_merge * hex_size)
+                               found_tol=found_point_merge * hex_size, wrapped=wrapped)
     # a blocked corner's position is known only from a copy found by an unblocked walk
     found = np.zeros(int(vlabels.max()) + 1 if len(vlabels) else 0, dtype=bool)
     found[vlabels[~blocked]] = True
@@ -417,7 +422,58 @@ def _nearest_found(lifted, outside, found_tol):
     return np.stack([out[hit], inside[j[hit]]], axis=1).astype(np.int64)
 
 
-def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_point_tol, found_tol=0.0):
+def _wrapped_pairs(mesh, chart, face_R, face_t, points, keys, *, tol, face_reach):
+    """(p, 2) pairs of corners closer than ``tol`` whose keys (chart, lattice point) are one grid
+    point by the transition of a cut face within ``tol`` of the first: ``key_j = (chart_b, R q_i +
+    t)`` for a face from chart_i to chart_b (either orientation; a chart that wraps around a
+    singular curve meets itself across its cut with R != I)."""
+    ft = mesh.face_tets
+    interior = ft[:, 1] >= 0
+    ident = np.all(face_R == np.eye(3), axis=(1, 2)) & np.all(face_t == 0, axis=1)
+    cut = np.flatnonzero(interior & ~ident)
+    k = len(points)
+    if len(cut) == 0 or k < 2 or tol <= 0 or face_reach <= 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    centroid = mesh.vertices[mesh.faces[cut]].mean(axis=1)
+    # (corner, cut face) within tol, in both orientations of the face's transition
+    sdm = cKDTree(points).sparse_distance_matrix(cKDTree(centroid), face_reach, output_type="ndarray")
+    ci, fj = sdm["i"].astype(np.int64), cut[sdm["j"]]
+    c0, c1 = chart[ft[fj, 0]], chart[ft[fj, 1]]
+    ck = keys[ci, 0].astype(np.int64)
+    q = keys[ci, 1:]
+    R, t = face_R[fj], face_t[fj]
+    fw = ck == c0  # u_1 = R u_0 + t
+    bw = ck == c1  # u_0 = R^T (u_1 - t)
+    img_fw = np.concatenate([c1[fw, None].astype(np.float64), np.einsum("kij,kj->ki", R[fw], q[fw]) + t[fw]], axis=1)
+    img_bw = np.concatenate([c0[bw, None].astype(np.float64),
+                             np.einsum("kji,kj->ki", R[bw], q[bw] - t[bw])], axis=1)
+    src = np.concatenate([ci[fw], ci[bw]])
+    img = np.round(np.concatenate([img_fw, img_bw]), 6)
+    if len(src) == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    img, first = np.unique(np.concatenate([src[:, None].astype(np.float64), img], axis=1), axis=0, return_index=True)
+    src = img[:, 0].astype(np.int64)
+    img = img[:, 1:]
+    moved = np.any(img != keys[src], axis=1)
+    src, img = src[moved], img[moved]
+    # corners holding the image key, nearest within tol: lifted into one slab per key
+    all_keys, key_id = np.unique(np.concatenate([keys, img]), axis=0, return_inverse=True)
+    key_id = key_id.reshape(-1)
+    span = float(np.ptp(points, axis=0).max())
+    gap = 4.0 * (span + tol + 1.0)
+    lifted = np.concatenate([points, (key_id[:k] * gap)[:, None]], axis=1)
+    probe = np.concatenate([points[src], (key_id[k:] * gap)[:, None]], axis=1)
+    tree = cKDTree(lifted)
+    hits = tree.query_ball_point(probe, tol, return_sorted=False)
+    n_hits = np.fromiter((len(x) for x in hits), dtype=np.int64, count=len(hits))
+    if n_hits.sum() == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    dst = np.concatenate([np.asarray(x, dtype=np.int64) for x in hits if len(x)])
+    return np.stack([np.repeat(src, n_hits), dst], axis=1)
+
+
+def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_point_tol, found_tol=0.0,
+                     wrapped=None):
     """Vertex labels (k,) 0..n-1 of corner points (k, 3).
 
     Links, from the most trusted: corners in the domain closer than ``tol`` (the same point of the
@@ -444,7 +500,9 @@ def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_poi
     near = _pairs_within(points, outside_tol)
     near = near[outside[near].any(axis=1)]
     pairs = exact
-    for extra in (same, found, near):
+    wrapped = np.zeros((0, 2), dtype=np.int64) if wrapped is None else wrapped
+    wrapped = wrapped[~outside[wrapped].any(axis=1)]
+    for extra in (same, found, near, wrapped):
         trial = np.concatenate([pairs, extra])
         labels = _components(k, trial)
         bad = _conflicted(labels, cells)
