@@ -1,0 +1,119 @@
+"""Extraction at a singular curve where one chart wraps around the curve: copies of a grid point
+found on the two sides of the cut have keys (chart, lattice point) related by the cut's transition;
+when the map leaves them apart they are still one vertex (:func:`extract._wrapped_pairs`)."""
+
+import numpy as np
+
+from solver_lib.hexmesh.extract import _wrapped_pairs, extract_hexes
+from solver_lib.mesh.tetmesh import TetMesh
+
+# Kuhn subdivision of the unit cube into 6 positive tets along the diagonal 0 -> 7
+_CUBE = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=float)
+_KUHN = np.array([[0, 4, 6, 7], [0, 6, 2, 7], [0, 2, 3, 7], [0, 3, 1, 7], [0, 1, 5, 7], [0, 5, 4, 7]])
+QUARTER = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # (x, y) -> (-y, x)
+
+
+def valence_three_map(n=3, nz=2):
+    """A tet mesh around a valence-3 singular curve (the z axis) and its map: the parameter domain is
+    the L of three quadrants of [-n, n]^2 x [0, nz] (one chart), closed into a full turn in space
+    by scaling the polar angle by 4/3; the ray y = 0 < x is glued to the ray x = 0 > y by the
+    quarter turn. Returns mesh, corner_uv (m, 4, 3), face_R, face_t, the number of cells, and
+    side_b (m,) bool, the tets of the quadrant x < 0, y < 0."""
+    cells = np.array([[i, j, k] for i in range(-n, n) for j in range(-n, n) for k in range(nz)
+                      if not (i >= 0 and j < 0)], dtype=float)
+    side_b = np.repeat((cells[:, 0] < 0) & (cells[:, 1] < 0), 6)
+    # the quadrant x < 0, y < 0 is split mirrored in y (and reordered to stay positive), so that its
+    # faces on the cut ray match those across the cut after the quarter turn
+    mirrored = (_CUBE * np.array([1, -1, 1]) + np.array([0, 1, 0]))[_KUHN[:, [0, 1, 3, 2]]]
+    uv = np.repeat(cells, 6, axis=0)[:, None, :] + np.where(side_b[:, None, None], np.tile(mirrored, (len(cells), 1, 1)),
+                                                           np.tile(_CUBE[_KUHN], (len(cells), 1, 1)))
+    # space: the same point for u on the ray x = 0 > y and its image on y = 0 < x
+    p = uv.reshape(-1, 3)
+    r = np.linalg.norm(p[:, :2], axis=1)
+    theta = np.mod(np.arctan2(p[:, 1], p[:, 0]), 2 * np.pi)
+    theta = np.where((r > 0) & np.isclose(p[:, 0], 0) & (p[:, 1] < 0), 1.5 * np.pi, theta)
+    phi = theta * 4.0 / 3.0
+    world = np.stack([r * np.cos(phi), r * np.sin(phi), p[:, 2]], axis=1) / n
+    key = np.round(world, 9)
+    uniq, vid = np.unique(key, axis=0, return_inverse=True)
+    tets = vid.reshape(-1, 4)
+    verts = world[np.unique(vid.reshape(-1), return_index=True)[1]]
+    mesh = TetMesh.from_arrays(verts, tets)
+    assert mesh.n_flipped == 0 and mesh.n_tets == len(tets)
+    ft = mesh.face_tets
+    F = len(ft)
+    R = np.broadcast_to(np.eye(3), (F, 3, 3)).copy()
+    t = np.zeros((F, 3))
+    inner = ft[:, 1] >= 0
+    a = np.where(inner, side_b[ft[:, 0]], False)
+    b = np.where(inner, side_b[np.maximum(ft[:, 1], 0)], False)
+    # the cut: a face between quadrant x < 0, y < 0 and quadrant x >= 0, y >= 0
+    q1 = np.all(uv.mean(axis=1)[:, :2] >= 0, axis=1)
+    c0 = inner & q1[ft[:, 0]] & b
+    c1 = inner & a & q1[np.maximum(ft[:, 1], 0)]
+    R[c0] = QUARTER.T  # u_b = Q^T u_a: (r, 0) -> (0, -r)
+    R[c1] = QUARTER
+    assert c0.sum() + c1.sum() > 0
+    return mesh, uv, R, t, len(cells), side_b
+
+
+def test_the_wrapped_map_gives_exactly_its_cells():
+    mesh, uv, R, t, n_cells, _ = valence_three_map()
+    ext = extract_hexes(mesh, uv, R, t, hex_size=1.0 / 3.0)
+    assert ext.hexes.shape == (n_cells, 8) and ext.skipped == {} and ext.non_manifold_faces == 0
+    # the L's lattice points, the glued ray counted once: (2n+1)^2 - n^2 - n per layer
+    assert len(ext.vertices) == (49 - 9 - 3) * 3
+
+
+def test_copies_left_apart_across_the_cut_are_one_vertex():
+    mesh, uv, R, t, n_cells, side_b = valence_three_map()
+    # the quadrant x < 0, y < 0 shifted by 0.3 cells in its chart: its copies of the grid points on
+    # the cut ray lie 0.3 h from the copies found across the cut, under other lattice points
+    shifted = uv.copy()
+    shifted[side_b] += np.array([0.0, 0.3, 0.0])
+    h = 1.0 / 3.0
+    ext = extract_hexes(mesh, shifted, R, t, hex_size=h)
+    assert ext.hexes.shape == (n_cells, 8) and ext.skipped == {} and ext.non_manifold_faces == 0
+    assert len(ext.vertices) == (49 - 9 - 3) * 3
+    # without the rule the cut ray's two inner points per layer stay doubled (the outer one lies
+    # beyond the surface, joined as an extrapolated corner): a crack of boundary quads in the domain
+    old = extract_hexes(mesh, shifted, R, t, hex_size=h, wrapped_merge=0.0)
+    assert old.hexes.shape == (n_cells, 8)
+    assert len(old.vertices) == len(ext.vertices) + 2 * 3
+
+
+def _reference_wrapped(mesh, chart, R, t, points, keys, tol, reach):
+    ft = mesh.face_tets
+    cut = [f for f in range(len(ft)) if ft[f, 1] >= 0 and not (np.allclose(R[f], np.eye(3)) and np.allclose(t[f], 0))]
+    cen = mesh.vertices[mesh.faces].mean(axis=1)
+    out = set()
+    for i in range(len(points)):
+        for f in cut:
+            if np.linalg.norm(cen[f] - points[i]) > reach:
+                continue
+            imgs = []
+            if keys[i, 0] == chart[ft[f, 0]]:
+                imgs.append([chart[ft[f, 1]], *(R[f] @ keys[i, 1:] + t[f])])
+            if keys[i, 0] == chart[ft[f, 1]]:
+                imgs.append([chart[ft[f, 0]], *(R[f].T @ (keys[i, 1:] - t[f]))])
+            for img in imgs:
+                if np.allclose(img, keys[i]):
+                    continue
+                for j in range(len(points)):
+                    if np.allclose(keys[j], img) and np.linalg.norm(points[j] - points[i]) <= tol:
+                        out.add((i, j))
+    return out
+
+
+def test_wrapped_pairs_agree_with_brute_force():
+    mesh, uv, R, t, _, _ = valence_three_map(n=2, nz=1)
+    rng = np.random.default_rng(5)
+    k = 150
+    points = rng.uniform(-1, 1, size=(k, 3)) * np.array([1, 1, 0.5]) + np.array([0, 0, 0.5])
+    keys = np.concatenate([np.zeros((k, 1)), rng.integers(-2, 3, size=(k, 2)), rng.integers(0, 2, size=(k, 1))],
+                          axis=1).astype(float)
+    chart = np.zeros(mesh.n_tets, dtype=np.int64)
+    for tol, reach in ((0.5, 0.5), (1.0, 1.0), (2.0, 0.7)):
+        fast = {tuple(x) for x in _wrapped_pairs(mesh, chart, R, t, points, keys, tol=tol, face_reach=reach).tolist()}
+        ref = _reference_wrapped(mesh, chart, R, t, points, keys, tol, reach)
+        assert len(ref) > 0 and fast == ref
