@@ -86,7 +86,7 @@ def _reference_wrapped(mesh, chart, R, t, points, keys, tol, reach):
     ft = mesh.face_tets
     cut = [f for f in range(len(ft)) if ft[f, 1] >= 0 and not (np.allclose(R[f], np.eye(3)) and np.allclose(t[f], 0))]
     cen = mesh.vertices[mesh.faces].mean(axis=1)
-    out = set()
+    out = {}  # (corner, image key) -> distance to the nearest corner holding that key
     for i in range(len(points)):
         for f in cut:
             if np.linalg.norm(cen[f] - points[i]) > reach:
@@ -99,9 +99,10 @@ def _reference_wrapped(mesh, chart, R, t, points, keys, tol, reach):
             for img in imgs:
                 if np.allclose(img, keys[i]):
                     continue
-                for j in range(len(points)):
-                    if np.allclose(keys[j], img) and np.linalg.norm(points[j] - points[i]) <= tol:
-                        out.add((i, j))
+                held = [j for j in range(len(points)) if np.allclose(keys[j], img)]
+                d = [np.linalg.norm(points[j] - points[i]) for j in held]
+                if held and min(d) <= tol:
+                    out[(i, tuple(img))] = min(d)
     return out
 
 
@@ -114,6 +115,9 @@ def test_wrapped_pairs_agree_with_brute_force():
                           axis=1).astype(float)
     chart = np.zeros(mesh.n_tets, dtype=np.int64)
     for tol, reach in ((0.5, 0.5), (1.0, 1.0), (2.0, 0.7)):
-        fast = {tuple(x) for x in _wrapped_pairs(mesh, chart, R, t, points, keys, tol=tol, face_reach=reach).tolist()}
+        fast = _wrapped_pairs(mesh, chart, R, t, points, keys, tol=tol, face_reach=reach)
         ref = _reference_wrapped(mesh, chart, R, t, points, keys, tol, reach)
-        assert len(ref) > 0 and fast == ref
+        assert len(ref) > 0
+        got = {(int(i), tuple(keys[j])): float(np.linalg.norm(points[i] - points[j])) for i, j in fast}
+        assert got.keys() == ref.keys()
+        assert np.allclose([got[x] for x in ref], [ref[x] for x in ref])
