@@ -11,7 +11,12 @@ Grid points
     tets joined by faces without a transition) closer than ``same_point_merge`` hex sizes: copies
     of a corner beyond the surface extrapolated from different tets, and copies found in two
     sheets where the map folds near a flipped tet, lie apart although they are the same grid
-    point (``separated_copies`` counts them). Two corners of one cell are never joined.
+    point (``separated_copies`` counts them). Where a chart wraps around a singular curve, the
+    copies found in the domain on the two sides of its cut have different lattice points, related
+    by the cut's transition; two such copies closer than ``wrapped_merge`` h, whose keys the
+    transition of a cut face within ``wrapped_face_reach`` h maps one to the other, are one grid
+    point (else a crack of boundary quads inside the domain is left). Two corners of one cell are
+    never joined.
 
 Tolerance policy
     After rounding, the integer constraints hold to ~1e-10, and grid points that lie on a tet's
@@ -219,9 +224,11 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
     found_point_merge : a corner beyond the surface (or behind a flat tet) whose lattice point and
         chart another cell's walk found in the domain joins the nearest such copy closer than this
         times ``hex_size`` (next to squashed tets the extrapolation lands up to a few h away)
-    wrapped_merge : two corners closer than this times ``hex_size`` whose keys are related by the
-        transition of a cut face near them (within ``wrapped_merge`` h of the corner) are one
-        vertex: copies found on either side of a cut where a chart wraps around a singular curve
+    wrapped_merge : two corners in the domain closer than this times ``hex_size`` whose keys the
+        transition of a cut face near them maps one to the other are one vertex: copies found on
+        either side of a cut where a chart wraps around a singular curve (0 turns it off)
+    wrapped_face_reach : the cut faces whose transitions count for a corner lie within this times
+        ``hex_size`` of it
 
     Returns
     -------
@@ -492,7 +499,9 @@ def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_poi
     its ``keys`` row closer than ``found_tol`` (a walk that left the domain, or a flat tet stopped,
     next to squashed tets, whose affine extrapolation lands far from the grid point another cell's
     walk found); an extrapolated corner and any corner closer than ``outside_tol``
-    (copies across a cut, whose lattice points differ by the transition). A set of links that
+    (copies across a cut, whose lattice points differ by the transition); ``wrapped`` (p, 2)
+    links between corners in the domain (:func:`_wrapped_pairs`; those touching an extrapolated
+    corner are dropped: joining them inverted cells on s11u/s15u). A set of links that
     would join two corners of one cell (``cells`` (k,): distinct grid points) is dropped in the
     components it would join so."""
     k = len(points)
