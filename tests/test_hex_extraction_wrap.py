@@ -1,10 +1,11 @@
 """Extraction at a singular curve where one chart wraps around the curve: copies of a grid point
 found on the two sides of the cut have keys (chart, lattice point) related by the cut's transition;
-when the map leaves them apart they are still one vertex (:func:`extract._wrapped_pairs`)."""
+when the map leaves them apart they are still one vertex (:func:`wrapped.wrapped_pairs`)."""
 
 import numpy as np
 
-from solver_lib.hexmesh.extract import _wrapped_pairs, extract_hexes
+from solver_lib.hexmesh.extract import extract_hexes
+from solver_lib.hexmesh.wrapped import wrapped_pairs
 from solver_lib.mesh.tetmesh import TetMesh
 
 # Kuhn subdivision of the unit cube into 6 positive tets along the diagonal 0 -> 7
@@ -115,7 +116,7 @@ def test_wrapped_pairs_agree_with_brute_force():
                           axis=1).astype(float)
     chart = np.zeros(mesh.n_tets, dtype=np.int64)
     for tol, reach in ((0.5, 0.5), (1.0, 1.0), (2.0, 0.7)):
-        fast = _wrapped_pairs(mesh, chart, R, t, points, keys, tol=tol, face_reach=reach)
+        fast = wrapped_pairs(mesh, chart, R, t, points, keys, tol=tol, face_reach=reach)
         ref = _reference_wrapped(mesh, chart, R, t, points, keys, tol, reach)
         assert len(ref) > 0
         got = {(int(i), tuple(keys[j])): float(np.linalg.norm(points[i] - points[j])) for i, j in fast}

@@ -57,6 +57,7 @@ import scipy.sparse.csgraph as csgraph
 from scipy.spatial import cKDTree
 
 from .quality import HEX_CORNER_OFFSETS, HEX_FACES
+from .wrapped import wrapped_pairs
 
 __all__ = ["HexExtraction", "extract_hexes", "BARY_EPS", "MERGE_RTOL", "MAX_STEPS"]
 
@@ -266,8 +267,8 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
     # the grid point of each corner: its lattice point in the chart of the tet its walk ended in
     chart = _chart_ids(mesh, face_R, face_t)
     keys = np.concatenate([chart[tend[slots], None].astype(np.float64), np.round(q_end[slots], 6)], axis=1)
-    wrapped = _wrapped_pairs(mesh, chart, face_R, face_t, corner_world, keys, tol=wrapped_merge * hex_size,
-                             face_reach=wrapped_face_reach * hex_size)
+    wrapped = wrapped_pairs(mesh, chart, face_R, face_t, corner_world, keys, tol=wrapped_merge * hex_size,
+                            face_reach=wrapped_face_reach * hex_size)
     vlabels = _corner_vertices(corner_world, outside | blocked, keys, np.repeat(np.arange(int(good.sum())), 8),
                                tol=tol, outside_tol=outside_merge * hex_size,
                                same_point_tol=same_point_merge * hex_size,
@@ -429,65 +430,6 @@ def _nearest_found(lifted, outside, found_tol):
     return np.stack([out[hit], inside[j[hit]]], axis=1).astype(np.int64)
 
 
-def _row_ids(rows):
-    """(k,) void view of float rows (-0.0 made 0.0), for sorting and looking rows up."""
-    r = np.ascontiguousarray(rows + 0.0)
-    return r.view(np.dtype((np.void, r.dtype.itemsize * r.shape[1]))).reshape(-1)
-
-
-def _wrapped_pairs(mesh, chart, face_R, face_t, points, keys, *, tol, face_reach):
-    """(p, 2) links of corners to the nearest corner closer than ``tol`` whose key (chart, lattice
-    point) is the image of theirs by the transition of a cut face within ``face_reach`` of them:
-    ``key_j = (chart_b, R q_i + t)`` for a face from chart_i to chart_b (either orientation; a chart
-    that wraps around a singular curve meets itself across its cut with R != I). Copies of a corner
-    found at one place (same key, same point) link once, from the first of them."""
-    none = np.zeros((0, 2), dtype=np.int64)
-    ft = mesh.face_tets
-    interior = ft[:, 1] >= 0
-    ident = np.all(face_R == np.eye(3), axis=(1, 2)) & np.all(face_t == 0, axis=1)
-    cut = np.flatnonzero(interior & ~ident)
-    k = len(points)
-    if len(cut) == 0 or k < 2 or tol <= 0 or face_reach <= 0:
-        return none
-    # the distinct transitions (chart_0, chart_1, R, t) of the cut faces
-    trans = np.concatenate([chart[ft[cut]].astype(np.float64), face_R[cut].reshape(-1, 9), face_t[cut]], axis=1)
-    trans, tid = np.unique(np.round(trans, 9), axis=0, return_inverse=True)
-    tid = tid.reshape(-1)
-    # one corner per (key, point): the copies of a grid point found at one place
-    _, rep = np.unique(_row_ids(np.concatenate([keys, np.round(points / tol, 3)], axis=1)), return_index=True)
-    sdm = cKDTree(points[rep]).sparse_distance_matrix(cKDTree(mesh.vertices[mesh.faces[cut]].mean(axis=1)),
-                                                      face_reach, output_type="ndarray")
-    code = np.unique(rep[sdm["i"]].astype(np.int64) * len(trans) + tid[sdm["j"]])
-    ci, tr = code // len(trans), code % len(trans)
-    c0, c1 = trans[tr, 0], trans[tr, 1]
-    R, t = trans[tr, 2:11].reshape(-1, 3, 3), trans[tr, 11:]
-    q = keys[ci, 1:]
-    fw = keys[ci, 0] == c0  # u_1 = R u_0 + t
-    bw = keys[ci, 0] == c1  # u_0 = R^T (u_1 - t)
-    src = np.concatenate([ci[fw], ci[bw]])
-    img = np.concatenate([np.concatenate([c1[fw, None], np.einsum("kij,kj->ki", R[fw], q[fw]) + t[fw]], axis=1),
-                          np.concatenate([c0[bw, None], np.einsum("kji,kj->ki", R[bw], q[bw] - t[bw])], axis=1)])
-    img = np.round(img, 6)
-    moved = np.any(img != keys[src], axis=1)
-    src, img = src[moved], img[moved]
-    if len(src) == 0:
-        return none
-    # corners holding the image key within tol: points lifted into one slab per key
-    kid = _row_ids(keys)
-    uniq, key_id = np.unique(kid, return_inverse=True)
-    pos = np.clip(np.searchsorted(uniq, _row_ids(img)), 0, len(uniq) - 1)
-    held = uniq[pos] == _row_ids(img)
-    src, pos = src[held], pos[held]
-    if len(src) == 0:
-        return none
-    gap = 4.0 * (float(np.ptp(points, axis=0).max()) + tol + 1.0)
-    lifted = np.concatenate([points, (key_id.reshape(-1) * gap)[:, None]], axis=1)
-    probe = np.concatenate([points[src], (pos * gap)[:, None]], axis=1)
-    d, j = cKDTree(lifted).query(probe, distance_upper_bound=tol)
-    hit = np.isfinite(d)
-    return np.stack([src[hit], j[hit]], axis=1).astype(np.int64)
-
-
 def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_point_tol, found_tol=0.0,
                      wrapped=None):
     """Vertex labels (k,) 0..n-1 of corner points (k, 3).
@@ -500,10 +442,10 @@ def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_poi
     next to squashed tets, whose affine extrapolation lands far from the grid point another cell's
     walk found); an extrapolated corner and any corner closer than ``outside_tol``
     (copies across a cut, whose lattice points differ by the transition); ``wrapped`` (p, 2)
-    links between corners in the domain (:func:`_wrapped_pairs`; those touching an extrapolated
-    corner are dropped: joining them inverted cells on s11u/s15u). A set of links that
-    would join two corners of one cell (``cells`` (k,): distinct grid points) is dropped in the
-    components it would join so."""
+    links between corners in the domain (:func:`wrapped.wrapped_pairs`; those touching an
+    extrapolated corner are dropped: joining them inverted cells on s11u/s15u). A set of links
+    that would join two corners of one cell (``cells`` (k,): distinct grid points) is dropped in
+    the components it would join so."""
     k = len(points)
     inside = np.flatnonzero(~outside)
     exact = inside[_pairs_within(points[inside], tol)]
