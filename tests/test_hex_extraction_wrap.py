@@ -26,7 +26,8 @@ def valence_three_map(n=3, nz=2):
     # the quadrant x < 0, y < 0 is split mirrored in y (and reordered to stay positive), so that its
     # faces on the cut ray match those across the cut after the quarter turn
     mirrored = (_CUBE * np.array([1, -1, 1]) + np.array([0, 1, 0]))[_KUHN[:, [0, 1, 3, 2]]]
-    split = np.where(side_b[:, None, None], np.tile(mirrored, (len(cells), 1, 1)), np.tile(_CUBE[_KUHN], (len(cells), 1, 1)))
+    plain = np.tile(_CUBE[_KUHN], (len(cells), 1, 1))
+    split = np.where(side_b[:, None, None], np.tile(mirrored, (len(cells), 1, 1)), plain)
     uv = np.repeat(cells, 6, axis=0)[:, None, :] + split
     # space: the same point for u on the ray x = 0 > y and its image on y = 0 < x
     p = uv.reshape(-1, 3)
