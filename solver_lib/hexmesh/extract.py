@@ -11,7 +11,12 @@ Grid points
     tets joined by faces without a transition) closer than ``same_point_merge`` hex sizes: copies
     of a corner beyond the surface extrapolated from different tets, and copies found in two
     sheets where the map folds near a flipped tet, lie apart although they are the same grid
-    point (``separated_copies`` counts them). Two corners of one cell are never joined.
+    point (``separated_copies`` counts them). Where a chart wraps around a singular curve, the
+    copies found in the domain on the two sides of its cut have different lattice points, related
+    by the cut's transition; two such copies closer than ``wrapped_merge`` h, whose keys the
+    transition of a cut face within ``wrapped_face_reach`` h maps one to the other, are one grid
+    point (else a crack of boundary quads inside the domain is left). Two corners of one cell are
+    never joined.
 
 Tolerance policy
     After rounding, the integer constraints hold to ~1e-10, and grid points that lie on a tet's
@@ -52,6 +57,7 @@ import scipy.sparse.csgraph as csgraph
 from scipy.spatial import cKDTree
 
 from .quality import HEX_CORNER_OFFSETS, HEX_FACES
+from .wrapped import wrapped_pairs
 
 __all__ = ["HexExtraction", "extract_hexes", "BARY_EPS", "MERGE_RTOL", "MAX_STEPS"]
 
@@ -198,7 +204,7 @@ def _walk(ch, t, p, q):
 
 
 def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_merge=0.35, same_point_merge=1.0,
-                  found_point_merge=3.0):
+                  found_point_merge=3.0, wrapped_merge=1.0, wrapped_face_reach=2.0):
     """Hex cells of an integer-grid map.
 
     Parameters
@@ -219,6 +225,11 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
     found_point_merge : a corner beyond the surface (or behind a flat tet) whose lattice point and
         chart another cell's walk found in the domain joins the nearest such copy closer than this
         times ``hex_size`` (next to squashed tets the extrapolation lands up to a few h away)
+    wrapped_merge : two corners in the domain closer than this times ``hex_size`` whose keys the
+        transition of a cut face near them maps one to the other are one vertex: copies found on
+        either side of a cut where a chart wraps around a singular curve (0 turns it off)
+    wrapped_face_reach : the cut faces whose transitions count for a corner lie within this times
+        ``hex_size`` of it
 
     Returns
     -------
@@ -254,12 +265,14 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
         cw = corner_world.reshape(-1, 8, 3)[inner]
         hex_size = float(np.median(np.linalg.norm(cw[:, 1] - cw[:, 0], axis=1))) if len(cw) else 0.0
     # the grid point of each corner: its lattice point in the chart of the tet its walk ended in
-    keys = np.concatenate([_chart_ids(mesh, face_R, face_t)[tend[slots], None].astype(np.float64),
-                           np.round(q_end[slots], 6)], axis=1)
+    chart = _chart_ids(mesh, face_R, face_t)
+    keys = np.concatenate([chart[tend[slots], None].astype(np.float64), np.round(q_end[slots], 6)], axis=1)
+    wrapped = wrapped_pairs(mesh, chart, face_R, face_t, corner_world, keys, tol=wrapped_merge * hex_size,
+                            face_reach=wrapped_face_reach * hex_size)
     vlabels = _corner_vertices(corner_world, outside | blocked, keys, np.repeat(np.arange(int(good.sum())), 8),
                                tol=tol, outside_tol=outside_merge * hex_size,
                                same_point_tol=same_point_merge * hex_size,
-                               found_tol=found_point_merge * hex_size)
+                               found_tol=found_point_merge * hex_size, wrapped=wrapped)
     # a blocked corner's position is known only from a copy found by an unblocked walk
     found = np.zeros(int(vlabels.max()) + 1 if len(vlabels) else 0, dtype=bool)
     found[vlabels[~blocked]] = True
@@ -417,7 +430,8 @@ def _nearest_found(lifted, outside, found_tol):
     return np.stack([out[hit], inside[j[hit]]], axis=1).astype(np.int64)
 
 
-def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_point_tol, found_tol=0.0):
+def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_point_tol, found_tol=0.0,
+                     wrapped=None):
     """Vertex labels (k,) 0..n-1 of corner points (k, 3).
 
     Links, from the most trusted: corners in the domain closer than ``tol`` (the same point of the
@@ -427,9 +441,11 @@ def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_poi
     its ``keys`` row closer than ``found_tol`` (a walk that left the domain, or a flat tet stopped,
     next to squashed tets, whose affine extrapolation lands far from the grid point another cell's
     walk found); an extrapolated corner and any corner closer than ``outside_tol``
-    (copies across a cut, whose lattice points differ by the transition). A set of links that
-    would join two corners of one cell (``cells`` (k,): distinct grid points) is dropped in the
-    components it would join so."""
+    (copies across a cut, whose lattice points differ by the transition); ``wrapped`` (p, 2)
+    links between corners in the domain (:func:`wrapped.wrapped_pairs`; those touching an
+    extrapolated corner are dropped: joining them inverted cells on s11u/s15u). A set of links
+    that would join two corners of one cell (``cells`` (k,): distinct grid points) is dropped in
+    the components it would join so."""
     k = len(points)
     inside = np.flatnonzero(~outside)
     exact = inside[_pairs_within(points[inside], tol)]
@@ -444,7 +460,9 @@ def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_poi
     near = _pairs_within(points, outside_tol)
     near = near[outside[near].any(axis=1)]
     pairs = exact
-    for extra in (same, found, near):
+    wrapped = np.zeros((0, 2), dtype=np.int64) if wrapped is None else wrapped
+    wrapped = wrapped[~outside[wrapped].any(axis=1)]
+    for extra in (same, found, near, wrapped):
         trial = np.concatenate([pairs, extra])
         labels = _components(k, trial)
         bad = _conflicted(labels, cells)
