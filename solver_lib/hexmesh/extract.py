@@ -56,7 +56,7 @@ import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 from scipy.spatial import cKDTree
 
-from .quality import HEX_CORNER_OFFSETS, HEX_FACES
+from .quality import HEX_CORNER_OFFSETS, HEX_FACES, boundary_quads, scaled_jacobians
 from .wrapped import wrapped_pairs
 
 __all__ = ["HexExtraction", "extract_hexes", "BARY_EPS", "MERGE_RTOL", "MAX_STEPS"]
@@ -330,8 +330,6 @@ def _fill_cavities(vertices, hexes):
     hex), and each bottom corner's top corner is its one cavity-edge neighbour off that quad. Only
     cells whose scaled Jacobian is positive at every corner are returned (a lone hex's own
     surface, which faces out, gives an inverted one and is never filled)."""
-    from .quality import boundary_quads
-
     bq, owner, non_manifold = boundary_quads(hexes)
     if len(bq) < 6 or non_manifold:
         return np.zeros((0, 8), dtype=np.int64)
@@ -381,8 +379,6 @@ def _fill_cavities(vertices, hexes):
     pos = o[np.searchsorted(look[o], (np.arange(len(cubes))[:, None] * n + bottom).ravel())]
     top = top_of[pos, 2].reshape(-1, 4)
     cells = np.concatenate([bottom, top], axis=1).astype(np.int64)
-    from .quality import scaled_jacobians
-
     ok = scaled_jacobians(vertices, cells).min(axis=1) > 0
     return cells[ok]
 
