@@ -137,7 +137,7 @@ def _parametrization(run):
         free = np.zeros(mesh.n_vertices, dtype=bool)
         free[ends[mesh.boundary_vertices[ends]]] = True
     run.problem = build_problem(mesh, run.combed, run.cut, hex_size=run.hex_size, singular_edges=run.singular_rows,
-                                free_boundary_vertices=free)
+                                free_boundary_vertices=free, solver=run.solver, check=run.check)
     run.continuous = run.problem.solve(probes=2, solver=run.solver, check=run.check)
     det = np.linalg.det(run.problem.jacobians(run.continuous.x))
     tangential = run.problem.tangential_planes or {"faces": 0, "kept": False}

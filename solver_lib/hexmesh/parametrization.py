@@ -261,7 +261,8 @@ def _multipliers(lu, M, rhs0, d, r, tol, max_iterations, stall):
 
 
 def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None, tet_weights=None,
-                  free_boundary_vertices=None, tangential_ends="auto", min_boundary_alignment=0.9):
+                  free_boundary_vertices=None, tangential_ends="auto", min_boundary_alignment=0.9,
+                  solver="iterative", check=None):
     """Assemble the :class:`SeamlessProblem`.
 
     Parameters
@@ -281,6 +282,8 @@ def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None, tet_weigh
         are freed with the others ("free"), or keep their planes ("keep"), or ("auto") keep them
         when the continuous map with them has at most ``1.25 k + 2`` strictly flipped tets, k
         the count without them (two extra solves; see :data:`curve_ends.TANGENTIAL_FLIP_SLACK`)
+    solver, check : for the two continuous solves of ``tangential_ends="auto"`` (as in
+        :meth:`SeamlessProblem.solve`; ``check`` lets a cancel stop them between iterations)
     min_boundary_alignment : boundary faces whose normal is farther from every frame axis
         (``max |F^T n|`` below this, e.g. on creases the field is not aligned to) get no plane
         constraint: a plane across the field would fold the map
@@ -310,7 +313,8 @@ def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None, tet_weigh
     # plane is kept where the map it gives is not folded more than the one without it
     freed = _assemble(mesh, frames, cut, kept_bf=kept_bf[:0], **common)
     kept = _assemble(mesh, frames, cut, kept_bf=kept_bf, **common)
-    flips = [int(np.count_nonzero(np.linalg.det(hex_size * p.jacobians(p.solve().x)) < -FLIP_DET))
+    flips = [int(np.count_nonzero(np.linalg.det(hex_size * p.jacobians(p.solve(solver=solver, check=check).x))
+                                  < -FLIP_DET))
              for p in (freed, kept)]
     choice = kept if flips[1] <= TANGENTIAL_FLIP_SLACK * flips[0] + 2 else freed
     choice.tangential_planes = {"faces": int(len(kept_bf)), "kept": choice is kept,
