@@ -28,6 +28,9 @@ MBO_TOL = 1e-5
 MBO_TOL_BEFORE_RTR = 1e-3
 #: iteration cap of an MBO stage followed by RTR (RTR converges from there; see docs/decisions.md, "Fewer mMBO iterations before RTR")
 MBO_ITERATIONS_BEFORE_RTR = 60
+#: whether an MBO stage followed by RTR also stops when its energy rises (``mbo.run_mbo``'s
+#: ``stop_at_energy_rise``; docs/decisions.md, "mMBO hands over to RTR when its energy rises")
+MBO_STOP_AT_ENERGY_RISE_BEFORE_RTR = True
 #: L-BFGS iteration cap of the Ray et al. baseline (its iterations are cheap; it needs hundreds)
 RAY_MAX_ITERATIONS = 2000
 
@@ -84,6 +87,7 @@ class _Context:
     max_iterations: int
     mbo_tol: float
     mbo_max_iterations: int
+    mbo_stop_at_energy_rise: bool
     ray_max_iterations: int
     refine_budget: object
     linear_solver: str
@@ -114,7 +118,8 @@ def _mbo(variant):
         from .optimize import mbo
 
         return mbo.run_mbo(context.problem, q, variant=variant, max_iterations=context.mbo_max_iterations,
-                           tol=context.mbo_tol, linear_solver=context.linear_solver, progress=context.progress)
+                           tol=context.mbo_tol, stop_at_energy_rise=context.mbo_stop_at_energy_rise,
+                           linear_solver=context.linear_solver, progress=context.progress)
     return stage
 
 
@@ -208,7 +213,8 @@ def solve(mesh, *, variety=options.DEFAULT_VARIETY, method=options.DEFAULT_METHO
     mbo_tol, mbo_max_iterations : an MBO stage stops at relative change ``mbo_tol`` or after
         ``mbo_max_iterations``; by default 1e-5 and ``max_iterations`` when it is the last stage,
         and 1e-3 and 60 when RTR follows it (RTR then converges quadratically to the same minimum;
-        measured on the sphere meshes).
+        measured on the sphere meshes). Before RTR it also stops once its energy rises, and hands
+        over the lower iterate (:data:`MBO_STOP_AT_ENERGY_RISE_BEFORE_RTR`).
     ray_max_iterations : L-BFGS cap of the Ray et al. baseline.
     refine_budget : RTR iterations of the blur-and-polish rounds (``refinement.refine``) that
         methods ending with RTR run if RTR converged within ``max_iterations`` (default
@@ -267,7 +273,9 @@ def solve(mesh, *, variety=options.DEFAULT_VARIETY, method=options.DEFAULT_METHO
     if mbo_max_iterations is None:
         mbo_max_iterations = min(MBO_ITERATIONS_BEFORE_RTR, max_iterations) if rtr_follows else max_iterations
     context = _Context(problem=problem, seed=int(seed), max_iterations=max_iterations, mbo_tol=mbo_tol,
-                       mbo_max_iterations=mbo_max_iterations, ray_max_iterations=ray_max_iterations,
+                       mbo_max_iterations=mbo_max_iterations,
+                       mbo_stop_at_energy_rise=rtr_follows and MBO_STOP_AT_ENERGY_RISE_BEFORE_RTR,
+                       ray_max_iterations=ray_max_iterations,
                        refine_budget=refine_budget, linear_solver=linear_solver, progress=progress)
     q, previous = None, None
     for name in stages:

@@ -3,10 +3,11 @@
 import numpy as np
 import pytest
 
+from solver_lib.mesh.generation import ball_mesh
 from solver_lib.optimize import mbo
 from solver_lib.optimize.problem import FieldProblem
 from solver_lib.optimize.initialization import random_initialization
-from solver_lib.optimize.result import CHANGE_TOLERANCE, ITERATION_CAP
+from solver_lib.optimize.result import CHANGE_TOLERANCE, ENERGY_ROSE, ITERATION_CAP
 
 
 @pytest.mark.parametrize("variety,mult", [("octahedral", 50.0), ("octahedral", 1.0), ("octahedral", 0.01),
@@ -203,3 +204,23 @@ def test_iteration_cap_is_the_stop_reason(problems):
     assert capped.stop_reason == ITERATION_CAP and not capped.converged and capped.iterations == 1
     none = mbo.run_mbo(p, random_initialization(p, seed=0), variant="mbo", max_iterations=0)
     assert none.stop_reason == ITERATION_CAP and none.iterations == 0
+
+
+def test_stop_at_energy_rise_returns_the_lower_iterate():
+    # the same iterates as the plain run up to the first rise after min_iterations; the result is
+    # the iterate before it, and the history ends with the rejected one (on this ball the energy
+    # rises from iteration 10, and falls again later)
+    p = FieldProblem(ball_mesh(10), "octahedral")
+    q0 = random_initialization(p, seed=0)
+    iterates = {}
+    plain = mbo.run_mbo(p, q0, variant="mmbo", max_iterations=40, tol=0.0,
+                        callback=lambda k, q: iterates.__setitem__(k, q.copy()))
+    energies = [h["energy"] for h in plain.history]
+    rises = [k for k in range(10, len(energies)) if energies[k] > energies[k - 1]]
+    assert rises, "the test needs a run whose energy rises"
+    stopped = mbo.run_mbo(p, q0, variant="mmbo", max_iterations=40, tol=0.0, stop_at_energy_rise=True)
+    k = rises[0]
+    assert stopped.stop_reason == ENERGY_ROSE and stopped.converged and stopped.iterations == k
+    assert [h["energy"] for h in stopped.history] == energies[:k + 1]
+    np.testing.assert_array_equal(stopped.coeffs, iterates[k - 1])
+    assert p.energy(stopped.coeffs) < stopped.history[-1]["energy"]

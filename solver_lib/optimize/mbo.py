@@ -39,7 +39,7 @@ import scipy.sparse.linalg as spla
 from .. import options
 from ..core.validation import check_choice
 from ..core.linear_solvers import RESIDUAL_FLOOR, RowBlocks, pcg
-from .result import CHANGE_TOLERANCE, ITERATION_CAP, OptimizationResult
+from .result import CHANGE_TOLERANCE, ENERGY_ROSE, ITERATION_CAP, OptimizationResult
 
 __all__ = ["run_mbo", "DiffusionStep", "tau_schedule", "VARIANTS", "DEFAULT_TAU_MULT"]
 
@@ -289,7 +289,7 @@ def _boundary_block_matrix(A_BB, basis):
 
 def run_mbo(problem, q_init, *, variant="mmbo", tau_mult=None, max_iterations=options.DEFAULT_MAX_ITERATIONS,
             tol=1e-5, schedule=None, min_iterations=None, linear_solver=options.DEFAULT_LINEAR_SOLVER,
-            cg_rtol=DEFAULT_CG_RTOL, projection=None,
+            cg_rtol=DEFAULT_CG_RTOL, projection=None, stop_at_energy_rise=False,
             progress=None, callback=None):
     """Run MBO / mMBO / hybrid MBO from ``q_init``.
 
@@ -309,6 +309,9 @@ def run_mbo(problem, q_init, *, variant="mmbo", tau_mult=None, max_iterations=op
         the free block, CG on the Schur complement of the constrained vertices).
     cg_rtol : CG stops when its residual is this fraction of the warm start's (the update's).
     projection : the free vertices' projection method (default "ray" for hybrid, else "fast").
+    stop_at_energy_rise : also stop at the first iteration k >= ``min_iterations`` whose energy is
+        above iteration k - 1's, and return iterate k - 1 (for a start of RTR: once tau is small,
+        mMBO's projection noise raises the energy it had reached).
     progress : ``progress(stage, iteration, energy, tau)`` once per iteration (stage = variant).
     callback : ``callback(iteration, q)`` with the projected field (n, d) after each iteration.
 
@@ -317,8 +320,8 @@ def run_mbo(problem, q_init, *, variant="mmbo", tau_mult=None, max_iterations=op
     OptimizationResult
         ``coeffs`` (n, d); ``history[0]`` is the initial field (iteration 0); entries also hold
         ``alignment_residual`` (max distance of constrained vertices from the aligned variety) and
-        ``cg_iterations``. ``stop_reason`` is ``CHANGE_TOLERANCE`` (converged) or
-        ``ITERATION_CAP``.
+        ``cg_iterations``. ``stop_reason`` is ``CHANGE_TOLERANCE`` (converged), ``ENERGY_ROSE``
+        (converged; the history ends with the rejected iterate) or ``ITERATION_CAP``.
     """
     check_choice(variant, "MBO variant", VARIANTS)
     schedule = DEFAULT_SCHEDULE[variant] if schedule is None else check_choice(schedule, "schedule", SCHEDULES)
@@ -354,6 +357,8 @@ def run_mbo(problem, q_init, *, variant="mmbo", tau_mult=None, max_iterations=op
         energy_new = problem.energy(q_new)
         change = problem.m_norm(q_new - q) / max(problem.m_norm(q_new), 1e-300)
         rel_energy = abs(energy_new - energy) / max(abs(energy), 1e-300)
+        rose = stop_at_energy_rise and k >= min_iterations and energy_new > energy
+        q_lower = q
         q, energy = q_new, energy_new
         history.append({"iteration": k, "energy": energy, "grad_norm": None, "tau": tau,
                         "seconds": time.perf_counter() - start,
@@ -363,6 +368,9 @@ def run_mbo(problem, q_init, *, variant="mmbo", tau_mult=None, max_iterations=op
             progress(variant, k, energy, tau)
         if callback is not None:
             callback(k, q)
+        if rose:
+            return OptimizationResult(q_lower, history, stage=variant, converged=True, stop_reason=ENERGY_ROSE,
+                                      info={"tau_0": tau_0, "projection": projection, "schedule": schedule})
         if k >= min_iterations and (rel_energy < tol or change < tol):
             converged = True
             break

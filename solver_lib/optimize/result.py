@@ -6,7 +6,7 @@ short strings below, as pymanopt's results name their stopping criterion.
 """
 
 __all__ = ["OptimizationResult", "STOP_REASONS", "GRADIENT_TOLERANCE", "CHANGE_TOLERANCE",
-           "ITERATION_CAP", "EVALUATION_CAP", "TRUST_REGION_MINIMUM", "REJECTED_STEPS",
+           "ITERATION_CAP", "ENERGY_ROSE", "EVALUATION_CAP", "TRUST_REGION_MINIMUM", "REJECTED_STEPS",
            "LINE_SEARCH_FAILED", "NO_SCALE_IMPROVES", "BUDGET_EXHAUSTED", "NOTHING_TO_OPTIMIZE"]
 
 #: the (Riemannian or projected) gradient norm met its tolerance (RTR, L-BFGS)
@@ -15,6 +15,8 @@ GRADIENT_TOLERANCE = "gradient norm below tolerance"
 CHANGE_TOLERANCE = "relative change below tolerance"
 #: ``max_iterations`` iterations ran
 ITERATION_CAP = "iteration cap reached"
+#: MBO before RTR: the energy rose, so the previous (lower) iterate is returned
+ENERGY_ROSE = "energy rose"
 #: L-BFGS used up its function-evaluation budget
 EVALUATION_CAP = "evaluation cap reached"
 #: RTR's trust radius shrank below working precision
@@ -30,7 +32,7 @@ BUDGET_EXHAUSTED = "RTR budget exhausted"
 #: the problem has no free unknowns
 NOTHING_TO_OPTIMIZE = "nothing to optimize"
 
-STOP_REASONS = (GRADIENT_TOLERANCE, CHANGE_TOLERANCE, ITERATION_CAP, EVALUATION_CAP,
+STOP_REASONS = (GRADIENT_TOLERANCE, CHANGE_TOLERANCE, ITERATION_CAP, ENERGY_ROSE, EVALUATION_CAP,
                 TRUST_REGION_MINIMUM, REJECTED_STEPS, LINE_SEARCH_FAILED, NO_SCALE_IMPROVES,
                 BUDGET_EXHAUSTED, NOTHING_TO_OPTIMIZE)
 
