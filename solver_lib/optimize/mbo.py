@@ -51,6 +51,8 @@ SCHEDULES = ("constant", "decreasing")
 #: but which local minimum mMBO reaches depends on the errors of all its steps
 DEFAULT_CG_RTOL = 1e-7
 MAX_CG_ITERATIONS = 2000
+#: ``stop_at_energy_rise``: a rise counts when it exceeds this fraction of the starting energy
+RISE_FLOOR = 1e-12
 #: CG tolerance of the direct solver's constrained-block Schur complement (exact to rounding)
 SCHUR_RTOL = 1e-12
 
@@ -310,7 +312,8 @@ def run_mbo(problem, q_init, *, variant="mmbo", tau_mult=None, max_iterations=op
     cg_rtol : CG stops when its residual is this fraction of the warm start's (the update's).
     projection : the free vertices' projection method (default "ray" for hybrid, else "fast").
     stop_at_energy_rise : also stop at the first iteration k >= ``min_iterations`` whose energy is
-        above iteration k - 1's, and return iterate k - 1 (for a start of RTR: once tau is small,
+        above iteration k - 1's (by more than :data:`RISE_FLOOR` times the starting energy), and
+        return iterate k - 1 (for a start of RTR: once tau is small,
         mMBO's projection noise raises the energy it had reached).
     progress : ``progress(stage, iteration, energy, tau)`` once per iteration (stage = variant).
     callback : ``callback(iteration, q)`` with the projected field (n, d) after each iteration.
@@ -357,7 +360,8 @@ def run_mbo(problem, q_init, *, variant="mmbo", tau_mult=None, max_iterations=op
         energy_new = problem.energy(q_new)
         change = problem.m_norm(q_new - q) / max(problem.m_norm(q_new), 1e-300)
         rel_energy = abs(energy_new - energy) / max(abs(energy), 1e-300)
-        rose = stop_at_energy_rise and k >= min_iterations and energy_new > energy
+        # a rise at rounding level (a field of zero energy) is not one
+        rose = stop_at_energy_rise and k >= min_iterations and energy_new - energy > RISE_FLOOR * history[0]["energy"]
         q_lower = q
         q, energy = q_new, energy_new
         history.append({"iteration": k, "energy": energy, "grad_norm": None, "tau": tau,
