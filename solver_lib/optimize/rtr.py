@@ -231,8 +231,8 @@ def run_rtr(problem, q_init, *, max_iterations=100, grad_tol=GRAD_TOL, min_itera
     max_inner : cap on tCG iterations per outer iteration (default: the manifold dimension, max 2000).
     radius_max : largest trust radius (default (pi/4) sqrt(n)); the initial radius is radius_max / 8.
     newton : after an interior (converged) tCG step, first try the Newton step by CG preconditioned
-        with a multigrid V-cycle (kept if it converges inside the radius on positive curvature;
-        otherwise tCG runs as usual). False runs plain tCG throughout.
+        with the inverse diagonal blocks of H (kept if it converges inside the radius on positive
+        curvature; otherwise tCG runs as usual). False runs plain tCG throughout.
     progress : ``progress("rtr", iteration, energy, None)`` once per outer iteration.
 
     Returns
