@@ -222,3 +222,16 @@ def test_stop_reasons(problems, monkeypatch):
     assert stuck.stop_reason == TRUST_REGION_MINIMUM and not stuck.converged
     assert stuck.iterations < 100 and not any(h.get("accepted") for h in stuck.history[1:])
     np.testing.assert_array_equal(stuck.coeffs, q0)
+
+
+def test_a_field_at_its_minimum_to_rounding_stops_at_once():
+    # the box's constant field has zero energy: its gradient is rounding noise, which no
+    # relative tolerance of that noise can reach; RTR stops on the rounding floor instead of
+    # spending max_iterations
+    p = FieldProblem(box_mesh(), "octahedral", crease_mode="exclude")
+    identity = np.broadcast_to(np.eye(3), (p.n_vertices, 3, 3))
+    q = p.coeffs_from_frames(identity, np.ones((p.n_vertices, 3)))
+    assert p.energy(q) < 1e-12
+    result = rtr.run_rtr(p, q, max_iterations=200)
+    assert result.stop_reason == GRADIENT_TOLERANCE and result.converged and result.iterations <= 2
+    assert result.energy < 1e-12

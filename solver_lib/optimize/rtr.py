@@ -41,6 +41,10 @@ _TARGET_FRACTION = 0.1
 #: already exact to rounding (31k ball: 1e-7 against 1e-9 changes the energy by 2e-16 relative
 #: and the field by 2e-8; the last Newton step's CG stops 100x earlier, RTR 8.2 -> 7.1 s CPU)
 GRAD_TOL = 1e-7
+#: the gradient's rounding floor, in units of eps |L| |q|: a field at its minimum to rounding (a
+#: box's constant field, of zero energy) has a gradient of pure noise that no fraction of its
+#: initial value can reach, and stops on this floor instead of at max_iterations
+GRAD_ROUNDING_FACTOR = 1e3
 #: Hessian-vector products a model keeps for the next tCG after a rejected step (float64 values)
 _REPLAY_BUDGET = 8_000_000
 
@@ -226,7 +230,7 @@ def run_rtr(problem, q_init, *, max_iterations=100, grad_tol=GRAD_TOL, min_itera
     q_init : (n, d) array on the variety, constrained vertices aligned.
     max_iterations : cap on outer trust-region iterations.
     grad_tol : stop when the Riemannian gradient norm is <= grad_tol * (initial gradient norm)
-        (default :data:`GRAD_TOL`).
+        (default :data:`GRAD_TOL`), or at its rounding floor (:data:`GRAD_ROUNDING_FACTOR`).
     min_iterations : the gradient test starts at this iteration.
     max_inner : cap on tCG iterations per outer iteration (default: the manifold dimension, max 2000).
     radius_max : largest trust radius (default (pi/4) sqrt(n)); the initial radius is radius_max / 8.
@@ -260,6 +264,8 @@ def run_rtr(problem, q_init, *, max_iterations=100, grad_tol=GRAD_TOL, min_itera
     radius = radius_max / 8.0
     g_norm = np.sqrt(_dot(model.grad, model.grad))
     g0 = g_norm
+    rounding = GRAD_ROUNDING_FACTOR * np.finfo(float).eps * np.linalg.norm(abs(problem.L) @ abs(model.q))
+    g_stop = max(grad_tol * g0, rounding)
     history = [{"iteration": 0, "energy": model.energy, "grad_norm": g_norm, "tau": None,
                 "seconds": time.perf_counter() - start, "radius": radius}]
     converged = g_norm == 0.0
@@ -270,7 +276,7 @@ def run_rtr(problem, q_init, *, max_iterations=100, grad_tol=GRAD_TOL, min_itera
     newton_preconditioner = newton_model = None
     while not converged and k < int(max_iterations):
         k += 1
-        target = _TARGET_FRACTION * grad_tol * g0
+        target = _TARGET_FRACTION * g_stop
         newton_inner = 0
         eta = None
         if newton and reason == "converged" and rejections == 0:  # the last step was interior and taken
@@ -305,7 +311,7 @@ def run_rtr(problem, q_init, *, max_iterations=100, grad_tol=GRAD_TOL, min_itera
                         "rho": float(rho), "tcg_stop": reason, "step_norm": eta_norm})
         if progress is not None:
             progress("rtr", k, model.energy, None)
-        if k >= min_iterations and g_norm <= grad_tol * g0:
+        if k >= min_iterations and g_norm <= g_stop:
             converged, stop_reason = True, GRADIENT_TOLERANCE
         elif radius < 1e-14 * radius_max:  # no further progress possible at working precision
             stop_reason = TRUST_REGION_MINIMUM
