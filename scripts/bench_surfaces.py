@@ -9,7 +9,9 @@ wall and CPU), seconds to a field with default settings (``tetrahedralize`` then
 ``pipeline.solve``, as ``pipeline.solve_surface`` does; wall, and the CPU seconds of the process
 and its fTetWild child, the figure to compare on a loaded machine), peak resident memory (the
 larger of the solver process and fTetWild's child), the field energy and the sampled two-sided
-distance of the tet mesh's boundary to the input over fTetWild's envelope.
+distance of the tet mesh's boundary to the input over fTetWild's envelope, and the tets' smallest
+dihedral angle. ``--stop-energy`` and ``--max-opt-passes`` set fTetWild's optimization (its defaults
+otherwise).
 
     python scripts/bench_surfaces.py --torus 2000 8000 32000 \\
         --libigl bunny.off fertility.off elephant.obj --modes after before
@@ -91,11 +93,13 @@ def load_surface(spec, libigl_git):
     return Path(spec).stem, v, f
 
 
-def run_one(spec, mode, libigl_git):
-    """One surface and mode, in this process: a dict of figures."""
+def run_one(spec, mode, libigl_git, tetwild_options=None):
+    """One surface and mode, in this process: a dict of figures. tetwild_options: keyword options of
+    ``tetrahedralize`` (``stop_energy``, ``max_opt_passes``)."""
     from solver_lib import pipeline
     from solver_lib.core.validation import MeshWarning
     from solver_lib.mesh.surface_distance import hausdorff_distance
+    from solver_lib.mesh.tetmesh import min_dihedral_angles_deg
     from solver_lib.mesh.tetrahedralize import envelope_for, tetrahedralize
     from solver_lib import options
 
@@ -105,7 +109,8 @@ def run_one(spec, mode, libigl_git):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", MeshWarning)
         mesh = tetrahedralize(vertices, triangles, tet_size=options.DEFAULT_TET_SIZE,
-                              max_tets=options.DEFAULT_MAX_TETS, simplify=mode == "after", stats=stats)
+                              max_tets=options.DEFAULT_MAX_TETS, simplify=mode == "after", stats=stats,
+                              **(tetwild_options or {}))
     t1, cpu1 = time.perf_counter(), time.process_time()
     result = pipeline.solve(mesh)
     total = time.perf_counter() - t0
@@ -124,11 +129,12 @@ def run_one(spec, mode, libigl_git):
             "field_s": total - (t1 - t0), "field_cpu_s": field_cpu, "total_s": total,
             "total_cpu_s": own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime,
             "peak_mib": peak / 2 ** 20, "energy": float(result.energy),
-            "boundary_to_input": to_input / envelope, "input_to_boundary": from_input / envelope}
+            "boundary_to_input": to_input / envelope, "input_to_boundary": from_input / envelope,
+            "min_dihedral_deg": float(min_dihedral_angles_deg(mesh.vertices, mesh.tets).min())}
 
 
 HEADER = (f"{'surface':<14}{'mode':<7}{'tris':>7}{'fTW tris':>9}{'simp s':>7}{'fTW s':>7}{'fTW cpu':>8}"
-          f"{'tet v':>7}{'tets':>7}{'field s':>8}{'f cpu':>6}{'total s':>8}{'cpu s':>7}{'MiB':>6}{'energy':>10}{'bnd/eps':>8}")
+          f"{'tet v':>7}{'tets':>7}{'field s':>8}{'f cpu':>6}{'total s':>8}{'cpu s':>7}{'MiB':>6}{'energy':>10}{'bnd/eps':>8}{'min dih':>8}")
 
 
 def format_row(r):
@@ -136,7 +142,8 @@ def format_row(r):
             f"{r['tetwild_s']:>7.1f}{r['tetwild_cpu_s']:>8.1f}{r['tet_vertices']:>7}{r['tets']:>7}"
             f"{r.get('field_s', float('nan')):>8.1f}{r.get('field_cpu_s', float('nan')):>6.1f}{r['total_s']:>8.1f}"
             f"{r.get('total_cpu_s', float('nan')):>7.1f}"
-            f"{r['peak_mib']:>6.0f}{r['energy']:>10.5g}{max(r['boundary_to_input'], r['input_to_boundary']):>8.2f}")
+            f"{r['peak_mib']:>6.0f}{r['energy']:>10.5g}{max(r['boundary_to_input'], r['input_to_boundary']):>8.2f}"
+            f"{r.get('min_dihedral_deg', float('nan')):>8.1f}")
 
 
 def main():
@@ -150,12 +157,16 @@ def main():
     parser.add_argument("--suzanne", nargs="*", type=int, default=[], metavar="S",
                         help="Blender's Suzanne (needs bpy) subdivided S times (0: as Blender adds it)")
     parser.add_argument("--modes", nargs="+", choices=("after", "before"), default=["after", "before"])
+    parser.add_argument("--stop-energy", type=float, help="fTetWild's stop energy (default: tetrahedralize's)")
+    parser.add_argument("--max-opt-passes", type=int, help="fTetWild's optimization passes at most (default: tetrahedralize's)")
     parser.add_argument("--timeout", type=float, default=900, help="seconds per surface and mode")
     parser.add_argument("--json", type=Path, help="also write the rows to this JSON file")
     parser.add_argument("--one", nargs=2, metavar=("SPEC", "MODE"), help=argparse_hidden())
     args = parser.parse_args()
+    tetwild_options = {k: v for k, v in (("stop_energy", args.stop_energy), ("max_opt_passes", args.max_opt_passes))
+                       if v is not None}
     if args.one:
-        print(json.dumps(run_one(args.one[0], args.one[1], args.libigl_git)))
+        print(json.dumps(run_one(args.one[0], args.one[1], args.libigl_git, tetwild_options)))
         return
     specs = ([f"suzanne:{n}" for n in args.suzanne] + [f"torus:{n}" for n in args.torus]
              + [f"libigl:{n}" for n in args.libigl] + list(args.surface))
@@ -170,6 +181,7 @@ def main():
             load = os.getloadavg()[0]
             try:
                 command = [sys.executable, __file__, "--one", spec, mode, "--libigl-git", str(args.libigl_git)]
+                command += [f"--{k.replace('_', '-')}={v}" for k, v in tetwild_options.items()]
                 proc = subprocess.run(command, capture_output=True, text=True, timeout=args.timeout)
             except subprocess.TimeoutExpired:
                 print(f"{spec:<14}{mode:<7} timed out after {args.timeout:g} s", flush=True)

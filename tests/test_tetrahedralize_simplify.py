@@ -190,3 +190,63 @@ def test_winding_numbers_of_a_closed_surface_are_one_inside_zero_outside():
     np.testing.assert_allclose(_winding_numbers(inside, v, f), 1.0, atol=1e-9)
     np.testing.assert_allclose(_winding_numbers(outside, v, f), 0.0, atol=1e-9)
     np.testing.assert_allclose(_winding_numbers(inside, v, f[:, ::-1]), -1.0, atol=1e-9)
+
+
+def test_optimization_options_reach_ftetwild(monkeypatch):
+    # fTetWild's own defaults unless given; pytetwild refuses unknown names, so the real run checks them too
+    from solver_lib.mesh import _tetwild_process
+
+    real, seen = _tetwild_process.run_tetwild, []
+
+    def spy(vertices, triangles, **options):
+        seen.append(options)
+        return real(vertices, triangles, **options)
+
+    monkeypatch.setattr(_tetwild_process, "run_tetwild", spy)
+    v, f = bumpy_sphere(2)
+    default = tetrahedralize(v, f, tet_size=0.2)
+    capped = tetrahedralize(v, f, tet_size=0.2, stop_energy=12.5, max_opt_passes=1)
+    assert (seen[0]["stop_energy"], seen[0]["num_opt_iter"]) == (10.0, 80)
+    assert (seen[1]["stop_energy"], seen[1]["num_opt_iter"]) == (12.5, 1)
+    for mesh in (default, capped):
+        assert mesh.total_volume == pytest.approx(enclosed_volume(v, f), rel=0.05)
+
+
+@pytest.mark.parametrize("bad", [{"stop_energy": 3.0}, {"stop_energy": float("nan")}, {"stop_energy": float("inf")},
+                                 {"max_opt_passes": -1}, {"max_opt_passes": 2.5}])
+def test_bad_optimization_options_refused(bad, monkeypatch):
+    from solver_lib.mesh import _tetwild_process
+
+    monkeypatch.setattr(_tetwild_process, "run_tetwild", lambda *a, **k: pytest.fail("fTetWild started"))
+    v, f = bumpy_sphere(1)
+    with pytest.raises(ValueError, match="stop_energy|max_opt_passes"):
+        tetrahedralize(v, f, tet_size=0.2, **bad)
+
+
+def test_open_surface_budget_needs_its_volume_only_near_the_limit(monkeypatch):
+    # the winding-number volume is at most the box's: a box within the budget decides without it
+    import solver_lib.mesh.tetrahedralize as tetrahedralize_module
+
+    v, f = bumpy_sphere(3)
+    f = f[v[f].mean(1)[:, 2] < 0.6]
+    used, f = np.unique(f, return_inverse=True)  # no unused vertices: both count on the same diagonal
+    v, f = v[used], f.reshape(-1, 3)
+    real, calls = tetrahedralize_module._winding_number_volume, []
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(tetrahedralize_module, "_winding_number_volume", counted)
+    estimate = tetrahedralize_module.estimate_tet_count(v, f, tet_size=0.1)
+    assert len(calls) == 1
+    with pytest.warns(MeshWarning, match="open"):
+        tetrahedralize(v, f, tet_size=0.1)  # default budget, far above the box's count
+    assert len(calls) == 1
+    with pytest.warns(MeshWarning, match="open"), pytest.raises(ValueError, match=f"about {estimate:,} tets"):
+        tetrahedralize(v, f, tet_size=0.1, max_tets=estimate - 1)
+    assert len(calls) == 2
+    with pytest.warns(MeshWarning, match="open"):
+        mesh = tetrahedralize(v, f, tet_size=0.1, max_tets=estimate)  # the box is above it, the volume is not
+    assert len(calls) == 3
+    assert mesh.n_tets > 0

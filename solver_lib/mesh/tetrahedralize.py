@@ -39,6 +39,12 @@ MAX_ENVELOPE = 5e-3
 #: 0.55 of the envelope it is given (its log's ``eps``), so the two together stay inside it; the
 #: tests measure the result's boundary against the input.
 SIMPLIFY_SHARE = 0.4
+#: fTetWild's quality optimization: passes until the largest tet energy (conformal AMIPS, 3 for a
+#: regular tet) is below ``stop_energy``, at most ``max_opt_passes``. fTetWild's own defaults;
+#: larger stop energies or fewer passes were faster but gave 15-35 % fewer tets, half the smallest
+#: dihedral angle and field energies 10-25 % off (docs/benchmarks/surfaces.md).
+TETWILD_STOP_ENERGY = 10.0
+TETWILD_MAX_OPT_PASSES = 80
 #: A closed surface's tetrahedralization may differ in volume by this fraction plus the envelope.
 VOLUME_RTOL = 0.02
 #: Sample points times triangles for the winding-number volume of open surfaces.
@@ -188,7 +194,8 @@ def envelope_for(tet_size):
 
 
 def tetrahedralize(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, max_tets=DEFAULT_MAX_TETS,
-                   optimize=True, epsilon=None, weld=True, simplify=True, stats=None):
+                   optimize=True, epsilon=None, weld=True, simplify=True, stop_energy=TETWILD_STOP_ENERGY,
+                   max_opt_passes=TETWILD_MAX_OPT_PASSES, stats=None):
     """Tetrahedralize the volume enclosed by a triangle surface with fTetWild (pytetwild).
 
     The surface is centred and scaled to a unit box for fTetWild and the result mapped back, so
@@ -205,6 +212,11 @@ def tetrahedralize(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, ma
         exceeds it; None for no limit.
     optimize : bool
         Run fTetWild's quality optimization (slower, better tets).
+    stop_energy : float
+        The optimization stops once every tet's conformal AMIPS energy is below this (above 3,
+        a regular tet's); default :data:`TETWILD_STOP_ENERGY`.
+    max_opt_passes : int
+        At most this many optimization passes (at least 0); default :data:`TETWILD_MAX_OPT_PASSES`.
     epsilon : float or None
         fTetWild's envelope: the result's boundary stays within ``epsilon`` times the bbox
         diagonal of the input surface. Default :func:`envelope_for` ``(tet_size)``.
@@ -249,6 +261,11 @@ def tetrahedralize(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, ma
     epsilon = envelope_for(tet_size) if epsilon is None else float(epsilon)
     if not 0.0 < epsilon < 0.5:
         raise ValueError(f"epsilon (fTetWild's envelope) must be in (0, 0.5), got {epsilon}")
+    stop_energy = float(stop_energy)
+    if not 3.0 < stop_energy < np.inf:
+        raise ValueError(f"stop_energy must be a finite number above 3 (a regular tet's energy), got {stop_energy}")
+    if int(max_opt_passes) != max_opt_passes or max_opt_passes < 0:
+        raise ValueError(f"max_opt_passes must be a whole number >= 0, got {max_opt_passes}")
 
     # Unit box: fTetWild's absolute tolerances break at very small or very offset coordinates.
     used = np.unique(triangles)
@@ -276,12 +293,23 @@ def tetrahedralize(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, ma
     closed = _is_closed(topo)
     if not closed:
         warnings.warn(_open_surface_message(topo), MeshWarning, stacklevel=2)
-    volume_in = _enclosed_volume(unit, triangles, closed)
-    estimate = _tet_count(volume_in, _surface_area(unit, triangles), tet_size * diag)
-    if max_tets is not None and estimate > int(max_tets):
+    area = _surface_area(unit, triangles)
+    # An open surface's volume (winding numbers: 0.6 CPU s on Suzanne's 968 triangles) serves only the
+    # budget. It is at most the volume of the vertices' box (its sample grid's), so when the box is
+    # within the budget the answer is known without it.
+    needed = closed or (max_tets is not None
+                        and _tet_count(float(np.prod(unit.max(0) - unit.min(0))), area, tet_size * diag) > int(max_tets))
+    volume_in = _enclosed_volume(unit, triangles, closed) if needed else None
+
+    def estimate():
+        return _tet_count(_enclosed_volume(unit, triangles, closed) if volume_in is None else volume_in, area,
+                          tet_size * diag)
+
+    n_estimated = estimate() if needed and max_tets is not None else 0
+    if max_tets is not None and n_estimated > int(max_tets):
         raise ValueError(
-            f"tet size {tet_size:g} of the diagonal would make about {estimate:,} tets "
-            f"(about {estimate_memory_bytes(estimate) / 2 ** 30:.1f} GiB), above the limit of "
+            f"tet size {tet_size:g} of the diagonal would make about {n_estimated:,} tets "
+            f"(about {estimate_memory_bytes(n_estimated) / 2 ** 30:.1f} GiB), above the limit of "
             f"{int(max_tets):,}: choose a larger tet size, or raise the limit (--max-tets)")
 
     tetwild_vertices, tetwild_triangles = unit, triangles
@@ -303,7 +331,8 @@ def tetrahedralize(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, ma
     tetwild_simplify = not (simplify and closed)
     out_vertices, out_tets = _run_tetwild(tetwild_vertices, tetwild_triangles, tet_size=tet_size * scale,
                                           epsilon=epsilon * scale, optimize=optimize,
-                                          simplify=tetwild_simplify, estimate=estimate)
+                                          simplify=tetwild_simplify, stop_energy=stop_energy,
+                                          max_opt_passes=int(max_opt_passes), estimate=estimate)
     if stats is not None:
         stats.update(input_triangles=int(len(triangles)), simplified_triangles=int(len(tetwild_triangles)),
                      tetwild_simplify=tetwild_simplify,
@@ -375,16 +404,19 @@ def _check_against_surface(mesh, surface_points, volume_in, closed, envelope, ex
                 "try a smaller tet size or a tighter envelope")
 
 
-def _run_tetwild(unit_vertices, triangles, *, tet_size, epsilon, optimize, simplify, estimate):
-    from ._tetwild_process import run_tetwild
+def _run_tetwild(unit_vertices, triangles, *, tet_size, epsilon, optimize, simplify, stop_energy, max_opt_passes,
+                 estimate):
+    """fTetWild on the unit-box surface; estimate: a callable giving the estimated tet count (for messages)."""
+    from . import _tetwild_process
 
     try:
-        return run_tetwild(unit_vertices, triangles, edge_length_fac=tet_size, epsilon=epsilon,
-                           optimize=optimize, simplify=simplify)
+        return _tetwild_process.run_tetwild(unit_vertices, triangles, edge_length_fac=tet_size, epsilon=epsilon,
+                                            optimize=optimize, simplify=simplify, stop_energy=stop_energy,
+                                            num_opt_iter=max_opt_passes)
     except MemoryError:
         raise MemoryError(
             f"fTetWild ran out of memory tetrahedralizing {len(triangles):,} triangles at tet size "
-            f"{tet_size:g} (about {estimate:,} tets): choose a larger tet size") from None
+            f"{tet_size:g} (about {estimate():,} tets): choose a larger tet size") from None
     except ValueError as exc:
         raise ValueError(f"{exc} on a surface of {len(triangles):,} triangles at tet size "
                          f"{tet_size:g}; try another tet size, or repair the surface") from None
