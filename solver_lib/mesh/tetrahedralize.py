@@ -40,9 +40,9 @@ MAX_ENVELOPE = 5e-3
 #: tests measure the result's boundary against the input.
 SIMPLIFY_SHARE = 0.4
 #: fTetWild's quality optimization: passes until the largest tet energy (conformal AMIPS, 3 for a
-#: regular tet) is below ``stop_energy``, at most ``max_opt_passes``. fTetWild's own defaults;
-#: larger stop energies or fewer passes were faster but gave 15-35 % fewer tets, half the smallest
-#: dihedral angle and field energies 10-25 % off (docs/benchmarks/surfaces.md).
+#: regular tet) is below ``stop_energy``, at most ``max_opt_passes``. fTetWild's own defaults: a
+#: larger stop energy gave coarser meshes (up to 28 % fewer tets, the smallest dihedral angle down
+#: by 40-63 % on most surfaces) and a cap left worst tets of 1.4-3.1 deg (docs/benchmarks/surfaces.md).
 TETWILD_STOP_ENERGY = 10.0
 TETWILD_MAX_OPT_PASSES = 80
 #: A closed surface's tetrahedralization may differ in volume by this fraction plus the envelope.
