@@ -83,12 +83,14 @@ def reusable_tet_mesh(source, key):
     return arrays["vertices"], arrays["tets"]
 
 
-def estimate_tets(context, obj, settings):
-    """Estimated tet count of obj's surface at the settings' tet size (``mesh.tetrahedralize.estimate_tet_count``)."""
-    from .solver_lib.mesh.tetrahedralize import estimate_tet_count
+def tets_above(context, obj, settings, limit):
+    """The estimated tet count of obj's surface at the settings' tet size when it exceeds
+    ``limit``, else None (``mesh.tetrahedralize.tet_count_above``: an open surface's volume is
+    only computed when its box could exceed the limit)."""
+    from .solver_lib.mesh.tetrahedralize import tet_count_above
 
     vertices, triangles = surface_from_object(context, obj)
-    return int(estimate_tet_count(vertices, triangles, tet_size=settings.tet_size))
+    return tet_count_above(vertices, triangles, tet_size=settings.tet_size, limit=limit)
 
 
 def start_job(context, obj, settings, max_tets=None):
@@ -235,7 +237,7 @@ def format_summary(info, wall_seconds=None):
     return text
 
 
-__all__ = ["Settings", "compute_field", "start_job", "finish_job", "estimate_tets", "ComputeCancelled",
+__all__ = ["Settings", "compute_field", "start_job", "finish_job", "tets_above", "ComputeCancelled",
            "InputError", "WorkerError", "summary", "format_summary", "VARIETIES", "METHODS",
            "METHOD_LABELS", "CONFIRM_TETS", "hex_mesh_field", "start_hex_job", "finish_hex_job",
            "default_hex_size"]

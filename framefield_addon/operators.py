@@ -8,7 +8,7 @@ from bpy_extras.io_utils import ExportHelper
 from .blender import hexmesh_results, results
 from .compute import (
     CONFIRM_TETS, ComputeCancelled, InputError, Settings, WorkerError, compute_field,
-    default_hex_size, estimate_tets, finish_hex_job, finish_job, format_summary, hex_mesh_field,
+    default_hex_size, tets_above, finish_hex_job, finish_job, format_summary, hex_mesh_field,
     start_hex_job, start_job, summary)
 from .blender.export import export_hex_mesh, export_results
 from .properties import HEX_SIZE_DESCRIPTION, apply_preference_defaults
@@ -145,11 +145,11 @@ class FRAMEFIELD_OT_compute(_WorkerModal, bpy.types.Operator):
             return self.execute(context)
         obj = source_object(context)
         try:
-            estimate = estimate_tets(context, obj, scene_settings(context))
+            estimate = tets_above(context, obj, scene_settings(context), CONFIRM_TETS)
         except (InputError, ValueError) as exc:
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
-        if estimate > CONFIRM_TETS:
+        if estimate is not None:
             self.max_tets = max(options.DEFAULT_MAX_TETS, int(1.5 * estimate))
             return context.window_manager.invoke_confirm(
                 self, event, title="Large tet mesh",

@@ -228,9 +228,7 @@ def test_open_surface_budget_needs_its_volume_only_near_the_limit(monkeypatch):
     import solver_lib.mesh.tetrahedralize as tetrahedralize_module
 
     v, f = bumpy_sphere(3)
-    f = f[v[f].mean(1)[:, 2] < 0.6]
-    used, f = np.unique(f, return_inverse=True)  # no unused vertices: both count on the same diagonal
-    v, f = v[used], f.reshape(-1, 3)
+    f = f[v[f].mean(1)[:, 2] < 0.6]  # its unused vertices must not count
     real, calls = tetrahedralize_module._winding_number_volume, []
 
     def counted(*args, **kwargs):
@@ -240,13 +238,18 @@ def test_open_surface_budget_needs_its_volume_only_near_the_limit(monkeypatch):
     monkeypatch.setattr(tetrahedralize_module, "_winding_number_volume", counted)
     estimate = tetrahedralize_module.estimate_tet_count(v, f, tet_size=0.1)
     assert len(calls) == 1
+    used, compact = np.unique(f, return_inverse=True)
+    assert tetrahedralize_module.estimate_tet_count(v[used], compact.reshape(-1, 3), tet_size=0.1) == estimate
+    assert tetrahedralize_module.tet_count_above(v, f, tet_size=0.1, limit=estimate - 1) == estimate
+    assert tetrahedralize_module.tet_count_above(v, f, tet_size=0.1, limit=estimate) is None
+    calls.clear()
     with pytest.warns(MeshWarning, match="open"):
         tetrahedralize(v, f, tet_size=0.1)  # default budget, far above the box's count
-    assert len(calls) == 1
+    assert len(calls) == 0
     with pytest.warns(MeshWarning, match="open"), pytest.raises(ValueError, match=f"about {estimate:,} tets"):
         tetrahedralize(v, f, tet_size=0.1, max_tets=estimate - 1)
-    assert len(calls) == 2
+    assert len(calls) == 1
     with pytest.warns(MeshWarning, match="open"):
         mesh = tetrahedralize(v, f, tet_size=0.1, max_tets=estimate)  # the box is above it, the volume is not
-    assert len(calls) == 3
+    assert len(calls) == 2
     assert mesh.n_tets > 0

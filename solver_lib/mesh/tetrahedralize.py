@@ -8,6 +8,7 @@ sheets made of open surfaces). Non-fatal findings are :class:`MeshWarning` warni
 
 import time
 import warnings
+from functools import cached_property
 
 import numpy as np
 
@@ -17,6 +18,7 @@ from .tetmesh import TetMesh, flat_tets
 from .weld import WELD_TOL_FAC, weld_vertices
 
 __all__ = ["DEFAULT_MAX_TETS", "tetrahedralize", "surface_topology", "enclosed_volume", "estimate_tet_count",
+           "tet_count_above",
            "estimate_memory_bytes", "envelope_for"]
 
 #: Refuse to tetrahedralize when the estimated tet count exceeds this (``max_tets``).
@@ -120,8 +122,10 @@ def _winding_numbers(points, vertices, triangles):
 
 
 def _winding_number_volume(vertices, triangles, max_work=WINDING_SAMPLE_WORK):
-    """Volume where the generalized winding number exceeds 1/2, sampled on a grid in the bbox."""
-    lo, hi = vertices.min(0), vertices.max(0)
+    """Volume where the generalized winding number exceeds 1/2, sampled on a grid in the bbox of
+    the triangles' vertices."""
+    corners = vertices[triangles].reshape(-1, 3)
+    lo, hi = corners.min(0), corners.max(0)
     per_axis = int(np.clip(round((max_work / len(triangles)) ** (1 / 3)), 6, 24))
     axes = [lo[d] + (np.arange(per_axis) + 0.5) / per_axis * (hi[d] - lo[d]) for d in range(3)]
     points = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
@@ -156,17 +160,50 @@ def estimate_tet_count(vertices, triangles, *, tet_size):
     vertices (n, 3), triangles (k, 3) int; ``tet_size`` as for :func:`tetrahedralize`.
 
     A fit in the enclosed volume (:func:`enclosed_volume`) over the volume of a regular tet whose
-    edge is ``tet_size`` times the bounding-box diagonal, plus the surface area over an
-    equilateral triangle's. It is only an estimate (docs/benchmarks.md gives its spread): fTetWild
-    refines in steps, and more around thin features.
+    edge is ``tet_size`` times the bounding-box diagonal of the triangles' vertices, plus the
+    surface area over an equilateral triangle's. It is only an estimate (docs/benchmarks.md gives
+    its spread): fTetWild refines in steps, and more around thin features.
     """
-    vertices = np.asarray(vertices, dtype=np.float64)
-    triangles = np.asarray(triangles, dtype=np.int64)
-    diag = float(np.linalg.norm(vertices.max(0) - vertices.min(0)))
-    if diag == 0.0:
-        return 0
-    unit = (vertices - vertices.min(0)) / diag
-    return _tet_count(enclosed_volume(unit, triangles), _surface_area(unit, triangles), float(tet_size))
+    return _TetEstimate(vertices, triangles, tet_size).count()
+
+
+def tet_count_above(vertices, triangles, *, tet_size, limit):
+    """:func:`estimate_tet_count` (int) when it exceeds ``limit``, else None.
+
+    An open surface's volume (winding numbers: 0.6 CPU s on Suzanne's 968 triangles) is at most
+    the volume of its vertices' box, so it is computed only when that bound exceeds ``limit``.
+    """
+    return _TetEstimate(vertices, triangles, tet_size).above(limit)
+
+
+class _TetEstimate:
+    """The tet-count estimate of a surface at a target edge length (in the surface's units), its
+    enclosed volume computed once and only when needed."""
+
+    def __init__(self, vertices, triangles, tet_size, *, edge=None, closed=None):
+        vertices = np.asarray(vertices, dtype=np.float64)
+        self.vertices, self.triangles = vertices, np.asarray(triangles, dtype=np.int64)
+        used = vertices[np.unique(self.triangles)]
+        lo, hi = (used.min(0), used.max(0)) if len(used) else (np.zeros(3), np.zeros(3))
+        self.edge = float(tet_size) * float(np.linalg.norm(hi - lo)) if edge is None else float(edge)
+        self.box_volume = float(np.prod(hi - lo))
+        self.closed = _is_closed(surface_topology(self.triangles, len(vertices))) if closed is None else closed
+        self.area = _surface_area(vertices, self.triangles)
+
+    @cached_property
+    def volume(self):
+        return _enclosed_volume(self.vertices, self.triangles, self.closed)
+
+    def count(self):
+        return 0 if self.edge == 0.0 else _tet_count(self.volume, self.area, self.edge)
+
+    def above(self, limit):
+        if self.edge == 0.0 or limit is None:
+            return None
+        if not self.closed and _tet_count(self.box_volume, self.area, self.edge) <= int(limit):
+            return None
+        n = self.count()
+        return n if n > int(limit) else None
 
 
 def _surface_area(vertices, triangles):
@@ -293,20 +330,9 @@ def tetrahedralize(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, ma
     closed = _is_closed(topo)
     if not closed:
         warnings.warn(_open_surface_message(topo), MeshWarning, stacklevel=2)
-    area = _surface_area(unit, triangles)
-    # An open surface's volume (winding numbers: 0.6 CPU s on Suzanne's 968 triangles) serves only the
-    # budget. It is at most the volume of the vertices' box (its sample grid's), so when the box is
-    # within the budget the answer is known without it.
-    needed = closed or (max_tets is not None
-                        and _tet_count(float(np.prod(unit.max(0) - unit.min(0))), area, tet_size * diag) > int(max_tets))
-    volume_in = _enclosed_volume(unit, triangles, closed) if needed else None
-
-    def estimate():
-        return _tet_count(_enclosed_volume(unit, triangles, closed) if volume_in is None else volume_in, area,
-                          tet_size * diag)
-
-    n_estimated = estimate() if needed and max_tets is not None else 0
-    if max_tets is not None and n_estimated > int(max_tets):
+    budget = _TetEstimate(unit, triangles, tet_size, edge=tet_size * diag, closed=closed)
+    n_estimated = budget.above(max_tets)
+    if n_estimated is not None:
         raise ValueError(
             f"tet size {tet_size:g} of the diagonal would make about {n_estimated:,} tets "
             f"(about {estimate_memory_bytes(n_estimated) / 2 ** 30:.1f} GiB), above the limit of "
@@ -332,7 +358,7 @@ def tetrahedralize(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, ma
     out_vertices, out_tets = _run_tetwild(tetwild_vertices, tetwild_triangles, tet_size=tet_size * scale,
                                           epsilon=epsilon * scale, optimize=optimize,
                                           simplify=tetwild_simplify, stop_energy=stop_energy,
-                                          max_opt_passes=int(max_opt_passes), estimate=estimate)
+                                          max_opt_passes=int(max_opt_passes), estimate=budget.count)
     if stats is not None:
         stats.update(input_triangles=int(len(triangles)), simplified_triangles=int(len(tetwild_triangles)),
                      tetwild_simplify=tetwild_simplify,
@@ -358,7 +384,8 @@ def tetrahedralize(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, ma
             raise ValueError(
                 "surface is open and encloses no volume: its tetrahedralization is only a sheet "
                 f"(mean thickness {mean_thickness * extent:.3g} < {limit * extent:.3g}); close the surface's holes")
-    _check_against_surface(unit_mesh, unit[used], volume_in, closed, epsilon * diag, extent, tet_size)
+    _check_against_surface(unit_mesh, unit[used], budget.volume if closed else None, closed, epsilon * diag, extent,
+                           tet_size)
     return unit_mesh.similar(extent, -center / extent)
 
 

@@ -217,10 +217,11 @@ def test_make_solid_adds_a_closed_copy_and_keeps_the_source(blender):
 
 
 def test_tet_count_estimate_grows_with_the_cube_of_the_inverse_tet_size(cube):
-    from framefield_addon.compute import Settings, estimate_tets
-    coarse = estimate_tets(bpy.context, cube, Settings(tet_size=0.1))
-    fine = estimate_tets(bpy.context, cube, Settings(tet_size=0.05))
+    from framefield_addon.compute import Settings, tets_above
+    coarse = tets_above(bpy.context, cube, Settings(tet_size=0.1), 0)
+    fine = tets_above(bpy.context, cube, Settings(tet_size=0.05), 0)
     assert coarse > 0 and 7.0 < fine / coarse < 9.0
+    assert tets_above(bpy.context, cube, Settings(tet_size=0.1), coarse) is None
 
 
 def test_tet_budget_reaches_the_solver(cube, fast_settings):
