@@ -109,6 +109,8 @@ def test_planes_kept_or_freed_as_asked(ball_run):
     freed = P.build_problem(mesh, run.combed, run.cut, tangential_ends="free", **kw)
     kept = P.build_problem(mesh, run.combed, run.cut, tangential_ends="keep", **kw)
     assert kept.C.shape[0] > freed.C.shape[0]
+    # the report's fields say what each choice did, also when it was asked for
+    assert kept.tangential_planes == {"faces": len(tangential), "kept": True}
     xk, xf = kept.solve().x, freed.solve().x
     assert _held_spread(mesh, kept, xk, tangential, run.combed).max() <= 1e-8
     assert _held_spread(mesh, freed, xf, tangential, run.combed).max() > 1e-3

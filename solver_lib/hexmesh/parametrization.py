@@ -308,7 +308,9 @@ def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None, tet_weigh
     if not len(kept_bf):
         return _assemble(mesh, frames, cut, kept_bf=kept_bf, **common)
     if tangential_ends == "keep":
-        return _assemble(mesh, frames, cut, kept_bf=kept_bf, **common)
+        kept = _assemble(mesh, frames, cut, kept_bf=kept_bf, **common)
+        kept.tangential_planes = {"faces": int(len(kept_bf)), "kept": True}
+        return kept
     # auto: a tangential touch admits no integer-grid map either way (Liu and Bommes 2023); the
     # plane is kept where the map it gives is not folded more than the one without it
     freed = _assemble(mesh, frames, cut, kept_bf=kept_bf[:0], **common)
