@@ -161,7 +161,16 @@ def _neighbour_mean(V, edges, n):
     return s / np.maximum(deg, 1)[:, None], deg
 
 
-def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3, step=0.5, keep_quality=0.2):
+def _rim_quads(V, quads, mesh, hex_size):
+    """(q,) bool: a half-h step out of the quad's centre along its normal stays in the domain."""
+    P = V[quads]
+    qn = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
+    qn /= np.maximum(np.linalg.norm(qn, axis=1), 1e-300)[:, None]
+    return _inside(P.mean(axis=1) + 0.5 * hex_size * qn, mesh)
+
+
+def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3, step=0.5, keep_quality=0.2,
+                 rim_passes=3):
     """Move the hex mesh's boundary vertices onto the tet mesh's surface, then smooth.
 
     Parameters
@@ -174,6 +183,8 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3
     smooth_rounds, step : rounds of smoothing, each moving ``step`` of the way to the neighbour mean
     keep_quality : a smoothing move is undone where it takes a hex's min scaled Jacobian below
         this and below its value before the move
+    rim_passes : the quads facing into the domain are judged again after each pass of fitting,
+        at most this many passes (the vertices of quads that then face out are fitted too)
 
     Returns
     -------
@@ -185,30 +196,36 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3
     surface_v, surface_t = mesh.vertices, mesh.boundary_faces
     if len(hexes) == 0:
         return BoundaryFit(V, BoundaryFitReport(0, 0.0, 0.0, 0, 0))
-    bq = boundary_quads(hexes)[0]
+    bq_all = boundary_quads(hexes)[0]
     on_bq = np.zeros(n, dtype=bool)
-    on_bq[bq.ravel()] = True
-    # the rim of a hole faces into the domain: a step out of its quad stays inside
-    P = V[bq]
-    qn = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
-    qn /= np.maximum(np.linalg.norm(qn, axis=1), 1e-300)[:, None]
-    rim_quad = _inside(P.mean(axis=1) + 0.5 * hex_size * qn, mesh)
-    on_surface_quad = np.zeros(n, dtype=bool)
-    on_surface_quad[bq[~rim_quad].ravel()] = True
-    bq = bq[~rim_quad]
+    on_bq[bq_all.ravel()] = True
     idx = np.flatnonzero(on_bq)
     closest, dist, _ = closest_points_on_triangles(V[idx], surface_v, surface_t)
-    fit = (dist <= reach * hex_size) & on_surface_quad[idx]
-    before = float(dist[fit].max() / hex_size) if fit.any() else 0.0
     hex_min0 = scaled_jacobians(V, hexes).min(axis=1)
-    V[idx[fit]], smooth = _fit_to_planes(V, bq, idx[fit], closest[fit], surface_v, surface_t)
+    fit = np.zeros(len(idx), dtype=bool)
+    smooth = np.zeros(len(idx), dtype=bool)
+    for _ in range(max(1, rim_passes)):
+        # the rim of a hole faces into the domain: a step out of its quad stays inside. Judged again
+        # after each pass: the inner corner of a notch, whose quads all seemed to face in while
+        # their other corners were off the surface, faces out once those are on it
+        rim_quad = _rim_quads(V, bq_all, mesh, hex_size)
+        bq = bq_all[~rim_quad]
+        on_surface_quad = np.zeros(n, dtype=bool)
+        on_surface_quad[bq.ravel()] = True
+        new = (dist <= reach * hex_size) & on_surface_quad[idx] & ~fit
+        if not new.any():
+            break
+        V[idx[new]], smooth[new] = _fit_to_planes(V, bq, idx[new], closest[new], surface_v, surface_t)
+        fit |= new
+    before = float(dist[fit].max() / hex_size) if fit.any() else 0.0
     # where the planes' point inverts a hex that was not, its vertices take their nearest point
     worse = (scaled_jacobians(V, hexes).min(axis=1) <= 0) & (hex_min0 > 0)
     back = np.zeros(n, dtype=bool)
     back[hexes[worse].ravel()] = True
-    back_fit = back[idx[fit]]
-    V[idx[fit][back_fit]] = closest[fit][back_fit]
+    back_fit = back[idx] & fit
+    V[idx[back_fit]] = closest[back_fit]
     smooth[back_fit] = True
+    smooth = smooth[fit]
     on_feature = np.zeros(n, dtype=bool)
     on_feature[idx[fit][~smooth]] = True
     fitted = np.zeros(n, dtype=bool)
