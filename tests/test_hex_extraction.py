@@ -132,6 +132,45 @@ def test_the_rim_of_a_hole_inside_the_domain_stays_where_it_is():
     assert on_surface(fitted.vertices[others], mesh.vertices, mesh.boundary_faces, tol=1e-9).all()
 
 
+def _dented_top(depth_centre, depth_ring):
+    """The 4 x 4 x 4 grid of the unit cube (h = 0.25) with the top face's middle vertex pushed down
+    by ``depth_centre`` h and its eight neighbours on that face by ``depth_ring`` h."""
+    mesh = box_mesh(4)
+    R, t = identity_transitions(mesh)
+    ext = extract_hexes(mesh, 4.0 * mesh.vertices[mesh.tets], R, t, hex_size=0.25)
+    V = ext.vertices.copy()
+    top = np.isclose(V[:, 2], 1.0)
+    ring = top & (np.abs(V[:, 0] - 0.5) < 0.3) & (np.abs(V[:, 1] - 0.5) < 0.3)
+    centre = np.flatnonzero(top & np.isclose(V[:, 0], 0.5) & np.isclose(V[:, 1], 0.5))[0]
+    V[ring & (np.arange(len(V)) != centre), 2] -= depth_ring * 0.25
+    V[centre, 2] -= depth_centre * 0.25
+    return mesh, V, ext.hexes, centre
+
+
+def test_the_inner_corner_of_a_dent_is_fitted_once_its_neighbours_are_on_the_surface():
+    # the centre's four quads face into the domain (a half-h step out of them stays inside) until
+    # the ring is on the surface; judging them once left the centre 0.8 h deep
+    mesh, V, hexes, centre = _dented_top(0.8, 0.6)
+    once = fit_boundary(V, hexes, mesh, hex_size=0.25, rim_passes=1, notch_reach=0.0)
+    assert once.report.rim_vertices == 1 and np.array_equal(once.vertices[centre], V[centre])
+    fitted = fit_boundary(V, hexes, mesh, hex_size=0.25)
+    assert fitted.report.rim_vertices == 0
+    assert on_surface(fitted.vertices[np.unique(boundary_quads(hexes))], mesh.vertices, mesh.boundary_faces,
+                      tol=1e-9).all()
+    assert scaled_jacobians(fitted.vertices, hexes).min() > 0
+
+
+def test_the_inner_corner_of_a_notch_goes_to_its_nearest_surface_point():
+    # judged once, the centre's quads face in; all four face up, towards its nearest surface point
+    mesh, V, hexes, centre = _dented_top(0.8, 0.6)
+    fitted = fit_boundary(V, hexes, mesh, hex_size=0.25, rim_passes=1)
+    assert fitted.report.rim_vertices == 0
+    assert np.allclose(fitted.vertices[centre], [0.5, 0.5, 1.0], atol=1e-9)
+    # beyond the reach it stays
+    far = fit_boundary(V, hexes, mesh, hex_size=0.25, rim_passes=1, notch_reach=0.5)
+    assert np.array_equal(far.vertices[centre], V[centre])
+
+
 def test_a_map_squashed_across_a_boundary_off_the_grid_keeps_every_cell():
     mesh = box_mesh(6)
     R, t = identity_transitions(mesh)

@@ -169,8 +169,25 @@ def _rim_quads(V, quads, mesh, hex_size):
     return _inside(P.mean(axis=1) + 0.5 * hex_size * qn, mesh)
 
 
+def _notch_corners(V, quads, idx, closest, dist, candidate, *, min_cos):
+    """(len(idx),) bool: candidate vertices idx off the surface whose boundary quads (q, 4) all face
+    towards their nearest surface point ``closest`` (the cosine of normal and direction at least
+    ``min_cos``)."""
+    n = len(V)
+    P = V[quads]
+    qn = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
+    qn /= np.maximum(np.linalg.norm(qn, axis=1), 1e-300)[:, None]
+    direction = np.zeros((n, 3))
+    direction[idx] = (closest - V[idx]) / np.maximum(dist, 1e-300)[:, None]
+    corners = quads.ravel()
+    cos = np.einsum("ij,ij->i", np.repeat(qn, 4, axis=0), direction[corners])
+    worst = np.full(n, np.inf)
+    np.minimum.at(worst, corners, cos)
+    return candidate & (worst[idx] >= min_cos)
+
+
 def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3, step=0.5, keep_quality=0.2,
-                 rim_passes=3):
+                 rim_passes=3, notch_reach=1.75, notch_cos=0.3):
     """Move the hex mesh's boundary vertices onto the tet mesh's surface, then smooth.
 
     Parameters
@@ -185,6 +202,9 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3
         this and below its value before the move
     rim_passes : the quads facing into the domain are judged again after each pass of fitting,
         at most this many passes (the vertices of quads that then face out are fitted too)
+    notch_reach, notch_cos : a vertex left off the surface within ``notch_reach * h`` of it, all
+        of whose boundary quads face towards its nearest surface point (cosine >= ``notch_cos``),
+        is the inner corner of a notch and goes to that point (undone where a hex inverts)
 
     Returns
     -------
@@ -217,6 +237,22 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3
             break
         V[idx[new]], smooth[new] = _fit_to_planes(V, bq, idx[new], closest[new], surface_v, surface_t)
         fit |= new
+    # the inner corner of a notch whose quads still face into the domain: all of them face towards
+    # its nearest surface point, so moving it there grows its hexes over the notch; undone where
+    # that inverts a hex
+    notch = _notch_corners(V, bq_all, idx, closest, dist, ~fit & (dist > 1e-6 * hex_size) & (dist <= notch_reach * hex_size),
+                           min_cos=notch_cos)
+    if notch.any():
+        start = V[idx[notch]].copy()
+        V[idx[notch]] = closest[notch]
+        worse = (scaled_jacobians(V, hexes).min(axis=1) <= 0) & (hex_min0 > 0)
+        back = np.zeros(n, dtype=bool)
+        back[hexes[worse].ravel()] = True
+        undo = back[idx[notch]]
+        V[idx[notch][undo]] = start[undo]
+        notch[np.flatnonzero(notch)[undo]] = False
+        smooth[notch] = True
+        fit |= notch
     before = float(dist[fit].max() / hex_size) if fit.any() else 0.0
     # where the planes' point inverts a hex that was not, its vertices take their nearest point
     worse = (scaled_jacobians(V, hexes).min(axis=1) <= 0) & (hex_min0 > 0)

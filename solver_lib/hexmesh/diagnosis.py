@@ -9,7 +9,9 @@ whose output is already broken in a way that explains the failure:
    creases (dihedral < 90 degrees) is named: that axis is then one constant on the whole boundary.
 2. ``rounding``: the integer map has flipped tets the continuous one did not have, and the hexes
    there are inverted or the cells there were skipped (most skipped cells walked through a flipped
-   tet).
+   tet); or boundary quads are off the surface, no cell was skipped, and the rounding left
+   transverse coordinates of singular curves off the integers (the cells along such a curve are
+   not found: a crack).
 3. ``extraction``: cells skipped (by reason: a corner outside the domain means the map's boundary
    is off its integer planes there) or quads shared by more than two hexes.
 4. ``untangle``: inverted hexes left in a complete mesh.
@@ -18,12 +20,18 @@ Otherwise the extraction lost cells without counting them (``extraction``).
 
 import numpy as np
 
-__all__ = ["COLLAPSE_SV", "FLIPPED_SHARE", "failure_cause", "collapsed_map"]
+from .parametrization import FORM_KINDS
+
+__all__ = ["COLLAPSE_SV", "FLIPPED_SHARE", "failure_cause", "collapsed_map", "unrounded_singular_forms"]
 
 #: a tet's map is collapsed when its smallest singular value of grad u is below this, in 1 / h
 COLLAPSE_SV = 0.1
 #: share of flipped or collapsed tets above which the map itself is blamed
 FLIPPED_SHARE = 0.01
+#: a singular form of the rounded map this far from an integer was left unrounded
+UNROUNDED_TOL = 1e-6
+#: the kind of integer form that holds a singular curve's transverse coordinate
+FORM_KIND_SINGULAR = FORM_KINDS.index("singular")
 
 
 def collapsed_map(mesh, problem, x, hex_size):
@@ -60,6 +68,27 @@ def _acute_creases_of_axis(mesh, problem, x, axis):
     mid = mesh.vertices[e[:-1][same][acute]].mean(axis=1)
     dihedral = 180 - np.degrees(np.arccos(np.clip(cos[acute], -1, 1)))
     return int(acute.sum()), mid.mean(axis=0), (float(dihedral.min()), float(dihedral.max()))
+
+
+def unrounded_singular_forms(mesh, problem, x):
+    """Transverse coordinates of singular curves the map ``x`` leaves off the integers:
+    ``(count, mean location (3,) or None, largest distance from an integer)``. Around a curve of
+    valence 3 or 5 on a half-integer line the cells along it would wrap around it and no hex
+    mesh closes there (an odd number of cell faces around the curve)."""
+    kinds = np.asarray(problem.form_kind)
+    rows = np.flatnonzero(kinds == FORM_KIND_SINGULAR)
+    if len(rows) == 0:
+        return 0, None, 0.0
+    forms = problem.forms[rows]
+    value = forms @ np.asarray(x, dtype=np.float64).reshape(-1)
+    frac = np.abs(value - np.rint(value))
+    off = frac > UNROUNDED_TOL
+    if not off.any():
+        return 0, None, 0.0
+    groups = np.unique(forms[off].indices // 3)
+    corner = np.isin(problem.groups, groups)  # (m, 4) tet corners of those groups
+    where = mesh.vertices[mesh.tets[corner]].mean(axis=0)
+    return int(off.sum()), where, float(frac.max())
 
 
 def _fmt(p):
@@ -109,6 +138,11 @@ def failure_cause(verdict, reports, *, mesh, problem, x_continuous, x_rounded, h
         stage = "untangle" if "untangle" in reports else "extraction"
         return stage, (f"{verdict.inverted_hexes} hexes are still inverted in a mesh of {verdict.hexes}; "
                        f"{folded}")
+    unrounded, where, frac = unrounded_singular_forms(mesh, problem, x_rounded)
+    if verdict.criterion == "boundary" and unrounded and not n_skipped:
+        return "rounding", (f"{unrounded} transverse coordinates of singular curves were left off the integers "
+                            f"(up to {frac:.2g} away; around {_fmt(where)}): the cells along such a curve "
+                            f"wrap around it and are not hexes, so the mesh has a crack there; {folded}")
     if n_skipped or (extraction is not None and extraction.non_manifold_faces):
         worst = max(skipped, key=skipped.get) if skipped else ""
         if worst == "walk through a flipped tet" and flipped_r > flipped_c:
