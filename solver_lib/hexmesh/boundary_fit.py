@@ -4,7 +4,11 @@ Where the map's boundary is on integer planes the hex mesh's boundary quads alre
 surface; elsewhere (boundary faces left without a plane, corners extrapolated beyond the surface)
 they lie a little inside or outside. Every vertex of a boundary quad that faces out of the
 domain, within ``reach`` hex sizes of the surface, is fitted; the rims of holes (quads that face
-into the domain: a half-h step out of them stays inside) and vertices farther away stay. Each boundary quad takes the plane of the nearest surface triangle that faces its way; a
+into the domain: a half-h step out of them stays inside) and vertices farther away stay. Which
+quads face in is judged again after each pass of fitting (a notch's inner corner faces out once
+the corners around it are on the surface), and a vertex left off the surface whose quads all face
+towards its nearest surface point (the inner corner of a notch) goes there, unless a hex inverts.
+Each boundary quad takes the plane of the nearest surface triangle that faces its way; a
 vertex goes to the least-squares point of its quads' planes in the directions they fix (one on
 a smooth surface, two on a crease, three at a corner, so vertices land on the surface's features
 rather than beside them), then onto the surface. A few rounds of smoothing then slide the fitted
