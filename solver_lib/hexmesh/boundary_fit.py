@@ -228,7 +228,7 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3
     hex_min0 = scaled_jacobians(V, hexes).min(axis=1)
     fit = np.zeros(len(idx), dtype=bool)
     smooth = np.zeros(len(idx), dtype=bool)
-    for _ in range(max(1, rim_passes)):
+    for rim_pass in range(max(1, rim_passes)):
         # the rim of a hole faces into the domain: a step out of its quad stays inside. Judged again
         # after each pass: the inner corner of a notch, whose quads all seemed to face in while
         # their other corners were off the surface, faces out once those are on it
@@ -239,7 +239,18 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3
         new = (dist <= reach * hex_size) & on_surface_quad[idx] & ~fit
         if not new.any():
             break
+        start = V[idx[new]].copy()
+        before_pass = scaled_jacobians(V, hexes).min(axis=1)
         V[idx[new]], smooth[new] = _fit_to_planes(V, bq, idx[new], closest[new], surface_v, surface_t)
+        if rim_pass:
+            # vertices first judged rims stay where fitting them takes a hex below keep_quality
+            after = scaled_jacobians(V, hexes).min(axis=1)
+            worse = (after < keep_quality) & (after < before_pass - 1e-12)
+            back = np.zeros(n, dtype=bool)
+            back[hexes[worse].ravel()] = True
+            undo = back[idx[new]]
+            V[idx[new][undo]] = start[undo]
+            new[np.flatnonzero(new)[undo]] = False
         fit |= new
     # the inner corner of a notch whose quads still face into the domain: all of them face towards
     # its nearest surface point, so moving it there grows its hexes over the notch; undone where
