@@ -4,7 +4,11 @@ Where the map's boundary is on integer planes the hex mesh's boundary quads alre
 surface; elsewhere (boundary faces left without a plane, corners extrapolated beyond the surface)
 they lie a little inside or outside. Every vertex of a boundary quad that faces out of the
 domain, within ``reach`` hex sizes of the surface, is fitted; the rims of holes (quads that face
-into the domain: a half-h step out of them stays inside) and vertices farther away stay. Each boundary quad takes the plane of the nearest surface triangle that faces its way; a
+into the domain: a half-h step out of them stays inside) and vertices farther away stay. Which
+quads face in is judged again after each pass of fitting (a notch's inner corner faces out once
+the corners around it are on the surface), and a vertex left off the surface whose quads all face
+towards its nearest surface point (the inner corner of a notch) goes there, unless a hex inverts.
+Each boundary quad takes the plane of the nearest surface triangle that faces its way; a
 vertex goes to the least-squares point of its quads' planes in the directions they fix (one on
 a smooth surface, two on a crease, three at a corner, so vertices land on the surface's features
 rather than beside them), then onto the surface. A few rounds of smoothing then slide the fitted
@@ -161,7 +165,33 @@ def _neighbour_mean(V, edges, n):
     return s / np.maximum(deg, 1)[:, None], deg
 
 
-def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3, step=0.5, keep_quality=0.2):
+def _rim_quads(V, quads, mesh, hex_size):
+    """(q,) bool: a half-h step out of the quad's centre along its normal stays in the domain."""
+    P = V[quads]
+    qn = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
+    qn /= np.maximum(np.linalg.norm(qn, axis=1), 1e-300)[:, None]
+    return _inside(P.mean(axis=1) + 0.5 * hex_size * qn, mesh)
+
+
+def _notch_corners(V, quads, idx, closest, dist, candidate, *, min_cos):
+    """(len(idx),) bool: candidate vertices idx off the surface whose boundary quads (q, 4) all face
+    towards their nearest surface point ``closest`` (the cosine of normal and direction at least
+    ``min_cos``)."""
+    n = len(V)
+    P = V[quads]
+    qn = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
+    qn /= np.maximum(np.linalg.norm(qn, axis=1), 1e-300)[:, None]
+    direction = np.zeros((n, 3))
+    direction[idx] = (closest - V[idx]) / np.maximum(dist, 1e-300)[:, None]
+    corners = quads.ravel()
+    cos = np.einsum("ij,ij->i", np.repeat(qn, 4, axis=0), direction[corners])
+    worst = np.full(n, np.inf)
+    np.minimum.at(worst, corners, cos)
+    return candidate & (worst[idx] >= min_cos)
+
+
+def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3, step=0.5, keep_quality=0.2,
+                 rim_passes=3, notch_reach=1.75, notch_cos=0.3):
     """Move the hex mesh's boundary vertices onto the tet mesh's surface, then smooth.
 
     Parameters
@@ -174,6 +204,11 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3
     smooth_rounds, step : rounds of smoothing, each moving ``step`` of the way to the neighbour mean
     keep_quality : a smoothing move is undone where it takes a hex's min scaled Jacobian below
         this and below its value before the move
+    rim_passes : the quads facing into the domain are judged again after each pass of fitting,
+        at most this many passes (the vertices of quads that then face out are fitted too)
+    notch_reach, notch_cos : a vertex left off the surface within ``notch_reach * h`` of it, all
+        of whose boundary quads face towards its nearest surface point (cosine >= ``notch_cos``),
+        is the inner corner of a notch and goes to that point (undone where a hex inverts)
 
     Returns
     -------
@@ -185,30 +220,63 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3
     surface_v, surface_t = mesh.vertices, mesh.boundary_faces
     if len(hexes) == 0:
         return BoundaryFit(V, BoundaryFitReport(0, 0.0, 0.0, 0, 0))
-    bq = boundary_quads(hexes)[0]
+    bq_all = boundary_quads(hexes)[0]
     on_bq = np.zeros(n, dtype=bool)
-    on_bq[bq.ravel()] = True
-    # the rim of a hole faces into the domain: a step out of its quad stays inside
-    P = V[bq]
-    qn = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
-    qn /= np.maximum(np.linalg.norm(qn, axis=1), 1e-300)[:, None]
-    rim_quad = _inside(P.mean(axis=1) + 0.5 * hex_size * qn, mesh)
-    on_surface_quad = np.zeros(n, dtype=bool)
-    on_surface_quad[bq[~rim_quad].ravel()] = True
-    bq = bq[~rim_quad]
+    on_bq[bq_all.ravel()] = True
     idx = np.flatnonzero(on_bq)
     closest, dist, _ = closest_points_on_triangles(V[idx], surface_v, surface_t)
-    fit = (dist <= reach * hex_size) & on_surface_quad[idx]
-    before = float(dist[fit].max() / hex_size) if fit.any() else 0.0
     hex_min0 = scaled_jacobians(V, hexes).min(axis=1)
-    V[idx[fit]], smooth = _fit_to_planes(V, bq, idx[fit], closest[fit], surface_v, surface_t)
+    fit = np.zeros(len(idx), dtype=bool)
+    smooth = np.zeros(len(idx), dtype=bool)
+    for rim_pass in range(max(1, rim_passes)):
+        # the rim of a hole faces into the domain: a step out of its quad stays inside. Judged again
+        # after each pass: the inner corner of a notch, whose quads all seemed to face in while
+        # their other corners were off the surface, faces out once those are on it
+        rim_quad = _rim_quads(V, bq_all, mesh, hex_size)
+        bq = bq_all[~rim_quad]
+        on_surface_quad = np.zeros(n, dtype=bool)
+        on_surface_quad[bq.ravel()] = True
+        new = (dist <= reach * hex_size) & on_surface_quad[idx] & ~fit
+        if not new.any():
+            break
+        start = V[idx[new]].copy()
+        before_pass = scaled_jacobians(V, hexes).min(axis=1)
+        V[idx[new]], smooth[new] = _fit_to_planes(V, bq, idx[new], closest[new], surface_v, surface_t)
+        if rim_pass:
+            # vertices first judged rims stay where fitting them takes a hex below keep_quality
+            after = scaled_jacobians(V, hexes).min(axis=1)
+            worse = (after < keep_quality) & (after < before_pass - 1e-12)
+            back = np.zeros(n, dtype=bool)
+            back[hexes[worse].ravel()] = True
+            undo = back[idx[new]]
+            V[idx[new][undo]] = start[undo]
+            new[np.flatnonzero(new)[undo]] = False
+        fit |= new
+    # the inner corner of a notch whose quads still face into the domain: all of them face towards
+    # its nearest surface point, so moving it there grows its hexes over the notch; undone where
+    # that inverts a hex
+    notch = _notch_corners(V, bq_all, idx, closest, dist, ~fit & (dist > 1e-6 * hex_size) & (dist <= notch_reach * hex_size),
+                           min_cos=notch_cos)
+    if notch.any():
+        start = V[idx[notch]].copy()
+        V[idx[notch]] = closest[notch]
+        worse = (scaled_jacobians(V, hexes).min(axis=1) <= 0) & (hex_min0 > 0)
+        back = np.zeros(n, dtype=bool)
+        back[hexes[worse].ravel()] = True
+        undo = back[idx[notch]]
+        V[idx[notch][undo]] = start[undo]
+        notch[np.flatnonzero(notch)[undo]] = False
+        smooth[notch] = True
+        fit |= notch
+    before = float(dist[fit].max() / hex_size) if fit.any() else 0.0
     # where the planes' point inverts a hex that was not, its vertices take their nearest point
     worse = (scaled_jacobians(V, hexes).min(axis=1) <= 0) & (hex_min0 > 0)
     back = np.zeros(n, dtype=bool)
     back[hexes[worse].ravel()] = True
-    back_fit = back[idx[fit]]
-    V[idx[fit][back_fit]] = closest[fit][back_fit]
+    back_fit = back[idx] & fit
+    V[idx[back_fit]] = closest[back_fit]
     smooth[back_fit] = True
+    smooth = smooth[fit]
     on_feature = np.zeros(n, dtype=bool)
     on_feature[idx[fit][~smooth]] = True
     fitted = np.zeros(n, dtype=bool)
