@@ -7,9 +7,9 @@ whose output is already broken in a way that explains the failure:
    the smallest singular value of grad u is below ``COLLAPSE_SV`` / h while the target is 1 / h).
    A collapse along one map axis with the boundary planes of that axis meeting across acute
    creases (dihedral < 90 degrees) is named: that axis is then one constant on the whole boundary.
-2. ``rounding``: the integer map has flipped tets the continuous one did not have, and the hexes
-   there are inverted or the cells there were skipped (most skipped cells walked through a flipped
-   tet); or boundary quads are off the surface, no cell was skipped, and the rounding left
+2. ``rounding``: the integer map has flipped tets the continuous one did not have, still after the
+   foldover stage, and the hexes there are inverted or the cells there were skipped (most skipped
+   cells walked through a flipped tet); or boundary quads are off the surface, no cell was skipped, and the rounding left
    transverse coordinates of singular curves off the integers (the cells along such a curve are
    not found: a crack).
 3. ``extraction``: cells skipped (by reason: a corner outside the domain means the map's boundary
@@ -131,13 +131,20 @@ def failure_cause(verdict, reports, *, mesh, problem, x_continuous, x_rounded, h
     skipped = dict(extraction.skipped_cells) if extraction is not None else {}
     n_skipped = sum(skipped.values())
     listed = ", ".join(f"{k} {v}" for k, v in sorted(skipped.items(), key=lambda kv: -kv[1]))
-    folded = f"{flipped_r} flipped tets in the integer map ({flipped_c} before rounding)"
+    # the foldover stage (untangle_map) works on the rounded map: what it leaves is what extraction gets
+    unfolded = reports["untangle_map"].flipped_after if "untangle_map" in reports else flipped_r
+    folded = (f"{flipped_r} flipped tets in the integer map, {unfolded} after the foldover stage "
+              f"({flipped_c} before rounding)")
     if verdict.criterion == "inverted":
-        if flipped_r > flipped_c:
-            return "rounding", f"{verdict.inverted_hexes} hexes inverted where rounding folded the map: {folded}"
+        if unfolded > flipped_c:
+            return "rounding", (f"{verdict.inverted_hexes} hexes inverted where rounding folded the map and the "
+                                f"foldover stage left it folded: {folded}")
         stage = "untangle" if "untangle" in reports else "extraction"
+        freed = reports["parametrization"].boundary_vertices_freed if "parametrization" in reports else 0
+        where = (f"; the map is no more folded than the continuous one, so the cells invert at the boundary "
+                 f"({freed} boundary vertices off their planes: the boundary ends of singular curves)" if freed else "")
         return stage, (f"{verdict.inverted_hexes} hexes are still inverted in a mesh of {verdict.hexes}; "
-                       f"{folded}")
+                       f"{folded}{where}")
     unrounded, where, frac = unrounded_singular_forms(mesh, problem, x_rounded)
     if verdict.criterion == "boundary" and unrounded and not n_skipped:
         return "rounding", (f"{unrounded} transverse coordinates of singular curves were left off the integers "
@@ -145,7 +152,7 @@ def failure_cause(verdict, reports, *, mesh, problem, x_continuous, x_rounded, h
                             f"wrap around it and are not hexes, so the mesh has a crack there; {folded}")
     if n_skipped or (extraction is not None and extraction.non_manifold_faces):
         worst = max(skipped, key=skipped.get) if skipped else ""
-        if worst == "walk through a flipped tet" and flipped_r > flipped_c:
+        if worst == "walk through a flipped tet" and unfolded > flipped_c:
             return "rounding", f"extraction skipped {n_skipped} cells ({listed}) where rounding folded the map: {folded}"
         why = (" (the map's boundary is off its integer planes there: free or unaligned boundary faces)"
                if worst == "corner outside the domain" else "")
