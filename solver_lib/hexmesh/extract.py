@@ -57,7 +57,7 @@ import scipy.sparse.csgraph as csgraph
 from scipy.spatial import cKDTree
 
 from .quality import HEX_CORNER_OFFSETS, HEX_FACES, boundary_quads, scaled_jacobians
-from .wrapped import wrapped_pairs
+from .wrapped import lift_by_key, wrapped_pairs
 
 __all__ = ["HexExtraction", "extract_hexes", "BARY_EPS", "MERGE_RTOL", "MAX_STEPS"]
 
@@ -447,10 +447,7 @@ def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_poi
     exact = inside[_pairs_within(points[inside], tol)]
     # same lattice point: points lifted into separate slabs per key, so pairs only form within one
     _, key_id = np.unique(keys, axis=0, return_inverse=True)
-    key_id = key_id.reshape(-1)
-    span = float(np.ptp(points, axis=0).max()) if k else 0.0
-    reach = max(same_point_tol, found_tol)
-    lifted = np.concatenate([points, (key_id * 4.0 * (span + reach + 1.0))[:, None]], axis=1)
+    lifted, _ = lift_by_key(points, key_id.reshape(-1), max(same_point_tol, found_tol))
     same = _pairs_within(lifted, same_point_tol)
     found = _nearest_found(lifted, outside, found_tol)
     near = _pairs_within(points, outside_tol)

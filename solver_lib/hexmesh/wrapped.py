@@ -8,13 +8,22 @@ maps one key (chart, lattice point) to the other.
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["wrapped_pairs"]
+__all__ = ["wrapped_pairs", "lift_by_key"]
 
 
 def _row_ids(rows):
     """(k,) void view of float rows (-0.0 made 0.0), for sorting and looking rows up."""
     r = np.ascontiguousarray(rows + 0.0)
     return r.view(np.dtype((np.void, r.dtype.itemsize * r.shape[1]))).reshape(-1)
+
+
+def lift_by_key(points, key_id, reach):
+    """``(lifted (k, 4), gap)``: points (k, 3) lifted into one slab per key id (k,) int, the slabs
+    ``gap`` apart, more than ``reach`` plus the points' span, so that a KD-tree of the lifted
+    points pairs points within ``reach`` only when they share a key (their distances unchanged)."""
+    span = float(np.ptp(points, axis=0).max()) if len(points) else 0.0
+    gap = 4.0 * (span + reach + 1.0)
+    return np.concatenate([points, (np.asarray(key_id) * gap)[:, None]], axis=1), gap
 
 
 def wrapped_pairs(mesh, chart, face_R, face_t, points, keys, *, tol, face_reach):
@@ -62,8 +71,7 @@ def wrapped_pairs(mesh, chart, face_R, face_t, points, keys, *, tol, face_reach)
     src, pos = src[held], pos[held]
     if len(src) == 0:
         return none
-    gap = 4.0 * (float(np.ptp(points, axis=0).max()) + tol + 1.0)
-    lifted = np.concatenate([points, (key_id.reshape(-1) * gap)[:, None]], axis=1)
+    lifted, gap = lift_by_key(points, key_id.reshape(-1), tol)
     probe = np.concatenate([points[src], (pos * gap)[:, None]], axis=1)
     d, j = cKDTree(lifted).query(probe, distance_upper_bound=tol)
     hit = np.isfinite(d)
