@@ -165,6 +165,13 @@ def _neighbour_mean(V, edges, n):
     return s / np.maximum(deg, 1)[:, None], deg
 
 
+def _vertices_of(hexes, which, n):
+    """(n,) bool: the vertices of the hexes ``which`` ((k,) bool)."""
+    mask = np.zeros(n, dtype=bool)
+    mask[hexes[which].ravel()] = True
+    return mask
+
+
 def _rim_quads(V, quads, mesh, hex_size):
     """(q,) bool: a half-h step out of the quad's centre along its normal stays in the domain."""
     P = V[quads]
@@ -246,8 +253,7 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3
             # vertices first judged rims stay where fitting them takes a hex below keep_quality
             after = scaled_jacobians(V, hexes).min(axis=1)
             worse = (after < keep_quality) & (after < before_pass - 1e-12)
-            back = np.zeros(n, dtype=bool)
-            back[hexes[worse].ravel()] = True
+            back = _vertices_of(hexes, worse, n)
             undo = back[idx[new]]
             V[idx[new][undo]] = start[undo]
             new[np.flatnonzero(new)[undo]] = False
@@ -261,8 +267,7 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3
         start = V[idx[notch]].copy()
         V[idx[notch]] = closest[notch]
         worse = (scaled_jacobians(V, hexes).min(axis=1) <= 0) & (hex_min0 > 0)
-        back = np.zeros(n, dtype=bool)
-        back[hexes[worse].ravel()] = True
+        back = _vertices_of(hexes, worse, n)
         undo = back[idx[notch]]
         V[idx[notch][undo]] = start[undo]
         notch[np.flatnonzero(notch)[undo]] = False
@@ -271,8 +276,7 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3
     before = float(dist[fit].max() / hex_size) if fit.any() else 0.0
     # where the planes' point inverts a hex that was not, its vertices take their nearest point
     worse = (scaled_jacobians(V, hexes).min(axis=1) <= 0) & (hex_min0 > 0)
-    back = np.zeros(n, dtype=bool)
-    back[hexes[worse].ravel()] = True
+    back = _vertices_of(hexes, worse, n)
     back_fit = back[idx] & fit
     V[idx[back_fit]] = closest[back_fit]
     smooth[back_fit] = True
@@ -306,8 +310,7 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3
         for _ in range(4):  # undo the moves around hexes that got worse (a few passes: undoing can chain)
             new_min = scaled_jacobians(new, hexes).min(axis=1)
             worse = (new_min < keep_quality) & (new_min < hex_min - 1e-12)
-            back = np.zeros(n, dtype=bool)
-            back[hexes[worse].ravel()] = True
+            back = _vertices_of(hexes, worse, n)
             back &= moved & np.any(new != V, axis=1)
             if not back.any():
                 break
@@ -383,8 +386,7 @@ def straddle_surface(vertices, hexes, mesh, *, hex_size, rounds=6, smooth_cos=0.
         new[ids] += shift[:, None] * normal[ids]
         new_min = scaled_jacobians(new, hexes).min(axis=1)
         worse = (new_min < keep_quality) & (new_min < hex_min - 1e-12)
-        back = np.zeros(n, dtype=bool)
-        back[hexes[worse].ravel()] = True
+        back = _vertices_of(hexes, worse, n)
         new[back] = V[back]
         total[ids] += np.where(back[ids], 0.0, shift)
         V = new
