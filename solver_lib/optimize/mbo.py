@@ -350,7 +350,7 @@ def run_mbo(problem, q_init, *, variant="mmbo", tau_mult=None, max_iterations=op
                 "seconds": time.perf_counter() - start,
                 "alignment_residual": problem.alignment_residual(q), "cg_iterations": 0}]
     step = None
-    converged = False
+    converged, stop_reason = False, ITERATION_CAP
     for k in range(1, int(max_iterations) + 1):
         tau = tau_schedule(k, tau_0, schedule)
         if step is None or step.tau != tau:
@@ -373,11 +373,10 @@ def run_mbo(problem, q_init, *, variant="mmbo", tau_mult=None, max_iterations=op
         if callback is not None:
             callback(k, q)
         if rose:
-            return OptimizationResult(q_lower, history, stage=variant, converged=True, stop_reason=ENERGY_ROSE,
-                                      info={"tau_0": tau_0, "projection": projection, "schedule": schedule})
-        if k >= min_iterations and (rel_energy < tol or change < tol):
-            converged = True
+            q, converged, stop_reason = q_lower, True, ENERGY_ROSE
             break
-    return OptimizationResult(q, history, stage=variant, converged=converged,
-                              stop_reason=CHANGE_TOLERANCE if converged else ITERATION_CAP,
+        if k >= min_iterations and (rel_energy < tol or change < tol):
+            converged, stop_reason = True, CHANGE_TOLERANCE
+            break
+    return OptimizationResult(q, history, stage=variant, converged=converged, stop_reason=stop_reason,
                               info={"tau_0": tau_0, "projection": projection, "schedule": schedule})
