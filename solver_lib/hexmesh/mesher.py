@@ -28,7 +28,7 @@ from .diagnosis import failure_cause
 from .extract import extract_hexes
 from .foldover import untangle_map
 from .parametrization import SOLVERS, build_problem
-from .quality import judge_validity, quality_stats, scaled_jacobians
+from .quality import BOUNDARY_TOLERANCE, judge_validity, quality_stats, scaled_jacobians
 from .report import (CutReport, ExtractionReport, FramesReport, HexMeshReport, ParametrizationReport,
                      RoundingReport, StraddleReport, UntangleReport, ValidityReport)
 from .rounding import round_map
@@ -203,10 +203,12 @@ def _untangle(run):
     fixed[fixed] = on_surface(run.hex_vertices[fixed], mesh.vertices, mesh.boundary_faces,
                               tol=1e-6 * mesh.bbox_diagonal)
     start = run.hex_vertices
-    # vertices on the surface may slide along it where their hexes are inverted or poor
+    # vertices on the surface may slide along it where their hexes are inverted or poor, as long as
+    # their quads stay within the judge's tolerance of it
     run.hex_vertices, _, rounds = untangle_hexes(
         run.hex_vertices, hexes, fixed=fixed, slide=fixed,
-        project=lambda p: closest_points_on_triangles(p, mesh.vertices, mesh.boundary_faces)[0])
+        project=lambda p: closest_points_on_triangles(p, mesh.vertices, mesh.boundary_faces)[0],
+        surface=(mesh.vertices, mesh.boundary_faces), tolerance=BOUNDARY_TOLERANCE * run.hex_size)
     # the hexes left inverted: their vertices move together, the surface ones within a slab of it
     run.hex_vertices, left, after = untangle_hexes_slab(
         run.hex_vertices, hexes, hex_size=run.hex_size, surface=(mesh.vertices, mesh.boundary_faces))

@@ -63,7 +63,8 @@ def on_surface(points, vertices, triangles, *, tol, candidates=16):
     return np.any(inside & (height <= tol) & (area2 > 0), axis=1)
 
 
-def untangle_hexes(vertices, hexes, *, fixed=None, target=0.2, max_rounds=50, slide=None, project=None):
+def untangle_hexes(vertices, hexes, *, fixed=None, target=0.2, max_rounds=50, slide=None, project=None,
+                   surface=None, tolerance=None):
     """Move interior vertices so that inverted hexes untangle, never adding a hex with SJ <= 0.
 
     Parameters
@@ -92,6 +93,9 @@ def untangle_hexes(vertices, hexes, *, fixed=None, target=0.2, max_rounds=50, sl
     slide = np.zeros(n, dtype=bool) if slide is None else np.asarray(slide, dtype=bool) & fixed
     if slide.any() and project is None:
         raise ValueError("slide needs project, the closest points on the surface")
+    if (surface is None) != (tolerance is None):
+        raise ValueError("surface and tolerance go together")
+    guard = _QuadGuard(hexes, slide, surface, tolerance, V) if surface is not None and slide.any() else None
     e = np.unique(np.sort(hexes[:, HEX_EDGES].reshape(-1, 2), axis=1), axis=0)
     degree = np.bincount(e.ravel(), minlength=n).astype(np.float64)
     hv = hexes.ravel()
@@ -133,9 +137,12 @@ def untangle_hexes(vertices, hexes, *, fixed=None, target=0.2, max_rounds=50, sl
             new_min = np.full(n, np.inf)
             np.minimum.at(new_min, pv, new)
             new_bad = np.bincount(pv, weights=new <= 0, minlength=n)
+            allowed = cand & (new_bad <= old_bad)
+            if guard is not None and sliding.size:
+                allowed[sliding] &= guard.keeps(V, sliding, pos[sliding])
             # fewer hexes with SJ <= 0 first, then a higher lowest SJ
             with np.errstate(invalid="ignore"):
-                gain = np.where(cand & (new_bad <= old_bad), 4.0 * (old_bad - new_bad) + new_min - old_min, 0.0)
+                gain = np.where(allowed, 4.0 * (old_bad - new_bad) + new_min - old_min, 0.0)
             better = gain > best_gain + 1e-12
             best_gain[better] = gain[better]
             best_pos[better] = pos[better]
@@ -154,7 +161,46 @@ def untangle_hexes(vertices, hexes, *, fixed=None, target=0.2, max_rounds=50, sl
         moved[chosen] = True
         touched = np.unique(hh[np.isin(hv, chosen)])
         hex_min[touched] = scaled_jacobians(V, hexes[touched]).min(axis=1)
+        if guard is not None:
+            guard.update(V, chosen)
     return V, int(moved.sum()), rounds
+
+
+class _QuadGuard:
+    """The boundary quads of the sliding vertices and their distances from the surface, for
+    :func:`untangle_hexes`'s ``surface`` test."""
+
+    def __init__(self, hexes, slide, surface, tolerance, V):
+        bq = boundary_quads(hexes)[0]
+        self.quads = bq[np.any(slide[bq], axis=1)]
+        self.surface, self.tolerance = (np.asarray(a) for a in surface), float(tolerance)
+        self.sv, self.st = self.surface
+        self.dist = quad_surface_distances(V, self.quads, self.sv, self.st)
+        # (vertex, quad, corner) triples of the sliding corners
+        corner = np.flatnonzero(slide[self.quads.ravel()])
+        self.qv, self.qq, self.qc = self.quads.ravel()[corner], corner // 4, corner % 4
+
+    def keeps(self, V, ids, pos):
+        """(len(ids),) bool: moving each vertex ids[i] alone to pos[i] keeps its quads' distances."""
+        at = np.full(len(V), -1)
+        at[ids] = np.arange(len(ids))
+        rows = np.flatnonzero(at[self.qv] >= 0)
+        if rows.size == 0:
+            return np.ones(len(ids), dtype=bool)
+        q = self.qq[rows]
+        P = V[self.quads[q]]
+        P[np.arange(len(rows)), self.qc[rows]] = pos[at[self.qv[rows]]]
+        samples = quad_samples(P)
+        d = surface_distances(samples.reshape(-1, 3), self.sv, self.st).reshape(len(rows), -1).max(axis=1)
+        spoilt = d > np.maximum(self.tolerance, self.dist[q])
+        out = np.ones(len(ids), dtype=bool)
+        out[at[self.qv[rows][spoilt]]] = False
+        return out
+
+    def update(self, V, moved):
+        touched = np.flatnonzero(np.isin(self.quads, moved).any(axis=1))
+        if touched.size:
+            self.dist[touched] = quad_surface_distances(V, self.quads[touched], self.sv, self.st)
 
 
 def quad_surface_distances(vertices, quads, surface_vertices, surface_triangles):
