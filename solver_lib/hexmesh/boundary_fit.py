@@ -22,10 +22,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .quality import HEX_EDGES, boundary_quads, quad_samples, scaled_jacobians
+from .quality import BOUNDARY_TOLERANCE, HEX_EDGES, boundary_quads, quad_samples, scaled_jacobians, surface_distances
 from .report import BoundaryFitReport
 
-__all__ = ["closest_points_on_triangles", "fit_boundary", "BoundaryFit", "straddle_surface"]
+__all__ = ["closest_points_on_triangles", "fit_boundary", "BoundaryFit", "straddle_surface", "pull_quads_to_surface"]
 
 
 @dataclass
@@ -393,3 +393,84 @@ def straddle_surface(vertices, hexes, mesh, *, hex_size, rounds=6, smooth_cos=0.
         hex_min = scaled_jacobians(V, hexes).min(axis=1)
     moved = np.abs(total[ids]) > 1e-12 * h
     return V, int(moved.sum()), float(np.abs(total[ids]).max() / h)
+
+
+#: bilinear weights (9, 4) of the judge's samples (:func:`quality.quad_samples`) in a quad's corners
+_SAMPLE_WEIGHTS = quad_samples(np.eye(4)[None])[0]  # the samples of unit corner values
+
+
+def pull_quads_to_surface(vertices, hexes, mesh, *, hex_size, target=0.05, reach=0.5, rounds=10,
+                          tolerance=BOUNDARY_TOLERANCE, keep_quality=0.2):
+    """Move the corners of boundary quads that lie a little off the surface so that the judge's
+    samples of the quads come within ``target`` h of it.
+
+    The judge samples each boundary quad at its corners, edge midpoints and centre
+    (:func:`quality.quad_samples`); a quad whose corners are on the surface can still stray from
+    it where an edge cuts across a crease or rim, or where a corner lies a little off. Each round,
+    every quad whose farthest sample is between ``target`` and ``reach`` h off (a near miss: the
+    quads of holes lie about h or more off) asks each sample beyond ``target`` to move towards its
+    closest surface point until it is ``target`` away; its corners take the least-squares move of
+    the bilinear samples, averaged over their quads. A round's move is undone around the hexes
+    whose minimum scaled Jacobian it takes below ``keep_quality`` and below its value before, and
+    at the corners of any boundary quad it takes beyond ``tolerance`` h where it was within (or
+    farther than it was where it was already beyond).
+
+    vertices (n, 3), hexes (k, 8) VTK order, mesh the domain (tetmesh.TetMesh), hex_size h.
+    Returns (vertices (n, 3) new array, moved vertices int, quads over ``tolerance`` before, after).
+    """
+    V = np.array(vertices, dtype=np.float64)
+    hexes = np.asarray(hexes, dtype=np.int64)
+    n, h = len(V), float(hex_size)
+    if len(hexes) == 0:
+        return V, 0, 0, 0
+    sv, st = mesh.vertices, mesh.boundary_faces
+    bq = boundary_quads(hexes)[0]
+
+    def quad_dist(W, quads):
+        d = surface_distances(quad_samples(W[quads]).reshape(-1, 3), sv, st)
+        return d.reshape(len(quads), -1).max(axis=1) if len(quads) else np.zeros(0)
+
+    dist = quad_dist(V, bq)
+    before = int(np.count_nonzero(dist > tolerance * h))
+    W = _SAMPLE_WEIGHTS  # (9, 4)
+    solve = np.linalg.pinv(W)  # (4, 9): least-squares corner moves of sample moves
+    hex_min = scaled_jacobians(V, hexes).min(axis=1)
+    start = V.copy()
+    for _ in range(rounds):
+        active = np.flatnonzero((dist > target * h) & (dist <= reach * h))
+        if active.size == 0:
+            break
+        S = quad_samples(V[bq[active]])  # (a, 9, 3)
+        closest, d, _ = closest_points_on_triangles(S.reshape(-1, 3), sv, st)
+        d = d.reshape(len(active), -1)
+        want = -(S - closest.reshape(S.shape)) * (np.maximum(d - target * h, 0.0) / np.maximum(d, 1e-300))[..., None]
+        corner_move = np.einsum("ks,asj->akj", solve, want)  # (a, 4, 3)
+        corners = bq[active].ravel()
+        acc = np.zeros((n, 3))
+        np.add.at(acc, corners, corner_move.reshape(-1, 3))
+        count = np.bincount(corners, minlength=n)
+        moving = np.flatnonzero(count)
+        new = V.copy()
+        new[moving] += acc[moving] / count[moving, None]
+        for _ in range(4):  # undoing can chain: undo until nothing spoils
+            new_min = scaled_jacobians(new, hexes).min(axis=1)
+            worse = (new_min < keep_quality) & (new_min < hex_min - 1e-12)
+            back = _vertices_of(hexes, worse, n)
+            touched = np.flatnonzero(np.any(np.isin(bq, np.flatnonzero(np.any(new != V, axis=1))), axis=1))
+            new_dist = dist.copy()
+            new_dist[touched] = quad_dist(new, bq[touched])
+            spoilt = touched[new_dist[touched] > np.maximum(tolerance * h, dist[touched]) + 1e-12]
+            back[bq[spoilt].ravel()] = True
+            back &= np.any(new != V, axis=1)
+            if not back.any():
+                break
+            new[back] = V[back]
+        else:
+            continue  # still spoiling after the undo passes: this round's move is dropped
+        if not np.any(new != V):
+            break
+        V = new
+        hex_min = scaled_jacobians(V, hexes).min(axis=1)
+        dist = new_dist
+    moved = int(np.count_nonzero(np.any(V != start, axis=1)))
+    return V, moved, before, int(np.count_nonzero(quad_dist(V, bq) > tolerance * h))

@@ -4,7 +4,8 @@ frames (per-tet frames, matchings, straightening) -> cut (combing, reduced cut, 
 singular vertices) -> parametrization (seamless map) -> rounding (integer map) -> untangle_map
 (the map's flipped tets untangled, :mod:`foldover`) -> extraction (hex cells) -> fit_boundary
 (boundary vertices onto the surface) -> untangle (hex vertices out of inverted hexes) -> straddle
-(boundary quads on curved parts straddle the surface rather than lie inscribed) -> validity
+(boundary quads on curved parts straddle the surface rather than lie inscribed, and those a little
+off it are pulled onto it) -> validity
 (the judge's verdict, :func:`quality.judge_validity`, and the stage to blame,
 :func:`diagnosis.failure_cause`). Each stage reads and extends one :class:`_Run` and returns its
 typed report (:mod:`.report`).
@@ -23,7 +24,7 @@ from ..options import HexOptions
 from . import cut as cut_mod
 from .budget import check_budget
 from .align import align_singular_vertices
-from .boundary_fit import closest_points_on_triangles, fit_boundary, straddle_surface
+from .boundary_fit import closest_points_on_triangles, fit_boundary, pull_quads_to_surface, straddle_surface
 from .diagnosis import failure_cause
 from .extract import extract_hexes
 from .foldover import untangle_map
@@ -221,8 +222,14 @@ def _untangle(run):
 def _straddle(run):
     # last, after the untangling (which holds vertices that lie exactly on the surface): quads on
     # curved parts straddle the surface instead of being inscribed (:func:`boundary_fit.straddle_surface`)
-    run.hex_vertices, moved, max_move = straddle_surface(run.hex_vertices, run.extraction.hexes, run.mesh,
-                                                         hex_size=run.hex_size)
+    start = run.hex_vertices
+    run.hex_vertices, _, max_move = straddle_surface(run.hex_vertices, run.extraction.hexes, run.mesh,
+                                                     hex_size=run.hex_size)
+    # then the near misses: quads a little off the surface (an edge across a crease or rim) are
+    # pulled onto it by their corners (:func:`boundary_fit.pull_quads_to_surface`)
+    run.hex_vertices, _, _, _ = pull_quads_to_surface(run.hex_vertices, run.extraction.hexes, run.mesh,
+                                                      hex_size=run.hex_size)
+    moved = int(np.count_nonzero(np.any(run.hex_vertices != start, axis=1)))
     return StraddleReport(moved_vertices=moved, max_move=max_move)
 
 
@@ -290,7 +297,8 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
         extraction (:mod:`foldover`, the stage ``untangle_map``)
     fit_boundary : bool, move the hex mesh's boundary vertices onto the domain's surface and smooth
         them (:mod:`boundary_fit`, the stage ``fit_boundary``), and at the end move those on curved
-        parts along their normals so their quads straddle the surface (the stage ``straddle``)
+        parts along their normals so their quads straddle the surface, and pull the corners of
+        quads a little off the surface onto it (the stage ``straddle``)
     progress : callable(stage: str) or None, called with each name of :data:`STAGE_NAMES` as that
         stage starts (may raise to cancel)
     solver : the seamless map's linear solver: "iterative" (constraint elimination, AMG-CG) or
