@@ -441,9 +441,9 @@ def pull_quads_to_surface(vertices, hexes, mesh, *, hex_size, target=0.05, reach
         if active.size == 0:
             break
         S = quad_samples(V[bq[active]])  # (a, 9, 3)
-        closest, d, _ = closest_points_on_triangles(S.reshape(-1, 3), sv, st)
-        d = d.reshape(len(active), -1)
-        want = -(S - closest.reshape(S.shape)) * (np.maximum(d - target * h, 0.0) / np.maximum(d, 1e-300))[..., None]
+        closest = closest_points_on_triangles(S.reshape(-1, 3), sv, st)[0]
+        want = closest.reshape(S.shape) - S  # every sample onto the surface (on a plane the quad's corners'
+        # offsets are bilinear in them: the least squares recovers them exactly)
         corner_move = np.einsum("ks,asj->akj", solve, want)  # (a, 4, 3)
         corners = bq[active].ravel()
         acc = np.zeros((n, 3))
