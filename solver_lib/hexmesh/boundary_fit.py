@@ -401,19 +401,21 @@ _SAMPLE_WEIGHTS = quad_samples(np.eye(4)[None])[0]  # the samples of unit corner
 
 def pull_quads_to_surface(vertices, hexes, mesh, *, hex_size, target=0.05, reach=0.5, rounds=10,
                           tolerance=BOUNDARY_TOLERANCE, keep_quality=0.2):
-    """Move the corners of boundary quads that lie a little off the surface so that the judge's
-    samples of the quads come within ``target`` h of it.
+    """Move the corners of the boundary quads that lie a little off the surface so that the
+    judge's samples of the quads come within ``target`` h of it.
 
     The judge samples each boundary quad at its corners, edge midpoints and centre
     (:func:`quality.quad_samples`); a quad whose corners are on the surface can still stray from
-    it where an edge cuts across a crease or rim, or where a corner lies a little off. Each round,
-    every quad whose farthest sample is between ``target`` and ``reach`` h off (a near miss: the
-    quads of holes lie about h or more off) asks each sample beyond ``target`` to move towards its
-    closest surface point until it is ``target`` away; its corners take the least-squares move of
-    the bilinear samples, averaged over their quads. A round's move is undone around the hexes
-    whose minimum scaled Jacobian it takes below ``keep_quality`` and below its value before, and
-    at the corners of any boundary quad it takes beyond ``tolerance`` h where it was within (or
-    farther than it was where it was already beyond).
+    it where an edge cuts across a crease or rim, or where a corner lies a little off. The quads
+    whose farthest sample is between ``tolerance`` and ``reach`` h off move (near misses: the
+    quads of holes lie about h or more off). Each round, each of them still farther than
+    ``target`` h asks each of its samples to go onto its closest surface point; its corners take
+    the least-squares move of the bilinear samples (exact on a plane), averaged over their quads.
+    A round's move is undone around the hexes whose minimum scaled Jacobian it takes below
+    ``keep_quality`` and below its value before, and at the corners of any boundary quad it takes
+    beyond ``tolerance`` h where it was within (or farther than it was where it was beyond).
+    Quads within the tolerance do not move but for corners they share with those that do (a quad
+    straddling a curved surface, :func:`straddle_surface`, would be inscribed again).
 
     vertices (n, 3), hexes (k, 8) VTK order, mesh the domain (tetmesh.TetMesh), hex_size h.
     Returns (vertices (n, 3) new array, moved vertices int, quads over ``tolerance`` before, after).
@@ -436,8 +438,12 @@ def pull_quads_to_surface(vertices, hexes, mesh, *, hex_size, target=0.05, reach
     solve = np.linalg.pinv(W)  # (4, 9): least-squares corner moves of sample moves
     hex_min = scaled_jacobians(V, hexes).min(axis=1)
     start = V.copy()
+    # only the quads the judge would fail move (and those they share corners with): a quad within
+    # the tolerance stays as it is, e.g. straddling a curved surface (:func:`straddle_surface`),
+    # where pulling its samples onto the surface would inscribe it again
+    failing = (dist > tolerance * h) & (dist <= reach * h)
     for _ in range(rounds):
-        active = np.flatnonzero((dist > target * h) & (dist <= reach * h))
+        active = np.flatnonzero(failing & (dist > target * h))
         if active.size == 0:
             break
         S = quad_samples(V[bq[active]])  # (a, 9, 3)
