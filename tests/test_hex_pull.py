@@ -69,7 +69,7 @@ def test_the_quads_of_a_hole_stay(domain):
 def test_quads_within_the_tolerance_stay(domain):
     vertices, hexes = _grid()
     i = np.flatnonzero(np.all(np.isclose(vertices, [1, 0.5, 1]), axis=1))[0]
-    vertices[i] += [-0.02, 0, 0]  # 0.08 h off: a pass, if not an exact one
+    vertices[i] += [-0.045, 0, 0]  # the x = 1 quads' edge midpoints 0.09 h off: a pass, if not an exact one
     assert 0.05 < _distances(vertices, hexes, domain).max() <= 0.1
     out, moved, off_before, off_after = pull_quads_to_surface(vertices, hexes, domain, hex_size=H)
     assert (moved, off_before, off_after) == (0, 0, 0) and np.array_equal(out, vertices)
