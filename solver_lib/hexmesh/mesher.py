@@ -290,7 +290,8 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
         domain and are skipped)
     untangle : bool, then move interior hex vertices of low-quality hexes towards their
         neighbours' mean where that lowers the count of hexes with SJ <= 0 or raises their lowest
-        SJ, surface vertices sliding on the surface; then move the vertices around the hexes still
+        SJ, surface vertices sliding on the surface (never taking a quad beyond the judge's 0.1 h);
+        then move the vertices around the hexes still
         inverted together, surface vertices within at most 0.05 h of the surface
         (:mod:`untangle`, the stage of that name)
     untangle_map : bool, untangle the rounded map's flipped tets with its constraints held before

@@ -7,7 +7,10 @@ if, over the hexes around the vertex, no more hexes end with min scaled Jacobian
 lowest min scaled Jacobian rises. Vertices on the domain surface never move (by default all
 vertices on boundary quads; :func:`on_surface` tells the rims of skipped cells inside the domain
 from the surface), and the moves of one round touch disjoint hexes, so the number of hexes with
-SJ <= 0 never grows (:func:`untangle_hexes`).
+SJ <= 0 never grows (:func:`untangle_hexes`). Surface vertices may slide along the surface
+instead; given the surface, such a slide is refused where it takes one of the vertex's boundary
+quads beyond the judge's tolerance (a vertex sliding off a rim onto a face: its quads' edges cut
+across the rim).
 
 The boundary hexes this leaves inverted (after ``fit_boundary``: hexes folded flat over a smooth
 surface, squeezed at creases) need several vertices to move at once, some a little off the
