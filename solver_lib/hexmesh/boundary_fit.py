@@ -22,10 +22,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .quality import HEX_EDGES, boundary_quads, quad_samples, scaled_jacobians
+from .quality import BOUNDARY_TOLERANCE, HEX_EDGES, boundary_quads, quad_samples, scaled_jacobians, surface_distances
 from .report import BoundaryFitReport
 
-__all__ = ["closest_points_on_triangles", "fit_boundary", "BoundaryFit", "straddle_surface"]
+__all__ = ["closest_points_on_triangles", "fit_boundary", "BoundaryFit", "straddle_surface", "pull_quads_to_surface"]
 
 
 @dataclass
@@ -393,3 +393,90 @@ def straddle_surface(vertices, hexes, mesh, *, hex_size, rounds=6, smooth_cos=0.
         hex_min = scaled_jacobians(V, hexes).min(axis=1)
     moved = np.abs(total[ids]) > 1e-12 * h
     return V, int(moved.sum()), float(np.abs(total[ids]).max() / h)
+
+
+#: bilinear weights (9, 4) of the judge's samples (:func:`quality.quad_samples`) in a quad's corners
+_SAMPLE_WEIGHTS = quad_samples(np.eye(4)[None])[0]  # the samples of unit corner values
+
+
+def pull_quads_to_surface(vertices, hexes, mesh, *, hex_size, target=0.05, reach=0.5, rounds=10,
+                          tolerance=BOUNDARY_TOLERANCE, keep_quality=0.2):
+    """Move the corners of the boundary quads that lie a little off the surface so that the
+    judge's samples of the quads come within ``target`` h of it.
+
+    The judge samples each boundary quad at its corners, edge midpoints and centre
+    (:func:`quality.quad_samples`); a quad whose corners are on the surface can still stray from
+    it where an edge cuts across a crease or rim, or where a corner lies a little off. The quads
+    whose farthest sample is between ``tolerance`` and ``reach`` h off move (near misses: the
+    quads of holes lie about h or more off). Each round, each of them still farther than
+    ``target`` h asks each of its samples to go onto its closest surface point; its corners take
+    the least-squares move of the bilinear samples (exact on a plane), averaged over their quads.
+    A round's move is undone around the hexes whose minimum scaled Jacobian it takes below
+    ``keep_quality`` and below its value before, and at the corners of any boundary quad it takes
+    beyond ``tolerance`` h where it was within (or farther than it was where it was beyond).
+    Quads within the tolerance do not move but for corners they share with those that do (a quad
+    straddling a curved surface, :func:`straddle_surface`, would be inscribed again).
+
+    vertices (n, 3), hexes (k, 8) VTK order, mesh the domain (tetmesh.TetMesh), hex_size h.
+    Returns (vertices (n, 3) new array, moved vertices int, quads over ``tolerance`` before, after).
+    """
+    V = np.array(vertices, dtype=np.float64)
+    hexes = np.asarray(hexes, dtype=np.int64)
+    n, h = len(V), float(hex_size)
+    if len(hexes) == 0:
+        return V, 0, 0, 0
+    sv, st = mesh.vertices, mesh.boundary_faces
+    bq = boundary_quads(hexes)[0]
+
+    def quad_dist(W, quads):
+        d = surface_distances(quad_samples(W[quads]).reshape(-1, 3), sv, st)
+        return d.reshape(len(quads), -1).max(axis=1) if len(quads) else np.zeros(0)
+
+    dist = quad_dist(V, bq)
+    before = int(np.count_nonzero(dist > tolerance * h))
+    W = _SAMPLE_WEIGHTS  # (9, 4)
+    solve = np.linalg.pinv(W)  # (4, 9): least-squares corner moves of sample moves
+    hex_min = scaled_jacobians(V, hexes).min(axis=1)
+    start = V.copy()
+    # only the quads the judge would fail move (and those they share corners with): a quad within
+    # the tolerance stays as it is, e.g. straddling a curved surface (:func:`straddle_surface`),
+    # where pulling its samples onto the surface would inscribe it again
+    failing = (dist > tolerance * h) & (dist <= reach * h)
+    for _ in range(rounds):
+        active = np.flatnonzero(failing & (dist > target * h))
+        if active.size == 0:
+            break
+        S = quad_samples(V[bq[active]])  # (a, 9, 3)
+        closest = closest_points_on_triangles(S.reshape(-1, 3), sv, st)[0]
+        want = closest.reshape(S.shape) - S  # every sample onto the surface (on a plane the quad's corners'
+        # offsets are bilinear in them: the least squares recovers them exactly)
+        corner_move = np.einsum("ks,asj->akj", solve, want)  # (a, 4, 3)
+        corners = bq[active].ravel()
+        acc = np.zeros((n, 3))
+        np.add.at(acc, corners, corner_move.reshape(-1, 3))
+        count = np.bincount(corners, minlength=n)
+        moving = np.flatnonzero(count)
+        new = V.copy()
+        new[moving] += acc[moving] / count[moving, None]
+        for _ in range(4):  # undoing can chain: undo until nothing spoils
+            new_min = scaled_jacobians(new, hexes).min(axis=1)
+            worse = (new_min < keep_quality) & (new_min < hex_min - 1e-12)
+            back = _vertices_of(hexes, worse, n)
+            touched = np.flatnonzero(np.any(np.isin(bq, np.flatnonzero(np.any(new != V, axis=1))), axis=1))
+            new_dist = dist.copy()
+            new_dist[touched] = quad_dist(new, bq[touched])
+            spoilt = touched[new_dist[touched] > np.maximum(tolerance * h, dist[touched]) + 1e-12]
+            back[bq[spoilt].ravel()] = True
+            back &= np.any(new != V, axis=1)
+            if not back.any():
+                break
+            new[back] = V[back]
+        else:
+            continue  # still spoiling after the undo passes: this round's move is dropped
+        if not np.any(new != V):
+            break
+        V = new
+        hex_min = scaled_jacobians(V, hexes).min(axis=1)
+        dist = new_dist
+    moved = int(np.count_nonzero(np.any(V != start, axis=1)))
+    return V, moved, before, int(np.count_nonzero(quad_dist(V, bq) > tolerance * h))
