@@ -60,6 +60,46 @@ def test_point_triangle_distance_known_answers_and_dense_reference():
     assert np.all(exact >= dense - cell)
 
 
+def _reference_point_triangle_distance(p, a, b, c):
+    """The plain formulation (n, 3)-array at a time: plane distance where the projection falls
+    inside, else the nearest of the three edges."""
+    def segment(p, a, b):
+        ab = b - a
+        t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0, 1)
+        return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
+
+    n = np.cross(b - a, c - a)
+    nn = np.einsum("ij,ij->i", n, n)
+    d = np.einsum("ij,ij->i", p - a, n) / np.maximum(nn, 1e-300)
+    q = p - d[:, None] * n  # projection onto the plane
+    inside = (nn > 0) & np.all([np.einsum("ij,ij->i", np.cross(y - x, q - x), n) >= 0
+                                for x, y in ((a, b), (b, c), (c, a))], axis=0)
+    edge = np.minimum(np.minimum(segment(p, a, b), segment(p, b, c)), segment(p, c, a))
+    return np.where(inside, np.abs(d) * np.sqrt(np.maximum(nn, 1e-300)), edge)
+
+
+def test_point_triangle_distance_agrees_with_the_plain_formulation():
+    # random pairs, points near the plane, near-degenerate and degenerate triangles, broadcast shapes
+    rng = np.random.default_rng(3)
+    m = 50_000  # several blocks of the vectorized kernel
+    p, tri = rng.normal(size=(m, 3)), rng.normal(size=(m, 3, 3))
+    near = tri.mean(1) + 1e-7 * rng.normal(size=(m, 3))
+    sliver = tri.copy()
+    sliver[:, 2] = sliver[:, 0] + 1e-9 * rng.normal(size=(m, 3))
+    point = np.repeat(tri[:, :1], 3, axis=1)  # all corners equal
+    for pts, t in ((p, tri), (near, tri), (p, sliver), (p, point)):
+        fast = point_triangle_distance(pts, t[:, 0], t[:, 1], t[:, 2])
+        np.testing.assert_allclose(fast, _reference_point_triangle_distance(pts, t[:, 0], t[:, 1], t[:, 2]),
+                                   rtol=1e-9, atol=1e-12)
+    fan = rng.normal(size=(40, 7, 3, 3))
+    broadcast = point_triangle_distance(p[:40, None], fan[:, :, 0], fan[:, :, 1], fan[:, :, 2])
+    assert broadcast.shape == (40, 7)
+    flat = _reference_point_triangle_distance(np.repeat(p[:40], 7, axis=0), *(fan[:, :, j].reshape(-1, 3)
+                                                                             for j in range(3)))
+    np.testing.assert_allclose(broadcast.ravel(), flat, rtol=1e-9, atol=1e-12)
+    assert point_triangle_distance(np.zeros(3), np.zeros(3), np.eye(3)[0], np.eye(3)[1]).shape == ()
+
+
 def test_distance_to_surface_is_exact_on_a_fine_surface():
     v, f = bumpy_sphere(3)
     rng = np.random.default_rng(1)

@@ -15,14 +15,64 @@ SAMPLE_BARYCENTRIC = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [.5, .5, 0], [0,
                                [1 / 6, 1 / 6, 2 / 3]])
 
 
-def _dot(x, y):
-    return np.einsum("...i,...i->...", x, y)
+#: Point-triangle pairs per block of :func:`_pair_distances`: its dozens of (block,) temporaries
+#: stay in the CPU cache.
+PAIR_BLOCK = 1 << 14
 
 
-def _segment_distance(p, a, b):
-    ab = b - a
-    t = np.clip(_dot(p - a, ab) / np.maximum(_dot(ab, ab), 1e-300), 0.0, 1.0)
-    return np.linalg.norm(p - (a + t[..., None] * ab), axis=-1)
+def _dot3(x, y):
+    # summed in the order numpy's einsum sums a length-3 product on x86-64 (0 + 2, then 1): the
+    # distances are bitwise those of the former einsum formulation (same simplified surfaces)
+    return x[0] * y[0] + x[2] * y[2] + x[1] * y[1]
+
+
+def _cross3(x, y):
+    return (x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0])
+
+
+def _sub3(x, y):
+    return (x[0] - y[0], x[1] - y[1], x[2] - y[2])
+
+
+def _segment_distance2(p, a, b):
+    """Squared distance from points to segments ab, coordinates as 3-tuples of (m,) arrays."""
+    ab, ap = _sub3(b, a), _sub3(p, a)
+    t = _dot3(ap, ab) / np.maximum(_dot3(ab, ab), 1e-300)
+    np.clip(t, 0.0, 1.0, out=t)
+    dx, dy, dz = p[0] - (a[0] + t * ab[0]), p[1] - (a[1] + t * ab[1]), p[2] - (a[2] + t * ab[2])
+    return dx * dx + dy * dy + dz * dz
+
+
+def _pair_distances(p, a, b, c):
+    """Distances (m,) from points p[:, i] to triangles (a, b, c)[:, i], each (3, m) float64.
+
+    The distance to the plane where the projection falls inside the triangle (all three edge
+    tests), else to the nearest of the three edges. Coordinates are handled as separate (m,)
+    arrays, in blocks of :data:`PAIR_BLOCK` pairs.
+    """
+    m = p.shape[1]
+    out = np.empty(m)
+    for s in range(0, m, PAIR_BLOCK):
+        e = min(m, s + PAIR_BLOCK)
+        P, A, B, C = ((x[0, s:e], x[1, s:e], x[2, s:e]) for x in (p, a, b, c))
+        ab, ac = _sub3(B, A), _sub3(C, A)
+        n = _cross3(ab, ac)
+        nn = _dot3(n, n)
+        safe = np.maximum(nn, 1e-300)
+        ap = _sub3(P, A)
+        d = _dot3(ap, n) / safe
+        q = (ap[0] - d * n[0], ap[1] - d * n[1], ap[2] - d * n[2])  # projection, relative to a
+        inside = (nn > 0) & (_dot3(_cross3(ab, q), n) >= 0) & (_dot3(_cross3(_sub3(C, B), _sub3(q, ab)), n) >= 0) \
+            & (_dot3(_cross3(q, ac), n) >= 0)
+        edge = np.minimum(np.minimum(_segment_distance2(P, A, B), _segment_distance2(P, B, C)),
+                          _segment_distance2(P, C, A))
+        out[s:e] = np.where(inside, np.abs(d) * np.sqrt(safe), np.sqrt(edge))
+    return out
+
+
+def _columns(x):
+    """(3, m) contiguous float64 coordinates of points (..., 3)."""
+    return np.ascontiguousarray(np.asarray(x, dtype=np.float64).reshape(-1, 3).T)
 
 
 def point_triangle_distance(p, a, b, c):
@@ -36,28 +86,8 @@ def point_triangle_distance(p, a, b, c):
     -------
     (...) float
     """
-    p, a, b, c = np.broadcast_arrays(p, a, b, c)
-    ab, ac = b - a, c - a
-    n = _cross(ab, ac)
-    nn = _dot(n, n)
-    safe = np.maximum(nn, 1e-300)
-    ap = p - a
-    d = _dot(ap, n) / safe
-    q = ap - d[..., None] * n  # projection onto the plane, relative to a
-    inside = (nn > 0) & (_dot(_cross(ab, q), n) >= 0) & (_dot(_cross(c - b, q - ab), n) >= 0) \
-        & (_dot(_cross(q, ac), n) >= 0)
-    out = np.array(np.abs(d) * np.sqrt(safe))
-    # only the points whose projection falls outside need the distance to the edges
-    o = ~inside
-    po, ao, bo, co = p[o], a[o], b[o], c[o]
-    out[o] = np.minimum(np.minimum(_segment_distance(po, ao, bo), _segment_distance(po, bo, co)),
-                        _segment_distance(po, co, ao))
-    return out
-
-
-def _cross(x, y):
-    return np.stack([x[..., 1] * y[..., 2] - x[..., 2] * y[..., 1], x[..., 2] * y[..., 0] - x[..., 0] * y[..., 2],
-                     x[..., 0] * y[..., 1] - x[..., 1] * y[..., 0]], -1)
+    p, a, b, c = np.broadcast_arrays(*(np.asarray(x, dtype=np.float64) for x in (p, a, b, c)))
+    return _pair_distances(*(_columns(x) for x in (p, a, b, c))).reshape(p.shape[:-1])
 
 
 def distance_to_surface(points, vertices, triangles, *, k=16, tree=None, chunk=200_000):
@@ -86,6 +116,7 @@ def distance_to_surface(points, vertices, triangles, *, k=16, tree=None, chunk=2
     if tree is None:
         tree = cKDTree(tri.mean(1))
     k = min(int(k), len(tri))
+    corners = [_columns(tri[:, j]) for j in range(3)]  # 3 x (3, t)
     distance = np.empty(len(points))
     nearest = np.empty(len(points), dtype=np.int64)
     step = max(1, chunk // k)
@@ -93,8 +124,8 @@ def distance_to_surface(points, vertices, triangles, *, k=16, tree=None, chunk=2
         p = points[start:start + step]
         _, idx = tree.query(p, k=k)
         idx = idx.reshape(len(p), k)
-        t = tri[idx]  # (p, k, 3, 3)
-        d = point_triangle_distance(p[:, None], t[:, :, 0], t[:, :, 1], t[:, :, 2])
+        flat = idx.reshape(-1)
+        d = _pair_distances(np.repeat(_columns(p), k, axis=1), *(x[:, flat] for x in corners)).reshape(len(p), k)
         j = np.argmin(d, axis=1)
         distance[start:start + step] = d[np.arange(len(p)), j]
         nearest[start:start + step] = idx[np.arange(len(p)), j]
