@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-from .surface_distance import SAMPLE_BARYCENTRIC, barycentric_grid, distance_to_surface, point_triangle_distance
+from .surface_distance import SAMPLE_BARYCENTRIC, barycentric_grid, distance_to_surface, pair_distances
 
 __all__ = ["simplify_surface", "SimplifiedSurface"]
 
@@ -233,6 +233,7 @@ def simplify_surface(vertices, triangles, *, tolerance, max_edge, max_rounds=500
     samples = np.concatenate([points[has], np.einsum("sk,tkd->tsd", inner, points[triangles]).reshape(-1, 3)])
     witness = np.concatenate([corner_of[has], np.repeat(np.arange(len(triangles)), len(inner))])
     witness_distance = np.zeros(len(samples))
+    sample_columns = np.ascontiguousarray(samples.T)
     triangle_distance = np.zeros(len(triangles))  # checked distance of each triangle to the input
     failed = np.zeros(0, dtype=np.int64)  # keys a * n + b of collapses refused for good
     cos_turn = np.cos(MAX_NORMAL_TURN)
@@ -301,17 +302,18 @@ def simplify_surface(vertices, triangles, *, tolerance, max_edge, max_rounds=500
         fan_order = np.argsort(fan_cand, kind="stable")
         slot_start = np.r_[0, np.cumsum(fan_size)[:-1]]
         c = owner[moved]
-        best_row = np.empty(len(moved), dtype=np.int64)  # fan row of each moved sample's new witness
-        best_distance = np.empty(len(moved))
+        # every (moved sample, triangle of its candidate's fan) pair, sample by sample
         sample_width = fan_size[c]
-        for width in np.unique(sample_width):  # samples grouped by their fan's size: no padding
-            group = np.flatnonzero(sample_width == width)
-            rows_of = fan_order[slot_start[c[group]][:, None] + np.arange(width)[None, :]]  # (g, width)
-            fc = corners[rows_of]
-            d = point_triangle_distance(samples[moved[group]][:, None], fc[:, :, 0], fc[:, :, 1], fc[:, :, 2])
-            j = np.argmin(d, axis=1)
-            best_row[group] = rows_of[np.arange(len(group)), j]
-            best_distance[group] = d[np.arange(len(group)), j]
+        pair_sample = np.repeat(np.arange(len(moved)), sample_width)
+        pair_start = np.cumsum(sample_width) - sample_width
+        pair_row = fan_order[np.repeat(slot_start[c] - pair_start, sample_width) + np.arange(len(pair_sample))]
+        d = pair_distances(sample_columns, *(np.ascontiguousarray(corners[:, j].T) for j in range(3)),
+                           p_index=moved[pair_sample], t_index=pair_row)
+        # each sample's nearest fan triangle (the first of equals, in fan order) is its new witness
+        best_distance = np.minimum.reduceat(d, pair_start) if len(d) else np.zeros(0)
+        first = np.flatnonzero(d == best_distance[pair_sample])
+        first = first[np.r_[True, pair_sample[first[1:]] != pair_sample[first[:-1]]]]
+        best_row = pair_row[first]  # fan row of each moved sample's new witness
         near = _max_per_candidate(best_distance, c, len(a)) <= checked
         # then the new triangles of those candidates, sampled, against the input surface
         fan_distance = np.zeros(len(fan_tri))

@@ -6,7 +6,7 @@ triangles), so a tolerance checked with it is never exceeded by the true distanc
 
 import numpy as np
 
-__all__ = ["point_triangle_distance", "distance_to_surface", "surface_samples", "barycentric_grid",
+__all__ = ["point_triangle_distance", "pair_distances", "distance_to_surface", "surface_samples", "barycentric_grid",
            "hausdorff_distance"]
 
 #: Barycentric sample points of a triangle: corners, edge midpoints, centre and three inner points.
@@ -15,7 +15,7 @@ SAMPLE_BARYCENTRIC = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [.5, .5, 0], [0,
                                [1 / 6, 1 / 6, 2 / 3]])
 
 
-#: Point-triangle pairs per block of :func:`_pair_distances`: its dozens of (block,) temporaries
+#: Point-triangle pairs per block of :func:`pair_distances`: its dozens of (block,) temporaries
 #: stay in the CPU cache.
 PAIR_BLOCK = 1 << 14
 
@@ -43,18 +43,25 @@ def _segment_distance2(p, a, b):
     return dx * dx + dy * dy + dz * dz
 
 
-def _pair_distances(p, a, b, c):
-    """Distances (m,) from points p[:, i] to triangles (a, b, c)[:, i], each (3, m) float64.
+def pair_distances(p, a, b, c, p_index=None, t_index=None):
+    """Distances (m,) from points to triangles, pair by pair.
+
+    p : (3, np) point coordinates; a, b, c : (3, nt) corner coordinates of the triangles.
+    p_index, t_index : (m,) int, the point and the triangle of each pair; None: pair i is point i
+    and triangle i (np = nt = m).
 
     The distance to the plane where the projection falls inside the triangle (all three edge
-    tests), else to the nearest of the three edges. Coordinates are handled as separate (m,)
-    arrays, in blocks of :data:`PAIR_BLOCK` pairs.
+    tests), else to the nearest of the three edges. Coordinates are gathered and handled as
+    separate arrays, in blocks of :data:`PAIR_BLOCK` pairs.
     """
-    m = p.shape[1]
+    m = p.shape[1] if p_index is None else len(p_index)
     out = np.empty(m)
     for s in range(0, m, PAIR_BLOCK):
         e = min(m, s + PAIR_BLOCK)
-        P, A, B, C = ((x[0, s:e], x[1, s:e], x[2, s:e]) for x in (p, a, b, c))
+        pi = slice(s, e) if p_index is None else p_index[s:e]
+        ti = slice(s, e) if t_index is None else t_index[s:e]
+        P = (p[0, pi], p[1, pi], p[2, pi])
+        A, B, C = ((x[0, ti], x[1, ti], x[2, ti]) for x in (a, b, c))
         ab, ac = _sub3(B, A), _sub3(C, A)
         n = _cross3(ab, ac)
         nn = _dot3(n, n)
@@ -87,7 +94,7 @@ def point_triangle_distance(p, a, b, c):
     (...) float
     """
     p, a, b, c = np.broadcast_arrays(*(np.asarray(x, dtype=np.float64) for x in (p, a, b, c)))
-    return _pair_distances(*(_columns(x) for x in (p, a, b, c))).reshape(p.shape[:-1])
+    return pair_distances(*(_columns(x) for x in (p, a, b, c))).reshape(p.shape[:-1])
 
 
 def distance_to_surface(points, vertices, triangles, *, k=16, tree=None, chunk=200_000):
@@ -124,8 +131,8 @@ def distance_to_surface(points, vertices, triangles, *, k=16, tree=None, chunk=2
         p = points[start:start + step]
         _, idx = tree.query(p, k=k)
         idx = idx.reshape(len(p), k)
-        flat = idx.reshape(-1)
-        d = _pair_distances(np.repeat(_columns(p), k, axis=1), *(x[:, flat] for x in corners)).reshape(len(p), k)
+        d = pair_distances(_columns(p), *corners, p_index=np.repeat(np.arange(len(p)), k),
+                            t_index=idx.reshape(-1)).reshape(len(p), k)
         j = np.argmin(d, axis=1)
         distance[start:start + step] = d[np.arange(len(p)), j]
         nearest[start:start + step] = idx[np.arange(len(p)), j]
