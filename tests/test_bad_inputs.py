@@ -356,6 +356,45 @@ def test_tetwild_crash_becomes_a_message(tmp_path, monkeypatch, ball):
     assert_only(tmp_path, "crash.sh")
 
 
+def test_prestarted_tetwild_child_is_the_one_that_runs(tmp_path, monkeypatch, ball):
+    """tetrahedralize starts fTetWild's child before it simplifies; run_tetwild hands that child
+    the job, and nothing is left behind."""
+    monkeypatch.setattr(_tetwild_process.tempfile, "tempdir", str(tmp_path))
+    _tetwild_process.prestart()
+    child = _tetwild_process._prestarted
+    _tetwild_process.prestart()  # a waiting child is kept
+    assert _tetwild_process._prestarted is child and child.alive()
+    vertices, tets = _tetwild_process.run_tetwild(ball.vertices, ball.boundary_faces, edge_length_fac=0.2,
+                                                  epsilon=1e-3)
+    assert len(tets) > 0 and tets.max() < len(vertices)
+    assert _tetwild_process._prestarted is None and not child.alive()
+    assert_only(tmp_path)
+
+
+def test_prestarted_tetwild_child_ended_when_tetrahedralize_fails_before_it(tmp_path, monkeypatch, ball):
+    from solver_lib.mesh import simplify
+
+    monkeypatch.setattr(_tetwild_process.tempfile, "tempdir", str(tmp_path))
+    started = []
+    real = _tetwild_process.TetwildProcess
+
+    def spy():
+        started.append(real())
+        return started[-1]
+
+    def failing(*args, **kwargs):
+        assert started and started[0].alive()  # already loading while we simplify
+        raise RuntimeError("simplification failed")
+
+    monkeypatch.setattr(_tetwild_process, "TetwildProcess", spy)
+    monkeypatch.setattr(simplify, "simplify_surface", failing)
+    with pytest.raises(RuntimeError, match="simplification failed"):
+        tetrahedralize(ball.vertices, ball.boundary_faces, tet_size=0.1)
+    assert len(started) == 1 and not started[0].alive()
+    assert _tetwild_process._prestarted is None
+    assert_only(tmp_path)
+
+
 def test_tetwild_error_becomes_a_message(ball):
     with pytest.raises(ValueError, match="fTetWild failed: TypeError"):
         _tetwild_process.run_tetwild(ball.vertices, ball.boundary_faces, no_such_option=1)

@@ -338,27 +338,34 @@ def tetrahedralize(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, ma
             f"(about {estimate_memory_bytes(n_estimated) / 2 ** 30:.1f} GiB), above the limit of "
             f"{int(max_tets):,}: choose a larger tet size, or raise the limit (--max-tets)")
 
-    tetwild_vertices, tetwild_triangles = unit, triangles
-    t0, cpu0 = time.perf_counter(), time.process_time()
-    if simplify:
-        from .simplify import simplify_surface
+    from . import _tetwild_process
 
-        proper = np.all(triangles != np.roll(triangles, 1, axis=1), axis=1)  # weld=False may leave some
-        simple = simplify_surface(unit, triangles[proper], tolerance=SIMPLIFY_SHARE * epsilon * diag,
-                                  max_edge=tet_size * diag)
-        tetwild_vertices, tetwild_triangles = simple.vertices, simple.triangles
-    t1, cpu1 = time.perf_counter(), time.process_time()
-    # fTetWild takes both lengths relative to its input's diagonal, which simplifying may shrink a little
-    scale = diag / float(np.linalg.norm(tetwild_vertices.max(0) - tetwild_vertices.min(0))) if simplify else 1.0
-    # After ours, fTetWild's own simplification of a closed surface only repeats it, serially
-    # (fertility: 3 582 -> 1 914 triangles in 4-5 of its 11-14 CPU s). Ours keeps an open
-    # surface's boundary vertices, leaving slivers fanned to them that fTetWild's collapses remove
-    # and its insertion would pay for (docs/benchmarks/surfaces.md): there it stays on.
-    tetwild_simplify = not (simplify and closed)
-    out_vertices, out_tets = _run_tetwild(tetwild_vertices, tetwild_triangles, tet_size=tet_size * scale,
-                                          epsilon=epsilon * scale, optimize=optimize,
-                                          simplify=tetwild_simplify, stop_energy=stop_energy,
-                                          max_opt_passes=int(max_opt_passes), estimate=budget.count)
+    # fTetWild's child process loads (its interpreter and pytetwild) while we simplify
+    _tetwild_process.prestart()
+    try:
+        tetwild_vertices, tetwild_triangles = unit, triangles
+        t0, cpu0 = time.perf_counter(), time.process_time()
+        if simplify:
+            from .simplify import simplify_surface
+
+            proper = np.all(triangles != np.roll(triangles, 1, axis=1), axis=1)  # weld=False may leave some
+            simple = simplify_surface(unit, triangles[proper], tolerance=SIMPLIFY_SHARE * epsilon * diag,
+                                      max_edge=tet_size * diag)
+            tetwild_vertices, tetwild_triangles = simple.vertices, simple.triangles
+        t1, cpu1 = time.perf_counter(), time.process_time()
+        # fTetWild takes both lengths relative to its input's diagonal, which simplifying may shrink a little
+        scale = diag / float(np.linalg.norm(tetwild_vertices.max(0) - tetwild_vertices.min(0))) if simplify else 1.0
+        # After ours, fTetWild's own simplification of a closed surface only repeats it, serially
+        # (fertility: 3 582 -> 1 914 triangles in 4-5 of its 11-14 CPU s). Ours keeps an open
+        # surface's boundary vertices, leaving slivers fanned to them that fTetWild's collapses remove
+        # and its insertion would pay for (docs/benchmarks/surfaces.md): there it stays on.
+        tetwild_simplify = not (simplify and closed)
+        out_vertices, out_tets = _run_tetwild(tetwild_vertices, tetwild_triangles, tet_size=tet_size * scale,
+                                              epsilon=epsilon * scale, optimize=optimize,
+                                              simplify=tetwild_simplify, stop_energy=stop_energy,
+                                              max_opt_passes=int(max_opt_passes), estimate=budget.count)
+    finally:
+        _tetwild_process.discard_prestarted()  # when run_tetwild did not take it (an error, a replacement)
     if stats is not None:
         stats.update(input_triangles=int(len(triangles)), simplified_triangles=int(len(tetwild_triangles)),
                      tetwild_simplify=tetwild_simplify,
