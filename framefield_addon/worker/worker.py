@@ -75,6 +75,11 @@ def _forward_mesh_warnings(send, mesh_warning):
 
 def solve(request, send):
     """Run a :class:`protocol.SolveRequest`; returns the Done message."""
+    if not request.tet_mesh:
+        from solver_lib.mesh import _tetwild_process
+
+        # fTetWild's child process loads while this one imports the solver and reads the surface
+        _tetwild_process.prestart()
     import numpy as np
     from solver_lib import fieldio, pipeline
     from solver_lib.core.validation import MeshWarning
