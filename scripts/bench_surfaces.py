@@ -3,12 +3,14 @@
 For each surface (a file by path; a libigl tutorial model read from a fetched git directory; or a
 generated bumpy torus of a given triangle count) and each mode (``after``: the default, the
 surface simplified before fTetWild; ``before``: ``--no-simplify``), in its own process, prints:
-input triangles, the triangles fTetWild is given, seconds of the simplification and of fTetWild
-(wall, and fTetWild's CPU), tet vertices and tets, seconds of the field alone (``pipeline.solve``;
-wall and CPU), seconds to a field with default settings (``tetrahedralize`` then
-``pipeline.solve``, as ``pipeline.solve_surface`` does; wall, and the CPU seconds of the process
-and its fTetWild child, the figure to compare on a loaded machine), peak resident memory (the
-larger of the solver process and fTetWild's child), the field energy and the sampled two-sided
+input triangles, the triangles fTetWild is given, seconds of the simplification (wall and CPU) and
+of fTetWild (wall, and fTetWild's CPU), tet vertices and tets, seconds of the field alone
+(``pipeline.solve``; wall and CPU), seconds to a field with default settings (``tetrahedralize``
+then ``pipeline.solve``, as ``pipeline.solve_surface`` does; wall, and the CPU seconds of the
+process and its fTetWild child, the figure to compare on a loaded machine), the wall seconds from
+launching the surface's process to its field (``e2e``: interpreter start, imports and reading
+included), peak resident memory (the larger of the solver process and fTetWild's child), the
+field energy and the sampled two-sided
 distance of the tet mesh's boundary to the input over fTetWild's envelope, and the tets' smallest
 dihedral angle. ``--stop-energy`` and ``--max-opt-passes`` set fTetWild's optimization (its defaults
 otherwise).
@@ -35,6 +37,8 @@ import numpy as np
 import _common
 
 LIBIGL_GIT = Path("/work/.mirror/libigl+libigl-tutorial-data/repo/.git")
+#: the parent's time.time() at launching a ``--one`` process, for its end-to-end seconds
+LAUNCH_ENV = "BENCH_SURFACES_LAUNCHED"
 
 
 def bumpy_torus(n_triangles):
@@ -114,6 +118,8 @@ def run_one(spec, mode, libigl_git, tetwild_options=None):
     t1, cpu1 = time.perf_counter(), time.process_time()
     result = pipeline.solve(mesh)
     total = time.perf_counter() - t0
+    launched = float(os.environ.get(LAUNCH_ENV, "nan"))
+    end_to_end = time.time() - launched  # from the parent's launch of this process: start, imports, reading
     field_cpu = time.process_time() - cpu1
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
     own = resource.getrusage(resource.RUSAGE_SELF)
@@ -126,22 +132,22 @@ def run_one(spec, mode, libigl_git, tetwild_options=None):
             "simplify_cpu_s": stats["simplify_cpu_seconds"],
             "tetwild_s": stats["tetwild_seconds"], "tetwild_cpu_s": children.ru_utime + children.ru_stime,
             "tetrahedralize_s": t1 - t0, "tet_vertices": int(len(mesh.vertices)), "tets": int(mesh.n_tets),
-            "field_s": total - (t1 - t0), "field_cpu_s": field_cpu, "total_s": total,
+            "field_s": total - (t1 - t0), "field_cpu_s": field_cpu, "total_s": total, "end_to_end_s": end_to_end,
             "total_cpu_s": own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime,
             "peak_mib": peak / 2 ** 20, "energy": float(result.energy),
             "boundary_to_input": to_input / envelope, "input_to_boundary": from_input / envelope,
             "min_dihedral_deg": float(min_dihedral_angles_deg(mesh.vertices, mesh.tets).min())}
 
 
-HEADER = (f"{'surface':<14}{'mode':<7}{'tris':>7}{'fTW tris':>9}{'simp s':>7}{'fTW s':>7}{'fTW cpu':>8}"
-          f"{'tet v':>7}{'tets':>7}{'field s':>8}{'f cpu':>6}{'total s':>8}{'cpu s':>7}{'MiB':>6}{'energy':>10}{'bnd/eps':>8}{'min dih':>8}")
+HEADER = (f"{'surface':<14}{'mode':<7}{'tris':>7}{'fTW tris':>9}{'simp s':>7}{'s cpu':>6}{'fTW s':>7}{'fTW cpu':>8}"
+          f"{'tet v':>7}{'tets':>7}{'field s':>8}{'f cpu':>6}{'total s':>8}{'cpu s':>7}{'e2e s':>7}{'MiB':>6}{'energy':>10}{'bnd/eps':>8}{'min dih':>8}")
 
 
 def format_row(r):
     return (f"{r['surface']:<14}{r['mode']:<7}{r['triangles']:>7}{r['tetwild_triangles']:>9}{r['simplify_s']:>7.2f}"
-            f"{r['tetwild_s']:>7.1f}{r['tetwild_cpu_s']:>8.1f}{r['tet_vertices']:>7}{r['tets']:>7}"
+            f"{r.get('simplify_cpu_s', float('nan')):>6.2f}{r['tetwild_s']:>7.1f}{r['tetwild_cpu_s']:>8.1f}{r['tet_vertices']:>7}{r['tets']:>7}"
             f"{r.get('field_s', float('nan')):>8.1f}{r.get('field_cpu_s', float('nan')):>6.1f}{r['total_s']:>8.1f}"
-            f"{r.get('total_cpu_s', float('nan')):>7.1f}"
+            f"{r.get('total_cpu_s', float('nan')):>7.1f}{r.get('end_to_end_s', float('nan')):>7.1f}"
             f"{r['peak_mib']:>6.0f}{r['energy']:>10.5g}{max(r['boundary_to_input'], r['input_to_boundary']):>8.2f}"
             f"{r.get('min_dihedral_deg', float('nan')):>8.1f}")
 
@@ -182,7 +188,8 @@ def main():
             try:
                 command = [sys.executable, __file__, "--one", spec, mode, "--libigl-git", str(args.libigl_git)]
                 command += [f"--{k.replace('_', '-')}={v}" for k, v in tetwild_options.items()]
-                proc = subprocess.run(command, capture_output=True, text=True, timeout=args.timeout)
+                proc = subprocess.run(command, capture_output=True, text=True, timeout=args.timeout,
+                                      env={**os.environ, LAUNCH_ENV: repr(time.time())})
             except subprocess.TimeoutExpired:
                 print(f"{spec:<14}{mode:<7} timed out after {args.timeout:g} s", flush=True)
                 continue
