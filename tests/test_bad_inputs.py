@@ -378,8 +378,8 @@ def test_prestarted_tetwild_child_ended_when_tetrahedralize_fails_before_it(tmp_
     started = []
     real = _tetwild_process.TetwildProcess
 
-    def spy():
-        started.append(real())
+    def spy(**kwargs):
+        started.append(real(**kwargs))
         return started[-1]
 
     def failing(*args, **kwargs):
@@ -392,6 +392,20 @@ def test_prestarted_tetwild_child_ended_when_tetrahedralize_fails_before_it(tmp_
         tetrahedralize(ball.vertices, ball.boundary_faces, tet_size=0.1)
     assert len(started) == 1 and not started[0].alive()
     assert _tetwild_process._prestarted is None
+    assert_only(tmp_path)
+
+
+def test_unused_prestarted_tetwild_child_ends_with_its_parent(tmp_path):
+    # a worker that refuses its surface after prestarting leaves neither a process nor a scratch dir
+    code = ("from solver_lib.mesh import _tetwild_process as p; p.prestart(); "
+            "print(p._prestarted.process.pid, flush=True)")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env={**os.environ, "TMPDIR": str(tmp_path)},
+                         capture_output=True, text=True, timeout=60, check=True)
+    pid = int(out.stdout.split()[0])
+    deadline = time.monotonic() + 10
+    while Path(f"/proc/{pid}").exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not Path(f"/proc/{pid}").exists() or "Z" in Path(f"/proc/{pid}/stat").read_text().split()[2]
     assert_only(tmp_path)
 
 

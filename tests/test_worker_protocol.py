@@ -114,6 +114,48 @@ def test_worker_solves_a_request_and_reports_in_messages(tmp_path):
     assert int(field["seed"]) == 2 and str(field["method"]) == "mmbo"
 
 
+@pytest.mark.parametrize("killed", [False, True])
+def test_worker_prestarts_tetwild_inside_its_job_folder(tmp_path, killed):
+    """On a surface the worker starts fTetWild's child before it imports the solver, with its
+    scratch in the job's folder (which the add-on removes even after killing the worker), never
+    in the temporary directory; finished or killed, no child and no scratch is left."""
+    import os
+    import signal
+    import time
+
+    job, temp = tmp_path / "job", tmp_path / "tmp"
+    job.mkdir(), temp.mkdir()
+    ball = ball_mesh(4)
+    np.savez(job / "surface.npz", vertices=ball.vertices, triangles=ball.boundary_faces)
+    options = SolveOptions(method="mmbo", max_iterations=3, singularities=False, tet_size=0.2)
+    request = protocol.SolveRequest(solver=str(ROOT), input=str(job / "surface.npz"), output=str(job / "field.npz"),
+                                    options=options.to_dict())
+    protocol.write_request(job / "request.json", request)
+    proc = subprocess.Popen([sys.executable, str(WORKER), str(job / "request.json")], cwd=job, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env={**os.environ, "TMPDIR": str(temp)})
+    try:
+        stages = []
+        for line in proc.stdout:
+            stages.append(getattr(protocol.decode(line), "stage", None))
+            if killed and stages[-1] == "tetrahedralize":
+                assert [p.name for p in job.iterdir() if p.name.startswith("framefield-tetwild-")]
+                proc.kill()
+                break
+        proc.wait(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == (-signal.SIGKILL if killed else 0)
+    assert "tetrahedralize" in stages and list(temp.iterdir()) == []
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and subprocess.run(
+            ["pgrep", "-f", f"_tetwild_process.py {proc.pid} "], capture_output=True).returncode == 0:
+        time.sleep(0.1)
+    assert subprocess.run(["pgrep", "-f", f"_tetwild_process.py {proc.pid} "], capture_output=True).returncode != 0
+    if not killed:
+        assert sorted(p.name for p in job.iterdir()) == ["field.npz", "request.json", "surface.npz"]
+
+
 def test_worker_refuses_a_bad_request_with_an_error_message(tmp_path):
     request = protocol.SolveRequest(solver=str(ROOT), input="in.npz", output=str(tmp_path / "field.npz"),
                                     options={**SolveOptions().to_dict(), "method": "newton"})

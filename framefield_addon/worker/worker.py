@@ -75,17 +75,19 @@ def _forward_mesh_warnings(send, mesh_warning):
 
 def solve(request, send):
     """Run a :class:`protocol.SolveRequest`; returns the Done message."""
-    if not request.tet_mesh:
-        from solver_lib.mesh import _tetwild_process
-
-        # fTetWild's child process loads while this one imports the solver and reads the surface
-        _tetwild_process.prestart()
-    import numpy as np
-    from solver_lib import fieldio, pipeline
-    from solver_lib.core.validation import MeshWarning
     from solver_lib.options import SolveOptions
 
     options = SolveOptions.from_dict(request.options)
+    if not request.tet_mesh:
+        from solver_lib.mesh import _tetwild_process
+
+        # fTetWild's child process loads while this one imports the solver and reads the surface;
+        # its scratch goes into the job's folder, which the add-on removes even if it kills us
+        _tetwild_process.prestart(directory=os.path.dirname(os.path.abspath(request.input)))
+    import numpy as np
+    from solver_lib import fieldio, pipeline
+    from solver_lib.core.validation import MeshWarning
+
     _forward_mesh_warnings(send, MeshWarning)
 
     def progress(stage, iteration, energy, tau):

@@ -11,6 +11,7 @@ its input is ready (:func:`prestart`), so that this overlaps the caller's own wo
 for its options on stdin.
 """
 
+import atexit
 import json
 import os
 import shutil
@@ -47,11 +48,11 @@ class TetwildProcess:
     0.5 CPU s) while the caller still prepares the surface; :meth:`run` then hands it the job.
 
     Use it once, as a context manager (or call :meth:`close`): the child is killed if still
-    running and its scratch directory removed.
+    running and its scratch directory (in ``directory``, default the temporary directory) removed.
     """
 
-    def __init__(self):
-        self.scratch = tempfile.mkdtemp(prefix=SCRATCH_PREFIX)
+    def __init__(self, *, directory=None):
+        self.scratch = tempfile.mkdtemp(prefix=SCRATCH_PREFIX, dir=directory)
         try:
             env = dict(os.environ)
             env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p and os.path.isdir(p))
@@ -112,15 +113,16 @@ _prestarted = None
 _prestarted_lock = threading.Lock()
 
 
-def prestart():
-    """Start the child of this process's next :func:`run_tetwild` now (kept if one is waiting)."""
+def prestart(*, directory=None):
+    """Start the child of this process's next :func:`run_tetwild` now (kept if one is waiting);
+    its scratch directory goes into ``directory`` (default the temporary directory)."""
     global _prestarted
     with _prestarted_lock:
         if _prestarted is not None and not _prestarted.alive():
             _prestarted.close()
             _prestarted = None
         if _prestarted is None:
-            _prestarted = TetwildProcess()
+            _prestarted = TetwildProcess(directory=directory)
 
 
 def discard_prestarted():
@@ -130,6 +132,10 @@ def discard_prestarted():
         process, _prestarted = _prestarted, None
     if process is not None:
         process.close()
+
+
+# a child prestarted for a run that never came (a worker refusing its surface) ends with us
+atexit.register(discard_prestarted)
 
 
 def _take_prestarted():
