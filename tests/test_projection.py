@@ -110,6 +110,27 @@ def test_seed_rotations_are_distinct_modulo_the_cube_group():
     assert d.min() > 0.1  # well spread: no two seeds are the same frame
 
 
+def _farthest_point_seeds(count, pool=20000, seed=12345):
+    # the plain farthest-point sampling (differences over the whole pool each pick)
+    from solver_lib.core.rotations import rotations_from_quaternions
+
+    rng = np.random.default_rng(seed)
+    P = rotations_from_quaternions(rng.standard_normal((pool, 4)))
+    Q = objective.frame_coeffs(P)
+    chosen = [np.eye(3)]
+    d2 = np.sum((Q - objective.frame_coeffs(np.eye(3)[None])) ** 2, axis=1)
+    for _ in range(count - 1):
+        i = int(np.argmax(d2))
+        chosen.append(P[i])
+        d2 = np.minimum(d2, np.sum((Q - Q[i]) ** 2, axis=1))
+    return np.array(chosen)
+
+
+@pytest.mark.parametrize("count", [24, 240])
+def test_seed_rotations_are_the_plain_farthest_point_picks(count):
+    np.testing.assert_array_equal(seeds.seed_rotations(count), _farthest_point_seeds(count))
+
+
 @pytest.mark.parametrize("variety", [OCTAHEDRAL, ODECO])
 def test_projection_hooks_of_the_variety_are_consistent(variety):
     rng = np.random.default_rng(31)

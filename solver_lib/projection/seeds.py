@@ -27,12 +27,17 @@ def seed_rotations(count=240, pool=20000, seed=12345):
     rng = np.random.default_rng(seed)
     P = rotations_from_quaternions(rng.standard_normal((pool, 4)))
     Q = frame_coeffs(P)
+    # squared distances as |a|^2 - 2 a.b + |b|^2: one matrix-vector product per pick (5x cheaper
+    # than differencing the pool, once per process); only their argmax matters, and the picks are
+    # those of the plain differences (tests)
+    norms = np.einsum("ij,ij->i", Q, Q)
+    q_identity = frame_coeffs(np.eye(3)[None])[0]
     chosen = [np.eye(3)]
-    d2 = np.sum((Q - frame_coeffs(np.eye(3)[None])) ** 2, axis=1)
+    d2 = norms - 2.0 * (Q @ q_identity) + q_identity @ q_identity
     for _ in range(count - 1):
         i = int(np.argmax(d2))
         chosen.append(P[i])
-        d2 = np.minimum(d2, np.sum((Q - Q[i]) ** 2, axis=1))
+        np.minimum(d2, norms - 2.0 * (Q @ Q[i]) + norms[i], out=d2)
     R = np.array(chosen)
     R.setflags(write=False)
     return R
