@@ -5,7 +5,8 @@ when the map leaves them apart they are still one vertex (:func:`wrapped.wrapped
 import numpy as np
 
 from solver_lib.hexmesh.extract import extract_hexes
-from solver_lib.hexmesh.wrapped import wrapped_pairs
+from solver_lib.hexmesh.quality import HEX_CORNER_OFFSETS, HEX_FACES, boundary_quads, scaled_jacobians
+from solver_lib.hexmesh.wrapped import closing_links, wrapped_pairs
 from solver_lib.mesh.tetmesh import TetMesh
 
 # Kuhn subdivision of the unit cube into 6 positive tets along the diagonal 0 -> 7
@@ -123,3 +124,131 @@ def test_wrapped_pairs_agree_with_brute_force():
         got = {(int(i), tuple(keys[j])): float(np.linalg.norm(points[i] - points[j])) for i, j in fast}
         assert got.keys() == ref.keys()
         assert np.allclose([got[x] for x in ref], [ref[x] for x in ref])
+
+
+def test_a_loose_tolerance_joins_no_distinct_grid_points():
+    # a chart wrapping around the curve holds the image key of a lattice point also at another grid
+    # point a cell or two away; with tolerances of several h the key test alone joined those (fewer
+    # vertices, inverted cells); only links that close a crack are kept
+    mesh, uv, R, t, n_cells, side_b = valence_three_map()
+    h = 1.0 / 3.0
+    for shift in (0.0, 0.3):
+        shifted = uv.copy()
+        shifted[side_b] += np.array([0.0, shift, 0.0])
+        for reach in (3.0, 6.0):
+            ext = extract_hexes(mesh, shifted, R, t, hex_size=h, wrapped_merge=reach, wrapped_face_reach=reach)
+            assert ext.hexes.shape == (n_cells, 8) and ext.non_manifold_faces == 0
+            assert len(ext.vertices) == (49 - 9 - 3) * 3
+            assert np.all(scaled_jacobians(ext.vertices, ext.hexes) > 0)
+
+
+def _crack_block(nx=4, ny=3, nz=2, crack=2):
+    """Cells of an nx x ny x nz grid whose vertices on the plane x = crack are doubled (side b: the
+    cells with i >= crack). Returns labels (8c,) of the corners, cell_corners (c, 8), for each
+    doubled grid point its two vertex ids (a, b), and its (j, k)."""
+    ids = {}
+
+    def vid(p, side):
+        key = (p, side if p[0] == crack else 0)
+        return ids.setdefault(key, len(ids))
+
+    labels = []
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                side = 1 if i >= crack else 0
+                for o in HEX_CORNER_OFFSETS.astype(int):
+                    labels.append(vid((i + o[0], j + o[1], k + o[2]), side))
+    labels = np.array(labels)
+    doubled = [p for (p, s) in ids if s == 1]
+    pairs = np.array([(ids[(p, 0)], ids[(p, 1)]) for p in doubled])
+    return labels, np.arange(len(labels)).reshape(-1, 8), pairs, np.array([p[1:] for p in doubled])
+
+
+def _reference_closing(links, labels, cell_corners):
+    hexes = labels[cell_corners]
+    faces = {}
+    for h in hexes:
+        for f in HEX_FACES:
+            faces.setdefault(frozenset(h[f]), []).append(tuple(h[f]))
+    bq = [q[0] for q in faces.values() if len(q) == 1]
+    keep = [labels[a] != labels[b] for a, b in links]
+    while True:
+        parent = list(range(int(labels.max()) + 1))
+
+        def root(v):
+            while parent[v] != v:
+                v = parent[v]
+            return v
+
+        for (a, b), k in zip(links, keep):
+            if k:
+                parent[root(labels[a])] = root(labels[b])
+
+        def cyc(q):  # the joined quad from its smallest vertex, in its own turning order
+            j = [root(v) for v in q]
+            s = j.index(min(j))
+            return tuple(j[s:] + j[:s])
+
+        new = []
+        for (a, b), k in zip(links, keep):
+            ok = False
+            if k:
+                va, vb = labels[a], labels[b]
+                for qa in bq:
+                    if va not in qa:
+                        continue
+                    ca = cyc(qa)
+                    if len(set(ca)) < 4:
+                        continue
+                    for qb in bq:
+                        if qb is qa or (set(qa) == set(qb)):
+                            continue
+                        cb = cyc(qb)
+                        if cb[0] == ca[0] and cb[1] == ca[3] and cb[3] == ca[1] and cb[2] == ca[2]:
+                            # a and b on one closing group: b on qb, or on another quad of the group
+                            group = [q for q in bq if set(cyc(q)) == set(ca)]
+                            if any(vb in q for q in group):
+                                ok = True
+                                break
+                    if ok:
+                        break
+            new.append(ok)
+        if new == keep:
+            return np.array(keep, dtype=bool)
+        keep = new
+
+
+def test_closing_links_keep_the_crack_and_agree_with_brute_force():
+    labels, cell_corners, pairs, jk = _crack_block()
+    corner_of = {int(v): i for i, v in enumerate(labels)}  # one corner per vertex
+    crack = np.array([(corner_of[a], corner_of[b]) for a, b in pairs])
+    assert np.all(closing_links(crack, labels, cell_corners))
+    # the crack's links close every one of its quads: the cells then share them
+    joined = labels.copy()
+    for a, b in pairs:
+        joined[joined == b] = a
+    full = boundary_quads(joined[cell_corners])[0]
+    assert len(full) == len(boundary_quads(labels[cell_corners])[0]) - 2 * 3 * 2
+    # links between whole interior grid points, and between neighbours on the crack, are dropped;
+    # random links are judged as the reference judges them
+    rng = np.random.default_rng(3)
+    wrong = rng.integers(0, len(labels), size=(12, 2))
+    links = np.concatenate([crack, wrong])
+    fast = closing_links(links, labels, cell_corners)
+    assert fast.tolist() == _reference_closing(links, labels, cell_corners).tolist()
+    assert fast[:len(crack)].all() and not fast[len(crack):].any()
+    neighbour = np.array([[corner_of[pairs[0, 0]], corner_of[pairs[1, 1]]]])
+    alone = closing_links(neighbour, labels, cell_corners)
+    assert not alone.any()
+    # part of the crack: a quad closes only where all four of its points are linked
+    patch = np.all(jk <= 1, axis=1)
+    corner = np.all(jk == [3, 2], axis=1)
+    part = np.concatenate([crack[patch], crack[corner]])
+    assert closing_links(part, labels, cell_corners).tolist() == [True] * int(patch.sum()) + [False]
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        pick = rng.random(len(crack)) < 0.7
+        links = np.concatenate([crack[pick], rng.integers(0, len(labels), size=(6, 2))])
+        assert closing_links(links, labels, cell_corners).tolist() == \
+            _reference_closing(links, labels, cell_corners).tolist()

@@ -57,7 +57,7 @@ import scipy.sparse.csgraph as csgraph
 from scipy.spatial import cKDTree
 
 from .quality import HEX_CORNER_OFFSETS, HEX_FACES, boundary_quads, scaled_jacobians
-from .wrapped import lift_by_key, wrapped_pairs
+from .wrapped import closing_links, lift_by_key, wrapped_pairs
 
 __all__ = ["HexExtraction", "extract_hexes", "BARY_EPS", "MERGE_RTOL", "MAX_STEPS"]
 
@@ -272,7 +272,8 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
     vlabels = _corner_vertices(corner_world, outside | blocked, keys, np.repeat(np.arange(int(good.sum())), 8),
                                tol=tol, outside_tol=outside_merge * hex_size,
                                same_point_tol=same_point_merge * hex_size,
-                               found_tol=found_point_merge * hex_size, wrapped=wrapped)
+                               found_tol=found_point_merge * hex_size, wrapped=wrapped,
+                               cell_corners=np.arange(8 * int(good.sum())).reshape(-1, 8))
     # a blocked corner's position is known only from a copy found by an unblocked walk
     found = np.zeros(int(vlabels.max()) + 1 if len(vlabels) else 0, dtype=bool)
     found[vlabels[~blocked]] = True
@@ -427,7 +428,7 @@ def _nearest_found(lifted, outside, found_tol):
 
 
 def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_point_tol, found_tol=0.0,
-                     wrapped=None):
+                     wrapped=None, cell_corners=None):
     """Vertex labels (k,) 0..n-1 of corner points (k, 3).
 
     Links, from the most trusted: corners in the domain closer than ``tol`` (the same point of the
@@ -439,7 +440,10 @@ def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_poi
     walk found); an extrapolated corner and any corner closer than ``outside_tol``
     (copies across a cut, whose lattice points differ by the transition); ``wrapped`` (p, 2)
     links between corners in the domain (:func:`wrapped.wrapped_pairs`; those touching an
-    extrapolated corner are dropped: joining them inverted cells on s11u/s15u). A set of links
+    extrapolated corner are dropped: joining them inverted cells on s11u/s15u), kept only where
+    they close a crack between boundary quads of the cells ``cell_corners`` (c, 8)
+    (:func:`wrapped.closing_links`; others joined distinct grid points near a singular curve,
+    which folded cells on n08u). A set of links
     that would join two corners of one cell (``cells`` (k,): distinct grid points) is dropped in
     the components it would join so."""
     k = len(points)
@@ -456,6 +460,10 @@ def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_poi
     wrapped = np.zeros((0, 2), dtype=np.int64) if wrapped is None else wrapped
     wrapped = wrapped[~outside[wrapped].any(axis=1)]
     for extra in (same, found, near, wrapped):
+        if extra is wrapped and len(extra):
+            if cell_corners is None:
+                raise ValueError("wrapped links need cell_corners (the crack they close is checked)")
+            extra = extra[closing_links(extra, _components(k, pairs), cell_corners)]
         trial = np.concatenate([pairs, extra])
         labels = _components(k, trial)
         bad = _conflicted(labels, cells)

@@ -2,13 +2,21 @@
 
 Where a chart wraps around a singular curve, corners found on the two sides of its cut carry
 different lattice points of the one chart; the transition ``u' = R u + t`` of a cut face near them
-maps one key (chart, lattice point) to the other.
+maps one key (chart, lattice point) to the other. A key alone does not name one grid point there:
+the chart overlaps itself, so a lattice point's image is also held by another grid point of the
+chart a cell or two away, and near the curve that one may be closer than the tolerance. A link is
+therefore kept only where it closes a crack (:func:`closing_links`): copies left apart across a cut
+each lie on boundary quads of the cells on their side, which the links make one quad.
 """
 
 import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.csgraph as csgraph
 from scipy.spatial import cKDTree
 
-__all__ = ["wrapped_pairs", "lift_by_key"]
+from .quality import boundary_quads
+
+__all__ = ["wrapped_pairs", "lift_by_key", "closing_links"]
 
 
 def _row_ids(rows):
@@ -76,3 +84,60 @@ def wrapped_pairs(mesh, chart, face_R, face_t, points, keys, *, tol, face_reach)
     d, j = cKDTree(lifted).query(probe, distance_upper_bound=tol)
     hit = np.isfinite(d)
     return np.stack([src[hit], j[hit]], axis=1).astype(np.int64)
+
+
+def closing_links(links, labels, cell_corners):
+    """The rows of ``links`` (p, 2) (corner pairs) that close a crack: (p,) bool.
+
+    ``labels`` (k,) are the corners' vertices without the links, ``cell_corners`` (c, 8) the corners
+    of each cell (VTK order). A link between vertices a and b is kept when a boundary quad of the
+    cells through a and one through b become one quad (the same four vertices, in opposite cyclic
+    orders: the faces look at each other) once the kept links join their vertices: the two sides of
+    a crack inside the domain. Links between grid points found whole (interior vertices, no
+    boundary quad) or whose quads do not meet are dropped; dropping them can leave others
+    unsupported, so this repeats until nothing changes."""
+    links = np.asarray(links, dtype=np.int64).reshape(-1, 2)
+    keep = np.ones(len(links), dtype=bool)
+    if len(links) == 0:
+        return keep
+    labels = np.asarray(labels, dtype=np.int64)
+    n = int(labels.max()) + 1
+    bq, _, _ = boundary_quads(labels[cell_corners])
+    ends = labels[links]
+    keep &= ends[:, 0] != ends[:, 1]
+    while keep.any():
+        e = ends[keep]
+        g = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+        joined = csgraph.connected_components(g, directed=False)[1]
+        jq = joined[bq]
+        q = np.sort(jq, axis=1)
+        whole = np.all(q[:, 1:] != q[:, :-1], axis=1)  # a quad the links do not collapse
+        _, group, count = np.unique(q, axis=0, return_inverse=True, return_counts=True)
+        group = group.reshape(-1)
+        # the two sides of a crack face each other: the same quad in opposite cyclic orders
+        first = np.argmin(jq, axis=1)
+        r = np.arange(len(jq))
+        turn = jq[r, (first + 1) % 4] < jq[r, (first + 3) % 4]
+        ups = np.bincount(group, weights=turn, minlength=len(count))
+        closed = whole & (ups[group] > 0) & (ups[group] < count[group])
+        if not closed.any():
+            keep[:] = False
+            break
+        # (closing group, vertex) of every vertex of a closed quad, as sorted codes
+        member = np.unique(group[closed, None] * n + bq[closed])
+        # a link holds when some group holds both its ends: try each group of its first end
+        by_vertex = np.argsort(member % n, kind="stable")
+        vs, gs = member[by_vertex] % n, member[by_vertex] // n
+        lo, hi = np.searchsorted(vs, e[:, 0]), np.searchsorted(vs, e[:, 0], side="right")
+        cnt = hi - lo
+        rows = np.repeat(np.arange(len(e)), cnt)
+        at = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt) + np.repeat(lo, cnt)
+        code = gs[at] * n + e[rows, 1]
+        hit = member[np.clip(np.searchsorted(member, code), 0, len(member) - 1)] == code
+        held = np.zeros(len(e), dtype=bool)
+        held[rows[hit]] = True
+        if held.all():
+            break
+        idx = np.flatnonzero(keep)
+        keep[idx[~held]] = False
+    return keep
