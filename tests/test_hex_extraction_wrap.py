@@ -1,10 +1,11 @@
 """Extraction at a singular curve where one chart wraps around the curve: copies of a grid point
 found on the two sides of the cut have keys (chart, lattice point) related by the cut's transition;
-when the map leaves them apart they are still one vertex (:func:`wrapped.wrapped_pairs`)."""
+when the map leaves them apart they are still one vertex (:func:`wrapped.wrapped_pairs`), where the
+join closes a crack (:func:`wrapped.closing_links`); so are same-key copies left apart."""
 
 import numpy as np
 
-from solver_lib.hexmesh.extract import extract_hexes
+from solver_lib.hexmesh.extract import _corner_vertices, extract_hexes
 from solver_lib.hexmesh.quality import HEX_CORNER_OFFSETS, HEX_FACES, boundary_quads, scaled_jacobians
 from solver_lib.hexmesh.wrapped import closing_links, wrapped_pairs
 from solver_lib.mesh.tetmesh import TetMesh
@@ -252,3 +253,38 @@ def test_closing_links_keep_the_crack_and_agree_with_brute_force():
         links = np.concatenate([crack[pick], rng.integers(0, len(labels), size=(6, 2))])
         assert closing_links(links, labels, cell_corners).tolist() == \
             _reference_closing(links, labels, cell_corners).tolist()
+
+
+def _grid_corners(cells_ijk, shift_of):
+    """Corners (8c, 3) of unit cells at integer positions (c, 3), each corner moved by shift_of(cell,
+    lattice point); keys (8c, 4) chart 0 and the lattice point; cells (8c,) and cell_corners (c, 8)."""
+    lattice = (cells_ijk[:, None, :] + HEX_CORNER_OFFSETS[None]).reshape(-1, 3)
+    cell = np.repeat(np.arange(len(cells_ijk)), 8)
+    points = lattice + shift_of(cells_ijk[cell], lattice)
+    keys = np.concatenate([np.zeros((len(lattice), 1)), lattice], axis=1)
+    return points, keys, cell, cell.reshape(-1, 8) * 8 + np.arange(8)
+
+
+def test_same_key_copies_apart_across_a_crack_are_one_vertex_only_where_that_closes_it():
+    # the cells with i >= 2 find the grid points on the plane x = 2 1.5 h off in y (a map folded
+    # there): a crack of boundary quads in the domain
+    ijk = np.array([[i, j, k] for i in range(4) for j in range(2) for k in range(2)], dtype=float)
+    shift = lambda c, q: np.where(((c[:, 0] >= 2) & (q[:, 0] == 2))[:, None], [0.0, 1.5, 0.0], 0.0)  # noqa: E731
+    points, keys, cells, cc = _grid_corners(ijk, shift)
+    outside = np.zeros(len(points), dtype=bool)
+    kw = dict(tol=1e-9, outside_tol=0.35, same_point_tol=1.0, cell_corners=cc)
+    lab = _corner_vertices(points, outside, keys, cells, crack_tol=3.0, **kw)
+    assert len(np.unique(lab)) == 5 * 3 * 3
+    assert len(np.unique(_corner_vertices(points, outside, keys, cells, crack_tol=0.0, **kw))) == 5 * 3 * 3 + 9
+    # two blocks holding the same lattice points 1.5 h apart (a chart overlapping itself): their
+    # same-key copies meet no crack (the quads they would make one face the same way), kept apart
+    block = ijk[ijk[:, 0] < 2]
+    p1, k1, c1, cc1 = _grid_corners(block, lambda c, q: 0.0 * q)
+    p2 = p1 + np.array([0.0, 0.0, 1.5])
+    points = np.concatenate([p1, p2])
+    keys = np.concatenate([k1, k1])
+    cells = np.concatenate([c1, c1 + len(block)])
+    cc = np.concatenate([cc1, cc1 + len(p1)])
+    lab = _corner_vertices(points, np.zeros(len(points), dtype=bool), keys, cells, crack_tol=3.0,
+                           tol=1e-9, outside_tol=0.35, same_point_tol=1.0, cell_corners=cc)
+    assert len(np.unique(lab)) == 2 * 3 * 3 * 3

@@ -15,8 +15,10 @@ Grid points
     copies found in the domain on the two sides of its cut have different lattice points, related
     by the cut's transition; two such copies closer than ``wrapped_merge`` h, whose keys the
     transition of a cut face within ``wrapped_face_reach`` h maps one to the other, are one grid
-    point (else a crack of boundary quads inside the domain is left). Two corners of one cell are
-    never joined.
+    point (else a crack of boundary quads inside the domain is left), and so are copies with the
+    same key up to ``crack_merge`` h apart; both only where the join closes a crack, two boundary
+    quads made one (a key alone is ambiguous where a chart overlaps itself). Two corners of one
+    cell are never joined.
 
 Tolerance policy
     After rounding, the integer constraints hold to ~1e-10, and grid points that lie on a tet's
@@ -204,7 +206,7 @@ def _walk(ch, t, p, q):
 
 
 def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_merge=0.35, same_point_merge=1.0,
-                  found_point_merge=3.0, wrapped_merge=1.0, wrapped_face_reach=2.0):
+                  found_point_merge=3.0, wrapped_merge=1.0, wrapped_face_reach=2.0, crack_merge=3.0):
     """Hex cells of an integer-grid map.
 
     Parameters
@@ -230,6 +232,9 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
         either side of a cut where a chart wraps around a singular curve (0 turns it off)
     wrapped_face_reach : the cut faces whose transitions count for a corner lie within this times
         ``hex_size`` of it
+    crack_merge : corners in the domain with the same lattice point and chart closer than this
+        times ``hex_size`` are one vertex where that closes a crack (a boundary quad on each side
+        made one; the wrapped links are checked so too)
 
     Returns
     -------
@@ -273,6 +278,7 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
                                tol=tol, outside_tol=outside_merge * hex_size,
                                same_point_tol=same_point_merge * hex_size,
                                found_tol=found_point_merge * hex_size, wrapped=wrapped,
+                               crack_tol=crack_merge * hex_size,
                                cell_corners=np.arange(8 * int(good.sum())).reshape(-1, 8))
     # a blocked corner's position is known only from a copy found by an unblocked walk
     found = np.zeros(int(vlabels.max()) + 1 if len(vlabels) else 0, dtype=bool)
@@ -428,7 +434,7 @@ def _nearest_found(lifted, outside, found_tol):
 
 
 def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_point_tol, found_tol=0.0,
-                     wrapped=None, cell_corners=None):
+                     wrapped=None, crack_tol=0.0, cell_corners=None):
     """Vertex labels (k,) 0..n-1 of corner points (k, 3).
 
     Links, from the most trusted: corners in the domain closer than ``tol`` (the same point of the
@@ -439,11 +445,12 @@ def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_poi
     next to squashed tets, whose affine extrapolation lands far from the grid point another cell's
     walk found); an extrapolated corner and any corner closer than ``outside_tol``
     (copies across a cut, whose lattice points differ by the transition); ``wrapped`` (p, 2)
-    links between corners in the domain (:func:`wrapped.wrapped_pairs`; those touching an
-    extrapolated corner are dropped: joining them inverted cells on s11u/s15u), kept only where
-    they close a crack between boundary quads of the cells ``cell_corners`` (c, 8)
-    (:func:`wrapped.closing_links`; others joined distinct grid points near a singular curve,
-    which folded cells on n08u). A set of links
+    links and corners in the domain with the same ``keys`` row closer than ``crack_tol``, both
+    kept only where they close a crack between boundary quads of the cells ``cell_corners``
+    (c, 8) (:func:`wrapped.closing_links`: by key alone, wrapped links joined distinct grid points
+    near a singular curve, which folded cells on n08u; same-key copies 1-2 h apart closed a crack
+    on s09u). Crack links touching an extrapolated corner are dropped (joining them inverted cells
+    on s11u/s15u in the boundary fit). A set of links
     that would join two corners of one cell (``cells`` (k,): distinct grid points) is dropped in
     the components it would join so."""
     k = len(points)
@@ -451,18 +458,21 @@ def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_poi
     exact = inside[_pairs_within(points[inside], tol)]
     # same lattice point: points lifted into separate slabs per key, so pairs only form within one
     _, key_id = np.unique(keys, axis=0, return_inverse=True)
-    lifted, _ = lift_by_key(points, key_id.reshape(-1), max(same_point_tol, found_tol))
+    lifted, _ = lift_by_key(points, key_id.reshape(-1), max(same_point_tol, found_tol, crack_tol))
     same = _pairs_within(lifted, same_point_tol)
     found = _nearest_found(lifted, outside, found_tol)
     near = _pairs_within(points, outside_tol)
     near = near[outside[near].any(axis=1)]
     pairs = exact
     wrapped = np.zeros((0, 2), dtype=np.int64) if wrapped is None else wrapped
-    wrapped = wrapped[~outside[wrapped].any(axis=1)]
-    for extra in (same, found, near, wrapped):
-        if extra is wrapped and len(extra):
+    # copies of a grid point in the domain left apart on the two sides of a crack: same key farther
+    # than same_point_tol, or keys a cut's transition relates; kept only where they close it
+    crack = np.concatenate([wrapped, _pairs_within(lifted, crack_tol) if crack_tol > same_point_tol else wrapped[:0]])
+    crack = crack[~outside[crack].any(axis=1)]
+    for extra in (same, found, near, crack):
+        if extra is crack and len(extra):
             if cell_corners is None:
-                raise ValueError("wrapped links need cell_corners (the crack they close is checked)")
+                raise ValueError("crack links need cell_corners (the crack they close is checked)")
             extra = extra[closing_links(extra, _components(k, pairs), cell_corners)]
         trial = np.concatenate([pairs, extra])
         labels = _components(k, trial)
