@@ -71,3 +71,22 @@ def test_the_found_copy_never_joins_two_corners_of_one_cell():
     cells = np.array([0, 0, 1])
     lab = _corner_vertices(p, outside, keys, cells, tol=1e-9, outside_tol=0.35, same_point_tol=1.0, found_tol=3.0)
     assert lab[0] != lab[1]
+
+
+def test_a_blocked_corner_joins_its_found_copy_farther_than_an_extrapolated_one():
+    # a corner a flat tet stopped lands 4 h from its found copy (extrapolated through squashed tets);
+    # an extrapolated corner beyond the surface as far off stays apart
+    p = np.array([[0.0, 0.0, 0.0],   # cell 0, found in the domain, lattice point A
+                  [4.0, 0.0, 0.0],   # cell 1, blocked, A
+                  [0.0, 0.0, 5.0],   # cell 2, found, B
+                  [0.0, 4.0, 5.0],   # cell 3, beyond the surface, B
+                  [7.0, 0.0, 0.0]])  # cell 4, blocked, A: beyond blocked_tol
+    outside = np.array([False, True, False, True, True])
+    blocked = np.array([False, True, False, False, True])
+    keys = np.array([[0, 0, 0, 0], [0, 0, 0, 0], [0, 1, 0, 0], [0, 1, 0, 0], [0, 0, 0, 0]], float)
+    cells = np.arange(5)
+    kw = dict(tol=1e-9, outside_tol=0.35, same_point_tol=1.0, found_tol=3.0)
+    lab = _corner_vertices(p, outside, keys, cells, blocked=blocked, blocked_tol=6.0, **kw)
+    assert lab[0] == lab[1] and lab[2] != lab[3] and lab[4] != lab[0]
+    old = _corner_vertices(p, outside, keys, cells, **kw)
+    assert len(np.unique(old)) == 5

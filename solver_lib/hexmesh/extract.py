@@ -206,7 +206,8 @@ def _walk(ch, t, p, q):
 
 
 def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_merge=0.35, same_point_merge=1.0,
-                  found_point_merge=3.0, wrapped_merge=1.0, wrapped_face_reach=2.0, crack_merge=3.0):
+                  found_point_merge=3.0, wrapped_merge=1.0, wrapped_face_reach=2.0, crack_merge=3.0,
+                  blocked_point_merge=6.0):
     """Hex cells of an integer-grid map.
 
     Parameters
@@ -227,6 +228,8 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
     found_point_merge : a corner beyond the surface (or behind a flat tet) whose lattice point and
         chart another cell's walk found in the domain joins the nearest such copy closer than this
         times ``hex_size`` (next to squashed tets the extrapolation lands up to a few h away)
+    blocked_point_merge : the same for a corner whose walk a flat or flipped tet stopped, up to
+        this times ``hex_size`` (else its cell is skipped: "walk through a flipped tet")
     wrapped_merge : two corners in the domain closer than this times ``hex_size`` whose keys the
         transition of a cut face near them maps one to the other are one vertex: copies found on
         either side of a cut where a chart wraps around a singular curve (0 turns it off)
@@ -278,7 +281,8 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
                                tol=tol, outside_tol=outside_merge * hex_size,
                                same_point_tol=same_point_merge * hex_size,
                                found_tol=found_point_merge * hex_size, wrapped=wrapped,
-                               crack_tol=crack_merge * hex_size,
+                               crack_tol=crack_merge * hex_size, blocked=blocked,
+                               blocked_tol=blocked_point_merge * hex_size,
                                cell_corners=np.arange(8 * int(good.sum())).reshape(-1, 8))
     # a blocked corner's position is known only from a copy found by an unblocked walk
     found = np.zeros(int(vlabels.max()) + 1 if len(vlabels) else 0, dtype=bool)
@@ -434,7 +438,7 @@ def _nearest_found(lifted, outside, found_tol):
 
 
 def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_point_tol, found_tol=0.0,
-                     wrapped=None, crack_tol=0.0, cell_corners=None):
+                     wrapped=None, crack_tol=0.0, cell_corners=None, blocked=None, blocked_tol=0.0):
     """Vertex labels (k,) 0..n-1 of corner points (k, 3).
 
     Links, from the most trusted: corners in the domain closer than ``tol`` (the same point of the
@@ -443,7 +447,9 @@ def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_poi
     folded near a flipped tet); an extrapolated corner and the nearest corner in the domain with
     its ``keys`` row closer than ``found_tol`` (a walk that left the domain, or a flat tet stopped,
     next to squashed tets, whose affine extrapolation lands far from the grid point another cell's
-    walk found); an extrapolated corner and any corner closer than ``outside_tol``
+    walk found), or closer than ``blocked_tol`` for the corners ``blocked`` (k,) bool that a flat
+    tet stopped (extrapolated through squashed tets they land farther: 3.04 h on s12u, whose cell
+    was then dropped); an extrapolated corner and any corner closer than ``outside_tol``
     (copies across a cut, whose lattice points differ by the transition); ``wrapped`` (p, 2)
     links and corners in the domain with the same ``keys`` row closer than ``crack_tol``, both
     kept only where they close a crack between boundary quads of the cells ``cell_corners``
@@ -458,9 +464,12 @@ def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_poi
     exact = inside[_pairs_within(points[inside], tol)]
     # same lattice point: points lifted into separate slabs per key, so pairs only form within one
     _, key_id = np.unique(keys, axis=0, return_inverse=True)
-    lifted, _ = lift_by_key(points, key_id.reshape(-1), max(same_point_tol, found_tol, crack_tol))
+    lifted, _ = lift_by_key(points, key_id.reshape(-1), max(same_point_tol, found_tol, crack_tol, blocked_tol))
     same = _pairs_within(lifted, same_point_tol)
     found = _nearest_found(lifted, outside, found_tol)
+    if blocked is not None and blocked_tol > found_tol:
+        far = _nearest_found(lifted, outside, blocked_tol)
+        found = np.concatenate([found, far[blocked[far[:, 0]]]])
     near = _pairs_within(points, outside_tol)
     near = near[outside[near].any(axis=1)]
     pairs = exact
