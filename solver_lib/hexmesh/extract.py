@@ -42,8 +42,9 @@ Cells at the boundary
 Degenerate regions
     A walk stops before a tet whose map is flipped or degenerate (``det(grad u) <= 0``). Such a
     blocked corner takes the position of its copies found by other cells' walks (joined as
-    above); a cell is skipped, and counted by reason, when its centre lies only in such tets,
-    when a blocked corner has no copy found by another walk ("walk through a flipped tet"), when a
+    above, up to ``blocked_point_merge`` h from where its extrapolation lands); a cell is skipped,
+    and counted by reason, when its centre lies only in such tets, when a blocked corner has no
+    copy found by another walk that near ("walk through a flipped tet"), when a
     corner walk does not arrive within ``MAX_STEPS`` tets, or when two of its corners coincide.
     The mesher's ``untangle_map`` stage (:mod:`foldover`) removes flipped tets first; tets its
     constraints keep flat remain (a few cells on the HexMe meshes, e.g. 4 of about 5000 on
