@@ -15,10 +15,9 @@ Grid points
     copies found in the domain on the two sides of its cut have different lattice points, related
     by the cut's transition; two such copies closer than ``wrapped_merge`` h, whose keys the
     transition of a cut face within ``wrapped_face_reach`` h maps one to the other, are one grid
-    point (else a crack of boundary quads inside the domain is left), and so are copies with the
-    same key up to ``crack_merge`` h apart; both only where the join closes a crack, two boundary
-    quads made one (a key alone is ambiguous where a chart overlaps itself). Two corners of one
-    cell are never joined.
+    point (else a crack of boundary quads inside the domain is left), as are same-key copies up to
+    ``crack_merge`` h apart; both only where that makes two boundary quads one (a key alone is
+    ambiguous where a chart overlaps itself). Two corners of one cell are never joined.
 
 Tolerance policy
     After rounding, the integer constraints hold to ~1e-10, and grid points that lie on a tet's
@@ -236,9 +235,8 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
         either side of a cut where a chart wraps around a singular curve (0 turns it off)
     wrapped_face_reach : the cut faces whose transitions count for a corner lie within this times
         ``hex_size`` of it
-    crack_merge : corners in the domain with the same lattice point and chart closer than this
-        times ``hex_size`` are one vertex where that closes a crack (a boundary quad on each side
-        made one; the wrapped links are checked so too)
+    crack_merge : corners in the domain with the same key closer than this times ``hex_size``
+        are one vertex where that closes a crack (as the wrapped links: two boundary quads made one)
 
     Returns
     -------
@@ -448,16 +446,12 @@ def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_poi
     folded near a flipped tet); an extrapolated corner and the nearest corner in the domain with
     its ``keys`` row closer than ``found_tol`` (a walk that left the domain, or a flat tet stopped,
     next to squashed tets, whose affine extrapolation lands far from the grid point another cell's
-    walk found), or closer than ``blocked_tol`` for the corners ``blocked`` (k,) bool that a flat
-    tet stopped (extrapolated through squashed tets they land farther: 3.04 h on s12u, whose cell
-    was then dropped); an extrapolated corner and any corner closer than ``outside_tol``
-    (copies across a cut, whose lattice points differ by the transition); ``wrapped`` (p, 2)
-    links and corners in the domain with the same ``keys`` row closer than ``crack_tol``, both
-    kept only where they close a crack between boundary quads of the cells ``cell_corners``
-    (c, 8) (:func:`wrapped.closing_links`: by key alone, wrapped links joined distinct grid points
-    near a singular curve, which folded cells on n08u; same-key copies 1-2 h apart closed a crack
-    on s09u). Crack links touching an extrapolated corner are dropped (joining them inverted cells
-    on s11u/s15u in the boundary fit). A set of links
+    walk found), or than ``blocked_tol`` for the corners ``blocked`` (k,) bool a flat tet stopped
+    (3.04 h off on s12u); an extrapolated corner and any corner closer than ``outside_tol`` (copies
+    across a cut); ``wrapped`` (p, 2) links and same-``keys`` corners closer than ``crack_tol``,
+    both in the domain (else cells inverted in the fit on s11u/s15u) and only where they close a
+    crack between boundary quads of the cells ``cell_corners`` (c, 8) (:func:`wrapped.closing_links`;
+    by key alone distinct grid points near a singular curve were joined on n08u). A set of links
     that would join two corners of one cell (``cells`` (k,): distinct grid points) is dropped in
     the components it would join so."""
     k = len(points)
@@ -475,8 +469,7 @@ def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_poi
     near = near[outside[near].any(axis=1)]
     pairs = exact
     wrapped = np.zeros((0, 2), dtype=np.int64) if wrapped is None else wrapped
-    # copies of a grid point in the domain left apart on the two sides of a crack: same key farther
-    # than same_point_tol, or keys a cut's transition relates; kept only where they close it
+    # copies of a grid point left apart on two sides of a crack (same key, or related by a cut)
     crack = np.concatenate([wrapped, _pairs_within(lifted, crack_tol) if crack_tol > same_point_tol else wrapped[:0]])
     crack = crack[~outside[crack].any(axis=1)]
     for extra in (same, found, near, crack):
