@@ -16,8 +16,8 @@ Grid points
     by the cut's transition; two such copies closer than ``wrapped_merge`` h, whose keys the
     transition of a cut face within ``wrapped_face_reach`` h maps one to the other, are one grid
     point (else a crack of boundary quads inside the domain is left), as are same-key copies up to
-    ``crack_merge`` h apart; both only where that makes two boundary quads one (a key alone is
-    ambiguous where a chart overlaps itself). Two corners of one cell are never joined.
+    ``crack_merge`` h apart (off by default); both only where that makes two boundary quads one (a
+    key alone is ambiguous where a chart overlaps itself). Two corners of one cell are never joined.
 
 Tolerance policy
     After rounding, the integer constraints hold to ~1e-10, and grid points that lie on a tet's
@@ -41,10 +41,10 @@ Cells at the boundary
 Degenerate regions
     A walk stops before a tet whose map is flipped or degenerate (``det(grad u) <= 0``). Such a
     blocked corner takes the position of its copies found by other cells' walks (joined as
-    above, up to ``blocked_point_merge`` h from where its extrapolation lands); a cell is skipped,
-    and counted by reason, when its centre lies only in such tets, when a blocked corner has no
-    copy found by another walk that near ("walk through a flipped tet"), when a
-    corner walk does not arrive within ``MAX_STEPS`` tets, or when two of its corners coincide.
+    above; ``blocked_point_merge`` may reach farther); a cell is skipped, and counted by reason,
+    when its centre lies only in such tets, when a blocked corner has no copy found by another walk
+    that near ("walk through a flipped tet"), when a corner walk does not arrive within
+    ``MAX_STEPS`` tets, or when two of its corners coincide.
     The mesher's ``untangle_map`` stage (:mod:`foldover`) removes flipped tets first; tets its
     constraints keep flat remain (a few cells on the HexMe meshes, e.g. 4 of about 5000 on
     s09u_bridge). Nothing is output silently broken; inverted but complete cells are kept and
@@ -206,8 +206,8 @@ def _walk(ch, t, p, q):
 
 
 def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_merge=0.35, same_point_merge=1.0,
-                  found_point_merge=3.0, wrapped_merge=1.0, wrapped_face_reach=2.0, crack_merge=3.0,
-                  blocked_point_merge=6.0):
+                  found_point_merge=3.0, wrapped_merge=1.0, wrapped_face_reach=2.0, crack_merge=0.0,
+                  blocked_point_merge=0.0):
     """Hex cells of an integer-grid map.
 
     Parameters
@@ -229,14 +229,16 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
         chart another cell's walk found in the domain joins the nearest such copy closer than this
         times ``hex_size`` (next to squashed tets the extrapolation lands up to a few h away)
     blocked_point_merge : the same for a corner whose walk a flat or flipped tet stopped, up to
-        this times ``hex_size`` (else its cell is skipped: "walk through a flipped tet")
+        this times ``hex_size`` if larger (else its cell is skipped: "walk through a flipped tet");
+        off by default: 6 recovered s12u's lost cell (18 -> 14 quads off) but inverted n14u's
     wrapped_merge : two corners in the domain closer than this times ``hex_size`` whose keys the
         transition of a cut face near them maps one to the other are one vertex: copies found on
         either side of a cut where a chart wraps around a singular curve (0 turns it off)
     wrapped_face_reach : the cut faces whose transitions count for a corner lie within this times
         ``hex_size`` of it
     crack_merge : corners in the domain with the same key closer than this times ``hex_size``
-        are one vertex where that closes a crack (as the wrapped links: two boundary quads made one)
+        are one vertex where that closes a crack (as the wrapped links: two boundary quads made one);
+        off by default: 3 closed s09u's crack (10 -> 6 quads off) but folded cells on n14u (12 -> 22)
 
     Returns
     -------
