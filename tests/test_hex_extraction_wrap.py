@@ -1,11 +1,13 @@
 """Extraction at a singular curve where one chart wraps around the curve: copies of a grid point
 found on the two sides of the cut have keys (chart, lattice point) related by the cut's transition;
-when the map leaves them apart they are still one vertex (:func:`wrapped.wrapped_pairs`)."""
+when the map leaves them apart they are still one vertex (:func:`wrapped.wrapped_pairs`), where the
+join closes a crack (:func:`wrapped.closing_links`); so are same-key copies left apart."""
 
 import numpy as np
 
-from solver_lib.hexmesh.extract import extract_hexes
-from solver_lib.hexmesh.wrapped import wrapped_pairs
+from solver_lib.hexmesh.extract import _corner_vertices, extract_hexes
+from solver_lib.hexmesh.quality import HEX_CORNER_OFFSETS, HEX_FACES, boundary_quads, scaled_jacobians
+from solver_lib.hexmesh.wrapped import closing_links, wrapped_pairs
 from solver_lib.mesh.tetmesh import TetMesh
 
 # Kuhn subdivision of the unit cube into 6 positive tets along the diagonal 0 -> 7
@@ -123,3 +125,166 @@ def test_wrapped_pairs_agree_with_brute_force():
         got = {(int(i), tuple(keys[j])): float(np.linalg.norm(points[i] - points[j])) for i, j in fast}
         assert got.keys() == ref.keys()
         assert np.allclose([got[x] for x in ref], [ref[x] for x in ref])
+
+
+def test_a_loose_tolerance_joins_no_distinct_grid_points():
+    # a chart wrapping around the curve holds the image key of a lattice point also at another grid
+    # point a cell or two away; with tolerances of several h the key test alone joined those (fewer
+    # vertices, inverted cells); only links that close a crack are kept
+    mesh, uv, R, t, n_cells, side_b = valence_three_map()
+    h = 1.0 / 3.0
+    for shift in (0.0, 0.3):
+        shifted = uv.copy()
+        shifted[side_b] += np.array([0.0, shift, 0.0])
+        for reach in (3.0, 6.0):
+            ext = extract_hexes(mesh, shifted, R, t, hex_size=h, wrapped_merge=reach, wrapped_face_reach=reach)
+            assert ext.hexes.shape == (n_cells, 8) and ext.non_manifold_faces == 0
+            assert len(ext.vertices) == (49 - 9 - 3) * 3
+            assert np.all(scaled_jacobians(ext.vertices, ext.hexes) > 0)
+
+
+def _crack_block(nx=4, ny=3, nz=2, crack=2):
+    """Cells of an nx x ny x nz grid whose vertices on the plane x = crack are doubled (side b: the
+    cells with i >= crack). Returns labels (8c,) of the corners, cell_corners (c, 8), for each
+    doubled grid point its two vertex ids (a, b), and its (j, k)."""
+    ids = {}
+
+    def vid(p, side):
+        key = (p, side if p[0] == crack else 0)
+        return ids.setdefault(key, len(ids))
+
+    labels = []
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                side = 1 if i >= crack else 0
+                for o in HEX_CORNER_OFFSETS.astype(int):
+                    labels.append(vid((i + o[0], j + o[1], k + o[2]), side))
+    labels = np.array(labels)
+    doubled = [p for (p, s) in ids if s == 1]
+    pairs = np.array([(ids[(p, 0)], ids[(p, 1)]) for p in doubled])
+    return labels, np.arange(len(labels)).reshape(-1, 8), pairs, np.array([p[1:] for p in doubled])
+
+
+def _reference_closing(links, labels, cell_corners):
+    hexes = labels[cell_corners]
+    faces = {}
+    for h in hexes:
+        for f in HEX_FACES:
+            faces.setdefault(frozenset(h[f]), []).append(tuple(h[f]))
+    bq = [q[0] for q in faces.values() if len(q) == 1]
+    keep = [labels[a] != labels[b] for a, b in links]
+    while True:
+        parent = list(range(int(labels.max()) + 1))
+
+        def root(v):
+            while parent[v] != v:
+                v = parent[v]
+            return v
+
+        for (a, b), k in zip(links, keep):
+            if k:
+                parent[root(labels[a])] = root(labels[b])
+
+        def cyc(q):  # the joined quad from its smallest vertex, in its own turning order
+            j = [root(v) for v in q]
+            s = j.index(min(j))
+            return tuple(j[s:] + j[:s])
+
+        new = []
+        for (a, b), k in zip(links, keep):
+            ok = False
+            if k:
+                va, vb = labels[a], labels[b]
+                for qa in bq:
+                    if va not in qa:
+                        continue
+                    ca = cyc(qa)
+                    if len(set(ca)) < 4:
+                        continue
+                    for qb in bq:
+                        if qb is qa or (set(qa) == set(qb)):
+                            continue
+                        cb = cyc(qb)
+                        if cb[0] == ca[0] and cb[1] == ca[3] and cb[3] == ca[1] and cb[2] == ca[2]:
+                            # a and b on one closing group: b on qb, or on another quad of the group
+                            group = [q for q in bq if set(cyc(q)) == set(ca)]
+                            if any(vb in q for q in group):
+                                ok = True
+                                break
+                    if ok:
+                        break
+            new.append(ok)
+        if new == keep:
+            return np.array(keep, dtype=bool)
+        keep = new
+
+
+def test_closing_links_keep_the_crack_and_agree_with_brute_force():
+    labels, cell_corners, pairs, jk = _crack_block()
+    corner_of = {int(v): i for i, v in enumerate(labels)}  # one corner per vertex
+    crack = np.array([(corner_of[a], corner_of[b]) for a, b in pairs])
+    assert np.all(closing_links(crack, labels, cell_corners))
+    # the crack's links close every one of its quads: the cells then share them
+    joined = labels.copy()
+    for a, b in pairs:
+        joined[joined == b] = a
+    full = boundary_quads(joined[cell_corners])[0]
+    assert len(full) == len(boundary_quads(labels[cell_corners])[0]) - 2 * 3 * 2
+    # links between whole interior grid points, and between neighbours on the crack, are dropped;
+    # random links are judged as the reference judges them
+    rng = np.random.default_rng(3)
+    wrong = rng.integers(0, len(labels), size=(12, 2))
+    links = np.concatenate([crack, wrong])
+    fast = closing_links(links, labels, cell_corners)
+    assert fast.tolist() == _reference_closing(links, labels, cell_corners).tolist()
+    assert fast[:len(crack)].all() and not fast[len(crack):].any()
+    neighbour = np.array([[corner_of[pairs[0, 0]], corner_of[pairs[1, 1]]]])
+    alone = closing_links(neighbour, labels, cell_corners)
+    assert not alone.any()
+    # part of the crack: a quad closes only where all four of its points are linked
+    patch = np.all(jk <= 1, axis=1)
+    corner = np.all(jk == [3, 2], axis=1)
+    part = np.concatenate([crack[patch], crack[corner]])
+    assert closing_links(part, labels, cell_corners).tolist() == [True] * int(patch.sum()) + [False]
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        pick = rng.random(len(crack)) < 0.7
+        links = np.concatenate([crack[pick], rng.integers(0, len(labels), size=(6, 2))])
+        assert closing_links(links, labels, cell_corners).tolist() == \
+            _reference_closing(links, labels, cell_corners).tolist()
+
+
+def _grid_corners(cells_ijk, shift_of):
+    """Corners (8c, 3) of unit cells at integer positions (c, 3), each corner moved by shift_of(cell,
+    lattice point); keys (8c, 4) chart 0 and the lattice point; cells (8c,) and cell_corners (c, 8)."""
+    lattice = (cells_ijk[:, None, :] + HEX_CORNER_OFFSETS[None]).reshape(-1, 3)
+    cell = np.repeat(np.arange(len(cells_ijk)), 8)
+    points = lattice + shift_of(cells_ijk[cell], lattice)
+    keys = np.concatenate([np.zeros((len(lattice), 1)), lattice], axis=1)
+    return points, keys, cell, cell.reshape(-1, 8) * 8 + np.arange(8)
+
+
+def test_same_key_copies_apart_across_a_crack_are_one_vertex_only_where_that_closes_it():
+    # the cells with i >= 2 find the grid points on the plane x = 2 1.5 h off in y (a map folded
+    # there): a crack of boundary quads in the domain
+    ijk = np.array([[i, j, k] for i in range(4) for j in range(2) for k in range(2)], dtype=float)
+    shift = lambda c, q: np.where(((c[:, 0] >= 2) & (q[:, 0] == 2))[:, None], [0.0, 1.5, 0.0], 0.0)  # noqa: E731
+    points, keys, cells, cc = _grid_corners(ijk, shift)
+    outside = np.zeros(len(points), dtype=bool)
+    kw = dict(tol=1e-9, outside_tol=0.35, same_point_tol=1.0, cell_corners=cc)
+    lab = _corner_vertices(points, outside, keys, cells, crack_tol=3.0, **kw)
+    assert len(np.unique(lab)) == 5 * 3 * 3
+    assert len(np.unique(_corner_vertices(points, outside, keys, cells, crack_tol=0.0, **kw))) == 5 * 3 * 3 + 9
+    # two blocks holding the same lattice points 1.5 h apart (a chart overlapping itself): their
+    # same-key copies meet no crack (the quads they would make one face the same way), kept apart
+    block = ijk[ijk[:, 0] < 2]
+    p1, k1, c1, cc1 = _grid_corners(block, lambda c, q: 0.0 * q)
+    p2 = p1 + np.array([0.0, 0.0, 1.5])
+    points = np.concatenate([p1, p2])
+    keys = np.concatenate([k1, k1])
+    cells = np.concatenate([c1, c1 + len(block)])
+    cc = np.concatenate([cc1, cc1 + len(p1)])
+    lab = _corner_vertices(points, np.zeros(len(points), dtype=bool), keys, cells, crack_tol=3.0,
+                           tol=1e-9, outside_tol=0.35, same_point_tol=1.0, cell_corners=cc)
+    assert len(np.unique(lab)) == 2 * 3 * 3 * 3

@@ -15,8 +15,9 @@ Grid points
     copies found in the domain on the two sides of its cut have different lattice points, related
     by the cut's transition; two such copies closer than ``wrapped_merge`` h, whose keys the
     transition of a cut face within ``wrapped_face_reach`` h maps one to the other, are one grid
-    point (else a crack of boundary quads inside the domain is left). Two corners of one cell are
-    never joined.
+    point (else a crack of boundary quads inside the domain is left), as are same-key copies up to
+    ``crack_merge`` h apart (off by default); both only where that makes two boundary quads one (a
+    key alone is ambiguous where a chart overlaps itself). Two corners of one cell are never joined.
 
 Tolerance policy
     After rounding, the integer constraints hold to ~1e-10, and grid points that lie on a tet's
@@ -40,9 +41,10 @@ Cells at the boundary
 Degenerate regions
     A walk stops before a tet whose map is flipped or degenerate (``det(grad u) <= 0``). Such a
     blocked corner takes the position of its copies found by other cells' walks (joined as
-    above); a cell is skipped, and counted by reason, when its centre lies only in such tets,
-    when a blocked corner has no copy found by another walk ("walk through a flipped tet"), when a
-    corner walk does not arrive within ``MAX_STEPS`` tets, or when two of its corners coincide.
+    above; ``blocked_point_merge`` may reach farther); a cell is skipped, and counted by reason,
+    when its centre lies only in such tets, when a blocked corner has no copy found by another walk
+    that near ("walk through a flipped tet"), when a corner walk does not arrive within
+    ``MAX_STEPS`` tets, or when two of its corners coincide.
     The mesher's ``untangle_map`` stage (:mod:`foldover`) removes flipped tets first; tets its
     constraints keep flat remain (a few cells on the HexMe meshes, e.g. 4 of about 5000 on
     s09u_bridge). Nothing is output silently broken; inverted but complete cells are kept and
@@ -57,7 +59,7 @@ import scipy.sparse.csgraph as csgraph
 from scipy.spatial import cKDTree
 
 from .quality import HEX_CORNER_OFFSETS, HEX_FACES, boundary_quads, scaled_jacobians
-from .wrapped import lift_by_key, wrapped_pairs
+from .wrapped import closing_links, lift_by_key, wrapped_pairs
 
 __all__ = ["HexExtraction", "extract_hexes", "BARY_EPS", "MERGE_RTOL", "MAX_STEPS"]
 
@@ -204,7 +206,8 @@ def _walk(ch, t, p, q):
 
 
 def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_merge=0.35, same_point_merge=1.0,
-                  found_point_merge=3.0, wrapped_merge=1.0, wrapped_face_reach=2.0):
+                  found_point_merge=3.0, wrapped_merge=1.0, wrapped_face_reach=2.0, crack_merge=0.0,
+                  blocked_point_merge=0.0):
     """Hex cells of an integer-grid map.
 
     Parameters
@@ -225,11 +228,17 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
     found_point_merge : a corner beyond the surface (or behind a flat tet) whose lattice point and
         chart another cell's walk found in the domain joins the nearest such copy closer than this
         times ``hex_size`` (next to squashed tets the extrapolation lands up to a few h away)
+    blocked_point_merge : the same for a corner whose walk a flat or flipped tet stopped, up to
+        this times ``hex_size`` if larger (else its cell is skipped: "walk through a flipped tet");
+        off by default: 6 recovered s12u's lost cell (18 -> 14 quads off) but inverted n14u's
     wrapped_merge : two corners in the domain closer than this times ``hex_size`` whose keys the
         transition of a cut face near them maps one to the other are one vertex: copies found on
         either side of a cut where a chart wraps around a singular curve (0 turns it off)
     wrapped_face_reach : the cut faces whose transitions count for a corner lie within this times
         ``hex_size`` of it
+    crack_merge : corners in the domain with the same key closer than this times ``hex_size``
+        are one vertex where that closes a crack (as the wrapped links: two boundary quads made one);
+        off by default: 3 closed s09u's crack (10 -> 6 quads off) but folded cells on n14u (12 -> 22)
 
     Returns
     -------
@@ -272,7 +281,10 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
     vlabels = _corner_vertices(corner_world, outside | blocked, keys, np.repeat(np.arange(int(good.sum())), 8),
                                tol=tol, outside_tol=outside_merge * hex_size,
                                same_point_tol=same_point_merge * hex_size,
-                               found_tol=found_point_merge * hex_size, wrapped=wrapped)
+                               found_tol=found_point_merge * hex_size, wrapped=wrapped,
+                               crack_tol=crack_merge * hex_size, blocked=blocked,
+                               blocked_tol=blocked_point_merge * hex_size,
+                               cell_corners=np.arange(8 * int(good.sum())).reshape(-1, 8))
     # a blocked corner's position is known only from a copy found by an unblocked walk
     found = np.zeros(int(vlabels.max()) + 1 if len(vlabels) else 0, dtype=bool)
     found[vlabels[~blocked]] = True
@@ -427,7 +439,7 @@ def _nearest_found(lifted, outside, found_tol):
 
 
 def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_point_tol, found_tol=0.0,
-                     wrapped=None):
+                     wrapped=None, crack_tol=0.0, cell_corners=None, blocked=None, blocked_tol=0.0):
     """Vertex labels (k,) 0..n-1 of corner points (k, 3).
 
     Links, from the most trusted: corners in the domain closer than ``tol`` (the same point of the
@@ -436,10 +448,12 @@ def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_poi
     folded near a flipped tet); an extrapolated corner and the nearest corner in the domain with
     its ``keys`` row closer than ``found_tol`` (a walk that left the domain, or a flat tet stopped,
     next to squashed tets, whose affine extrapolation lands far from the grid point another cell's
-    walk found); an extrapolated corner and any corner closer than ``outside_tol``
-    (copies across a cut, whose lattice points differ by the transition); ``wrapped`` (p, 2)
-    links between corners in the domain (:func:`wrapped.wrapped_pairs`; those touching an
-    extrapolated corner are dropped: joining them inverted cells on s11u/s15u). A set of links
+    walk found), or than ``blocked_tol`` for the corners ``blocked`` (k,) bool a flat tet stopped
+    (3.04 h off on s12u); an extrapolated corner and any corner closer than ``outside_tol`` (copies
+    across a cut); ``wrapped`` (p, 2) links and same-``keys`` corners closer than ``crack_tol``,
+    both in the domain (else cells inverted in the fit on s11u/s15u) and only where they close a
+    crack between boundary quads of the cells ``cell_corners`` (c, 8) (:func:`wrapped.closing_links`;
+    by key alone distinct grid points near a singular curve were joined on n08u). A set of links
     that would join two corners of one cell (``cells`` (k,): distinct grid points) is dropped in
     the components it would join so."""
     k = len(points)
@@ -447,15 +461,24 @@ def _corner_vertices(points, outside, keys, cells, *, tol, outside_tol, same_poi
     exact = inside[_pairs_within(points[inside], tol)]
     # same lattice point: points lifted into separate slabs per key, so pairs only form within one
     _, key_id = np.unique(keys, axis=0, return_inverse=True)
-    lifted, _ = lift_by_key(points, key_id.reshape(-1), max(same_point_tol, found_tol))
+    lifted, _ = lift_by_key(points, key_id.reshape(-1), max(same_point_tol, found_tol, crack_tol, blocked_tol))
     same = _pairs_within(lifted, same_point_tol)
     found = _nearest_found(lifted, outside, found_tol)
+    if blocked is not None and blocked_tol > found_tol:
+        far = _nearest_found(lifted, outside, blocked_tol)
+        found = np.concatenate([found, far[blocked[far[:, 0]]]])
     near = _pairs_within(points, outside_tol)
     near = near[outside[near].any(axis=1)]
     pairs = exact
     wrapped = np.zeros((0, 2), dtype=np.int64) if wrapped is None else wrapped
-    wrapped = wrapped[~outside[wrapped].any(axis=1)]
-    for extra in (same, found, near, wrapped):
+    # copies of a grid point left apart on two sides of a crack (same key, or related by a cut)
+    crack = np.concatenate([wrapped, _pairs_within(lifted, crack_tol) if crack_tol > same_point_tol else wrapped[:0]])
+    crack = crack[~outside[crack].any(axis=1)]
+    for extra in (same, found, near, crack):
+        if extra is crack and len(extra):
+            if cell_corners is None:
+                raise ValueError("crack links need cell_corners (the crack they close is checked)")
+            extra = extra[closing_links(extra, _components(k, pairs), cell_corners)]
         trial = np.concatenate([pairs, extra])
         labels = _components(k, trial)
         bad = _conflicted(labels, cells)
