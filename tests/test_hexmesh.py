@@ -311,6 +311,11 @@ def test_prism_hex_mesh_is_valid_with_a_valence3_axis(prism):
     # the hexes fill the prism
     vol = _hex_volumes(r.vertices, r.hexes)
     assert np.isclose(vol.sum(), mesh.total_volume, rtol=0.02)
+    # the near-miss pull never leaves more quads off the surface than it found, and the
+    # vertices it moved are among the stage's
+    st = rep["straddle"]
+    assert st.quads_off_after_pull <= st.quads_off_before_pull
+    assert st.pulled_vertices <= st.moved_vertices
 
 
 def _hex_volumes(v, hexes):

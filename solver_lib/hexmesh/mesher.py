@@ -227,10 +227,11 @@ def _straddle(run):
                                                      hex_size=run.hex_size)
     # then the near misses: quads a little off the surface (an edge across a crease or rim) are
     # pulled onto it by their corners (:func:`boundary_fit.pull_quads_to_surface`)
-    run.hex_vertices, _, _, _ = pull_quads_to_surface(run.hex_vertices, run.extraction.hexes, run.mesh,
-                                                      hex_size=run.hex_size)
+    run.hex_vertices, pulled, off_before, off_after = pull_quads_to_surface(
+        run.hex_vertices, run.extraction.hexes, run.mesh, hex_size=run.hex_size)
     moved = int(np.count_nonzero(np.any(run.hex_vertices != start, axis=1)))
-    return StraddleReport(moved_vertices=moved, max_move=max_move)
+    return StraddleReport(moved_vertices=moved, max_move=max_move, pulled_vertices=pulled,
+                          quads_off_before_pull=off_before, quads_off_after_pull=off_after)
 
 
 def _validity(run):

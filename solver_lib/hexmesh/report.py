@@ -133,11 +133,17 @@ class UntangleReport:
 
 @dataclass(frozen=True)
 class StraddleReport:
-    """The mesher's ``straddle`` stage: boundary vertices moved along their normals so their quads
-    straddle the surface instead of lying inscribed, and the largest move (in hex sizes)."""
+    """The mesher's ``straddle`` stage: boundary vertices moved (``moved_vertices``, by either
+    step) along their normals so their quads straddle the surface instead of lying inscribed, and
+    the largest such move (``max_move``, in hex sizes); then the near misses pulled onto the
+    surface (:func:`boundary_fit.pull_quads_to_surface`): ``pulled_vertices``, and the boundary
+    quads beyond the judge's tolerance before and after the pull."""
 
     moved_vertices: int
     max_move: float
+    pulled_vertices: int = 0
+    quads_off_before_pull: int = 0
+    quads_off_after_pull: int = 0
 
 
 @dataclass(frozen=True)
