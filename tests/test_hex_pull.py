@@ -7,7 +7,7 @@ import pytest
 
 from solver_lib.hexmesh.boundary_fit import pull_quads_to_surface
 from solver_lib.hexmesh.quality import HEX_CORNER_OFFSETS, boundary_quads, judge_validity, scaled_jacobians
-from solver_lib.hexmesh.untangle import quad_surface_distances
+from solver_lib.hexmesh.quality import quad_surface_distances
 from solver_lib.mesh.tetmesh import box_mesh
 
 H = 0.25

@@ -52,7 +52,7 @@ def _onto_box(p):
 @pytest.mark.parametrize("shift", [0.2, 0.22, 0.24])
 def test_a_vertex_on_a_rim_slides_without_taking_its_quads_off_the_surface(shift):
     from solver_lib.hexmesh.quality import boundary_quads
-    from solver_lib.hexmesh.untangle import quad_surface_distances
+    from solver_lib.hexmesh.quality import quad_surface_distances
 
     vertices, hexes = _grid(4)
     h = 0.25

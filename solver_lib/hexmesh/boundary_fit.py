@@ -22,7 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .quality import BOUNDARY_TOLERANCE, HEX_EDGES, boundary_quads, quad_samples, scaled_jacobians, surface_distances
+from .quality import (BOUNDARY_TOLERANCE, HEX_EDGES, boundary_quads, quad_normals, quad_samples, quad_surface_distances,
+                      scaled_jacobians)
 from .report import BoundaryFitReport
 
 __all__ = ["closest_points_on_triangles", "fit_boundary", "BoundaryFit", "straddle_surface", "pull_quads_to_surface"]
@@ -114,8 +115,7 @@ def _fit_to_planes(V, quads, idx, nearest, surface_v, surface_t, *, feature_rati
     n = len(V)
     P = V[quads]
     centre = P.mean(axis=1)
-    qn = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])  # outward (HEX_FACES order)
-    qn /= np.maximum(np.linalg.norm(qn, axis=1), 1e-300)[:, None]
+    qn = quad_normals(P)  # outward (HEX_FACES order)
     c, _, tri = closest_points_on_triangles(centre, surface_v, surface_t, normals=qn)
     T = surface_v[surface_t[tri]]
     normal = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
@@ -175,8 +175,7 @@ def _vertices_of(hexes, which, n):
 def _rim_quads(V, quads, mesh, hex_size):
     """(q,) bool: a half-h step out of the quad's centre along its normal stays in the domain."""
     P = V[quads]
-    qn = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
-    qn /= np.maximum(np.linalg.norm(qn, axis=1), 1e-300)[:, None]
+    qn = quad_normals(P)
     return _inside(P.mean(axis=1) + 0.5 * hex_size * qn, mesh)
 
 
@@ -186,8 +185,7 @@ def _notch_corners(V, quads, idx, closest, dist, candidate, *, min_cos):
     ``min_cos``)."""
     n = len(V)
     P = V[quads]
-    qn = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
-    qn /= np.maximum(np.linalg.norm(qn, axis=1), 1e-300)[:, None]
+    qn = quad_normals(P)
     direction = np.zeros((n, 3))
     direction[idx] = (closest - V[idx]) / np.maximum(dist, 1e-300)[:, None]
     corners = quads.ravel()
@@ -352,8 +350,7 @@ def straddle_surface(vertices, hexes, mesh, *, hex_size, rounds=6, smooth_cos=0.
     bq = boundary_quads(hexes)[0]
     corners = bq.ravel()
     P = V[bq]
-    qn = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
-    qn /= np.maximum(np.linalg.norm(qn, axis=1), 1e-300)[:, None]
+    qn = quad_normals(P)
     normal = np.zeros((n, 3))
     np.add.at(normal, corners, np.repeat(qn, 4, axis=0))
     normal /= np.maximum(np.linalg.norm(normal, axis=1), 1e-300)[:, None]
@@ -429,8 +426,7 @@ def pull_quads_to_surface(vertices, hexes, mesh, *, hex_size, target=0.05, reach
     bq = boundary_quads(hexes)[0]
 
     def quad_dist(W, quads):
-        d = surface_distances(quad_samples(W[quads]).reshape(-1, 3), sv, st)
-        return d.reshape(len(quads), -1).max(axis=1) if len(quads) else np.zeros(0)
+        return quad_surface_distances(W, quads, sv, st)
 
     dist = quad_dist(V, bq)
     before = int(np.count_nonzero(dist > tolerance * h))

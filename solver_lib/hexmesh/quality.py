@@ -11,7 +11,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 __all__ = ["HEX_CORNER_OFFSETS", "HEX_FACES", "HEX_EDGES", "scaled_jacobians", "quality_stats", "hex_edge_valences",
-           "hex_volumes", "point_triangle_distances", "surface_distances", "quad_samples", "boundary_quads", "Validity", "judge_validity",
+           "hex_volumes", "point_triangle_distances", "surface_distances", "quad_samples", "quad_normals",
+           "quad_surface_distances", "boundary_quads", "Validity", "judge_validity",
            "BOUNDARY_TOLERANCE", "COVERAGE_TOLERANCE"]
 
 HEX_CORNER_OFFSETS = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
@@ -166,6 +167,23 @@ def quad_samples(P):
     s, t = _QUAD_SAMPLES[:, 0, None], _QUAD_SAMPLES[:, 1, None]
     return ((1 - s) * (1 - t) * P[:, None, 0] + s * (1 - t) * P[:, None, 1] + s * t * P[:, None, 2]
             + (1 - s) * t * P[:, None, 3])
+
+
+def quad_normals(P):
+    """(q, 3) unit normals of quads P (q, 4, 3), from the cross product of their diagonals
+    (outward for boundary quads in :data:`HEX_FACES` order)."""
+    qn = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
+    qn /= np.maximum(np.linalg.norm(qn, axis=1), 1e-300)[:, None]
+    return qn
+
+
+def quad_surface_distances(vertices, quads, surface_vertices, surface_triangles):
+    """(q,) the largest distance from the surface of a quad's nine bilinear samples (corners, edge
+    midpoints, centre: the judge's samples, :func:`judge_validity`). quads (q, 4) int."""
+    p = np.asarray(vertices, dtype=np.float64)[np.asarray(quads, dtype=np.int64)]
+    samples = quad_samples(p)
+    d = surface_distances(samples.reshape(-1, 3), surface_vertices, surface_triangles)
+    return d.reshape(samples.shape[:2]).max(axis=1) if len(p) else np.zeros(0)
 
 
 def boundary_quads(hexes):

@@ -22,10 +22,10 @@ import numpy as np
 
 from scipy.spatial import cKDTree
 
-from .quality import (_CORNER_NEIGHBOURS, HEX_EDGES, HEX_FACES, boundary_quads, hex_volumes, quad_samples,
-                      scaled_jacobians, surface_distances)
+from .quality import (_CORNER_NEIGHBOURS, HEX_EDGES, HEX_FACES, boundary_quads, hex_volumes, quad_normals, quad_samples,
+                      quad_surface_distances, scaled_jacobians, surface_distances)
 
-__all__ = ["untangle_hexes", "untangle_hexes_slab", "quad_surface_distances", "on_surface", "boundary_quad_vertices"]
+__all__ = ["untangle_hexes", "untangle_hexes_slab", "on_surface", "boundary_quad_vertices"]
 
 _STEPS = (1.0, 0.5, 0.25)
 
@@ -206,15 +206,6 @@ class _QuadGuard:
             self.dist[touched] = quad_surface_distances(V, self.quads[touched], self.sv, self.st)
 
 
-def quad_surface_distances(vertices, quads, surface_vertices, surface_triangles):
-    """(q,) the largest distance from the surface of a quad's nine bilinear samples (corners, edge
-    midpoints, centre: the judge's samples, :func:`quality.judge_validity`). quads (q, 4) int."""
-    p = np.asarray(vertices, dtype=np.float64)[np.asarray(quads, dtype=np.int64)]
-    samples = quad_samples(p)
-    d = surface_distances(samples.reshape(-1, 3), surface_vertices, surface_triangles)
-    return d.reshape(samples.shape[:2]).max(axis=1) if len(p) else np.zeros(0)
-
-
 def _components(hexes, move, n):
     """(n,) int label per vertex: the moving vertices joined through the hexes they share (-1 for
     the others)."""
@@ -315,8 +306,7 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rou
         """Per moving vertex: base point, orthonormal directions (p, 3, 3) as columns, and which
         of them are bounded (p, 3)."""
         P = V[bq]
-        qn = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
-        qn /= np.maximum(np.linalg.norm(qn, axis=1), 1e-300)[:, None]
+        qn = quad_normals(P)
         N = np.zeros((n, 3, 3))
         for k in range(4):
             np.add.at(N, bq[:, k], qn[:, :, None] * qn[:, None, :])
