@@ -21,7 +21,7 @@ import pytest
 from solver_lib import fieldio, pipeline
 from solver_lib.commands import cli
 from solver_lib.core.validation import MeshWarning
-from solver_lib.mesh import _tetwild_process, io as mesh_io
+from solver_lib.mesh import tetwild_process, io as mesh_io
 from solver_lib.mesh.tetrahedralize import enclosed_volume, tetrahedralize
 from solver_lib.mesh.weld import tet_mesh
 from solver_lib.mesh.tetmesh import TetMesh, box_mesh
@@ -249,19 +249,19 @@ def test_coordinates_beyond_float_range_refused():
 def test_surface_scale_invariance(ball, monkeypatch, tmp_path):
     """A ball surface at scales 1e-6, 1, 1e6 and offset by 1e7 gives the same field up to similarity
     (fTetWild run on raw coordinates crashes on the small ball and loses the offset one's boundary)."""
-    monkeypatch.setattr(_tetwild_process.tempfile, "tempdir", str(tmp_path))
+    monkeypatch.setattr(tetwild_process.tempfile, "tempdir", str(tmp_path))
     surface_v, surface_f = np.array(ball.vertices), np.array(ball.boundary_faces)
     volume = enclosed_volume(surface_v, surface_f)
     cases = [(1.0, 0.0), (1e-6, 0.0), (1e6, 0.0), (1.0, 1e7)]
     seen, made, results = [], [], []
-    real = _tetwild_process.run_tetwild
+    real = tetwild_process.run_tetwild
 
     def spy(vertices, triangles, **options):
         seen.append(np.array(vertices))
         made.append(real(vertices, triangles, **options))
         return made[-1]
 
-    monkeypatch.setattr(_tetwild_process, "run_tetwild", spy)
+    monkeypatch.setattr(tetwild_process, "run_tetwild", spy)
     for scale, offset in cases:
         with warnings.catch_warnings():
             warnings.simplefilter("error")
@@ -286,7 +286,7 @@ def test_surface_scale_invariance(ball, monkeypatch, tmp_path):
 
     # With fTetWild's output replayed, the whole path is similarity-invariant to rounding.
     unit_v, unit_t = made[0]
-    monkeypatch.setattr(_tetwild_process, "run_tetwild", lambda *a, **k: (unit_v.copy(), unit_t.copy()))
+    monkeypatch.setattr(tetwild_process, "run_tetwild", lambda *a, **k: (unit_v.copy(), unit_t.copy()))
     replayed = [pipeline.solve_surface(surface_v * s + o, surface_f, tet_size=0.1, method="mmbo",
                                        max_iterations=10, seed=1, singularities=False) for s, o in cases]
     base = replayed[0].energy
@@ -307,7 +307,7 @@ def test_tiny_cube_keeps_its_volume():
 def test_tet_budget_refused_before_tetwild(tmp_path, capsys, monkeypatch, ball, existing_out):
     path = tmp_path / "ball.stl"
     _write_surface(path, ball.vertices, ball.boundary_faces)
-    monkeypatch.setattr(_tetwild_process, "run_tetwild", lambda *a, **k: pytest.fail("fTetWild started"))
+    monkeypatch.setattr(tetwild_process, "run_tetwild", lambda *a, **k: pytest.fail("fTetWild started"))
     code, err = run_cli(["solve", path, "--tet-size", "1e-4", "--out", existing_out], capsys)
     assert code == 2
     assert "error: tet size 0.0001 of the diagonal would make about" in err
@@ -324,7 +324,7 @@ def test_tetwild_out_of_memory_reported_with_sizes(tmp_path, capsys, monkeypatch
     def bad_alloc(*args, **kwargs):
         raise MemoryError("std::bad_alloc")
 
-    monkeypatch.setattr(_tetwild_process, "run_tetwild", bad_alloc)
+    monkeypatch.setattr(tetwild_process, "run_tetwild", bad_alloc)
     code, err = run_cli(["solve", path, "--out", existing_out], capsys)
     assert code == 3
     assert err.strip().splitlines()[-1].startswith(f"error: out of memory: fTetWild ran out of memory tetrahedralizing "
@@ -348,8 +348,8 @@ def test_tetwild_crash_becomes_a_message(tmp_path, monkeypatch, ball):
     crasher = tmp_path / "crash.sh"
     crasher.write_text("#!/bin/sh\nkill -SEGV $$\n")
     crasher.chmod(0o755)
-    monkeypatch.setattr(_tetwild_process.sys, "executable", str(crasher))
-    monkeypatch.setattr(_tetwild_process.tempfile, "tempdir", str(tmp_path))
+    monkeypatch.setattr(tetwild_process.sys, "executable", str(crasher))
+    monkeypatch.setattr(tetwild_process.tempfile, "tempdir", str(tmp_path))
     with pytest.raises(ValueError, match=r"fTetWild was killed by SIGSEGV without a result on a surface of "
                                          r"\d+ triangles at tet size 0.1; try another tet size, or repair the surface"):
         tetrahedralize(ball.vertices, ball.boundary_faces, tet_size=0.1)
@@ -359,24 +359,24 @@ def test_tetwild_crash_becomes_a_message(tmp_path, monkeypatch, ball):
 def test_prestarted_tetwild_child_is_the_one_that_runs(tmp_path, monkeypatch, ball):
     """tetrahedralize starts fTetWild's child before it simplifies; run_tetwild hands that child
     the job, and nothing is left behind."""
-    monkeypatch.setattr(_tetwild_process.tempfile, "tempdir", str(tmp_path))
-    _tetwild_process.prestart()
-    child = _tetwild_process._prestarted
-    _tetwild_process.prestart()  # a waiting child is kept
-    assert _tetwild_process._prestarted is child and child.alive()
-    vertices, tets = _tetwild_process.run_tetwild(ball.vertices, ball.boundary_faces, edge_length_fac=0.2,
+    monkeypatch.setattr(tetwild_process.tempfile, "tempdir", str(tmp_path))
+    tetwild_process.prestart()
+    child = tetwild_process._prestarted
+    tetwild_process.prestart()  # a waiting child is kept
+    assert tetwild_process._prestarted is child and child.alive()
+    vertices, tets = tetwild_process.run_tetwild(ball.vertices, ball.boundary_faces, edge_length_fac=0.2,
                                                   epsilon=1e-3)
     assert len(tets) > 0 and tets.max() < len(vertices)
-    assert _tetwild_process._prestarted is None and not child.alive()
+    assert tetwild_process._prestarted is None and not child.alive()
     assert_only(tmp_path)
 
 
 def test_prestarted_tetwild_child_ended_when_tetrahedralize_fails_before_it(tmp_path, monkeypatch, ball):
     from solver_lib.mesh import simplify
 
-    monkeypatch.setattr(_tetwild_process.tempfile, "tempdir", str(tmp_path))
+    monkeypatch.setattr(tetwild_process.tempfile, "tempdir", str(tmp_path))
     started = []
-    real = _tetwild_process.TetwildProcess
+    real = tetwild_process.TetwildProcess
 
     def spy(**kwargs):
         started.append(real(**kwargs))
@@ -386,18 +386,18 @@ def test_prestarted_tetwild_child_ended_when_tetrahedralize_fails_before_it(tmp_
         assert started and started[0].alive()  # already loading while we simplify
         raise RuntimeError("simplification failed")
 
-    monkeypatch.setattr(_tetwild_process, "TetwildProcess", spy)
+    monkeypatch.setattr(tetwild_process, "TetwildProcess", spy)
     monkeypatch.setattr(simplify, "simplify_surface", failing)
     with pytest.raises(RuntimeError, match="simplification failed"):
         tetrahedralize(ball.vertices, ball.boundary_faces, tet_size=0.1)
     assert len(started) == 1 and not started[0].alive()
-    assert _tetwild_process._prestarted is None
+    assert tetwild_process._prestarted is None
     assert_only(tmp_path)
 
 
 def test_unused_prestarted_tetwild_child_ends_with_its_parent(tmp_path):
     # a worker that refuses its surface after prestarting leaves neither a process nor a scratch dir
-    code = ("from solver_lib.mesh import _tetwild_process as p; p.prestart(); "
+    code = ("from solver_lib.mesh import tetwild_process as p; p.prestart(); "
             "print(p._prestarted.process.pid, flush=True)")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env={**os.environ, "TMPDIR": str(tmp_path)},
                          capture_output=True, text=True, timeout=60, check=True)
@@ -411,7 +411,7 @@ def test_unused_prestarted_tetwild_child_ends_with_its_parent(tmp_path):
 
 def test_tetwild_error_becomes_a_message(ball):
     with pytest.raises(ValueError, match="fTetWild failed: TypeError"):
-        _tetwild_process.run_tetwild(ball.vertices, ball.boundary_faces, no_such_option=1)
+        tetwild_process.run_tetwild(ball.vertices, ball.boundary_faces, no_such_option=1)
 
 
 def _wait_for(proc, text, timeout=60):
@@ -430,7 +430,7 @@ def _wait_for(proc, text, timeout=60):
 
 def _tetwild_children(parent_pid):
     """Live fTetWild child processes of ``parent_pid`` (their command line names it)."""
-    proc = subprocess.run(["pgrep", "-f", f"_tetwild_process.py {parent_pid} "], capture_output=True, text=True)
+    proc = subprocess.run(["pgrep", "-f", f"tetwild_process.py {parent_pid} "], capture_output=True, text=True)
     return proc.stdout.split()
 
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from solver_lib.core.validation import MeshWarning
-from solver_lib.mesh import _tetwild_process
+from solver_lib.mesh import tetwild_process
 from solver_lib.mesh.io import load_mesh, read_medit, read_tetgen, save_medit
 from solver_lib.mesh.tetrahedralize import (TET_COUNT_PER_AREA, TET_COUNT_PER_VOLUME, enclosed_volume, estimate_tet_count,
                                             surface_topology, tetrahedralize)
@@ -270,7 +270,7 @@ def test_tet_budget_refused_before_tetwild(monkeypatch):
     def never(*args, **kwargs):
         raise AssertionError("fTetWild must not run")
 
-    monkeypatch.setattr(_tetwild_process, "run_tetwild", never)
+    monkeypatch.setattr(tetwild_process, "run_tetwild", never)
     with pytest.raises(ValueError, match=r"tet size 0.005 of the diagonal would make about 13,655,786 tets "
                                          r"\(about .* GiB\), above the limit of 2,000,000: .*--max-tets"):
         tetrahedralize(CUBE_VERTICES, CUBE_TRIANGLES, tet_size=0.005)

@@ -234,15 +234,15 @@ def test_winding_numbers_of_a_closed_surface_are_one_inside_zero_outside():
 
 def test_optimization_options_reach_ftetwild(monkeypatch):
     # fTetWild's own defaults unless given; pytetwild refuses unknown names, so the real run checks them too
-    from solver_lib.mesh import _tetwild_process
+    from solver_lib.mesh import tetwild_process
 
-    real, seen = _tetwild_process.run_tetwild, []
+    real, seen = tetwild_process.run_tetwild, []
 
     def spy(vertices, triangles, **options):
         seen.append(options)
         return real(vertices, triangles, **options)
 
-    monkeypatch.setattr(_tetwild_process, "run_tetwild", spy)
+    monkeypatch.setattr(tetwild_process, "run_tetwild", spy)
     v, f = bumpy_sphere(2)
     default = tetrahedralize(v, f, tet_size=0.2)
     capped = tetrahedralize(v, f, tet_size=0.2, stop_energy=12.5, max_opt_passes=1)
@@ -255,9 +255,9 @@ def test_optimization_options_reach_ftetwild(monkeypatch):
 @pytest.mark.parametrize("bad", [{"stop_energy": 3.0}, {"stop_energy": float("nan")}, {"stop_energy": float("inf")},
                                  {"max_opt_passes": -1}, {"max_opt_passes": 2.5}])
 def test_bad_optimization_options_refused(bad, monkeypatch):
-    from solver_lib.mesh import _tetwild_process
+    from solver_lib.mesh import tetwild_process
 
-    monkeypatch.setattr(_tetwild_process, "run_tetwild", lambda *a, **k: pytest.fail("fTetWild started"))
+    monkeypatch.setattr(tetwild_process, "run_tetwild", lambda *a, **k: pytest.fail("fTetWild started"))
     v, f = bumpy_sphere(1)
     with pytest.raises(ValueError, match="stop_energy|max_opt_passes"):
         tetrahedralize(v, f, tet_size=0.2, **bad)

@@ -149,9 +149,9 @@ def test_worker_prestarts_tetwild_inside_its_job_folder(tmp_path, killed):
     assert "tetrahedralize" in stages and list(temp.iterdir()) == []
     deadline = time.monotonic() + 10
     while time.monotonic() < deadline and subprocess.run(
-            ["pgrep", "-f", f"_tetwild_process.py {proc.pid} "], capture_output=True).returncode == 0:
+            ["pgrep", "-f", f"tetwild_process.py {proc.pid} "], capture_output=True).returncode == 0:
         time.sleep(0.1)
-    assert subprocess.run(["pgrep", "-f", f"_tetwild_process.py {proc.pid} "], capture_output=True).returncode != 0
+    assert subprocess.run(["pgrep", "-f", f"tetwild_process.py {proc.pid} "], capture_output=True).returncode != 0
     if not killed:
         assert sorted(p.name for p in job.iterdir()) == ["field.npz", "request.json", "surface.npz"]
 

@@ -79,11 +79,11 @@ def solve(request, send):
 
     options = SolveOptions.from_dict(request.options)
     if not request.tet_mesh:
-        from solver_lib.mesh import _tetwild_process
+        from solver_lib.mesh import tetwild_process
 
         # fTetWild's child process loads while this one imports the solver and reads the surface;
         # its scratch goes into the job's folder, which the add-on removes even if it kills us
-        _tetwild_process.prestart(directory=os.path.dirname(os.path.abspath(request.input)))
+        tetwild_process.prestart(directory=os.path.dirname(os.path.abspath(request.input)))
     import numpy as np
     from solver_lib import fieldio, pipeline
     from solver_lib.core.validation import MeshWarning

@@ -2,7 +2,7 @@
 
 :func:`tetrahedralize` normalizes the surface to a unit box, refuses work above a tet budget
 (:func:`estimate_tet_count`), runs fTetWild (pytetwild) in a child process
-(:mod:`._tetwild_process`) and checks the result against the surface (bounding box, volume,
+(:mod:`.tetwild_process`) and checks the result against the surface (bounding box, volume,
 sheets made of open surfaces). Non-fatal findings are :class:`MeshWarning` warnings.
 """
 
@@ -338,10 +338,10 @@ def tetrahedralize(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, ma
             f"(about {estimate_memory_bytes(n_estimated) / 2 ** 30:.1f} GiB), above the limit of "
             f"{int(max_tets):,}: choose a larger tet size, or raise the limit (--max-tets)")
 
-    from . import _tetwild_process
+    from . import tetwild_process
 
     # fTetWild's child process loads (its interpreter and pytetwild) while we simplify
-    _tetwild_process.prestart()
+    tetwild_process.prestart()
     try:
         tetwild_vertices, tetwild_triangles = unit, triangles
         t0, cpu0 = time.perf_counter(), time.process_time()
@@ -365,7 +365,7 @@ def tetrahedralize(vertices, triangles, *, tet_size=options.DEFAULT_TET_SIZE, ma
                                               simplify=tetwild_simplify, stop_energy=stop_energy,
                                               max_opt_passes=int(max_opt_passes), estimate=budget.count)
     finally:
-        _tetwild_process.discard_prestarted()  # when run_tetwild did not take it (an error, a replacement)
+        tetwild_process.discard_prestarted()  # when run_tetwild did not take it (an error, a replacement)
     if stats is not None:
         stats.update(input_triangles=int(len(triangles)), simplified_triangles=int(len(tetwild_triangles)),
                      tetwild_simplify=tetwild_simplify,
@@ -441,10 +441,10 @@ def _check_against_surface(mesh, surface_points, volume_in, closed, envelope, ex
 def _run_tetwild(unit_vertices, triangles, *, tet_size, epsilon, optimize, simplify, stop_energy, max_opt_passes,
                  estimate):
     """fTetWild on the unit-box surface; estimate: a callable giving the estimated tet count (for messages)."""
-    from . import _tetwild_process
+    from . import tetwild_process
 
     try:
-        return _tetwild_process.run_tetwild(unit_vertices, triangles, edge_length_fac=tet_size, epsilon=epsilon,
+        return tetwild_process.run_tetwild(unit_vertices, triangles, edge_length_fac=tet_size, epsilon=epsilon,
                                             optimize=optimize, simplify=simplify, stop_energy=stop_energy,
                                             num_opt_iter=max_opt_passes)
     except MemoryError:
