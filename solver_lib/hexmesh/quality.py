@@ -131,14 +131,19 @@ def point_triangle_distances(points, a, b, c):
     return np.where(inside, plane, edge)
 
 
-def surface_distances(points, vertices, triangles, *, k=8):
+def surface_distances(points, vertices, triangles, *, k=8, upper=None):
     """Exact distance from each point (p, 3) to the triangle surface (vertices (n, 3), triangles
     (t, 3)), (p,).
 
     Candidates come from a cKDTree over triangle centroids: with the ``k`` nearest centroids a
     point's answer ``d`` is exact once ``d <= (k-th centroid distance) - r``, ``r`` the largest
     centroid-to-corner distance (no farther triangle can come closer); points not yet settled ask
-    for twice as many candidates.
+    for twice as many candidates. A point far from the surface needs nearly every triangle so.
+
+    upper : optional float or (p,) floats. Callers that only compare with a tolerance pass it: a
+        point whose distance exceeds its ``upper`` gets a lower bound of it that still exceeds
+        ``upper``, found as soon as the unexamined triangles are all farther than ``upper``
+        (distances up to ``upper`` stay exact).
     """
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     tri = np.asarray(vertices, dtype=np.float64)[np.asarray(triangles, dtype=np.int64)]  # (t, 3, 3)
@@ -149,14 +154,27 @@ def surface_distances(points, vertices, triangles, *, k=8):
     radius = float(np.linalg.norm(tri - centroids[:, None], axis=2).max())
     tree = cKDTree(centroids)
     todo = np.arange(len(points))
+    if upper is not None:
+        upper = np.broadcast_to(np.asarray(upper, dtype=np.float64), (len(points),))
+        # no triangle within ``upper``: the nearest centroid already says so
+        first, _ = tree.query(points, k=1)
+        far = first - radius > upper
+        out[far] = first[far] - radius
+        todo = todo[~far]
     while len(todo):
         kk = min(k, len(tri))
         cd, ci = tree.query(points[todo], k=kk)
         cd, ci = cd.reshape(len(todo), kk), ci.reshape(len(todo), kk)
         t = tri[ci.ravel()]
         d = point_triangle_distances(np.repeat(points[todo], kk, axis=0), t[:, 0], t[:, 1], t[:, 2])
-        out[todo] = d.reshape(len(todo), kk).min(axis=1)
-        settled = (kk == len(tri)) | (out[todo] <= cd[:, -1] - radius)
+        found = d.reshape(len(todo), kk).min(axis=1)
+        beyond = cd[:, -1] - radius  # every unexamined triangle is at least this far
+        settled = (kk == len(tri)) | (found <= beyond)
+        if upper is not None:  # farther than ``upper`` whatever the unexamined triangles give
+            bounded = ~settled & (found > upper[todo]) & (beyond > upper[todo])
+            found = np.where(bounded, beyond, found)
+            settled |= bounded
+        out[todo] = found
         todo, k = todo[~settled], 2 * k
     return out
 
@@ -177,12 +195,13 @@ def quad_normals(P):
     return qn
 
 
-def quad_surface_distances(vertices, quads, surface_vertices, surface_triangles):
+def quad_surface_distances(vertices, quads, surface_vertices, surface_triangles, *, upper=None):
     """(q,) the largest distance from the surface of a quad's nine bilinear samples (corners, edge
-    midpoints, centre: the judge's samples, :func:`judge_validity`). quads (q, 4) int."""
+    midpoints, centre: the judge's samples, :func:`judge_validity`). quads (q, 4) int; ``upper``
+    as in :func:`surface_distances` (quads beyond it get a lower bound that exceeds it)."""
     p = np.asarray(vertices, dtype=np.float64)[np.asarray(quads, dtype=np.int64)]
     samples = quad_samples(p)
-    d = surface_distances(samples.reshape(-1, 3), surface_vertices, surface_triangles)
+    d = surface_distances(samples.reshape(-1, 3), surface_vertices, surface_triangles, upper=upper)
     return d.reshape(samples.shape[:2]).max(axis=1) if len(p) else np.zeros(0)
 
 
