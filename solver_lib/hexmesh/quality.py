@@ -135,47 +135,48 @@ def surface_distances(points, vertices, triangles, *, k=8, upper=None):
     """Exact distance from each point (p, 3) to the triangle surface (vertices (n, 3), triangles
     (t, 3)), (p,).
 
-    Candidates come from a cKDTree over triangle centroids: with the ``k`` nearest centroids a
-    point's answer ``d`` is exact once ``d <= (k-th centroid distance) - r``, ``r`` the largest
-    centroid-to-corner distance (no farther triangle can come closer); points not yet settled ask
-    for twice as many candidates. A point far from the surface needs nearly every triangle so.
+    The ``k`` triangles whose centroids are nearest give an upper bound ``d0`` of the distance;
+    every triangle closer than that has its centroid within ``d0 + r`` (``r`` the largest
+    centroid-to-corner distance), so those are the only other candidates (a cKDTree ball query,
+    needed only where the ball reaches past the ``k`` nearest). A point far from the surface
+    still needs many triangles.
 
-    upper : optional float or (p,) floats. Callers that only compare with a tolerance pass it: a
-        point whose distance exceeds its ``upper`` gets a lower bound of it that still exceeds
-        ``upper``, found as soon as the unexamined triangles are all farther than ``upper``
-        (distances up to ``upper`` stay exact).
+    upper : optional float or (p,) floats. Callers that only compare with a tolerance pass it:
+        distances up to ``upper`` are exact, and a point farther than its ``upper`` gets a value
+        in (upper, its distance], found without the triangles beyond ``upper``.
     """
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     tri = np.asarray(vertices, dtype=np.float64)[np.asarray(triangles, dtype=np.int64)]  # (t, 3, 3)
-    out = np.full(len(points), np.inf)
     if len(points) == 0 or len(tri) == 0:
-        return out
+        return np.full(len(points), np.inf)
     centroids = tri.mean(axis=1)
     radius = float(np.linalg.norm(tri - centroids[:, None], axis=2).max())
     tree = cKDTree(centroids)
-    todo = np.arange(len(points))
+    kk = min(k, len(tri))
+    cd, ci = tree.query(points, k=kk)
+    cd, ci = cd.reshape(len(points), kk), ci.reshape(len(points), kk)
+    t = tri[ci.ravel()]
+    out = point_triangle_distances(np.repeat(points, kk, axis=0), t[:, 0], t[:, 1], t[:, 2]).reshape(-1, kk).min(axis=1)
+    reach = out + radius
     if upper is not None:
         upper = np.broadcast_to(np.asarray(upper, dtype=np.float64), (len(points),))
-        # no triangle within ``upper``: the nearest centroid already says so
-        first, _ = tree.query(points, k=1)
-        far = first - radius > upper
-        out[far] = first[far] - radius
-        todo = todo[~far]
-    while len(todo):
-        kk = min(k, len(tri))
-        cd, ci = tree.query(points[todo], k=kk)
-        cd, ci = cd.reshape(len(todo), kk), ci.reshape(len(todo), kk)
-        t = tri[ci.ravel()]
-        d = point_triangle_distances(np.repeat(points[todo], kk, axis=0), t[:, 0], t[:, 1], t[:, 2])
-        found = d.reshape(len(todo), kk).min(axis=1)
-        beyond = cd[:, -1] - radius  # every unexamined triangle is at least this far
-        settled = (kk == len(tri)) | (found <= beyond)
-        if upper is not None:  # farther than ``upper`` whatever the unexamined triangles give
-            bounded = ~settled & (found > upper[todo]) & (beyond > upper[todo])
-            found = np.where(bounded, beyond, found)
-            settled |= bounded
-        out[todo] = found
-        todo, k = todo[~settled], 2 * k
+        reach = np.minimum(reach, upper + radius)
+    need = np.flatnonzero((reach > cd[:, -1]) & (kk < len(tri)))
+    if need.size:
+        balls = tree.query_ball_point(points[need], r=reach[need], return_sorted=False)
+        sizes = np.fromiter((len(b) for b in balls), dtype=np.int64, count=len(balls))
+        has = sizes > 0
+        if has.any():
+            cand = np.fromiter((j for b in balls for j in b), dtype=np.int64, count=int(sizes.sum()))
+            owner = np.repeat(need, sizes)
+            t = tri[cand]
+            d = point_triangle_distances(points[owner], t[:, 0], t[:, 1], t[:, 2])
+            starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])[has]
+            out[need[has]] = np.minimum(out[need[has]], np.minimum.reduceat(d, starts))
+    if upper is not None:
+        # beyond ``upper`` the triangles outside the ball may be closer than the value found
+        beyond = out > upper
+        out[beyond] = np.minimum(out[beyond], np.nextafter(upper[beyond], np.inf))
     return out
 
 
