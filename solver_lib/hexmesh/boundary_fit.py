@@ -25,6 +25,7 @@ from scipy.spatial import cKDTree
 from .quality import (BOUNDARY_TOLERANCE, HEX_EDGES, boundary_quads, quad_normals, quad_samples, quad_surface_distances,
                       scaled_jacobians)
 from .report import BoundaryFitReport
+from .surface_lp import lp_pull_quads
 
 __all__ = ["closest_points_on_triangles", "fit_boundary", "BoundaryFit", "straddle_surface", "pull_quads_to_surface"]
 
@@ -397,7 +398,7 @@ _SAMPLE_WEIGHTS = quad_samples(np.eye(4)[None])[0]  # the samples of unit corner
 
 
 def pull_quads_to_surface(vertices, hexes, mesh, *, hex_size, target=0.05, reach=0.5, rounds=10,
-                          tolerance=BOUNDARY_TOLERANCE, keep_quality=0.2):
+                          tolerance=BOUNDARY_TOLERANCE, keep_quality=0.2, programme=True):
     """Move the corners of the boundary quads that lie a little off the surface so that the
     judge's samples of the quads come within ``target`` h of it.
 
@@ -412,7 +413,10 @@ def pull_quads_to_surface(vertices, hexes, mesh, *, hex_size, target=0.05, reach
     ``keep_quality`` and below its value before, and at the corners of any boundary quad it takes
     beyond ``tolerance`` h where it was within (or farther than it was where it was beyond).
     Quads within the tolerance do not move but for corners they share with those that do (a quad
-    straddling a curved surface, :func:`straddle_surface`, would be inscribed again).
+    straddling a curved surface, :func:`straddle_surface`, would be inscribed again). With
+    ``programme`` the quads still beyond the tolerance then have their corners moved together by a
+    linear programme (:func:`surface_lp.lp_pull_quads`: the least squares averages the quads'
+    wishes at shared corners and stalls where a crease runs along a quad's diagonal).
 
     vertices (n, 3), hexes (k, 8) VTK order, mesh the domain (tetmesh.TetMesh), hex_size h.
     Returns (vertices (n, 3) new array, moved vertices int, quads over ``tolerance`` before, after).
@@ -474,5 +478,7 @@ def pull_quads_to_surface(vertices, hexes, mesh, *, hex_size, target=0.05, reach
         V = new
         hex_min = scaled_jacobians(V, hexes).min(axis=1)
         dist = new_dist
+    if programme:
+        V = lp_pull_quads(V, hexes, mesh, hex_size=h, reach=reach, tolerance=tolerance, keep_quality=keep_quality)[0]
     moved = int(np.count_nonzero(np.any(V != start, axis=1)))
     return V, moved, before, int(np.count_nonzero(quad_dist(V, bq) > tolerance * h))
