@@ -1,9 +1,9 @@
 """Extraction: a cavity of exactly one missing cell (its six neighbours extracted, a cell skipped
-next to a flipped tet) is filled with that cell (:func:`extract._fill_cavities`)."""
+next to a flipped tet) is filled with that cell (:func:`refill.fill_cavities`)."""
 
 import numpy as np
 
-from solver_lib.hexmesh.extract import _fill_cavities
+from solver_lib.hexmesh.refill import fill_cavities as _fill_cavities
 from solver_lib.hexmesh.quality import HEX_CORNER_OFFSETS, boundary_quads, scaled_jacobians
 
 

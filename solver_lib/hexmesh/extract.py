@@ -59,6 +59,7 @@ import scipy.sparse.csgraph as csgraph
 from scipy.spatial import cKDTree
 
 from .quality import HEX_CORNER_OFFSETS, HEX_FACES, boundary_quads, scaled_jacobians
+from .refill import fill_cavities, fill_lost_cells
 from .wrapped import closing_links, lift_by_key, wrapped_pairs
 
 __all__ = ["HexExtraction", "extract_hexes", "BARY_EPS", "MERGE_RTOL", "MAX_STEPS"]
@@ -78,7 +79,7 @@ class HexExtraction:
     vertices whose copies from different cells lay farther apart than the merge tolerance and
     were joined as one grid point, cell_tets (k,) and cell_centres (k, 3): the tet whose chart
     holds each hex's parameter centre, and that centre (-1 and NaN for the filled cells),
-    filled_cells: hexes added in cavities of one cell (:func:`_fill_cavities`)."""
+    filled_cells: hexes added where one cell is missing (:mod:`refill`)."""
 
     vertices: np.ndarray
     hexes: np.ndarray
@@ -289,11 +290,15 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
     found = np.zeros(int(vlabels.max()) + 1 if len(vlabels) else 0, dtype=bool)
     found[vlabels[~blocked]] = True
     lost = ~found[vlabels].reshape(-1, 8).all(axis=1)
+    lost_corners = np.zeros((0, 8), dtype=np.int64)  # the lost cells' corners' vertices (-1: none)
     if lost.any():
         skipped["walk through a flipped tet"] = int(np.count_nonzero(lost))
         keep = np.repeat(~lost, 8)
         cell_t, cell_c = cell_t[~lost], cell_c[~lost]
         corner_world, outside, blocked = corner_world[keep], outside[keep], blocked[keep]
+        old, lost_corners = np.unique(vlabels[keep]), vlabels.reshape(-1, 8)[lost]
+        at = np.minimum(np.searchsorted(old, lost_corners), len(old) - 1)
+        lost_corners = np.where((old[at] == lost_corners) & found[lost_corners], at, -1)
         _, vlabels = np.unique(vlabels[keep], return_inverse=True)
         vlabels = vlabels.reshape(-1)
     hexes = vlabels.reshape(-1, 8)
@@ -314,7 +319,10 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
         remap = np.full(len(vertices), -1, dtype=np.int64)
         remap[used] = np.arange(len(used))
         vertices, hexes, found_inside = vertices[used], remap[hexes], found_inside[used]
-    filled = _fill_cavities(vertices, hexes)
+        lost_corners = np.where(lost_corners >= 0, remap[np.maximum(lost_corners, 0)], -1)
+    filled = fill_cavities(vertices, hexes)
+    if len(lost_corners):  # notches of lost cells whose other corners are known (:mod:`refill`)
+        filled = np.concatenate([filled, fill_lost_cells(vertices, np.concatenate([hexes, filled]), lost_corners)])
     if len(filled):
         hexes = np.concatenate([hexes, filled])
         cell_t = np.concatenate([cell_t, np.full(len(filled), -1, dtype=cell_t.dtype)])
@@ -330,69 +338,6 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
                          extrapolated_vertices=int(np.count_nonzero(~found_inside)),
                          separated_copies=separated, cell_tets=cell_t, cell_centres=cell_c,
                          filled_cells=int(len(filled)))
-
-
-def _fill_cavities(vertices, hexes):
-    """(c, 8) hexes that fill the cavities of exactly one missing cell, VTK order.
-
-    A cell skipped next to a flipped tet whose six neighbours were all extracted leaves a cavity:
-    six boundary quads, each of another hex, that close up like a cube's surface (8 vertices, 12
-    edges of two quads each, three quads at each vertex) and face into it. The cell is theirs: its
-    bottom is one of the quads (whose outward normal points into the cavity, i.e. up into the new
-    hex), and each bottom corner's top corner is its one cavity-edge neighbour off that quad. Only
-    cells whose scaled Jacobian is positive at every corner are returned (a lone hex's own
-    surface, which faces out, gives an inverted one and is never filled)."""
-    bq, owner, non_manifold = boundary_quads(hexes)
-    if len(bq) < 6 or non_manifold:
-        return np.zeros((0, 8), dtype=np.int64)
-    n = len(vertices)
-    # boundary edges, and the two boundary quads of each
-    e = np.sort(bq[:, [[0, 1], [1, 2], [2, 3], [3, 0]]].reshape(-1, 2), axis=1)
-    key = e[:, 0] * n + e[:, 1]
-    uniq, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
-    inv = inv.reshape(-1)
-    owner_q = np.repeat(np.arange(len(bq)), 4)
-    order = np.argsort(inv, kind="stable")
-    pairs_ok = cnt == 2
-    first = np.searchsorted(inv[order], np.arange(len(uniq)))
-    a = owner_q[order[first[pairs_ok]]]
-    b = owner_q[order[first[pairs_ok] + 1]]
-    comp = _components(len(bq), np.stack([a, b], axis=1))
-    size = np.bincount(comp)
-    # a cube's surface: 6 quads, 8 vertices, each edge in two of them, each quad of its own hex
-    vert_keys = np.unique(np.stack([np.repeat(comp, 4), bq.ravel()], axis=1), axis=0)
-    nverts = np.bincount(vert_keys[:, 0], minlength=len(size))
-    edge_comp = comp[owner_q]
-    bad_edge = np.zeros(len(size), dtype=bool)
-    bad_edge[edge_comp[~pairs_ok[inv]]] = True
-    hex_keys = np.unique(np.stack([comp, owner], axis=1), axis=0)
-    nhex = np.bincount(hex_keys[:, 0], minlength=len(size))
-    cube = (size == 6) & (nverts == 8) & ~bad_edge & (nhex == 6)
-    if not cube.any():
-        return np.zeros((0, 8), dtype=np.int64)
-    cubes = np.flatnonzero(cube)
-    qs = np.flatnonzero(cube[comp])
-    qs = qs[np.argsort(comp[qs], kind="stable")].reshape(-1, 6)  # the six quads of each cavity
-    bottom = bq[qs[:, 0]]  # (c, 4)
-    # every cavity edge (both directions) tagged by its cavity
-    ce = bq[qs.reshape(-1)][:, [[0, 1], [1, 2], [2, 3], [3, 0]]].reshape(-1, 2)
-    cid = np.repeat(np.arange(len(cubes)), 24)
-    d = np.concatenate([ce, ce[:, ::-1]])
-    did = np.concatenate([cid, cid])
-    in_bottom = lambda c, v: np.any(bottom[c] == v[:, None], axis=1)  # noqa: E731
-    up = in_bottom(did, d[:, 0]) & ~in_bottom(did, d[:, 1])
-    d, did = d[up], did[up]
-    top_of = np.unique(np.stack([did, d[:, 0], d[:, 1]], axis=1), axis=0)  # (cavity, bottom corner, top)
-    if len(top_of) != 4 * len(cubes):
-        return np.zeros((0, 8), dtype=np.int64)
-    # the top corner of each bottom corner, in the bottom's order
-    look = top_of[:, 0] * n + top_of[:, 1]
-    o = np.argsort(look)
-    pos = o[np.searchsorted(look[o], (np.arange(len(cubes))[:, None] * n + bottom).ravel())]
-    top = top_of[pos, 2].reshape(-1, 4)
-    cells = np.concatenate([bottom, top], axis=1).astype(np.int64)
-    ok = scaled_jacobians(vertices, cells).min(axis=1) > 0
-    return cells[ok]
 
 
 def _chart_ids(mesh, face_R, face_t):
