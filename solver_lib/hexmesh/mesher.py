@@ -27,6 +27,7 @@ from .align import align_singular_vertices
 from .boundary_fit import closest_points_on_triangles, fit_boundary, pull_quads_to_surface, straddle_surface
 from .diagnosis import failure_cause
 from .extract import extract_hexes
+from .fins import zip_folded_quads
 from .foldover import untangle_map
 from .parametrization import SOLVERS, build_problem
 from .quality import BOUNDARY_TOLERANCE, judge_validity, quality_stats, scaled_jacobians
@@ -191,7 +192,9 @@ def _extraction(run):
 def _fit_boundary(run):
     # boundary hex vertices onto the domain's surface, then smoothed (:mod:`boundary_fit`)
     fitted = fit_boundary(run.hex_vertices, run.extraction.hexes, run.mesh, hex_size=run.hex_size)
-    run.hex_vertices = fitted.vertices
+    # then the copies of grid points where two boundary quads fold onto each other (fins, cracks) join
+    run.hex_vertices, hexes, _, kept = zip_folded_quads(fitted.vertices, run.extraction.hexes, hex_size=run.hex_size)
+    run.extraction = replace(run.extraction, vertices=run.extraction.vertices[kept], hexes=hexes)
     return fitted.report
 
 
