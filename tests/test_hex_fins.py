@@ -49,7 +49,7 @@ def test_the_copies_of_a_fin_are_joined_back_into_the_grid():
 
 
 def test_copies_far_apart_stay_and_a_grid_without_fins_is_unchanged():
-    vertices, hexes = _split([0.5 * H, 0.0, 0.0])  # farther than the reach (0.3 h)
+    vertices, hexes = _split([0.0, 0.0, 2.0 * H])  # farther than the reach (1.6 h)
     out_v, out_h, joined, kept = zip_folded_quads(vertices, hexes, hex_size=H)
     assert joined == 0 and np.array_equal(out_v, vertices) and np.array_equal(out_h, hexes)
     grid_v, grid_h = _grid()

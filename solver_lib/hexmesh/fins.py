@@ -5,7 +5,7 @@ surface from different tets where a singular curve meets it, or found either sid
 the hex mesh has two boundary quads folded onto each other about an edge they share: a fin (they
 share three corners and their fourth corners are the two copies) or the bottom of a crack (they
 share an edge and their other corners lie pairwise together). Once the boundary fit has moved the
-copies onto the surface they lie close; :func:`zip_folded_quads` makes each such pair of copies
+copies onto the surface they lie 0.1-1.5 h apart; :func:`zip_folded_quads` makes each such pair
 one vertex, so the two quads become one interior face. A join is kept only where no hex then has
 a corner twice, no quad belongs to more than two hexes and no hex that was not inverted inverts;
 the joins repeat for a few rounds (closing a crack's bottom folds its next pair).
@@ -56,7 +56,7 @@ def _folded_pairs(V, hexes, tol, max_cos):
     return np.unique(np.sort(pairs, axis=1), axis=0)
 
 
-def zip_folded_quads(vertices, hexes, *, hex_size, reach=0.3, max_cos=-0.5, rounds=3):
+def zip_folded_quads(vertices, hexes, *, hex_size, reach=1.6, max_cos=-0.5, rounds=3):
     """Join the copies of grid points where boundary quads fold onto each other (module docstring).
 
     vertices (n, 3), hexes (k, 8) VTK order, hex_size h; copies farther apart than ``reach`` h
