@@ -58,7 +58,7 @@ import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 from scipy.spatial import cKDTree
 
-from .quality import HEX_CORNER_OFFSETS, HEX_FACES, boundary_quads, scaled_jacobians
+from .quality import HEX_CORNER_OFFSETS, HEX_FACES
 from .refill import fill_cavities, fill_lost_cells
 from .wrapped import closing_links, lift_by_key, wrapped_pairs
 

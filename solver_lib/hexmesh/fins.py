@@ -13,7 +13,6 @@ the joins repeat for a few rounds (closing a crack's bottom folds its next pair)
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.csgraph as csgraph
 
 from .quality import HEX_FACES, boundary_quads, quad_normals, scaled_jacobians
 

@@ -19,8 +19,9 @@ dropped when it leaves more quads beyond the tolerance, or a farther one, than b
 
 import numpy as np
 from scipy.optimize import linprog
-from scipy.sparse import coo_matrix, hstack, identity, vstack
+from scipy.sparse import coo_matrix, hstack, vstack
 
+from .closest import closest_points_on_triangles
 from .quality import (BOUNDARY_TOLERANCE, boundary_quads, quad_samples, quad_surface_distances, scaled_jacobians)
 
 __all__ = ["lp_pull_quads"]
@@ -31,8 +32,6 @@ _W = quad_samples(np.eye(4)[None])[0]
 
 def _signed_offsets(samples, sv, st):
     """(s,) signed distance along the closest triangle's outward normal, and the normals (s, 3)."""
-    from .boundary_fit import closest_points_on_triangles  # boundary_fit imports this module
-
     closest, _, tri = closest_points_on_triangles(samples, sv, st)
     T = sv[st[tri]]
     n = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])

@@ -1,0 +1,69 @@
+"""Closest points of a triangle surface (the domain's boundary) to query points."""
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+__all__ = ["closest_points_on_triangles"]
+
+
+def closest_points_on_triangles(points, vertices, triangles, *, candidates=16, normals=None, min_cos=0.5):
+    """Closest point of a triangle surface to each point, among the ``candidates`` triangles whose
+    centroids are nearest (exact when the surface's triangles are small against their distance).
+
+    points : (p, 3); vertices : (n, 3); triangles : (t, 3) int.
+    normals : optional (p, 3) unit vectors: only triangles whose normal is within ``min_cos`` of
+        the point's are taken (the nearest of all where none is)
+    Returns (closest (p, 3), distance (p,), triangle (p,) index of the triangle it lies on).
+    """
+    points = np.asarray(points, dtype=np.float64)
+    T = np.asarray(vertices, dtype=np.float64)[np.asarray(triangles, dtype=np.int64)]
+    if len(points) == 0:
+        return points.copy(), np.zeros(0), np.zeros(0, dtype=np.int64)
+    k = min(candidates, len(T))
+    _, near = cKDTree(T.mean(axis=1)).query(points, k=k)
+    near = near.reshape(len(points), k)
+    q = _closest_on_triangle(np.broadcast_to(points[:, None], (len(points), k, 3)),
+                             T[near, 0], T[near, 1], T[near, 2])
+    d = np.linalg.norm(q - points[:, None], axis=-1)
+    if normals is not None:
+        tn = np.cross(T[near, 1] - T[near, 0], T[near, 2] - T[near, 0])
+        tn /= np.maximum(np.linalg.norm(tn, axis=-1), 1e-300)[..., None]
+        aligned = np.einsum("pki,pi->pk", tn, normals) >= min_cos
+        aligned |= ~aligned.any(axis=1, keepdims=True)
+        d = np.where(aligned, d, np.inf)
+    best = np.argmin(d, axis=1)
+    rows = np.arange(len(points))
+    return q[rows, best], np.linalg.norm(q[rows, best] - points, axis=1), near[rows, best]
+
+
+def _closest_on_triangle(p, a, b, c):
+    """Closest point to p on triangle abc, all (..., 3) (Ericson, Real-Time Collision Detection
+    5.1.5, by Voronoi region; degenerate triangles fall back to their edges)."""
+    ab, ac, ap = b - a, c - a, p - a
+
+    def dot(u, v):
+        return np.einsum("...i,...i->...", u, v)
+
+    d1, d2 = dot(ab, ap), dot(ac, ap)
+    bp, cp = p - b, p - c
+    d3, d4 = dot(ab, bp), dot(ac, bp)
+    d5, d6 = dot(ab, cp), dot(ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    denom = va + vb + vc
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = np.where(denom != 0, vb / denom, 0.0)
+        w = np.where(denom != 0, vc / denom, 0.0)
+        out = a + v[..., None] * ab + w[..., None] * ac  # interior
+        # edges
+        t_ab = np.clip(np.where(d1 - d3 != 0, d1 / (d1 - d3), 0.0), 0, 1)
+        t_ac = np.clip(np.where(d2 - d6 != 0, d2 / (d2 - d6), 0.0), 0, 1)
+        t_bc = np.clip(np.where((d4 - d3) + (d5 - d6) != 0, (d4 - d3) / ((d4 - d3) + (d5 - d6)), 0.0), 0, 1)
+    on_ab, on_ac = (vc <= 0) & (d1 >= 0) & (d3 <= 0), (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+    on_bc = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
+    out = np.where(on_bc[..., None], b + t_bc[..., None] * (c - b), out)
+    out = np.where(on_ac[..., None], a + t_ac[..., None] * ac, out)
+    out = np.where(on_ab[..., None], a + t_ab[..., None] * ab, out)
+    out = np.where(((d6 >= 0) & (d5 <= d6))[..., None], c, out)
+    out = np.where(((d3 >= 0) & (d4 <= d3))[..., None], b, out)
+    out = np.where(((d1 <= 0) & (d2 <= 0))[..., None], a, out)
+    return out
