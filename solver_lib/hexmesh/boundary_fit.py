@@ -24,7 +24,9 @@ from scipy.spatial import cKDTree
 
 from .quality import (BOUNDARY_TOLERANCE, HEX_EDGES, boundary_quads, quad_normals, quad_samples, quad_surface_distances,
                       scaled_jacobians)
+from .closest import closest_points_on_triangles
 from .report import BoundaryFitReport
+from .surface_lp import lp_pull_quads
 
 __all__ = ["closest_points_on_triangles", "fit_boundary", "BoundaryFit", "straddle_surface", "pull_quads_to_surface"]
 
@@ -35,69 +37,6 @@ class BoundaryFit:
 
     vertices: np.ndarray
     report: BoundaryFitReport
-
-
-def closest_points_on_triangles(points, vertices, triangles, *, candidates=16, normals=None, min_cos=0.5):
-    """Closest point of a triangle surface to each point, among the ``candidates`` triangles whose
-    centroids are nearest (exact when the surface's triangles are small against their distance).
-
-    points : (p, 3); vertices : (n, 3); triangles : (t, 3) int.
-    normals : optional (p, 3) unit vectors: only triangles whose normal is within ``min_cos`` of
-        the point's are taken (the nearest of all where none is)
-    Returns (closest (p, 3), distance (p,), triangle (p,) index of the triangle it lies on).
-    """
-    points = np.asarray(points, dtype=np.float64)
-    T = np.asarray(vertices, dtype=np.float64)[np.asarray(triangles, dtype=np.int64)]
-    if len(points) == 0:
-        return points.copy(), np.zeros(0), np.zeros(0, dtype=np.int64)
-    k = min(candidates, len(T))
-    _, near = cKDTree(T.mean(axis=1)).query(points, k=k)
-    near = near.reshape(len(points), k)
-    q = _closest_on_triangle(np.broadcast_to(points[:, None], (len(points), k, 3)),
-                             T[near, 0], T[near, 1], T[near, 2])
-    d = np.linalg.norm(q - points[:, None], axis=-1)
-    if normals is not None:
-        tn = np.cross(T[near, 1] - T[near, 0], T[near, 2] - T[near, 0])
-        tn /= np.maximum(np.linalg.norm(tn, axis=-1), 1e-300)[..., None]
-        aligned = np.einsum("pki,pi->pk", tn, normals) >= min_cos
-        aligned |= ~aligned.any(axis=1, keepdims=True)
-        d = np.where(aligned, d, np.inf)
-    best = np.argmin(d, axis=1)
-    rows = np.arange(len(points))
-    return q[rows, best], np.linalg.norm(q[rows, best] - points, axis=1), near[rows, best]
-
-
-def _closest_on_triangle(p, a, b, c):
-    """Closest point to p on triangle abc, all (..., 3) (Ericson, Real-Time Collision Detection
-    5.1.5, by Voronoi region; degenerate triangles fall back to their edges)."""
-    ab, ac, ap = b - a, c - a, p - a
-
-    def dot(u, v):
-        return np.einsum("...i,...i->...", u, v)
-
-    d1, d2 = dot(ab, ap), dot(ac, ap)
-    bp, cp = p - b, p - c
-    d3, d4 = dot(ab, bp), dot(ac, bp)
-    d5, d6 = dot(ab, cp), dot(ac, cp)
-    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
-    denom = va + vb + vc
-    with np.errstate(divide="ignore", invalid="ignore"):
-        v = np.where(denom != 0, vb / denom, 0.0)
-        w = np.where(denom != 0, vc / denom, 0.0)
-        out = a + v[..., None] * ab + w[..., None] * ac  # interior
-        # edges
-        t_ab = np.clip(np.where(d1 - d3 != 0, d1 / (d1 - d3), 0.0), 0, 1)
-        t_ac = np.clip(np.where(d2 - d6 != 0, d2 / (d2 - d6), 0.0), 0, 1)
-        t_bc = np.clip(np.where((d4 - d3) + (d5 - d6) != 0, (d4 - d3) / ((d4 - d3) + (d5 - d6)), 0.0), 0, 1)
-    on_ab, on_ac = (vc <= 0) & (d1 >= 0) & (d3 <= 0), (vb <= 0) & (d2 >= 0) & (d6 <= 0)
-    on_bc = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
-    out = np.where(on_bc[..., None], b + t_bc[..., None] * (c - b), out)
-    out = np.where(on_ac[..., None], a + t_ac[..., None] * ac, out)
-    out = np.where(on_ab[..., None], a + t_ab[..., None] * ab, out)
-    out = np.where(((d6 >= 0) & (d5 <= d6))[..., None], c, out)
-    out = np.where(((d3 >= 0) & (d4 <= d3))[..., None], b, out)
-    out = np.where(((d1 <= 0) & (d2 <= 0))[..., None], a, out)
-    return out
 
 
 def _fit_points(points, surface_v, surface_t):
@@ -397,7 +336,7 @@ _SAMPLE_WEIGHTS = quad_samples(np.eye(4)[None])[0]  # the samples of unit corner
 
 
 def pull_quads_to_surface(vertices, hexes, mesh, *, hex_size, target=0.05, reach=0.5, rounds=10,
-                          tolerance=BOUNDARY_TOLERANCE, keep_quality=0.2):
+                          tolerance=BOUNDARY_TOLERANCE, keep_quality=0.2, programme=True):
     """Move the corners of the boundary quads that lie a little off the surface so that the
     judge's samples of the quads come within ``target`` h of it.
 
@@ -412,7 +351,10 @@ def pull_quads_to_surface(vertices, hexes, mesh, *, hex_size, target=0.05, reach
     ``keep_quality`` and below its value before, and at the corners of any boundary quad it takes
     beyond ``tolerance`` h where it was within (or farther than it was where it was beyond).
     Quads within the tolerance do not move but for corners they share with those that do (a quad
-    straddling a curved surface, :func:`straddle_surface`, would be inscribed again).
+    straddling a curved surface, :func:`straddle_surface`, would be inscribed again). With
+    ``programme`` the quads still beyond the tolerance then have their corners moved together by a
+    linear programme (:func:`surface_lp.lp_pull_quads`: the least squares averages the quads'
+    wishes at shared corners and stalls where a crease runs along a quad's diagonal).
 
     vertices (n, 3), hexes (k, 8) VTK order, mesh the domain (tetmesh.TetMesh), hex_size h.
     Returns (vertices (n, 3) new array, moved vertices int, quads over ``tolerance`` before, after).
@@ -474,5 +416,7 @@ def pull_quads_to_surface(vertices, hexes, mesh, *, hex_size, target=0.05, reach
         V = new
         hex_min = scaled_jacobians(V, hexes).min(axis=1)
         dist = new_dist
+    if programme:
+        V = lp_pull_quads(V, hexes, mesh, hex_size=h, reach=reach, tolerance=tolerance, keep_quality=keep_quality)[0]
     moved = int(np.count_nonzero(np.any(V != start, axis=1)))
     return V, moved, before, int(np.count_nonzero(quad_dist(V, bq) > tolerance * h))
