@@ -79,7 +79,8 @@ class HexExtraction:
     vertices whose copies from different cells lay farther apart than the merge tolerance and
     were joined as one grid point, cell_tets (k,) and cell_centres (k, 3): the tet whose chart
     holds each hex's parameter centre, and that centre (-1 and NaN for the filled cells),
-    filled_cells: hexes added where one cell is missing (:mod:`refill`)."""
+    filled_cells: hexes added where one cell is missing (:mod:`refill`), clamped_corners: corners
+    whose extrapolation reached beyond ``extrapolation_reach`` (placed where their walk stopped)."""
 
     vertices: np.ndarray
     hexes: np.ndarray
@@ -90,6 +91,7 @@ class HexExtraction:
     cell_tets: np.ndarray = None
     cell_centres: np.ndarray = None
     filled_cells: int = 0
+    clamped_corners: int = 0
 
 
 def _merge_points(points, tol):
@@ -162,14 +164,17 @@ def _cell_centres(ch):
 
 def _walk(ch, t, p, q):
     """Straight walk from p (in tet t's chart) to q; returns (tet, barycentric of q, status, q in
-    that tet's chart) with status 0 arrived, 1 left the domain (tet and barycentric coordinates,
-    some negative, of the last tet inside), 2 crossed a flipped/degenerate tet, 3 step limit."""
+    that tet's chart, barycentric of the stop) with status 0 arrived, 1 left the domain (tet and
+    barycentric coordinates, some negative, of the last tet inside), 2 crossed a flipped/degenerate
+    tet, 3 step limit; the stop is the point where a walk of status 1 or 2 left the last tet (on its
+    face), in that tet's barycentric coordinates (zero for the others)."""
     w = len(t)
     t = t.copy()
     p = p.copy()
     q = q.copy()
     status = np.full(w, -1, dtype=np.int64)
     lam_out = np.zeros((w, 4))
+    lam_stop = np.zeros((w, 4))
     active = np.arange(w)
     for _ in range(MAX_STEPS):
         if active.size == 0:
@@ -195,20 +200,22 @@ def _walk(ch, t, p, q):
         # a corner beyond the domain's boundary: extrapolated by the affine map of the last tet
         status[active[out]] = 1
         lam_out[active[out]] = ch.bary(ta[out], q[active[out]])
+        lam_stop[active[out]] = ch.bary(ta[out], exit_p[out])
         bad = ~out & ~ch.positive[np.where(out, 0, nbr)]
         status[active[bad]] = 2
         lam_out[active[bad]] = ch.bary(ta[bad], q[active[bad]])
+        lam_stop[active[bad]] = ch.bary(ta[bad], exit_p[bad])
         go = ~out & ~bad
         a = active[go]
         t[a], p[a], q[a] = nbr[go], np_[go], nq[go]
         active = a
     status[status < 0] = 3
-    return t, lam_out, status, q
+    return t, lam_out, status, q, lam_stop
 
 
 def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_merge=0.35, same_point_merge=1.0,
                   found_point_merge=3.0, wrapped_merge=1.0, wrapped_face_reach=2.0, crack_merge=0.0,
-                  blocked_point_merge=0.0):
+                  blocked_point_merge=0.0, extrapolation_reach=3.0):
     """Hex cells of an integer-grid map.
 
     Parameters
@@ -237,6 +244,9 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
         either side of a cut where a chart wraps around a singular curve (0 turns it off)
     wrapped_face_reach : the cut faces whose transitions count for a corner lie within this times
         ``hex_size`` of it
+    extrapolation_reach : a corner beyond the surface or behind a flat tet is placed by the affine
+        map of the last tet its walk crossed, but at most this times ``hex_size`` from the point
+        where the walk left that tet (else at that point; ``HexExtraction.clamped_corners``)
     crack_merge : corners in the domain with the same key closer than this times ``hex_size``
         are one vertex where that closes a crack (as the wrapped links: two boundary quads made one);
         off by default: 3 closed s09u's crack (10 -> 6 quads off) but folded cells on n14u (12 -> 22)
@@ -257,7 +267,7 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
     tt = np.repeat(t, 8)
     pp = np.repeat(c, 8, axis=0)
     qq = corners_q.reshape(-1, 3)
-    tend, lam_end, status, q_end = _walk(ch, tt, pp, qq)
+    tend, lam_end, status, q_end, lam_stop = _walk(ch, tt, pp, qq)
     status = status.reshape(n_cells, 8)
     # a cell whose centre is in the domain is kept when some corners are beyond its boundary, and
     # when a corner's walk is blocked by a flipped tet but another cell's walk finds that corner
@@ -274,6 +284,13 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
         inner = ~(status[good] == 1).any(axis=1)
         cw = corner_world.reshape(-1, 8, 3)[inner]
         hex_size = float(np.median(np.linalg.norm(cw[:, 1] - cw[:, 0], axis=1))) if len(cw) else 0.0
+    # the affine map of a nearly flat tet sends a corner beyond it by 1 / (its smallest singular
+    # value) (s16u_torus: 229 h); a corner placed farther than the reach from where its walk left
+    # the last tet is put there instead, on that tet's face
+    stop_world = ch.world(tend[slots], lam_stop[slots])
+    beyond_reach = (outside | blocked) & (np.linalg.norm(corner_world - stop_world, axis=1)
+                                          > extrapolation_reach * hex_size)
+    corner_world[beyond_reach] = stop_world[beyond_reach]
     # the grid point of each corner: its lattice point in the chart of the tet its walk ended in
     chart = _chart_ids(mesh, face_R, face_t)
     keys = np.concatenate([chart[tend[slots], None].astype(np.float64), np.round(q_end[slots], 6)], axis=1)
@@ -337,7 +354,7 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
                          non_manifold_faces=non_manifold,
                          extrapolated_vertices=int(np.count_nonzero(~found_inside)),
                          separated_copies=separated, cell_tets=cell_t, cell_centres=cell_c,
-                         filled_cells=int(len(filled)))
+                         filled_cells=int(len(filled)), clamped_corners=int(np.count_nonzero(beyond_reach)))
 
 
 def _chart_ids(mesh, face_R, face_t):

@@ -186,7 +186,8 @@ def _extraction(run):
                             extrapolated_vertices=int(run.extraction.extrapolated_vertices),
                             non_integer_translations=int(np.count_nonzero(~snapped.all(axis=1))),
                             separated_copies=int(run.extraction.separated_copies),
-                            filled_cells=int(run.extraction.filled_cells))
+                            filled_cells=int(run.extraction.filled_cells),
+                            clamped_corners=int(run.extraction.clamped_corners))
 
 
 def _fit_boundary(run):

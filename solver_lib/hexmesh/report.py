@@ -93,7 +93,10 @@ class ExtractionReport:
     cut-face translations that were not integers, and ``separated_copies``: hex vertices whose
     copies (the corner found from each of its cells) lay apart and were joined as one grid point
     (extrapolated from different tets, or found in two sheets where the map folds), and
-    ``filled_cells``: cells the walks lost, filled as the one cell of a closed cavity."""
+    ``filled_cells``: cells the walks lost, put back (the one cell of a closed cavity, or a lost
+    cell whose notch names its missing corner), and ``clamped_corners``: extrapolated corners
+    farther than the reach from where their walk left the last tet (a nearly flat tet's map),
+    placed there instead."""
 
     skipped_cells: dict
     non_manifold_faces: int
@@ -101,6 +104,7 @@ class ExtractionReport:
     non_integer_translations: int
     separated_copies: int = 0
     filled_cells: int = 0
+    clamped_corners: int = 0
 
 
 @dataclass(frozen=True)
