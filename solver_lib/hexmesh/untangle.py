@@ -272,13 +272,13 @@ def untangle_hexes_slab(vertices, hexes, *, hex_size, surface, slacks=(0.05, 0.0
     return V, before, after
 
 
-def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rounds, iterations, max_group):
-    """One try of :func:`untangle_hexes_slab` with one slack: (vertices, inverted hexes after)."""
-    from scipy.optimize import minimize
+def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rounds, iterations, max_group,
+               retries=3):
+    """One try of :func:`untangle_hexes_slab` with one slack: (vertices, inverted hexes after).
 
-    from .boundary_fit import closest_points_on_triangles
-    from .foldover import map_energy
-
+    A move that takes boundary quads beyond the tolerance is solved again with those quads'
+    vertices pinned where they were (up to ``retries`` times), so one stray quad does not cost the
+    whole group its gain."""
     n = len(V0)
     hmin0 = scaled_jacobians(V0, hexes).min(axis=1)
     bad = hmin0 <= 0
@@ -297,6 +297,53 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rou
     d0 = quad_surface_distances(V0, bq, sv, st)
     near = np.zeros(n, dtype=bool)
     near[bq[d0 <= tolerance * h].ravel()] = True
+    pinned = np.zeros(n, dtype=bool)
+    for _ in range(retries + 1):
+        V = _slab_solve(V0, hexes, bq, h, sv, st, move & ~pinned, near, slack=slack, rounds=rounds,
+                        iterations=iterations)
+        newly_off = (quad_surface_distances(V, bq, sv, st) > tolerance * h) & (d0 <= tolerance * h)
+        if not newly_off.any():
+            break
+        pinned[bq[newly_off].ravel()] = True
+    for _ in range(4):  # the vertices of quads still taken off the surface go back (undoing can chain)
+        if not newly_off.any():
+            break
+        undo = bq[newly_off].ravel()
+        V[undo] = V0[undo]
+        newly_off = (quad_surface_distances(V, bq, sv, st) > tolerance * h) & (d0 <= tolerance * h)
+    # keep the groups whose move helps and keeps their boundary quads on the surface
+    m = int(label.max()) + 1
+    hex_label = label[hexes].max(axis=1)  # a hex touches the moving vertices of one group at most
+    g = hex_label >= 0
+    bad0 = np.bincount(hex_label[g], weights=hmin0[g] <= 0, minlength=m)
+    low0 = np.full(m, np.inf)
+    np.minimum.at(low0, hex_label[g], hmin0[g])
+    quad_label = label[bq].max(axis=1)
+    spoilt = np.bincount(quad_label[quad_label >= 0], weights=newly_off[quad_label >= 0], minlength=m) > 0
+    hmin1 = scaled_jacobians(V, hexes).min(axis=1)
+    bad1 = np.bincount(hex_label[g], weights=hmin1[g] <= 0, minlength=m)
+    low1 = np.full(m, np.inf)
+    np.minimum.at(low1, hex_label[g], hmin1[g])
+    # nor shrinks its hexes' volume (the judge's coverage) by more than ``shrink`` of it
+    vol0 = np.bincount(hex_label[g], weights=hex_volumes(V0, hexes[g]), minlength=m)
+    vol1 = np.bincount(hex_label[g], weights=hex_volumes(V, hexes[g]), minlength=m)
+    keep = ((bad1 < bad0) | ((bad1 == bad0) & (low1 > low0))) & ~spoilt & (vol1 >= (1 - shrink) * vol0)
+    back = (label >= 0) & ~keep[np.maximum(label, 0)]
+    V[back] = V0[back]
+    return V, int(np.count_nonzero(scaled_jacobians(V, hexes).min(axis=1) <= 0))
+
+
+def _slab_solve(V0, hexes, bq, h, sv, st, move, near, *, slack, rounds, iterations):
+    """The vertices ``move`` (n,) bool moved by L-BFGS-B on the foldover-free energy of their
+    hexes, those in ``near`` (n,) bool kept within ``slack * h`` of the surface: (n, 3) new array."""
+    from scipy.optimize import minimize
+
+    from .boundary_fit import closest_points_on_triangles
+    from .foldover import map_energy
+
+    n = len(V0)
+    if not move.any():
+        return V0.copy()
     H = hexes[np.any(move[hexes], axis=1)]
     idx = np.flatnonzero(move)
     surf = near[idx]
@@ -355,29 +402,4 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rou
         if scaled_jacobians(V, H).min() > 0:
             break
         eps *= 0.3
-    # keep the groups whose move helps and keeps their boundary quads on the surface
-    m = int(label.max()) + 1
-    hex_label = label[hexes].max(axis=1)  # a hex touches the moving vertices of one group at most
-    g = hex_label >= 0
-    bad0 = np.bincount(hex_label[g], weights=hmin0[g] <= 0, minlength=m)
-    low0 = np.full(m, np.inf)
-    np.minimum.at(low0, hex_label[g], hmin0[g])
-    for _ in range(4):  # the vertices of quads the move took off the surface go back (undoing can chain)
-        newly_off = (quad_surface_distances(V, bq, sv, st) > tolerance * h) & (d0 <= tolerance * h)
-        if not newly_off.any():
-            break
-        undo = bq[newly_off].ravel()
-        V[undo] = V0[undo]
-    quad_label = label[bq].max(axis=1)
-    spoilt = np.bincount(quad_label[quad_label >= 0], weights=newly_off[quad_label >= 0], minlength=m) > 0
-    hmin1 = scaled_jacobians(V, hexes).min(axis=1)
-    bad1 = np.bincount(hex_label[g], weights=hmin1[g] <= 0, minlength=m)
-    low1 = np.full(m, np.inf)
-    np.minimum.at(low1, hex_label[g], hmin1[g])
-    # nor shrinks its hexes' volume (the judge's coverage) by more than ``shrink`` of it
-    vol0 = np.bincount(hex_label[g], weights=hex_volumes(V0, hexes[g]), minlength=m)
-    vol1 = np.bincount(hex_label[g], weights=hex_volumes(V, hexes[g]), minlength=m)
-    keep = ((bad1 < bad0) | ((bad1 == bad0) & (low1 > low0))) & ~spoilt & (vol1 >= (1 - shrink) * vol0)
-    back = (label >= 0) & ~keep[np.maximum(label, 0)]
-    V[back] = V0[back]
-    return V, int(np.count_nonzero(scaled_jacobians(V, hexes).min(axis=1) <= 0))
+    return V
