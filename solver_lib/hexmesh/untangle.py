@@ -222,7 +222,7 @@ def _components(hexes, move, n):
     return np.where(move, label, -1)
 
 
-def untangle_hexes_slab(vertices, hexes, *, hex_size, surface, slacks=(0.05, 0.03, 0.015), tolerance=0.1,
+def untangle_hexes_slab(vertices, hexes, *, hex_size, surface, slacks=(0.08, 0.05, 0.03, 0.015), tolerance=0.1,
                         shrink=0.002, rings=2, rounds=8, iterations=100, max_group=2000):
     """Untangle inverted hexes by moving the vertices around them together, letting the surface
     vertices leave the surface by at most ``slack * hex_size``.
@@ -297,39 +297,51 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rou
     d0 = quad_surface_distances(V0, bq, sv, st)
     near = np.zeros(n, dtype=bool)
     near[bq[d0 <= tolerance * h].ravel()] = True
+    m = int(label.max()) + 1
+    hex_label = label[hexes].max(axis=1)  # a hex touches the moving vertices of one group at most
+    g = hex_label >= 0
+    quad_label = label[bq].max(axis=1)
+    qg = quad_label >= 0
+
+    def per_group(V, off):
+        """Per group: inverted hexes, lowest SJ, and whether the move is allowed: none of its quads
+        newly beyond the tolerance, its hexes' volume (the judge's coverage) shrunk by at most
+        ``shrink`` of it."""
+        hmin = scaled_jacobians(V, hexes[g]).min(axis=1)
+        bad_ = np.bincount(hex_label[g], weights=hmin <= 0, minlength=m)
+        low = np.full(m, np.inf)
+        np.minimum.at(low, hex_label[g], hmin)
+        spoilt = np.bincount(quad_label[qg], weights=off[qg], minlength=m) > 0
+        vol = np.bincount(hex_label[g], weights=hex_volumes(V, hexes[g]), minlength=m)
+        return bad_, low, ~spoilt & (vol >= (1 - shrink) * vol0)
+
+    vol0 = np.bincount(hex_label[g], weights=hex_volumes(V0, hexes[g]), minlength=m)
+    best_bad, best_low, _ = per_group(V0, np.zeros(len(bq), dtype=bool))
+    out = V0.copy()
     pinned = np.zeros(n, dtype=bool)
     for _ in range(retries + 1):
         V = _slab_solve(V0, hexes, bq, h, sv, st, move & ~pinned, near, slack=slack, rounds=rounds,
                         iterations=iterations)
         newly_off = (quad_surface_distances(V, bq, sv, st) > tolerance * h) & (d0 <= tolerance * h)
-        if not newly_off.any():
+        # the next try pins these quads' vertices where they were
+        next_pinned = pinned.copy()
+        next_pinned[bq[newly_off].ravel()] = True
+        for _ in range(4):  # this try's quads beyond the tolerance go back (undoing can chain)
+            if not newly_off.any():
+                break
+            undo = bq[newly_off].ravel()
+            V[undo] = V0[undo]
+            newly_off = (quad_surface_distances(V, bq, sv, st) > tolerance * h) & (d0 <= tolerance * h)
+        # per group, the best try: fewer inverted hexes, or as many and a higher lowest SJ
+        bad_, low, ok = per_group(V, newly_off)
+        better = ok & ((bad_ < best_bad) | ((bad_ == best_bad) & (low > best_low)))
+        take = (label >= 0) & better[np.maximum(label, 0)]
+        out[take] = V[take]
+        best_bad[better], best_low[better] = bad_[better], low[better]
+        if not (next_pinned & ~pinned & move).any():
             break
-        pinned[bq[newly_off].ravel()] = True
-    for _ in range(4):  # the vertices of quads still taken off the surface go back (undoing can chain)
-        if not newly_off.any():
-            break
-        undo = bq[newly_off].ravel()
-        V[undo] = V0[undo]
-        newly_off = (quad_surface_distances(V, bq, sv, st) > tolerance * h) & (d0 <= tolerance * h)
-    # keep the groups whose move helps and keeps their boundary quads on the surface
-    m = int(label.max()) + 1
-    hex_label = label[hexes].max(axis=1)  # a hex touches the moving vertices of one group at most
-    g = hex_label >= 0
-    bad0 = np.bincount(hex_label[g], weights=hmin0[g] <= 0, minlength=m)
-    low0 = np.full(m, np.inf)
-    np.minimum.at(low0, hex_label[g], hmin0[g])
-    quad_label = label[bq].max(axis=1)
-    spoilt = np.bincount(quad_label[quad_label >= 0], weights=newly_off[quad_label >= 0], minlength=m) > 0
-    hmin1 = scaled_jacobians(V, hexes).min(axis=1)
-    bad1 = np.bincount(hex_label[g], weights=hmin1[g] <= 0, minlength=m)
-    low1 = np.full(m, np.inf)
-    np.minimum.at(low1, hex_label[g], hmin1[g])
-    # nor shrinks its hexes' volume (the judge's coverage) by more than ``shrink`` of it
-    vol0 = np.bincount(hex_label[g], weights=hex_volumes(V0, hexes[g]), minlength=m)
-    vol1 = np.bincount(hex_label[g], weights=hex_volumes(V, hexes[g]), minlength=m)
-    keep = ((bad1 < bad0) | ((bad1 == bad0) & (low1 > low0))) & ~spoilt & (vol1 >= (1 - shrink) * vol0)
-    back = (label >= 0) & ~keep[np.maximum(label, 0)]
-    V[back] = V0[back]
+        pinned = next_pinned
+    V = out
     return V, int(np.count_nonzero(scaled_jacobians(V, hexes).min(axis=1) <= 0))
 
 
