@@ -244,8 +244,11 @@ def untangle_hexes_slab(vertices, hexes, *, hex_size, surface, slacks=(0.08, 0.0
     The moving vertices split into groups joined by shared hexes; a group's move is kept only if
     its hexes end with fewer inverted ones (or as many and a higher lowest SJ) and none of its
     boundary quads within the tolerance ends beyond it, and its hexes' volume shrinks by at most
-    ``shrink`` of it (the judge's coverage). The hexes still inverted are tried again
-    with the next, smaller, slack of ``slacks``. Groups of more than ``max_group`` moving vertices
+    ``shrink`` of it (the judge's coverage). A move that takes boundary quads beyond the tolerance
+    is solved again with those quads' vertices pinned where they were (up to 3 times; per group
+    the best try is kept): on HexMe s08u one such quad cost its group of 11 inverted hexes the move
+    to 2. The hexes still inverted are tried again with the next, smaller, slack of ``slacks``
+    (the first, 0.08 h, opens the doublets on curved parts that 0.05 h leaves: s10u 11 to none). Groups of more than ``max_group`` moving vertices
     (large tangled regions: 3k-5k vertices around 57-185 inverted hexes on HexMe n01u and s16u,
     where L-BFGS untangled none at 10-90 CPU s) are left as they are; the largest that gained on
     the HexMe fields had 839 vertices (s11u, 15 inverted hexes to none).
