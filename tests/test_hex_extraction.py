@@ -6,7 +6,8 @@ import pytest
 
 from solver_lib import pipeline
 from solver_lib.hexmesh import hex_mesh
-from solver_lib.hexmesh.boundary_fit import closest_points_on_triangles, fit_boundary
+from solver_lib.hexmesh.boundary_fit import fit_boundary
+from solver_lib.hexmesh.closest import closest_points_on_triangles
 from solver_lib.hexmesh.extract import _Charts, _corner_vertices, _walk, extract_hexes
 from solver_lib.hexmesh.quality import HEX_CORNER_OFFSETS, HEX_FACES, hex_volumes, scaled_jacobians, surface_distances
 from solver_lib.hexmesh.tet_frames import GROUP

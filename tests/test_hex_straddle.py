@@ -4,7 +4,8 @@ inscribed; on planes nothing moves."""
 import numpy as np
 import pytest
 
-from solver_lib.hexmesh.boundary_fit import closest_points_on_triangles, straddle_surface
+from solver_lib.hexmesh.boundary_fit import straddle_surface
+from solver_lib.hexmesh.closest import closest_points_on_triangles
 from solver_lib.hexmesh.quality import HEX_CORNER_OFFSETS, judge_validity, scaled_jacobians
 from solver_lib.mesh.generation import ball_mesh
 from solver_lib.mesh.tetmesh import box_mesh

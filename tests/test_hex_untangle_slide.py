@@ -44,7 +44,7 @@ _BOX_T = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5,
 
 
 def _onto_box(p):
-    from solver_lib.hexmesh.boundary_fit import closest_points_on_triangles
+    from solver_lib.hexmesh.closest import closest_points_on_triangles
 
     return closest_points_on_triangles(p, _BOX_V, _BOX_T)[0]
 

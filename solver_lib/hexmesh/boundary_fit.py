@@ -28,7 +28,7 @@ from .closest import closest_points_on_triangles
 from .report import BoundaryFitReport
 from .surface_lp import lp_pull_quads
 
-__all__ = ["closest_points_on_triangles", "fit_boundary", "BoundaryFit", "straddle_surface", "pull_quads_to_surface"]
+__all__ = ["fit_boundary", "BoundaryFit", "straddle_surface", "pull_quads_to_surface"]
 
 
 @dataclass

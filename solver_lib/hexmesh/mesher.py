@@ -24,7 +24,8 @@ from ..options import HexOptions
 from . import cut as cut_mod
 from .budget import check_budget
 from .align import align_singular_vertices
-from .boundary_fit import closest_points_on_triangles, fit_boundary, pull_quads_to_surface, straddle_surface
+from .boundary_fit import fit_boundary, pull_quads_to_surface, straddle_surface
+from .closest import closest_points_on_triangles
 from .diagnosis import failure_cause
 from .extract import extract_hexes
 from .fins import zip_folded_quads

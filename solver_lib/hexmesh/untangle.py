@@ -141,11 +141,15 @@ def untangle_hexes(vertices, hexes, *, fixed=None, target=0.2, max_rounds=50, sl
             np.minimum.at(new_min, pv, new)
             new_bad = np.bincount(pv, weights=new <= 0, minlength=n)
             allowed = cand & (new_bad <= old_bad)
-            if guard is not None and sliding.size:
-                allowed[sliding] &= guard.keeps(V, sliding, pos[sliding])
             # fewer hexes with SJ <= 0 first, then a higher lowest SJ
             with np.errstate(invalid="ignore"):
                 gain = np.where(allowed, 4.0 * (old_bad - new_bad) + new_min - old_min, 0.0)
+            if guard is not None and sliding.size:
+                # the guard's distances only for the slides that would be taken (its test is per
+                # vertex, and the costly part of a round)
+                ask = sliding[gain[sliding] > best_gain[sliding] + 1e-12]
+                if ask.size:
+                    gain[ask[~guard.keeps(V, ask, pos[ask])]] = 0.0
             better = gain > best_gain + 1e-12
             best_gain[better] = gain[better]
             best_pos[better] = pos[better]
@@ -297,9 +301,13 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rou
         return V0.copy(), int(np.count_nonzero(bad))
     label = np.where(move, label, -1)
     bq = bq[np.any(move[bq], axis=1)]  # the boundary quads a move can change
-    d0 = quad_surface_distances(V0, bq, sv, st)
+    # compared with the tolerance only: exact up to it (quality.surface_distances's ``upper``)
+    d0 = quad_surface_distances(V0, bq, sv, st, upper=tolerance * h)
     near = np.zeros(n, dtype=bool)
     near[bq[d0 <= tolerance * h].ravel()] = True
+
+    def off(V):
+        return quad_surface_distances(V, bq, sv, st, upper=tolerance * h) > tolerance * h
     m = int(label.max()) + 1
     hex_label = label[hexes].max(axis=1)  # a hex touches the moving vertices of one group at most
     g = hex_label >= 0
@@ -325,7 +333,7 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rou
     for _ in range(retries + 1):
         V = _slab_solve(V0, hexes, bq, h, sv, st, move & ~pinned, near, slack=slack, rounds=rounds,
                         iterations=iterations)
-        newly_off = (quad_surface_distances(V, bq, sv, st) > tolerance * h) & (d0 <= tolerance * h)
+        newly_off = off(V) & (d0 <= tolerance * h)
         # the next try pins these quads' vertices where they were
         next_pinned = pinned.copy()
         next_pinned[bq[newly_off].ravel()] = True
@@ -334,7 +342,7 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rou
                 break
             undo = bq[newly_off].ravel()
             V[undo] = V0[undo]
-            newly_off = (quad_surface_distances(V, bq, sv, st) > tolerance * h) & (d0 <= tolerance * h)
+            newly_off = off(V) & (d0 <= tolerance * h)
         # per group, the best try: fewer inverted hexes, or as many and a higher lowest SJ
         bad_, low, ok = per_group(V, newly_off)
         better = ok & ((bad_ < best_bad) | ((bad_ == best_bad) & (low > best_low)))
@@ -353,7 +361,7 @@ def _slab_solve(V0, hexes, bq, h, sv, st, move, near, *, slack, rounds, iteratio
     hexes, those in ``near`` (n,) bool kept within ``slack * h`` of the surface: (n, 3) new array."""
     from scipy.optimize import minimize
 
-    from .boundary_fit import closest_points_on_triangles
+    from .closest import closest_points_on_triangles
     from .foldover import map_energy
 
     n = len(V0)
