@@ -5,6 +5,7 @@ VTK order: 0-3 the bottom face counterclockwise seen from the top, 4-7 the top f
 i.e. parameter offsets (0,0,0) (1,0,0) (1,1,0) (0,1,0) (0,0,1) (1,0,1) (1,1,1) (0,1,1).
 """
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -167,7 +168,7 @@ def surface_distances(points, vertices, triangles, *, k=8, upper=None):
         sizes = np.fromiter((len(b) for b in balls), dtype=np.int64, count=len(balls))
         has = sizes > 0
         if has.any():
-            cand = np.fromiter((j for b in balls for j in b), dtype=np.int64, count=int(sizes.sum()))
+            cand = np.fromiter(itertools.chain.from_iterable(balls), dtype=np.int64, count=int(sizes.sum()))
             owner = np.repeat(need, sizes)
             t = tri[cand]
             d = point_triangle_distances(points[owner], t[:, 0], t[:, 1], t[:, 2])

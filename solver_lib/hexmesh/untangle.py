@@ -389,6 +389,8 @@ def _slab_solve(V0, hexes, bq, h, sv, st, move, near, *, slack, rounds, iteratio
 
     corner_v = H[:, :, None]
     nbr_v = H[:, _CORNER_NEIGHBOURS]
+    # the vertices each edge-vector derivative goes to, + for the neighbour, - for the corner
+    grad_to = np.concatenate([nbr_v.reshape(-1), np.repeat(H.reshape(-1), 3)])
 
     def energy(z, V, base, B, eps, pen):
         W = V.copy()
@@ -396,9 +398,10 @@ def _slab_solve(V0, hexes, bq, h, sv, st, move, near, *, slack, rounds, iteratio
         J = (W[nbr_v] - W[corner_v]).reshape(-1, 3, 3).transpose(0, 2, 1) / h  # columns: the edges
         E, G = map_energy(J, np.ones(len(J)), eps)
         G = G.transpose(0, 2, 1).reshape(len(H), 8, 3, 3) / h  # d E / d edge vector
-        grad = np.zeros((n, 3))
-        np.add.at(grad, nbr_v.reshape(-1), G.reshape(-1, 3))
-        np.add.at(grad, np.repeat(H.reshape(-1), 3), -G.reshape(-1, 3))
+        G = G.reshape(-1, 3)
+        # the sums np.add.at forms, in the same order, 5x faster
+        grad = np.stack([np.bincount(grad_to, weights=np.concatenate([G[:, c], -G[:, c]]), minlength=n)
+                         for c in range(3)], axis=1)
         # leaving the surface costs about one corner's ideal energy at the slab's edge: the
         # vertices leave it where a hex needs it, not to shrink the hexes
         return E + float(pen @ (z * z)), np.einsum("pij,pi->pj", B, grad[idx]).ravel() + 2 * pen * z
