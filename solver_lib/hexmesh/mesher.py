@@ -298,7 +298,7 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
         neighbours' mean where that lowers the count of hexes with SJ <= 0 or raises their lowest
         SJ, surface vertices sliding on the surface (never taking a quad beyond the judge's 0.1 h);
         then move the vertices around the hexes still
-        inverted together, surface vertices within at most 0.05 h of the surface
+        inverted together, surface vertices within at most 0.08 h of the surface
         (:mod:`untangle`, the stage of that name)
     untangle_map : bool, untangle the rounded map's flipped tets with its constraints held before
         extraction (:mod:`foldover`, the stage ``untangle_map``)
