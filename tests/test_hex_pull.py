@@ -6,19 +6,12 @@ import numpy as np
 import pytest
 
 from solver_lib.hexmesh.boundary_fit import pull_quads_to_surface
-from solver_lib.hexmesh.quality import HEX_CORNER_OFFSETS, boundary_quads, judge_validity, scaled_jacobians
+from solver_lib.hexmesh.quality import boundary_quads, judge_validity, scaled_jacobians
 from solver_lib.hexmesh.quality import quad_surface_distances
 from solver_lib.mesh.tetmesh import box_mesh
+from tests.hex_grids import unit_grid
 
 H = 0.25
-
-
-def _grid(k=4):
-    axis = np.linspace(0.0, 1.0, k + 1)
-    vertices = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), axis=-1).reshape(-1, 3)
-    cells = np.stack(np.meshgrid(*[np.arange(k)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
-    corners = cells[:, None, :] + HEX_CORNER_OFFSETS[None]
-    return vertices, (corners[..., 0] * (k + 1) + corners[..., 1]) * (k + 1) + corners[..., 2]
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +26,7 @@ def _distances(vertices, hexes, domain):
 @pytest.mark.parametrize("where, shift", [([1, 0.5, 1], [-0.1, 0, 0]), ([1, 0.5, 1], [-0.2, 0, 0]),
                                           ([1, 0.5, 1], [-0.05, 0, -0.05]), ([1, 1, 1], [-0.08, -0.08, 0])])
 def test_a_vertex_off_a_rim_or_corner_comes_back(domain, where, shift):
-    vertices, hexes = _grid()
+    vertices, hexes = unit_grid()
     i = np.flatnonzero(np.all(np.isclose(vertices, where), axis=1))[0]
     moved_in = vertices.copy()
     moved_in[i] += shift  # inside the cube, on its top face: the quads on the other face cut the rim
@@ -53,13 +46,13 @@ def test_a_vertex_off_a_rim_or_corner_comes_back(domain, where, shift):
 
 
 def test_an_exact_grid_does_not_move(domain):
-    vertices, hexes = _grid()
+    vertices, hexes = unit_grid()
     out, moved, off_before, off_after = pull_quads_to_surface(vertices, hexes, domain, hex_size=H)
     assert (moved, off_before, off_after) == (0, 0, 0) and np.array_equal(out, vertices)
 
 
 def test_the_quads_of_a_hole_stay(domain):
-    vertices, hexes = _grid()
+    vertices, hexes = unit_grid()
     corner = np.flatnonzero(np.all(vertices[hexes].max(axis=1) == 1.0, axis=1))[0]
     hexes = np.delete(hexes, corner, axis=0)  # a missing corner cell: its inner quads lie 1 h off
     out, moved, off_before, off_after = pull_quads_to_surface(vertices, hexes, domain, hex_size=H)
@@ -67,7 +60,7 @@ def test_the_quads_of_a_hole_stay(domain):
 
 
 def test_quads_within_the_tolerance_stay(domain):
-    vertices, hexes = _grid()
+    vertices, hexes = unit_grid()
     i = np.flatnonzero(np.all(np.isclose(vertices, [1, 0.5, 1]), axis=1))[0]
     vertices[i] += [-0.045, 0, 0]  # the x = 1 quads' edge midpoints 0.09 h off: a pass, if not an exact one
     assert 0.05 < _distances(vertices, hexes, domain).max() <= 0.1

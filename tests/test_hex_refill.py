@@ -5,22 +5,16 @@ name; nothing else is added."""
 import numpy as np
 import pytest
 
-from solver_lib.hexmesh.quality import HEX_CORNER_OFFSETS, judge_validity, scaled_jacobians
+from solver_lib.hexmesh.quality import judge_validity, scaled_jacobians
 from solver_lib.hexmesh.refill import fill_lost_cells
 from solver_lib.mesh.tetmesh import box_mesh
-
-
-def _grid(k=4):
-    axis = np.linspace(0.0, 1.0, k + 1)
-    vertices = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), axis=-1).reshape(-1, 3)
-    cells = np.stack(np.meshgrid(*[np.arange(k)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
-    corners = cells[:, None, :] + HEX_CORNER_OFFSETS[None]
-    return vertices, (corners[..., 0] * (k + 1) + corners[..., 1]) * (k + 1) + corners[..., 2], cells
+from tests.hex_grids import grid_cells, unit_grid
 
 
 @pytest.mark.parametrize("cell, slot", [((3, 1, 3), 0), ((3, 1, 3), 6), ((3, 3, 3), 2), ((1, 1, 3), 5), ((1, 2, 2), 3)])
 def test_a_lost_cell_with_one_corner_unknown_is_put_back(cell, slot):
-    vertices, hexes, cells = _grid()
+    vertices, hexes = unit_grid()
+    cells = grid_cells(4)
     i = np.flatnonzero(np.all(cells == cell, axis=1))[0]
     rest = np.delete(hexes, i, axis=0)
     lost = hexes[i].copy()
@@ -33,7 +27,8 @@ def test_a_lost_cell_with_one_corner_unknown_is_put_back(cell, slot):
 
 
 def test_nothing_is_filled_where_the_corners_are_not_known_or_the_cell_is_there():
-    vertices, hexes, cells = _grid()
+    vertices, hexes = unit_grid()
+    cells = grid_cells(4)
     i = np.flatnonzero(np.all(cells == (3, 1, 3), axis=1))[0]
     rest = np.delete(hexes, i, axis=0)
     two = hexes[i].copy()
@@ -52,7 +47,8 @@ def test_nothing_is_filled_where_the_corners_are_not_known_or_the_cell_is_there(
 
 
 def test_an_inverted_cell_is_not_put_back():
-    vertices, hexes, cells = _grid()
+    vertices, hexes = unit_grid()
+    cells = grid_cells(4)
     i = np.flatnonzero(np.all(cells == (3, 1, 3), axis=1))[0]
     rest = np.delete(hexes, i, axis=0)
     lost = hexes[i][[4, 5, 6, 7, 0, 1, 2, 3]].copy()  # top and bottom swapped: inside out

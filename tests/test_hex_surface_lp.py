@@ -6,20 +6,13 @@ import numpy as np
 import pytest
 
 from solver_lib.hexmesh.boundary_fit import pull_quads_to_surface
-from solver_lib.hexmesh.quality import HEX_CORNER_OFFSETS, boundary_quads, judge_validity, quad_surface_distances
+from solver_lib.hexmesh.quality import boundary_quads, judge_validity, quad_surface_distances
 from solver_lib.hexmesh.quality import scaled_jacobians
 from solver_lib.hexmesh.surface_lp import lp_pull_quads
 from solver_lib.mesh.tetmesh import TetMesh, box_mesh
+from tests.hex_grids import unit_grid
 
 H = 0.25
-
-
-def _grid(k=4):
-    axis = np.linspace(0.0, 1.0, k + 1)
-    vertices = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), axis=-1).reshape(-1, 3)
-    cells = np.stack(np.meshgrid(*[np.arange(k)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
-    corners = cells[:, None, :] + HEX_CORNER_OFFSETS[None]
-    return vertices, (corners[..., 0] * (k + 1) + corners[..., 1]) * (k + 1) + corners[..., 2]
 
 
 def _roof(points, rise):
@@ -37,7 +30,7 @@ def _distances(vertices, hexes, domain):
 def test_quads_folded_along_their_diagonal_come_within_the_tolerance(rise):
     box = box_mesh(4)
     domain = TetMesh.from_arrays(_roof(box.vertices, rise), box.tets)
-    vertices, hexes = _grid()
+    vertices, hexes = unit_grid()
     vertices = _roof(vertices, rise)  # corners on the roof; the quads the ridge crosses fold along a diagonal
     before = _distances(vertices, hexes, domain)
     assert before.max() > 0.1
@@ -60,7 +53,7 @@ def test_quads_folded_along_their_diagonal_come_within_the_tolerance(rise):
 
 def test_an_exact_grid_and_quads_within_the_tolerance_do_not_move():
     domain = box_mesh(4)
-    vertices, hexes = _grid()
+    vertices, hexes = unit_grid()
     out, moved = lp_pull_quads(vertices, hexes, domain, hex_size=H)
     assert moved == 0 and np.array_equal(out, vertices)
     i = np.flatnonzero(np.all(np.isclose(vertices, [1, 0.5, 1]), axis=1))[0]
@@ -71,7 +64,7 @@ def test_an_exact_grid_and_quads_within_the_tolerance_do_not_move():
 
 def test_the_quads_of_a_hole_stay():
     domain = box_mesh(4)
-    vertices, hexes = _grid()
+    vertices, hexes = unit_grid()
     corner = np.flatnonzero(np.all(vertices[hexes].max(axis=1) == 1.0, axis=1))[0]
     hexes = np.delete(hexes, corner, axis=0)  # a missing corner cell: its inner quads lie 1 h off
     out, moved = lp_pull_quads(vertices, hexes, domain, hex_size=H)

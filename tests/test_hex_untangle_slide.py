@@ -4,22 +4,13 @@ its surface vertex along the surface, and every sliding vertex stays on it."""
 import numpy as np
 import pytest
 
-from solver_lib.hexmesh.quality import HEX_CORNER_OFFSETS, scaled_jacobians
+from solver_lib.hexmesh.quality import scaled_jacobians
 from solver_lib.hexmesh.untangle import boundary_quad_vertices, untangle_hexes
-
-
-def _grid(k):
-    """(k+1)^3 vertices of the unit cube's grid and its k^3 hexes in VTK order."""
-    axis = np.linspace(0.0, 1.0, k + 1)
-    vertices = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), axis=-1).reshape(-1, 3)
-    cells = np.stack(np.meshgrid(*[np.arange(k)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
-    corners = cells[:, None, :] + HEX_CORNER_OFFSETS[None]
-    hexes = (corners[..., 0] * (k + 1) + corners[..., 1]) * (k + 1) + corners[..., 2]
-    return vertices, hexes
+from tests.hex_grids import unit_grid
 
 
 def test_a_surface_vertex_slides_along_the_surface_and_untangles_its_hexes():
-    vertices, hexes = _grid(2)
+    vertices, hexes = unit_grid(2)
     top = np.isclose(vertices[:, 2], 1.0)
     centre = np.flatnonzero(top & np.all(np.isclose(vertices[:, :2], 0.5), axis=1))[0]
     vertices[centre, :2] = (0.97, 0.97)  # pushed along the top face, almost onto the corner
@@ -54,7 +45,7 @@ def test_a_vertex_on_a_rim_slides_without_taking_its_quads_off_the_surface(shift
     from solver_lib.hexmesh.quality import boundary_quads
     from solver_lib.hexmesh.quality import quad_surface_distances
 
-    vertices, hexes = _grid(4)
+    vertices, hexes = unit_grid(4)
     h = 0.25
     rim = np.flatnonzero(np.all(np.isclose(vertices, [1.0, 0.5, 1.0]), axis=1))[0]
     vertices[rim, 1] += shift  # along the rim x = z = 1, towards its neighbour
@@ -74,6 +65,6 @@ def test_a_vertex_on_a_rim_slides_without_taking_its_quads_off_the_surface(shift
 
 
 def test_surface_and_tolerance_go_together():
-    vertices, hexes = _grid(2)
+    vertices, hexes = unit_grid(2)
     with pytest.raises(ValueError, match="together"):
         untangle_hexes(vertices, hexes, surface=(_BOX_V, _BOX_T))
