@@ -165,7 +165,7 @@ def surface_distances(points, vertices, triangles, *, k=8, upper=None):
     need = np.flatnonzero((reach > cd[:, -1]) & (kk < len(tri)))
     if need.size:
         balls = tree.query_ball_point(points[need], r=reach[need], return_sorted=False)
-        sizes = np.fromiter((len(b) for b in balls), dtype=np.int64, count=len(balls))
+        sizes = np.fromiter(map(len, balls), dtype=np.int64, count=len(balls))
         has = sizes > 0
         if has.any():
             cand = np.fromiter(itertools.chain.from_iterable(balls), dtype=np.int64, count=int(sizes.sum()))
