@@ -196,9 +196,13 @@ def _child_main(args):
 
 # ------------------------------------------------------------------------------ the parent side
 def _run_child(cmd, timeout):
-    """Run ``cmd``: (exit code or None when killed at the time limit, peak RSS MiB, stderr tail)."""
+    """Run ``cmd`` on one BLAS thread, as the CLI and the add-on run (``solver_lib.core.threads``):
+    (exit code or None when killed at the time limit, peak RSS MiB, stderr tail)."""
+    from solver_lib.core.threads import ONE_BLAS_THREAD
+
     with tempfile.TemporaryFile() as err:
-        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err)
+        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err,
+                                env={**os.environ, **ONE_BLAS_THREAD})
         start, killed = time.monotonic(), False
         while True:
             pid, status, usage = os.wait4(proc.pid, os.WNOHANG)

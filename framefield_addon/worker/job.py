@@ -23,6 +23,7 @@ import time
 import numpy as np
 
 from ..solver_lib import pipeline
+from ..solver_lib.core.threads import ONE_BLAS_THREAD
 from ..solver_lib.fieldio import load_npz
 from . import protocol
 from ..solver_lib.hexmesh.mesher import STAGE_NAMES
@@ -48,8 +49,9 @@ def solver_parent_directory():
 
 
 def child_environment():
-    """Environment for the worker: the parent's sys.path prepended to PYTHONPATH."""
-    env = dict(os.environ)
+    """Environment for the worker: the parent's sys.path prepended to PYTHONPATH, one BLAS thread
+    (the CLI's results; ``solver_lib.core.threads``)."""
+    env = {**os.environ, **ONE_BLAS_THREAD}
     paths = [p for p in sys.path if p and os.path.isdir(p)]
     if env.get("PYTHONPATH"):
         paths.append(env["PYTHONPATH"])

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from ...core.atomic_files import atomic_open
+from ...core.threads import ONE_BLAS_THREAD
 from ...options import CLI, SolveOptions
 from ..arguments import (EXIT_BAD_INPUT, EXIT_INTERRUPTED, add_solve_options, exit_status, option_flags,
                          solve_options)
@@ -25,9 +26,8 @@ from .task import solve_mesh
 __all__ = ["add_batch_parser", "run_command", "run_batch"]
 
 #: set before the worker processes start: one BLAS thread per single-threaded worker (no
-#: oversubscription; threaded BLAS also changes the last bits of a field); malloc trimming as Dask sets it
-WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-              "MALLOC_TRIM_THRESHOLD_": "65536"}
+#: oversubscription, and the results of a serial run; :mod:`core.threads`); malloc trimming as Dask sets it
+WORKER_ENV = {**ONE_BLAS_THREAD, "MALLOC_TRIM_THRESHOLD_": "65536"}
 
 
 def add_batch_parser(subparsers):
