@@ -251,6 +251,14 @@ class FRAMEFIELD_OT_hex_mesh(_WorkerModal, bpy.types.Operator):
         return {'FINISHED'}
 
 
+def _select_only(context, obj):
+    """Make ``obj`` the only selected object and the active one (as Blender's own Add operators do)."""
+    for other in context.selected_objects:
+        other.select_set(False)
+    obj.select_set(True)
+    context.view_layer.objects.active = obj
+
+
 def _poll_hex_mesh(cls, context):
     if hexmesh_results.hex_cells_object(source_object(context)) is None:
         cls.poll_message_set("The active object has no hex mesh: run Hex Mesh first")
@@ -275,10 +283,7 @@ class FRAMEFIELD_OT_apply_hex_mesh(bpy.types.Operator):
         except ValueError as exc:
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
-        for other in context.selected_objects:
-            other.select_set(False)
-        obj.select_set(True)
-        context.view_layer.objects.active = obj
+        _select_only(context, obj)
         self.report({'INFO'}, f"Added '{obj.name}': {len(obj.data.polygons)} faces of {obj['hex_count']} hexes")
         return {'FINISHED'}
 
@@ -407,9 +412,6 @@ class FRAMEFIELD_OT_make_solid(bpy.types.Operator):
             bpy.data.meshes.remove(mesh)
             self.report({'ERROR'}, f"Voxel remesh of '{source.name}' gave an empty mesh")
             return {'CANCELLED'}
-        for obj in context.selected_objects:
-            obj.select_set(False)
-        solid.select_set(True)
-        context.view_layer.objects.active = solid
+        _select_only(context, solid)
         self.report({'INFO'}, f"Added '{solid.name}' ({len(solid.data.polygons)} faces); '{source.name}' is unchanged")
         return {'FINISHED'}

@@ -82,7 +82,7 @@ def test_requests_round_trip_and_check_version_and_kind(tmp_path):
     data = json.loads((tmp_path / "r.json").read_text())
     assert data["kind"] == "hexmesh" and data["protocol"] == protocol.PROTOCOL_VERSION
     for change, message in (({"protocol": 7}, "uses worker protocol version 7, expected 1"),
-                            ({"kind": "render"}, "unknown request kind; known: solve, hexmesh"),
+                            ({"kind": "render"}, "unknown request kind .*; known: solve, hexmesh"),
                             ({"colour": "red"}, "bad hexmesh request")):
         (tmp_path / "bad.json").write_text(json.dumps({**data, **change}))
         with pytest.raises(protocol.ProtocolError, match=message):

@@ -88,23 +88,29 @@ def _check_version(data, what):
                               "(the add-on and its worker come from different installs: reinstall the extension)")
 
 
+def _from_dict(data, key, classes, noun, what):
+    """The ``noun`` of class ``classes[data[key]]`` in a decoded JSON object ``data`` (``what`` names
+    its source in errors); ProtocolError for anything else (VersionMismatch for another version)."""
+    if not isinstance(data, dict):
+        raise ProtocolError(f"not a protocol {noun}: {what}")
+    _check_version(data, what)
+    cls = classes.get(data.pop(key, None))
+    if cls is None:
+        raise ProtocolError(f"unknown {noun} {key} in {what}; known: {', '.join(classes)}")
+    data.pop("protocol")
+    try:
+        return cls(**data)
+    except TypeError as exc:
+        raise ProtocolError(f"bad {getattr(cls, key)} {noun} ({what}): {exc}") from None
+
+
 def decode(line):
     """The message of one line; ProtocolError for anything else (VersionMismatch for another version)."""
     try:
         data = json.loads(line)
     except json.JSONDecodeError as exc:
         raise ProtocolError(f"not a JSON line: {line[:200]!r} ({exc})") from None
-    if not isinstance(data, dict):
-        raise ProtocolError(f"not a protocol message: {line[:200]!r}")
-    _check_version(data, "the worker")
-    cls = MESSAGES.get(data.pop("type", None))
-    if cls is None:
-        raise ProtocolError(f"unknown message type in {line[:200]!r}; known: {', '.join(MESSAGES)}")
-    data.pop("protocol")
-    try:
-        return cls(**data)
-    except TypeError as exc:
-        raise ProtocolError(f"bad {cls.type} message {line[:200]!r}: {exc}") from None
+    return _from_dict(data, "type", MESSAGES, "message", f"the worker's line {line[:200]!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -153,14 +159,4 @@ def read_request(path):
             data = json.load(fh)
         except json.JSONDecodeError as exc:
             raise ProtocolError(f"{path} is not a JSON request ({exc})") from None
-    if not isinstance(data, dict):
-        raise ProtocolError(f"{path} is not a worker request")
-    _check_version(data, f"the request {path}")
-    cls = REQUESTS.get(data.pop("kind", None))
-    if cls is None:
-        raise ProtocolError(f"{path}: unknown request kind; known: {', '.join(REQUESTS)}")
-    data.pop("protocol")
-    try:
-        return cls(**data)
-    except TypeError as exc:
-        raise ProtocolError(f"bad {cls.kind} request {path}: {exc}") from None
+    return _from_dict(data, "kind", REQUESTS, "request", f"the request {path}")
