@@ -196,6 +196,27 @@ def test_row_blocks_multiply_bit_for_bit():
     assert blocks.blocks[0][1] <= 10
 
 
+def test_row_blocks_product_into_a_buffer_is_the_same_product():
+    # matmul(out=) runs scipy's kernel into a reused buffer: the same bits as A @ x, serial or split,
+    # and the plain product where out does not fit the kernel (other shape, strides or dtype)
+    rng = np.random.default_rng(3)
+    A = sp.random(2500, 2500, density=0.02, random_state=4, format="csr") + sp.eye(2500)
+    x = rng.standard_normal((2500, 9))
+    for workers in (1, 2):
+        blocks = linear_solvers.RowBlocks(A, workers=workers)
+        out = np.full((2500, 9), np.nan)
+        for _ in range(2):  # the buffer's previous contents do not leak into the product
+            assert blocks.matmul(x, out=out) is out
+            np.testing.assert_array_equal(out, A @ x)
+        strided = np.asfortranarray(x)
+        np.testing.assert_array_equal(blocks.matmul(strided, out=out), A @ x)
+        narrow = np.empty((2500, 3))
+        np.testing.assert_array_equal(blocks.matmul(x[:, :3].copy(), out=narrow), A @ x[:, :3])
+        single = np.empty((2500, 9), dtype=np.float32)
+        np.testing.assert_allclose(blocks.matmul(x, out=single), A @ x, rtol=1e-5, atol=1e-5)
+        np.testing.assert_array_equal(blocks.matmul(x), A @ x)
+
+
 def test_row_blocks_thread_only_with_a_spare_core(monkeypatch):
     A = sp.eye(4000, format="csr")
     monkeypatch.setattr(linear_solvers, "spare_cores", lambda: 0)

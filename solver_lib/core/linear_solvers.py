@@ -45,6 +45,7 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy.sparse import _sparsetools
 
 __all__ = ["Pencil", "VCycle", "RowBlocks", "pcg", "Elimination", "eliminate_constraints", "least_squares_residual", "amg_solve"]
 #: coarsest AMG level solved by a dense Cholesky factorization
@@ -99,21 +100,55 @@ class RowBlocks:
             self.blocks = [(a, b, A[a:b]) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
 
     def __matmul__(self, x):
+        return self.matmul(x)
+
+    def matmul(self, x, *, out=None):
+        """``A @ x``; with ``out`` (an (n, c) C-contiguous float64 array, reused across calls) the
+        product is written there instead of into a new array (scipy's own kernel, zeroed first:
+        the same bits, without allocating and copying an (n, c) array per product)."""
         x = np.asarray(x)
         columns = x.shape[1] if x.ndim == 2 else 1
-        if len(self.blocks) < 2 or self.matrix.nnz * columns < PARALLEL_PRODUCT_MIN:
-            return self.matrix @ x
-        out = np.empty((self.shape[0],) + x.shape[1:], dtype=np.result_type(self.matrix.dtype, x.dtype))
+        direct = (out is not None and x.ndim == 2 and x.dtype == np.float64 and self.matrix.dtype == np.float64
+                  and x.flags.c_contiguous and out.flags.c_contiguous and out.dtype == np.float64
+                  and out.shape == (self.shape[0], columns) and x.shape[0] == self.shape[1])
+        serial = len(self.blocks) < 2 or self.matrix.nnz * columns < PARALLEL_PRODUCT_MIN
+        if not direct:
+            result = self.matrix @ x if serial else self._parallel(x, None)
+            if out is None:
+                return result
+            out[...] = result
+            return out
+        if serial:
+            _matvecs_into(self.matrix, x, out)
+            return out
+        return self._parallel(x, out)
+
+    def _parallel(self, x, out):
+        """The row blocks' products on the pool's threads; ``out`` (n, c) C-contiguous float64 or None."""
+        into = out is not None
+        if out is None:
+            out = np.empty((self.shape[0],) + x.shape[1:], dtype=np.result_type(self.matrix.dtype, x.dtype))
 
         def run(block):
             a, b, A_ab = block
-            out[a:b] = A_ab @ x
+            if into:
+                _matvecs_into(A_ab, x, out[a:b])
+            else:
+                out[a:b] = A_ab @ x
 
         futures = [_pool().submit(run, block) for block in self.blocks[1:]]
         run(self.blocks[0])
         for f in futures:
             f.result()
         return out
+
+
+def _matvecs_into(A, x, out):
+    """``out[...] = A @ x`` for csr A (float64), x (m, c) and out (n, c) C-contiguous float64:
+    scipy's multi-vector kernel (which adds A x to its output) on the zeroed ``out``."""
+    out.fill(0.0)
+    n, m = A.shape
+    _sparsetools.csr_matvecs(n, m, x.shape[1], A.indptr, A.indices, A.data, x.ravel(), out.ravel())
 
 
 _POOL = None
