@@ -63,7 +63,7 @@ class _Model:
         self.manifold = manifold
         self.state = state
         # L, or its RowBlocks (the same products, on two threads when a core is spare)
-        self.L = problem.L if stiffness is None else stiffness
+        self.L = RowBlocks(problem.L, workers=1) if stiffness is None else stiffness
         self.q = manifold.coeffs(state)
         self.G = self.L @ self.q
         self.energy = 0.5 * float(np.einsum("ij,ij->", self.q, self.G))
@@ -103,16 +103,19 @@ class _Model:
 
     def hessian_admissible(self, v):
         """H v for admissible coordinates v (zero padding), as tCG's iterates are."""
-        T, T_k, _, S_kl = self._derivatives
-        LAv = self.L @ (T @ v[:, :, None])[:, :, 0]
+        _, T_k, _, S_kl = self._derivatives
         v_l = v.T
-        width = len(T_k)
-        out = np.empty((width, len(v)))
-        for k in range(width):  # (T^T L A v)_k + (S v)_k, one coordinate at a time
-            np.einsum("nd,nd->n", T_k[k], LAv, out=out[k])
-            for l in range(width):
-                out[k] += S_kl[k, l] * v_l[l]
+        # einsums over the component-major copies (contiguous rows; 3x faster than (n, d, p)
+        # batched products), L's product into the model's buffer
+        LAv = self.L.matmul(np.einsum("knd,kn->nd", T_k, v_l), out=self._product)
+        out = np.einsum("knd,nd->kn", T_k, LAv)  # (T^T L A v)_k
+        out += np.einsum("kln,ln->kn", S_kl, v_l)  # (S v)_k
         return out.T
+
+    @cached_property
+    def _product(self):
+        """L A v of the Hessian products, (n, d), reused."""
+        return np.empty(self.q.shape)
 
 
 def _dot(a, b):
