@@ -166,6 +166,27 @@ def test_newton_steps_reach_the_plain_tcg_minimum(problems, variety):
     assert rtr._dot(v, P(v)) > 0 and np.all(P(v)[man.mask == 0] == 0)
 
 
+def test_block_jacobi_closed_form_is_the_eigen_pseudo_inverse(problems):
+    # the 3 x 3 closed-form inverses agree with the eigendecomposition's |Lambda|^+ (the exact
+    # reference) where they are used, and the other blocks (indefinite, singular, padded) fall back
+    p = problems["octahedral"]
+    start = mbo.run_mbo(p, random_initialization(p, seed=0), variant="mmbo", max_iterations=15).coeffs
+    man = rtr.make_manifold(p)
+    model = rtr._Model(p, man, man.initial_state(start))
+    T, _, S, _ = model._derivatives
+    blocks = p.L.diagonal()[:, None, None] * (np.swapaxes(T, 1, 2) @ T) + S
+    reference = rtr._pseudo_inverse_abs(blocks) * man.mask[:, :, None] * man.mask[:, None, :]
+    _, closed = rtr._inverse_3x3_positive(blocks)
+    assert 0 < closed.sum() < len(blocks)  # both paths are taken
+    np.testing.assert_allclose(rtr._BlockJacobi(model).inverse, reference, rtol=1e-9,
+                               atol=1e-12 * np.abs(reference).max())
+    # indefinite and nearly singular blocks are left to the eigendecomposition
+    B = np.array([np.diag([1.0, -1.0, 2.0]), np.diag([1.0, 1.0, 1e-9]), np.diag([3.0, 1.0, 2.0])])
+    inverse, ok = rtr._inverse_3x3_positive(B)
+    assert ok.tolist() == [False, False, True]
+    np.testing.assert_allclose(inverse[2], np.diag([1 / 3, 1.0, 0.5]), rtol=1e-15)
+
+
 def test_reduces_energy_from_random_init(problems):
     p = problems["octahedral"]
     q0 = random_initialization(p, seed=2)

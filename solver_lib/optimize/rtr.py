@@ -95,7 +95,8 @@ class _Model:
         return (self._derivatives[0] @ v[:, :, None])[:, :, 0]
 
     def adjoint(self, r):
-        return np.einsum("knd,nd->nk", self._derivatives[1], r)
+        T_k = self._derivatives[1]
+        return np.einsum("knd,nd->nk", T_k, r, out=np.empty((len(r), len(T_k))))
 
     def hessian(self, v):
         """H v for any coordinates v (n, p) (projected first)."""
@@ -108,9 +109,11 @@ class _Model:
         # einsums over the component-major copies (contiguous rows; 3x faster than (n, d, p)
         # batched products), L's product into the model's buffer
         LAv = self.L.matmul(np.einsum("knd,kn->nd", T_k, v_l), out=self._product)
-        out = np.einsum("knd,nd->kn", T_k, LAv)  # (T^T L A v)_k
-        out += np.einsum("kln,ln->kn", S_kl, v_l)  # (S v)_k
-        return out.T
+        # C-ordered (n, p) like every tCG vector: an operation that mixes C- and F-ordered
+        # (n, p) arrays is 10x slower than one on two C-ordered ones
+        out = np.einsum("knd,nd->nk", T_k, LAv, out=np.empty(v.shape))  # (T^T L A v)_k
+        out += np.einsum("kln,ln->nk", S_kl, v_l)  # (S v)_k
+        return out
 
     @cached_property
     def _product(self):
@@ -175,20 +178,59 @@ def _truncated_cg(model, radius, max_inner, theta=1.0, kappa=0.1, target=0.0):
 class _BlockJacobi:
     """``z_i = B_i^+ r_i`` with B_i the diagonal (p, p) blocks of H (``T_i^T L_ii T_i + S_i``, padded
     coordinates, pseudo-inverted on their admissible part, eigenvalues taken in absolute value):
-    symmetric positive definite on the admissible coordinates."""
+    symmetric positive definite on the admissible coordinates. 3 x 3 blocks that are positive
+    definite and well conditioned (most free vertices) are inverted in closed form (the same
+    inverse to rounding, 15x faster than ``eigh``), the others by :func:`_pseudo_inverse_abs`."""
 
     def __init__(self, model):
         T, _, S, _ = model._derivatives
         blocks = model.problem.L.diagonal()[:, None, None] * (np.swapaxes(T, 1, 2) @ T) + S
-        values, vectors = np.linalg.eigh(blocks)
-        values = np.abs(values)
-        keep = values > 1e-12 * values.max(axis=1, keepdims=True)
-        inverse = np.where(keep, 1.0 / np.where(keep, values, 1.0), 0.0)
         mask = model.manifold.mask
-        self.inverse = (vectors * inverse[:, None, :]) @ np.swapaxes(vectors, 1, 2) * mask[:, :, None] * mask[:, None, :]
+        if blocks.shape[1] == 3:
+            inverse, ok = _inverse_3x3_positive(blocks)
+            rest = np.flatnonzero(~ok)
+            if len(rest):
+                inverse[rest] = _pseudo_inverse_abs(blocks[rest])
+        else:
+            inverse = _pseudo_inverse_abs(blocks)
+        self.inverse = inverse * mask[:, :, None] * mask[:, None, :]
 
     def __call__(self, r):
-        return np.einsum("nkl,nl->nk", self.inverse, r)
+        return np.einsum("nkl,nl->nk", self.inverse, r, out=np.empty(r.shape))
+
+
+#: closed-form 3 x 3 inverses only where det >= this times trace^3 (condition number <~ 1e6)
+_CLOSED_FORM_CONDITION = 1e-6
+
+
+def _inverse_3x3_positive(B):
+    """Inverses (n, 3, 3) of symmetric B (n, 3, 3) by their adjugates, and a mask (n,) of the rows
+    where B is positive definite (leading minors) and well conditioned (det against trace^3), the
+    only rows where the inverse is used."""
+    a, b, c = B[:, 0, 0], B[:, 1, 1], B[:, 2, 2]
+    d, e, f = B[:, 0, 1], B[:, 0, 2], B[:, 1, 2]
+    c00, c01, c02 = b * c - f * f, e * f - d * c, d * f - b * e
+    c11, c12, c22 = a * c - e * e, d * e - a * f, a * b - d * d
+    det = a * c00 + d * c01 + e * c02
+    trace = a + b + c
+    ok = (a > 0) & (c22 > 0) & (det > _CLOSED_FORM_CONDITION * trace ** 3)
+    scale = 1.0 / np.where(ok, det, 1.0)
+    inverse = np.empty_like(B)
+    inverse[:, 0, 0], inverse[:, 1, 1], inverse[:, 2, 2] = c00 * scale, c11 * scale, c22 * scale
+    inverse[:, 0, 1] = inverse[:, 1, 0] = c01 * scale
+    inverse[:, 0, 2] = inverse[:, 2, 0] = c02 * scale
+    inverse[:, 1, 2] = inverse[:, 2, 1] = c12 * scale
+    return inverse, ok
+
+
+def _pseudo_inverse_abs(blocks):
+    """``V |Lambda|^+ V^T`` of symmetric blocks (n, p, p) (eigenvalues below 1e-12 of the block's
+    largest dropped)."""
+    values, vectors = np.linalg.eigh(blocks)
+    values = np.abs(values)
+    keep = values > 1e-12 * values.max(axis=1, keepdims=True)
+    inverse = np.where(keep, 1.0 / np.where(keep, values, 1.0), 0.0)
+    return (vectors * inverse[:, None, :]) @ np.swapaxes(vectors, 1, 2)
 
 
 def _newton_pcg(model, radius, max_inner, precondition, theta=1.0, kappa=0.1, target=0.0):
