@@ -45,7 +45,7 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-from scipy.sparse import _sparsetools
+from scipy.sparse import _sparsetools  # csr_matvecs, the kernel of csr @ (n, c) (scipy pinned in requirements.txt)
 
 __all__ = ["Pencil", "VCycle", "RowBlocks", "pcg", "Elimination", "eliminate_constraints", "least_squares_residual", "amg_solve"]
 #: coarsest AMG level solved by a dense Cholesky factorization
