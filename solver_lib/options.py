@@ -53,6 +53,9 @@ SEED_MAX = 2 ** 32 - 1
 #: a hex size giving more hexes than this along the bounding-box diagonal is refused (the map's
 #: integer grid would have ~400^3 cells)
 MAX_HEXES_PER_DIAGONAL = 400
+#: the hex sizes (times the asked one) the hex mesher tries, in this order, after a first attempt the
+#: judge finds not valid (``hex_retries`` of them); measured on HexMe's near misses, docs/hexmesh.md
+HEX_RETRY_FACTORS = (1.04, 0.96, 1.08, 0.92)
 
 #: where an option is offered: CLI = the solve / batch / hexmesh flags; ADDON = the add-on's scene
 #: properties, preferences, ``compute.Settings`` and headless flags; HEADLESS = the headless flags only
@@ -316,6 +319,10 @@ class HexOptions(_Schema):
     hex_size: float | None = _option(
         None, "Target hex edge length in mesh units", none_means="the mean tet edge length",
         low=0.0, low_open=True, unset=0.0, feeds="hex")
+    hex_retries: int = _option(
+        len(HEX_RETRY_FACTORS), "When the hex mesh is not valid, try again with up to this many other hex "
+                                "sizes (slightly larger and smaller) and keep the first valid one",
+        low=0, high=len(HEX_RETRY_FACTORS), frontends=(CLI,), feeds="hex", keyword="retries")
 
     def validate(self, spelling=None, *, diagonal=None):
         """As for every option set, and with ``diagonal`` (the domain's bounding-box diagonal) a
@@ -344,3 +351,5 @@ DEFAULT_MAX_TETS = _SOLVE_DEFAULTS.max_tets
 #: the blur-and-polish refinement rounds after RTR run unless switched off
 DEFAULT_REFINE = _SOLVE_DEFAULTS.refine
 DEFAULT_LINEAR_SOLVER = _SOLVE_DEFAULTS.linear_solver
+#: how many other hex sizes the hex mesher tries after a first attempt that is not valid
+DEFAULT_HEX_RETRIES = HexOptions().hex_retries

@@ -41,7 +41,7 @@ def add_parser(sub):
 
 
 def add_solve_options(parser):
-    """``--hex-out`` and the hex mesher's options (``--hex-size``) on the ``solve`` subcommand."""
+    """``--hex-out`` and the hex mesher's options (``--hex-size``, ``--hex-retries``) on the ``solve`` subcommand."""
     parser.add_argument("--hex-out", help="also build the hex mesh of the solved field and write it here "
                                           f"({', '.join(HEX_MESH_SUFFIXES)}), as the hexmesh command does")
     add_hex_options(parser)
@@ -55,12 +55,13 @@ def check_solve_options(args):
     hex_options(args)
 
 
-def hex_mesh_of_field(mesh, rotations, *, hex_size=None, progress=None, allow_empty=False):
-    """:func:`hexmesh.mesher.hex_mesh` of the field ``rotations`` (n, 3, 3) on the TetMesh ``mesh``;
-    ValueError naming the stage and the cause if no hex cell comes out (unless ``allow_empty``)."""
+def hex_mesh_of_field(mesh, rotations, *, progress=None, allow_empty=False, **options):
+    """:func:`hexmesh.mesher.hex_mesh` of the field ``rotations`` (n, 3, 3) on the TetMesh ``mesh``
+    with the keyword ``options`` (``HexOptions.kwargs("hex")``: hex_size, retries); ValueError
+    naming the stage and the cause if no hex cell comes out (unless ``allow_empty``)."""
     from ..hexmesh.mesher import hex_mesh
 
-    result = hex_mesh(mesh, rotations, hex_size=hex_size, progress=progress)
+    result = hex_mesh(mesh, rotations, progress=progress, **options)
     if len(result.hexes) == 0 and not allow_empty:
         raise ValueError(no_cells_message(result.report))
     return result
@@ -97,6 +98,10 @@ def format_report(report):
     q = report.quality
     lines = format_verdict(report.validity) if report.validity is not None else []
     lines.append(f"hexes: {q['hexes']} (hex size {report.hex_size:.4g})")
+    if len(report.attempts) > 1:
+        lines.append("attempts: " + "; ".join(
+            f"{'*' if i == report.chosen_attempt else ''}{a.factor:g} h: "
+            f"{'valid' if a.valid else 'not valid (' + a.reason + ')'}" for i, a in enumerate(report.attempts)))
     if q["hexes"]:
         lines.append(f"scaled Jacobian: min {q['min']:.3f}, mean of per-hex min {q['mean_min']:.3f}, "
                      f"> 0.5: {100 * q['frac_above_0.5']:.1f}%, > 0: {100 * q['frac_above_0']:.1f}%")

@@ -9,6 +9,12 @@ off it are pulled onto it) -> validity
 (the judge's verdict, :func:`quality.judge_validity`, and the stage to blame,
 :func:`diagnosis.failure_cause`). Each stage reads and extends one :class:`_Run` and returns its
 typed report (:mod:`.report`).
+
+Many verdicts that are not valid are knife-edge: the same field at a hex size a few percent
+larger or smaller gives a valid mesh. So when the first attempt (at the asked hex size) is not
+valid, :func:`hex_mesh` runs the stages again at the sizes of :data:`options.HEX_RETRY_FACTORS`
+(at most ``retries`` of them, while the attempts' seconds stay under :data:`RETRY_TIME_FACTOR`
+times the first's) and keeps the first valid attempt, else the best (:func:`_rank`).
 """
 
 import time
@@ -20,7 +26,7 @@ import numpy as np
 from ..core.cube_symmetry import AXIS as _AXIS
 from ..core.rotations import check_rotations
 from ..mesh.tetmesh import TetMesh
-from ..options import HexOptions
+from ..options import DEFAULT_HEX_RETRIES, HEX_RETRY_FACTORS, HexOptions
 from . import cut as cut_mod
 from .budget import check_budget
 from .align import align_singular_vertices
@@ -32,14 +38,18 @@ from .fins import zip_folded_quads
 from .foldover import untangle_map
 from .parametrization import SOLVERS, build_problem
 from .quality import BOUNDARY_TOLERANCE, judge_validity, quality_stats, scaled_jacobians
-from .report import (CutReport, ExtractionReport, FramesReport, HexMeshReport, ParametrizationReport,
+from .report import (AttemptReport, CutReport, ExtractionReport, FramesReport, HexMeshReport, ParametrizationReport,
                      RoundingReport, StraddleReport, UntangleReport, ValidityReport)
 from .rounding import round_map
 from .straighten import straighten_singular_edges
 from .tet_frames import (EDGE_TYPE_NAMES, GROUP, classify_edges, edge_holonomy, edge_stars, face_matchings, tet_frames)
 from .untangle import boundary_quad_vertices, on_surface, untangle_hexes, untangle_hexes_slab
 
-__all__ = ["HexMeshResult", "hex_mesh", "default_hex_size", "STAGES", "STAGE_NAMES", "Stage"]
+__all__ = ["HexMeshResult", "hex_mesh", "default_hex_size", "STAGES", "STAGE_NAMES", "Stage", "RETRY_TIME_FACTOR"]
+
+#: no further attempt at another hex size starts once the attempts so far took more than this many
+#: times the seconds of the first (measured: docs/hexmesh.md, "Retries at other hex sizes")
+RETRY_TIME_FACTOR = 3.0
 
 
 @dataclass
@@ -275,9 +285,50 @@ STAGES = {
 STAGE_NAMES = tuple(STAGES)
 
 
+def _attempt(mesh, rotations, *, hex_size, progress, **settings):
+    """One pass of :data:`STAGES` at ``hex_size``: (the :class:`_Run`, its :class:`HexMeshReport`)."""
+    run = _Run(mesh, rotations, hex_size=hex_size, **settings)
+    report = HexMeshReport(hex_size=hex_size)
+    run.reports = report.stages
+    for name, stage in STAGES.items():
+        if not stage.applies(run):
+            continue
+        if progress is not None:
+            progress(name)
+        started = time.perf_counter()
+        report.stages[name] = stage.run(run)
+        report.seconds[name] = time.perf_counter() - started
+    report.quality = quality_stats(run.scaled_jacobian)
+    return run, report
+
+
+def _attempt_report(report, factor):
+    v = report.validity
+    return AttemptReport(hex_size=report.hex_size, factor=factor, valid=bool(v.valid), reason=v.reason,
+                         hexes=int(v.hexes), inverted_hexes=int(v.inverted_hexes),
+                         boundary_faces_off_surface=int(v.boundary_faces_off_surface),
+                         max_boundary_distance=float(v.max_boundary_distance), seconds=sum(report.seconds.values()))
+
+
+def _rank(attempt):
+    """The order in which attempts are preferred (lowest first): valid, then with cells, then fewer
+    inverted hexes, then fewer boundary quads off the surface; ties keep the earlier attempt."""
+    return (not attempt.valid, attempt.hexes == 0, attempt.inverted_hexes, attempt.boundary_faces_off_surface)
+
+
+def _fits(mesh, hex_size, *, max_hexes, max_memory_bytes):
+    """Whether a retry at ``hex_size`` passes the checks the asked size passed."""
+    try:
+        HexOptions(hex_size=hex_size).validate(diagonal=mesh.bbox_diagonal)
+        check_budget(mesh, hex_size, max_hexes=max_hexes, max_memory_bytes=max_memory_bytes)
+    except ValueError:
+        return False
+    return True
+
+
 def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=True, align=True,
              free_singular_ends=True, untangle=True, untangle_map=True, fit_boundary=True, progress=None,
-             solver="iterative", check=None, max_hexes=None, max_memory_bytes=None):
+             solver="iterative", check=None, max_hexes=None, max_memory_bytes=None, retries=DEFAULT_HEX_RETRIES):
     """Hex mesh guided by a vertex frame field.
 
     Parameters
@@ -314,6 +365,13 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
     max_hexes, max_memory_bytes : the run is refused (ValueError, with the estimate) when
         :func:`budget.estimate` says it would make more hexes or need more memory (default: the
         memory available now; see :func:`budget.check_budget`)
+    retries : int in 0..len(options.HEX_RETRY_FACTORS), when the attempt at ``hex_size`` is not
+        valid, run the stages again at up to this many of the sizes ``hex_size *``
+        :data:`options.HEX_RETRY_FACTORS` (in that order; sizes the budget refuses are left out; none
+        starts once the attempts took more than :data:`RETRY_TIME_FACTOR` times the first's seconds)
+        and return the first valid attempt, else the best (valid, then fewer inverted hexes, then
+        fewer boundary quads off the surface). ``report.attempts`` lists every attempt's verdict,
+        ``report.chosen_attempt`` the one returned. A valid first attempt is returned as it is.
 
     Returns
     -------
@@ -329,22 +387,34 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
         raise ValueError(f"batch_fraction must be in (0, 1], got {batch_fraction}")
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
+    if isinstance(retries, bool) or not isinstance(retries, (int, np.integer)) or not 0 <= retries <= len(HEX_RETRY_FACTORS):
+        raise ValueError(f"retries must be an integer in 0..{len(HEX_RETRY_FACTORS)}, got {retries!r}")
     check_budget(mesh, hex_size, max_hexes=max_hexes, max_memory_bytes=max_memory_bytes)
-    run = _Run(mesh, rotations, hex_size=hex_size, batch_fraction=batch_fraction, straighten=straighten, align=align,
-               free_singular_ends=free_singular_ends, untangle=untangle, untangle_map=untangle_map,
-               fit_boundary=fit_boundary, solver=solver, check=check)
-    report = HexMeshReport(hex_size=hex_size)
-    run.reports = report.stages
-    for name, stage in STAGES.items():
-        if not stage.applies(run):
+    settings = dict(batch_fraction=batch_fraction, straighten=straighten, align=align,
+                    free_singular_ends=free_singular_ends, untangle=untangle, untangle_map=untangle_map,
+                    fit_boundary=fit_boundary, solver=solver, check=check)
+    run, report = _attempt(mesh, rotations, hex_size=hex_size, progress=progress, **settings)
+    attempts, chosen, other_seconds = [_attempt_report(report, 1.0)], 0, 0.0
+    first_seconds = attempts[0].seconds
+    for factor in HEX_RETRY_FACTORS[:retries]:
+        if attempts[chosen].valid or sum(a.seconds for a in attempts) > RETRY_TIME_FACTOR * first_seconds:
+            break
+        size = hex_size * factor
+        if not _fits(mesh, size, max_hexes=max_hexes, max_memory_bytes=max_memory_bytes):
             continue
-        if progress is not None:
-            progress(name)
-        started = time.perf_counter()
-        report.stages[name] = stage.run(run)
-        report.seconds[name] = time.perf_counter() - started
+        if check is not None:
+            check()
+        candidate = _attempt(mesh, rotations, hex_size=size, progress=progress, **settings)
+        attempts.append(_attempt_report(candidate[1], factor))
+        if _rank(attempts[-1]) < _rank(attempts[chosen]):
+            other_seconds += attempts[chosen].seconds
+            (run, report), chosen = candidate, len(attempts) - 1
+        else:
+            other_seconds += attempts[-1].seconds
+    report.attempts, report.chosen_attempt = attempts, chosen
+    if len(attempts) > 1:
+        report.seconds["other_attempts"] = other_seconds
     hexes, sj = run.extraction.hexes, run.scaled_jacobian
-    report.quality = quality_stats(sj)
     return HexMeshResult(vertices=run.hex_vertices, hexes=hexes, scaled_jacobian=sj, corner_uv=run.corner_uv,
                          singular_edges=run.stars.edges[run.singular], singular_edge_types=np.array(
                              [EDGE_TYPE_NAMES[c] for c in run.types[run.singular]], dtype="<U9").reshape(-1),

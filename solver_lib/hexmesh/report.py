@@ -3,8 +3,9 @@
 Each stage of :data:`mesher.STAGES` returns its report; :class:`HexMeshReport` holds them by stage
 name with the seconds each took. ``HexMeshReport.as_dict()`` is the JSON form written by
 ``hexmesh --report`` and ``solve --hex-out --report`` and stored in the add-on's results: one key
-per stage (its fields), plus ``hex_size`` and ``seconds``. The last stage, ``validity``, is the
-verdict: ``report["validity"]["valid"]``, ``["reason"]``, ``["coverage"]``, ...
+per stage (its fields), plus ``hex_size``, ``seconds``, ``attempts`` (one :class:`AttemptReport`
+per hex size tried) and ``chosen_attempt``. The last stage, ``validity``, is the verdict:
+``report["validity"]["valid"]``, ``["reason"]``, ``["coverage"]``, ...
 """
 
 from dataclasses import asdict, dataclass, field
@@ -13,7 +14,7 @@ from .quality import Validity
 
 __all__ = ["FramesReport", "CutReport", "ParametrizationReport", "RoundingReport", "UntangleMapReport",
            "ExtractionReport", "BoundaryFitReport",
-           "UntangleReport", "StraddleReport", "ValidityReport", "HexMeshReport"]
+           "UntangleReport", "StraddleReport", "ValidityReport", "AttemptReport", "HexMeshReport"]
 
 
 @dataclass(frozen=True)
@@ -166,19 +167,42 @@ class ValidityReport(Validity):
         return "valid" if self.valid else f"NOT VALID: {self.reason}"
 
 
+@dataclass(frozen=True)
+class AttemptReport:
+    """One pass of the stages at one hex size (:func:`mesher.hex_mesh` tries others when the first
+    is not valid): ``hex_size`` and its ``factor`` times the asked one, the judge's verdict
+    (``valid``, ``reason``, ``inverted_hexes``, ``boundary_faces_off_surface``,
+    ``max_boundary_distance`` in h), ``hexes`` and the attempt's ``seconds``."""
+
+    hex_size: float
+    factor: float
+    valid: bool
+    reason: str
+    hexes: int
+    inverted_hexes: int
+    boundary_faces_off_surface: int
+    max_boundary_distance: float
+    seconds: float
+
+
 @dataclass
 class HexMeshReport:
     """The report of one :func:`mesher.hex_mesh` run.
 
-    hex_size : float; stages : stage name -> that stage's report (in run order; a stage that did
-    not run has none); quality : :func:`quality.quality_stats` of the result; seconds : stage name
-    -> seconds.
+    hex_size : float, of the chosen attempt; stages : stage name -> that stage's report (in run
+    order; a stage that did not run has none), of the chosen attempt; quality :
+    :func:`quality.quality_stats` of the result; seconds : stage name -> seconds of the chosen
+    attempt, plus ``"other_attempts"`` (the seconds of the attempts not chosen) when there were
+    some; attempts : one :class:`AttemptReport` per hex size tried, in order (the first at the
+    asked size); chosen_attempt : the index in ``attempts`` of the result.
     """
 
     hex_size: float
     stages: dict = field(default_factory=dict)
     quality: dict = field(default_factory=dict)
     seconds: dict = field(default_factory=dict)
+    attempts: list = field(default_factory=list)
+    chosen_attempt: int = 0
 
     def __getitem__(self, stage):
         return self.stages[stage]
@@ -192,9 +216,12 @@ class HexMeshReport:
         return self.stages.get("validity")
 
     def as_dict(self):
-        """JSON-ready form: ``{"hex_size", <stage>: {fields}, ..., "quality", "seconds"}``."""
+        """JSON-ready form: ``{"hex_size", <stage>: {fields}, ..., "quality", "seconds", "attempts":
+        [{fields}, ...], "chosen_attempt"}``."""
         out = {"hex_size": self.hex_size}
         out.update({name: asdict(r) for name, r in self.stages.items()})
         out["quality"] = dict(self.quality)
         out["seconds"] = {k: round(v, 3) for k, v in self.seconds.items()}
+        out["attempts"] = [asdict(a) for a in self.attempts]
+        out["chosen_attempt"] = self.chosen_attempt
         return out

@@ -1,0 +1,160 @@
+"""The hex mesher's retries at other hex sizes (:func:`mesher.hex_mesh` ``retries``): a valid first
+attempt is returned as it is; otherwise the first valid attempt, else the best, agreeing with
+separate runs at those sizes; every attempt's verdict in the report and its JSON form."""
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from solver_lib.hexmesh import mesher
+from solver_lib.hexmesh.mesher import Stage, hex_mesh
+from solver_lib.mesh.tetmesh import box_mesh
+from solver_lib.options import DEFAULT_HEX_RETRIES, HEX_RETRY_FACTORS, HexOptions
+from solver_lib.core.rotations import exp_so3
+
+H = 0.25
+
+
+@pytest.fixture(scope="module")
+def box():
+    """A unit cube and a constant field tilted a little: valid at hex size 1/4."""
+    mesh = box_mesh(4)
+    rotations = np.broadcast_to(exp_so3(np.array([0.05, -0.03, 0.02])), (mesh.n_vertices, 3, 3)).copy()
+    return mesh, rotations
+
+
+def _same_mesh(a, b):
+    return (a.vertices.tobytes() == b.vertices.tobytes() and a.hexes.tobytes() == b.hexes.tobytes()
+            and a.report.hex_size == b.report.hex_size)
+
+
+def _judge_fails_at(monkeypatch, sizes):
+    """Make the ``validity`` stage call the attempts at ``sizes`` not valid (the rest as judged);
+    ``sizes``: hex size -> (inverted hexes, boundary quads off) to report for it."""
+    judge = mesher.STAGES["validity"].run
+
+    def validity(run):
+        verdict = judge(run)
+        for size, (inverted, off) in sizes.items():
+            if np.isclose(run.hex_size, size, rtol=1e-12):
+                return replace(verdict, valid=False, criterion="forced", reason="forced by the test",
+                               inverted_hexes=inverted, boundary_faces_off_surface=off)
+        return verdict
+
+    monkeypatch.setitem(mesher.STAGES, "validity", Stage(validity))
+
+
+def test_a_valid_first_attempt_is_returned_as_it_is_with_one_attempt(box):
+    mesh, rotations = box
+    alone = hex_mesh(mesh, rotations, hex_size=H, retries=0)
+    assert alone.report.validity.valid
+    for retries in range(1, len(HEX_RETRY_FACTORS) + 1):
+        r = hex_mesh(mesh, rotations, hex_size=H, retries=retries)
+        assert _same_mesh(r, alone)
+        assert len(r.report.attempts) == 1 and r.report.chosen_attempt == 0
+        a = r.report.attempts[0]
+        assert a.valid and a.factor == 1.0 and a.hex_size == H and a.hexes == len(r.hexes)
+        assert "other_attempts" not in r.report.seconds
+
+
+def test_the_first_valid_retry_wins_and_agrees_with_a_run_at_its_size(box, monkeypatch):
+    mesh, rotations = box
+    # the references: each retry size run on its own, judged as it is
+    refs = {f: hex_mesh(mesh, rotations, hex_size=H * f, retries=0) for f in HEX_RETRY_FACTORS}
+    # the asked size and the first retry size fail; the first later size the judge finds valid wins
+    _judge_fails_at(monkeypatch, {H: (2, 5), H * HEX_RETRY_FACTORS[0]: (1, 0)})
+    r = hex_mesh(mesh, rotations, hex_size=H)
+    later = [i for i, f in enumerate(HEX_RETRY_FACTORS) if i > 0 and refs[f].report.validity.valid]
+    assert later, "no retry size of the box is valid: the test has no case"
+    winner = later[0] + 1  # attempts count the first one too
+    rep = r.report
+    assert len(rep.attempts) == winner + 1 and rep.chosen_attempt == winner
+    assert [a.valid for a in rep.attempts] == [False] * winner + [True]
+    assert [a.factor for a in rep.attempts] == [1.0, *HEX_RETRY_FACTORS[:winner]]
+    assert rep.attempts[0].inverted_hexes == 2 and rep.attempts[1].boundary_faces_off_surface == 0
+    assert _same_mesh(r, refs[HEX_RETRY_FACTORS[winner - 1]])
+    assert rep.validity.valid and rep.hex_size == pytest.approx(H * HEX_RETRY_FACTORS[winner - 1])
+    assert rep.seconds["other_attempts"] == pytest.approx(sum(a.seconds for a in rep.attempts[:winner]))
+
+
+def test_without_a_valid_attempt_the_best_by_inverted_then_off_wins(box, monkeypatch):
+    mesh, rotations = box
+    f = HEX_RETRY_FACTORS
+    forced = {H: (3, 1), H * f[0]: (1, 9), H * f[1]: (1, 4), H * f[2]: (1, 4), H * f[3]: (2, 0)}
+    _judge_fails_at(monkeypatch, forced)
+    monkeypatch.setattr(mesher, "RETRY_TIME_FACTOR", np.inf)
+    r = hex_mesh(mesh, rotations, hex_size=H)
+    rep = r.report
+    assert len(rep.attempts) == 1 + len(f) and not any(a.valid for a in rep.attempts)
+    # fewest inverted (1), then fewest off (4), and of the two ties the earlier: f[1]
+    assert rep.chosen_attempt == 2 and not rep.validity.valid
+    assert _same_mesh(r, hex_mesh(mesh, rotations, hex_size=H * f[1], retries=0))
+
+
+def test_retries_stop_at_the_count_and_the_time_guard(box, monkeypatch):
+    mesh, rotations = box
+    _judge_fails_at(monkeypatch, {H * f: (1, 1) for f in (1.0, *HEX_RETRY_FACTORS)})
+    monkeypatch.setattr(mesher, "RETRY_TIME_FACTOR", np.inf)
+    assert len(hex_mesh(mesh, rotations, hex_size=H, retries=2).report.attempts) == 3
+    assert len(hex_mesh(mesh, rotations, hex_size=H, retries=0).report.attempts) == 1
+    monkeypatch.setattr(mesher, "RETRY_TIME_FACTOR", 0.0)  # the first attempt already took longer
+    assert len(hex_mesh(mesh, rotations, hex_size=H).report.attempts) == 1
+
+
+def test_sizes_the_budget_refuses_are_left_out(box, monkeypatch):
+    mesh, rotations = box
+    _judge_fails_at(monkeypatch, {H * f: (1, 1) for f in (1.0, *HEX_RETRY_FACTORS)})
+    monkeypatch.setattr(mesher, "RETRY_TIME_FACTOR", np.inf)
+    cap = int(np.rint(1.0 / H ** 3))  # the asked size's estimate: smaller sizes make more hexes
+    r = hex_mesh(mesh, rotations, hex_size=H, max_hexes=cap)
+    assert [a.factor for a in r.report.attempts] == [1.0] + [f for f in HEX_RETRY_FACTORS if f >= 1]
+
+
+def test_cancelling_between_attempts_stops_the_retries(box, monkeypatch):
+    mesh, rotations = box
+    _judge_fails_at(monkeypatch, {H: (1, 1)})
+    seen = []
+
+    def progress(stage):
+        seen.append(stage)
+        if stage == "frames" and seen.count("frames") == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        hex_mesh(mesh, rotations, hex_size=H, progress=progress)
+    assert seen[-1] == "frames" and seen.count("validity") == 1
+    # the check hook is also called between attempts: once the first is judged, the next never starts
+    seen.clear()
+
+    def check():
+        if "validity" in seen:
+            raise InterruptedError
+
+    with pytest.raises(InterruptedError):
+        hex_mesh(mesh, rotations, hex_size=H, progress=seen.append, check=check)
+    assert seen.count("frames") == 1 and seen[-1] == "validity"
+
+
+def test_the_json_report_carries_every_attempt(box, monkeypatch):
+    mesh, rotations = box
+    _judge_fails_at(monkeypatch, {H: (2, 3)})
+    r = hex_mesh(mesh, rotations, hex_size=H)
+    d = json.loads(json.dumps(r.report.as_dict()))
+    assert d["chosen_attempt"] == r.report.chosen_attempt == len(d["attempts"]) - 1
+    first = d["attempts"][0]
+    assert first["factor"] == 1.0 and first["valid"] is False and first["inverted_hexes"] == 2
+    assert first["boundary_faces_off_surface"] == 3 and first["reason"] == "forced by the test"
+    assert d["hex_size"] == d["attempts"][-1]["hex_size"] and d["validity"]["valid"] == d["attempts"][-1]["valid"]
+
+
+def test_bad_retries_fail_early_and_the_option_feeds_the_keyword(box):
+    mesh, rotations = box
+    for bad in (-1, len(HEX_RETRY_FACTORS) + 1, 1.5, True):
+        with pytest.raises(ValueError, match="retries"):
+            hex_mesh(mesh, rotations, hex_size=H, retries=bad)
+    assert HexOptions().kwargs("hex")["retries"] == DEFAULT_HEX_RETRIES == len(HEX_RETRY_FACTORS)
+    with pytest.raises(ValueError, match="hex_retries"):
+        HexOptions(hex_retries=len(HEX_RETRY_FACTORS) + 1).validate()
+    assert len(set(HEX_RETRY_FACTORS)) == len(HEX_RETRY_FACTORS) and 1.0 not in HEX_RETRY_FACTORS
