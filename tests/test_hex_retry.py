@@ -158,3 +158,23 @@ def test_bad_retries_fail_early_and_the_option_feeds_the_keyword(box):
     with pytest.raises(ValueError, match="hex_retries"):
         HexOptions(hex_retries=len(HEX_RETRY_FACTORS) + 1).validate()
     assert len(set(HEX_RETRY_FACTORS)) == len(HEX_RETRY_FACTORS) and 1.0 not in HEX_RETRY_FACTORS
+
+
+def test_the_cli_flag_reaches_the_mesher_and_the_report_file_lists_the_attempts(box, tmp_path, monkeypatch, capsys):
+    from solver_lib.commands import arguments, cli
+
+    mesh, rotations = box
+    parser = cli.build_parser()
+    for argv in (["hexmesh", "f.npz", "--out", "h.vtk"], ["solve", "in.mesh", "--hex-out", "h.vtk"]):
+        assert arguments.hex_options(parser.parse_args(argv + ["--hex-retries", "2"])) == HexOptions(hex_retries=2)
+    npz = tmp_path / "field.npz"
+    np.savez(npz, vertices=mesh.vertices, tets=mesh.tets, rotations=rotations)
+    _judge_fails_at(monkeypatch, {H * f: (1, 1) for f in (1.0, *HEX_RETRY_FACTORS)})
+    monkeypatch.setattr(mesher, "RETRY_TIME_FACTOR", np.inf)
+    report = tmp_path / "report.json"
+    status = cli.main(["hexmesh", str(npz), "--hex-size", str(H), "--hex-retries", "2", "--out",
+                       str(tmp_path / "h.vtk"), "--report", str(report), "--quiet"])
+    assert status == 4  # not valid (forced): the best attempt is still written
+    d = json.loads(report.read_text())
+    assert [a["factor"] for a in d["attempts"]] == [1.0, *HEX_RETRY_FACTORS[:2]]
+    assert "attempts: *1 h: not valid" in capsys.readouterr().out

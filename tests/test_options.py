@@ -32,7 +32,8 @@ def _other_value(option):
         return not option.default
     low = option.low if option.low is not None else 0
     if option.type is int:
-        return (option.default or low) + 1
+        value = (option.default or low) + 1
+        return value if option.high is None or value <= option.high else option.default - 1
     high = option.high if option.high is not None else low + 2
     value = low + 0.37 * (high - low)
     return value if value != option.default else low + 0.61 * (high - low)
