@@ -19,7 +19,8 @@ cube), ``prism`` (the shared prism), ``ball:K`` (``generation.ball_mesh(K)``), `
 (``cad_parts.PARTS``, or ``part:all``). ``--table`` only prints the table of the results file.
 Printed: per run, verdict, reason, hexes, min / mean SJ (of the per-hex minimum), coverage,
 seconds per stage, peak memory; then the success rate per method and the failures counted by
-the stage to blame. Each hex mesh is kept as ``OUT/meshes/<name>_<method>.vtk`` with its cell flags.
+the stage to blame, and, where the hex mesher retried at other hex sizes (``hex_mesh(retries=)``),
+the rate at the asked size alone and each retried mesh's outcome. Each hex mesh is kept as ``OUT/meshes/<name>_<method>.vtk`` with its cell flags.
 """
 
 import json
@@ -31,6 +32,7 @@ import tempfile
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -155,6 +157,8 @@ def run_one(name, method, *, hexme, cache, data_dir, seed, save=None, fields=Non
             "flipped_tets_continuous": result.report["parametrization"].flipped_tets,
             "flipped_tets_rounded": result.report["rounding"].flipped_tets,
             "skipped_cells": result.report["extraction"].skipped_cells,
+            "attempts": [asdict(a) for a in result.report.attempts],
+            "chosen_attempt": result.report.chosen_attempt,
             "seconds": {k: round(s, 2) for k, s in seconds.items()}}
 
 
@@ -303,6 +307,12 @@ def print_table(rows):
                 stages[key] = stages.get(key, 0) + 1
         print(f"{method}: {valid} of {len(mine)} valid ({100 * valid / max(len(mine), 1):.1f}%); failures by stage: "
               + (", ".join(f"{k} {v}" for k, v in sorted(stages.items(), key=lambda kv: -kv[1])) or "none"))
+        retried = [r for r in mine if len(r.get("attempts", ())) > 1]
+        if retried:  # rows of older runs have no attempts
+            first = sum(r["attempts"][0]["valid"] if r.get("attempts") else r["valid"] for r in mine)
+            print(f"  at the asked hex size alone: {first} of {len(mine)} valid; retried at other sizes: "
+                  + ", ".join(f"{r['name'][:3]} ({'valid at ' + format(r['attempts'][r['chosen_attempt']]['factor'], 'g') + ' h' if r['valid'] else 'not valid'})"
+                              for r in retried))
 
 
 def main(argv=None):
