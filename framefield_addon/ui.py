@@ -144,6 +144,9 @@ class VIEW3D_PT_framefield_hex_mesh(_ResultSubpanel, bpy.types.Panel):
             return
         box = layout.column(align=True)
         box.label(text=f"{cells['hex_count']} hexes, size {cells['hex_size']:.4g}", icon='MESH_CUBE')
+        tried, factor = hexmesh_results.hex_attempts(cells)
+        if tried > 1:
+            box.label(text=f"Tried {tried} hex sizes, kept {factor:g} x the asked one", icon='INFO')
         box.label(text=f"Scaled Jacobian: min {cells['min_scaled_jacobian']:.3f}, mean {cells['mean_scaled_jacobian']:.3f}")
         box.label(text=f"Skipped cells: {cells['skipped_cells']}, flipped tets: {cells['flipped_tets']}",
                   icon='ERROR' if cells['skipped_cells'] or cells['flipped_tets'] else 'CHECKMARK')

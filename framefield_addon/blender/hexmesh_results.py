@@ -7,7 +7,9 @@ The objects join the result collection of their source (results.py), parented li
 result objects, with roles "hex_mesh" / "hex_isolines"; a new hex mesh replaces the earlier one.
 The hex cells object keeps the mesher's arrays in custom properties (``hex_vertices``,
 ``hex_cells``, ``hex_min_scaled_jacobian``) so Export can write the mesh after a reload, and the
-mesher's validity verdict (``hex_validity``) when its report has one. :func:`apply_as_mesh`
+mesher's validity verdict (``hex_validity``) when its report has one, and how many hex sizes the
+mesher tried (``hex_attempts``, ``hex_size_factor``: it retries at other sizes when the first
+attempt is not valid). :func:`apply_as_mesh`
 makes a plain mesh of the cells' faces that the user keeps.
 """
 
@@ -218,6 +220,10 @@ def build_hex_objects(source, hex_result, *, shrink=DEFAULT_SHRINK):
     cells["hex_size"] = float(report.get("hex_size", 0.0))
     cells["skipped_cells"] = int(sum((report.get("extraction", {}).get("skipped_cells") or {}).values()))
     cells["flipped_tets"] = int(report.get("rounding", {}).get("flipped_tets", 0))
+    attempts = report.get("attempts") or []
+    cells["hex_attempts"] = max(len(attempts), 1)
+    if attempts:  # the mesher retries at other hex sizes when the first is not valid
+        cells["hex_size_factor"] = float(attempts[int(report.get("chosen_attempt", 0))]["factor"])
     cells.color = (1.0, 1.0, 1.0, 1.0)
     if isinstance(report.get("validity"), dict):
         cells["hex_validity"] = {key: value for key, value in report["validity"].items()
@@ -243,6 +249,12 @@ def hex_validity(obj):
         return None
     verdict = group.to_dict() if hasattr(group, "to_dict") else dict(group)
     return verdict if "valid" in verdict else None
+
+
+def hex_attempts(obj):
+    """(hex sizes the mesher tried, the kept one's factor of the asked size) of a hex cells object:
+    (1, 1.0) when the first attempt was kept or the object predates retries."""
+    return int(obj.get("hex_attempts", 1)), float(obj.get("hex_size_factor", 1.0))
 
 
 def hex_summary(obj):

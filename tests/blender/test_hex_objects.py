@@ -87,10 +87,12 @@ def test_sj_classes_are_red_to_green_and_reach_workbench(grid_hexes, tmp_path):
     assert colors[0][0] > 0.6 and colors[0][1] < 0.2   # SJ <= 0: red
     assert colors[-1][1] > 0.5 and colors[-1][0] < 0.3  # SJ ~ 1: green
     assert list(hexmesh_results.sj_class([-0.5, 0.0, 0.1, 0.5, 0.95, 1.0])) == [0, 0, 1, 3, 5, 5]
-    # a Workbench render of the cells alone is coloured, not grey
-    scene = bpy.context.scene
-    for obj in scene.objects:
-        obj.hide_render = obj != cells
+    # a Workbench render of the cells alone is coloured, not grey. A scene of their own: with the
+    # field's glyph objects merely hidden, the render still evaluates their Geometry Nodes, and in
+    # this process (files reopened test after test) bpy 5.0.1 sometimes aborts there ("pure
+    # virtual method called" in the lazy-function executor)
+    scene = bpy.data.scenes.new("SJ classes")
+    scene.collection.objects.link(cells)
     cam = bpy.data.objects.new("cam", bpy.data.cameras.new("cam"))
     scene.collection.objects.link(cam)
     cam.location = (0.0, -6.0, 3.0)
@@ -102,7 +104,7 @@ def test_sj_classes_are_red_to_green_and_reach_workbench(grid_hexes, tmp_path):
     scene.render.film_transparent = True
     scene.render.image_settings.color_mode = 'RGBA'
     scene.render.filepath = str(tmp_path / "sj.png")
-    bpy.ops.render.render(write_still=True)
+    bpy.ops.render.render(write_still=True, scene=scene.name)
     image = bpy.data.images.load(str(tmp_path / "sj.png"))
     px = np.empty(96 * 72 * 4, dtype=np.float32)
     image.pixels.foreach_get(px)
@@ -145,3 +147,23 @@ def test_panel_shows_the_validity_verdict_and_apply(grid_hexes):
     del cells["hex_validity"]
     labels = [text for kind, text in _draw(ui.VIEW3D_PT_framefield_hex_mesh, bpy.context) if kind == "label"]
     assert not any("valid" in text.lower() for text in labels)
+
+
+def test_panel_says_when_the_mesher_kept_another_hex_size(computed_cube):
+    from framefield_addon import ui
+
+    data = _grid()
+    report = dict(data["report"])
+    report["attempts"] = [{"factor": 1.0, "valid": False}, {"factor": 1.04, "valid": False},
+                          {"factor": 0.96, "valid": True}]
+    report["chosen_attempt"] = 2
+    cells, _ = hexmesh_results.build_hex_objects(computed_cube, {**data, "report": report})
+    assert hexmesh_results.hex_attempts(cells) == (3, 0.96)
+    bpy.context.view_layer.objects.active = computed_cube
+    labels = [text for kind, text in _draw(ui.VIEW3D_PT_framefield_hex_mesh, bpy.context) if kind == "label"]
+    assert "Tried 3 hex sizes, kept 0.96 x the asked one" in labels
+    # one attempt (or a report from before retries): no such line
+    cells, _ = hexmesh_results.build_hex_objects(computed_cube, _grid())
+    assert hexmesh_results.hex_attempts(cells) == (1, 1.0)
+    labels = [text for kind, text in _draw(ui.VIEW3D_PT_framefield_hex_mesh, bpy.context) if kind == "label"]
+    assert not any(text.startswith("Tried") for text in labels)
