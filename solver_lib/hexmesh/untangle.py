@@ -28,6 +28,13 @@ from .quality import (_CORNER_NEIGHBOURS, HEX_EDGES, HEX_FACES, boundary_quads, 
 __all__ = ["untangle_hexes", "untangle_hexes_slab", "on_surface", "boundary_quad_vertices"]
 
 _STEPS = (1.0, 0.5, 0.25)
+#: the slab's quads (:func:`_slab_solve`'s ``keep``): the fraction of the judge's tolerance from
+#: which a sample's distance from the surface costs, and the cost at the tolerance (in corners'
+#: ideal energies)
+_KEEP_FROM, _KEEP_WEIGHT, _KEEP_CANDIDATES = 0.7, 10.0, 8
+#: (5, 4) bilinear weights, in a quad's corners, of the judge's samples (:func:`quality.quad_samples`)
+#: that are not corners (the corners are bounded to the slab)
+_MIDDLE_WEIGHTS = quad_samples(np.eye(4)[None])[0][[1, 3, 4, 5, 7]]
 
 
 def boundary_quad_vertices(hexes, n):
@@ -248,14 +255,18 @@ def untangle_hexes_slab(vertices, hexes, *, hex_size, surface, slacks=(0.08, 0.0
     The moving vertices split into groups joined by shared hexes; a group's move is kept only if
     its hexes end with fewer inverted ones (or as many and a higher lowest SJ) and none of its
     boundary quads within the tolerance ends beyond it, and its hexes' volume shrinks by at most
-    ``shrink`` of it (the judge's coverage). A move that takes boundary quads beyond the tolerance
-    is solved again with those quads' vertices pinned where they were (up to 3 times; per group
-    the best try is kept): on HexMe s08u one such quad cost its group of 11 inverted hexes the move
-    to 2. The hexes still inverted are tried again with the next, smaller, slack of ``slacks``
-    (the first, 0.08 h, opens the doublets on curved parts that 0.05 h leaves: s10u 11 to none). Groups of more than ``max_group`` moving vertices
-    (large tangled regions: 3k-5k vertices around 57-185 inverted hexes on HexMe n01u and s16u,
-    where L-BFGS untangled none at 10-90 CPU s) are left as they are; the largest that gained on
-    the HexMe fields had 839 vertices (s11u, 15 inverted hexes to none).
+    ``shrink`` of it (the judge's coverage). The groups whose move took boundary quads beyond the
+    tolerance and that are still inverted are solved again (up to 3 times; per group the best try
+    is kept): first with a penalty on the quads near the surface whose middles (edge midpoints,
+    centre: the corners are bounded) leave it (on HexMe n11u the untangled quads across a concave
+    crease cut it by 0.15 h), then also with the stray quads' vertices pinned where they were (on
+    HexMe s08u one such quad cost its group of 11 inverted hexes the move to 2). The hexes still
+    inverted are tried again with the next, smaller, slack of ``slacks`` (the first, 0.08 h, opens
+    the doublets on curved parts that 0.05 h leaves: s10u 11 to none). Groups of more than
+    ``max_group`` moving vertices (large tangled regions: 3k-5k vertices around 57-185 inverted
+    hexes on HexMe n01u and s16u, where L-BFGS untangled none at 10-90 CPU s) are left as they
+    are; the largest that gained on the HexMe fields had 839 vertices (s11u, 15 inverted hexes to
+    none).
 
     vertices (n, 3); hexes (k, 8) VTK order; hex_size h; surface (vertices (s, 3), triangles (t, 3)),
     the domain's surface. Returns (vertices (n, 3) new array, inverted hexes before, after).
@@ -283,9 +294,10 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rou
                retries=3):
     """One try of :func:`untangle_hexes_slab` with one slack: (vertices, inverted hexes after).
 
-    A move that takes boundary quads beyond the tolerance is solved again with those quads'
-    vertices pinned where they were (up to ``retries`` times), so one stray quad does not cost the
-    whole group its gain."""
+    The groups whose move takes boundary quads beyond the tolerance and that are still inverted
+    are solved again (up to ``retries`` times), so one stray quad does not cost the whole group
+    its gain: first with the quads near the surface kept near it (:func:`_slab_solve`'s ``keep``),
+    then each time also with the stray quads' vertices pinned where they were."""
     n = len(V0)
     hmin0 = scaled_jacobians(V0, hexes).min(axis=1)
     bad = hmin0 <= 0
@@ -330,13 +342,13 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rou
     best_bad, best_low, _ = per_group(V0, np.zeros(len(bq), dtype=bool))
     out = V0.copy()
     pinned = np.zeros(n, dtype=bool)
+    active, keep = move, None
     for _ in range(retries + 1):
-        V = _slab_solve(V0, hexes, bq, h, sv, st, move & ~pinned, near, slack=slack, rounds=rounds,
-                        iterations=iterations)
+        V = _slab_solve(V0, hexes, bq, h, sv, st, active & ~pinned, near, slack=slack, rounds=rounds,
+                        iterations=iterations, keep=keep, tolerance=tolerance)
         newly_off = off(V) & (d0 <= tolerance * h)
-        # the next try pins these quads' vertices where they were
-        next_pinned = pinned.copy()
-        next_pinned[bq[newly_off].ravel()] = True
+        spoilt = np.bincount(quad_label[qg], weights=newly_off[qg], minlength=m) > 0
+        new_pins = bq[newly_off].ravel()
         for _ in range(4):  # this try's quads beyond the tolerance go back (undoing can chain)
             if not newly_off.any():
                 break
@@ -349,16 +361,31 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rou
         take = (label >= 0) & better[np.maximum(label, 0)]
         out[take] = V[take]
         best_bad[better], best_low[better] = bad_[better], low[better]
-        if not (next_pinned & ~pinned & move).any():
+        # again only the groups this try's stray quads spoilt that are still inverted: first with
+        # the quads near the surface kept there (the penalty of :func:`_slab_solve`), then also
+        # with the stray quads' vertices pinned where they were
+        if keep is None:
+            keep = bq[d0 <= tolerance * h]
+        else:
+            pinned[new_pins] = True
+        again = spoilt & (best_bad > 0)
+        active = (label >= 0) & again[np.maximum(label, 0)]
+        if not (active & ~pinned).any():
             break
-        pinned = next_pinned
     V = out
     return V, int(np.count_nonzero(scaled_jacobians(V, hexes).min(axis=1) <= 0))
 
 
-def _slab_solve(V0, hexes, bq, h, sv, st, move, near, *, slack, rounds, iterations):
+def _slab_solve(V0, hexes, bq, h, sv, st, move, near, *, slack, rounds, iterations, keep=None, tolerance=0.1):
     """The vertices ``move`` (n,) bool moved by L-BFGS-B on the foldover-free energy of their
-    hexes, those in ``near`` (n,) bool kept within ``slack * h`` of the surface: (n, 3) new array."""
+    hexes, those in ``near`` (n,) bool kept within ``slack * h`` of the surface: (n, 3) new array.
+
+    keep : optional (q, 4) int, boundary quads to keep within ``tolerance * h`` of the surface: the
+        judge's samples of each (:func:`quality.quad_samples`) that are not corners pay a quadratic
+        penalty beyond ``_KEEP_FROM`` of the tolerance from it (``_KEEP_WEIGHT`` corners' ideal
+        energy at the tolerance; :class:`_KeepPenalty`). The
+        corners' bounds alone let a quad's middle leave the surface: across a concave crease the
+        untangled quads cut the corner (HexMe n11u: 0.15 h, every inverted hex untangled)."""
     from scipy.optimize import minimize
 
     from .closest import closest_points_on_triangles
@@ -389,10 +416,14 @@ def _slab_solve(V0, hexes, bq, h, sv, st, move, near, *, slack, rounds, iteratio
 
     corner_v = H[:, :, None]
     nbr_v = H[:, _CORNER_NEIGHBOURS]
+    if keep is not None:
+        keep = keep[np.any(move[keep], axis=1)]
+    penalty = _KeepPenalty(keep, sv, st, n, start=_KEEP_FROM * tolerance * h, tolerance=tolerance * h) \
+        if keep is not None and len(keep) else None
     # the vertices each edge-vector derivative goes to, + for the neighbour, - for the corner
     grad_to = np.concatenate([nbr_v.reshape(-1), np.repeat(H.reshape(-1), 3)])
 
-    def energy(z, V, base, B, eps, pen):
+    def energy(z, V, base, B, eps, pen, cand):
         W = V.copy()
         W[idx] = base + np.einsum("pij,pj->pi", B, z.reshape(-1, 3))
         J = (W[nbr_v] - W[corner_v]).reshape(-1, 3, 3).transpose(0, 2, 1) / h  # columns: the edges
@@ -402,6 +433,9 @@ def _slab_solve(V0, hexes, bq, h, sv, st, move, near, *, slack, rounds, iteratio
         # the sums np.add.at forms, in the same order, 5x faster
         grad = np.stack([np.bincount(grad_to, weights=np.concatenate([G[:, c], -G[:, c]]), minlength=n)
                          for c in range(3)], axis=1)
+        if penalty is not None:
+            Ek, Gk = penalty(W, cand)
+            E, grad = E + Ek, grad + Gk
         # leaving the surface costs about one corner's ideal energy at the slab's edge: the
         # vertices leave it where a hex needs it, not to shrink the hexes
         return E + float(pen @ (z * z)), np.einsum("pij,pi->pj", B, grad[idx]).ravel() + 2 * pen * z
@@ -415,8 +449,10 @@ def _slab_solve(V0, hexes, bq, h, sv, st, move, near, *, slack, rounds, iteratio
         z0 = np.where(bounded, np.clip(z0, -lim, lim), z0)
         bounds = [(-l, l) if b else (None, None) for l, b in zip(lim.ravel(), bounded.ravel())]
         pen = np.where(bounded, 1.0 / (r * r), 0.0).ravel() if r > 0 else np.zeros(bounded.size)
-        res = minimize(energy, z0.ravel(), args=(V, base, B, eps, pen), jac=True, method="L-BFGS-B", bounds=bounds,
-                       options={"maxiter": iterations})
+        # each sample's candidate closest triangles, for this round (the moves of one are short)
+        cand = None if penalty is None else penalty.candidates(V)
+        res = minimize(energy, z0.ravel(), args=(V, base, B, eps, pen, cand), jac=True, method="L-BFGS-B",
+                       bounds=bounds, options={"maxiter": iterations})
         V = V.copy()
         V[idx] = base + np.einsum("pij,pj->pi", B, res.x.reshape(-1, 3))
         if surf.any():  # the free directions leave a curved surface: back to within r of it
@@ -429,3 +465,49 @@ def _slab_solve(V0, hexes, bq, h, sv, st, move, near, *, slack, rounds, iteratio
             break
         eps *= 0.3
     return V
+
+
+class _KeepPenalty:
+    """The penalty of :func:`_slab_solve`'s ``keep``: each of the judge's samples of the quads
+    ``quads`` (q, 4) int that are not corners (:data:`_MIDDLE_WEIGHTS`) pays ``weight / (tolerance -
+    start)^2 * (d - start)^2`` where its distance d from the surface (vertices sv, triangles st)
+    exceeds ``start`` (``weight`` at the tolerance), over n vertices."""
+
+    def __init__(self, quads, sv, st, n, *, start, tolerance, weight=_KEEP_WEIGHT, candidates=_KEEP_CANDIDATES):
+        if not 0 <= start < tolerance:
+            raise ValueError(f"start must lie in [0, tolerance={tolerance}), got {start}")
+        self.quads, self.n, self.start = np.asarray(quads, dtype=np.int64), n, float(start)
+        self.scale = weight / (tolerance - start) ** 2
+        self.T = np.asarray(sv, dtype=np.float64)[np.asarray(st, dtype=np.int64)]
+        self.k = min(candidates, len(self.T))
+        self.tree = cKDTree(self.T.mean(axis=1))
+        # the corner (vertex) and the bilinear weight of each (sample, corner) pair, sample-major
+        self.to = np.repeat(self.quads, len(_MIDDLE_WEIGHTS), axis=0).ravel()
+        self.weights = np.tile(_MIDDLE_WEIGHTS, (len(self.quads), 1)).ravel()
+
+    def samples(self, W):
+        """(q * 5, 3) the samples of the quads at vertices W (n, 3)."""
+        return np.einsum("sk,qki->qsi", _MIDDLE_WEIGHTS, W[self.quads]).reshape(-1, 3)
+
+    def candidates(self, W):
+        """(q * 5, k) the triangles whose centroids are nearest each sample: the ones
+        :meth:`__call__` measures the distance to (fixed for one solve: its moves are short)."""
+        return self.tree.query(self.samples(W), k=self.k)[1].reshape(-1, self.k)
+
+    def __call__(self, W, cand):
+        """(penalty float, its gradient (n, 3)) at vertices W, the distances to the triangles cand."""
+        from .closest import _closest_on_triangle
+
+        S = self.samples(W)
+        T = self.T[cand]  # (p, k, 3, 3)
+        q = _closest_on_triangle(np.broadcast_to(S[:, None], cand.shape + (3,)), T[:, :, 0], T[:, :, 1], T[:, :, 2])
+        dd = np.linalg.norm(q - S[:, None], axis=-1)
+        rows = np.arange(len(S))
+        best = np.argmin(dd, axis=1)
+        c, d = q[rows, best], dd[rows, best]
+        x = np.maximum(d - self.start, 0.0)
+        # the distance's gradient: from the closest point to the sample, over d
+        g = (2 * self.scale * x / np.maximum(d, 1e-300))[:, None] * (S - c)
+        grad = np.stack([np.bincount(self.to, weights=self.weights * np.repeat(g[:, i], 4), minlength=self.n)
+                         for i in range(3)], axis=1)
+        return self.scale * float(x @ x), grad
