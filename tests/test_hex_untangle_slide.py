@@ -68,3 +68,27 @@ def test_surface_and_tolerance_go_together():
     vertices, hexes = unit_grid(2)
     with pytest.raises(ValueError, match="together"):
         untangle_hexes(vertices, hexes, surface=(_BOX_V, _BOX_T))
+
+
+def test_a_free_vertex_on_a_boundary_quad_keeps_its_quads_on_the_surface():
+    from solver_lib.hexmesh.quality import boundary_quads
+    from solver_lib.hexmesh.quality import quad_surface_distances
+
+    vertices, hexes = unit_grid(4)
+    h = 0.25
+    v = np.flatnonzero(np.all(np.isclose(vertices, [0.5, 0.5, 1.0]), axis=1))[0]
+    # a fitted corner a little below the top face (so not on the surface: a free vertex) and
+    # pushed along it towards its neighbour: its neighbours' mean lies 0.2 h below the face
+    vertices[v] += [0.2, 0.0, -0.001]
+    fixed = boundary_quad_vertices(hexes, len(vertices))
+    fixed[v] = False
+    quads = boundary_quads(hexes)[0]
+    assert quad_surface_distances(vertices, quads, _BOX_V, _BOX_T).max() <= 0.01 * h
+    before = scaled_jacobians(vertices, hexes).min()
+    free, _, _ = untangle_hexes(vertices, hexes, fixed=fixed, target=0.9)
+    assert quad_surface_distances(free, quads, _BOX_V, _BOX_T).max() > 0.1 * h
+    kept, moved, _ = untangle_hexes(vertices, hexes, fixed=fixed, target=0.9, surface=(_BOX_V, _BOX_T),
+                                    tolerance=0.1 * h)
+    assert moved >= 1 and kept[v, 2] < vertices[v, 2]  # it moves, less far
+    assert quad_surface_distances(kept, quads, _BOX_V, _BOX_T).max() <= 0.1 * h
+    assert scaled_jacobians(kept, hexes).min() > before

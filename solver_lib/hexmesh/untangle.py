@@ -10,7 +10,8 @@ from the surface), and the moves of one round touch disjoint hexes, so the numbe
 SJ <= 0 never grows (:func:`untangle_hexes`). Surface vertices may slide along the surface
 instead; given the surface, such a slide is refused where it takes one of the vertex's boundary
 quads beyond the judge's tolerance (a vertex sliding off a rim onto a face: its quads' edges cut
-across the rim).
+across the rim), and so is the move of a free vertex of a boundary quad (one a little off the
+surface: on HexMe s15u a fitted corner 0.008 h off it took its quads to 0.2 h).
 
 The boundary hexes this leaves inverted (after ``fit_boundary``: hexes folded flat over a smooth
 surface, squeezed at creases) need several vertices to move at once, some a little off the
@@ -87,6 +88,10 @@ def untangle_hexes(vertices, hexes, *, fixed=None, target=0.2, max_rounds=50, sl
     slide : optional (n,) bool, fixed vertices that may still move along the domain's surface: each
         trial position of theirs is put back on it by ``project`` ((p, 3) -> (p, 3) closest surface
         points), so they stay on the surface while they untangle the hexes around them
+    surface, tolerance : optional (vertices (s, 3), triangles (t, 3)) of the domain's surface and a
+        distance, together: a move of a sliding vertex, or of a free vertex on a boundary quad, is
+        refused where it takes one of the vertex's boundary quads farther from the surface than
+        both the tolerance and the quad was
 
     Returns
     -------
@@ -105,7 +110,10 @@ def untangle_hexes(vertices, hexes, *, fixed=None, target=0.2, max_rounds=50, sl
         raise ValueError("slide needs project, the closest points on the surface")
     if (surface is None) != (tolerance is None):
         raise ValueError("surface and tolerance go together")
-    guard = _QuadGuard(hexes, slide, surface, tolerance, V) if surface is not None and slide.any() else None
+    # given the surface, the moves of the vertices on boundary quads (the slides, and the free
+    # ones: corners a little off the surface, rims of skipped cells) keep those quads
+    guarded = (slide | ~fixed) & boundary_quad_vertices(hexes, n)
+    guard = _QuadGuard(hexes, guarded, surface, tolerance, V) if surface is not None and guarded.any() else None
     e = np.unique(np.sort(hexes[:, HEX_EDGES].reshape(-1, 2), axis=1), axis=0)
     degree = np.bincount(e.ravel(), minlength=n).astype(np.float64)
     hv = hexes.ravel()
@@ -151,10 +159,11 @@ def untangle_hexes(vertices, hexes, *, fixed=None, target=0.2, max_rounds=50, sl
             # fewer hexes with SJ <= 0 first, then a higher lowest SJ
             with np.errstate(invalid="ignore"):
                 gain = np.where(allowed, 4.0 * (old_bad - new_bad) + new_min - old_min, 0.0)
-            if guard is not None and sliding.size:
-                # the guard's distances only for the slides that would be taken (its test is per
+            watched = np.flatnonzero(cand & guarded) if guard is not None else sliding[:0]
+            if watched.size:
+                # the guard's distances only for the moves that would be taken (its test is per
                 # vertex, and the costly part of a round)
-                ask = sliding[gain[sliding] > best_gain[sliding] + 1e-12]
+                ask = watched[gain[watched] > best_gain[watched] + 1e-12]
                 if ask.size:
                     gain[ask[~guard.keeps(V, ask, pos[ask])]] = 0.0
             better = gain > best_gain + 1e-12
@@ -181,17 +190,17 @@ def untangle_hexes(vertices, hexes, *, fixed=None, target=0.2, max_rounds=50, sl
 
 
 class _QuadGuard:
-    """The boundary quads of the sliding vertices and their distances from the surface, for
-    :func:`untangle_hexes`'s ``surface`` test."""
+    """The boundary quads of the guarded vertices (n,) bool and their distances from the surface,
+    for :func:`untangle_hexes`'s ``surface`` test."""
 
-    def __init__(self, hexes, slide, surface, tolerance, V):
+    def __init__(self, hexes, guarded, surface, tolerance, V):
         bq = boundary_quads(hexes)[0]
-        self.quads = bq[np.any(slide[bq], axis=1)]
+        self.quads = bq[np.any(guarded[bq], axis=1)]
         self.surface, self.tolerance = (np.asarray(a) for a in surface), float(tolerance)
         self.sv, self.st = self.surface
         self.dist = quad_surface_distances(V, self.quads, self.sv, self.st)
-        # (vertex, quad, corner) triples of the sliding corners
-        corner = np.flatnonzero(slide[self.quads.ravel()])
+        # (vertex, quad, corner) triples of the guarded corners
+        corner = np.flatnonzero(guarded[self.quads.ravel()])
         self.qv, self.qq, self.qc = self.quads.ravel()[corner], corner // 4, corner % 4
 
     def keeps(self, V, ids, pos):
