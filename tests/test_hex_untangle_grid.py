@@ -67,3 +67,18 @@ def test_the_count_never_grows_and_quads_stay_when_nothing_can_move():
     assert after == np.count_nonzero(scaled_jacobians(out, hexes).min(axis=1) <= 0)
     quads = boundary_quads(hexes)[0]
     assert quad_surface_distances(out, quads, sv, st).max() <= 0.1
+
+
+@pytest.mark.parametrize("depth", [0.15, 0.3])
+def test_a_corner_pushed_in_beside_the_tangle_comes_back_to_the_surface(depth):
+    V, hexes, at = _grid(_N)
+    sv, st = _box_surface(_N)
+    V[at(1, 2, 0)] += [0.0, 1.2, 0.0]  # a surface vertex slid along the bottom past its neighbour
+    V[at(2, 1, 0)] += [0.0, 0.0, depth]  # a corner next to it pushed into the box: its 4 quads off
+    quads = boundary_quads(hexes)[0]
+    assert np.count_nonzero(quad_surface_distances(V, quads, sv, st) > 0.1) == 4
+    out, before, after = untangle_hexes_slab(V, hexes, hex_size=1.0, surface=(sv, st))
+    assert before == 2 and after == np.count_nonzero(scaled_jacobians(out, hexes).min(axis=1) <= 0) == 0
+    # the penalty on the quads within 0.5 h brings them back within the judge's tolerance
+    assert quad_surface_distances(out, quads, sv, st).max() <= 0.1
+    assert hex_volumes(out, hexes).sum() >= (1 - 0.002) * hex_volumes(V, hexes).sum()  # the shrink bound

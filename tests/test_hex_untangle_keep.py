@@ -1,7 +1,7 @@
 """The slab untangling's penalty on boundary quads leaving the surface (untangle._KeepPenalty, the
-``keep`` of untangle._slab_solve): zero while the judge's middle samples of the quads lie within
-its start, the distance's square beyond it, and a gradient that matches central finite
-differences (L-BFGS-B relies on it)."""
+``keep`` of untangle._slab_solve): zero while the judge's samples of the quads lie within its
+start, the distance's square beyond it, and a gradient that matches central finite differences
+(L-BFGS-B relies on it)."""
 
 import numpy as np
 import pytest
@@ -30,34 +30,43 @@ def _quads(heights, rng):
     return V, np.array([[0, 1, 2, 3], [4, 5, 6, 7], [8, 9, 10, 11]])
 
 
-def _middle_distances(V, quads):
-    return surface_distances(quad_samples(V[quads])[:, [1, 3, 4, 5, 7]].reshape(-1, 3), _BOX_V, _BOX_T)
+def _sample_distances(V, quads, free=None):
+    """The distances of the samples the penalty takes: the edge midpoints and centres, and the
+    corners at the ``free`` vertices."""
+    use = np.ones((len(quads), 9), dtype=bool)
+    use[:, [0, 2, 8, 6]] = False if free is None else free[quads]
+    return surface_distances(quad_samples(V[quads])[use], _BOX_V, _BOX_T)
 
 
 def test_nothing_to_pay_within_the_start():
     V, quads = _quads(0.03, np.random.default_rng(0))
-    assert _middle_distances(V, quads).max() < _START
+    assert _sample_distances(V, quads).max() < _START
     p = _KeepPenalty(quads, _BOX_V, _BOX_T, len(V), start=_START, tolerance=_TOL)
     E, G = p(V, p.candidates(V))
     assert E == 0.0 and not G.any()
 
 
-def test_the_penalty_is_the_square_beyond_the_start():
+_FREE = np.zeros(13, dtype=bool)
+_FREE[[1, 2, 9]] = True  # some corners pay too
+
+
+@pytest.mark.parametrize("free", [None, _FREE])
+def test_the_penalty_is_the_square_beyond_the_start(free):
     V, quads = _quads(0.12, np.random.default_rng(1))
-    d = _middle_distances(V, quads)
-    assert d.min() > _START
-    p = _KeepPenalty(quads, _BOX_V, _BOX_T, len(V), start=_START, tolerance=_TOL, weight=10.0)
+    d = _sample_distances(V, quads, free)
+    assert d.min() > _START and len(d) == 15 + (0 if free is None else 3)
+    p = _KeepPenalty(quads, _BOX_V, _BOX_T, len(V), start=_START, tolerance=_TOL, free=free, weight=10.0)
     E, _ = p(V, p.candidates(V))
     assert E == pytest.approx(10.0 / (_TOL - _START) ** 2 * np.sum((d - _START) ** 2), rel=1e-12)
 
 
-@pytest.mark.parametrize("seed", [2, 3, 4])
-def test_the_gradient_matches_finite_differences(seed):
+@pytest.mark.parametrize("seed, free", [(2, None), (3, None), (4, _FREE), (5, _FREE)])
+def test_the_gradient_matches_finite_differences(seed, free):
     rng = np.random.default_rng(seed)
-    V, quads = _quads([0.05, 0.09, 0.12], rng)  # middles on both sides of the start
-    d = _middle_distances(V, quads)
+    V, quads = _quads([0.05, 0.09, 0.12], rng)  # samples on both sides of the start
+    d = _sample_distances(V, quads, free)
     assert (d > _START).any() and (d < _START).any()
-    p = _KeepPenalty(quads, _BOX_V, _BOX_T, len(V), start=_START, tolerance=_TOL)
+    p = _KeepPenalty(quads, _BOX_V, _BOX_T, len(V), start=_START, tolerance=_TOL, free=free)
     cand = p.candidates(V)
     E, G = p(V, cand)
     assert E > 0

@@ -33,9 +33,13 @@ _STEPS = (1.0, 0.5, 0.25)
 #: which a sample's distance from the surface costs, and the cost at the tolerance (in corners'
 #: ideal energies)
 _KEEP_FROM, _KEEP_WEIGHT, _KEEP_CANDIDATES = 0.7, 10.0, 8
-#: (5, 4) bilinear weights, in a quad's corners, of the judge's samples (:func:`quality.quad_samples`)
-#: that are not corners (the corners are bounded to the slab)
-_MIDDLE_WEIGHTS = quad_samples(np.eye(4)[None])[0][[1, 3, 4, 5, 7]]
+#: the quads (in h) the penalty keeps: those up to this far from the surface before the move (the
+#: quads already beyond the tolerance, e.g. across a crease, may come back)
+_KEEP_REACH = 0.5
+#: (9, 4) bilinear weights, in a quad's corners, of the judge's samples (:func:`quality.quad_samples`),
+#: and which of them are the corners
+_SAMPLE_WEIGHTS = quad_samples(np.eye(4)[None])[0]
+_CORNER_SAMPLES = np.array([0, 2, 8, 6])  # of corners 0, 1, 2, 3
 
 
 def boundary_quad_vertices(hexes, n):
@@ -261,21 +265,22 @@ def untangle_hexes_slab(vertices, hexes, *, hex_size, surface, slacks=(0.08, 0.0
     ``slack * h`` of its closest surface point. The other vertices (interior ones, those of boundary
     quads off the surface only, rims of holes inside the domain) move freely.
 
-    The moving vertices split into groups joined by shared hexes; a group's move is kept only if
-    its hexes end with fewer inverted ones (or as many and a higher lowest SJ) and none of its
-    boundary quads within the tolerance ends beyond it, and its hexes' volume shrinks by at most
-    ``shrink`` of it (the judge's coverage). The groups whose move took boundary quads beyond the
-    tolerance and that are still inverted are solved again (up to 3 times; per group the best try
-    is kept): first with a penalty on the quads near the surface whose middles (edge midpoints,
-    centre: the corners are bounded) leave it (on HexMe n11u the untangled quads across a concave
-    crease cut it by 0.15 h), then also with the stray quads' vertices pinned where they were (on
+    The moving vertices split into groups joined by shared hexes; a group's move is kept only if its
+    hexes end better (fewer inverted ones; or as many and fewer boundary quads beyond the tolerance;
+    or as many of both and a higher lowest SJ) and none of its boundary quads within the tolerance
+    ends beyond it, and its hexes' volume shrinks by at most ``shrink`` of it (the judge's
+    coverage). The groups whose move took boundary quads beyond the tolerance and that are still
+    inverted are solved again (up to 3 times; per group the best try is kept), and so are those with
+    quads up to 0.5 h beyond it: first with a penalty on the judge's samples of the quads up to 0.5
+    h from the surface leaving it (the corners' bounds alone let a quad's edges leave it: on HexMe
+    n11u the untangled quads across a concave crease cut it by 0.15 h; and it brings quads beyond
+    the tolerance back: s15u), then also with the stray quads' vertices pinned where they were (on
     HexMe s08u one such quad cost its group of 11 inverted hexes the move to 2). The hexes still
     inverted are tried again with the next, smaller, slack of ``slacks`` (the first, 0.08 h, opens
     the doublets on curved parts that 0.05 h leaves: s10u 11 to none). Groups of more than
     ``max_group`` moving vertices (large tangled regions: 3k-5k vertices around 57-185 inverted
-    hexes on HexMe n01u and s16u, where L-BFGS untangled none at 10-90 CPU s) are left as they
-    are; the largest that gained on the HexMe fields had 839 vertices (s11u, 15 inverted hexes to
-    none).
+    hexes on HexMe n01u and s16u, where L-BFGS untangled none at 10-90 CPU s) are left as they are;
+    the largest that gained on the HexMe fields had 839 vertices (s11u, 15 inverted hexes to none).
 
     vertices (n, 3); hexes (k, 8) VTK order; hex_size h; surface (vertices (s, 3), triangles (t, 3)),
     the domain's surface. Returns (vertices (n, 3) new array, inverted hexes before, after).
@@ -305,8 +310,10 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rou
 
     The groups whose move takes boundary quads beyond the tolerance and that are still inverted
     are solved again (up to ``retries`` times), so one stray quad does not cost the whole group
-    its gain: first with the quads near the surface kept near it (:func:`_slab_solve`'s ``keep``),
-    then each time also with the stray quads' vertices pinned where they were."""
+    its gain: first with the quads up to ``_KEEP_REACH * h`` from the surface kept near it
+    (:func:`_slab_solve`'s ``keep``), then each time also with the stray quads' vertices pinned
+    where they were. The groups with quads that were beyond the tolerance (up to that reach) and
+    still are get the first of these tries too."""
     n = len(V0)
     hmin0 = scaled_jacobians(V0, hexes).min(axis=1)
     bad = hmin0 <= 0
@@ -322,10 +329,11 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rou
         return V0.copy(), int(np.count_nonzero(bad))
     label = np.where(move, label, -1)
     bq = bq[np.any(move[bq], axis=1)]  # the boundary quads a move can change
-    # compared with the tolerance only: exact up to it (quality.surface_distances's ``upper``)
-    d0 = quad_surface_distances(V0, bq, sv, st, upper=tolerance * h)
+    # exact up to the penalty's reach only (quality.surface_distances's ``upper``)
+    d0 = quad_surface_distances(V0, bq, sv, st, upper=_KEEP_REACH * h)
     near = np.zeros(n, dtype=bool)
     near[bq[d0 <= tolerance * h].ravel()] = True
+    was_near, in_reach = d0 <= tolerance * h, d0 <= _KEEP_REACH * h
 
     def off(V):
         return quad_surface_distances(V, bq, sv, st, upper=tolerance * h) > tolerance * h
@@ -335,27 +343,30 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rou
     quad_label = label[bq].max(axis=1)
     qg = quad_label >= 0
 
-    def per_group(V, off):
-        """Per group: inverted hexes, lowest SJ, and whether the move is allowed: none of its quads
-        newly beyond the tolerance, its hexes' volume (the judge's coverage) shrunk by at most
-        ``shrink`` of it."""
+    def per_group(V, beyond):
+        """Per group, given its quads ``beyond`` the tolerance: inverted hexes, quads beyond the
+        tolerance (of those within the penalty's reach before), lowest SJ, and whether the move is
+        allowed: none of its quads newly beyond the tolerance, its hexes' volume (the judge's
+        coverage) shrunk by at most ``shrink`` of it."""
         hmin = scaled_jacobians(V, hexes[g]).min(axis=1)
         bad_ = np.bincount(hex_label[g], weights=hmin <= 0, minlength=m)
         low = np.full(m, np.inf)
         np.minimum.at(low, hex_label[g], hmin)
-        spoilt = np.bincount(quad_label[qg], weights=off[qg], minlength=m) > 0
+        strays = np.bincount(quad_label[qg], weights=(beyond & in_reach)[qg], minlength=m)
+        spoilt = np.bincount(quad_label[qg], weights=(beyond & was_near)[qg], minlength=m) > 0
         vol = np.bincount(hex_label[g], weights=hex_volumes(V, hexes[g]), minlength=m)
-        return bad_, low, ~spoilt & (vol >= (1 - shrink) * vol0)
+        return bad_, strays, low, ~spoilt & (vol >= (1 - shrink) * vol0)
 
     vol0 = np.bincount(hex_label[g], weights=hex_volumes(V0, hexes[g]), minlength=m)
-    best_bad, best_low, _ = per_group(V0, np.zeros(len(bq), dtype=bool))
+    best_bad, best_strays, best_low, _ = per_group(V0, ~was_near)
     out = V0.copy()
     pinned = np.zeros(n, dtype=bool)
     active, keep = move, None
     for _ in range(retries + 1):
         V = _slab_solve(V0, hexes, bq, h, sv, st, active & ~pinned, near, slack=slack, rounds=rounds,
                         iterations=iterations, keep=keep, tolerance=tolerance)
-        newly_off = off(V) & (d0 <= tolerance * h)
+        beyond = off(V)
+        newly_off = beyond & was_near
         spoilt = np.bincount(quad_label[qg], weights=newly_off[qg], minlength=m) > 0
         new_pins = bq[newly_off].ravel()
         for _ in range(4):  # this try's quads beyond the tolerance go back (undoing can chain)
@@ -363,21 +374,26 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rou
                 break
             undo = bq[newly_off].ravel()
             V[undo] = V0[undo]
-            newly_off = off(V) & (d0 <= tolerance * h)
-        # per group, the best try: fewer inverted hexes, or as many and a higher lowest SJ
-        bad_, low, ok = per_group(V, newly_off)
-        better = ok & ((bad_ < best_bad) | ((bad_ == best_bad) & (low > best_low)))
+            beyond = off(V)
+            newly_off = beyond & was_near
+        # per group, the best try: fewer inverted hexes, or as many and fewer quads beyond the
+        # tolerance, or as many of both and a higher lowest SJ
+        bad_, strays, low, ok = per_group(V, beyond)
+        better = ok & ((bad_ < best_bad) | ((bad_ == best_bad) & (
+            (strays < best_strays) | ((strays == best_strays) & (low > best_low)))))
         take = (label >= 0) & better[np.maximum(label, 0)]
         out[take] = V[take]
-        best_bad[better], best_low[better] = bad_[better], low[better]
-        # again only the groups this try's stray quads spoilt that are still inverted: first with
-        # the quads near the surface kept there (the penalty of :func:`_slab_solve`), then also
-        # with the stray quads' vertices pinned where they were
+        best_bad[better], best_strays[better], best_low[better] = bad_[better], strays[better], low[better]
+        # again only the groups still inverted whose quads this try took beyond the tolerance,
+        # first with the quads near the surface kept there (the penalty of :func:`_slab_solve`;
+        # also the groups whose quads were beyond it before, if not too far: it may bring them
+        # back), then also with the stray quads' vertices pinned where they were
         if keep is None:
-            keep = bq[d0 <= tolerance * h]
+            keep = bq[in_reach]
+            again = (spoilt & (best_bad > 0)) | (best_strays > 0)
         else:
             pinned[new_pins] = True
-        again = spoilt & (best_bad > 0)
+            again = spoilt & (best_bad > 0)
         active = (label >= 0) & again[np.maximum(label, 0)]
         if not (active & ~pinned).any():
             break
@@ -390,11 +406,12 @@ def _slab_solve(V0, hexes, bq, h, sv, st, move, near, *, slack, rounds, iteratio
     hexes, those in ``near`` (n,) bool kept within ``slack * h`` of the surface: (n, 3) new array.
 
     keep : optional (q, 4) int, boundary quads to keep within ``tolerance * h`` of the surface: the
-        judge's samples of each (:func:`quality.quad_samples`) that are not corners pay a quadratic
-        penalty beyond ``_KEEP_FROM`` of the tolerance from it (``_KEEP_WEIGHT`` corners' ideal
-        energy at the tolerance; :class:`_KeepPenalty`). The
-        corners' bounds alone let a quad's middle leave the surface: across a concave crease the
-        untangled quads cut the corner (HexMe n11u: 0.15 h, every inverted hex untangled)."""
+        judge's samples of each (:func:`quality.quad_samples`) pay a quadratic penalty beyond
+        ``_KEEP_FROM`` of the tolerance from it (``_KEEP_WEIGHT`` corners' ideal energy at the
+        tolerance; :class:`_KeepPenalty`). The corners' bounds alone let a quad's edge midpoints
+        and centre leave the surface: across a concave crease the untangled quads cut the corner
+        (HexMe n11u: 0.15 h, every inverted hex untangled); and the corners of free vertices (of
+        quads beyond the tolerance only) have no bounds."""
     from scipy.optimize import minimize
 
     from .closest import closest_points_on_triangles
@@ -425,10 +442,11 @@ def _slab_solve(V0, hexes, bq, h, sv, st, move, near, *, slack, rounds, iteratio
 
     corner_v = H[:, :, None]
     nbr_v = H[:, _CORNER_NEIGHBOURS]
-    if keep is not None:
-        keep = keep[np.any(move[keep], axis=1)]
-    penalty = _KeepPenalty(keep, sv, st, n, start=_KEEP_FROM * tolerance * h, tolerance=tolerance * h) \
-        if keep is not None and len(keep) else None
+    penalty = None
+    if keep is not None and np.any(move[keep]):
+        # the corners of the vertices near the surface are bounded; those of the others pay too
+        penalty = _KeepPenalty(keep[np.any(move[keep], axis=1)], sv, st, n, start=_KEEP_FROM * tolerance * h,
+                               tolerance=tolerance * h, free=move & ~near)
     # the vertices each edge-vector derivative goes to, + for the neighbour, - for the corner
     grad_to = np.concatenate([nbr_v.reshape(-1), np.repeat(H.reshape(-1), 3)])
 
@@ -478,11 +496,13 @@ def _slab_solve(V0, hexes, bq, h, sv, st, move, near, *, slack, rounds, iteratio
 
 class _KeepPenalty:
     """The penalty of :func:`_slab_solve`'s ``keep``: each of the judge's samples of the quads
-    ``quads`` (q, 4) int that are not corners (:data:`_MIDDLE_WEIGHTS`) pays ``weight / (tolerance -
-    start)^2 * (d - start)^2`` where its distance d from the surface (vertices sv, triangles st)
-    exceeds ``start`` (``weight`` at the tolerance), over n vertices."""
+    ``quads`` (q, 4) int (:data:`_SAMPLE_WEIGHTS`: edge midpoints and centre, and the corners at
+    the vertices ``free`` (n,) bool, if given) pays ``weight / (tolerance - start)^2 * (d - start)^2``
+    where its distance d from the surface (vertices sv, triangles st) exceeds ``start`` (``weight``
+    at the tolerance), over n vertices."""
 
-    def __init__(self, quads, sv, st, n, *, start, tolerance, weight=_KEEP_WEIGHT, candidates=_KEEP_CANDIDATES):
+    def __init__(self, quads, sv, st, n, *, start, tolerance, free=None, weight=_KEEP_WEIGHT,
+                 candidates=_KEEP_CANDIDATES):
         if not 0 <= start < tolerance:
             raise ValueError(f"start must lie in [0, tolerance={tolerance}), got {start}")
         self.quads, self.n, self.start = np.asarray(quads, dtype=np.int64), n, float(start)
@@ -490,16 +510,21 @@ class _KeepPenalty:
         self.T = np.asarray(sv, dtype=np.float64)[np.asarray(st, dtype=np.int64)]
         self.k = min(candidates, len(self.T))
         self.tree = cKDTree(self.T.mean(axis=1))
+        # the samples: (quad, sample) pairs, sample weights (p, 4)
+        use = np.ones((len(self.quads), len(_SAMPLE_WEIGHTS)), dtype=bool)
+        use[:, _CORNER_SAMPLES] = False if free is None else np.asarray(free, dtype=bool)[self.quads]
+        self.of, which = np.nonzero(use)
+        self.sample_weights = _SAMPLE_WEIGHTS[which]
         # the corner (vertex) and the bilinear weight of each (sample, corner) pair, sample-major
-        self.to = np.repeat(self.quads, len(_MIDDLE_WEIGHTS), axis=0).ravel()
-        self.weights = np.tile(_MIDDLE_WEIGHTS, (len(self.quads), 1)).ravel()
+        self.to = self.quads[self.of].ravel()
+        self.weights = self.sample_weights.ravel()
 
     def samples(self, W):
-        """(q * 5, 3) the samples of the quads at vertices W (n, 3)."""
-        return np.einsum("sk,qki->qsi", _MIDDLE_WEIGHTS, W[self.quads]).reshape(-1, 3)
+        """(p, 3) the samples of the quads at vertices W (n, 3)."""
+        return np.einsum("pk,pki->pi", self.sample_weights, W[self.quads[self.of]])
 
     def candidates(self, W):
-        """(q * 5, k) the triangles whose centroids are nearest each sample: the ones
+        """(p, k) the triangles whose centroids are nearest each sample: the ones
         :meth:`__call__` measures the distance to (fixed for one solve: its moves are short)."""
         return self.tree.query(self.samples(W), k=self.k)[1].reshape(-1, self.k)
 
