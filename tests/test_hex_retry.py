@@ -25,6 +25,12 @@ def box():
     return mesh, rotations
 
 
+@pytest.fixture(autouse=True)
+def any_failure_is_a_near_miss(monkeypatch):
+    """The forced failures below are many for the box's 64 hexes; the gate has its own test."""
+    monkeypatch.setattr(mesher, "RETRY_NEAR_MISS", np.inf)
+
+
 def _same_mesh(a, b):
     return (a.vertices.tobytes() == b.vertices.tobytes() and a.hexes.tobytes() == b.hexes.tobytes()
             and a.report.hex_size == b.report.hex_size)
@@ -178,3 +184,18 @@ def test_the_cli_flag_reaches_the_mesher_and_the_report_file_lists_the_attempts(
     d = json.loads(report.read_text())
     assert [a["factor"] for a in d["attempts"]] == [1.0, *HEX_RETRY_FACTORS[:2]]
     assert "attempts: *1 h: not valid" in capsys.readouterr().out
+
+
+def test_only_a_near_miss_or_an_empty_mesh_is_retried(box, monkeypatch):
+    mesh, rotations = box
+    monkeypatch.setattr(mesher, "RETRY_TIME_FACTOR", np.inf)
+    monkeypatch.setattr(mesher, "RETRY_NEAR_MISS", 0.05)  # 3 of the box's 64 hexes
+    _judge_fails_at(monkeypatch, {H * f: (1, 2) for f in (1.0, *HEX_RETRY_FACTORS)})
+    assert len(hex_mesh(mesh, rotations, hex_size=H).report.attempts) == 1 + len(HEX_RETRY_FACTORS)
+    _judge_fails_at(monkeypatch, {H * f: (2, 2) for f in (1.0, *HEX_RETRY_FACTORS)})  # 4 > 3.2
+    r = hex_mesh(mesh, rotations, hex_size=H)
+    assert len(r.report.attempts) == 1 and not r.report.validity.valid
+    # a first attempt without cells is always retried
+    empty = mesher._attempt_report(r.report, 1.0)
+    assert mesher._near_miss(replace(empty, hexes=0, inverted_hexes=0, boundary_faces_off_surface=0))
+    assert not mesher._near_miss(replace(empty, hexes=64, inverted_hexes=4, boundary_faces_off_surface=0))

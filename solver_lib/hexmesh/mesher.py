@@ -10,11 +10,12 @@ off it are pulled onto it) -> validity
 :func:`diagnosis.failure_cause`). Each stage reads and extends one :class:`_Run` and returns its
 typed report (:mod:`.report`).
 
-Many verdicts that are not valid are knife-edge: the same field at a hex size a few percent
-larger or smaller gives a valid mesh. So when the first attempt (at the asked hex size) is not
-valid, :func:`hex_mesh` runs the stages again at the sizes of :data:`options.HEX_RETRY_FACTORS`
-(at most ``retries`` of them, while the attempts' seconds stay under :data:`RETRY_TIME_FACTOR`
-times the first's) and keeps the first valid attempt, else the best (:func:`_rank`).
+A verdict that is not valid can hang on a knife edge: where the grid's planes cut a rim decides
+whether a boundary quad lands on the surface. So when the first attempt (at the asked hex size)
+is a near miss (:data:`RETRY_NEAR_MISS`), :func:`hex_mesh` runs the stages again at the sizes of
+:data:`options.HEX_RETRY_FACTORS` (at most ``retries`` of them, while the attempts' seconds stay
+under :data:`RETRY_TIME_FACTOR` times the first's) and keeps the first valid attempt, else the
+best (:func:`_rank`).
 """
 
 import time
@@ -45,11 +46,17 @@ from .straighten import straighten_singular_edges
 from .tet_frames import (EDGE_TYPE_NAMES, GROUP, classify_edges, edge_holonomy, edge_stars, face_matchings, tet_frames)
 from .untangle import boundary_quad_vertices, on_surface, untangle_hexes, untangle_hexes_slab
 
-__all__ = ["HexMeshResult", "hex_mesh", "default_hex_size", "STAGES", "STAGE_NAMES", "Stage", "RETRY_TIME_FACTOR"]
+__all__ = ["HexMeshResult", "hex_mesh", "default_hex_size", "STAGES", "STAGE_NAMES", "Stage", "RETRY_TIME_FACTOR",
+           "RETRY_NEAR_MISS"]
 
 #: no further attempt at another hex size starts once the attempts so far took more than this many
 #: times the seconds of the first (measured: docs/hexmesh.md, "Retries at other hex sizes")
 RETRY_TIME_FACTOR = 3.0
+#: only a near miss is retried: a first attempt with no cells, or with at most this share of its
+#: hex count in inverted hexes plus boundary quads off the surface. Retries at 4-8 % other sizes
+#: never rescued a mesh with more (HexMe n01u, n08u, n10u: 5-10 %, each retry as bad and up to
+#: three times the first attempt's minutes; docs/hexmesh.md, "Retries at other hex sizes")
+RETRY_NEAR_MISS = 0.01
 
 
 @dataclass
@@ -310,6 +317,12 @@ def _attempt_report(report, factor):
                          max_boundary_distance=float(v.max_boundary_distance), seconds=sum(report.seconds.values()))
 
 
+def _near_miss(attempt):
+    """Whether a failed attempt is worth retrying at other hex sizes (:data:`RETRY_NEAR_MISS`)."""
+    bad = attempt.inverted_hexes + attempt.boundary_faces_off_surface
+    return attempt.hexes == 0 or bad <= RETRY_NEAR_MISS * attempt.hexes
+
+
 def _rank(attempt):
     """The order in which attempts are preferred (lowest first): valid, then with cells, then fewer
     inverted hexes, then fewer boundary quads off the surface; ties keep the earlier attempt."""
@@ -366,7 +379,8 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
         :func:`budget.estimate` says it would make more hexes or need more memory (default: the
         memory available now; see :func:`budget.check_budget`)
     retries : int in 0..len(options.HEX_RETRY_FACTORS), when the attempt at ``hex_size`` is not
-        valid, run the stages again at up to this many of the sizes ``hex_size *``
+        valid but a near miss (no cells, or inverted hexes plus boundary quads off the surface at
+        most :data:`RETRY_NEAR_MISS` of its hexes), run the stages again at up to this many of the sizes ``hex_size *``
         :data:`options.HEX_RETRY_FACTORS` (in that order; sizes the budget refuses are left out; none
         starts once the attempts took more than :data:`RETRY_TIME_FACTOR` times the first's seconds)
         and return the first valid attempt, else the best (valid, then fewer inverted hexes, then
@@ -397,7 +411,8 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
     attempts, chosen, other_seconds = [_attempt_report(report, 1.0)], 0, 0.0
     first_seconds = attempts[0].seconds
     for factor in HEX_RETRY_FACTORS[:retries]:
-        if attempts[chosen].valid or sum(a.seconds for a in attempts) > RETRY_TIME_FACTOR * first_seconds:
+        if (attempts[chosen].valid or not _near_miss(attempts[0])
+                or sum(a.seconds for a in attempts) > RETRY_TIME_FACTOR * first_seconds):
             break
         size = hex_size * factor
         if not _fits(mesh, size, max_hexes=max_hexes, max_memory_bytes=max_memory_bytes):
