@@ -316,6 +316,8 @@ def test_prism_hex_mesh_is_valid_with_a_valence3_axis(prism):
     st = rep["straddle"]
     assert st.quads_off_after_pull <= st.quads_off_before_pull
     assert st.pulled_vertices <= st.moved_vertices
+    # the rim snap runs only where quads are still off after the pull
+    assert ("rim_snap" in rep.stages) == (st.quads_off_after_pull > 0)
 
 
 def _hex_volumes(v, hexes):

@@ -5,7 +5,8 @@ singular vertices) -> parametrization (seamless map) -> rounding (integer map) -
 (the map's flipped tets untangled, :mod:`foldover`) -> extraction (hex cells) -> fit_boundary
 (boundary vertices onto the surface) -> untangle (hex vertices out of inverted hexes) -> straddle
 (boundary quads on curved parts straddle the surface rather than lie inscribed, and those a little
-off it are pulled onto it) -> validity
+off it are pulled onto it) -> rim_snap (only when quads are still off: their far corners snapped
+onto the surface, :mod:`rim_snap`) -> validity
 (the judge's verdict, :func:`quality.judge_validity`, and the stage to blame,
 :func:`diagnosis.failure_cause`). Each stage reads and extends one :class:`_Run` and returns its
 typed report (:mod:`.report`).
@@ -39,7 +40,8 @@ from .foldover import untangle_map
 from .parametrization import SOLVERS, build_problem
 from .quality import BOUNDARY_TOLERANCE, judge_validity, quality_stats, scaled_jacobians
 from .report import (AttemptReport, CutReport, ExtractionReport, FramesReport, HexMeshReport, ParametrizationReport,
-                     RoundingReport, StraddleReport, UntangleReport, ValidityReport)
+                     RimSnapReport, RoundingReport, StraddleReport, UntangleReport, ValidityReport)
+from .rim_snap import snap_off_corners
 from .rounding import round_map
 from .straighten import straighten_singular_edges
 from .tet_frames import (EDGE_TYPE_NAMES, GROUP, classify_edges, edge_holonomy, edge_stars, face_matchings, tet_frames)
@@ -249,6 +251,18 @@ def _straddle(run):
                           quads_off_before_pull=off_before, quads_off_after_pull=off_after)
 
 
+def _rim_snap(run):
+    # the last repair, where quads are still off the surface: the far corners of those quads onto
+    # it, a cluster kept only where the judge's counts gain (:func:`rim_snap.snap_off_corners`)
+    start = run.hex_vertices
+    snap = snap_off_corners(run.hex_vertices, run.extraction.hexes, run.mesh, hex_size=run.hex_size)
+    run.hex_vertices = snap.vertices
+    return RimSnapReport(clusters=snap.clusters, kept=snap.kept, snapped_corners=snap.snapped,
+                         moved_vertices=int(np.count_nonzero(np.any(snap.vertices != start, axis=1))),
+                         quads_off_before=snap.off_before, quads_off_after=snap.off_after,
+                         inverted_before=snap.inverted_before, inverted_after=snap.inverted_after)
+
+
 def _validity(run):
     hexes = run.extraction.hexes
     run.scaled_jacobian = scaled_jacobians(run.hex_vertices, hexes)
@@ -279,6 +293,8 @@ STAGES = {
     "fit_boundary": Stage(_fit_boundary, applies=lambda run: run.fit_boundary),
     "untangle": Stage(_untangle, applies=lambda run: run.untangle),
     "straddle": Stage(_straddle, applies=lambda run: run.fit_boundary),
+    "rim_snap": Stage(_rim_snap, applies=lambda run: run.fit_boundary
+                      and run.reports["straddle"].quads_off_after_pull > 0),
     "validity": Stage(_validity),
 }
 #: the stage names, in run order (what ``progress`` is called with)
@@ -356,7 +372,8 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
     fit_boundary : bool, move the hex mesh's boundary vertices onto the domain's surface and smooth
         them (:mod:`boundary_fit`, the stage ``fit_boundary``), and at the end move those on curved
         parts along their normals so their quads straddle the surface, and pull the corners of
-        quads a little off the surface onto it (the stage ``straddle``)
+        quads a little off the surface onto it (the stage ``straddle``); where quads are still off,
+        snap their far corners onto it where that gains (the stage ``rim_snap``, :mod:`rim_snap`)
     progress : callable(stage: str) or None, called with each name of :data:`STAGE_NAMES` as that
         stage starts (may raise to cancel)
     solver : the seamless map's linear solver: "iterative" (constraint elimination, AMG-CG) or

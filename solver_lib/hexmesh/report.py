@@ -14,7 +14,7 @@ from .quality import Validity
 
 __all__ = ["FramesReport", "CutReport", "ParametrizationReport", "RoundingReport", "UntangleMapReport",
            "ExtractionReport", "BoundaryFitReport",
-           "UntangleReport", "StraddleReport", "ValidityReport", "AttemptReport", "HexMeshReport"]
+           "UntangleReport", "StraddleReport", "RimSnapReport", "ValidityReport", "AttemptReport", "HexMeshReport"]
 
 
 @dataclass(frozen=True)
@@ -149,6 +149,24 @@ class StraddleReport:
     pulled_vertices: int = 0
     quads_off_before_pull: int = 0
     quads_off_after_pull: int = 0
+
+
+@dataclass(frozen=True)
+class RimSnapReport:
+    """The mesher's ``rim_snap`` stage (only when boundary quads are still off the surface after
+    the near-miss pull): the far corners of those quads snapped onto the surface cluster by
+    cluster (:func:`rim_snap.snap_off_corners`): ``clusters`` tried and ``kept``, ``snapped_corners``
+    (of the clusters kept), ``moved_vertices``, and the boundary quads beyond the judge's tolerance
+    and the inverted hexes before and after."""
+
+    clusters: int
+    kept: int
+    snapped_corners: int
+    moved_vertices: int
+    quads_off_before: int
+    quads_off_after: int
+    inverted_before: int
+    inverted_after: int
 
 
 @dataclass(frozen=True)

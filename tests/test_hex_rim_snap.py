@@ -1,0 +1,96 @@
+"""rim_snap.snap_off_corners: the corners of boundary quads left about h inside the domain (beyond
+the near-miss pull's reach) go back onto the surface and the hexes around stay untangled; a mesh
+with no quad off is not touched, and the judge's counts never get worse."""
+
+import numpy as np
+import pytest
+
+from solver_lib.hexmesh.boundary_fit import pull_quads_to_surface
+from solver_lib.hexmesh.quality import (boundary_quads, judge_validity, quad_surface_distances, scaled_jacobians,
+                                       surface_distances)
+from solver_lib.hexmesh.rim_snap import PIECE_RINGS, _grow, snap_off_corners
+from solver_lib.mesh.tetmesh import box_mesh
+from tests.hex_grids import unit_grid
+
+H = 0.25
+
+
+@pytest.fixture(scope="module")
+def domain():
+    return box_mesh(4)  # the unit cube
+
+
+def _off(vertices, hexes, domain):
+    d = quad_surface_distances(vertices, boundary_quads(hexes)[0], domain.vertices, domain.boundary_faces)
+    return int(np.count_nonzero(d > 0.1 * H))
+
+
+@pytest.mark.parametrize("where, shift", [([0.5, 0.5, 1], [0, 0, -0.2]),  # a face's middle, 0.8 h in
+                                          ([0.25, 0.75, 0], [0.01, -0.01, 0.2]),  # 0.8 h in, a little aside
+                                          ([0.5, 0, 0.5], [0.02, 0.18, 0.02])])
+def test_a_corner_pulled_inside_is_snapped_back(domain, where, shift):
+    vertices, hexes = unit_grid()
+    i = np.flatnonzero(np.all(np.isclose(vertices, where), axis=1))[0]
+    pulled = vertices.copy()
+    pulled[i] += shift
+    assert scaled_jacobians(pulled, hexes).min() > 0
+    off = _off(pulled, hexes, domain)
+    assert off >= 2
+    # beyond the near-miss pull's reach (0.5 h): it leaves them off
+    assert pull_quads_to_surface(pulled, hexes, domain, hex_size=H)[3] == off
+    snap = snap_off_corners(pulled, hexes, domain, hex_size=H)
+    assert (snap.off_before, snap.off_after, snap.inverted_before, snap.inverted_after) == (off, 0, 0, 0)
+    assert snap.kept == 1 and snap.snapped >= 1
+    assert _off(snap.vertices, hexes, domain) == 0
+    assert scaled_jacobians(snap.vertices, hexes).min() > 0
+    assert judge_validity(snap.vertices, hexes, domain, hex_size=H).valid
+    back = surface_distances(snap.vertices[i], domain.vertices, domain.boundary_faces)[0]
+    assert back < 0.1 * H < surface_distances(pulled[i], domain.vertices, domain.boundary_faces)[0]
+    # only the piece around the corner moved
+    around = np.zeros(len(vertices), dtype=bool)
+    around[i] = True
+    far = ~_grow(hexes, around, PIECE_RINGS + 1)
+    assert np.array_equal(snap.vertices[far], pulled[far])
+
+
+def test_a_mesh_with_no_quad_off_is_untouched(domain):
+    vertices, hexes = unit_grid()
+    i = np.flatnonzero(np.all(np.isclose(vertices, [0.5, 0.5, 1]), axis=1))[0]
+    vertices[i] += [0.01, -0.02, -0.02]  # off the face, within the tolerance
+    assert _off(vertices, hexes, domain) == 0
+    snap = snap_off_corners(vertices, hexes, domain, hex_size=H)
+    assert (snap.clusters, snap.kept, snap.snapped, snap.off_before, snap.off_after) == (0, 0, 0, 0, 0)
+    assert np.array_equal(snap.vertices, vertices)
+
+
+def test_the_counts_never_get_worse_at_a_hole(domain):
+    vertices, hexes = unit_grid()
+    corner = np.flatnonzero(np.all(vertices[hexes].max(axis=1) == 1.0, axis=1))[0]
+    hexes = np.delete(hexes, corner, axis=0)  # a missing corner cell: its three inner quads 1 h off
+    snap = snap_off_corners(vertices, hexes, domain, hex_size=H)
+    assert snap.off_before == 3 and snap.off_after <= 3
+    assert snap.inverted_after == 0 and scaled_jacobians(snap.vertices, hexes).min() > 0
+    assert _off(snap.vertices, hexes, domain) == snap.off_after
+    if snap.kept == 0:
+        assert np.array_equal(snap.vertices, vertices)
+
+
+def test_the_mesher_stage_runs_only_where_quads_are_off_and_reports_the_snap(domain):
+    from types import SimpleNamespace
+
+    from solver_lib.hexmesh.mesher import STAGE_NAMES, STAGES
+    from solver_lib.hexmesh.report import StraddleReport
+
+    assert STAGE_NAMES[-3:] == ("straddle", "rim_snap", "validity")
+    vertices, hexes = unit_grid()
+    i = np.flatnonzero(np.all(np.isclose(vertices, [0.5, 0.5, 1]), axis=1))[0]
+    vertices[i] += [0, 0, -0.2]
+    stage = STAGES["rim_snap"]
+    run = SimpleNamespace(hex_vertices=vertices, extraction=SimpleNamespace(hexes=hexes), mesh=domain, hex_size=H,
+                          fit_boundary=True, reports={"straddle": StraddleReport(0, 0.0, 0, 4, 4)})
+    assert stage.applies(run)
+    assert not stage.applies(SimpleNamespace(**{**vars(run), "fit_boundary": False}))
+    assert not stage.applies(SimpleNamespace(**{**vars(run), "reports": {"straddle": StraddleReport(0, 0.0, 0, 4, 0)}}))
+    report = stage.run(run)
+    assert (report.quads_off_before, report.quads_off_after, report.inverted_after, report.kept) == (4, 0, 0, 1)
+    assert report.moved_vertices >= 1 and _off(run.hex_vertices, hexes, domain) == 0
