@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from solver_lib.hexmesh.quality import boundary_quads, hex_volumes, quad_surface_distances, scaled_jacobians
-from solver_lib.hexmesh.untangle import untangle_hexes_slab
+from solver_lib.hexmesh.untangle_slab import untangle_hexes_slab
 
 _N = 4  # cubes per side; h = 1
 

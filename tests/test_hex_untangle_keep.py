@@ -1,5 +1,5 @@
-"""The slab untangling's penalty on boundary quads leaving the surface (untangle._KeepPenalty, the
-``keep`` of untangle._slab_solve): zero while the judge's samples of the quads lie within its
+"""The slab untangling's penalty on boundary quads leaving the surface (untangle_slab._KeepPenalty, the
+``keep`` of untangle_slab._slab_solve): zero while the judge's samples of the quads lie within its
 start, the distance's square beyond it, and a gradient that matches central finite differences
 (L-BFGS-B relies on it)."""
 
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from solver_lib.hexmesh.quality import quad_samples, surface_distances
-from solver_lib.hexmesh.untangle import _KeepPenalty
+from solver_lib.hexmesh.untangle_slab import _KeepPenalty
 
 #: the box [0, 2] x [0, 1] x [0, 1] as 12 triangles (outward normals)
 _BOX_V = np.array([[x, y, z] for x in (0.0, 2.0) for y in (0.0, 1.0) for z in (0.0, 1.0)])

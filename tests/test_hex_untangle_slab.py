@@ -8,7 +8,8 @@ import pytest
 
 from solver_lib.hexmesh.quality import hex_volumes, scaled_jacobians, surface_distances
 from solver_lib.hexmesh.quality import quad_surface_distances
-from solver_lib.hexmesh.untangle import boundary_quad_vertices, untangle_hexes, untangle_hexes_slab
+from solver_lib.hexmesh.untangle import boundary_quad_vertices, untangle_hexes
+from solver_lib.hexmesh.untangle_slab import untangle_hexes_slab
 
 #: the box [0, 2] x [0, 1] x [0, 1] as 12 triangles (outward normals)
 _BOX_V = np.array([[x, y, z] for x in (0.0, 2.0) for y in (0.0, 1.0) for z in (0.0, 1.0)])

@@ -46,7 +46,8 @@ from .rim_snap import snap_off_corners
 from .rounding import round_map
 from .straighten import straighten_singular_edges
 from .tet_frames import (EDGE_TYPE_NAMES, GROUP, classify_edges, edge_holonomy, edge_stars, face_matchings, tet_frames)
-from .untangle import boundary_quad_vertices, on_surface, untangle_hexes, untangle_hexes_slab
+from .untangle import boundary_quad_vertices, on_surface, untangle_hexes
+from .untangle_slab import untangle_hexes_slab
 
 __all__ = ["HexMeshResult", "hex_mesh", "default_hex_size", "STAGES", "STAGE_NAMES", "Stage", "RETRY_TIME_FACTOR",
            "RETRY_NEAR_MISS"]

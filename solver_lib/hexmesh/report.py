@@ -125,7 +125,7 @@ class BoundaryFitReport:
 class UntangleReport:
     """Hex vertices moved by the stage (``moved_vertices``): one at a time (:func:`untangle.untangle_hexes`,
     in ``rounds``), then together around the hexes left inverted (``inverted_after_greedy``;
-    :func:`untangle.untangle_hexes_slab`), ``inverted_after`` the hexes inverted at the end; SJ
+    :func:`untangle_slab.untangle_hexes_slab`), ``inverted_after`` the hexes inverted at the end; SJ
     figures from before the stage."""
 
     moved_vertices: int

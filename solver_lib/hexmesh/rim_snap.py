@@ -8,7 +8,7 @@ fit leaves such a corner where it is because its quads seem to face into the dom
 holes) and moving it alone inverts its hexes. :func:`snap_off_corners` moves those corners to
 their closest surface points, then lets the hexes around them recover: the greedy untangling with
 the surface vertices near the snapped corners sliding on the surface, the slab untangling
-(:func:`untangle.untangle_hexes_slab`), and the near-miss pulls
+(:func:`untangle_slab.untangle_hexes_slab`), and the near-miss pulls
 (:func:`boundary_fit.pull_quads_to_surface`).
 
 The far corners are taken cluster by cluster (corners joined by shared hexes), each in a piece of
@@ -30,7 +30,8 @@ from .boundary_fit import pull_quads_to_surface
 from .closest import closest_points_on_triangles
 from .quality import (BOUNDARY_TOLERANCE, COVERAGE_TOLERANCE, boundary_quads, hex_volumes, quad_surface_distances,
                       scaled_jacobians)
-from .untangle import boundary_quad_vertices, untangle_hexes, untangle_hexes_slab
+from .untangle import boundary_quad_vertices, untangle_hexes
+from .untangle_slab import untangle_hexes_slab
 
 __all__ = ["snap_off_corners", "RimSnap"]
 
