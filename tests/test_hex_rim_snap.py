@@ -91,6 +91,10 @@ def test_the_mesher_stage_runs_only_where_quads_are_off_and_reports_the_snap(dom
     assert stage.applies(run)
     assert not stage.applies(SimpleNamespace(**{**vars(run), "fit_boundary": False}))
     assert not stage.applies(SimpleNamespace(**{**vars(run), "reports": {"straddle": StraddleReport(0, 0.0, 0, 4, 0)}}))
+    # a mesh with an inverted hex is not valid whatever the snap does: the stage does not run
+    folded = vertices.copy()
+    folded[hexes[0, 6]] = folded[hexes[0, 0]] - 0.05
+    assert not stage.applies(SimpleNamespace(**{**vars(run), "hex_vertices": folded}))
     report = stage.run(run)
     assert (report.quads_off_before, report.quads_off_after, report.inverted_after, report.kept) == (4, 0, 0, 1)
     assert report.moved_vertices >= 1 and _off(run.hex_vertices, hexes, domain) == 0

@@ -316,8 +316,11 @@ def test_prism_hex_mesh_is_valid_with_a_valence3_axis(prism):
     st = rep["straddle"]
     assert st.quads_off_after_pull <= st.quads_off_before_pull
     assert st.pulled_vertices <= st.moved_vertices
-    # the rim snap runs only where quads are still off after the pull
-    assert ("rim_snap" in rep.stages) == (st.quads_off_after_pull > 0)
+    # the rim snap runs only where quads are still off after the pull and no hex is inverted
+    if st.quads_off_after_pull == 0:
+        assert "rim_snap" not in rep.stages
+    if "rim_snap" in rep.stages:
+        assert rep["rim_snap"].inverted_before == 0
 
 
 def _hex_volumes(v, hexes):

@@ -5,8 +5,8 @@ singular vertices) -> parametrization (seamless map) -> rounding (integer map) -
 (the map's flipped tets untangled, :mod:`foldover`) -> extraction (hex cells) -> fit_boundary
 (boundary vertices onto the surface) -> untangle (hex vertices out of inverted hexes) -> straddle
 (boundary quads on curved parts straddle the surface rather than lie inscribed, and those a little
-off it are pulled onto it) -> rim_snap (only when quads are still off: their far corners snapped
-onto the surface, :mod:`rim_snap`) -> validity
+off it are pulled onto it) -> rim_snap (only when quads are still off and no hex is inverted: their
+far corners snapped onto the surface, :mod:`rim_snap`) -> validity
 (the judge's verdict, :func:`quality.judge_validity`, and the stage to blame,
 :func:`diagnosis.failure_cause`). Each stage reads and extends one :class:`_Run` and returns its
 typed report (:mod:`.report`).
@@ -271,6 +271,12 @@ def _rim_snap(run):
                          inverted_before=snap.inverted_before, inverted_after=snap.inverted_after)
 
 
+def _any_inverted(run):
+    """Whether a hex is inverted: then the mesh is not valid whatever the rim snap does, and its
+    slab solves around hexes that stay inverted took 100-600 s on HexMe's n01u-n10u."""
+    return bool(np.any(scaled_jacobians(run.hex_vertices, run.extraction.hexes).min(axis=1) <= 0))
+
+
 def _validity(run):
     hexes = run.extraction.hexes
     run.scaled_jacobian = scaled_jacobians(run.hex_vertices, hexes)
@@ -302,7 +308,7 @@ STAGES = {
     "untangle": Stage(_untangle, applies=lambda run: run.untangle),
     "straddle": Stage(_straddle, applies=lambda run: run.fit_boundary),
     "rim_snap": Stage(_rim_snap, applies=lambda run: run.fit_boundary
-                      and run.reports["straddle"].quads_off_after_pull > 0),
+                      and run.reports["straddle"].quads_off_after_pull > 0 and not _any_inverted(run)),
     "validity": Stage(_validity),
 }
 #: the stage names, in run order (what ``progress`` is called with)
@@ -386,8 +392,9 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
     fit_boundary : bool, move the hex mesh's boundary vertices onto the domain's surface and smooth
         them (:mod:`boundary_fit`, the stage ``fit_boundary``), and at the end move those on curved
         parts along their normals so their quads straddle the surface, and pull the corners of
-        quads a little off the surface onto it (the stage ``straddle``); where quads are still off,
-        snap their far corners onto it where that gains (the stage ``rim_snap``, :mod:`rim_snap`)
+        quads a little off the surface onto it (the stage ``straddle``); where quads are still off
+        and no hex is inverted, snap their far corners onto it where that gains (the stage
+        ``rim_snap``, :mod:`rim_snap`)
     progress : callable(stage: str) or None, called with each name of :data:`STAGE_NAMES` as that
         stage starts (may raise to cancel)
     solver : the seamless map's linear solver: "iterative" (constraint elimination, AMG-CG) or
