@@ -272,8 +272,9 @@ def _rim_snap(run):
 
 
 def _any_inverted(run):
-    """Whether a hex is inverted: then the mesh is not valid whatever the rim snap does, and its
-    slab solves around hexes that stay inverted took 100-600 s on HexMe's n01u-n10u."""
+    """Whether a hex is inverted: then the rim snap does not run. Its recovery can untangle a few
+    hexes (HexMe n02u at 1.04 h: 1 inverted and 28 quads off -> none and 2), but where many stay
+    inverted it made no mesh valid and its slab solves took 100-600 s (n01u-n10u)."""
     return bool(np.any(scaled_jacobians(run.hex_vertices, run.extraction.hexes).min(axis=1) <= 0))
 
 
