@@ -8,7 +8,8 @@ import pytest
 from solver_lib.hexmesh.boundary_fit import pull_quads_to_surface
 from solver_lib.hexmesh.quality import (boundary_quads, judge_validity, quad_surface_distances, scaled_jacobians,
                                        surface_distances)
-from solver_lib.hexmesh.rim_snap import PIECE_RINGS, _grow, snap_off_corners
+from solver_lib.hexmesh.rim_snap import PIECE_RINGS, snap_off_corners
+from solver_lib.hexmesh.untangle_slab import grow_rings
 from solver_lib.mesh.tetmesh import box_mesh
 from tests.hex_grids import unit_grid
 
@@ -49,7 +50,7 @@ def test_a_corner_pulled_inside_is_snapped_back(domain, where, shift):
     # only the piece around the corner moved
     around = np.zeros(len(vertices), dtype=bool)
     around[i] = True
-    far = ~_grow(hexes, around, PIECE_RINGS + 1)
+    far = ~grow_rings(hexes, around, PIECE_RINGS + 1)
     assert np.array_equal(snap.vertices[far], pulled[far])
 
 

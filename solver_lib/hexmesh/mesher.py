@@ -434,7 +434,7 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
                     free_singular_ends=free_singular_ends, untangle=untangle, untangle_map=untangle_map,
                     fit_boundary=fit_boundary, solver=solver, check=check)
     run, report = _attempt(mesh, rotations, hex_size=hex_size, progress=progress, **settings)
-    attempts, chosen, other_seconds = [_attempt_report(report, 1.0)], 0, 0.0
+    attempts, chosen = [_attempt_report(report, 1.0)], 0
     first_seconds = attempts[0].seconds
     for factor in HEX_RETRY_FACTORS[:retries]:
         if (attempts[chosen].valid or not _near_miss(attempts[0])
@@ -448,13 +448,10 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
         candidate = _attempt(mesh, rotations, hex_size=size, progress=progress, **settings)
         attempts.append(_attempt_report(candidate[1], factor))
         if _rank(attempts[-1]) < _rank(attempts[chosen]):
-            other_seconds += attempts[chosen].seconds
             (run, report), chosen = candidate, len(attempts) - 1
-        else:
-            other_seconds += attempts[-1].seconds
     report.attempts, report.chosen_attempt = attempts, chosen
     if len(attempts) > 1:
-        report.seconds["other_attempts"] = other_seconds
+        report.seconds["other_attempts"] = sum(a.seconds for i, a in enumerate(attempts) if i != chosen)
     hexes, sj = run.extraction.hexes, run.scaled_jacobian
     return HexMeshResult(vertices=run.hex_vertices, hexes=hexes, scaled_jacobian=sj, corner_uv=run.corner_uv,
                          singular_edges=run.stars.edges[run.singular], singular_edge_types=np.array(

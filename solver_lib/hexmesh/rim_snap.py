@@ -23,15 +23,13 @@ the judge's counts never get worse.
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from .boundary_fit import pull_quads_to_surface
 from .closest import closest_points_on_triangles
 from .quality import (BOUNDARY_TOLERANCE, COVERAGE_TOLERANCE, boundary_quads, hex_volumes, quad_surface_distances,
                       scaled_jacobians)
 from .untangle import boundary_quad_vertices, untangle_hexes
-from .untangle_slab import untangle_hexes_slab
+from .untangle_slab import grow_rings, hex_components, untangle_hexes_slab
 
 __all__ = ["snap_off_corners", "RimSnap"]
 
@@ -58,25 +56,12 @@ class RimSnap:
     inverted_after: int
 
 
-def _grow(hexes, mask, rings):
-    """(n,) bool: ``mask`` grown by ``rings`` vertex rings (vertices sharing a hex)."""
-    mask = mask.copy()
-    for _ in range(rings):
-        mask[hexes[mask[hexes].any(axis=1)].ravel()] = True
-    return mask
-
-
 def _clusters(hexes, ids, n):
     """The corners ``ids`` in groups joined by shared hexes: a list of int arrays, in order of
     their smallest vertex id."""
     mark = np.zeros(n, dtype=bool)
     mark[ids] = True
-    hx = hexes[mark[hexes].any(axis=1)]
-    first = hx[np.arange(len(hx)), np.argmax(mark[hx], axis=1)]
-    a, b = np.repeat(first, 8), hx.ravel()
-    keep = mark[b]
-    g = coo_matrix((np.ones(int(keep.sum())), (a[keep], b[keep])), shape=(n, n))
-    label = connected_components(g, directed=False)[1][ids]
+    label = hex_components(hexes, mark, n)[ids]
     order = np.argsort(label, kind="stable")
     groups = np.split(ids[order], np.flatnonzero(np.diff(label[order])) + 1)
     return sorted(groups, key=lambda g: int(g.min()))
@@ -146,8 +131,8 @@ def snap_off_corners(vertices, hexes, mesh, *, hex_size, tolerance=BOUNDARY_TOLE
             tried += 1
             in_cluster = np.zeros(n, dtype=bool)
             in_cluster[cluster] = True
-            move = _grow(hexes, in_cluster, MOVE_RINGS)
-            piece = hexes[_grow(hexes, in_cluster, PIECE_RINGS)[hexes].any(axis=1)]
+            move = grow_rings(hexes, in_cluster, MOVE_RINGS)
+            piece = hexes[grow_rings(hexes, in_cluster, PIECE_RINGS)[hexes].any(axis=1)]
             sets = [cluster]
             few = np.intersect1d(cluster, corners[farthest & in_cluster[corners]])
             if 0 < few.size < cluster.size:

@@ -15,7 +15,7 @@ from scipy.spatial import cKDTree
 from .quality import (_CORNER_NEIGHBOURS, boundary_quads, hex_volumes, quad_normals, quad_samples, quad_surface_distances,
                       scaled_jacobians)
 
-__all__ = ["untangle_hexes_slab"]
+__all__ = ["untangle_hexes_slab", "grow_rings", "hex_components"]
 
 #: the slab's quads (:func:`_slab_solve`'s ``keep``): the fraction of the judge's tolerance from
 #: which a sample's distance from the surface costs, and the cost at the tolerance (in corners'
@@ -30,9 +30,18 @@ _SAMPLE_WEIGHTS = quad_samples(np.eye(4)[None])[0]
 _CORNER_SAMPLES = np.array([0, 2, 8, 6])  # of corners 0, 1, 2, 3
 
 
-def _components(hexes, move, n):
-    """(n,) int label per vertex: the moving vertices joined through the hexes they share (-1 for
-    the others)."""
+def grow_rings(hexes, mask, rings):
+    """(n,) bool: the vertices ``mask`` (n,) bool grown by ``rings`` vertex rings (vertices
+    sharing a hex of (k, 8) ``hexes``); a new array."""
+    mask = mask.copy()
+    for _ in range(rings):
+        mask[hexes[np.any(mask[hexes], axis=1)].ravel()] = True
+    return mask
+
+
+def hex_components(hexes, move, n):
+    """(n,) int label per vertex: the vertices ``move`` (n,) bool joined through the hexes they
+    share (-1 for the others)."""
     import scipy.sparse as sp
     from scipy.sparse.csgraph import connected_components
 
@@ -119,10 +128,9 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rou
     bad = hmin0 <= 0
     move = np.zeros(n, dtype=bool)
     move[hexes[bad].ravel()] = True
-    for _ in range(rings):
-        move[hexes[np.any(move[hexes], axis=1)].ravel()] = True
+    move = grow_rings(hexes, move, rings)
     # the groups of moving vertices (joined by shared hexes); too large ones stay
-    label = _components(hexes, move, n)
+    label = hex_components(hexes, move, n)
     size = np.bincount(label[move])
     move &= size[np.maximum(label, 0)] <= max_group
     if not move.any():
