@@ -13,10 +13,11 @@ the joins repeat for a few rounds (closing a crack's bottom folds its next pair)
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 
 from .quality import HEX_FACES, boundary_quads, quad_normals, scaled_jacobians
 
-__all__ = ["zip_folded_quads"]
+__all__ = ["zip_folded_quads", "split_pinched_vertices"]
 
 
 def _folded_pairs(V, hexes, tol, max_cos):
@@ -115,3 +116,38 @@ def zip_folded_quads(vertices, hexes, *, hex_size, reach=1.6, max_cos=-0.5, roun
     remap = np.full(n, -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
     return V[used], remap[H], joined, used
+
+
+def split_pinched_vertices(vertices, hexes, at):
+    """Give each fan of hexes at a pinched vertex its own copy of it: where the hexes around a
+    vertex of ``at`` (n,) bool fall into several groups joined through the quads at the vertex
+    (fans touching at the vertex only), every group but the first gets a new vertex there (at the
+    same point), so the untangling can move the fans apart. No quad changes its hexes.
+
+    vertices (n, 3), hexes (k, 8). Returns (vertices (m, 3), hexes (k, 8), the old index (m,) int
+    of each vertex, the vertices (m,) bool split or added)."""
+    V = np.asarray(vertices, dtype=np.float64)
+    H = np.asarray(hexes, dtype=np.int64).copy()
+    n = len(V)
+    source = list(range(n))
+    for v in np.flatnonzero(np.asarray(at, dtype=bool)):
+        around = np.flatnonzero(np.any(H == v, axis=1))
+        if len(around) < 2:
+            continue
+        faces = np.sort(H[around][:, HEX_FACES], axis=2)  # (a, 6, 4)
+        has = np.any(faces == v, axis=2)
+        rows = np.repeat(np.arange(len(around)), 6)[has.ravel()]
+        _, key = np.unique(faces[has], axis=0, return_inverse=True)
+        key = key.reshape(-1)
+        # hexes joined through the quads at v: each quad's hexes share a label
+        g = sp.coo_matrix((np.ones(len(rows)), (rows, key)), shape=(len(around), key.max() + 1)).tocsr()
+        count, label = connected_components(g @ g.T, directed=False)
+        for c in range(1, count):
+            hx = around[label == c]
+            H[hx] = np.where(H[hx] == v, len(source), H[hx])
+            source.append(int(v))
+    source = np.array(source, dtype=np.int64)
+    split = np.zeros(len(source), dtype=bool)
+    split[n:] = True
+    split[source[n:]] = True
+    return V[source], H, source, split

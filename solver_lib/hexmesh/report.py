@@ -125,8 +125,9 @@ class BoundaryFitReport:
 class UntangleReport:
     """Hex vertices moved by the stage (``moved_vertices``): one at a time (:func:`untangle.untangle_hexes`,
     in ``rounds``), then together around the hexes left inverted (``inverted_after_greedy``;
-    :func:`untangle_slab.untangle_hexes_slab`), ``inverted_after`` the hexes inverted at the end; SJ
-    figures from before the stage."""
+    :func:`untangle_slab.untangle_hexes_slab`), ``inverted_after`` the hexes inverted at the end
+    (after ``split_vertices`` copies of pinched vertices of hexes still inverted were added and
+    solved again, where that gained: :func:`mesher._split_pinches`); SJ figures from before the stage."""
 
     moved_vertices: int
     rounds: int
@@ -134,6 +135,7 @@ class UntangleReport:
     frac_above_0_before: float
     inverted_after_greedy: int = 0
     inverted_after: int = 0
+    split_vertices: int = 0
 
 
 @dataclass(frozen=True)

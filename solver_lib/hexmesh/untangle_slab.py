@@ -56,7 +56,7 @@ def hex_components(hexes, move, n):
 
 
 def untangle_hexes_slab(vertices, hexes, *, hex_size, surface, slacks=(0.08, 0.05, 0.03, 0.015), tolerance=0.1,
-                        shrink=0.002, rings=2, rounds=8, iterations=100, max_group=2000):
+                        shrink=0.002, rings=2, rounds=8, iterations=100, max_group=2000, only=None):
     """Untangle inverted hexes by moving the vertices around them together, letting the surface
     vertices leave the surface by at most ``slack * hex_size``.
 
@@ -92,7 +92,9 @@ def untangle_hexes_slab(vertices, hexes, *, hex_size, surface, slacks=(0.08, 0.0
     the largest that gained on the HexMe fields had 839 vertices (s11u, 15 inverted hexes to none).
 
     vertices (n, 3); hexes (k, 8) VTK order; hex_size h; surface (vertices (s, 3), triangles (t, 3)),
-    the domain's surface. Returns (vertices (n, 3) new array, inverted hexes before, after).
+    the domain's surface; only: optional (n,) bool, then only the inverted hexes with a vertex in
+    it are untangled (and only the vertices around them move). Returns (vertices (n, 3) new array,
+    inverted hexes before, after: of the whole mesh).
     """
     V = np.array(vertices, dtype=np.float64)
     hexes = np.asarray(hexes, dtype=np.int64)
@@ -107,14 +109,14 @@ def untangle_hexes_slab(vertices, hexes, *, hex_size, surface, slacks=(0.08, 0.0
     after = before
     for slack in slacks:
         V, after = _slab_pass(V, hexes, bq, h, sv, st, slack=slack, tolerance=tolerance, shrink=shrink,
-                              rings=rings, rounds=rounds, iterations=iterations, max_group=max_group)
+                              rings=rings, rounds=rounds, iterations=iterations, max_group=max_group, only=only)
         if after == 0:
             break
     return V, before, after
 
 
 def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rounds, iterations, max_group,
-               retries=3):
+               retries=3, only=None):
     """One try of :func:`untangle_hexes_slab` with one slack: (vertices, inverted hexes after).
 
     The groups whose move takes boundary quads beyond the tolerance and that are still inverted
@@ -127,7 +129,9 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rou
     hmin0 = scaled_jacobians(V0, hexes).min(axis=1)
     bad = hmin0 <= 0
     move = np.zeros(n, dtype=bool)
-    move[hexes[bad].ravel()] = True
+    move[hexes[bad if only is None else bad & np.any(only[hexes], axis=1)].ravel()] = True
+    if not move.any():
+        return V0.copy(), int(np.count_nonzero(bad))
     move = grow_rings(hexes, move, rings)
     # the groups of moving vertices (joined by shared hexes); too large ones stay
     label = hex_components(hexes, move, n)

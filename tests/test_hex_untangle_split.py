@@ -1,0 +1,71 @@
+"""fins.split_pinched_vertices and the untangle stage's split (mesher._split_pinches): two hexes
+that share one vertex only, each wanting it elsewhere, untangle once each has its own copy."""
+
+import types
+from dataclasses import dataclass
+
+import numpy as np
+
+from solver_lib.hexmesh.fins import split_pinched_vertices
+from solver_lib.hexmesh.mesher import _split_pinches
+from solver_lib.hexmesh.quality import boundary_quads, scaled_jacobians
+from solver_lib.hexmesh.untangle_slab import untangle_hexes_slab
+
+CUBE = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], float)
+BOX_TRIANGLES = np.array([[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
+                          [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]])
+
+
+def _pinched():
+    """Hex A, the unit cube, and hex B, whose other corners lie on the cube [0.5, 1.5]^3, sharing
+    A's corner (1, 1, 1) as B's first corner (B inverted there: it belongs at (0.5, 0.5, 0.5)); the
+    surface: both cubes' boxes (A's corner on it, so it may leave it by the slab only)."""
+    b = CUBE + 0.5
+    vertices = np.concatenate([CUBE, b[1:]])
+    hexes = np.array([np.arange(8), np.r_[6, np.arange(8, 15)]])
+    surface = (np.concatenate([CUBE, b]), np.concatenate([BOX_TRIANGLES, BOX_TRIANGLES + 8]))
+    return vertices, hexes, surface
+
+
+def test_a_pinched_vertex_gets_a_copy_per_fan_and_no_quad_changes_its_hexes():
+    vertices, hexes, _ = _pinched()
+    V, H, source, split = split_pinched_vertices(vertices, hexes, np.ones(len(vertices), dtype=bool))
+    assert len(V) == len(vertices) + 1 and source[-1] == 6 and np.array_equal(V[-1], vertices[6])
+    assert H[0, 6] == 6 and H[1, 0] == len(vertices)  # A keeps the vertex, B has the copy
+    assert np.flatnonzero(split).tolist() == [6, len(vertices)]
+    assert len(boundary_quads(H)[0]) == len(boundary_quads(hexes)[0]) == 12
+    # a vertex of one fan, or not asked for, stays
+    same = split_pinched_vertices(vertices, hexes, np.arange(len(vertices)) != 6)
+    assert len(same[0]) == len(vertices) and not same[3].any()
+
+
+def test_the_slab_solve_untangles_the_pinched_hexes_only_once_split():
+    vertices, hexes, surface = _pinched()
+    assert scaled_jacobians(vertices, hexes).min(axis=1).tolist()[1] <= 0
+    _, before, after = untangle_hexes_slab(vertices, hexes, hex_size=1.0, surface=surface)
+    assert before == after == 1  # the shared corner may leave A's corner by the slab only
+    V, H, _, split = split_pinched_vertices(vertices, hexes, np.ones(len(vertices), dtype=bool))
+    out, before, after = untangle_hexes_slab(V, H, hex_size=1.0, surface=surface, only=split)
+    assert before == 1 and after == 0
+    assert np.allclose(out[6], vertices[6], atol=0.08)  # A's corner stays (within the slab)
+
+
+@dataclass(frozen=True)
+class _Extraction:
+    vertices: np.ndarray
+    hexes: np.ndarray
+
+
+def test_the_stage_keeps_the_split_where_fewer_hexes_are_inverted():
+    vertices, hexes, surface = _pinched()
+    mesh = types.SimpleNamespace(vertices=surface[0], boundary_faces=surface[1])
+    run = types.SimpleNamespace(hex_vertices=vertices, extraction=_Extraction(vertices, hexes), hex_size=1.0, mesh=mesh)
+    source, added, after = _split_pinches(run, 1)
+    assert added == 1 and after == 0 and np.array_equal(source, np.r_[np.arange(len(vertices)), 6])
+    assert len(run.hex_vertices) == len(run.extraction.vertices) == len(vertices) + 1
+    assert scaled_jacobians(run.hex_vertices, run.extraction.hexes).min() > 0
+    # nothing to gain (no hex inverted at a pinched vertex): the run stays as it was
+    good = np.concatenate([CUBE, CUBE[1:] + 1.0])
+    run = types.SimpleNamespace(hex_vertices=good, extraction=_Extraction(good, hexes), hex_size=1.0, mesh=mesh)
+    source, added, after = _split_pinches(run, 0)
+    assert added == 0 and run.hex_vertices is good and len(source) == len(good)
