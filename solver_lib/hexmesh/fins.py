@@ -17,7 +17,7 @@ from scipy.sparse.csgraph import connected_components
 
 from .quality import HEX_FACES, boundary_quads, quad_normals, scaled_jacobians
 
-__all__ = ["zip_folded_quads", "split_pinched_vertices"]
+__all__ = ["zip_folded_quads", "split_pinched_vertices", "drop_stacked_hexes"]
 
 
 def _folded_pairs(V, hexes, tol, max_cos):
@@ -151,3 +151,40 @@ def split_pinched_vertices(vertices, hexes, at):
     split[n:] = True
     split[source[n:]] = True
     return V[source], H, source, split
+
+
+def drop_stacked_hexes(vertices, hexes):
+    """Where a quad has three hexes, two of them lie on one side of it (overlapping, a mesh no
+    vertex move makes valid): the one of those two with more boundary quads (a cap the other
+    covers) is dropped. HexMe n08u: one such quad at the apex, its mesh valid without the cap.
+
+    vertices (n, 3), hexes (k, 8). Returns (vertices (m, 3), hexes (k', 8) renumbered, dropped
+    hexes int, kept (m,) int the old index of each vertex: vertices no hex uses any more go)."""
+    V = np.asarray(vertices, dtype=np.float64)
+    H = np.asarray(hexes, dtype=np.int64)
+    n = len(V)
+    quads = np.sort(H[:, HEX_FACES].reshape(-1, 4), axis=1)
+    _, inverse, count = np.unique(quads, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.reshape(-1)
+    crowded = np.flatnonzero(count == 3)
+    if len(crowded) == 0:
+        return V.copy(), H.copy(), 0, np.arange(n)
+    open_faces = (count[inverse] == 1).reshape(-1, 6).sum(axis=1)
+    drop = np.zeros(len(H), dtype=bool)
+    for f in crowded:
+        rows = np.flatnonzero(inverse == f)
+        hx = rows // 6
+        if drop[hx].any():
+            continue
+        P = V[H[hx[0]][HEX_FACES[rows[0] % 6]]]
+        normal = np.cross(P[2] - P[0], P[3] - P[1])
+        side = np.sign((V[H[hx]].mean(axis=1) - P.mean(axis=0)) @ normal)
+        for s in (-1.0, 1.0):
+            same = hx[side == s]
+            if len(same) == 2:
+                drop[same[np.argmax(open_faces[same])]] = True
+    H = H[~drop]
+    used = np.unique(H)
+    remap = np.full(n, -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    return V[used], remap[H], int(drop.sum()), used

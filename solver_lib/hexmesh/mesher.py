@@ -36,7 +36,7 @@ from .boundary_fit import fit_boundary, pull_quads_to_surface, straddle_surface
 from .closest import closest_points_on_triangles
 from .diagnosis import failure_cause
 from .extract import extract_hexes
-from .fins import split_pinched_vertices, zip_folded_quads
+from .fins import drop_stacked_hexes, split_pinched_vertices, zip_folded_quads
 from .foldover import untangle_map
 from .parametrization import SOLVERS, build_problem
 from .quality import BOUNDARY_TOLERANCE, judge_validity, quality_stats, scaled_jacobians
@@ -225,6 +225,11 @@ def _fit_boundary(run):
 
 
 def _untangle(run):
+    # first, of two hexes on one side of a quad of three (overlapping: no move makes the mesh
+    # valid), the cap goes (:func:`fins.drop_stacked_hexes`)
+    run.hex_vertices, stacked_hexes, dropped, kept = drop_stacked_hexes(run.hex_vertices, run.extraction.hexes)
+    if dropped:
+        run.extraction = replace(run.extraction, vertices=run.extraction.vertices[kept], hexes=stacked_hexes)
     mesh, hexes = run.mesh, run.extraction.hexes
     before = quality_stats(scaled_jacobians(run.hex_vertices, hexes))
     # vertices on boundary quads stay where they lie on the domain surface; the rims of skipped
@@ -248,7 +253,8 @@ def _untangle(run):
     moved = int(np.count_nonzero(np.any(run.hex_vertices != start[kept], axis=1)))
     return UntangleReport(moved_vertices=moved, rounds=rounds, min_before=before["min"],
                           frac_above_0_before=before["frac_above_0"], inverted_after_greedy=left,
-                          inverted_after=after, split_vertices=split)
+                          inverted_after=after, split_vertices=split,
+                          dropped_hexes=dropped)
 
 
 def _split_pinches(run, after):

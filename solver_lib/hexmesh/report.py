@@ -127,7 +127,9 @@ class UntangleReport:
     in ``rounds``), then together around the hexes left inverted (``inverted_after_greedy``;
     :func:`untangle_slab.untangle_hexes_slab`), ``inverted_after`` the hexes inverted at the end
     (after ``split_vertices`` copies of pinched vertices of hexes still inverted were added and
-    solved again, where that gained: :func:`mesher._split_pinches`); SJ figures from before the stage."""
+    solved again, where that gained: :func:`mesher._split_pinches`); ``dropped_hexes`` the caps of
+    quads of three hexes dropped first (:func:`fins.drop_stacked_hexes`); SJ figures from before the
+    stage."""
 
     moved_vertices: int
     rounds: int
@@ -136,6 +138,7 @@ class UntangleReport:
     inverted_after_greedy: int = 0
     inverted_after: int = 0
     split_vertices: int = 0
+    dropped_hexes: int = 0
 
 
 @dataclass(frozen=True)
