@@ -1,6 +1,7 @@
 """rim_snap.snap_off_corners: the corners of boundary quads left about h inside the domain (beyond
-the near-miss pull's reach) go back onto the surface and the hexes around stay untangled; a mesh
-with no quad off is not touched, and the judge's counts never get worse."""
+the near-miss pull's reach) go back onto the surface, the corners of a quad whose edge cuts
+across a crease onto the crease, and the hexes around stay untangled; a mesh with no quad off is
+not touched, and the judge's counts never get worse."""
 
 import numpy as np
 import pytest
@@ -52,6 +53,23 @@ def test_a_corner_pulled_inside_is_snapped_back(domain, where, shift):
     around[i] = True
     far = ~grow_rings(hexes, around, PIECE_RINGS + 1)
     assert np.array_equal(snap.vertices[far], pulled[far])
+
+
+def test_a_quad_edge_across_a_crease_gets_its_corner_back_on_the_crease(domain):
+    # a vertex of the cube's edge slid 0.6 h down one face: its two quads on the other face have
+    # every corner on the surface, but their edges and middles cut 0.3 h across the crease
+    vertices, hexes = unit_grid()
+    i = np.flatnonzero(np.all(np.isclose(vertices, [1, 1, 0.5]), axis=1))[0]
+    vertices[i] = [1, 0.85, 0.5]
+    quads = boundary_quads(hexes)[0]
+    d = quad_surface_distances(vertices, quads, domain.vertices, domain.boundary_faces)
+    assert np.count_nonzero(d > 0.1 * H) == 2 and np.all(np.isin(i, quads[d > 0.1 * H]))
+    assert surface_distances(vertices[quads[d > 0.1 * H]].reshape(-1, 3), domain.vertices,
+                             domain.boundary_faces).max() < 1e-12  # no far corner to snap
+    snap = snap_off_corners(vertices, hexes, domain, hex_size=H)
+    assert (snap.off_before, snap.off_after, snap.inverted_after, snap.kept) == (2, 0, 0, 1)
+    assert np.allclose(snap.vertices[i], [1, 1, 0.5])
+    assert judge_validity(snap.vertices, hexes, domain, hex_size=H).valid
 
 
 def test_a_mesh_with_no_quad_off_is_untouched(domain):

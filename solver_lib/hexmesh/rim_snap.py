@@ -11,6 +11,12 @@ the surface vertices near the snapped corners sliding on the surface, the slab u
 (:func:`untangle_slab.untangle_hexes_slab`), and the near-miss pulls
 (:func:`boundary_fit.pull_quads_to_surface`).
 
+The others have every corner on the surface but an edge (or the middle) cut across a crease
+between corners on its two sides, the pulls blocked by the poor hexes around (s06u's
+dodecahedron, 0.3 h; the rim of s05u's sphere on the cube, 0.5 h): the corners of that edge are
+snapped onto their closest crease points instead (:func:`_crease_groups`), one at a time, and
+recover the same way.
+
 The far corners are taken cluster by cluster (corners joined by shared hexes), each in a piece of
 the mesh around it (the hexes within a few vertex rings), so that a rim that cannot be mended
 does not cost the others theirs: a cluster's move is kept only when, over the hexes and boundary
@@ -26,8 +32,8 @@ import numpy as np
 
 from .boundary_fit import pull_quads_to_surface
 from .closest import closest_points_on_triangles
-from .quality import (BOUNDARY_TOLERANCE, COVERAGE_TOLERANCE, boundary_quads, hex_volumes, quad_surface_distances,
-                      scaled_jacobians)
+from .quality import (BOUNDARY_TOLERANCE, COVERAGE_TOLERANCE, boundary_quads, hex_volumes, quad_samples,
+                      quad_surface_distances, scaled_jacobians)
 from .untangle import boundary_quad_vertices, untangle_hexes
 from .untangle_slab import grow_rings, hex_components, untangle_hexes_slab
 
@@ -39,6 +45,12 @@ MOVE_RINGS = 2
 #: untangling moves the vertices within two rings of the hexes left inverted, so the piece reaches
 #: past them: a move that still reaches its edge is judged on the whole mesh all the same)
 PIECE_RINGS = 6
+#: boundary edges whose faces' normals are farther apart than this (degrees) are the creases that
+#: the corners of a quad cut across one are snapped onto
+CREASE_DEG = 30.0
+#: the judge's samples (quality.quad_samples: index 3 t + s for s, t in 0, 1/2, 1) -> the quad corners
+#: on whose edge (or middle) each lies
+_SAMPLE_CORNERS = [[0], [0, 1], [1], [0, 3], [0, 1, 2, 3], [1, 2], [3], [3, 2], [2]]
 
 
 @dataclass(frozen=True)
@@ -67,6 +79,51 @@ def _clusters(hexes, ids, n):
     return sorted(groups, key=lambda g: int(g.min()))
 
 
+def _closest_on_segments(points, a, b):
+    """(p, 3) the closest points of the segments a[i]-b[i] ((s, 3) each) to points (p, 3)."""
+    ab = b - a
+    length2 = np.maximum(np.einsum("sj,sj->s", ab, ab), 1e-300)
+    out = np.empty((len(points), 3))
+    for i, p in enumerate(points):
+        foot = a + np.clip(np.einsum("sj,sj->s", p - a, ab) / length2, 0.0, 1.0)[:, None] * ab
+        out[i] = foot[np.argmin(np.einsum("sj,sj->s", foot - p, foot - p))]
+    return out
+
+
+def _crease_groups(V, hexes, quads, mesh, h, *, crease_reach, crease_deg=CREASE_DEG, max_sets=4):
+    """The snaps onto the surface's creases, for the boundary quads ``quads`` (q, 4) off the
+    surface with every corner on it: an edge (or the middle) cuts across a crease between corners
+    on its two sides. The corners of the farthest sample's edge (all four for the middle) within
+    ``crease_reach`` h of a crease (boundary edges whose normals are more than ``crease_deg``
+    apart) and not on it are grouped by shared hexes; each group's tries: each corner alone onto
+    its closest crease point, nearest first (at most ``max_sets``), then all of them. Returns a
+    list of (key, cluster (c,) int, [(corners, target(W) -> (len(corners), 3))])."""
+    if len(quads) == 0:
+        return []
+    edges, angles = mesh.dihedral_deviation_deg()
+    crease = edges[angles > crease_deg]
+    if len(crease) == 0:
+        return []
+    a, b = mesh.vertices[crease[:, 0]], mesh.vertices[crease[:, 1]]
+    samples = quad_samples(V[quads])  # (q, 9, 3)
+    worst = closest_points_on_triangles(samples.reshape(-1, 3), mesh.vertices, mesh.boundary_faces)[1]
+    worst = np.argmax(worst.reshape(len(quads), 9), axis=1)
+    ids = np.unique(np.concatenate([quads[i, _SAMPLE_CORNERS[j]] for i, j in enumerate(worst)]))
+    gap = np.linalg.norm(_closest_on_segments(V[ids], a, b) - V[ids], axis=1)
+    ids, gap = ids[(gap > 1e-6 * h) & (gap <= crease_reach * h)], gap[(gap > 1e-6 * h) & (gap <= crease_reach * h)]
+    if ids.size == 0:
+        return []
+    rank = np.empty(len(V))
+    rank[ids] = gap
+    groups = []
+    for cluster in _clusters(hexes, ids, len(V)):
+        singles = cluster[np.argsort(rank[cluster], kind="stable")][:max_sets]
+        sets = [c[None] for c in singles] + ([cluster] if cluster.size > 1 else [])
+        groups.append((("crease",) + tuple(cluster.tolist()), cluster,
+                       [(c, lambda W, c=c: _closest_on_segments(W[c], a, b)) for c in sets]))
+    return groups
+
+
 def _relax(W, piece, mesh, h, move, on_boundary, *, greedy, tolerance):
     """The hexes ``piece`` (p, 8) around the snapped corners recover: the greedy untangling of the
     vertices ``move`` (n,) bool (those on boundary quads sliding on the surface) if ``greedy``,
@@ -82,7 +139,7 @@ def _relax(W, piece, mesh, h, move, on_boundary, *, greedy, tolerance):
 
 
 def snap_off_corners(vertices, hexes, mesh, *, hex_size, tolerance=BOUNDARY_TOLERANCE, min_offset=0.05, passes=2,
-                     coverage_tolerance=COVERAGE_TOLERANCE):
+                     coverage_tolerance=COVERAGE_TOLERANCE, crease_reach=1.0):
     """Snap the far corners of the boundary quads off the surface onto it (module docstring).
 
     vertices (n, 3), hexes (k, 8) VTK order, mesh the domain (tetmesh.TetMesh), hex_size h. The
@@ -94,7 +151,10 @@ def snap_off_corners(vertices, hexes, mesh, *, hex_size, tolerance=BOUNDARY_TOLE
     try (fewest inverted hexes, then fewest quads off, then the highest lowest scaled Jacobian) is
     kept if, over the hexes and quads it changes, it has no more inverted hexes and fewer quads
     off than before, and the hex volume stays within ``coverage_tolerance`` of the domain's (or
-    no farther than before). Up to ``passes`` rounds over the quads still off. Returns
+    no farther than before). The quads off with no corner farther than ``min_offset`` h (an edge
+    across a crease) try the corners of their farthest sample's edge within ``crease_reach`` h of
+    a crease onto it instead (:func:`_crease_groups`), judged the same way. Up to ``passes``
+    rounds over the quads still off. Returns
     :class:`RimSnap`.
     """
     V = np.array(vertices, dtype=np.float64)
@@ -120,12 +180,22 @@ def snap_off_corners(vertices, hexes, mesh, *, hex_size, tolerance=BOUNDARY_TOLE
         cd = cd.reshape(corners.shape)
         far = cd > min_offset * h
         farthest = far & (cd >= 0.5 * cd.max(axis=1, keepdims=True))
+        groups = []  # (key, cluster, [(corners to move, their targets)])
         ids = np.unique(corners[far])
-        if ids.size == 0:
+        for cluster in _clusters(hexes, ids, n) if ids.size else []:
+            sets = [cluster]
+            in_cluster = np.zeros(n, dtype=bool)
+            in_cluster[cluster] = True
+            few = np.intersect1d(cluster, corners[farthest & in_cluster[corners]])
+            if 0 < few.size < cluster.size:
+                sets.append(few)
+            groups.append((("far",) + tuple(cluster.tolist()), cluster,
+                           [(c, lambda W, c=c: closest_points_on_triangles(W[c], sv, st)[0]) for c in sets]))
+        groups += _crease_groups(V, hexes, bq[off[~far.any(axis=1)]], mesh, h, crease_reach=crease_reach)
+        if not groups:
             break
         gained = False
-        for cluster in _clusters(hexes, ids, n):
-            key = tuple(cluster.tolist())
+        for key, cluster, sets in groups:
             if key in failed:
                 continue
             tried += 1
@@ -133,14 +203,10 @@ def snap_off_corners(vertices, hexes, mesh, *, hex_size, tolerance=BOUNDARY_TOLE
             in_cluster[cluster] = True
             move = grow_rings(hexes, in_cluster, MOVE_RINGS)
             piece = hexes[grow_rings(hexes, in_cluster, PIECE_RINGS)[hexes].any(axis=1)]
-            sets = [cluster]
-            few = np.intersect1d(cluster, corners[farthest & in_cluster[corners]])
-            if 0 < few.size < cluster.size:
-                sets.append(few)
             best = None
-            for chosen in sets:
+            for chosen, target in sets:
                 W0 = V.copy()
-                W0[chosen] = closest_points_on_triangles(V[chosen], sv, st)[0]
+                W0[chosen] = target(V)
                 for greedy in (True, False):
                     W = _relax(W0, piece, mesh, h, move, on_boundary, greedy=greedy, tolerance=tolerance)
                     changed = np.any(W != V, axis=1)
