@@ -48,6 +48,9 @@ PIECE_RINGS = 6
 #: boundary edges whose faces' normals are farther apart than this (degrees) are the creases that
 #: the corners of a quad cut across one are snapped onto
 CREASE_DEG = 30.0
+#: at most this many groups of corners are tried onto creases per pass (each try is a recovery of
+#: the piece around, seconds on HexMe's meshes)
+MAX_CREASE_GROUPS = 8
 #: the judge's samples (quality.quad_samples: index 3 t + s for s, t in 0, 1/2, 1) -> the quad corners
 #: on whose edge (or middle) each lies
 _SAMPLE_CORNERS = [[0], [0, 1], [1], [0, 3], [0, 1, 2, 3], [1, 2], [3], [3, 2], [2]]
@@ -90,14 +93,16 @@ def _closest_on_segments(points, a, b):
     return out
 
 
-def _crease_groups(V, hexes, quads, mesh, h, *, crease_reach, crease_deg=CREASE_DEG, max_sets=4):
+def _crease_groups(V, hexes, quads, mesh, h, *, crease_reach, crease_deg=CREASE_DEG, max_sets=4,
+                   max_groups=MAX_CREASE_GROUPS):
     """The snaps onto the surface's creases, for the boundary quads ``quads`` (q, 4) off the
-    surface with every corner on it: an edge (or the middle) cuts across a crease between corners
-    on its two sides. The corners of the farthest sample's edge (all four for the middle) within
-    ``crease_reach`` h of a crease (boundary edges whose normals are more than ``crease_deg``
-    apart) and not on it are grouped by shared hexes; each group's tries: each corner alone onto
-    its closest crease point, nearest first (at most ``max_sets``), then all of them. Returns a
-    list of (key, cluster (c,) int, [(corners, target(W) -> (len(corners), 3))])."""
+    surface with every corner within the tolerance of it: an edge (or the middle) cuts across a
+    crease between corners on its two sides. The corners of the farthest sample's edge (all four
+    for the middle) within ``crease_reach`` h of a crease (boundary edges whose normals are more
+    than ``crease_deg`` apart) and not on it are grouped by shared hexes; each group's tries: each
+    corner alone onto its closest crease point, nearest first (at most ``max_sets``), then all of
+    them; at most ``max_groups`` groups, those nearest a crease first (each try costs a recovery).
+    Returns a list of (key, cluster (c,) int, [(corners, target(W) -> (len(corners), 3))])."""
     if len(quads) == 0:
         return []
     edges, angles = mesh.dihedral_deviation_deg()
@@ -116,7 +121,8 @@ def _crease_groups(V, hexes, quads, mesh, h, *, crease_reach, crease_deg=CREASE_
     rank = np.empty(len(V))
     rank[ids] = gap
     groups = []
-    for cluster in _clusters(hexes, ids, len(V)):
+    clusters = sorted(_clusters(hexes, ids, len(V)), key=lambda c: float(rank[c].min()))[:max_groups]
+    for cluster in sorted(clusters, key=lambda c: int(c.min())):
         singles = cluster[np.argsort(rank[cluster], kind="stable")][:max_sets]
         sets = [c[None] for c in singles] + ([cluster] if cluster.size > 1 else [])
         groups.append((("crease",) + tuple(cluster.tolist()), cluster,
@@ -151,8 +157,8 @@ def snap_off_corners(vertices, hexes, mesh, *, hex_size, tolerance=BOUNDARY_TOLE
     try (fewest inverted hexes, then fewest quads off, then the highest lowest scaled Jacobian) is
     kept if, over the hexes and quads it changes, it has no more inverted hexes and fewer quads
     off than before, and the hex volume stays within ``coverage_tolerance`` of the domain's (or
-    no farther than before). The quads off with no corner farther than ``min_offset`` h (an edge
-    across a crease) try the corners of their farthest sample's edge within ``crease_reach`` h of
+    no farther than before). The quads off with every corner within ``tolerance`` h (an edge or
+    the middle across a crease) try the corners of their farthest sample's edge within ``crease_reach`` h of
     a crease onto it instead (:func:`_crease_groups`), judged the same way. Up to ``passes``
     rounds over the quads still off. Returns
     :class:`RimSnap`.
@@ -191,7 +197,8 @@ def snap_off_corners(vertices, hexes, mesh, *, hex_size, tolerance=BOUNDARY_TOLE
                 sets.append(few)
             groups.append((("far",) + tuple(cluster.tolist()), cluster,
                            [(c, lambda W, c=c: closest_points_on_triangles(W[c], sv, st)[0]) for c in sets]))
-        groups += _crease_groups(V, hexes, bq[off[~far.any(axis=1)]], mesh, h, crease_reach=crease_reach)
+        # the quads whose corners are all within the tolerance: an edge or the middle is off
+        groups += _crease_groups(V, hexes, corners[cd.max(axis=1) <= tolerance * h], mesh, h, crease_reach=crease_reach)
         if not groups:
             break
         gained = False
