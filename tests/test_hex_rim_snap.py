@@ -117,3 +117,36 @@ def test_the_mesher_stage_runs_only_where_quads_are_off_and_reports_the_snap(dom
     report = stage.run(run)
     assert (report.quads_off_before, report.quads_off_after, report.inverted_after, report.kept) == (4, 0, 0, 1)
     assert report.moved_vertices >= 1 and _off(run.hex_vertices, hexes, domain) == 0
+
+
+def test_the_stage_runs_on_a_near_miss_whose_inverted_hex_it_can_mend():
+    from types import SimpleNamespace
+
+    from solver_lib.hexmesh.mesher import STAGES
+    from solver_lib.hexmesh.report import StraddleReport
+
+    h = 1 / 8
+    domain = box_mesh(4)
+    vertices, hexes = unit_grid(8)
+    i = np.flatnonzero(np.all(np.isclose(vertices, [0.5, 0.5, 1]), axis=1))[0]
+    vertices[i] += [0.06, 0.06, -0.1]  # 0.8 h in and aside: 4 quads off, 1 hex inverted (of 512)
+    inverted = scaled_jacobians(vertices, hexes).min(axis=1) <= 0
+    d = quad_surface_distances(vertices, boundary_quads(hexes)[0], domain.vertices, domain.boundary_faces)
+    assert inverted.sum() == 1 and np.count_nonzero(d > 0.1 * h) == 4
+    stage = STAGES["rim_snap"]
+    run = SimpleNamespace(hex_vertices=vertices, extraction=SimpleNamespace(hexes=hexes), mesh=domain, hex_size=h,
+                          fit_boundary=True, reports={"straddle": StraddleReport(0, 0.0, 0, 4, 4)})
+    assert stage.applies(run)
+    # an inverted hex beyond the pieces the snap mends (at a corner, 7 rings away) keeps the mesh
+    # invalid whatever the snap does: the stage does not run
+    far = vertices.copy()
+    far[i] -= [0.06, 0.06, 0]  # the 4 quads off, no hex inverted there
+    far[np.flatnonzero(np.all(np.isclose(vertices, 1 / 8), axis=1))[0]] -= 0.1  # the corner cell inverted
+    assert (scaled_jacobians(far, hexes).min(axis=1) <= 0).sum() == 1
+    assert not stage.applies(SimpleNamespace(**{**vars(run), "hex_vertices": far}))
+    # nor where the inverted hexes and quads off are more than a near miss's share of the hexes
+    assert not stage.applies(SimpleNamespace(**{**vars(run), "extraction": SimpleNamespace(hexes=hexes[:400])}))
+    report = stage.run(run)
+    assert (report.inverted_before, report.inverted_after) == (1, 0)
+    assert (report.quads_off_before, report.quads_off_after) == (4, 0)
+    assert judge_validity(run.hex_vertices, hexes, domain, hex_size=h).valid

@@ -7,7 +7,7 @@ import pytest
 from solver_lib import fieldio, pipeline
 from solver_lib.hexmesh import hex_mesh, tet_frames as tf
 from solver_lib.hexmesh import cut as cut_mod
-from solver_lib.hexmesh.mesher import _face_edge_ids
+from solver_lib.hexmesh.mesher import RETRY_NEAR_MISS, _face_edge_ids
 from solver_lib.hexmesh.parametrization import build_problem
 from solver_lib.hexmesh.quality import HEX_CORNER_OFFSETS, HEX_FACES, hex_edge_valences, scaled_jacobians
 from solver_lib.hexmesh.untangle import on_surface, untangle_hexes
@@ -316,11 +316,13 @@ def test_prism_hex_mesh_is_valid_with_a_valence3_axis(prism):
     st = rep["straddle"]
     assert st.quads_off_after_pull <= st.quads_off_before_pull
     assert st.pulled_vertices <= st.moved_vertices
-    # the rim snap runs only where quads are still off after the pull and no hex is inverted
+    # the rim snap runs only where quads are still off after the pull, and no hex is inverted or
+    # the inverted hexes and quads off are a near miss
     if st.quads_off_after_pull == 0:
         assert "rim_snap" not in rep.stages
     if "rim_snap" in rep.stages:
-        assert rep["rim_snap"].inverted_before == 0
+        rs = rep["rim_snap"]
+        assert rs.inverted_before == 0 or rs.inverted_before + rs.quads_off_before <= RETRY_NEAR_MISS * len(r.hexes)
 
 
 def _hex_volumes(v, hexes):

@@ -5,8 +5,9 @@ singular vertices) -> parametrization (seamless map) -> rounding (integer map) -
 (the map's flipped tets untangled, :mod:`foldover`) -> extraction (hex cells) -> fit_boundary
 (boundary vertices onto the surface) -> untangle (hex vertices out of inverted hexes) -> straddle
 (boundary quads on curved parts straddle the surface rather than lie inscribed, and those a little
-off it are pulled onto it) -> rim_snap (only when quads are still off and no hex is inverted: their
-far corners snapped onto the surface, :mod:`rim_snap`) -> validity
+off it are pulled onto it) -> rim_snap (only when quads are still off, and no hex is inverted or
+the few inverted lie next to them, :func:`_snap_may_mend`: their far corners snapped onto the
+surface, the corners of edges across creases onto the creases, :mod:`rim_snap`) -> validity
 (the judge's verdict, :func:`quality.judge_validity`, and the stage to blame,
 :func:`diagnosis.failure_cause`). Each stage reads and extends one :class:`_Run` and returns its
 typed report (:mod:`.report`).
@@ -39,15 +40,16 @@ from .extract import extract_hexes
 from .fins import zip_folded_quads
 from .foldover import untangle_map
 from .parametrization import SOLVERS, build_problem
-from .quality import BOUNDARY_TOLERANCE, judge_validity, quality_stats, scaled_jacobians
+from .quality import (BOUNDARY_TOLERANCE, boundary_quads, judge_validity, quad_surface_distances, quality_stats,
+                      scaled_jacobians)
 from .report import (AttemptReport, CutReport, ExtractionReport, FramesReport, HexMeshReport, ParametrizationReport,
                      RimSnapReport, RoundingReport, StraddleReport, UntangleReport, ValidityReport)
-from .rim_snap import snap_off_corners
+from .rim_snap import PIECE_RINGS, snap_off_corners
 from .rounding import round_map
 from .straighten import straighten_singular_edges
 from .tet_frames import (EDGE_TYPE_NAMES, GROUP, classify_edges, edge_holonomy, edge_stars, face_matchings, tet_frames)
 from .untangle import boundary_quad_vertices, on_surface, untangle_hexes
-from .untangle_slab import untangle_hexes_slab
+from .untangle_slab import grow_rings, untangle_hexes_slab
 
 __all__ = ["HexMeshResult", "hex_mesh", "default_hex_size", "STAGES", "STAGE_NAMES", "Stage", "RETRY_TIME_FACTOR",
            "RETRY_NEAR_MISS"]
@@ -271,11 +273,25 @@ def _rim_snap(run):
                          inverted_before=snap.inverted_before, inverted_after=snap.inverted_after)
 
 
-def _any_inverted(run):
-    """Whether a hex is inverted: then the rim snap does not run. Its recovery can untangle a few
-    hexes (HexMe n02u at 1.04 h: 1 inverted and 28 quads off -> none and 2), but where many stay
-    inverted it made no mesh valid and its slab solves took 100-600 s (n01u-n10u)."""
-    return bool(np.any(scaled_jacobians(run.hex_vertices, run.extraction.hexes).min(axis=1) <= 0))
+def _snap_may_mend(run):
+    """Whether the rim snap runs (quads are off the surface after the straddle stage): where no hex
+    is inverted; else only on a near miss (inverted hexes plus quads off at most
+    :data:`RETRY_NEAR_MISS` of the hexes) whose inverted hexes all lie in the pieces the snap
+    mends (within :data:`rim_snap.PIECE_RINGS` vertex rings of the quads off), as its recovery
+    can untangle those (HexMe n02u at 1.04 h: 1 inverted and 28 quads off -> none and 2). Where
+    many stay inverted it made no mesh valid and its slab solves took 100-600 s (n01u-n10u)."""
+    hexes, V = run.extraction.hexes, run.hex_vertices
+    inverted = scaled_jacobians(V, hexes).min(axis=1) <= 0
+    if not inverted.any():
+        return True
+    if int(inverted.sum()) + run.reports["straddle"].quads_off_after_pull > RETRY_NEAR_MISS * len(hexes):
+        return False
+    quads = boundary_quads(hexes)[0]
+    dist = quad_surface_distances(V, quads, run.mesh.vertices, run.mesh.boundary_faces)
+    off = dist > BOUNDARY_TOLERANCE * run.hex_size
+    mark = np.zeros(len(V), dtype=bool)
+    mark[quads[off].ravel()] = True
+    return bool(grow_rings(hexes, mark, PIECE_RINGS)[hexes[inverted]].any(axis=1).all())
 
 
 def _validity(run):
@@ -309,7 +325,7 @@ STAGES = {
     "untangle": Stage(_untangle, applies=lambda run: run.untangle),
     "straddle": Stage(_straddle, applies=lambda run: run.fit_boundary),
     "rim_snap": Stage(_rim_snap, applies=lambda run: run.fit_boundary
-                      and run.reports["straddle"].quads_off_after_pull > 0 and not _any_inverted(run)),
+                      and run.reports["straddle"].quads_off_after_pull > 0 and _snap_may_mend(run)),
     "validity": Stage(_validity),
 }
 #: the stage names, in run order (what ``progress`` is called with)
