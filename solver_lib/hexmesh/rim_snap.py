@@ -48,9 +48,9 @@ PIECE_RINGS = 6
 #: boundary edges whose faces' normals are farther apart than this (degrees) are the creases that
 #: the corners of a quad cut across one are snapped onto
 CREASE_DEG = 30.0
-#: at most this many groups of corners are tried onto creases per pass (each try is a recovery of
-#: the piece around, seconds on HexMe's meshes)
-MAX_CREASE_GROUPS = 8
+#: at most this many groups of corners are tried onto creases in all (each try is up to ten
+#: recoveries of the piece around, seconds each on HexMe's meshes)
+MAX_CREASE_GROUPS = 4
 #: the judge's samples (quality.quad_samples: index 3 t + s for s, t in 0, 1/2, 1) -> the quad corners
 #: on whose edge (or middle) each lies
 _SAMPLE_CORNERS = [[0], [0, 1], [1], [0, 3], [0, 1, 2, 3], [1, 2], [3], [3, 2], [2]]
@@ -93,16 +93,16 @@ def _closest_on_segments(points, a, b):
     return out
 
 
-def _crease_groups(V, hexes, quads, mesh, h, *, crease_reach, crease_deg=CREASE_DEG, max_sets=4,
-                   max_groups=MAX_CREASE_GROUPS):
+def _crease_groups(V, hexes, quads, mesh, h, *, crease_reach, max_groups, skip=(), crease_deg=CREASE_DEG, max_sets=4):
     """The snaps onto the surface's creases, for the boundary quads ``quads`` (q, 4) off the
     surface with every corner within the tolerance of it: an edge (or the middle) cuts across a
     crease between corners on its two sides. The corners of the farthest sample's edge (all four
     for the middle) within ``crease_reach`` h of a crease (boundary edges whose normals are more
     than ``crease_deg`` apart) and not on it are grouped by shared hexes; each group's tries: each
     corner alone onto its closest crease point, nearest first (at most ``max_sets``), then all of
-    them; at most ``max_groups`` groups, those nearest a crease first (each try costs a recovery).
-    Returns a list of (key, cluster (c,) int, [(corners, target(W) -> (len(corners), 3))])."""
+    them; at most ``max_groups`` groups (not among the keys ``skip``), those nearest a crease
+    first (each try costs a recovery). Returns a list of (key, cluster (c,) int, [(corners,
+    target(W) -> (len(corners), 3))])."""
     if len(quads) == 0:
         return []
     edges, angles = mesh.dihedral_deviation_deg()
@@ -121,7 +121,8 @@ def _crease_groups(V, hexes, quads, mesh, h, *, crease_reach, crease_deg=CREASE_
     rank = np.empty(len(V))
     rank[ids] = gap
     groups = []
-    clusters = sorted(_clusters(hexes, ids, len(V)), key=lambda c: float(rank[c].min()))[:max_groups]
+    clusters = [c for c in _clusters(hexes, ids, len(V)) if ("crease",) + tuple(c.tolist()) not in skip]
+    clusters = sorted(clusters, key=lambda c: float(rank[c].min()))[:max_groups]
     for cluster in sorted(clusters, key=lambda c: int(c.min())):
         singles = cluster[np.argsort(rank[cluster], kind="stable")][:max_sets]
         sets = [c[None] for c in singles] + ([cluster] if cluster.size > 1 else [])
@@ -145,7 +146,7 @@ def _relax(W, piece, mesh, h, move, on_boundary, *, greedy, tolerance):
 
 
 def snap_off_corners(vertices, hexes, mesh, *, hex_size, tolerance=BOUNDARY_TOLERANCE, min_offset=0.05, passes=2,
-                     coverage_tolerance=COVERAGE_TOLERANCE, crease_reach=1.0):
+                     coverage_tolerance=COVERAGE_TOLERANCE, crease_reach=1.5):
     """Snap the far corners of the boundary quads off the surface onto it (module docstring).
 
     vertices (n, 3), hexes (k, 8) VTK order, mesh the domain (tetmesh.TetMesh), hex_size h. The
@@ -159,7 +160,8 @@ def snap_off_corners(vertices, hexes, mesh, *, hex_size, tolerance=BOUNDARY_TOLE
     off than before, and the hex volume stays within ``coverage_tolerance`` of the domain's (or
     no farther than before). The quads off with every corner within ``tolerance`` h (an edge or
     the middle across a crease) try the corners of their farthest sample's edge within ``crease_reach`` h of
-    a crease onto it instead (:func:`_crease_groups`), judged the same way. Up to ``passes``
+    a crease onto it instead (:func:`_crease_groups`, at most :data:`MAX_CREASE_GROUPS` groups
+    in all), judged the same way. Up to ``passes``
     rounds over the quads still off. Returns
     :class:`RimSnap`.
     """
@@ -177,6 +179,7 @@ def snap_off_corners(vertices, hexes, mesh, *, hex_size, tolerance=BOUNDARY_TOLE
     volume, domain = float(hex_volumes(V, hexes).sum()), float(mesh.total_volume)
     tried, kept, snapped = 0, 0, 0
     failed = set()
+    crease_budget = MAX_CREASE_GROUPS
     for _ in range(passes):
         off = np.flatnonzero(dist > tolerance * h)
         if off.size == 0:
@@ -198,7 +201,10 @@ def snap_off_corners(vertices, hexes, mesh, *, hex_size, tolerance=BOUNDARY_TOLE
             groups.append((("far",) + tuple(cluster.tolist()), cluster,
                            [(c, lambda W, c=c: closest_points_on_triangles(W[c], sv, st)[0]) for c in sets]))
         # the quads whose corners are all within the tolerance: an edge or the middle is off
-        groups += _crease_groups(V, hexes, corners[cd.max(axis=1) <= tolerance * h], mesh, h, crease_reach=crease_reach)
+        crease = _crease_groups(V, hexes, corners[cd.max(axis=1) <= tolerance * h], mesh, h, crease_reach=crease_reach,
+                                max_groups=crease_budget, skip=failed)
+        crease_budget -= len(crease)
+        groups += crease
         if not groups:
             break
         gained = False
