@@ -1,6 +1,7 @@
 """rim_snap.snap_off_corners: the corners of boundary quads left about h inside the domain (beyond
-the near-miss pull's reach) go back onto the surface and the hexes around stay untangled; a mesh
-with no quad off is not touched, and the judge's counts never get worse."""
+the near-miss pull's reach) go back onto the surface, the corners of a quad whose edge cuts
+across a crease onto the crease, and the hexes around stay untangled; a mesh with no quad off is
+not touched, and the judge's counts never get worse."""
 
 import numpy as np
 import pytest
@@ -54,6 +55,23 @@ def test_a_corner_pulled_inside_is_snapped_back(domain, where, shift):
     assert np.array_equal(snap.vertices[far], pulled[far])
 
 
+def test_a_quad_edge_across_a_crease_gets_its_corner_back_on_the_crease(domain):
+    # a vertex of the cube's edge slid 0.6 h down one face: its two quads on the other face have
+    # every corner on the surface, but their edges and middles cut 0.3 h across the crease
+    vertices, hexes = unit_grid()
+    i = np.flatnonzero(np.all(np.isclose(vertices, [1, 1, 0.5]), axis=1))[0]
+    vertices[i] = [1, 0.85, 0.5]
+    quads = boundary_quads(hexes)[0]
+    d = quad_surface_distances(vertices, quads, domain.vertices, domain.boundary_faces)
+    assert np.count_nonzero(d > 0.1 * H) == 2 and np.all(np.isin(i, quads[d > 0.1 * H]))
+    assert surface_distances(vertices[quads[d > 0.1 * H]].reshape(-1, 3), domain.vertices,
+                             domain.boundary_faces).max() < 1e-12  # no far corner to snap
+    snap = snap_off_corners(vertices, hexes, domain, hex_size=H)
+    assert (snap.off_before, snap.off_after, snap.inverted_after, snap.kept) == (2, 0, 0, 1)
+    assert np.allclose(snap.vertices[i], [1, 1, 0.5])
+    assert judge_validity(snap.vertices, hexes, domain, hex_size=H).valid
+
+
 def test_a_mesh_with_no_quad_off_is_untouched(domain):
     vertices, hexes = unit_grid()
     i = np.flatnonzero(np.all(np.isclose(vertices, [0.5, 0.5, 1]), axis=1))[0]
@@ -99,3 +117,36 @@ def test_the_mesher_stage_runs_only_where_quads_are_off_and_reports_the_snap(dom
     report = stage.run(run)
     assert (report.quads_off_before, report.quads_off_after, report.inverted_after, report.kept) == (4, 0, 0, 1)
     assert report.moved_vertices >= 1 and _off(run.hex_vertices, hexes, domain) == 0
+
+
+def test_the_stage_runs_on_a_near_miss_whose_inverted_hex_it_can_mend():
+    from types import SimpleNamespace
+
+    from solver_lib.hexmesh.mesher import STAGES
+    from solver_lib.hexmesh.report import StraddleReport
+
+    h = 1 / 8
+    domain = box_mesh(4)
+    vertices, hexes = unit_grid(8)
+    i = np.flatnonzero(np.all(np.isclose(vertices, [0.5, 0.5, 1]), axis=1))[0]
+    vertices[i] += [0.06, 0.06, -0.1]  # 0.8 h in and aside: 4 quads off, 1 hex inverted (of 512)
+    inverted = scaled_jacobians(vertices, hexes).min(axis=1) <= 0
+    d = quad_surface_distances(vertices, boundary_quads(hexes)[0], domain.vertices, domain.boundary_faces)
+    assert inverted.sum() == 1 and np.count_nonzero(d > 0.1 * h) == 4
+    stage = STAGES["rim_snap"]
+    run = SimpleNamespace(hex_vertices=vertices, extraction=SimpleNamespace(hexes=hexes), mesh=domain, hex_size=h,
+                          fit_boundary=True, reports={"straddle": StraddleReport(0, 0.0, 0, 4, 4)})
+    assert stage.applies(run)
+    # an inverted hex beyond the pieces the snap mends (at a corner, 7 rings away) keeps the mesh
+    # invalid whatever the snap does: the stage does not run
+    far = vertices.copy()
+    far[i] -= [0.06, 0.06, 0]  # the 4 quads off, no hex inverted there
+    far[np.flatnonzero(np.all(np.isclose(vertices, 1 / 8), axis=1))[0]] -= 0.1  # the corner cell inverted
+    assert (scaled_jacobians(far, hexes).min(axis=1) <= 0).sum() == 1
+    assert not stage.applies(SimpleNamespace(**{**vars(run), "hex_vertices": far}))
+    # nor where the inverted hexes and quads off are more than a near miss's share of the hexes
+    assert not stage.applies(SimpleNamespace(**{**vars(run), "extraction": SimpleNamespace(hexes=hexes[:400])}))
+    report = stage.run(run)
+    assert (report.inverted_before, report.inverted_after) == (1, 0)
+    assert (report.quads_off_before, report.quads_off_after) == (4, 0)
+    assert judge_validity(run.hex_vertices, hexes, domain, hex_size=h).valid
