@@ -40,16 +40,15 @@ from .extract import extract_hexes
 from .fins import drop_stacked_hexes, split_pinched_vertices, zip_folded_quads
 from .foldover import untangle_map
 from .parametrization import SOLVERS, build_problem
-from .quality import (BOUNDARY_TOLERANCE, boundary_quads, judge_validity, quad_surface_distances, quality_stats,
-                      scaled_jacobians)
+from .quality import BOUNDARY_TOLERANCE, judge_validity, quality_stats, scaled_jacobians
 from .report import (AttemptReport, CutReport, ExtractionReport, FramesReport, HexMeshReport, ParametrizationReport,
                      RimSnapReport, RoundingReport, StraddleReport, UntangleReport, ValidityReport)
-from .rim_snap import PIECE_RINGS, snap_off_corners
+from .rim_snap import snap_may_mend, snap_off_corners
 from .rounding import round_map
 from .straighten import straighten_singular_edges
 from .tet_frames import (EDGE_TYPE_NAMES, GROUP, classify_edges, edge_holonomy, edge_stars, face_matchings, tet_frames)
 from .untangle import boundary_quad_vertices, on_surface, untangle_hexes
-from .untangle_slab import grow_rings, untangle_hexes_slab
+from .untangle_slab import untangle_hexes_slab
 
 __all__ = ["HexMeshResult", "hex_mesh", "default_hex_size", "STAGES", "STAGE_NAMES", "Stage", "RETRY_TIME_FACTOR",
            "RETRY_NEAR_MISS", "SPLIT_MAX_INVERTED"]
@@ -308,24 +307,9 @@ def _rim_snap(run):
 
 
 def _snap_may_mend(run):
-    """Whether the rim snap runs (quads are off the surface after the straddle stage): where no hex
-    is inverted; else only on a near miss (inverted hexes plus quads off at most
-    :data:`RETRY_NEAR_MISS` of the hexes) whose inverted hexes all lie in the pieces the snap
-    mends (within :data:`rim_snap.PIECE_RINGS` vertex rings of the quads off), as its recovery
-    can untangle those (HexMe n02u at 1.04 h: 1 inverted and 28 quads off -> none and 2). Where
-    many stay inverted it made no mesh valid and its slab solves took 100-600 s (n01u-n10u)."""
-    hexes, V = run.extraction.hexes, run.hex_vertices
-    inverted = scaled_jacobians(V, hexes).min(axis=1) <= 0
-    if not inverted.any():
-        return True
-    if int(inverted.sum()) + run.reports["straddle"].quads_off_after_pull > RETRY_NEAR_MISS * len(hexes):
-        return False
-    quads = boundary_quads(hexes)[0]
-    dist = quad_surface_distances(V, quads, run.mesh.vertices, run.mesh.boundary_faces)
-    off = dist > BOUNDARY_TOLERANCE * run.hex_size
-    mark = np.zeros(len(V), dtype=bool)
-    mark[quads[off].ravel()] = True
-    return bool(grow_rings(hexes, mark, PIECE_RINGS)[hexes[inverted]].any(axis=1).all())
+    """Whether the rim snap runs (:func:`rim_snap.snap_may_mend`, with :data:`RETRY_NEAR_MISS`)."""
+    return snap_may_mend(run.hex_vertices, run.extraction.hexes, run.mesh, hex_size=run.hex_size,
+                         quads_off=run.reports["straddle"].quads_off_after_pull, near_miss=RETRY_NEAR_MISS)
 
 
 def _validity(run):

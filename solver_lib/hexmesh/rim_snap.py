@@ -37,7 +37,7 @@ from .quality import (BOUNDARY_TOLERANCE, COVERAGE_TOLERANCE, boundary_quads, he
 from .untangle import boundary_quad_vertices, untangle_hexes
 from .untangle_slab import grow_rings, hex_components, untangle_hexes_slab
 
-__all__ = ["snap_off_corners", "RimSnap"]
+__all__ = ["snap_off_corners", "snap_may_mend", "RimSnap"]
 
 #: vertex rings around a cluster's corners that the greedy untangling may move
 MOVE_RINGS = 2
@@ -51,6 +51,10 @@ CREASE_DEG = 30.0
 #: at most this many groups of corners are tried onto creases in all (each try is up to ten
 #: recoveries of the piece around, seconds each on HexMe's meshes)
 MAX_CREASE_GROUPS = 4
+#: at most this many groups (far corners and creases) are tried in all: each costs seconds to
+#: minutes, and the meshes it mends needed a few (s09u 1, s11u 5); HexMe i01u's tens of clusters
+#: took 700 s and left 32 quads off
+MAX_TRIES = 24
 #: the judge's samples (quality.quad_samples: index 3 t + s for s, t in 0, 1/2, 1) -> the quad corners
 #: on whose edge (or middle) each lies
 _SAMPLE_CORNERS = [[0], [0, 1], [1], [0, 3], [0, 1, 2, 3], [1, 2], [3], [3, 2], [2]]
@@ -145,6 +149,27 @@ def _relax(W, piece, mesh, h, move, on_boundary, *, greedy, tolerance):
     return pull_quads_to_surface(W, piece, mesh, hex_size=h, tolerance=tolerance)[0]
 
 
+def snap_may_mend(vertices, hexes, mesh, *, hex_size, quads_off, near_miss):
+    """Whether :func:`snap_off_corners` should run on a mesh with ``quads_off`` (int) boundary
+    quads off the surface: where no hex is inverted; else only on a near miss (inverted hexes plus
+    quads off at most ``near_miss`` of the hexes) whose inverted hexes all lie in the pieces the
+    snap mends (within :data:`PIECE_RINGS` vertex rings of the quads off), as its recovery can
+    untangle those (HexMe n02u at 1.04 h: 1 inverted and 28 quads off -> none and 2). Where many
+    stay inverted it made no mesh valid and its slab solves took 100-600 s (n01u-n10u).
+
+    vertices (n, 3), hexes (k, 8) VTK order, mesh the domain (tetmesh.TetMesh), hex_size h."""
+    inverted = scaled_jacobians(vertices, hexes).min(axis=1) <= 0
+    if not inverted.any():
+        return True
+    if int(inverted.sum()) + quads_off > near_miss * len(hexes):
+        return False
+    quads = boundary_quads(hexes)[0]
+    off = quad_surface_distances(vertices, quads, mesh.vertices, mesh.boundary_faces) > BOUNDARY_TOLERANCE * hex_size
+    mark = np.zeros(len(vertices), dtype=bool)
+    mark[quads[off].ravel()] = True
+    return bool(grow_rings(hexes, mark, PIECE_RINGS)[hexes[inverted]].any(axis=1).all())
+
+
 def snap_off_corners(vertices, hexes, mesh, *, hex_size, tolerance=BOUNDARY_TOLERANCE, min_offset=0.05, passes=2,
                      coverage_tolerance=COVERAGE_TOLERANCE, crease_reach=1.5):
     """Snap the far corners of the boundary quads off the surface onto it (module docstring).
@@ -161,7 +186,7 @@ def snap_off_corners(vertices, hexes, mesh, *, hex_size, tolerance=BOUNDARY_TOLE
     no farther than before). The quads off with every corner within ``tolerance`` h (an edge or
     the middle across a crease) try the corners of their farthest sample's edge within ``crease_reach`` h of
     a crease onto it instead (:func:`_crease_groups`, at most :data:`MAX_CREASE_GROUPS` groups
-    in all), judged the same way. Up to ``passes``
+    in all), judged the same way. At most :data:`MAX_TRIES` groups in all. Up to ``passes``
     rounds over the quads still off. Returns
     :class:`RimSnap`.
     """
@@ -211,6 +236,8 @@ def snap_off_corners(vertices, hexes, mesh, *, hex_size, tolerance=BOUNDARY_TOLE
         for key, cluster, sets in groups:
             if key in failed:
                 continue
+            if tried == MAX_TRIES:
+                break
             tried += 1
             in_cluster = np.zeros(n, dtype=bool)
             in_cluster[cluster] = True
