@@ -150,3 +150,21 @@ def test_the_stage_runs_on_a_near_miss_whose_inverted_hex_it_can_mend():
     assert (report.inverted_before, report.inverted_after) == (1, 0)
     assert (report.quads_off_before, report.quads_off_after) == (4, 0)
     assert judge_validity(run.hex_vertices, hexes, domain, hex_size=h).valid
+
+
+def test_at_most_max_tries_groups_are_tried(domain, monkeypatch):
+    # two corners pulled 0.8 h inside, far apart (two clusters): with one try allowed, the first is
+    # snapped back and the other stays off; with the default cap both are
+    from solver_lib.hexmesh import rim_snap
+
+    vertices, hexes = unit_grid()
+    pulled = vertices.copy()
+    for where in ([0.5, 0.5, 1], [0.5, 0.5, 0]):
+        pulled[np.flatnonzero(np.all(np.isclose(vertices, where), axis=1))[0], 2] += 0.2 * (1 - 2 * where[2])
+    off = _off(pulled, hexes, domain)
+    both = snap_off_corners(pulled, hexes, domain, hex_size=H)
+    assert (both.clusters, both.kept, both.off_after) == (2, 2, 0)
+    monkeypatch.setattr(rim_snap, "MAX_TRIES", 1)
+    one = snap_off_corners(pulled, hexes, domain, hex_size=H)
+    assert (one.clusters, one.kept) == (1, 1)
+    assert 0 < one.off_after < off
