@@ -428,8 +428,10 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
         them (:mod:`boundary_fit`, the stage ``fit_boundary``), and at the end move those on curved
         parts along their normals so their quads straddle the surface, and pull the corners of
         quads a little off the surface onto it (the stage ``straddle``); where quads are still off
-        and no hex is inverted, snap their far corners onto it where that gains (the stage
-        ``rim_snap``, :mod:`rim_snap`)
+        and no hex is inverted (or a near miss's few inverted hexes lie next to them,
+        :func:`rim_snap.snap_may_mend`), snap their far corners onto it, and the corners of their
+        edges across creases onto the creases, where that gains (the stage ``rim_snap``,
+        :mod:`rim_snap`)
     progress : callable(stage: str) or None, called with each name of :data:`STAGE_NAMES` as that
         stage starts (may raise to cancel)
     solver : the seamless map's linear solver: "iterative" (constraint elimination, AMG-CG) or

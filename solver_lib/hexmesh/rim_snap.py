@@ -86,14 +86,18 @@ def _clusters(hexes, ids, n):
     return sorted(groups, key=lambda g: int(g.min()))
 
 
-def _closest_on_segments(points, a, b):
-    """(p, 3) the closest points of the segments a[i]-b[i] ((s, 3) each) to points (p, 3)."""
+def _closest_on_segments(points, a, b, *, chunk=1 << 18):
+    """(p, 3) the closest points of the segments a[i]-b[i] ((s, 3) each) to points (p, 3); the
+    point-segment pairs are formed in blocks of about ``chunk``."""
     ab = b - a
     length2 = np.maximum(np.einsum("sj,sj->s", ab, ab), 1e-300)
     out = np.empty((len(points), 3))
-    for i, p in enumerate(points):
-        foot = a + np.clip(np.einsum("sj,sj->s", p - a, ab) / length2, 0.0, 1.0)[:, None] * ab
-        out[i] = foot[np.argmin(np.einsum("sj,sj->s", foot - p, foot - p))]
+    step = max(1, chunk // max(len(a), 1))
+    for i in range(0, len(points), step):
+        p = points[i:i + step, None, :]  # (c, 1, 3)
+        foot = a + np.clip(np.einsum("csj,sj->cs", p - a, ab) / length2, 0.0, 1.0)[..., None] * ab  # (c, s, 3)
+        d = foot - p
+        out[i:i + step] = foot[np.arange(len(foot)), np.argmin(np.einsum("csj,csj->cs", d, d), axis=1)]
     return out
 
 
