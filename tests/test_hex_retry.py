@@ -199,3 +199,6 @@ def test_only_a_near_miss_or_an_empty_mesh_is_retried(box, monkeypatch):
     empty = mesher._attempt_report(r.report, 1.0)
     assert mesher._near_miss(replace(empty, hexes=0, inverted_hexes=0, boundary_faces_off_surface=0))
     assert not mesher._near_miss(replace(empty, hexes=64, inverted_hexes=4, boundary_faces_off_surface=0))
+    # nor one whose rim snap ran out of work (the other sizes' snaps would spend as much again)
+    near = replace(empty, hexes=64, inverted_hexes=1, boundary_faces_off_surface=1)
+    assert mesher._near_miss(near) and not mesher._near_miss(replace(near, snap_out_of_work=True))

@@ -168,3 +168,27 @@ def test_at_most_max_tries_groups_are_tried(domain, monkeypatch):
     one = snap_off_corners(pulled, hexes, domain, hex_size=H)
     assert (one.clusters, one.kept) == (1, 1)
     assert 0 < one.off_after < off
+
+
+def test_the_work_bound_stops_the_tries_and_binds_only_when_spent(monkeypatch):
+    # two corners 0.7 h inside and 0.6 h aside, far apart (two clusters, each inverting a hex that
+    # the slab untangling mends): with the default bound both are mended and it did not bind; with
+    # the bound at the first try's work the second is not tried, and the first is as without it
+    from solver_lib.hexmesh import rim_snap
+
+    h, domain = 1 / 8, box_mesh(4)
+    vertices, hexes = unit_grid(8)
+    pulled = vertices.copy()
+    for where, up in (([0.5, 0.5, 1], -1), ([0.5, 0.5, 0], 1)):
+        pulled[np.flatnonzero(np.all(np.isclose(vertices, where), axis=1))[0]] += [0.6 * h, 0.6 * h, 0.7 * h * up]
+    both = snap_off_corners(pulled, hexes, domain, hex_size=h)
+    assert (both.clusters, both.kept, both.off_after, both.inverted_after, both.out_of_work) == (2, 2, 0, 0, False)
+    monkeypatch.setattr(rim_snap, "MAX_TRIES", 1)
+    first = snap_off_corners(pulled, hexes, domain, hex_size=h)
+    assert 0 < first.work < both.work and (first.clusters, first.kept) == (1, 1)
+    monkeypatch.setattr(rim_snap, "MAX_TRIES", 24)
+    monkeypatch.setattr(rim_snap, "MAX_WORK", first.work)
+    bounded = snap_off_corners(pulled, hexes, domain, hex_size=h)
+    assert bounded.out_of_work and bounded.work == first.work
+    assert (bounded.clusters, bounded.kept) == (1, 1) and bounded.off_after > 0
+    assert np.array_equal(bounded.vertices, first.vertices)

@@ -9,7 +9,7 @@ import pytest
 from solver_lib.hexmesh.quality import hex_volumes, scaled_jacobians, surface_distances
 from solver_lib.hexmesh.quality import quad_surface_distances
 from solver_lib.hexmesh.untangle import boundary_quad_vertices, untangle_hexes
-from solver_lib.hexmesh.untangle_slab import untangle_hexes_slab
+from solver_lib.hexmesh.untangle_slab import SolveBudget, untangle_hexes_slab
 
 #: the box [0, 2] x [0, 1] x [0, 1] as 12 triangles (outward normals)
 _BOX_V = np.array([[x, y, z] for x in (0.0, 2.0) for y in (0.0, 1.0) for z in (0.0, 1.0)])
@@ -88,3 +88,36 @@ def test_a_group_larger_than_max_group_is_left_as_it_is():
     out, before, after = untangle_hexes_slab(vertices, hexes, hex_size=1.0, surface=(_BOX_V, _BOX_T),
                                              max_group=14)
     assert (before, after) == (1, 0)
+
+
+def test_a_budget_bounds_the_solves_and_binds_only_when_spent():
+    vertices, hexes, d = _doublet()
+    free, _, after = untangle_hexes_slab(vertices, hexes, hex_size=1.0, surface=(_BOX_V, _BOX_T), slacks=(0.05,))
+    assert after == 0
+    ample = SolveBudget(10**9)
+    out, _, after = untangle_hexes_slab(vertices, hexes, hex_size=1.0, surface=(_BOX_V, _BOX_T), slacks=(0.05,),
+                                        budget=ample)
+    assert after == 0 and np.array_equal(out, free)  # not binding: the same solves
+    assert 0 < ample.spent < ample.limit and not ample.exhausted
+    none = SolveBudget(0)
+    out, before, after = untangle_hexes_slab(vertices, hexes, hex_size=1.0, surface=(_BOX_V, _BOX_T), slacks=(0.05,),
+                                             budget=none)
+    assert (before, after) == (1, 1) and np.array_equal(out, vertices) and none.spent == 0
+    # a shared budget smaller than one untangling's work: the first call spends it (a line
+    # search may pass it a little), the next one moves nothing
+    small = SolveBudget(ample.spent // 4)
+    untangle_hexes_slab(vertices, hexes, hex_size=1.0, surface=(_BOX_V, _BOX_T), slacks=(0.05,), budget=small)
+    assert small.exhausted and small.spent < ample.spent
+    spent = small.spent
+    out, before, after = untangle_hexes_slab(vertices, hexes, hex_size=1.0, surface=(_BOX_V, _BOX_T), slacks=(0.05,),
+                                             budget=small)
+    assert after == 1 and np.array_equal(out, vertices) and small.spent == spent
+
+
+def test_a_budget_counts_evaluations_times_moving_vertices():
+    budget = SolveBudget(100)
+    assert budget.evaluations(7) == 14
+    budget.spend(10, 7)
+    assert (budget.spent, budget.evaluations(7), budget.exhausted) == (70, 4, False)
+    budget.spend(5, 7)
+    assert budget.exhausted and budget.evaluations(7) == 0

@@ -7,7 +7,8 @@ import pytest
 from solver_lib import fieldio, pipeline
 from solver_lib.hexmesh import hex_mesh, tet_frames as tf
 from solver_lib.hexmesh import cut as cut_mod
-from solver_lib.hexmesh.mesher import RETRY_NEAR_MISS, _face_edge_ids
+from solver_lib.hexmesh.mesher import _face_edge_ids
+from solver_lib.hexmesh.rim_snap import NEAR_MISS
 from solver_lib.hexmesh.parametrization import build_problem
 from solver_lib.hexmesh.quality import HEX_CORNER_OFFSETS, HEX_FACES, hex_edge_valences, scaled_jacobians
 from solver_lib.hexmesh.untangle import on_surface, untangle_hexes
@@ -322,7 +323,7 @@ def test_prism_hex_mesh_is_valid_with_a_valence3_axis(prism):
         assert "rim_snap" not in rep.stages
     if "rim_snap" in rep.stages:
         rs = rep["rim_snap"]
-        assert rs.inverted_before == 0 or rs.inverted_before + rs.quads_off_before <= RETRY_NEAR_MISS * len(r.hexes)
+        assert rs.inverted_before == 0 or rs.inverted_before + rs.quads_off_before <= NEAR_MISS * len(r.hexes)
 
 
 def _hex_volumes(v, hexes):

@@ -57,10 +57,10 @@ __all__ = ["HexMeshResult", "hex_mesh", "default_hex_size", "STAGES", "STAGE_NAM
 #: times the seconds of the first (measured: docs/hexmesh.md, "Retries at other hex sizes")
 RETRY_TIME_FACTOR = 3.0
 #: only a near miss is retried: a first attempt with no cells, or with at most this share of its
-#: hex count in inverted hexes plus boundary quads off the surface. Retries at 4-8 % other sizes
-#: never rescued a mesh with more (HexMe n01u, n08u, n10u: 5-10 %, each retry as bad and up to
-#: three times the first attempt's minutes; docs/hexmesh.md, "Retries at other hex sizes")
-RETRY_NEAR_MISS = 0.01
+#: hex count in inverted hexes plus boundary quads off the surface (HexMe n14u, 1.6 %: valid at
+#: 1.08 h). Retries at 4-8 % other sizes never rescued a mesh with more (n01u, n08u, n10u: 5-10 %,
+#: each retry as bad and up to three times the first attempt's minutes; docs/hexmesh.md)
+RETRY_NEAR_MISS = 0.02
 #: the untangle stage splits the pinched vertices of the hexes it left inverted and solves again
 #: (:func:`_split_pinches`) only where at most this many are inverted: the near misses (HexMe n08u 3
 #: to none, n04u 9 to 4), not the large tangles whose slab solves already take minutes
@@ -303,13 +303,14 @@ def _rim_snap(run):
     return RimSnapReport(clusters=snap.clusters, kept=snap.kept, snapped_corners=snap.snapped,
                          moved_vertices=int(np.count_nonzero(np.any(snap.vertices != start, axis=1))),
                          quads_off_before=snap.off_before, quads_off_after=snap.off_after,
-                         inverted_before=snap.inverted_before, inverted_after=snap.inverted_after)
+                         inverted_before=snap.inverted_before, inverted_after=snap.inverted_after,
+                         work=snap.work, out_of_work=snap.out_of_work)
 
 
 def _snap_may_mend(run):
-    """Whether the rim snap runs (:func:`rim_snap.snap_may_mend`, with :data:`RETRY_NEAR_MISS`)."""
+    """Whether the rim snap runs (:func:`rim_snap.snap_may_mend`)."""
     return snap_may_mend(run.hex_vertices, run.extraction.hexes, run.mesh, hex_size=run.hex_size,
-                         quads_off=run.reports["straddle"].quads_off_after_pull, near_miss=RETRY_NEAR_MISS)
+                         quads_off=run.reports["straddle"].quads_off_after_pull)
 
 
 def _validity(run):
@@ -372,13 +373,15 @@ def _attempt_report(report, factor):
     return AttemptReport(hex_size=report.hex_size, factor=factor, valid=bool(v.valid), reason=v.reason,
                          hexes=int(v.hexes), inverted_hexes=int(v.inverted_hexes),
                          boundary_faces_off_surface=int(v.boundary_faces_off_surface),
-                         max_boundary_distance=float(v.max_boundary_distance), seconds=sum(report.seconds.values()))
+                         max_boundary_distance=float(v.max_boundary_distance), seconds=sum(report.seconds.values()),
+                         snap_out_of_work="rim_snap" in report and report["rim_snap"].out_of_work)
 
 
 def _near_miss(attempt):
-    """Whether a failed attempt is worth retrying at other hex sizes (:data:`RETRY_NEAR_MISS`)."""
+    """Whether a failed attempt is worth retrying at other hex sizes (:data:`RETRY_NEAR_MISS`); not
+    where its rim snap ran out of work: the snaps at the other sizes would spend as much again."""
     bad = attempt.inverted_hexes + attempt.boundary_faces_off_surface
-    return attempt.hexes == 0 or bad <= RETRY_NEAR_MISS * attempt.hexes
+    return attempt.hexes == 0 or (bad <= RETRY_NEAR_MISS * attempt.hexes and not attempt.snap_out_of_work)
 
 
 def _rank(attempt):

@@ -161,8 +161,9 @@ class RimSnapReport:
     """The mesher's ``rim_snap`` stage (only when boundary quads are still off the surface after
     the near-miss pull): the far corners of those quads snapped onto the surface cluster by
     cluster (:func:`rim_snap.snap_off_corners`): ``clusters`` tried and ``kept``, ``snapped_corners``
-    (of the clusters kept), ``moved_vertices``, and the boundary quads beyond the judge's tolerance
-    and the inverted hexes before and after."""
+    (of the clusters kept), ``moved_vertices``, the boundary quads beyond the judge's tolerance
+    and the inverted hexes before and after, the ``work`` of its slab solves and whether the bound
+    on it (:data:`rim_snap.MAX_WORK`) stopped the tries (``out_of_work``)."""
 
     clusters: int
     kept: int
@@ -172,6 +173,8 @@ class RimSnapReport:
     quads_off_after: int
     inverted_before: int
     inverted_after: int
+    work: int = 0
+    out_of_work: bool = False
 
 
 @dataclass(frozen=True)
@@ -195,7 +198,8 @@ class AttemptReport:
     """One pass of the stages at one hex size (:func:`mesher.hex_mesh` tries others when the first
     is not valid): ``hex_size`` and its ``factor`` times the asked one, the judge's verdict
     (``valid``, ``reason``, ``inverted_hexes``, ``boundary_faces_off_surface``,
-    ``max_boundary_distance`` in h), ``hexes`` and the attempt's ``seconds``."""
+    ``max_boundary_distance`` in h), ``hexes``, the attempt's ``seconds`` and whether its rim snap
+    ran out of work (:class:`RimSnapReport`'s ``out_of_work``)."""
 
     hex_size: float
     factor: float
@@ -206,6 +210,7 @@ class AttemptReport:
     boundary_faces_off_surface: int
     max_boundary_distance: float
     seconds: float
+    snap_out_of_work: bool = False
 
 
 @dataclass

@@ -35,7 +35,7 @@ from .closest import closest_points_on_triangles
 from .quality import (BOUNDARY_TOLERANCE, COVERAGE_TOLERANCE, boundary_quads, hex_volumes, quad_samples,
                       quad_surface_distances, scaled_jacobians)
 from .untangle import boundary_quad_vertices, untangle_hexes
-from .untangle_slab import grow_rings, hex_components, untangle_hexes_slab
+from .untangle_slab import SolveBudget, grow_rings, hex_components, untangle_hexes_slab
 
 __all__ = ["snap_off_corners", "snap_may_mend", "RimSnap"]
 
@@ -51,10 +51,18 @@ CREASE_DEG = 30.0
 #: at most this many groups of corners are tried onto creases in all (each try is up to ten
 #: recoveries of the piece around, seconds each on HexMe's meshes)
 MAX_CREASE_GROUPS = 4
+#: :func:`snap_may_mend`'s near miss: inverted hexes plus quads off at most this share of the hexes
+NEAR_MISS = 0.01
 #: at most this many groups (far corners and creases) are tried in all: each costs seconds to
 #: minutes, and the meshes it mends needed a few (s09u 1, s11u 5); HexMe i01u's tens of clusters
 #: took 700 s and left 32 quads off
 MAX_TRIES = 24
+#: the work of the recoveries' slab solves (:class:`untangle_slab.SolveBudget`: energy
+#: evaluations times the vertices they move, about 50k a second on one core) is at most this in
+#: all, and no group is tried once it is spent, so the snap's cost has a bound that is the same on
+#: every machine. The meshes it mended spent up to 3.5M (n02u, s05u), n14u's first attempt 10.4M
+#: (41 quads off to 6, then valid at 1.08 h); HexMe i01u's tens of clusters took 700 s
+MAX_WORK = 12_000_000
 #: the judge's samples (quality.quad_samples: index 3 t + s for s, t in 0, 1/2, 1) -> the quad corners
 #: on whose edge (or middle) each lies
 _SAMPLE_CORNERS = [[0], [0, 1], [1], [0, 3], [0, 1, 2, 3], [1, 2], [3], [3, 2], [2]]
@@ -63,7 +71,8 @@ _SAMPLE_CORNERS = [[0], [0, 1], [1], [0, 3], [0, 1, 2, 3], [1, 2], [3], [3, 2], 
 @dataclass(frozen=True)
 class RimSnap:
     """vertices (n, 3); clusters of far corners tried and kept (int); snapped corners (int, of the
-    clusters kept); quads off the surface and inverted hexes before and after (int)."""
+    clusters kept); quads off the surface and inverted hexes before and after (int); the work
+    spent (int) and whether the bound on it stopped the tries."""
 
     vertices: np.ndarray
     clusters: int
@@ -73,6 +82,8 @@ class RimSnap:
     off_after: int
     inverted_before: int
     inverted_after: int
+    work: int = 0
+    out_of_work: bool = False
 
 
 def _clusters(hexes, ids, n):
@@ -139,21 +150,22 @@ def _crease_groups(V, hexes, quads, mesh, h, *, crease_reach, max_groups, skip=(
     return groups
 
 
-def _relax(W, piece, mesh, h, move, on_boundary, *, greedy, tolerance):
+def _relax(W, piece, mesh, h, move, on_boundary, *, greedy, tolerance, budget):
     """The hexes ``piece`` (p, 8) around the snapped corners recover: the greedy untangling of the
     vertices ``move`` (n,) bool (those on boundary quads sliding on the surface) if ``greedy``,
-    the slab untangling, then the near-miss pulls. W (n, 3) is not changed; returns a new array."""
+    the slab untangling (its solves drawing on ``budget``, a :class:`untangle_slab.SolveBudget`),
+    then the near-miss pulls. W (n, 3) is not changed; returns a new array."""
     sv, st = mesh.vertices, mesh.boundary_faces
     if greedy:
         slide = on_boundary & move
         W = untangle_hexes(W, piece, fixed=~move | on_boundary, slide=slide,
                            project=lambda p: closest_points_on_triangles(p, sv, st)[0],
                            surface=(sv, st), tolerance=tolerance * h)[0]
-    W = untangle_hexes_slab(W, piece, hex_size=h, surface=(sv, st), tolerance=tolerance)[0]
+    W = untangle_hexes_slab(W, piece, hex_size=h, surface=(sv, st), tolerance=tolerance, budget=budget)[0]
     return pull_quads_to_surface(W, piece, mesh, hex_size=h, tolerance=tolerance)[0]
 
 
-def snap_may_mend(vertices, hexes, mesh, *, hex_size, quads_off, near_miss):
+def snap_may_mend(vertices, hexes, mesh, *, hex_size, quads_off, near_miss=NEAR_MISS):
     """Whether :func:`snap_off_corners` should run on a mesh with ``quads_off`` (int) boundary
     quads off the surface: where no hex is inverted; else only on a near miss (inverted hexes plus
     quads off at most ``near_miss`` of the hexes) whose inverted hexes all lie in the pieces the
@@ -190,9 +202,9 @@ def snap_off_corners(vertices, hexes, mesh, *, hex_size, tolerance=BOUNDARY_TOLE
     no farther than before). The quads off with every corner within ``tolerance`` h (an edge or
     the middle across a crease) try the corners of their farthest sample's edge within ``crease_reach`` h of
     a crease onto it instead (:func:`_crease_groups`, at most :data:`MAX_CREASE_GROUPS` groups
-    in all), judged the same way. At most :data:`MAX_TRIES` groups in all. Up to ``passes``
-    rounds over the quads still off. Returns
-    :class:`RimSnap`.
+    in all), judged the same way. At most :data:`MAX_TRIES` groups in all, and none once the
+    recoveries' slab solves have spent :data:`MAX_WORK`.
+    Up to ``passes`` rounds over the quads still off. Returns :class:`RimSnap`.
     """
     V = np.array(vertices, dtype=np.float64)
     hexes = np.asarray(hexes, dtype=np.int64)
@@ -208,6 +220,7 @@ def snap_off_corners(vertices, hexes, mesh, *, hex_size, tolerance=BOUNDARY_TOLE
     volume, domain = float(hex_volumes(V, hexes).sum()), float(mesh.total_volume)
     tried, kept, snapped = 0, 0, 0
     failed = set()
+    budget = SolveBudget(MAX_WORK)
     crease_budget = MAX_CREASE_GROUPS
     for _ in range(passes):
         off = np.flatnonzero(dist > tolerance * h)
@@ -240,7 +253,7 @@ def snap_off_corners(vertices, hexes, mesh, *, hex_size, tolerance=BOUNDARY_TOLE
         for key, cluster, sets in groups:
             if key in failed:
                 continue
-            if tried == MAX_TRIES:
+            if tried == MAX_TRIES or budget.exhausted:
                 break
             tried += 1
             in_cluster = np.zeros(n, dtype=bool)
@@ -252,7 +265,8 @@ def snap_off_corners(vertices, hexes, mesh, *, hex_size, tolerance=BOUNDARY_TOLE
                 W0 = V.copy()
                 W0[chosen] = target(V)
                 for greedy in (True, False):
-                    W = _relax(W0, piece, mesh, h, move, on_boundary, greedy=greedy, tolerance=tolerance)
+                    W = _relax(W0, piece, mesh, h, move, on_boundary, greedy=greedy, tolerance=tolerance,
+                               budget=budget)
                     changed = np.any(W != V, axis=1)
                     hx = np.flatnonzero(changed[hexes].any(axis=1))
                     qs = np.flatnonzero(changed[bq].any(axis=1))
@@ -275,7 +289,7 @@ def snap_off_corners(vertices, hexes, mesh, *, hex_size, tolerance=BOUNDARY_TOLE
             kept += 1
             snapped += count
             gained = True
-        if not gained:
+        if not gained or budget.exhausted:
             break
     return RimSnap(V, tried, kept, snapped, off_before, int(np.count_nonzero(dist > tolerance * h)),
-                   inverted_before, int(np.count_nonzero(hex_min <= 0)))
+                   inverted_before, int(np.count_nonzero(hex_min <= 0)), budget.spent, budget.exhausted)

@@ -15,7 +15,7 @@ from scipy.spatial import cKDTree
 from .quality import (_CORNER_NEIGHBOURS, boundary_quads, hex_volumes, quad_normals, quad_samples, quad_surface_distances,
                       scaled_jacobians)
 
-__all__ = ["untangle_hexes_slab", "grow_rings", "hex_components"]
+__all__ = ["untangle_hexes_slab", "grow_rings", "hex_components", "SolveBudget"]
 
 #: the slab's quads (:func:`_slab_solve`'s ``keep``): the fraction of the judge's tolerance from
 #: which a sample's distance from the surface costs, and the cost at the tolerance (in corners'
@@ -28,6 +28,30 @@ _KEEP_REACH = 0.5
 #: and which of them are the corners
 _SAMPLE_WEIGHTS = quad_samples(np.eye(4)[None])[0]
 _CORNER_SAMPLES = np.array([0, 2, 8, 6])  # of corners 0, 1, 2, 3
+#: scipy's L-BFGS-B default for ``maxfun``, kept while a :class:`SolveBudget` has more left
+_MAXFUN = 15000
+
+
+class SolveBudget:
+    """A bound on the work of :func:`untangle_hexes_slab`'s solves, shared by the calls it is
+    passed to: energy evaluations times the vertices they move, at most ``limit`` (int) in all.
+    It counts work, not seconds, so where it stops is the same on every machine. A solve gets at
+    most the evaluations left (L-BFGS-B's ``maxfun``; it may pass them by a line search); once
+    none are left, the solves move nothing."""
+
+    def __init__(self, limit):
+        self.limit, self.spent = int(limit), 0
+
+    @property
+    def exhausted(self):
+        return self.spent >= self.limit
+
+    def evaluations(self, vertices):
+        """The energy evaluations left for a solve moving ``vertices`` (int)."""
+        return max(0, (self.limit - self.spent) // max(int(vertices), 1))
+
+    def spend(self, evaluations, vertices):
+        self.spent += int(evaluations) * int(vertices)
 
 
 def grow_rings(hexes, mask, rings):
@@ -56,7 +80,7 @@ def hex_components(hexes, move, n):
 
 
 def untangle_hexes_slab(vertices, hexes, *, hex_size, surface, slacks=(0.08, 0.05, 0.03, 0.015), tolerance=0.1,
-                        shrink=0.002, rings=2, rounds=8, iterations=100, max_group=2000, only=None):
+                        shrink=0.002, rings=2, rounds=8, iterations=100, max_group=2000, only=None, budget=None):
     """Untangle inverted hexes by moving the vertices around them together, letting the surface
     vertices leave the surface by at most ``slack * hex_size``.
 
@@ -93,8 +117,9 @@ def untangle_hexes_slab(vertices, hexes, *, hex_size, surface, slacks=(0.08, 0.0
 
     vertices (n, 3); hexes (k, 8) VTK order; hex_size h; surface (vertices (s, 3), triangles (t, 3)),
     the domain's surface; only: optional (n,) bool, then only the inverted hexes with a vertex in
-    it are untangled (and only the vertices around them move). Returns (vertices (n, 3) new array,
-    inverted hexes before, after: of the whole mesh).
+    it are untangled (and only the vertices around them move); budget: optional
+    :class:`SolveBudget` the solves draw on (each gets at most the evaluations left). Returns
+    (vertices (n, 3) new array, inverted hexes before, after: of the whole mesh).
     """
     V = np.array(vertices, dtype=np.float64)
     hexes = np.asarray(hexes, dtype=np.int64)
@@ -109,14 +134,15 @@ def untangle_hexes_slab(vertices, hexes, *, hex_size, surface, slacks=(0.08, 0.0
     after = before
     for slack in slacks:
         V, after = _slab_pass(V, hexes, bq, h, sv, st, slack=slack, tolerance=tolerance, shrink=shrink,
-                              rings=rings, rounds=rounds, iterations=iterations, max_group=max_group, only=only)
+                              rings=rings, rounds=rounds, iterations=iterations, max_group=max_group, only=only,
+                              budget=budget)
         if after == 0:
             break
     return V, before, after
 
 
 def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rounds, iterations, max_group,
-               retries=3, only=None):
+               retries=3, only=None, budget=None):
     """One try of :func:`untangle_hexes_slab` with one slack: (vertices, inverted hexes after).
 
     The groups whose move takes boundary quads beyond the tolerance and that are still inverted
@@ -176,7 +202,7 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rou
     active, keep = move, None
     for _ in range(retries + 1):
         V = _slab_solve(V0, hexes, bq, h, sv, st, active & ~pinned, near, slack=slack, rounds=rounds,
-                        iterations=iterations, keep=keep, tolerance=tolerance)
+                        iterations=iterations, keep=keep, tolerance=tolerance, budget=budget)
         beyond = off(V)
         newly_off = beyond & was_near
         spoilt = np.bincount(quad_label[qg], weights=newly_off[qg], minlength=m) > 0
@@ -213,7 +239,8 @@ def _slab_pass(V0, hexes, bq, h, sv, st, *, slack, tolerance, shrink, rings, rou
     return V, int(np.count_nonzero(scaled_jacobians(V, hexes).min(axis=1) <= 0))
 
 
-def _slab_solve(V0, hexes, bq, h, sv, st, move, near, *, slack, rounds, iterations, keep=None, tolerance=0.1):
+def _slab_solve(V0, hexes, bq, h, sv, st, move, near, *, slack, rounds, iterations, keep=None, tolerance=0.1,
+                budget=None):
     """The vertices ``move`` (n,) bool moved by L-BFGS-B on the foldover-free energy of their
     hexes, those in ``near`` (n,) bool kept within ``slack * h`` of the surface: (n, 3) new array.
 
@@ -290,8 +317,15 @@ def _slab_solve(V0, hexes, bq, h, sv, st, move, near, *, slack, rounds, iteratio
         pen = np.where(bounded, 1.0 / (r * r), 0.0).ravel() if r > 0 else np.zeros(bounded.size)
         # each sample's candidate closest triangles, for this round (the moves of one are short)
         cand = None if penalty is None else penalty.candidates(V)
+        options = {"maxiter": iterations}
+        if budget is not None:
+            options["maxfun"] = min(_MAXFUN, budget.evaluations(len(idx)))
+            if options["maxfun"] == 0:
+                break
         res = minimize(energy, z0.ravel(), args=(V, base, B, eps, pen, cand), jac=True, method="L-BFGS-B",
-                       bounds=bounds, options={"maxiter": iterations})
+                       bounds=bounds, options=options)
+        if budget is not None:
+            budget.spend(res.nfev, len(idx))
         V = V.copy()
         V[idx] = base + np.einsum("pij,pj->pi", B, res.x.reshape(-1, 3))
         if surf.any():  # the free directions leave a curved surface: back to within r of it
