@@ -192,3 +192,14 @@ def test_the_work_bound_stops_the_tries_and_binds_only_when_spent(monkeypatch):
     assert bounded.out_of_work and bounded.work == first.work
     assert (bounded.clusters, bounded.kept) == (1, 1) and bounded.off_after > 0
     assert np.array_equal(bounded.vertices, first.vertices)
+
+
+def test_the_report_line_says_when_the_work_bound_stopped_the_snap():
+    from solver_lib.commands.hexmesh import format_rim_snap
+    from solver_lib.hexmesh.report import RimSnapReport
+
+    report = RimSnapReport(clusters=13, kept=4, snapped_corners=9, moved_vertices=40, quads_off_before=59,
+                           quads_off_after=31, inverted_before=0, inverted_after=0, work=12_000_100, out_of_work=True)
+    line = format_rim_snap(report)
+    assert line.startswith("rim snap: 4 of 13 groups kept, quads off 59 -> 31") and "work bound" in line
+    assert "work bound" not in format_rim_snap(RimSnapReport(1, 1, 1, 1, 4, 0, 0, 0, work=10, out_of_work=False))

@@ -93,6 +93,13 @@ def format_verdict(validity):
     return lines
 
 
+def format_rim_snap(snap):
+    """One line of a :class:`hexmesh.report.RimSnapReport`."""
+    return (f"rim snap: {snap.kept} of {snap.clusters} groups kept, quads off {snap.quads_off_before} -> "
+            f"{snap.quads_off_after}, inverted hexes {snap.inverted_before} -> {snap.inverted_after}"
+            + (" (stopped at its work bound)" if snap.out_of_work else ""))
+
+
 def format_report(report):
     """Short text of a :class:`hexmesh.report.HexMeshReport`, the verdict first."""
     q = report.quality
@@ -125,6 +132,8 @@ def format_report(report):
         u = report["untangle"]
         lines.append(f"untangling: {u.moved_vertices} vertices moved; before it SJ min {u.min_before:.3f}, "
                      f"> 0: {100 * u.frac_above_0_before:.1f}%")
+    if "rim_snap" in report:
+        lines.append(format_rim_snap(report["rim_snap"]))
     if extraction.non_manifold_faces:
         lines.append(f"non-manifold quads: {extraction.non_manifold_faces}")
     lines.append("seconds: " + ", ".join(f"{k} {v:.2f}" for k, v in report.seconds.items()))
