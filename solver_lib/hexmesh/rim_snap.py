@@ -54,15 +54,16 @@ MAX_CREASE_GROUPS = 4
 #: :func:`snap_may_mend`'s near miss: inverted hexes plus quads off at most this share of the hexes
 NEAR_MISS = 0.01
 #: at most this many groups (far corners and creases) are tried in all: each costs seconds to
-#: minutes, and the meshes it mends needed a few (s09u 1, s11u 5); HexMe i01u's tens of clusters
+#: minutes, and the meshes it mends needed a few (s09u 1, s11u 5); HexMe i01u's 13 groups
 #: took 700 s and left 32 quads off
 MAX_TRIES = 24
 #: the work of the recoveries' slab solves (:class:`untangle_slab.SolveBudget`: energy
 #: evaluations times the vertices they move, about 50k a second on one core) is at most this in
-#: all, and no group is tried once it is spent, so the snap's cost has a bound that is the same on
-#: every machine. The meshes it mended spent up to 3.5M (n02u, s05u), n14u's first attempt 10.4M
-#: (41 quads off to 6, then valid at 1.08 h); HexMe i01u's tens of clusters took 700 s
-MAX_WORK = 12_000_000
+#: all, and no group is tried once it is spent, so the snap's cost has a bound that does not depend
+#: on the machine's speed. The snaps on HexMe's valid meshes spent up to 6.5M (n05u at 1.04 h), the first
+#: attempts retried to them up to 15.8M (n05u: 38 quads off to 5) and 10.4M (n14u); i01u's first
+#: attempt, unbounded, 700 s for 59 quads off to 32
+MAX_WORK = 20_000_000
 #: the judge's samples (quality.quad_samples: index 3 t + s for s, t in 0, 1/2, 1) -> the quad corners
 #: on whose edge (or middle) each lies
 _SAMPLE_CORNERS = [[0], [0, 1], [1], [0, 3], [0, 1, 2, 3], [1, 2], [3], [3, 2], [2]]

@@ -35,9 +35,9 @@ _MAXFUN = 15000
 class SolveBudget:
     """A bound on the work of :func:`untangle_hexes_slab`'s solves, shared by the calls it is
     passed to: energy evaluations times the vertices they move, at most ``limit`` (int) in all.
-    It counts work, not seconds, so where it stops is the same on every machine. A solve gets at
-    most the evaluations left (L-BFGS-B's ``maxfun``; it may pass them by a line search); once
-    none are left, the solves move nothing."""
+    It counts work, not seconds, so where it stops does not depend on the machine's speed. A solve
+    gets at most the evaluations left (L-BFGS-B's ``maxfun``; it may pass them by a line search);
+    once none are left, the solves move nothing."""
 
     def __init__(self, limit):
         self.limit, self.spent = int(limit), 0
