@@ -25,6 +25,7 @@ from solver_lib.mesh import tetwild_process, io as mesh_io
 from solver_lib.mesh.tetrahedralize import enclosed_volume, tetrahedralize
 from solver_lib.mesh.weld import tet_mesh
 from solver_lib.mesh.tetmesh import TetMesh, box_mesh
+from tests.child_signals import default_sigint
 
 ROOT = Path(__file__).resolve().parents[1]
 SPHERE = ROOT / "tests" / "data" / "arff" / "sphere_r0.17.mesh"
@@ -468,7 +469,7 @@ def test_interrupt_in_every_stage(tmp_path, ball, stage, input_kind, how):
     proc = subprocess.Popen(
         [sys.executable, "-m", "solver_lib", "solve", str(path), *extra, "--out", str(out)],
         cwd=ROOT, env={**os.environ, "TMPDIR": str(scratch)}, stderr=subprocess.PIPE, text=True,
-        start_new_session=True)
+        start_new_session=True, preexec_fn=default_sigint)
     try:
         _wait_for(proc, f"[{stage}]")
         if stage == "tetrahedralize":

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from solver_lib.mesh.generation import ball_mesh
+from tests.child_signals import default_sigint
 
 ROOT = Path(__file__).resolve().parents[1]
 #: the bar of issue 19: a stop within this many seconds of the signal
@@ -38,7 +39,8 @@ def test_signal_stops_the_hex_stage_quickly_and_writes_nothing(field, tmp_path, 
     out = tmp_path / "hexes.vtk"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen([sys.executable, "-m", "solver_lib", "hexmesh", str(field), "--out", str(out)],
-                            stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
+                            stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env, cwd=tmp_path,
+                            preexec_fn=default_sigint)
     try:
         seen = []
         for line in proc.stderr:  # wait until the stage has started
