@@ -16,3 +16,9 @@ def unit_grid(k=4):
     vertices = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), axis=-1).reshape(-1, 3)
     corners = grid_cells(k)[:, None, :] + HEX_CORNER_OFFSETS[None]
     return vertices, (corners[..., 0] * (k + 1) + corners[..., 1]) * (k + 1) + corners[..., 2]
+
+
+def vertex_at(vertices, point):
+    """The index of the vertex at ``point`` ((3,), or one number for all three; to rounding) of
+    vertices (n, 3)."""
+    return int(np.flatnonzero(np.all(np.isclose(vertices, point), axis=1))[0])

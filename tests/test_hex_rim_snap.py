@@ -12,7 +12,7 @@ from solver_lib.hexmesh.quality import (boundary_quads, judge_validity, quad_sur
 from solver_lib.hexmesh.rim_snap import PIECE_RINGS, snap_off_corners
 from solver_lib.hexmesh.untangle_slab import grow_rings
 from solver_lib.mesh.tetmesh import box_mesh
-from tests.hex_grids import unit_grid
+from tests.hex_grids import unit_grid, vertex_at
 
 H = 0.25
 
@@ -32,7 +32,7 @@ def _off(vertices, hexes, domain):
                                           ([0.5, 0, 0.5], [0.02, 0.18, 0.02])])
 def test_a_corner_pulled_inside_is_snapped_back(domain, where, shift):
     vertices, hexes = unit_grid()
-    i = np.flatnonzero(np.all(np.isclose(vertices, where), axis=1))[0]
+    i = vertex_at(vertices, where)
     pulled = vertices.copy()
     pulled[i] += shift
     assert scaled_jacobians(pulled, hexes).min() > 0
@@ -59,7 +59,7 @@ def test_a_quad_edge_across_a_crease_gets_its_corner_back_on_the_crease(domain):
     # a vertex of the cube's edge slid 0.6 h down one face: its two quads on the other face have
     # every corner on the surface, but their edges and middles cut 0.3 h across the crease
     vertices, hexes = unit_grid()
-    i = np.flatnonzero(np.all(np.isclose(vertices, [1, 1, 0.5]), axis=1))[0]
+    i = vertex_at(vertices, [1, 1, 0.5])
     vertices[i] = [1, 0.85, 0.5]
     quads = boundary_quads(hexes)[0]
     d = quad_surface_distances(vertices, quads, domain.vertices, domain.boundary_faces)
@@ -74,7 +74,7 @@ def test_a_quad_edge_across_a_crease_gets_its_corner_back_on_the_crease(domain):
 
 def test_a_mesh_with_no_quad_off_is_untouched(domain):
     vertices, hexes = unit_grid()
-    i = np.flatnonzero(np.all(np.isclose(vertices, [0.5, 0.5, 1]), axis=1))[0]
+    i = vertex_at(vertices, [0.5, 0.5, 1])
     vertices[i] += [0.01, -0.02, -0.02]  # off the face, within the tolerance
     assert _off(vertices, hexes, domain) == 0
     snap = snap_off_corners(vertices, hexes, domain, hex_size=H)
@@ -102,7 +102,7 @@ def test_the_mesher_stage_runs_only_where_quads_are_off_and_reports_the_snap(dom
 
     assert STAGE_NAMES[-3:] == ("straddle", "rim_snap", "validity")
     vertices, hexes = unit_grid()
-    i = np.flatnonzero(np.all(np.isclose(vertices, [0.5, 0.5, 1]), axis=1))[0]
+    i = vertex_at(vertices, [0.5, 0.5, 1])
     vertices[i] += [0, 0, -0.2]
     stage = STAGES["rim_snap"]
     run = SimpleNamespace(hex_vertices=vertices, extraction=SimpleNamespace(hexes=hexes), mesh=domain, hex_size=H,
@@ -128,7 +128,7 @@ def test_the_stage_runs_on_a_near_miss_whose_inverted_hex_it_can_mend():
     h = 1 / 8
     domain = box_mesh(4)
     vertices, hexes = unit_grid(8)
-    i = np.flatnonzero(np.all(np.isclose(vertices, [0.5, 0.5, 1]), axis=1))[0]
+    i = vertex_at(vertices, [0.5, 0.5, 1])
     vertices[i] += [0.06, 0.06, -0.1]  # 0.8 h in and aside: 4 quads off, 1 hex inverted (of 512)
     inverted = scaled_jacobians(vertices, hexes).min(axis=1) <= 0
     d = quad_surface_distances(vertices, boundary_quads(hexes)[0], domain.vertices, domain.boundary_faces)
@@ -141,7 +141,7 @@ def test_the_stage_runs_on_a_near_miss_whose_inverted_hex_it_can_mend():
     # invalid whatever the snap does: the stage does not run
     far = vertices.copy()
     far[i] -= [0.06, 0.06, 0]  # the 4 quads off, no hex inverted there
-    far[np.flatnonzero(np.all(np.isclose(vertices, 1 / 8), axis=1))[0]] -= 0.1  # the corner cell inverted
+    far[vertex_at(vertices, 1 / 8)] -= 0.1  # the corner cell inverted
     assert (scaled_jacobians(far, hexes).min(axis=1) <= 0).sum() == 1
     assert not stage.applies(SimpleNamespace(**{**vars(run), "hex_vertices": far}))
     # nor where the inverted hexes and quads off are more than a near miss's share of the hexes
@@ -160,7 +160,7 @@ def test_at_most_max_tries_groups_are_tried(domain, monkeypatch):
     vertices, hexes = unit_grid()
     pulled = vertices.copy()
     for where in ([0.5, 0.5, 1], [0.5, 0.5, 0]):
-        pulled[np.flatnonzero(np.all(np.isclose(vertices, where), axis=1))[0], 2] += 0.2 * (1 - 2 * where[2])
+        pulled[vertex_at(vertices, where), 2] += 0.2 * (1 - 2 * where[2])
     off = _off(pulled, hexes, domain)
     both = snap_off_corners(pulled, hexes, domain, hex_size=H)
     assert (both.clusters, both.kept, both.off_after) == (2, 2, 0)
@@ -180,7 +180,7 @@ def test_the_work_bound_stops_the_tries_and_binds_only_when_spent(monkeypatch):
     vertices, hexes = unit_grid(8)
     pulled = vertices.copy()
     for where, up in (([0.5, 0.5, 1], -1), ([0.5, 0.5, 0], 1)):
-        pulled[np.flatnonzero(np.all(np.isclose(vertices, where), axis=1))[0]] += [0.6 * h, 0.6 * h, 0.7 * h * up]
+        pulled[vertex_at(vertices, where)] += [0.6 * h, 0.6 * h, 0.7 * h * up]
     both = snap_off_corners(pulled, hexes, domain, hex_size=h)
     assert (both.clusters, both.kept, both.off_after, both.inverted_after, both.out_of_work) == (2, 2, 0, 0, False)
     monkeypatch.setattr(rim_snap, "MAX_TRIES", 1)
