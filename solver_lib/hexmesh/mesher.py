@@ -54,8 +54,9 @@ __all__ = ["HexMeshResult", "hex_mesh", "default_hex_size", "STAGES", "STAGE_NAM
            "RETRY_NEAR_MISS", "SPLIT_MAX_INVERTED"]
 
 #: no further attempt at another hex size starts once the attempts so far took more than this many
-#: times the seconds of the first (measured: docs/hexmesh.md, "Retries at other hex sizes")
-RETRY_TIME_FACTOR = 3.0
+#: times the seconds of the first (the parts box_hole and cylinder_fillet are valid only at their
+#: fifth size, after 4.5 and 3.1 times: docs/hexmesh.md, "Retries at other hex sizes")
+RETRY_TIME_FACTOR = 6.0
 #: only a near miss is retried: a first attempt with no cells, or with at most this share of its
 #: hex count in inverted hexes plus boundary quads off the surface (HexMe n14u, 1.6 %: valid at
 #: 1.08 h). Retries at 4-8 % other sizes never rescued a mesh with more (n01u, n08u, n10u: 5-10 %,
