@@ -7,7 +7,7 @@ import numpy as np
 from solver_lib.hexmesh.fins import zip_folded_quads
 from solver_lib.hexmesh.quality import boundary_quads, judge_validity, scaled_jacobians
 from solver_lib.mesh.tetmesh import box_mesh
-from tests.hex_grids import unit_grid
+from tests.hex_grids import unit_grid, vertex_at
 
 H = 0.25
 
@@ -16,7 +16,7 @@ def _split(offset):
     """The grid with its top-face vertex (0.5, 0.5, 1) copied for the hexes on the x > 0.5 side:
     the two faces at x = 0.5 under it become two pairs of boundary quads folded onto each other."""
     vertices, hexes = unit_grid()
-    v = np.flatnonzero(np.all(np.isclose(vertices, [0.5, 0.5, 1.0]), axis=1))[0]
+    v = vertex_at(vertices, [0.5, 0.5, 1.0])
     copy = len(vertices)
     vertices = np.concatenate([vertices, vertices[v][None] + offset])
     right = vertices[hexes].mean(axis=1)[:, 0] > 0.5
@@ -33,7 +33,7 @@ def test_the_copies_of_a_fin_are_joined_back_into_the_grid():
     out_v, out_h, joined, kept = zip_folded_quads(vertices, hexes, hex_size=H)
     assert joined == 1 and len(out_v) == len(grid_v) and np.array_equal(kept, np.arange(len(grid_v)))
     assert np.array_equal(out_h, grid_h)
-    v = np.flatnonzero(np.all(np.isclose(grid_v, [0.5, 0.5, 1.0]), axis=1))[0]
+    v = vertex_at(grid_v, [0.5, 0.5, 1.0])
     assert np.allclose(out_v[v], [0.505, 0.5, 1.0])  # the mean of the two copies
     assert np.array_equal(np.delete(out_v, v, axis=0), np.delete(grid_v, v, axis=0))
     assert len(boundary_quads(out_h)[0]) == len(boundary_quads(grid_h)[0])

@@ -9,7 +9,7 @@ from solver_lib.hexmesh.boundary_fit import pull_quads_to_surface
 from solver_lib.hexmesh.quality import boundary_quads, judge_validity, scaled_jacobians
 from solver_lib.hexmesh.quality import quad_surface_distances
 from solver_lib.mesh.tetmesh import box_mesh
-from tests.hex_grids import unit_grid
+from tests.hex_grids import unit_grid, vertex_at
 
 H = 0.25
 
@@ -27,7 +27,7 @@ def _distances(vertices, hexes, domain):
                                           ([1, 0.5, 1], [-0.05, 0, -0.05]), ([1, 1, 1], [-0.08, -0.08, 0])])
 def test_a_vertex_off_a_rim_or_corner_comes_back(domain, where, shift):
     vertices, hexes = unit_grid()
-    i = np.flatnonzero(np.all(np.isclose(vertices, where), axis=1))[0]
+    i = vertex_at(vertices, where)
     moved_in = vertices.copy()
     moved_in[i] += shift  # inside the cube, on its top face: the quads on the other face cut the rim
     before = _distances(moved_in, hexes, domain)
@@ -61,7 +61,7 @@ def test_the_quads_of_a_hole_stay(domain):
 
 def test_quads_within_the_tolerance_stay(domain):
     vertices, hexes = unit_grid()
-    i = np.flatnonzero(np.all(np.isclose(vertices, [1, 0.5, 1]), axis=1))[0]
+    i = vertex_at(vertices, [1, 0.5, 1])
     vertices[i] += [-0.045, 0, 0]  # the x = 1 quads' edge midpoints 0.09 h off: a pass, if not an exact one
     assert 0.05 < _distances(vertices, hexes, domain).max() <= 0.1
     out, moved, off_before, off_after = pull_quads_to_surface(vertices, hexes, domain, hex_size=H)

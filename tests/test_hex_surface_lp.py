@@ -10,7 +10,7 @@ from solver_lib.hexmesh.quality import boundary_quads, judge_validity, quad_surf
 from solver_lib.hexmesh.quality import scaled_jacobians
 from solver_lib.hexmesh.surface_lp import lp_pull_quads
 from solver_lib.mesh.tetmesh import TetMesh, box_mesh
-from tests.hex_grids import unit_grid
+from tests.hex_grids import unit_grid, vertex_at
 
 H = 0.25
 
@@ -56,7 +56,7 @@ def test_an_exact_grid_and_quads_within_the_tolerance_do_not_move():
     vertices, hexes = unit_grid()
     out, moved = lp_pull_quads(vertices, hexes, domain, hex_size=H)
     assert moved == 0 and np.array_equal(out, vertices)
-    i = np.flatnonzero(np.all(np.isclose(vertices, [1, 0.5, 1]), axis=1))[0]
+    i = vertex_at(vertices, [1, 0.5, 1])
     vertices[i] += [-0.045, 0, 0]  # 0.09 h off: within the tolerance
     out, moved = lp_pull_quads(vertices, hexes, domain, hex_size=H)
     assert moved == 0 and np.array_equal(out, vertices)

@@ -6,7 +6,7 @@ import pytest
 
 from solver_lib.hexmesh.quality import scaled_jacobians
 from solver_lib.hexmesh.untangle import boundary_quad_vertices, untangle_hexes
-from tests.hex_grids import unit_grid
+from tests.hex_grids import unit_grid, vertex_at
 
 
 def test_a_surface_vertex_slides_along_the_surface_and_untangles_its_hexes():
@@ -47,7 +47,7 @@ def test_a_vertex_on_a_rim_slides_without_taking_its_quads_off_the_surface(shift
 
     vertices, hexes = unit_grid(4)
     h = 0.25
-    rim = np.flatnonzero(np.all(np.isclose(vertices, [1.0, 0.5, 1.0]), axis=1))[0]
+    rim = vertex_at(vertices, [1.0, 0.5, 1.0])
     vertices[rim, 1] += shift  # along the rim x = z = 1, towards its neighbour
     fixed = boundary_quad_vertices(hexes, len(vertices))
     quads = boundary_quads(hexes)[0]
@@ -76,7 +76,7 @@ def test_a_free_vertex_on_a_boundary_quad_keeps_its_quads_on_the_surface():
 
     vertices, hexes = unit_grid(4)
     h = 0.25
-    v = np.flatnonzero(np.all(np.isclose(vertices, [0.5, 0.5, 1.0]), axis=1))[0]
+    v = vertex_at(vertices, [0.5, 0.5, 1.0])
     # a fitted corner a little below the top face (so not on the surface: a free vertex) and
     # pushed along it towards its neighbour: its neighbours' mean lies 0.2 h below the face
     vertices[v] += [0.2, 0.0, -0.001]
