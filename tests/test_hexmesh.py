@@ -7,7 +7,6 @@ import pytest
 from solver_lib import fieldio, pipeline
 from solver_lib.hexmesh import hex_mesh, tet_frames as tf
 from solver_lib.hexmesh import cut as cut_mod
-from solver_lib.hexmesh.mesher import _face_edge_ids
 from solver_lib.hexmesh.rim_snap import NEAR_MISS
 from solver_lib.hexmesh.parametrization import build_problem
 from solver_lib.hexmesh.quality import HEX_CORNER_OFFSETS, HEX_FACES, hex_edge_valences, scaled_jacobians
@@ -113,7 +112,7 @@ def test_combing_makes_tree_faces_identity_and_regular_edges_compose_to_identity
     F, g, stars, H, cut = _frames_and_cut(mesh, field.rotations)
     assert np.all(cut.matching[cut.tree] == 0)
     assert cut.tree.sum() == mesh.n_tets - 1  # a spanning tree of the connected dual graph
-    reduced = cut_mod.reduce_cut(cut, _face_edge_ids(mesh), stars.interior & (H == 0))
+    reduced = cut_mod.reduce_cut(cut, mesh.face_edges, stars.interior & (H == 0))
     assert reduced.cut.sum() < cut.cut.sum()
     inner = mesh.face_tets[:, 1] >= 0
     assert np.all(reduced.matching[inner & ~reduced.cut] == 0)  # glued faces carry no rotation
@@ -132,7 +131,7 @@ def test_continuous_map_has_the_frame_as_gradient_on_a_constant_field():
     g = tf.face_matchings(F, mesh.face_tets)
     cut = cut_mod.comb(mesh.vertices[mesh.tets].mean(axis=1), mesh.face_tets, g)
     stars = tf.edge_stars(mesh)
-    cut = cut_mod.reduce_cut(cut, _face_edge_ids(mesh), stars.interior)
+    cut = cut_mod.reduce_cut(cut, mesh.face_edges, stars.interior)
     assert cut.cut.sum() == 0  # no singularity, simply connected: no transitions
     combed = F @ tf.GROUP[cut.combing]
     h = 0.3
@@ -145,11 +144,9 @@ def test_continuous_map_has_the_frame_as_gradient_on_a_constant_field():
 
 def _prism_problem(prism):
     """The seamless-map problem of the prism fixture's field (singular axis, cut, boundary)."""
-    from solver_lib.hexmesh.mesher import _face_edge_ids as face_edges
-
     mesh, field, _ = prism
     F, _, stars, H, cut = _frames_and_cut(mesh, field.rotations)
-    cut = cut_mod.reduce_cut(cut, face_edges(mesh), stars.interior & (H == 0))
+    cut = cut_mod.reduce_cut(cut, mesh.face_edges, stars.interior & (H == 0))
     return build_problem(mesh, F @ tf.GROUP[cut.combing], cut, hex_size=0.25)
 
 
@@ -252,7 +249,6 @@ def test_rounding_leaves_free_what_the_others_fix_to_a_half_integer_and_rounds_t
 
 
 def test_straightening_keeps_holonomy_consistent_and_lowers_singular_edges(prism):
-    from solver_lib.hexmesh.mesher import _face_edge_ids as face_edges
     from solver_lib.hexmesh.straighten import straighten_singular_edges
 
     mesh = prism_mesh(6, 6)
@@ -265,7 +261,7 @@ def test_straightening_keeps_holonomy_consistent_and_lowers_singular_edges(prism
     g = tf.face_matchings(F, mesh.face_tets)
     stars = tf.edge_stars(mesh)
     H = tf.edge_holonomy(stars, mesh.face_tets, g)
-    g2, H2, moves = straighten_singular_edges(mesh, F, stars, g, H, face_edges(mesh))
+    g2, H2, moves = straighten_singular_edges(mesh, F, stars, g, H, mesh.face_edges)
     assert np.array_equal(H2, tf.edge_holonomy(stars, mesh.face_tets, g2))
     assert moves > 0
     assert np.count_nonzero(H2[stars.interior]) < np.count_nonzero(H[stars.interior])

@@ -96,14 +96,6 @@ def default_hex_size(mesh):
     return mesh.mean_edge_length
 
 
-def _face_edge_ids(mesh):
-    n = mesh.n_vertices
-    keys = mesh.edges[:, 0] * n + mesh.edges[:, 1]
-    f = mesh.faces
-    pairs = np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [0, 2]]], axis=1)
-    return np.searchsorted(keys, pairs[..., 0] * n + pairs[..., 1])
-
-
 class _Run:
     """What the stages share: the inputs and options, then what each stage adds."""
 
@@ -122,7 +114,7 @@ def _frames(run):
     matching = face_matchings(run.frames, mesh.face_tets)
     run.stars = edge_stars(mesh)
     holonomy = edge_holonomy(run.stars, mesh.face_tets, matching)
-    run.face_edges = _face_edge_ids(mesh)
+    run.face_edges = mesh.face_edges
     before, moves = int(np.count_nonzero(holonomy)), 0
     if run.straighten:
         matching, holonomy, moves = straighten_singular_edges(mesh, run.frames, run.stars, matching, holonomy,
@@ -423,9 +415,8 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
     untangle : bool, then move interior hex vertices of low-quality hexes towards their
         neighbours' mean where that lowers the count of hexes with SJ <= 0 or raises their lowest
         SJ, surface vertices sliding on the surface (never taking a quad beyond the judge's 0.1 h);
-        then move the vertices around the hexes still
-        inverted together, surface vertices within at most 0.08 h of the surface
-        (:mod:`untangle`, the stage of that name)
+        then move the vertices around the hexes still inverted together, surface vertices within
+        at most 0.08 h of the surface (:mod:`untangle`, the stage of that name)
     untangle_map : bool, untangle the rounded map's flipped tets with its constraints held before
         extraction (:mod:`foldover`, the stage ``untangle_map``)
     fit_boundary : bool, move the hex mesh's boundary vertices onto the domain's surface and smooth
@@ -446,12 +437,13 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
         memory available now; see :func:`budget.check_budget`)
     retries : int in 0..len(options.HEX_RETRY_FACTORS), when the attempt at ``hex_size`` is not
         valid but a near miss (no cells, or inverted hexes plus boundary quads off the surface at
-        most :data:`RETRY_NEAR_MISS` of its hexes), run the stages again at up to this many of the sizes ``hex_size *``
-        :data:`options.HEX_RETRY_FACTORS` (in that order; sizes the budget refuses are left out; none
-        starts once the attempts took more than :data:`RETRY_TIME_FACTOR` times the first's seconds)
-        and return the first valid attempt, else the best (valid, then fewer inverted hexes, then
-        fewer boundary quads off the surface). ``report.attempts`` lists every attempt's verdict,
-        ``report.chosen_attempt`` the one returned. A valid first attempt is returned as it is.
+        most :data:`RETRY_NEAR_MISS` of its hexes), run the stages again at up to this many of the
+        sizes ``hex_size *`` :data:`options.HEX_RETRY_FACTORS` (in that order; sizes the budget
+        refuses are left out; none starts once the attempts took more than
+        :data:`RETRY_TIME_FACTOR` times the first's seconds) and return the first valid attempt,
+        else the best (valid, then fewer inverted hexes, then fewer boundary quads off the surface).
+        ``report.attempts`` lists every attempt's verdict, ``report.chosen_attempt`` the one
+        returned. A valid first attempt is returned as it is.
 
     Returns
     -------

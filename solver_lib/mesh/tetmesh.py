@@ -258,6 +258,15 @@ class TetMesh:
         return self._edge_data[1]
 
     @cached_property
+    def face_edges(self):
+        """(f, 3) index into ``edges`` of each face's edges (0, 1), (1, 2) and (0, 2)."""
+        n = self.n_vertices
+        keys = self.edges[:, 0] * n + self.edges[:, 1]
+        f = self.faces
+        pairs = np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [0, 2]]], axis=1)
+        return np.searchsorted(keys, pairs[..., 0] * n + pairs[..., 1])
+
+    @cached_property
     def boundary_vertices(self):
         """(n,) bool, True on vertices of boundary faces."""
         mask = np.zeros(self.n_vertices, dtype=bool)
