@@ -1,15 +1,11 @@
-"""fins.split_pinched_vertices and the untangle stage's split (mesher._split_pinches): two hexes
+"""fins.split_pinched_vertices and the untangle stage's split (untangle_slab.split_pinches): two hexes
 that share one vertex only, each wanting it elsewhere, untangle once each has its own copy."""
-
-import types
-from dataclasses import dataclass
 
 import numpy as np
 
 from solver_lib.hexmesh.fins import split_pinched_vertices
-from solver_lib.hexmesh.mesher import _split_pinches
 from solver_lib.hexmesh.quality import boundary_quads, scaled_jacobians
-from solver_lib.hexmesh.untangle_slab import untangle_hexes_slab
+from solver_lib.hexmesh.untangle_slab import split_pinches, untangle_hexes_slab
 
 CUBE = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], float)
 BOX_TRIANGLES = np.array([[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
@@ -50,22 +46,12 @@ def test_the_slab_solve_untangles_the_pinched_hexes_only_once_split():
     assert np.allclose(out[6], vertices[6], atol=0.08)  # A's corner stays (within the slab)
 
 
-@dataclass(frozen=True)
-class _Extraction:
-    vertices: np.ndarray
-    hexes: np.ndarray
-
-
-def test_the_stage_keeps_the_split_where_fewer_hexes_are_inverted():
+def test_the_split_is_kept_where_fewer_hexes_are_inverted():
     vertices, hexes, surface = _pinched()
-    mesh = types.SimpleNamespace(vertices=surface[0], boundary_faces=surface[1])
-    run = types.SimpleNamespace(hex_vertices=vertices, extraction=_Extraction(vertices, hexes), hex_size=1.0, mesh=mesh)
-    source, added, after = _split_pinches(run, 1)
-    assert added == 1 and after == 0 and np.array_equal(source, np.r_[np.arange(len(vertices)), 6])
-    assert len(run.hex_vertices) == len(run.extraction.vertices) == len(vertices) + 1
-    assert scaled_jacobians(run.hex_vertices, run.extraction.hexes).min() > 0
-    # nothing to gain (no hex inverted at a pinched vertex): the run stays as it was
+    V, H, source, after = split_pinches(vertices, hexes, hex_size=1.0, surface=surface, inverted=1)
+    assert after == 0 and len(V) == len(vertices) + 1 and np.array_equal(source, np.r_[np.arange(len(vertices)), 6])
+    assert H[1, 0] == len(vertices) and scaled_jacobians(V, H).min() > 0
+    # nothing to gain (no hex inverted at a pinched vertex): the inputs come back
     good = np.concatenate([CUBE, CUBE[1:] + 1.0])
-    run = types.SimpleNamespace(hex_vertices=good, extraction=_Extraction(good, hexes), hex_size=1.0, mesh=mesh)
-    source, added, after = _split_pinches(run, 0)
-    assert added == 0 and run.hex_vertices is good and len(source) == len(good)
+    V, H, source, after = split_pinches(good, hexes, hex_size=1.0, surface=surface, inverted=0)
+    assert after == 0 and V is good and H is hexes and np.array_equal(source, np.arange(len(good)))

@@ -37,7 +37,7 @@ from .boundary_fit import fit_boundary, pull_quads_to_surface, straddle_surface
 from .closest import closest_points_on_triangles
 from .diagnosis import failure_cause
 from .extract import extract_hexes
-from .fins import drop_stacked_hexes, split_pinched_vertices, zip_folded_quads
+from .fins import drop_stacked_hexes, zip_folded_quads
 from .foldover import untangle_map
 from .parametrization import SOLVERS, build_problem
 from .quality import BOUNDARY_TOLERANCE, judge_validity, quality_stats, scaled_jacobians
@@ -48,7 +48,7 @@ from .rounding import round_map
 from .straighten import straighten_singular_edges
 from .tet_frames import (EDGE_TYPE_NAMES, GROUP, classify_edges, edge_holonomy, edge_stars, face_matchings, tet_frames)
 from .untangle import boundary_quad_vertices, on_surface, untangle_hexes
-from .untangle_slab import untangle_hexes_slab
+from .untangle_slab import split_pinches, untangle_hexes_slab
 
 __all__ = ["HexMeshResult", "hex_mesh", "default_hex_size", "STAGES", "STAGE_NAMES", "Stage", "RETRY_TIME_FACTOR",
            "RETRY_NEAR_MISS", "SPLIT_MAX_INVERTED"]
@@ -63,7 +63,7 @@ RETRY_TIME_FACTOR = 6.0
 #: each retry as bad and up to three times the first attempt's minutes; docs/hexmesh.md)
 RETRY_NEAR_MISS = 0.02
 #: the untangle stage splits the pinched vertices of the hexes it left inverted and solves again
-#: (:func:`_split_pinches`) only where at most this many are inverted: the near misses (HexMe n08u 3
+#: (:func:`untangle_slab.split_pinches`) only where at most this many are inverted: the near misses (HexMe n08u 3
 #: to none, n04u 9 to 4), not the large tangles whose slab solves already take minutes
 SPLIT_MAX_INVERTED = 20
 
@@ -243,33 +243,15 @@ def _untangle(run):
         run.hex_vertices, hexes, hex_size=run.hex_size, surface=(mesh.vertices, mesh.boundary_faces))
     kept, split = np.arange(len(start)), 0
     if 0 < after <= SPLIT_MAX_INVERTED:
-        kept, split, after = _split_pinches(run, after)
+        V2, H2, kept, after = split_pinches(run.hex_vertices, hexes, hex_size=run.hex_size,
+                                            surface=(mesh.vertices, mesh.boundary_faces), inverted=after)
+        split, run.hex_vertices = len(V2) - len(run.hex_vertices), V2
+        run.extraction = replace(run.extraction, vertices=run.extraction.vertices[kept], hexes=H2)
     moved = int(np.count_nonzero(np.any(run.hex_vertices != start[kept], axis=1)))
     return UntangleReport(moved_vertices=moved, rounds=rounds, min_before=before["min"],
                           frac_above_0_before=before["frac_above_0"], inverted_after_greedy=left,
                           inverted_after=after, split_vertices=split,
                           dropped_hexes=dropped)
-
-
-def _split_pinches(run, after):
-    """The pinched vertices of the hexes still inverted split, one copy per fan
-    (:func:`fins.split_pinched_vertices`), and the hexes around them untangled again, kept where
-    fewer hexes are then inverted than ``after``: (the old index (m,) of each vertex, vertices
-    added, inverted hexes after)."""
-    V, hexes = run.hex_vertices, run.extraction.hexes
-    at = np.zeros(len(V), dtype=bool)
-    at[hexes[scaled_jacobians(V, hexes).min(axis=1) <= 0].ravel()] = True
-    V2, H2, source, split = split_pinched_vertices(V, hexes, at)
-    added = len(V2) - len(V)
-    if added == 0:
-        return np.arange(len(V)), 0, after
-    V2, _, after2 = untangle_hexes_slab(V2, H2, hex_size=run.hex_size,
-                                        surface=(run.mesh.vertices, run.mesh.boundary_faces), only=split)
-    if after2 >= after:
-        return np.arange(len(V)), 0, after
-    run.hex_vertices = V2
-    run.extraction = replace(run.extraction, vertices=run.extraction.vertices[source], hexes=H2)
-    return source, added, after2
 
 
 def _straddle(run):

@@ -127,7 +127,7 @@ class UntangleReport:
     in ``rounds``), then together around the hexes left inverted (``inverted_after_greedy``;
     :func:`untangle_slab.untangle_hexes_slab`), ``inverted_after`` the hexes inverted at the end
     (after ``split_vertices`` copies of pinched vertices of hexes still inverted were added and
-    solved again, where that gained: :func:`mesher._split_pinches`); ``dropped_hexes`` the caps of
+    solved again, where that gained: :func:`untangle_slab.split_pinches`); ``dropped_hexes`` the caps of
     quads of three hexes dropped first (:func:`fins.drop_stacked_hexes`); SJ figures from before the
     stage."""
 

@@ -12,10 +12,11 @@ import numpy as np
 
 from scipy.spatial import cKDTree
 
+from .fins import split_pinched_vertices
 from .quality import (_CORNER_NEIGHBOURS, boundary_quads, hex_volumes, quad_normals, quad_samples, quad_surface_distances,
                       scaled_jacobians)
 
-__all__ = ["untangle_hexes_slab", "grow_rings", "hex_components", "SolveBudget"]
+__all__ = ["untangle_hexes_slab", "split_pinches", "grow_rings", "hex_components", "SolveBudget"]
 
 #: the slab's quads (:func:`_slab_solve`'s ``keep``): the fraction of the judge's tolerance from
 #: which a sample's distance from the surface costs, and the cost at the tolerance (in corners'
@@ -391,3 +392,22 @@ class _KeepPenalty:
         grad = np.stack([np.bincount(self.to, weights=self.weights * np.repeat(g[:, i], 4), minlength=self.n)
                          for i in range(3)], axis=1)
         return self.scale * float(x @ x), grad
+
+
+def split_pinches(vertices, hexes, *, hex_size, surface, inverted):
+    """The pinched vertices of the hexes still inverted split, one copy per fan
+    (:func:`fins.split_pinched_vertices`), and the hexes around them untangled again
+    (:func:`untangle_hexes_slab`), kept where fewer than ``inverted`` hexes are then inverted.
+
+    Returns (vertices (n', 3), hexes (m, 8), source (n',) the old index of each vertex, the
+    inverted hexes after); the inputs, ``arange(n)`` and ``inverted`` where it does not gain."""
+    V = np.asarray(vertices, dtype=np.float64)
+    at = np.zeros(len(V), dtype=bool)
+    at[hexes[scaled_jacobians(V, hexes).min(axis=1) <= 0].ravel()] = True
+    V2, H2, source, split = split_pinched_vertices(V, hexes, at)
+    if len(V2) > len(V):
+        V2, _, after = untangle_hexes_slab(V2, H2, hex_size=hex_size, surface=surface, only=split)
+        if after < inverted:
+            return V2, H2, source, after
+    return V, hexes, np.arange(len(V)), inverted
+
