@@ -154,6 +154,12 @@ class VIEW3D_PT_framefield_hex_mesh(_ResultSubpanel, bpy.types.Panel):
         verdict = hexmesh_results.hex_validity(cells)
         if verdict is not None:
             _draw_validity(layout.column(align=True), verdict)
+        found = hexmesh_results.hex_features(cells)
+        if found is not None and (found["curves"] or found["corners"]):
+            col = layout.column(align=True)
+            for what, on in (("curves", "Crease curves on hex edges"), ("corners", "Corners on hex vertices")):
+                met, total = int(found[what + "_met"]), int(found[what])
+                col.label(text=f"{on}: {met} of {total}", icon='CHECKMARK' if met == total else 'INFO')
         layout.operator(FRAMEFIELD_OT_apply_hex_mesh.bl_idname, text="Apply as Mesh", icon='MESH_DATA')
 
 

@@ -20,7 +20,9 @@ cube), ``prism`` (the shared prism), ``ball:K`` (``generation.ball_mesh(K)``), `
 Printed: per run, verdict, reason, hexes, min / mean SJ (of the per-hex minimum), coverage,
 seconds per stage, peak memory; then the success rate per method and the failures counted by
 the stage to blame, and, where the hex mesher retried at other hex sizes (``hex_mesh(retries=)``),
-the rate at the asked size alone and each retried mesh's outcome. Each hex mesh is kept as ``OUT/meshes/<name>_<method>.vtk`` with its cell flags.
+the rate at the asked size alone and each retried mesh's outcome. Each hex mesh is kept as ``OUT/meshes/<name>_<method>.vtk`` with its cell flags. Each row also says how the hex mesh meets
+the crease curves and corners (``hexmesh.features``; ``--features`` measures it on the kept meshes of
+rows from before it was reported).
 """
 
 import json
@@ -85,6 +87,8 @@ def hexme_tet_mesh(hexme, name, cache):
     if path.exists():
         data = np.load(path)
         return data["vertices"], data["tets"]
+    if hexme is None:
+        raise ValueError(f"{name} is not in the tet mesh cache {cache}: give --hexme to make it")
     meta = _yaml(hexme.read(f"meta/{name}.yaml"))
     cad = _yaml(hexme.read(meta["info"]))["original"]
     with tempfile.TemporaryDirectory() as tmp:
@@ -158,8 +162,37 @@ def run_one(name, method, *, hexme, cache, data_dir, seed, save=None, fields=Non
             "flipped_tets_rounded": result.report["rounding"].flipped_tets,
             "skipped_cells": result.report["extraction"].skipped_cells,
             "attempts": [asdict(a) for a in result.report.attempts],
-            "chosen_attempt": result.report.chosen_attempt,
+            "chosen_attempt": result.report.chosen_attempt, "features": asdict(result.report.features),
             "seconds": {k: round(s, 2) for k, s in seconds.items()}}
+
+
+def add_features(rows, meshes, args):
+    """Measure ``features`` (``hexmesh.features.match_features``) for the rows without it (runs
+    from before it was reported) on their kept hex meshes in ``meshes``; rows whose mesh file is
+    missing or holds another hex count are left as they are. Returns how many were measured."""
+    import meshio
+
+    from solver_lib.hexmesh.features import match_features
+    from solver_lib.mesh.tetmesh import TetMesh
+
+    measured = 0
+    for r in rows:
+        path = meshes / f"{r['name'].replace(':', '_')}_{r['method']}.vtk"
+        if r.get("features") is not None or not r.get("hexes") or not path.exists():
+            continue
+        kept = meshio.read(path)
+        hexes = kept.get_cells_type("hexahedron")
+        if len(hexes) != r["hexes"]:
+            continue
+        if re.match(r"^[sni]\d\d[cub]_", r["name"]):
+            vertices, tets = hexme_tet_mesh(HexMe(args.hexme) if args.hexme else None, r["name"], args.cache)
+        else:
+            vertices, tets = extra_tet_mesh(r["name"], args.data)
+        found = match_features(kept.points, hexes, TetMesh.from_arrays(vertices, tets),
+                               hex_size=r["hex_size"])
+        r["features"] = asdict(found)
+        measured += 1
+    return measured
 
 
 def _field_path(fields, name, method):
@@ -271,10 +304,16 @@ def _f(x, fmt):
     return "-" if x is None or (isinstance(x, float) and not np.isfinite(x)) else format(x, fmt)
 
 
+def _met(row, what):
+    """``"met/all"`` of a row's feature curves or corners, or "-" for rows without features."""
+    f = row.get("features")
+    return "-" if not f else f"{f[what + '_met']}/{f[what]}"
+
+
 def markdown_table(rows):
     """The results as a Markdown table (for docs/hexmesh_validity.md)."""
     lines = ["| mesh | field | vertices | verdict | hexes | SJ min | SJ mean | coverage | max dist (h) | field s | hex s "
-             "| MiB | failed stage: reason |", "|" + "---|" * 13]
+             "| MiB | curves met | corners met | failed stage: reason |", "|" + "---|" * 15]
     for r in rows:
         sec = r.get("seconds", {})
         hex_s = sum(v for k, v in sec.items() if k not in ("tet_mesh", "field"))
@@ -282,14 +321,15 @@ def markdown_table(rows):
                      f"{'valid' if r['valid'] else 'NOT VALID'} | {r.get('hexes', 0)} | {_f(r.get('sj_min'), '.3f')} | "
                      f"{_f(r.get('sj_mean'), '.3f')} | {_f(r.get('coverage'), '.3f')} | "
                      f"{_f(r.get('max_boundary_distance'), '.2f')} | {_f(sec.get('field'), '.1f')} | "
-                     f"{_f(hex_s, '.1f')} | {_f(r.get('peak_mib'), '.0f')} | "
-                     f"{'' if r['valid'] else r['failed_stage'] + ': ' + r['reason']} |")
+                     f"{_f(hex_s, '.1f')} | {_f(r.get('peak_mib'), '.0f')} | {_met(r, 'curves')} | "
+                     f"{_met(r, 'corners')} | {'' if r['valid'] else r['failed_stage'] + ': ' + r['reason']} |")
     return "\n".join(lines)
 
 
 def print_table(rows):
     head = (f"{'mesh':28s} {'method':9s} {'verts':>6s} {'verdict':9s} {'hexes':>6s} {'SJmin':>6s} {'SJmean':>6s} "
-            f"{'cover':>6s} {'bdist':>5s} {'MiB':>6s} {'field s':>7s} {'hex s':>6s}  stage / reason")
+            f"{'cover':>6s} {'bdist':>5s} {'MiB':>6s} {'field s':>7s} {'hex s':>6s} {'curves':>7s} {'corners':>7s}  "
+            f"stage / reason")
     print(head)
     for r in rows:
         sec = r.get("seconds", {})
@@ -298,8 +338,8 @@ def print_table(rows):
               f"{'valid' if r['valid'] else 'NOT':9s} {r.get('hexes', 0):6d} {_f(r.get('sj_min'), '6.3f'):>6s} "
               f"{_f(r.get('sj_mean'), '6.3f'):>6s} {_f(r.get('coverage'), '6.3f'):>6s} "
               f"{_f(r.get('max_boundary_distance'), '5.2f'):>5s} {_f(r.get('peak_mib'), '6.0f'):>6s} "
-              f"{_f(sec.get('field'), '7.1f'):>7s} {_f(hex_s, '6.1f'):>6s}  "
-              f"{'' if r['valid'] else r['failed_stage'] + ': ' + r['reason']}")
+              f"{_f(sec.get('field'), '7.1f'):>7s} {_f(hex_s, '6.1f'):>6s} {_met(r, 'curves'):>7s} "
+              f"{_met(r, 'corners'):>7s}  {'' if r['valid'] else r['failed_stage'] + ': ' + r['reason']}")
     print()
     for method in sorted({r["method"] for r in rows}):
         mine = [r for r in rows if r["method"] == method]
@@ -311,6 +351,13 @@ def print_table(rows):
                 stages[key] = stages.get(key, 0) + 1
         print(f"{method}: {valid} of {len(mine)} valid ({100 * valid / max(len(mine), 1):.1f}%); failures by stage: "
               + (", ".join(f"{k} {v}" for k, v in sorted(stages.items(), key=lambda kv: -kv[1])) or "none"))
+        measured = [r["features"] for r in mine if r["valid"] and r.get("features")]
+        if measured:
+            met = sum(f["curves_met"] == f["curves"] and f["corners_met"] == f["corners"] for f in measured)
+            print(f"  features: of {len(measured)} valid meshes measured, {met} have every crease curve on hex "
+                  f"edges and every corner on a hex vertex; curves {sum(f['curves_met'] for f in measured)} of "
+                  f"{sum(f['curves'] for f in measured)}, corners {sum(f['corners_met'] for f in measured)} of "
+                  f"{sum(f['corners'] for f in measured)}")
         retried = [r for r in mine if len(r.get("attempts", ())) > 1]
         if retried:  # rows of older runs have no attempts
             first = sum(r["attempts"][0]["valid"] if r.get("attempts") else r["valid"] for r in mine)
@@ -345,6 +392,9 @@ def main(argv=None):
                                                "(same tet mesh and seed), new ones stored, so a rerun of the "
                                                "hex stage skips the field solves")
     p.add_argument("--table", action="store_true", help="only print the table of --results")
+    p.add_argument("--features", action="store_true",
+                   help="only measure the features (crease curves on hex edges, corners on hex vertices) of "
+                        "the rows of --results that have none, on the hex meshes kept beside it, and save")
     p.add_argument("--markdown", action="store_true", help="with --table: as Markdown")
     p.add_argument("--one", help=argparse_hidden())
     p.add_argument("--one-method", help=argparse_hidden())
@@ -356,6 +406,11 @@ def main(argv=None):
     rows = load_results(results)
     if args.table:
         print(markdown_table(rows)) if args.markdown else print_table(rows)
+        return 0
+    if args.features:
+        print(f"features measured on {add_features(rows, results.parent / 'meshes', args)} rows", flush=True)
+        save_results(results, rows)
+        print_table(rows)
         return 0
     names = []
     if args.category is None:

@@ -7,7 +7,8 @@ The objects join the result collection of their source (results.py), parented li
 result objects, with roles "hex_mesh" / "hex_isolines"; a new hex mesh replaces the earlier one.
 The hex cells object keeps the mesher's arrays in custom properties (``hex_vertices``,
 ``hex_cells``, ``hex_min_scaled_jacobian``) so Export can write the mesh after a reload, and the
-mesher's validity verdict (``hex_validity``) when its report has one, and how many hex sizes the
+mesher's validity verdict (``hex_validity``) when its report has one, how it meets the source's
+creases and corners (``hex_features``), and how many hex sizes the
 mesher tried (``hex_attempts``, ``hex_size_factor``: it retries at other sizes when the first
 attempt is not valid). :func:`apply_as_mesh`
 makes a plain mesh of the cells' faces that the user keeps.
@@ -228,6 +229,9 @@ def build_hex_objects(source, hex_result, *, shrink=DEFAULT_SHRINK):
     if isinstance(report.get("validity"), dict):
         cells["hex_validity"] = {key: value for key, value in report["validity"].items()
                                  if isinstance(value, (bool, int, float, str))}
+    if isinstance(report.get("features"), dict):  # crease curves on hex edges, corners on hex vertices
+        cells["hex_features"] = {key: value for key, value in report["features"].items()
+                                 if isinstance(value, (int, float))}
 
     line_data, n_edges = _isoline_curves(f"FrameField Iso-lines {source.name}", vertices, hexes,
                                          0.0015 * diagonal)
@@ -249,6 +253,16 @@ def hex_validity(obj):
         return None
     verdict = group.to_dict() if hasattr(group, "to_dict") else dict(group)
     return verdict if "valid" in verdict else None
+
+
+def hex_features(obj):
+    """How the hex mesh meets the source's creases and corners, stored on a hex cells object
+    (dict with ``curves``, ``curves_met``, ``corners``, ``corners_met``, ...), or None."""
+    group = obj.get("hex_features") if obj is not None else None
+    if group is None:
+        return None
+    found = group.to_dict() if hasattr(group, "to_dict") else dict(group)
+    return found if {"curves", "curves_met", "corners", "corners_met"} <= set(found) else None
 
 
 def hex_attempts(obj):

@@ -105,6 +105,8 @@ def format_report(report):
     q = report.quality
     lines = format_verdict(report.validity) if report.validity is not None else []
     lines.append(f"hexes: {q['hexes']} (hex size {report.hex_size:.4g})")
+    if report.features is not None:
+        lines.append(f"features: {report.features.summary}")
     if len(report.attempts) > 1:
         lines.append("attempts: " + "; ".join(
             f"{'*' if i == report.chosen_attempt else ''}{a.factor:g} h: "

@@ -37,6 +37,7 @@ from .boundary_fit import fit_boundary, pull_quads_to_surface, straddle_surface
 from .closest import closest_points_on_triangles
 from .diagnosis import failure_cause
 from .extract import extract_hexes
+from .features import match_features
 from .fins import drop_stacked_hexes, zip_folded_quads
 from .foldover import untangle_map
 from .parametrization import SOLVERS, build_problem
@@ -425,7 +426,8 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
         :data:`RETRY_TIME_FACTOR` times the first's seconds) and return the first valid attempt,
         else the best (valid, then fewer inverted hexes, then fewer boundary quads off the surface).
         ``report.attempts`` lists every attempt's verdict, ``report.chosen_attempt`` the one
-        returned. A valid first attempt is returned as it is.
+        returned. A valid first attempt is returned as it is. ``report.features`` says how the
+        result meets the creases and corners (:func:`features.match_features`).
 
     Returns
     -------
@@ -467,6 +469,7 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
     if len(attempts) > 1:
         report.seconds["other_attempts"] = sum(a.seconds for i, a in enumerate(attempts) if i != chosen)
     hexes, sj = run.extraction.hexes, run.scaled_jacobian
+    report.features = match_features(run.hex_vertices, hexes, mesh, hex_size=run.hex_size)
     return HexMeshResult(vertices=run.hex_vertices, hexes=hexes, scaled_jacobian=sj, corner_uv=run.corner_uv,
                          singular_edges=run.stars.edges[run.singular], singular_edge_types=np.array(
                              [EDGE_TYPE_NAMES[c] for c in run.types[run.singular]], dtype="<U9").reshape(-1),

@@ -4,7 +4,7 @@ Each stage of :data:`mesher.STAGES` returns its report; :class:`HexMeshReport` h
 name with the seconds each took. ``HexMeshReport.as_dict()`` is the JSON form written by
 ``hexmesh --report`` and ``solve --hex-out --report`` and stored in the add-on's results: one key
 per stage (its fields), plus ``hex_size``, ``seconds``, ``attempts`` (one :class:`AttemptReport`
-per hex size tried) and ``chosen_attempt``. The last stage, ``validity``, is the verdict:
+per hex size tried), ``chosen_attempt`` and ``features``. The last stage, ``validity``, is the verdict:
 ``report["validity"]["valid"]``, ``["reason"]``, ``["coverage"]``, ...
 """
 
@@ -222,7 +222,9 @@ class HexMeshReport:
     :func:`quality.quality_stats` of the result; seconds : stage name -> seconds of the chosen
     attempt, plus ``"other_attempts"`` (the seconds of the attempts not chosen) when there were
     some; attempts : one :class:`AttemptReport` per hex size tried, in order (the first at the
-    asked size); chosen_attempt : the index in ``attempts`` of the result.
+    asked size); chosen_attempt : the index in ``attempts`` of the result; features : the
+    result's :class:`features.FeatureMatch` (crease curves on hex edges, corners on hex vertices;
+    beside the verdict, not part of it), or None.
     """
 
     hex_size: float
@@ -231,6 +233,7 @@ class HexMeshReport:
     seconds: dict = field(default_factory=dict)
     attempts: list = field(default_factory=list)
     chosen_attempt: int = 0
+    features: object = None
 
     def __getitem__(self, stage):
         return self.stages[stage]
@@ -245,11 +248,12 @@ class HexMeshReport:
 
     def as_dict(self):
         """JSON-ready form: ``{"hex_size", <stage>: {fields}, ..., "quality", "seconds", "attempts":
-        [{fields}, ...], "chosen_attempt"}``."""
+        [{fields}, ...], "chosen_attempt", "features": {fields} or None}``."""
         out = {"hex_size": self.hex_size}
         out.update({name: asdict(r) for name, r in self.stages.items()})
         out["quality"] = dict(self.quality)
         out["seconds"] = {k: round(v, 3) for k, v in self.seconds.items()}
         out["attempts"] = [asdict(a) for a in self.attempts]
         out["chosen_attempt"] = self.chosen_attempt
+        out["features"] = None if self.features is None else asdict(self.features)
         return out

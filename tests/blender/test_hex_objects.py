@@ -26,7 +26,9 @@ def _grid(n=(3, 2, 2), size=0.4, shear=0.5):
     return {"vertices": points, "hexes": cells, "scaled_jacobian": sj,
             "report": {"hex_size": size,
                        "validity": {"valid": False, "reason": "coverage 0.91 < 0.95", "coverage": 0.91,
-                                    "inverted_hexes": 0, "max_boundary_distance": 0.02, "ignored": [1, 2]}}}
+                                    "inverted_hexes": 0, "max_boundary_distance": 0.02, "ignored": [1, 2]},
+                       "features": {"curves": 12, "curves_met": 10, "corners": 8, "corners_met": 8,
+                                    "length_met": 0.95, "where": [0.0, 0.0, 0.0]}}}
 
 
 @pytest.fixture
@@ -143,10 +145,12 @@ def test_panel_shows_the_validity_verdict_and_apply(grid_hexes):
     assert "Not valid: coverage 0.91 < 0.95" in labels
     assert "coverage 91.0 %, 0 inverted, boundary distance 0.02" in labels
     assert ("operator", "framefield.apply_hex_mesh") in log
-    # no verdict in the report: nothing drawn about validity
+    assert "Crease curves on hex edges: 10 of 12" in labels and "Corners on hex vertices: 8 of 8" in labels
+    # no verdict and no features in the report: nothing drawn about them
     del cells["hex_validity"]
+    del cells["hex_features"]
     labels = [text for kind, text in _draw(ui.VIEW3D_PT_framefield_hex_mesh, bpy.context) if kind == "label"]
-    assert not any("valid" in text.lower() for text in labels)
+    assert not any("valid" in text.lower() or "hex edges" in text for text in labels)
 
 
 def test_panel_says_when_the_mesher_kept_another_hex_size(computed_cube):
