@@ -70,7 +70,8 @@ def test_singular_edges_agree_with_singularities_module(sign, kind):
     rot = _axis_field(mesh, sign)
     structure = extract_singularities(mesh.vertices, mesh.tets, rot)
     assert structure.curve_types == [kind]
-    r = hex_mesh(mesh, rot, hex_size=0.25)
+    # the singular edges come from the frames stage: no boundary work needed
+    r = hex_mesh(mesh, rot, hex_size=0.25, retries=0, untangle=False, fit_boundary=False)
     types = set(r.singular_edge_types.tolist())
     assert types == {kind}
     e = mesh.vertices[r.singular_edges]
