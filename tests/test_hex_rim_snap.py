@@ -100,7 +100,7 @@ def test_the_mesher_stage_runs_only_where_quads_are_off_and_reports_the_snap(dom
     from solver_lib.hexmesh.mesher import STAGE_NAMES, STAGES
     from solver_lib.hexmesh.report import StraddleReport
 
-    assert STAGE_NAMES[-3:] == ("straddle", "rim_snap", "validity")
+    assert STAGE_NAMES[-4:] == ("straddle", "rim_snap", "feature_snap", "validity")
     vertices, hexes = unit_grid()
     i = vertex_at(vertices, [0.5, 0.5, 1])
     vertices[i] += [0, 0, -0.2]

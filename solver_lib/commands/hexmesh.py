@@ -136,6 +136,11 @@ def format_report(report):
                      f"> 0: {100 * u.frac_above_0_before:.1f}%")
     if "rim_snap" in report:
         lines.append(format_rim_snap(report["rim_snap"]))
+    if "feature_snap" in report and report["feature_snap"].candidates:
+        f = report["feature_snap"]
+        lines.append(f"feature snap: {f.moved} of {f.candidates} crease vertices onto the creases; curves met "
+                     f"{f.curves_met_before} -> {f.curves_met_after}, corners {f.corners_met_before} -> "
+                     f"{f.corners_met_after}")
     if extraction.non_manifold_faces:
         lines.append(f"non-manifold quads: {extraction.non_manifold_faces}")
     lines.append("seconds: " + ", ".join(f"{k} {v:.2f}" for k, v in report.seconds.items()))

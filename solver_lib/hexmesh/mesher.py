@@ -7,7 +7,9 @@ singular vertices) -> parametrization (seamless map) -> rounding (integer map) -
 (boundary quads on curved parts straddle the surface rather than lie inscribed, and those a little
 off it are pulled onto it) -> rim_snap (only when quads are still off, and no hex is inverted or
 the few inverted lie next to them, :func:`_snap_may_mend`: their far corners snapped onto the
-surface, the corners of edges across creases onto the creases, :mod:`rim_snap`) -> validity
+surface, the corners of edges across creases onto the creases, :mod:`rim_snap`) -> feature_snap
+(only when no quad is off and no hex inverted: the hex mesh's crease vertices onto the creases and
+corners beside them, :mod:`feature_snap`) -> validity
 (the judge's verdict, :func:`quality.judge_validity`, and the stage to blame,
 :func:`diagnosis.failure_cause`). Each stage reads and extends one :class:`_Run` and returns its
 typed report (:mod:`.report`).
@@ -37,13 +39,15 @@ from .boundary_fit import fit_boundary, pull_quads_to_surface, straddle_surface
 from .closest import closest_points_on_triangles
 from .diagnosis import failure_cause
 from .extract import extract_hexes
+from .feature_snap import snap_to_features
 from .features import match_features
 from .fins import drop_stacked_hexes, zip_folded_quads
 from .foldover import untangle_map
 from .parametrization import SOLVERS, build_problem
 from .quality import BOUNDARY_TOLERANCE, judge_validity, quality_stats, scaled_jacobians
-from .report import (AttemptReport, CutReport, ExtractionReport, FramesReport, HexMeshReport, ParametrizationReport,
-                     RimSnapReport, RoundingReport, StraddleReport, UntangleReport, ValidityReport)
+from .report import (AttemptReport, CutReport, ExtractionReport, FeatureSnapReport, FramesReport, HexMeshReport,
+                     ParametrizationReport, RimSnapReport, RoundingReport, StraddleReport, UntangleReport,
+                     ValidityReport)
 from .rim_snap import snap_may_mend, snap_off_corners
 from .rounding import round_map
 from .straighten import straighten_singular_edges
@@ -289,6 +293,24 @@ def _snap_may_mend(run):
                          quads_off=run.reports["straddle"].quads_off_after_pull)
 
 
+def _feature_snap_applies(run):
+    """Whether the feature snap runs: the boundary was fitted, and no quad is off the surface
+    (after the straddle's pull, or the rim snap) and no hex is inverted."""
+    last = run.reports.get("rim_snap")
+    off = last.quads_off_after if last is not None else run.reports["straddle"].quads_off_after_pull
+    return off == 0 and scaled_jacobians(run.hex_vertices, run.extraction.hexes).min(initial=1.0) > 0
+
+
+def _feature_snap(run):
+    # the hex mesh's crease vertices onto the creases and corners beside them, where that keeps
+    # every hex and quad as good (:func:`feature_snap.snap_to_features`)
+    snap = snap_to_features(run.hex_vertices, run.extraction.hexes, run.mesh, hex_size=run.hex_size)
+    run.hex_vertices = snap.vertices
+    return FeatureSnapReport(candidates=snap.candidates, moved=snap.moved, curves_met_before=snap.curves_met[0],
+                             curves_met_after=snap.curves_met[1], corners_met_before=snap.corners_met[0],
+                             corners_met_after=snap.corners_met[1])
+
+
 def _validity(run):
     hexes = run.extraction.hexes
     run.scaled_jacobian = scaled_jacobians(run.hex_vertices, hexes)
@@ -321,6 +343,7 @@ STAGES = {
     "straddle": Stage(_straddle, applies=lambda run: run.fit_boundary),
     "rim_snap": Stage(_rim_snap, applies=lambda run: run.fit_boundary
                       and run.reports["straddle"].quads_off_after_pull > 0 and _snap_may_mend(run)),
+    "feature_snap": Stage(_feature_snap, applies=lambda run: run.fit_boundary and _feature_snap_applies(run)),
     "validity": Stage(_validity),
 }
 #: the stage names, in run order (what ``progress`` is called with)
@@ -408,8 +431,8 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
         quads a little off the surface onto it (the stage ``straddle``); where quads are still off
         and no hex is inverted (or a near miss's few inverted hexes lie next to them,
         :func:`rim_snap.snap_may_mend`), snap their far corners onto it, and the corners of their
-        edges across creases onto the creases, where that gains (the stage ``rim_snap``,
-        :mod:`rim_snap`)
+        edges across creases onto the creases, where that gains (the stage ``rim_snap``); where
+        none is off nor inverted, the crease vertices onto the creases and corners (``feature_snap``)
     progress : callable(stage: str) or None, called with each name of :data:`STAGE_NAMES` as that
         stage starts (may raise to cancel)
     solver : the seamless map's linear solver: "iterative" (constraint elimination, AMG-CG) or

@@ -14,7 +14,8 @@ from .quality import Validity
 
 __all__ = ["FramesReport", "CutReport", "ParametrizationReport", "RoundingReport", "UntangleMapReport",
            "ExtractionReport", "BoundaryFitReport",
-           "UntangleReport", "StraddleReport", "RimSnapReport", "ValidityReport", "AttemptReport", "HexMeshReport"]
+           "UntangleReport", "StraddleReport", "RimSnapReport", "FeatureSnapReport", "ValidityReport", "AttemptReport",
+           "HexMeshReport"]
 
 
 @dataclass(frozen=True)
@@ -175,6 +176,21 @@ class RimSnapReport:
     inverted_after: int
     work: int = 0
     out_of_work: bool = False
+
+
+@dataclass(frozen=True)
+class FeatureSnapReport:
+    """The mesher's ``feature_snap`` stage (only when no boundary quad is off the surface and no
+    hex is inverted): the hex mesh's crease vertices within reach of a crease (``candidates``),
+    those moved onto it or onto a corner (``moved``, :func:`feature_snap.snap_to_features`), and
+    the crease curves and corners met before and after (:mod:`features`)."""
+
+    candidates: int
+    moved: int
+    curves_met_before: int
+    curves_met_after: int
+    corners_met_before: int
+    corners_met_after: int
 
 
 @dataclass(frozen=True)
