@@ -60,7 +60,7 @@ def crease_vertices(vertices, quads, *, angle_deg=SHARP_DEVIATION_DEG):
     slot = np.arange(len(corner_of)) - np.repeat(start, count)
     row = np.repeat(np.arange(len(ids)), count)
     N = np.zeros((len(ids), int(count.max()), 3))
-    N[row, slot] = normals[quad_of]  # padded with zero normals, whose dots are 0 > cos
+    N[row, slot] = normals[quad_of]  # (vertices, most quads at one, 3), padded; pads count as equal
     dots = np.einsum("vki,vli->vkl", N, N)
     present = np.zeros(N.shape[:2], dtype=bool)
     present[row, slot] = True
@@ -119,8 +119,8 @@ def snap_to_features(vertices, hexes, mesh, *, hex_size, reach=0.5, keep_quality
     guard = _Guard(V, hexes, quads, mesh, found, ids, h=h, reach=reach, keep_quality=keep_quality,
                    tolerance=tolerance, angle_deg=angle_deg)
     met_before = guard.met_before
-    unchanged = FeatureSnap(vertices=V, candidates=0, moved=0, curves_met=(int(met_before[0].sum()),) * 2,
-                            corners_met=(int(met_before[1].sum()),) * 2)
+    unchanged = FeatureSnap(vertices=V, candidates=int(len(ids)), moved=0,
+                            curves_met=(int(met_before[0].sum()),) * 2, corners_met=(int(met_before[1].sum()),) * 2)
     if len(ids) == 0:
         return unchanged
     active = np.ones(len(ids), dtype=bool)
@@ -162,7 +162,9 @@ def snap_to_features(vertices, hexes, mesh, *, hex_size, reach=0.5, keep_quality
 def _independent(free, rank, hexes_of):
     """(m,) bool: the ``free`` moves of lowest ``rank`` among the free moves of each of their hexes
     (``hexes_of``: a sparse (moves, hexes) incidence), ties to the lower index: no two share a hex."""
-    key = np.where(free, rank, np.inf) + np.arange(len(rank)) * 1e-300
+    key = np.empty(len(rank))
+    key[np.lexsort((np.arange(len(rank)), rank))] = np.arange(len(rank))  # distinct, in rank order
+    key[~free] = np.inf
     inc = hexes_of.tocoo()
     lowest = np.full(hexes_of.shape[1], np.inf)
     np.minimum.at(lowest, inc.col, key[inc.row])
