@@ -57,7 +57,8 @@ def test_nothing_moves_on_a_grid_that_meets_every_feature_or_beyond_reach(box):
     v, hexes, on = chamfered()
     snap = snap_to_features(v, hexes, box, hex_size=H, reach=0.1)
     moved = np.flatnonzero(np.any(snap.vertices != v, axis=1))
-    assert snap.moved == 2 and np.array_equal(moved, np.flatnonzero(on & (np.isclose(v[:, 2], 0) | np.isclose(v[:, 2], 1))))
+    ends = on & (np.isclose(v[:, 2], 0) | np.isclose(v[:, 2], 1))
+    assert snap.moved == 2 and np.array_equal(moved, np.flatnonzero(ends))
     assert np.all(np.isclose(snap.vertices[moved, :2], 1).sum(axis=1) == 1)
 
 

@@ -302,8 +302,8 @@ def _feature_snap_applies(run):
 
 
 def _feature_snap(run):
-    # the hex mesh's crease vertices onto the creases and corners beside them, where that keeps
-    # every hex and quad as good (:func:`feature_snap.snap_to_features`)
+    # the hex mesh's crease vertices onto the creases and corners beside them, where no hex gets
+    # worse below SJ 0.2 and no quad leaves the surface (:func:`feature_snap.snap_to_features`)
     snap = snap_to_features(run.hex_vertices, run.extraction.hexes, run.mesh, hex_size=run.hex_size)
     run.hex_vertices = snap.vertices
     return FeatureSnapReport(candidates=snap.candidates, moved=snap.moved, curves_met_before=snap.curves_met[0],
