@@ -71,9 +71,9 @@ def crease_vertices(vertices, quads, *, angle_deg=SHARP_DEVIATION_DEG):
 def _targets(V, quads, mesh, h, found, *, reach, angle_deg):
     """The crease vertices within ``reach`` h of a crease (m,) and where each goes (m, 3): the
     closest crease point, or for the nearest to each corner within reach the corner."""
-    sharp = crease_vertices(V, quads, angle_deg=angle_deg)
-    if len(sharp) == 0 or len(found.edges) == 0:
-        return np.zeros(0, dtype=np.int64), np.zeros((0, 3))
+    sharp = crease_vertices(V, quads, angle_deg=angle_deg) if len(found.edges) else np.zeros(0, dtype=np.int64)
+    if len(sharp) == 0:
+        return sharp, np.zeros((0, 3))
     P = mesh.vertices
     a, b = P[found.edges[:, 0]], P[found.edges[:, 1]]
     half = 0.5 * float(np.linalg.norm(b - a, axis=1).max())
@@ -116,13 +116,13 @@ def snap_to_features(vertices, hexes, mesh, *, hex_size, reach=0.5, keep_quality
     found = feature_distances(V, hexes, mesh, angle_deg=angle_deg)
     quads = boundary_quads(hexes)[0]
     ids, target = _targets(V, quads, mesh, h, found, reach=reach, angle_deg=angle_deg)
-    guard = _Guard(V, hexes, quads, mesh, found, ids, h=h, reach=reach, keep_quality=keep_quality,
-                   tolerance=tolerance, angle_deg=angle_deg)
-    met_before = guard.met_before
+    _, *met_before = found.met(tolerance * h)
     unchanged = FeatureSnap(vertices=V, candidates=int(len(ids)), moved=0,
                             curves_met=(int(met_before[0].sum()),) * 2, corners_met=(int(met_before[1].sum()),) * 2)
     if len(ids) == 0:
         return unchanged
+    guard = _Guard(V, hexes, quads, mesh, found, ids, h=h, reach=reach, keep_quality=keep_quality,
+                   tolerance=tolerance, angle_deg=angle_deg)
     active = np.ones(len(ids), dtype=bool)
     for _ in range(rounds):  # all moves, then undo the ones the guard blames until it blames none
         bad, met = guard(target, active)
