@@ -10,7 +10,7 @@ rewritten atomically after every run) and a rerun resumes: runs already there ar
 
     python scripts/hexme_benchmark.py --hexme DIR [--category simple nasty industrial] [--kind u]
         [--names s01u_cube ...] [--limit N] [--methods mmbo+rtr ray] [--max-vertices 50000]
-        [--timeout 900] [--jobs 1] [--results FILE] [--fields DIR] [--table]
+        [--timeout 900] [--jobs 1] [--results FILE] [--fields DIR] [--table] [--features]
     python scripts/hexme_benchmark.py --extra cube prism ball:16 part:box_hole ...
 
 ``--hexme DIR`` is a checkout of the HexMe repository (or a bare git directory of it, whose files
@@ -20,9 +20,10 @@ cube), ``prism`` (the shared prism), ``ball:K`` (``generation.ball_mesh(K)``), `
 Printed: per run, verdict, reason, hexes, min / mean SJ (of the per-hex minimum), coverage,
 seconds per stage, peak memory; then the success rate per method and the failures counted by
 the stage to blame, and, where the hex mesher retried at other hex sizes (``hex_mesh(retries=)``),
-the rate at the asked size alone and each retried mesh's outcome. Each hex mesh is kept as ``OUT/meshes/<name>_<method>.vtk`` with its cell flags. Each row also says how the hex mesh meets
-the crease curves and corners (``hexmesh.features``; ``--features`` measures it on the kept meshes of
-rows from before it was reported).
+the rate at the asked size alone and each retried mesh's outcome. Each hex mesh is kept as
+``OUT/meshes/<name>_<method>.vtk`` with its cell flags. Each row also says how the hex mesh meets
+the crease curves and corners (``hexmesh.features``); ``--features`` measures that on the kept
+meshes of rows from before it was reported.
 """
 
 import json

@@ -95,3 +95,34 @@ def test_the_hex_mesher_reports_the_features_of_its_result(box):
     assert found == match_features(result.vertices, result.hexes, box, hex_size=result.report.hex_size)
     assert found.all_met and (found.curves, found.corners) == (12, 8)
     assert json.loads(json.dumps(result.report.as_dict()))["features"]["curves_met"] == 12
+
+
+def test_the_benchmark_measures_the_features_of_kept_meshes(box, tmp_path, capsys):
+    import sys
+    from pathlib import Path
+
+    from solver_lib.fieldio import write_hex_mesh
+
+    scripts = str(Path(__file__).resolve().parents[1] / "scripts")
+    sys.path.insert(0, scripts)
+    try:
+        import hexme_benchmark
+    finally:
+        sys.path.remove(scripts)
+    cache, meshes = tmp_path / "cache", tmp_path / "run" / "meshes"
+    cache.mkdir()
+    meshes.mkdir(parents=True)
+    np.savez(cache / "s01u_cube.npz", vertices=box.vertices, tets=box.tets)
+    v, hexes = unit_grid(N)
+    on = np.isclose(v[:, 0], 1) & np.isclose(v[:, 1], 1)
+    v[on, :2] -= 0.08 * H  # the chamfer: 7 of 12 curves, 6 of 8 corners
+    write_hex_mesh(str(meshes / "s01u_cube_mmbo+rtr.vtk"), v, hexes)
+    row = {"name": "s01u_cube", "method": "mmbo+rtr", "valid": True, "hexes": len(hexes), "hex_size": H}
+    results = tmp_path / "run" / "results.json"
+    results.write_text(json.dumps([row, {**row, "method": "ray"}]))  # the Ray row has no kept mesh
+    assert hexme_benchmark.main(["--features", "--results", str(results), "--cache", str(cache),
+                                 "--out", str(tmp_path / "out")]) == 0
+    stored = json.loads(results.read_text())
+    assert (stored[0]["features"]["curves_met"], stored[0]["features"]["corners_met"]) == (7, 6)
+    assert "features" not in stored[1]
+    assert "features measured on 1 rows" in capsys.readouterr().out
