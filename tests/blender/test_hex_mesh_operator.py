@@ -45,6 +45,11 @@ def test_hex_mesh_operator_builds_hexes_that_match_the_solver(computed_cube, tmp
     np.testing.assert_array_equal(hexes, reference.hexes)
     assert np.all(sj_min > 0) and cells["min_scaled_jacobian"] > 0
     assert len(cells.data.polygons) == 6 * len(hexes)
+    # the cube's creases and corners, and how many the hexes meet, as the solver reported them
+    found = hexmesh_results.hex_features(cells)
+    assert (found["curves"], found["corners"]) == (12, 8)
+    assert (found["curves_met"], found["corners_met"]) == (reference.report.features.curves_met,
+                                                           reference.report.features.corners_met)
     # Outermost cell corners: the cube's faces pulled in by the shrink of half a hex (fTetWild
     # tets differ per run, so the hex corners on the faces only up to a small tolerance).
     shrink = hexmesh_results.DEFAULT_SHRINK
