@@ -5,8 +5,8 @@ The map makes a crease a grid line where the faces on its two sides hold differe
 After the boundary stages the hex vertices along it can still lie beside it: the straddle step
 moves vertices on curved parts along their normals, and on faces without a plane (freed faces,
 creases no frame axis follows) the grid is only fitted to the surface. A valid mesh then cuts
-the crease with narrow chamfers (up to about 0.3 h, which the judge's 0.1 h band lets through),
-and its curves and corners are not met (:mod:`features`).
+the crease with narrow chamfers (hex edges up to about 0.4 h from it, which the judge's 0.1 h
+band lets through), and its curves and corners are not met (:mod:`features`).
 
 :func:`snap_to_features` takes the hex mesh's own crease vertices: boundary vertices with two
 boundary quads whose normals are more than ``angle_deg`` apart. Each one within ``reach`` h of a

@@ -2,9 +2,10 @@
 corner at a hex vertex.
 
 The judge (:func:`quality.judge_validity`) asks every boundary quad to lie within 0.1 h of the
-surface, so a valid mesh may still cut a crease with a chamfer about 0.3 h wide. HexMe counts a
-mesh's features as meshed only when its curves run along hex edges and its corners sit on hex
-vertices; :func:`match_features` measures that, beside the verdict and not part of it.
+surface, so a valid mesh may still cut a crease with a chamfer whose hex edges lie up to about
+0.4 h from it (on HexMe's valid meshes). HexMe counts a mesh's features as meshed only when its
+curves run along hex edges and its corners sit on hex vertices; :func:`match_features` measures
+that, beside the verdict and not part of it.
 
 The features are the tet mesh's own: its crease edges (normals more than ``angle_deg`` apart; by
 default those a hex mesh meets with one hex edge, :data:`crease_axes.SHARP_DEVIATION_DEG`), split
