@@ -114,9 +114,12 @@ def snap_to_features(vertices, hexes, mesh, *, hex_size, reach=0.5, keep_quality
     hexes = np.asarray(hexes, dtype=np.int64).reshape(-1, 8)
     h = float(hex_size)
     found = feature_distances(V, hexes, mesh, angle_deg=angle_deg)
+    _, *met_before = found.met(tolerance * h)
+    if len(found.edges) == 0:  # no crease to snap to
+        return FeatureSnap(vertices=V, candidates=0, moved=0, curves_met=(0, 0),
+                           corners_met=(int(met_before[1].sum()),) * 2)
     quads = boundary_quads(hexes)[0]
     ids, target = _targets(V, quads, mesh, h, found, reach=reach, angle_deg=angle_deg)
-    _, *met_before = found.met(tolerance * h)
     unchanged = FeatureSnap(vertices=V, candidates=int(len(ids)), moved=0,
                             curves_met=(int(met_before[0].sum()),) * 2, corners_met=(int(met_before[1].sum()),) * 2)
     if len(ids) == 0:

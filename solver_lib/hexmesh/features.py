@@ -181,6 +181,9 @@ def feature_distances(vertices, hexes, mesh, *, angle_deg=SHARP_DEVIATION_DEG):
     vertices = np.asarray(vertices, dtype=np.float64)
     hexes = np.asarray(hexes, dtype=np.int64).reshape(-1, 8)
     edges, curve, corners = feature_curves(mesh, angle_deg=angle_deg)
+    if len(edges) == 0 and len(corners) == 0:  # a smooth domain: nothing to measure
+        return FeatureDistances(edges=edges, curve=curve, corners=corners, edge_distance=np.zeros(0),
+                                corner_distance=np.zeros(0), worst_sample=None, hexes=len(hexes))
     quads = boundary_quads(hexes)[0]
     quad_edges = np.unique(np.sort(quads[:, [[0, 1], [1, 2], [2, 3], [3, 0]]].reshape(-1, 2), axis=1), axis=0)
     a, b = vertices[quad_edges[:, 0]], vertices[quad_edges[:, 1]]
