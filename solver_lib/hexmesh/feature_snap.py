@@ -17,7 +17,8 @@ corner. A move is undone where it would:
 * take a boundary quad beyond the judge's tolerance (or farther, if it was already beyond);
 * take a curve or corner that was met off it.
 
-The undoing repeats until no move is undone. So no hex inverts and no quad leaves the surface:
+The undoing repeats until no move is undone; the moves undone are then retried in rounds of moves
+that share no hex. So no hex inverts and no quad leaves the surface:
 a valid mesh stays valid (the hex volume is checked as well), and the features met only grow.
 """
 
@@ -124,11 +125,11 @@ def snap_to_features(vertices, hexes, mesh, *, hex_size, reach=0.5, keep_quality
                             curves_met=(int(met_before[0].sum()),) * 2, corners_met=(int(met_before[1].sum()),) * 2)
     if len(ids) == 0:
         return unchanged
-    guard = _Guard(V, hexes, quads, mesh, found, ids, h=h, reach=reach, keep_quality=keep_quality,
+    guard = _Guard(V, hexes, quads, mesh, found, ids, met_before, h=h, reach=reach, keep_quality=keep_quality,
                    tolerance=tolerance, angle_deg=angle_deg)
     active = np.ones(len(ids), dtype=bool)
     for _ in range(rounds):  # all moves, then undo the ones the guard blames until it blames none
-        bad, met = guard(target, active)
+        bad, _ = guard(target, active)
         if not (active & bad).any():
             break
         active &= ~bad
@@ -180,7 +181,8 @@ class _Guard:
     """Which moves (of the crease vertices ``ids`` to their targets) to undo, given the active ones:
     ``guard(target, active) -> (bad (m,) bool, (curves met, corners met) bool arrays)``."""
 
-    def __init__(self, V, hexes, quads, mesh, found, ids, *, h, reach, keep_quality, tolerance, angle_deg):
+    def __init__(self, V, hexes, quads, mesh, found, ids, met_before, *, h, reach, keep_quality, tolerance,
+                 angle_deg):
         self.V, self.hexes, self.quads, self.mesh, self.found, self.ids = V, hexes, quads, mesh, found, ids
         # a move changes the hex edges within one edge of the vertex, so a feature it loses lies
         # within an edge's length, the move and the tolerance of where the vertex was
@@ -188,8 +190,7 @@ class _Guard:
         longest = float(np.linalg.norm(V[edges[:, 1]] - V[edges[:, 0]], axis=1).max()) if len(edges) else 0.0
         self.limit, self.near = tolerance * h, longest + (reach + tolerance) * h
         self.keep, self.angle_deg = keep_quality, angle_deg
-        _, curve, corner = found.met(self.limit)
-        self.met_before = (curve, corner)
+        self.met_before = met_before  # (curves, corners) met before any move
         self.touched_hexes = np.flatnonzero(np.isin(hexes, ids).any(axis=1))
         self.touched_quads = np.flatnonzero(np.isin(quads, ids).any(axis=1))
         self.sj_before = scaled_jacobians(V, hexes[self.touched_hexes]).min(axis=1)
