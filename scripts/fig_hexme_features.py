@@ -15,6 +15,7 @@ import numpy as np
 
 import _common
 import hexme_benchmark
+from fig_hexme_results import frame_axes, save_figure
 from solver_lib.hexmesh.feature_snap import snap_to_features
 from solver_lib.hexmesh.features import feature_distances, match_features
 from solver_lib.hexmesh.quality import BOUNDARY_TOLERANCE, boundary_quads
@@ -33,11 +34,7 @@ def _panel(fig, where, V, hexes, mesh, h, title):
     segments = mesh.vertices[found.edges]
     colours = np.where(met[:, None], [[0.1, 0.6, 0.15, 1.0]], [[0.85, 0.1, 0.1, 1.0]])
     ax.add_collection3d(Line3DCollection(segments, colors=colours, linewidths=2.0))
-    lo, hi = V.min(axis=0), V.max(axis=0)
-    c, r = (lo + hi) / 2, (hi - lo).max() / 2
-    ax.set(xlim=(c[0] - r, c[0] + r), ylim=(c[1] - r, c[1] + r), zlim=(c[2] - r, c[2] + r))
-    ax.set_axis_off()
-    ax.view_init(elev=25, azim=-60)
+    frame_axes(ax, V)
     f = match_features(V, hexes, mesh, hex_size=h)
     ax.set_title(f"{title}\ncurves {f.curves_met}/{f.curves}, corners {f.corners_met}/{f.corners}", fontsize=9)
 
@@ -78,11 +75,7 @@ def main(argv=None):
         if args.snap:
             snapped = snap_to_features(V, hexes, mesh, hex_size=h).vertices
             _panel(fig, (n_rows, cols, cols + k + 1), snapped, hexes, mesh, h, f"{name}, feature snap")
-    fig.suptitle(f"{args.method} field; crease edges green: along hex edges (0.1 h), red: not", fontsize=10)
-    fig.tight_layout()
-    args.figure.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.figure, dpi=110)
-    print(f"wrote {args.figure}")
+    save_figure(fig, args.figure, f"{args.method} field; crease edges green: along hex edges (0.1 h), red: not")
     return 0
 
 

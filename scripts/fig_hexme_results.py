@@ -17,14 +17,25 @@ from pathlib import Path
 import numpy as np
 
 import _common
-from solver_lib.hexmesh.quality import HEX_FACES
+from solver_lib.hexmesh.quality import boundary_quads
 
 
-def boundary_quads(hexes):
-    quads = hexes[:, HEX_FACES].reshape(-1, 4)
-    _, inv, cnt = np.unique(np.sort(quads, axis=1), axis=0, return_inverse=True, return_counts=True)
-    single = np.flatnonzero(cnt[inv.reshape(-1)] == 1)
-    return quads[single], single // 6
+def frame_axes(ax, points):
+    """A 3D panel around ``points`` (n, 3): equal scales, no axes, the view of every HexMe figure."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    c, r = (lo + hi) / 2, (hi - lo).max() / 2
+    ax.set(xlim=(c[0] - r, c[0] + r), ylim=(c[1] - r, c[1] + r), zlim=(c[2] - r, c[2] + r))
+    ax.set_axis_off()
+    ax.view_init(elev=25, azim=-60)
+
+
+def save_figure(fig, path, title):
+    """The figure with its title, laid out and written to ``path`` (folders made)."""
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    print(f"wrote {path}")
 
 
 def main(argv=None):
@@ -60,7 +71,7 @@ def main(argv=None):
         m = meshio.read(path)
         hexes = m.cells_dict["hexahedron"]
         data = {name: np.asarray(v[0]) for name, v in m.cell_data.items()}
-        quads, owner = boundary_quads(hexes)
+        quads, owner, _ = boundary_quads(hexes)
         sj = data["scaled_jacobian_min"][owner]
         colours = cmap(0.25 + 0.45 * np.clip(sj, 0, 1))
         colours[data["off_surface"][owner] > 0] = (0.85, 0.1, 0.1, 1)
@@ -68,21 +79,13 @@ def main(argv=None):
         ax = fig.add_subplot(rows_n, cols, k + 1, projection="3d")
         ax.add_collection3d(Poly3DCollection(m.points[quads], facecolors=colours, edgecolors=(0, 0, 0, 0.25),
                                              linewidths=0.2))
-        lo, hi = m.points.min(axis=0), m.points.max(axis=0)
-        c, r = (lo + hi) / 2, (hi - lo).max() / 2
-        ax.set(xlim=(c[0] - r, c[0] + r), ylim=(c[1] - r, c[1] + r), zlim=(c[2] - r, c[2] + r))
-        ax.set_axis_off()
-        ax.view_init(elev=25, azim=-60)
+        frame_axes(ax, m.points)
         name = path.stem[: -len(args.method) - 1]
         row = rows.get((name, args.method))
         verdict = "" if row is None else ("valid" if row["valid"] else f"NOT VALID ({row['criterion']})")
         cover = "" if row is None or row.get("coverage") is None else f", cover {100 * row['coverage']:.1f}%"
         ax.set_title(f"{name}\n{len(hexes)} hexes: {verdict}{cover}", fontsize=9)
-    fig.suptitle(f"{args.method} field; red: off the surface, black: inverted, blue: min SJ", fontsize=10)
-    fig.tight_layout()
-    args.figure.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.figure, dpi=110)
-    print(f"wrote {args.figure}")
+    save_figure(fig, args.figure, f"{args.method} field; red: off the surface, black: inverted, blue: min SJ")
     return 0
 
 
