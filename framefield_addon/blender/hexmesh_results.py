@@ -246,23 +246,25 @@ def build_hex_objects(source, hex_result, *, shrink=DEFAULT_SHRINK):
     return cells, lines
 
 
-def hex_validity(obj):
-    """The mesher's validity verdict stored on a hex cells object (dict), or None."""
-    group = obj.get("hex_validity") if obj is not None else None
+def _stored_group(obj, key, needed):
+    """The dict kept under ``key`` on a hex cells object, or None (no object, no group, or a group
+    without the keys ``needed``)."""
+    group = obj.get(key) if obj is not None else None
     if group is None:
         return None
-    verdict = group.to_dict() if hasattr(group, "to_dict") else dict(group)
-    return verdict if "valid" in verdict else None
+    found = group.to_dict() if hasattr(group, "to_dict") else dict(group)
+    return found if set(needed) <= set(found) else None
+
+
+def hex_validity(obj):
+    """The mesher's validity verdict stored on a hex cells object (dict), or None."""
+    return _stored_group(obj, "hex_validity", ("valid",))
 
 
 def hex_features(obj):
     """How the hex mesh meets the source's creases and corners, stored on a hex cells object
     (dict with ``curves``, ``curves_met``, ``corners``, ``corners_met``, ...), or None."""
-    group = obj.get("hex_features") if obj is not None else None
-    if group is None:
-        return None
-    found = group.to_dict() if hasattr(group, "to_dict") else dict(group)
-    return found if {"curves", "curves_met", "corners", "corners_met"} <= set(found) else None
+    return _stored_group(obj, "hex_features", ("curves", "curves_met", "corners", "corners_met"))
 
 
 def hex_attempts(obj):
