@@ -55,3 +55,56 @@ def test_the_split_is_kept_where_fewer_hexes_are_inverted():
     good = np.concatenate([CUBE, CUBE[1:] + 1.0])
     V, H, source, after = split_pinches(good, hexes, hex_size=1.0, surface=surface, inverted=0)
     assert after == 0 and V is good and H is hexes and np.array_equal(source, np.arange(len(good)))
+
+
+def _split_one_vertex_at_a_time(vertices, hexes, at):
+    """The reference of split_pinched_vertices: each asked vertex in turn, its hexes grouped by the
+    quads at it (the first group, by smallest hex, keeps the vertex)."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    from solver_lib.hexmesh.quality import HEX_FACES
+
+    H = np.array(hexes, dtype=np.int64)
+    source = list(range(len(vertices)))
+    for v in np.flatnonzero(at):
+        around = np.flatnonzero(np.any(H == v, axis=1))
+        if len(around) < 2:
+            continue
+        faces = np.sort(H[around][:, HEX_FACES], axis=2)
+        has = np.any(faces == v, axis=2)
+        rows = np.repeat(np.arange(len(around)), 6)[has.ravel()]
+        key = np.unique(faces[has], axis=0, return_inverse=True)[1].reshape(-1)
+        g = sp.coo_matrix((np.ones(len(rows)), (rows, key)), shape=(len(around), key.max() + 1)).tocsr()
+        count, label = connected_components(g @ g.T, directed=False)
+        for c in range(1, count):
+            hx = around[label == c]
+            H[hx] = np.where(H[hx] == v, len(source), H[hx])
+            source.append(int(v))
+    return H, np.array(source)
+
+
+def test_the_split_of_all_vertices_at_once_is_the_one_vertex_at_a_time_split():
+    # random subsets of a 5^3 grid's cells (fans touching at corners and along edges), vertices
+    # renumbered at random, so fans and their first hexes are in no particular order
+    g = np.arange(6)
+    grid = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3).astype(float)
+    c = np.stack(np.meshgrid(g[:-1], g[:-1], g[:-1], indexing="ij"), axis=-1).reshape(-1, 3)
+    corners = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]])
+    cells = ((c[:, None, :] + corners[None]) * [36, 6, 1]).sum(axis=2)
+    rng = np.random.default_rng(3)
+    split_any = 0
+    for share in (0.3, 0.5, 0.7):
+        relabel = rng.permutation(len(grid))
+        hexes = relabel[cells[rng.random(len(cells)) < share]]
+        hexes = hexes[rng.permutation(len(hexes))]
+        vertices = np.empty_like(grid)
+        vertices[relabel] = grid
+        at = rng.random(len(grid)) < 0.8
+        V, H, source, split = split_pinched_vertices(vertices, hexes, at)
+        H_ref, source_ref = _split_one_vertex_at_a_time(vertices, hexes, at)
+        assert np.array_equal(H, H_ref) and np.array_equal(source, source_ref)
+        assert np.array_equal(V, vertices[source_ref])
+        assert np.array_equal(split[len(vertices):], np.ones(len(V) - len(vertices), dtype=bool))
+        split_any += len(V) - len(vertices)
+    assert split_any > 20  # the cases split many vertices

@@ -129,24 +129,37 @@ def split_pinched_vertices(vertices, hexes, at):
     V = np.asarray(vertices, dtype=np.float64)
     H = np.asarray(hexes, dtype=np.int64).copy()
     n = len(V)
-    source = list(range(n))
-    for v in np.flatnonzero(np.asarray(at, dtype=bool)):
-        around = np.flatnonzero(np.any(H == v, axis=1))
-        if len(around) < 2:
-            continue
-        faces = np.sort(H[around][:, HEX_FACES], axis=2)  # (a, 6, 4)
-        has = np.any(faces == v, axis=2)
-        rows = np.repeat(np.arange(len(around)), 6)[has.ravel()]
-        _, key = np.unique(faces[has], axis=0, return_inverse=True)
-        key = key.reshape(-1)
-        # hexes joined through the quads at v: each quad's hexes share a label
-        g = sp.coo_matrix((np.ones(len(rows)), (rows, key)), shape=(len(around), key.max() + 1)).tocsr()
-        count, label = connected_components(g @ g.T, directed=False)
-        for c in range(1, count):
-            hx = around[label == c]
-            H[hx] = np.where(H[hx] == v, len(source), H[hx])
-            source.append(int(v))
-    source = np.array(source, dtype=np.int64)
+    asked = np.zeros(n, dtype=bool)
+    asked[np.asarray(at, dtype=bool).nonzero()[0]] = True
+    # nodes of one graph: (vertex, hex) for every asked vertex of every hex, sorted by vertex then
+    # hex, then (vertex, quad) for every quad of the hexes at the asked vertices; a hex's node joins
+    # the nodes of its quads at that vertex, so each component is one fan of one vertex
+    hex_of, corner = np.nonzero(asked[H])
+    pair_vertex, hex_of = np.unique(np.stack([H[hex_of, corner], hex_of], axis=1), axis=0).T
+    if len(hex_of) == 0:
+        return V.copy(), H, np.arange(n), np.zeros(n, dtype=bool)
+    pair_faces = np.sort(H[hex_of][:, HEX_FACES], axis=2)  # (p, 6, 4)
+    has = np.any(pair_faces == pair_vertex[:, None, None], axis=2)  # (p, 6)
+    pair_row, face_col = np.nonzero(has)
+    quad_keys = np.concatenate([pair_vertex[pair_row, None], pair_faces[pair_row, face_col]], axis=1)
+    _, quad_node = np.unique(quad_keys, axis=0, return_inverse=True)
+    p = len(hex_of)
+    graph = sp.coo_matrix((np.ones(len(pair_row)), (pair_row, p + quad_node.reshape(-1))),
+                          shape=(p + quad_node.max() + 1,) * 2)
+    # labels are numbered in the order of each component's first node: by vertex, then smallest hex
+    _, label = connected_components(graph, directed=False)
+    label = label[:p]
+    fan = np.unique(label)  # ascending, so grouped by vertex
+    component_vertex = np.zeros(label.max() + 1, dtype=np.int64)
+    component_vertex[label] = pair_vertex
+    is_new = np.ones(len(fan), dtype=bool)
+    is_new[np.unique(component_vertex[fan], return_index=True)[1]] = False  # each vertex's first fan keeps it
+    new_index = np.full(label.max() + 1, -1, dtype=np.int64)
+    new_index[fan[is_new]] = n + np.arange(int(is_new.sum()))
+    moved = new_index[label] >= 0
+    rows, cols = np.nonzero(H[hex_of[moved]] == pair_vertex[moved, None])
+    H[hex_of[moved][rows], cols] = new_index[label[moved]][rows]
+    source = np.concatenate([np.arange(n), component_vertex[fan[is_new]]])
     split = np.zeros(len(source), dtype=bool)
     split[n:] = True
     split[source[n:]] = True
