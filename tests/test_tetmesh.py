@@ -273,6 +273,11 @@ def test_topology_of_raw_arrays_is_the_meshs(sphere):
     edges, tet_edges = topology.edge_topology(T, sphere.n_vertices)
     np.testing.assert_array_equal(edges, sphere.edges)
     np.testing.assert_array_equal(tet_edges, sphere.tet_edges)
+    # the faces' edges are the tets' edges, and each face's ids name its own three edges
+    face_edges_, face_edge_ids = topology.face_edge_topology(faces, sphere.n_vertices)
+    np.testing.assert_array_equal(face_edges_, edges)
+    np.testing.assert_array_equal(face_edge_ids, sphere.face_edges)
+    np.testing.assert_array_equal(edges[face_edge_ids], faces[:, [[0, 1], [1, 2], [0, 2]]])
     # each unique edge once, against a slow set of vertex pairs
     pairs = {tuple(sorted((int(t[a]), int(t[b])))) for t in T for a, b in LOCAL_EDGES}
     slow = np.mean([np.linalg.norm(sphere.vertices[a] - sphere.vertices[b]) for a, b in pairs])

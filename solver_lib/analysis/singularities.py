@@ -52,10 +52,10 @@ import numpy as np
 from ..core.cube_symmetry import AXIS, INVERSE, IS_QUARTER_TURN, PRODUCT, matchings
 from ..core.rotations import check_rotations
 from ..core.validation import as_float_array
-from ..mesh.topology import check_tets, face_topology, unique_rows
+from ..mesh.topology import check_tets, face_edge_topology, face_topology
 from .singular_curves import FACE_TYPE_NAMES, SingularStructure, assemble_curves
 
-__all__ = ["check_frame_field", "face_edges", "edge_matchings", "face_holonomies", "classify_faces",
+__all__ = ["check_frame_field", "edge_matchings", "face_holonomies", "classify_faces",
            "extract_singularities"]
 
 
@@ -86,25 +86,6 @@ def check_frame_field(vertices, tets, rotations):
             f"rotations must have shape (n, 3, 3) with n = {vertices.shape[0]} vertices, got {rotations.shape}"
         )
     return vertices, check_tets(tets, vertices.shape[0]), rotations
-
-
-def face_edges(faces, n_vertices):
-    """Unique undirected edges of triangles with sorted vertices.
-
-    Parameters
-    ----------
-    faces : (F, 3) int, each row sorted ascending
-    n_vertices : int
-
-    Returns
-    -------
-    edges : (E, 2) int64, ``edges[:, 0] < edges[:, 1]``
-    face_edge_ids : (F, 3) int64, the edges (a, b), (b, c), (a, c) of each face (a, b, c)
-    """
-    faces = np.asarray(faces, dtype=np.int64)
-    pairs = np.stack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [0, 2]]], axis=1).reshape(-1, 2)
-    edges, _, inverse, _ = unique_rows(pairs, int(n_vertices))
-    return edges, inverse.reshape(-1, 3)
 
 
 def edge_matchings(rotations, edges):
@@ -143,7 +124,7 @@ def face_holonomies(rotations, faces, *, n_vertices=None):
     """
     faces = np.asarray(faces, dtype=np.int64)
     n = rotations.shape[0] if n_vertices is None else n_vertices
-    edges, fe = face_edges(faces, n)
+    edges, fe = face_edge_topology(faces, n)
     g = edge_matchings(rotations, edges)
     g_ab, g_bc, g_ac = g[fe[:, 0]], g[fe[:, 1]], g[fe[:, 2]]
     return PRODUCT[INVERSE[g_ac], PRODUCT[g_bc, g_ab]]

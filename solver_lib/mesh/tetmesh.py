@@ -19,8 +19,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..core.validation import MeshWarning, as_float_array, check_choice
-from .topology import (LOCAL_EDGES, LOCAL_FACES, check_tets, edge_topology, face_topology, mean_edge_length,
-                       unique_rows)
+from .topology import (LOCAL_EDGES, LOCAL_FACES, check_tets, edge_topology, face_edge_topology, face_topology,
+                       mean_edge_length, unique_rows)
 
 __all__ = ["TetMesh", "box_mesh", "flat_tets", "dihedral_angles_deg", "min_dihedral_angles_deg", "LOCAL_FACES",
            "LOCAL_EDGES"]
@@ -260,11 +260,7 @@ class TetMesh:
     @cached_property
     def face_edges(self):
         """(f, 3) index into ``edges`` of each face's edges (0, 1), (1, 2) and (0, 2)."""
-        n = self.n_vertices
-        keys = self.edges[:, 0] * n + self.edges[:, 1]
-        f = self.faces
-        pairs = np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [0, 2]]], axis=1)
-        return np.searchsorted(keys, pairs[..., 0] * n + pairs[..., 1])
+        return face_edge_topology(self.faces, self.n_vertices)[1]
 
     @cached_property
     def boundary_vertices(self):

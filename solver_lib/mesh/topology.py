@@ -7,7 +7,7 @@ raw ``(vertices, tets)`` arrays share one definition of each.
 import numpy as np
 
 __all__ = ["LOCAL_FACES", "LOCAL_EDGES", "unique_rows", "check_tets", "face_topology", "edge_topology",
-           "mean_edge_length"]
+           "face_edge_topology", "mean_edge_length"]
 
 # Face i is opposite vertex i and outward-oriented for a positively oriented tet.
 LOCAL_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
@@ -110,6 +110,17 @@ def edge_topology(tets, n_vertices):
     tets = np.asarray(tets, dtype=np.int64)
     edges, _, inverse, _ = unique_rows(np.sort(tets[:, LOCAL_EDGES].reshape(-1, 2), axis=1), n_vertices)
     return edges, inverse.reshape(len(tets), 6)
+
+
+def face_edge_topology(faces, n_vertices):
+    """Unique edges of triangles: ``edges`` (e, 2) int64 (rows sorted ascending, in ascending order)
+    and ``face_edges`` (f, 3) int64, the index into ``edges`` of the edges (a, b), (b, c), (a, c)
+    of each face (a, b, c), whose rows ``faces`` (f, 3) int must be sorted ascending. For the faces
+    of a tet mesh the edges are :func:`edge_topology`'s."""
+    faces = np.asarray(faces, dtype=np.int64)
+    pairs = np.stack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [0, 2]]], axis=1).reshape(-1, 2)
+    edges, _, inverse, _ = unique_rows(pairs, int(n_vertices))
+    return edges, inverse.reshape(-1, 3)
 
 
 def mean_edge_length(vertices, tets=None, *, edges=None):
