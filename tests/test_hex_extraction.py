@@ -7,7 +7,7 @@ import pytest
 from solver_lib import pipeline
 from solver_lib.hexmesh import hex_mesh
 from solver_lib.hexmesh.boundary_fit import fit_boundary
-from solver_lib.hexmesh.closest import closest_points_on_triangles
+from solver_lib.hexmesh.closest import closest_on_segments, closest_points_on_triangles
 from solver_lib.hexmesh.extract import _Charts, _corner_vertices, _walk, extract_hexes
 from solver_lib.hexmesh.quality import HEX_CORNER_OFFSETS, HEX_FACES, hex_volumes, scaled_jacobians, surface_distances
 from solver_lib.hexmesh.tet_frames import GROUP
@@ -91,6 +91,24 @@ def test_closest_points_agree_with_a_dense_sampling():
     assert np.all(d <= dense + 1e-12) and np.all(d >= dense - 0.05)
     assert np.allclose(np.linalg.norm(q - p, axis=1), d)
     assert on_surface(q, mesh.vertices, mesh.boundary_faces, tol=1e-9).all()
+
+
+def test_closest_points_on_segments_agree_with_a_dense_sampling_and_broadcast():
+    rng = np.random.default_rng(1)
+    p, a = rng.normal(size=(50, 3)), rng.normal(size=(30, 3))
+    b = a + rng.normal(size=(30, 3))
+    b[0] = a[0]  # a segment of length 0 is its point
+    q = closest_on_segments(p[:, None], a, b)  # (50, 30, 3): all pairs
+    t = np.linspace(0.0, 1.0, 2001)
+    samples = a[:, None] + t[None, :, None] * (b - a)[:, None]  # (30, 2001, 3)
+    dense = np.linalg.norm(samples[None] - p[:, None, None], axis=-1).min(axis=2)  # (50, 30)
+    d = np.linalg.norm(q - p[:, None], axis=-1)
+    assert np.all(d <= dense + 1e-12) and np.all(d >= dense - 1e-3)
+    np.testing.assert_array_equal(q[:, 0], np.broadcast_to(a[0], (50, 3)))
+    # the closest point lies on its segment, and the pairs one by one give the same points
+    assert np.allclose(np.linalg.norm(q - a, axis=-1) + np.linalg.norm(q - b, axis=-1), np.linalg.norm(b - a, axis=-1))
+    i, j = np.repeat(np.arange(50), 30), np.tile(np.arange(30), 50)
+    np.testing.assert_array_equal(closest_on_segments(p[i], a[j], b[j]), q.reshape(-1, 3))
 
 
 def test_a_ball_gives_a_hex_mesh_that_fills_it_with_its_boundary_on_the_surface():

@@ -1,9 +1,10 @@
-"""Closest points of a triangle surface (the domain's boundary) to query points."""
+"""Closest points of a triangle surface (the domain's boundary), and of line segments (its
+creases), to query points."""
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["closest_points_on_triangles"]
+__all__ = ["closest_points_on_triangles", "closest_on_segments"]
 
 
 def closest_points_on_triangles(points, vertices, triangles, *, candidates=16, normals=None, min_cos=0.5):
@@ -34,6 +35,15 @@ def closest_points_on_triangles(points, vertices, triangles, *, candidates=16, n
     best = np.argmin(d, axis=1)
     rows = np.arange(len(points))
     return q[rows, best], np.linalg.norm(q[rows, best] - points, axis=1), near[rows, best]
+
+
+def closest_on_segments(points, a, b):
+    """The closest point (..., 3) of each segment a-b to each point: points, a, b (..., 3) arrays
+    that broadcast together, e.g. (k, 3) each for k pairs, or points (p, 1, 3) against segments
+    (s, 3) for all pairs. A segment of length 0 is its point a."""
+    ab = b - a
+    t = np.einsum("...j,...j->...", points - a, ab) / np.maximum(np.einsum("...j,...j->...", ab, ab), 1e-300)
+    return a + np.clip(t, 0.0, 1.0)[..., None] * ab
 
 
 def _closest_on_triangle(p, a, b, c):

@@ -21,6 +21,7 @@ import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 from scipy.spatial import cKDTree
 
+from .closest import closest_on_segments
 from .crease_axes import SHARP_DEVIATION_DEG
 from .quality import BOUNDARY_TOLERANCE, boundary_quads
 
@@ -101,9 +102,7 @@ def nearest_on_segments(points, a, b, radius):
         return foot, dist
     near = cKDTree(points).sparse_distance_matrix(cKDTree(0.5 * (a + b)), radius, output_type="ndarray")
     i, j = near["i"].astype(np.int64), near["j"].astype(np.int64)
-    ab = b[j] - a[j]
-    t = np.einsum("ij,ij->i", points[i] - a[j], ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
-    closest = a[j] + np.clip(t, 0.0, 1.0)[:, None] * ab
+    closest = closest_on_segments(points[i], a[j], b[j])
     d = np.linalg.norm(closest - points[i], axis=1)
     np.minimum.at(dist, i, d)
     best = np.flatnonzero(d == dist[i])  # one pair per point reaches its minimum; ties pick the last

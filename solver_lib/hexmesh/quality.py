@@ -110,6 +110,7 @@ def hex_volumes(vertices, hexes):
 
 
 def _segment_distances(p, a, b):
+    # the judge's own point-segment distance: it imports nothing of the stages it judges
     ab = b - a
     t = np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
     return np.linalg.norm(a + np.clip(t, 0, 1)[:, None] * ab - p, axis=1)

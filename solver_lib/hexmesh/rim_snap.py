@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .boundary_fit import pull_quads_to_surface
-from .closest import closest_points_on_triangles
+from .closest import closest_on_segments, closest_points_on_triangles
 from .quality import (BOUNDARY_TOLERANCE, COVERAGE_TOLERANCE, boundary_quads, hex_volumes, quad_samples,
                       quad_surface_distances, scaled_jacobians)
 from .untangle import boundary_quad_vertices, untangle_hexes
@@ -101,13 +101,11 @@ def _clusters(hexes, ids, n):
 def _closest_on_segments(points, a, b, *, chunk=1 << 18):
     """(p, 3) the closest points of the segments a[i]-b[i] ((s, 3) each) to points (p, 3); the
     point-segment pairs are formed in blocks of about ``chunk``."""
-    ab = b - a
-    length2 = np.maximum(np.einsum("sj,sj->s", ab, ab), 1e-300)
     out = np.empty((len(points), 3))
     step = max(1, chunk // max(len(a), 1))
     for i in range(0, len(points), step):
         p = points[i:i + step, None, :]  # (c, 1, 3)
-        foot = a + np.clip(np.einsum("csj,sj->cs", p - a, ab) / length2, 0.0, 1.0)[..., None] * ab  # (c, s, 3)
+        foot = closest_on_segments(p, a, b)  # (c, s, 3)
         d = foot - p
         out[i:i + step] = foot[np.arange(len(foot)), np.argmin(np.einsum("csj,csj->cs", d, d), axis=1)]
     return out
