@@ -129,8 +129,7 @@ def split_pinched_vertices(vertices, hexes, at):
     V = np.asarray(vertices, dtype=np.float64)
     H = np.asarray(hexes, dtype=np.int64).copy()
     n = len(V)
-    asked = np.zeros(n, dtype=bool)
-    asked[np.asarray(at, dtype=bool).nonzero()[0]] = True
+    asked = np.asarray(at, dtype=bool)
     # nodes of one graph: (vertex, hex) for every asked vertex of every hex, sorted by vertex then
     # hex, then (vertex, quad) for every quad of the hexes at the asked vertices; a hex's node joins
     # the nodes of its quads at that vertex, so each component is one fan of one vertex
