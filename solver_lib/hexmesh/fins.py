@@ -145,20 +145,20 @@ def split_pinched_vertices(vertices, hexes, at):
     p = len(hex_of)
     graph = sp.coo_matrix((np.ones(len(pair_row)), (pair_row, p + quad_node.reshape(-1))),
                           shape=(p + quad_node.max() + 1,) * 2)
-    # labels are numbered in the order of each component's first node: by vertex, then smallest hex
-    _, label = connected_components(graph, directed=False)
+    # the fans (every component holds a (vertex, hex) node) are numbered in the order of their first
+    # node: by vertex, then smallest hex; each vertex's first fan keeps it
+    count, label = connected_components(graph, directed=False)
     label = label[:p]
-    fan = np.unique(label)  # ascending, so grouped by vertex
-    component_vertex = np.zeros(label.max() + 1, dtype=np.int64)
-    component_vertex[label] = pair_vertex
-    is_new = np.ones(len(fan), dtype=bool)
-    is_new[np.unique(component_vertex[fan], return_index=True)[1]] = False  # each vertex's first fan keeps it
-    new_index = np.full(label.max() + 1, -1, dtype=np.int64)
-    new_index[fan[is_new]] = n + np.arange(int(is_new.sum()))
+    fan_vertex = np.zeros(count, dtype=np.int64)
+    fan_vertex[label] = pair_vertex
+    is_new = np.ones(count, dtype=bool)
+    is_new[np.unique(fan_vertex, return_index=True)[1]] = False
+    new_index = np.full(count, -1, dtype=np.int64)
+    new_index[is_new] = n + np.arange(int(is_new.sum()))
     moved = new_index[label] >= 0
     rows, cols = np.nonzero(H[hex_of[moved]] == pair_vertex[moved, None])
     H[hex_of[moved][rows], cols] = new_index[label[moved]][rows]
-    source = np.concatenate([np.arange(n), component_vertex[fan[is_new]]])
+    source = np.concatenate([np.arange(n), fan_vertex[is_new]])
     split = np.zeros(len(source), dtype=bool)
     split[n:] = True
     split[source[n:]] = True
