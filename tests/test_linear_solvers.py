@@ -8,7 +8,6 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from solver_lib.mesh import fem
-from solver_lib.core import linear_solvers
 from solver_lib.core.linear_solvers import Pencil, amg_solve, eliminate_constraints, least_squares_residual, pcg
 from solver_lib.mesh.generation import ball_divisions_for, ball_mesh, dihedral_angles
 
@@ -177,49 +176,3 @@ def test_least_squares_residual_is_exact(seed):
     reference = A @ np.linalg.lstsq(A, d, rcond=None)[0] - d
     assert np.abs(reference).max() > 1e-3
     np.testing.assert_allclose(least_squares_residual(M, d), reference, atol=1e-10)
-
-
-def test_row_blocks_multiply_bit_for_bit():
-    # the threaded row-block product forms every row's sum as the whole matrix does
-    rng = np.random.default_rng(5)
-    A = sp.random(3000, 2500, density=0.01, random_state=6, format="csr") + sp.eye(3000, 2500)
-    for workers in (1, 2, 3):
-        blocks = linear_solvers.RowBlocks(A, workers=workers)
-        assert blocks.shape == A.shape
-        for x in (rng.standard_normal(2500), rng.standard_normal((2500, 9)), rng.standard_normal((2500, 1))):
-            np.testing.assert_array_equal(blocks @ x, A @ x)
-    # the split follows the nonzeros: a matrix with all its entries in the first rows still splits there
-    skewed = sp.csr_matrix((np.ones(2000), (np.repeat(np.arange(10), 200), np.arange(2000))), shape=(3000, 2000))
-    blocks = linear_solvers.RowBlocks(skewed, workers=2)
-    x = rng.standard_normal((2000, 300))
-    np.testing.assert_array_equal(blocks @ x, skewed @ x)
-    assert blocks.blocks[0][1] <= 10
-
-
-def test_row_blocks_product_into_a_buffer_is_the_same_product():
-    # matmul(out=) runs scipy's kernel into a reused buffer: the same bits as A @ x, serial or split,
-    # and the plain product where out does not fit the kernel (other shape, strides or dtype)
-    rng = np.random.default_rng(3)
-    A = sp.random(2500, 2500, density=0.02, random_state=4, format="csr") + sp.eye(2500)
-    x = rng.standard_normal((2500, 9))
-    for workers in (1, 2):
-        blocks = linear_solvers.RowBlocks(A, workers=workers)
-        out = np.full((2500, 9), np.nan)
-        for _ in range(2):  # the buffer's previous contents do not leak into the product
-            assert blocks.matmul(x, out=out) is out
-            np.testing.assert_array_equal(out, A @ x)
-        strided = np.asfortranarray(x)
-        np.testing.assert_array_equal(blocks.matmul(strided, out=out), A @ x)
-        narrow = np.empty((2500, 3))
-        np.testing.assert_array_equal(blocks.matmul(x[:, :3].copy(), out=narrow), A @ x[:, :3])
-        single = np.empty((2500, 9), dtype=np.float32)
-        np.testing.assert_allclose(blocks.matmul(x, out=single), A @ x, rtol=1e-5, atol=1e-5)
-        np.testing.assert_array_equal(blocks.matmul(x), A @ x)
-
-
-def test_row_blocks_thread_only_with_a_spare_core(monkeypatch):
-    A = sp.eye(4000, format="csr")
-    monkeypatch.setattr(linear_solvers, "spare_cores", lambda: 0)
-    assert linear_solvers.RowBlocks(A).blocks == []  # busy machine: the calling thread alone
-    monkeypatch.setattr(linear_solvers, "spare_cores", lambda: 1)
-    assert len(linear_solvers.RowBlocks(A).blocks) == linear_solvers.PRODUCT_WORKERS or linear_solvers.PRODUCT_WORKERS == 1

@@ -14,12 +14,6 @@ Here instead:
   preconditioner for CG.
 * :func:`pcg` is preconditioned conjugate gradients on packed vectors, stopping relative to the
   residual of its (warm) start.
-* :class:`RowBlocks` multiplies a sparse matrix by (n, c) blocks on two threads (scipy's sparse
-  products release the GIL), one row block each: the same sums, so the same bits, in less wall
-  time when a core is free (the diffusion CG's and RTR's dominant product). On a machine whose
-  cores are all busy the second thread only waits for a time slice (measured on the 118k ball at
-  load 11: 8 % more CPU, 15 % more wall per CG iteration), so it runs only when the load average
-  leaves a core spare.
 
 For equality-constrained least squares (the seamless map of the hex mesher):
 
@@ -35,9 +29,6 @@ of the mesh size) and plain Jacobi beats a V-cycle; :meth:`Pencil.stiffness_rati
 (``tau`` times the typical ``L_ii / M_ii``).
 """
 
-import os
-import threading
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -45,9 +36,8 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-from scipy.sparse import _sparsetools  # csr_matvecs, the kernel of csr @ (n, c) (scipy pinned in requirements.txt)
 
-__all__ = ["Pencil", "VCycle", "RowBlocks", "pcg", "Elimination", "eliminate_constraints", "least_squares_residual", "amg_solve"]
+__all__ = ["Pencil", "VCycle", "pcg", "Elimination", "eliminate_constraints", "least_squares_residual", "amg_solve"]
 #: coarsest AMG level solved by a dense Cholesky factorization
 MAX_COARSE = 400
 #: Jacobi sweeps before and after each coarse correction
@@ -56,114 +46,6 @@ SMOOTHING_SWEEPS = 2
 RESIDUAL_FLOOR = 1e-13
 #: power iterations that estimate rho(D^-1 A) on each level
 POWER_ITERATIONS = 15
-#: threads of :class:`RowBlocks` (the machines we target share two cores)
-PRODUCT_WORKERS = min(2, os.cpu_count() or 1)
-#: products with fewer multiply-adds (nonzeros x columns) than this run on the calling thread
-#: (a thread hand-off costs tens of microseconds)
-PARALLEL_PRODUCT_MIN = 500_000
-
-
-def spare_cores():
-    """Cores the 1-minute load average leaves free (this process's own thread counts in the
-    load); ``os.cpu_count()`` where the platform has no load average."""
-    count = os.cpu_count() or 1
-    try:
-        load = os.getloadavg()[0]
-    except (AttributeError, OSError):
-        return count
-    return max(int(count - load + 0.5), 0)
-
-
-class RowBlocks:
-    """A sparse (n, m) matrix whose products with (m,) or (m, c) arrays run on
-    :data:`PRODUCT_WORKERS` threads, one contiguous block of rows each.
-
-    Every row's sum is the one scipy forms for the whole matrix, so ``A @ x`` is bit for bit the
-    product of the unsplit matrix; only the wall time changes (scipy releases the GIL in its
-    sparse products). Small products stay on the calling thread. ``workers`` defaults to
-    :data:`PRODUCT_WORKERS` when :func:`spare_cores` finds a core free besides this thread, else 1
-    (decided once, here).
-    """
-
-    def __init__(self, A, *, workers=None):
-        A = sp.csr_matrix(A)
-        self.matrix = A
-        self.shape = A.shape
-        if workers is None:
-            workers = PRODUCT_WORKERS if spare_cores() >= 1 else 1
-        workers = int(workers)
-        self.blocks = []
-        if workers > 1 and A.shape[0] >= 2 * workers:
-            # split where the nonzeros (the work) halve, not the rows
-            cuts = np.searchsorted(A.indptr, np.linspace(0, A.nnz, workers + 1)[1:-1])
-            bounds = [0, *sorted(set(int(c) for c in cuts)), A.shape[0]]
-            self.blocks = [(a, b, A[a:b]) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
-
-    def __matmul__(self, x):
-        return self.matmul(x)
-
-    def matmul(self, x, *, out=None):
-        """``A @ x``; with ``out`` (an (n, c) C-contiguous float64 array, reused across calls) the
-        product is written there instead of into a new array (scipy's own kernel, zeroed first:
-        the same bits, without allocating and copying an (n, c) array per product)."""
-        x = np.asarray(x)
-        columns = x.shape[1] if x.ndim == 2 else 1
-        direct = (out is not None and x.ndim == 2 and x.dtype == np.float64 and self.matrix.dtype == np.float64
-                  and x.flags.c_contiguous and out.flags.c_contiguous and out.dtype == np.float64
-                  and out.shape == (self.shape[0], columns) and x.shape[0] == self.shape[1])
-        serial = len(self.blocks) < 2 or self.matrix.nnz * columns < PARALLEL_PRODUCT_MIN
-        if not direct:
-            result = self.matrix @ x if serial else self._parallel(x, None)
-            if out is None:
-                return result
-            out[...] = result
-            return out
-        if serial:
-            _matvecs_into(self.matrix, x, out)
-            return out
-        return self._parallel(x, out)
-
-    def _parallel(self, x, out):
-        """The row blocks' products on the pool's threads; ``out`` (n, c) C-contiguous float64 or None."""
-        into = out is not None
-        if out is None:
-            out = np.empty((self.shape[0],) + x.shape[1:], dtype=np.result_type(self.matrix.dtype, x.dtype))
-
-        def run(block):
-            a, b, A_ab = block
-            if into:
-                _matvecs_into(A_ab, x, out[a:b])
-            else:
-                out[a:b] = A_ab @ x
-
-        futures = [_pool().submit(run, block) for block in self.blocks[1:]]
-        run(self.blocks[0])
-        for f in futures:
-            f.result()
-        return out
-
-
-def _matvecs_into(A, x, out):
-    """``out[...] = A @ x`` for csr A (float64), x (m, c) and out (n, c) C-contiguous float64:
-    scipy's multi-vector kernel (which adds A x to its output) on the zeroed ``out``."""
-    out.fill(0.0)
-    n, m = A.shape
-    _sparsetools.csr_matvecs(n, m, x.shape[1], A.indptr, A.indices, A.data, x.ravel(), out.ravel())
-
-
-_POOL = None
-_POOL_LOCK = threading.Lock()
-
-
-def _pool():
-    """The threads of :class:`RowBlocks`, started on first use and shared."""
-    global _POOL
-    with _POOL_LOCK:
-        if _POOL is None:
-            _POOL = ThreadPoolExecutor(max(PRODUCT_WORKERS - 1, 1), thread_name_prefix="row-blocks")
-        return _POOL
-
-
 class Pencil:
     """The matrices ``M + tau L`` for one mesh, with a tau-independent multigrid hierarchy.
 

@@ -17,7 +17,7 @@ Solvers:
   The tolerance is relative to the warm start's residual, i.e. to the size of the update. The
   iteration runs on the lifted vectors A x (n, d) rather than the packed x (``solve_packed`` is
   the packed reference, same iterates to rounding), its sparse products on two threads when the
-  load leaves a core spare (``linear_solvers.RowBlocks``). (A
+  load leaves a core spare (``row_blocks.RowBlocks``). (A
   multigrid V-cycle of ``M + tau L`` lifted through the constraints was measured too and lost to
   Jacobi at every tau and mesh: each iteration costs ~2.5 Jacobi ones, and the lift mismatches
   the constrained rows.)
@@ -38,7 +38,8 @@ import scipy.sparse.linalg as spla
 
 from .. import options
 from ..core.validation import check_choice
-from ..core.linear_solvers import RESIDUAL_FLOOR, RowBlocks, pcg
+from ..core.linear_solvers import RESIDUAL_FLOOR, pcg
+from ..core.row_blocks import RowBlocks
 from .result import CHANGE_TOLERANCE, ENERGY_ROSE, ITERATION_CAP, OptimizationResult
 
 __all__ = ["run_mbo", "DiffusionStep", "tau_schedule", "VARIANTS", "DEFAULT_TAU_MULT"]

@@ -29,7 +29,7 @@ from functools import cached_property
 
 import numpy as np
 
-from ..core.linear_solvers import RowBlocks
+from ..core.row_blocks import RowBlocks
 from .result import (GRADIENT_TOLERANCE, ITERATION_CAP, REJECTED_STEPS, TRUST_REGION_MINIMUM,
                      OptimizationResult)
 
