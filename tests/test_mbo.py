@@ -43,6 +43,24 @@ def test_vertex_space_cg_is_the_packed_iteration(problems, variety, mult):
 
 
 @pytest.mark.parametrize("variety", ["octahedral", "odeco"])
+def test_cg_on_two_row_blocks_is_the_same_bits(problems, variety, monkeypatch):
+    # the CG's product, projection and updates run row block by row block on two threads (the work
+    # threshold lifted for this small mesh); its inner products stay whole: the same iterates
+    from solver_lib.core import row_blocks
+    p = problems[variety]
+    q_prev = random_initialization(p, seed=5)
+    step = mbo.DiffusionStep(p, 50.0 / p.lambda_1)
+    step._K_blocks = row_blocks.RowBlocks(step.K, workers=1)
+    whole, whole_info = step.solve(q_prev)
+    monkeypatch.setattr(row_blocks, "PARALLEL_WORK_MIN", 1)
+    step._K_blocks = row_blocks.RowBlocks(step.K, workers=2)
+    assert len(step._K_blocks.blocks) == 2 and step._K_blocks.blocks[0][1] < p.n_free  # a block of each kind
+    split, split_info = step.solve(q_prev)
+    assert split_info == whole_info and whole_info["cg_iterations"] > 10
+    np.testing.assert_array_equal(split, whole)
+
+
+@pytest.mark.parametrize("variety", ["octahedral", "odeco"])
 def test_admissible_is_the_projector_onto_the_aligned_spans(problems, variety):
     # the CG's in-place projection A A^T of lifted vectors (vertex order) against the packed
     # reference: restrict (A^T) then lift (A); free rows untouched, idempotent
@@ -54,6 +72,13 @@ def test_admissible_is_the_projector_onto_the_aligned_spans(problems, variety):
     np.testing.assert_array_equal(projected[:p.n_free], v[:p.n_free])
     np.testing.assert_allclose(step._admissible(projected.copy()), projected, atol=1e-14)
     assert p.n_constrained > 0 and np.abs(projected - v).max() > 0.1
+    # row ranges (as the CG's row blocks run it), cut in the free rows or inside the constrained
+    # ones: the same bits as the whole
+    for cut in (p.n_free // 2, p.n_free, p.n_free + p.n_constrained // 3):
+        pieces = v.copy()
+        step._admissible(pieces, 0, cut)
+        step._admissible(pieces, cut, p.n_vertices)
+        np.testing.assert_array_equal(pieces, projected)
 
 
 def test_warm_start_reduces_iterations(problems):

@@ -256,3 +256,25 @@ def test_a_field_at_its_minimum_to_rounding_stops_at_once():
     result = rtr.run_rtr(p, q, max_iterations=200)
     assert result.stop_reason == GRADIENT_TOLERANCE and result.converged and result.iterations <= 2
     assert result.energy < 1e-12
+
+
+@pytest.mark.parametrize("variety", ["octahedral", "odeco"])
+def test_hessian_products_on_two_row_blocks_are_the_same_bits(problems, variety, monkeypatch):
+    # the tangent and pull-back einsums run on L's row blocks: each row from its own rows, so
+    # split (the work threshold lifted for this small mesh) or whole, the same bits
+    from solver_lib.core import row_blocks
+    p = problems[variety]
+    man = rtr.make_manifold(p)
+    state = man.initial_state(random_initialization(p, seed=4))
+    v = man.project(np.random.default_rng(2).standard_normal((p.n_vertices, man.width)))
+    whole = rtr._Model(p, man, state, row_blocks.RowBlocks(p.L, workers=1)).hessian_admissible(v)
+    monkeypatch.setattr(row_blocks, "PARALLEL_WORK_MIN", 1)
+    split_L = row_blocks.RowBlocks(p.L, workers=2)
+    assert len(split_L.blocks) == 2
+    model = rtr._Model(p, man, state, split_L)
+    calls = []
+    run_blocks = split_L.run_blocks
+    monkeypatch.setattr(split_L, "run_blocks", lambda work, size: (calls.append(size), run_blocks(work, size=size)))
+    split = model.hessian_admissible(v)
+    assert len(calls) == 3  # the tangent map, L's product, the pull-back
+    np.testing.assert_array_equal(split, whole)

@@ -66,6 +66,7 @@ class RowBlocks:
             cuts = np.searchsorted(A.indptr, np.linspace(0, A.nnz, workers + 1)[1:-1])
             bounds = [0, *sorted(set(int(c) for c in cuts)), A.shape[0]]
             self.blocks = [(a, b, A[a:b]) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+        self._block_matrices = {a: A_ab for a, _, A_ab in self.blocks}
 
     def __matmul__(self, x):
         return self.matmul(x)
@@ -91,6 +92,13 @@ class RowBlocks:
             return out
         return self._parallel(x, out)
 
+    def matmul_rows(self, x, out, start, stop):
+        """Rows start..stop of ``A @ x`` into ``out[start:stop]``, for (start, stop) a block's
+        bounds or (0, n) (as :meth:`run_blocks` hands them out); x (m, c) and out (n, c)
+        C-contiguous float64. Inside a row work, the same bits as :meth:`matmul`."""
+        A = self.matrix if (start, stop) == (0, self.shape[0]) else self._block_matrices[start]
+        _matvecs_into(A, x, out[start:stop])
+
     def run_blocks(self, work, *, size):
         """Call ``work(start, stop)`` once per row block, the blocks after the first on the pool's
         threads, and return when all are done; one call ``work(0, n)`` on this thread when the
@@ -112,13 +120,12 @@ class RowBlocks:
         into = out is not None
         if out is None:
             out = np.empty((self.shape[0],) + x.shape[1:], dtype=np.result_type(self.matrix.dtype, x.dtype))
-        blocks = {a: A_ab for a, _, A_ab in self.blocks}
 
         def run(a, b):
             if into:
-                _matvecs_into(blocks[a], x, out[a:b])
+                _matvecs_into(self._block_matrices[a], x, out[a:b])
             else:
-                out[a:b] = blocks[a] @ x
+                out[a:b] = self._block_matrices[a] @ x
 
         self.run_blocks(run, size=PARALLEL_WORK_MIN)
         return out

@@ -163,12 +163,15 @@ class DiffusionStep:
                                        max_iterations=max_iterations)
         return self._unpermute(self._lift(x) + c), {"cg_iterations": iterations, "cg_converged": converged}
 
-    def _admissible(self, v):
-        """A A^T v in place: the constrained rows of v (n, d) (vertex order) onto span(basis_j)."""
+    def _admissible(self, v, start=0, stop=None):
+        """A A^T v in place on rows start..stop (default all) of v (n, d) (vertex order): the
+        constrained rows onto span(basis_j)."""
         p = self.problem
-        if p.n_constrained:
-            U = self._basis_columns
-            vc = v[p.n_free:]
+        stop = p.n_vertices if stop is None else stop
+        lo, hi = max(start - p.n_free, 0), stop - p.n_free
+        if hi > lo:
+            U = self._basis_columns[:, lo:hi]
+            vc = v[p.n_free + lo:p.n_free + hi]
             # two einsums without temporaries of vc's size (the same sums, bit for bit, as
             # column-by-column products; 40 % faster)
             np.einsum("kbd,kb->bd", U, np.einsum("kbd,bd->kb", U, vc), out=vc)
@@ -211,19 +214,34 @@ class DiffusionStep:
         direction = z.copy()
         rz = dot(r, z)
         Ap = np.empty_like(x)  # K's products land here (no new array per iteration)
+        # the per-row work of an iteration on K's row blocks (each row's update reads only that
+        # row, so the same bits); the inner products stay whole, as their sums' order would change
+        size = K.matrix.nnz * x.shape[1]
+
+        def product(i, j):
+            K.matmul_rows(direction, Ap, i, j)
+            self._admissible(Ap, i, j)
+
+        def update(i, j):
+            np.multiply(direction[i:j], alpha, out=z[i:j])
+            x[i:j] += z[i:j]
+            np.multiply(Ap[i:j], alpha, out=Ap[i:j])
+            r[i:j] -= Ap[i:j]
+            np.multiply(r[i:j], d_inv[i:j], out=z[i:j])  # the next preconditioned residual
+
+        def new_direction(i, j):
+            direction[i:j] *= beta
+            direction[i:j] += z[i:j]
+
         for iteration in range(1, int(max_iterations) + 1):
-            self._admissible(K.matmul(direction, out=Ap))
+            K.run_blocks(product, size=size)
             alpha = rz / dot(direction, Ap)
-            np.multiply(direction, alpha, out=z)
-            x += z
-            np.multiply(Ap, alpha, out=Ap)
-            r -= Ap
+            K.run_blocks(update, size=size)
             if np.sqrt(dot(r, r)) <= stop:
                 return x, iteration, True
-            np.multiply(r, d_inv, out=z)
             rz_new = dot(r, z)
-            direction *= rz_new / rz
-            direction += z
+            beta = rz_new / rz
+            K.run_blocks(new_direction, size=size)
             rz = rz_new
         return x, int(max_iterations), False
 

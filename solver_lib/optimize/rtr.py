@@ -106,19 +106,29 @@ class _Model:
         """H v for admissible coordinates v (zero padding), as tCG's iterates are."""
         _, T_k, _, S_kl = self._derivatives
         v_l = v.T
-        # einsums over the component-major copies (contiguous rows; 3x faster than (n, d, p)
-        # batched products), L's product into the model's buffer
-        LAv = self.L.matmul(np.einsum("knd,kn->nd", T_k, v_l), out=self._product)
+        Av, LAv = self._products
         # C-ordered (n, p) like every tCG vector: an operation that mixes C- and F-ordered
         # (n, p) arrays is 10x slower than one on two C-ordered ones
-        out = np.einsum("knd,nd->nk", T_k, LAv, out=np.empty(v.shape))  # (T^T L A v)_k
-        out += np.einsum("kln,ln->nk", S_kl, v_l)  # (S v)_k
+        out = np.empty(v.shape)
+
+        # einsums over the component-major copies (contiguous rows; 3x faster than (n, d, p)
+        # batched products), each row's from that row alone: on L's row blocks, the same bits
+        def tangent(a, b):
+            np.einsum("knd,kn->nd", T_k[:, a:b], v_l[:, a:b], out=Av[a:b])  # A v
+
+        def pull_back(a, b):
+            np.einsum("knd,nd->nk", T_k[:, a:b], LAv[a:b], out=out[a:b])  # (T^T L A v)_k
+            out[a:b] += np.einsum("kln,ln->nk", S_kl[:, :, a:b], v_l[:, a:b])  # (S v)_k
+
+        self.L.run_blocks(tangent, size=T_k.size)
+        self.L.matmul(Av, out=LAv)
+        self.L.run_blocks(pull_back, size=T_k.size)
         return out
 
     @cached_property
-    def _product(self):
-        """L A v of the Hessian products, (n, d), reused."""
-        return np.empty(self.q.shape)
+    def _products(self):
+        """A v and L A v of the Hessian products, (n, d) each, reused."""
+        return np.empty(self.q.shape), np.empty(self.q.shape)
 
 
 def _dot(a, b):
