@@ -8,9 +8,9 @@ energy and the RTR / mMBO iteration counts; with ``--profile``, also the functio
 the most cumulative time (cProfile, which adds some overhead). Ends with the log-log slope of the
 total time against the vertex count over the balls. ``--json`` writes the rows.
 
-On a machine shared with other jobs, run it with ``OPENBLAS_NUM_THREADS=1``: with more runnable
-threads than cores, OpenBLAS's worker threads turn every small BLAS call (CG's dot products, the
-tangent-map products) into a wait for a time slice, which dwarfs the work measured here.
+The children run with one BLAS thread, as every process of the product does
+(``core.threads.ONE_BLAS_THREAD``): the same bits as the CLI, and no OpenBLAS worker threads that
+spin on the core the solver's own threads use.
 
 Usage: python scripts/bench_field_profile.py [--vertices 2000 8000 31000] [--mesh prism gear genus3]
        [--variety octahedral] [--method mmbo+rtr] [--profile] [--top 25] [--json rows.json]
@@ -29,6 +29,7 @@ import time
 import numpy as np
 
 import _common
+from solver_lib.core.threads import ONE_BLAS_THREAD
 
 
 def worker(kind, value, variety, method, profile, top):
@@ -75,7 +76,7 @@ def worker(kind, value, variety, method, profile, top):
 def run(kind, value, args):
     cmd = [sys.executable, __file__, "--worker", kind, str(value), "--variety", args.variety,
            "--method", args.method, "--top", str(args.top)] + (["--profile"] if args.profile else [])
-    out = subprocess.run(cmd, capture_output=True, text=True)
+    out = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, **ONE_BLAS_THREAD})
     if out.returncode != 0:
         raise RuntimeError(f"worker failed ({kind} {value}):\n{out.stderr}")
     lines = out.stdout.strip().splitlines()

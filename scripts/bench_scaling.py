@@ -2,7 +2,7 @@
 
 The balls come from ``mesh_generation.ball_mesh`` (the same mesh on every run, min dihedral angle
 printed). Each (size, variety, linear solver) runs in a subprocess of its own, so its peak resident
-memory is that run's. Prints per run the stage seconds, mMBO iterations and seconds per iteration,
+memory is that run's, with one BLAS thread as in every process of the product. Prints per run the stage seconds, mMBO iterations and seconds per iteration,
 the energy and peak memory; then the fitted log-log slopes of time against vertices (whole solve and
 per mMBO iteration), and, where the exact diffusion solver (``linear_solver="direct"``: sparse LU
 of the interior block per time step) was also run, its energy and time. Writes scaling.png and
@@ -36,6 +36,7 @@ import numpy as np
 
 import _common
 from solver_lib import options
+from solver_lib.core.threads import ONE_BLAS_THREAD
 
 
 def worker(divisions, variety, linear_solver, field_out=None):
@@ -97,7 +98,9 @@ def hex_worker(field_path, solver):
 
 
 def _subprocess(args, what):
-    out = subprocess.run([sys.executable, __file__, *args], capture_output=True, text=True)
+    # one BLAS thread, as in every process of the product (the CLI's bits and timings)
+    out = subprocess.run([sys.executable, __file__, *args], capture_output=True, text=True,
+                         env={**os.environ, **ONE_BLAS_THREAD})
     if out.returncode != 0:
         raise RuntimeError(f"worker failed ({what}):\n{out.stderr}")
     return json.loads(out.stdout.strip().splitlines()[-1])
