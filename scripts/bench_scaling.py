@@ -90,6 +90,7 @@ def hex_worker(field_path, solver):
         "vertices": mesh.n_vertices, "tets": mesh.n_tets, "solver": solver, "seconds": seconds, "cpu_seconds": cpu,
         "stage_seconds": dict(report.seconds), "hexes": int(len(result.hexes)),
         "frac_above_0": report.quality["frac_above_0"], "sj_min": report.quality["min"],
+        "verdict": report.validity.verdict,
         "solves": report["rounding"].solves, "unrounded": report["rounding"].unrounded,
         "cg_iterations": report["parametrization"].iterations,
         "rss_before_mb": before, "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
@@ -117,19 +118,22 @@ def run_hex(field_path, solver):
 
 
 HEX_STAGES = ("frames", "cut", "parametrization", "rounding", "extraction", "untangle")
+#: the table's last stage column: every other stage (boundary fit, snaps, the judge, other hex sizes)
+OTHER_STAGES = "other"
 
 
 def hex_table(rows):
     """Markdown lines: one row per hex run, then the slopes."""
-    lines = ["| vertices | tets | solver | hex stage s | CPU s | " + " | ".join(HEX_STAGES) + " | hexes | SJ > 0 "
-             "| solves | CG it | peak MB | load |",
-             "|" + "---|" * (11 + len(HEX_STAGES))]
+    lines = ["| vertices | tets | solver | hex stage s | CPU s | " + " | ".join(HEX_STAGES + (OTHER_STAGES,))
+             + " | hexes | SJ > 0 | verdict | solves | CG it | peak MB | load |",
+             "|" + "---|" * (13 + len(HEX_STAGES))]
     for r in rows:
         st = r["stage_seconds"]
+        other = sum(v for k, v in st.items() if k not in HEX_STAGES)
         lines.append(f"| {r['vertices']} | {r['tets']} | {r['solver']} | {r['seconds']:.1f} | {r['cpu_seconds']:.1f} | "
-                     + " | ".join(f"{st.get(k, 0):.1f}" for k in HEX_STAGES)
-                     + f" | {r['hexes']} | {100 * r['frac_above_0']:.1f}% | {r['solves']} | {r['cg_iterations']} "
-                       f"| {r['peak_rss_mb']:.0f} | {r['load']:.1f} |")
+                     + " | ".join(f"{st.get(k, 0):.1f}" for k in HEX_STAGES) + f" | {other:.1f}"
+                     + f" | {r['hexes']} | {100 * r['frac_above_0']:.1f}% | {r['verdict']} | {r['solves']} "
+                       f"| {r['cg_iterations']} | {r['peak_rss_mb']:.0f} | {r['load']:.1f} |")
     lines.append("")
     for solver in ("iterative", "direct"):
         sel = [r for r in rows if r["solver"] == solver]
@@ -240,7 +244,8 @@ def main(argv=None):
                         st = h["stage_seconds"]
                         print(f"  hex stage ({hex_solver}): {h['seconds']:.1f} s (parametrization "
                               f"{st['parametrization']:.1f}, rounding {st['rounding']:.1f}), {h['hexes']} hexes, "
-                              f"SJ > 0 {100 * h['frac_above_0']:.1f}%, {h['solves']} solves, peak {h['peak_rss_mb']:.0f} MB",
+                              f"SJ > 0 {100 * h['frac_above_0']:.1f}%, {h['verdict']}, {h['solves']} solves, "
+                              f"peak {h['peak_rss_mb']:.0f} MB",
                               flush=True)
     print()
     for variety in args.varieties:
