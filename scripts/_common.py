@@ -144,3 +144,32 @@ def parse_args(parser, argv=None):
     if getattr(args, "out", None) is not None:
         args.out.mkdir(parents=True, exist_ok=True)
     return args
+
+
+def machine_yardstick(*, divisions=30, steps=40, repeats=5):
+    """Milliseconds of one fixed step of the diffusion CG's kind of work, on this thread: the
+    product of ``ball_mesh(divisions)``'s M + L with (n, 9) coefficients, one inner product and
+    one scaling (a normalized power iteration), the median over ``repeats`` runs of ``steps``.
+
+    On a shared virtual machine the same code runs up to 2x slower or faster from hour to hour at
+    the same load average; this figure moves with it, so runs of different hours can be compared.
+    """
+    import time
+
+    import numpy as np
+
+    from solver_lib.mesh.fem import mass_matrix, stiffness_matrix
+    from solver_lib.mesh.generation import ball_mesh
+
+    mesh = ball_mesh(divisions)
+    K = (mass_matrix(mesh) + stiffness_matrix(mesh)).tocsr()
+    x = np.random.default_rng(0).standard_normal((K.shape[0], 9))
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for _ in range(steps):
+            y = K @ x
+            x = y * (1.0 / np.sqrt(np.einsum("ij,ij->", x, y)))
+        times.append((time.perf_counter() - start) / steps)
+    return 1e3 * float(np.median(times))
+

@@ -7,6 +7,8 @@ the energy and peak memory; then the fitted log-log slopes of time against verti
 per mMBO iteration), and, where the exact diffusion solver (``linear_solver="direct"``: sparse LU
 of the interior block per time step) was also run, its energy and time. Writes scaling.png and
 the rows as scaling.json into --out (``--out docs/figures`` refreshes docs/figures/scaling.png).
+The machine's speed is measured before and after the runs (``_common.machine_yardstick``: ms per
+fixed CG-like step), so figures of different hours can be compared.
 
 With ``--hex``, the octahedral field of every size is saved and hex meshed (``hexmesh.hex_mesh``,
 iterative map solver) in a process of its own, so the hex stage's peak memory is its own: prints
@@ -218,6 +220,8 @@ def main(argv=None):
     header = (f"{'variety':10s} {'solver':9s} {'vertices':>8s} {'tets':>7s} {'dihedral':>11s} {'total s':>8s} "
               f"{'ops':>5s} {'mmbo':>6s} {'it':>3s} {'s/it':>6s} {'CG':>5s} {'rtr':>6s} {'it':>3s} {'refine':>6s} "
               f"{'sing':>5s} {'energy':>10s} {'peak MB':>8s}")
+    yardstick = [_common.machine_yardstick()]
+    print(f"machine yardstick at the start: {yardstick[0]:.2f} ms per step (_common.machine_yardstick)")
     print(header)
     for variety in args.varieties:
         targets = args.odeco_vertices if variety == "odeco" and args.odeco_vertices else args.vertices
@@ -247,7 +251,10 @@ def main(argv=None):
                               f"SJ > 0 {100 * h['frac_above_0']:.1f}%, {h['verdict']}, {h['solves']} solves, "
                               f"peak {h['peak_rss_mb']:.0f} MB",
                               flush=True)
-    print()
+    yardstick.append(_common.machine_yardstick())
+    print(f"\nmachine yardstick at the end: {yardstick[1]:.2f} ms per step")
+    for r in rows + hex_rows:
+        r["yardstick_ms"] = yardstick
     for variety in args.varieties:
         sel = [r for r in rows if r["variety"] == variety and r["linear_solver"] == "iterative"]
         print(f"{variety}: log-log slope of time vs vertices: whole solve {slope(sel, lambda r: r['seconds']):.2f}, "
@@ -266,7 +273,8 @@ def main(argv=None):
         (args.out / "hex_scaling.json").write_text(json.dumps(hex_rows, indent=1))
         if args.hex_md:
             head = [f"Measured {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, load average "
-                    f"{os.getloadavg()[0]:.1f} at the end (per row: at the run's end), command: "
+                    f"{os.getloadavg()[0]:.1f} at the end (per row: at the run's end), machine yardstick "
+                    f"{yardstick[0]:.2f} ms at the start and {yardstick[1]:.2f} ms at the end, command: "
                     f"`python scripts/bench_scaling.py {' '.join(sys.argv[1:])}`", ""]
             args.hex_md.parent.mkdir(parents=True, exist_ok=True)
             args.hex_md.write_text("\n".join(head + lines) + "\n")
