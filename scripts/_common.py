@@ -172,4 +172,3 @@ def machine_yardstick(*, divisions=30, steps=40, repeats=5):
             x = y * (1.0 / np.sqrt(np.einsum("ij,ij->", x, y)))
         times.append((time.perf_counter() - start) / steps)
     return 1e3 * float(np.median(times))
-

@@ -2,11 +2,12 @@
 
 The balls come from ``mesh_generation.ball_mesh`` (the same mesh on every run, min dihedral angle
 printed). Each (size, variety, linear solver) runs in a subprocess of its own, so its peak resident
-memory is that run's, with one BLAS thread as in every process of the product. Prints per run the stage seconds, mMBO iterations and seconds per iteration,
-the energy and peak memory; then the fitted log-log slopes of time against vertices (whole solve and
-per mMBO iteration), and, where the exact diffusion solver (``linear_solver="direct"``: sparse LU
-of the interior block per time step) was also run, its energy and time. Writes scaling.png and
-the rows as scaling.json into --out (``--out docs/figures`` refreshes docs/figures/scaling.png).
+memory is that run's, with one BLAS thread as in every process of the product. Prints per run the
+stage seconds, mMBO iterations and seconds per iteration, the energy and peak memory; then the
+fitted log-log slopes of time against vertices (whole solve and per mMBO iteration), and, where
+the exact diffusion solver (``linear_solver="direct"``: sparse LU of the interior block per time
+step) was also run, its energy and time. Writes scaling.png and the rows as scaling.json into
+--out (``--out docs/figures`` refreshes docs/figures/scaling.png).
 The machine's speed is measured before and after the runs (``_common.machine_yardstick``: ms per
 fixed CG-like step), so figures of different hours can be compared.
 

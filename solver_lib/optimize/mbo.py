@@ -215,7 +215,8 @@ class DiffusionStep:
         rz = dot(r, z)
         Ap = np.empty_like(x)  # K's products land here (no new array per iteration)
         # the per-row work of an iteration on K's row blocks (each row's update reads only that
-        # row, so the same bits); the inner products stay whole, as their sums' order would change
+        # row, so the same bits); the inner products stay whole, as their sums' order would change.
+        # All of it is split exactly when K's product is (its multiply-adds, the iteration's most)
         size = K.matrix.nnz * x.shape[1]
 
         def product(i, j):
