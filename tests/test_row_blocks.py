@@ -97,3 +97,22 @@ def test_row_work_raises_after_every_block_ended():
     else:
         raise AssertionError("the second block's error was lost")
     assert ended == [0]
+
+
+def test_the_split_einsums_give_the_same_bits_at_every_cut():
+    # the row work run on blocks (RTR's tangent map and pull-back, the CG's projection) is einsum,
+    # whose sums per row do not depend on where the rows are cut, odd or even
+    rng = np.random.default_rng(11)
+    n, p, d = 3000, 3, 9
+    T = rng.standard_normal((p, n, d))
+    v = rng.standard_normal((n, p)).T
+    w = rng.standard_normal((n, d))
+    S = rng.standard_normal((p, p, n))
+    works = (lambda a, b: np.einsum("knd,kn->nd", T[:, a:b], v[:, a:b]),
+             lambda a, b: np.einsum("knd,nd->nk", T[:, a:b], w[a:b]),
+             lambda a, b: np.einsum("kln,ln->nk", S[:, :, a:b], v[:, a:b]),
+             lambda a, b: np.einsum("kbd,kb->bd", T[:, a:b], np.einsum("kbd,bd->kb", T[:, a:b], w[a:b])))
+    for work in works:
+        whole = work(0, n)
+        for cut in range(1480, 1520):
+            np.testing.assert_array_equal(np.concatenate([work(0, cut), work(cut, n)]), whole)

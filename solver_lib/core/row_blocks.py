@@ -7,7 +7,10 @@ when a core is free (the diffusion CG's and RTR's dominant product). :meth:`RowB
 runs a caller's per-row work (numpy's array loops and einsum release the GIL too) on the same
 blocks: row i's result never depends on where the rows are cut, so it is bit for bit the unsplit
 computation. Reductions over all rows (inner products, norms) must stay whole: their sums would
-change order.
+change order. So must BLAS products of a whole (n, k) array (a 2-D ``@``): OpenBLAS computes the
+rows left over from its tiles with another kernel, so cutting such a product at an odd row
+changes last bits (measured on ``q @ W`` of the tangent map), where einsum and numpy's array loops
+give the same bits at every cut (``tests/test_row_blocks.py``).
 
 On a machine whose cores are all busy the second thread only waits for a time slice (measured on
 the 118k ball at load 11: 8 % more CPU, 15 % more wall per CG iteration), so it runs only when the
