@@ -69,7 +69,6 @@ class RowBlocks:
             cuts = np.searchsorted(A.indptr, np.linspace(0, A.nnz, workers + 1)[1:-1])
             bounds = [0, *sorted(set(int(c) for c in cuts)), A.shape[0]]
             self.blocks = [(a, b, A[a:b]) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
-        self._block_matrices = {a: A_ab for a, _, A_ab in self.blocks}
 
     def __matmul__(self, x):
         return self.matmul(x)
@@ -99,8 +98,13 @@ class RowBlocks:
         """Rows start..stop of ``A @ x`` into ``out[start:stop]``, for (start, stop) a block's
         bounds or (0, n) (as :meth:`run_blocks` hands them out); x (m, c) and out (n, c)
         C-contiguous float64. Inside a row work, the same bits as :meth:`matmul`."""
-        A = self.matrix if (start, stop) == (0, self.shape[0]) else self._block_matrices[start]
-        _matvecs_into(A, x, out[start:stop])
+        _matvecs_into(self._rows(start, stop), x, out[start:stop])
+
+    def _rows(self, start, stop):
+        """The matrix's rows start..stop: a block's own slice, or the whole matrix."""
+        if (start, stop) == (0, self.shape[0]):
+            return self.matrix
+        return next(A_ab for a, b, A_ab in self.blocks if (a, b) == (start, stop))
 
     def run_blocks(self, work, *, size):
         """Call ``work(start, stop)`` once per row block, the blocks after the first on the pool's
@@ -126,9 +130,9 @@ class RowBlocks:
 
         def run(a, b):
             if into:
-                _matvecs_into(self._block_matrices[a], x, out[a:b])
+                self.matmul_rows(x, out, a, b)
             else:
-                out[a:b] = self._block_matrices[a] @ x
+                out[a:b] = self._rows(a, b) @ x
 
         self.run_blocks(run, size=PARALLEL_WORK_MIN)
         return out
