@@ -22,6 +22,7 @@ comes from the editable install of ``scripts/setup_env.sh``.
 """
 
 import argparse
+import functools
 import os
 from pathlib import Path
 
@@ -158,11 +159,7 @@ def machine_yardstick(*, divisions=30, steps=40, repeats=5):
 
     import numpy as np
 
-    from solver_lib.mesh.fem import mass_matrix, stiffness_matrix
-    from solver_lib.mesh.generation import ball_mesh
-
-    mesh = ball_mesh(divisions)
-    K = (mass_matrix(mesh) + stiffness_matrix(mesh)).tocsr()
+    K = _yardstick_matrix(divisions)
     x = np.random.default_rng(0).standard_normal((K.shape[0], 9))
     times = []
     for _ in range(repeats):
@@ -172,3 +169,14 @@ def machine_yardstick(*, divisions=30, steps=40, repeats=5):
             x = y * (1.0 / np.sqrt(np.einsum("ij,ij->", x, y)))
         times.append((time.perf_counter() - start) / steps)
     return 1e3 * float(np.median(times))
+
+
+@functools.lru_cache(maxsize=None)
+def _yardstick_matrix(divisions):
+    """M + L of ``ball_mesh(divisions)`` (built once per process: the yardstick runs before and
+    after a benchmark)."""
+    from solver_lib.mesh.fem import mass_matrix, stiffness_matrix
+    from solver_lib.mesh.generation import ball_mesh
+
+    mesh = ball_mesh(divisions)
+    return (mass_matrix(mesh) + stiffness_matrix(mesh)).tocsr()
