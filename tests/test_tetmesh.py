@@ -286,3 +286,35 @@ def test_topology_of_raw_arrays_is_the_meshs(sphere):
     # the tet (not the mesh) is validated the same way as by TetMesh
     with pytest.raises(ValueError, match=re.escape("1 tets repeat a vertex")):
         topology.check_tets([[0, 1, 1, 2]], 3)
+
+
+@pytest.mark.parametrize("rows", [
+    np.random.default_rng(1).integers(0, 5, (200, 3)),  # many duplicates
+    np.random.default_rng(2).integers(-3, 3, (50, 1)),  # negative values, one column
+    np.random.default_rng(3).integers(0, 2 ** 30, (300, 4)),  # the partial key is re-ranked
+    np.random.default_rng(4).integers(0, 3, (100, 8)).astype(np.int32),
+    np.random.default_rng(5).integers(-2 ** 30, 2 ** 30, (500, 5)),
+    np.random.default_rng(6).integers(0, 2 ** 40, (30, 2)),  # spans beyond a key: numpy's own path
+    np.random.default_rng(7).integers(0, 2, (40, 2)).astype(bool),
+    np.zeros((0, 4), dtype=np.int64),
+])
+def test_unique_integer_rows_is_numpys_unique_of_rows(rows):
+    import itertools
+
+    from solver_lib.mesh.topology import unique_integer_rows
+
+    for flags in itertools.product([False, True], repeat=3):
+        asked = dict(zip(["return_index", "return_inverse", "return_counts"], flags))
+        expected, got = np.unique(rows, axis=0, **asked), unique_integer_rows(rows, **asked)
+        expected = expected if isinstance(expected, tuple) else (expected,)
+        got = got if isinstance(got, tuple) else (got,)
+        assert len(got) == len(expected)
+        for a, b in zip(expected, got):
+            assert a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b)
+
+
+def test_unique_integer_rows_rejects_floats():
+    from solver_lib.mesh.topology import unique_integer_rows
+
+    with pytest.raises(ValueError, match="integer"):
+        unique_integer_rows(np.zeros((3, 2)))

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..mesh.topology import unique_integer_rows
 from .quality import (BOUNDARY_TOLERANCE, HEX_EDGES, boundary_quads, quad_normals, quad_samples, quad_surface_distances,
                       scaled_jacobians)
 from .closest import closest_points_on_triangles
@@ -227,9 +228,9 @@ def fit_boundary(vertices, hexes, mesh, *, hex_size, reach=1.25, smooth_rounds=3
     off = np.zeros(n, dtype=bool)
     off[idx[fit & (dist > 1e-6 * hex_size)]] = True
     # smoothing: boundary vertices along boundary-quad edges, interior ones along hex edges
-    bedges = np.unique(np.sort(bq[:, [[0, 1], [1, 2], [2, 3], [3, 0]]].reshape(-1, 2), axis=1), axis=0)
+    bedges = unique_integer_rows(np.sort(bq[:, [[0, 1], [1, 2], [2, 3], [3, 0]]].reshape(-1, 2), axis=1))
     bedges = bedges[fitted[bedges].all(axis=1)]
-    hedges = np.unique(np.sort(hexes[:, HEX_EDGES].reshape(-1, 2), axis=1), axis=0)
+    hedges = unique_integer_rows(np.sort(hexes[:, HEX_EDGES].reshape(-1, 2), axis=1))
     near_boundary = np.zeros(n, dtype=bool)
     near_boundary[hedges[off[hedges].any(axis=1)].ravel()] = True
     inner_move = near_boundary & ~on_bq

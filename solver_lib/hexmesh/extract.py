@@ -58,6 +58,7 @@ import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 from scipy.spatial import cKDTree
 
+from ..mesh.topology import unique_integer_rows
 from .quality import HEX_CORNER_OFFSETS, HEX_FACES
 from .refill import fill_cavities, fill_lost_cells
 from .wrapped import closing_links, lift_by_key, wrapped_pairs
@@ -346,7 +347,7 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
         cell_c = np.concatenate([cell_c, np.full((len(filled), 3), np.nan)])
     quads = np.sort(hexes[:, HEX_FACES].reshape(-1, 4), axis=1)
     if len(quads):
-        _, counts = np.unique(quads, axis=0, return_counts=True)
+        _, counts = unique_integer_rows(quads, return_counts=True)
         non_manifold = int(np.count_nonzero(counts > 2))
     else:
         non_manifold = 0

@@ -21,6 +21,7 @@ import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 from scipy.spatial import cKDTree
 
+from ..mesh.topology import unique_integer_rows
 from .closest import closest_on_segments
 from .crease_axes import SHARP_DEVIATION_DEG
 from .quality import BOUNDARY_TOLERANCE, boundary_quads
@@ -184,7 +185,7 @@ def feature_distances(vertices, hexes, mesh, *, angle_deg=SHARP_DEVIATION_DEG):
         return FeatureDistances(edges=edges, curve=curve, corners=corners, edge_distance=np.zeros(0),
                                 corner_distance=np.zeros(0), worst_sample=None, hexes=len(hexes))
     quads = boundary_quads(hexes)[0]
-    quad_edges = np.unique(np.sort(quads[:, [[0, 1], [1, 2], [2, 3], [3, 0]]].reshape(-1, 2), axis=1), axis=0)
+    quad_edges = unique_integer_rows(np.sort(quads[:, [[0, 1], [1, 2], [2, 3], [3, 0]]].reshape(-1, 2), axis=1))
     a, b = vertices[quad_edges[:, 0]], vertices[quad_edges[:, 1]]
     half = 0.5 * float(np.linalg.norm(b - a, axis=1).max()) if len(a) else 0.0
     boundary = np.unique(quads)

@@ -15,6 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from ..mesh.topology import unique_integer_rows
 from .quality import HEX_FACES, boundary_quads, quad_normals, scaled_jacobians
 
 __all__ = ["zip_folded_quads", "split_pinched_vertices", "drop_stacked_hexes"]
@@ -53,7 +54,7 @@ def _folded_pairs(V, hexes, tol, max_cos):
     same = pairs[:, 0] == pairs[:, 1]
     close = np.linalg.norm(V[pairs[:, 0]] - V[pairs[:, 1]], axis=1) <= tol
     pairs = pairs[~same & close]
-    return np.unique(np.sort(pairs, axis=1), axis=0)
+    return unique_integer_rows(np.sort(pairs, axis=1))
 
 
 def zip_folded_quads(vertices, hexes, *, hex_size, reach=1.6, max_cos=-0.5, rounds=3):
@@ -92,7 +93,7 @@ def zip_folded_quads(vertices, hexes, *, hex_size, reach=1.6, max_cos=-0.5, roun
         s = np.sort(newH, axis=1)
         bad_hex = np.any(s[:, 1:] == s[:, :-1], axis=1)
         quads = np.sort(newH[:, HEX_FACES].reshape(-1, 4), axis=1)
-        _, inverse, qcount = np.unique(quads, axis=0, return_inverse=True, return_counts=True)
+        _, inverse, qcount = unique_integer_rows(quads, return_inverse=True, return_counts=True)
         bad_hex |= (qcount[inverse.reshape(-1)] > 2).reshape(-1, 6).any(axis=1)
         sj = np.where(bad_hex, -1.0, scaled_jacobians(newV, np.where(bad_hex[:, None], H, newH)).min(axis=1))
         bad_hex |= (sj <= 0) & (hex_min0 > 0)
@@ -134,14 +135,14 @@ def split_pinched_vertices(vertices, hexes, at):
     # hex, then (vertex, quad) for every quad of the hexes at the asked vertices; a hex's node joins
     # the nodes of its quads at that vertex, so each component is one fan of one vertex
     hex_of, corner = np.nonzero(asked[H])
-    pair_vertex, hex_of = np.unique(np.stack([H[hex_of, corner], hex_of], axis=1), axis=0).T
+    pair_vertex, hex_of = unique_integer_rows(np.stack([H[hex_of, corner], hex_of], axis=1)).T
     if len(hex_of) == 0:
         return V.copy(), H, np.arange(n), np.zeros(n, dtype=bool)
     pair_faces = np.sort(H[hex_of][:, HEX_FACES], axis=2)  # (p, 6, 4)
     has = np.any(pair_faces == pair_vertex[:, None, None], axis=2)  # (p, 6)
     pair_row, face_col = np.nonzero(has)
     quad_keys = np.concatenate([pair_vertex[pair_row, None], pair_faces[pair_row, face_col]], axis=1)
-    _, quad_node = np.unique(quad_keys, axis=0, return_inverse=True)
+    _, quad_node = unique_integer_rows(quad_keys, return_inverse=True)
     p = len(hex_of)
     graph = sp.coo_matrix((np.ones(len(pair_row)), (pair_row, p + quad_node.reshape(-1))),
                           shape=(p + quad_node.max() + 1,) * 2)
@@ -176,7 +177,7 @@ def drop_stacked_hexes(vertices, hexes):
     H = np.asarray(hexes, dtype=np.int64)
     n = len(V)
     quads = np.sort(H[:, HEX_FACES].reshape(-1, 4), axis=1)
-    _, inverse, count = np.unique(quads, axis=0, return_inverse=True, return_counts=True)
+    _, inverse, count = unique_integer_rows(quads, return_inverse=True, return_counts=True)
     inverse = inverse.reshape(-1)
     crowded = np.flatnonzero(count == 3)
     if len(crowded) == 0:

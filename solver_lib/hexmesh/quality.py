@@ -11,6 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..mesh.topology import unique_integer_rows
+
 __all__ = ["HEX_CORNER_OFFSETS", "HEX_FACES", "HEX_EDGES", "scaled_jacobians", "quality_stats", "hex_edge_valences",
            "hex_volumes", "point_triangle_distances", "surface_distances", "quad_samples", "quad_normals",
            "quad_surface_distances", "boundary_quads", "Validity", "judge_validity",
@@ -67,7 +69,7 @@ def hex_edge_valences(hexes):
     uniq, inverse, valence = np.unique(keys, return_inverse=True, return_counts=True)
     edges = np.stack([uniq // max(n, 1), uniq % max(n, 1)], axis=1)
     quads = hexes[:, HEX_FACES].reshape(-1, 4)
-    _, qinv, qcount = np.unique(np.sort(quads, axis=1), axis=0, return_inverse=True, return_counts=True)
+    _, qinv, qcount = unique_integer_rows(np.sort(quads, axis=1), return_inverse=True, return_counts=True)
     boundary_quads = quads[qcount[qinv.reshape(-1)] == 1]
     interior = np.ones(len(uniq), dtype=bool)
     if len(boundary_quads):
@@ -214,7 +216,7 @@ def boundary_quads(hexes):
     quads = hexes[:, HEX_FACES].reshape(-1, 4)
     if len(quads) == 0:
         return quads, np.zeros(0, dtype=np.int64), 0
-    _, inverse, count = np.unique(np.sort(quads, axis=1), axis=0, return_inverse=True, return_counts=True)
+    _, inverse, count = unique_integer_rows(np.sort(quads, axis=1), return_inverse=True, return_counts=True)
     single = np.flatnonzero(count[inverse.reshape(-1)] == 1)
     return quads[single], single // 6, int(np.count_nonzero(count > 2))
 
@@ -286,7 +288,7 @@ def judge_validity(vertices, hexes, mesh, *, hex_size, scaled_jacobian=None, bou
     sj = scaled_jacobians(vertices, hexes) if scaled_jacobian is None else np.asarray(scaled_jacobian).reshape(-1, 8)
     hmin = sj.min(axis=1) if len(hexes) else np.zeros(0)
     inverted = np.flatnonzero(hmin <= 0)
-    _, dup_count = np.unique(np.sort(hexes, axis=1), axis=0, return_counts=True)
+    _, dup_count = unique_integer_rows(np.sort(hexes, axis=1), return_counts=True)
     duplicates = int((dup_count - 1).sum())
     quads, owner, non_manifold = boundary_quads(hexes)
     samples = quad_samples(vertices[quads])  # (q, 9, 3)

@@ -16,6 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 
+from ..mesh.topology import unique_integer_rows
 from .quality import HEX_FACES, boundary_quads, scaled_jacobians
 
 __all__ = ["fill_cavities", "fill_lost_cells"]
@@ -68,17 +69,17 @@ def fill_lost_cells(vertices, hexes, lost):
     s = np.sort(cells, axis=1)
     ok = ~np.any(s[:, 1:] == s[:, :-1], axis=1) & (scaled_jacobians(V, cells).min(axis=1) > 0)
     cells = cells[ok]
-    _, first = np.unique(np.sort(cells, axis=1), axis=0, return_index=True)
+    _, first = unique_integer_rows(np.sort(cells, axis=1), return_index=True)
     cells = cells[np.sort(first)]
     existing = np.sort(hexes, axis=1)
     both = np.concatenate([existing, np.sort(cells, axis=1)])
-    _, inverse, count = np.unique(both, axis=0, return_inverse=True, return_counts=True)
+    _, inverse, count = unique_integer_rows(both, return_inverse=True, return_counts=True)
     cells = cells[count[inverse.reshape(-1)][len(hexes):] == 1]  # not a cell already there
     if len(cells) == 0:
         return none
     # no quad in more than two hexes: drop the cells whose quads would be
     quads = np.sort(np.concatenate([hexes, cells])[:, HEX_FACES].reshape(-1, 4), axis=1)
-    _, inverse, count = np.unique(quads, axis=0, return_inverse=True, return_counts=True)
+    _, inverse, count = unique_integer_rows(quads, return_inverse=True, return_counts=True)
     crowded = (count[inverse.reshape(-1)] > 2).reshape(-1, 6).any(axis=1)[len(hexes):]
     return cells[~crowded]
 
@@ -112,12 +113,12 @@ def fill_cavities(vertices, hexes):
     comp = csgraph.connected_components(graph, directed=False)[1]
     size = np.bincount(comp)
     # a cube's surface: 6 quads, 8 vertices, each edge in two of them, each quad of its own hex
-    vert_keys = np.unique(np.stack([np.repeat(comp, 4), bq.ravel()], axis=1), axis=0)
+    vert_keys = unique_integer_rows(np.stack([np.repeat(comp, 4), bq.ravel()], axis=1))
     nverts = np.bincount(vert_keys[:, 0], minlength=len(size))
     edge_comp = comp[owner_q]
     bad_edge = np.zeros(len(size), dtype=bool)
     bad_edge[edge_comp[~pairs_ok[inv]]] = True
-    hex_keys = np.unique(np.stack([comp, owner], axis=1), axis=0)
+    hex_keys = unique_integer_rows(np.stack([comp, owner], axis=1))
     nhex = np.bincount(hex_keys[:, 0], minlength=len(size))
     cube = (size == 6) & (nverts == 8) & ~bad_edge & (nhex == 6)
     if not cube.any():
@@ -134,7 +135,7 @@ def fill_cavities(vertices, hexes):
     in_bottom = lambda c, v: np.any(bottom[c] == v[:, None], axis=1)  # noqa: E731
     up = in_bottom(did, d[:, 0]) & ~in_bottom(did, d[:, 1])
     d, did = d[up], did[up]
-    top_of = np.unique(np.stack([did, d[:, 0], d[:, 1]], axis=1), axis=0)  # (cavity, bottom corner, top)
+    top_of = unique_integer_rows(np.stack([did, d[:, 0], d[:, 1]], axis=1))  # (cavity, bottom corner, top)
     if len(top_of) != 4 * len(cubes):
         return np.zeros((0, 8), dtype=np.int64)
     # the top corner of each bottom corner, in the bottom's order

@@ -24,6 +24,7 @@ import numpy as np
 
 from scipy.spatial import cKDTree
 
+from ..mesh.topology import unique_integer_rows
 from .quality import (HEX_EDGES, HEX_FACES, boundary_quads, quad_samples, quad_surface_distances, scaled_jacobians,
                       surface_distances)
 
@@ -33,7 +34,7 @@ _STEPS = (1.0, 0.5, 0.25)
 def boundary_quad_vertices(hexes, n):
     """(n,) bool: the vertex lies on a quad of only one hex."""
     quads = hexes[:, HEX_FACES].reshape(-1, 4)
-    _, inv, cnt = np.unique(np.sort(quads, axis=1), axis=0, return_inverse=True, return_counts=True)
+    _, inv, cnt = unique_integer_rows(np.sort(quads, axis=1), return_inverse=True, return_counts=True)
     on = np.zeros(n, dtype=bool)
     on[quads[cnt[inv.reshape(-1)] == 1].ravel()] = True
     return on
@@ -106,7 +107,7 @@ def untangle_hexes(vertices, hexes, *, fixed=None, target=0.2, max_rounds=50, sl
     # ones: corners a little off the surface, rims of skipped cells) keep those quads
     guarded = (slide | ~fixed) & boundary_quad_vertices(hexes, n)
     guard = _QuadGuard(hexes, guarded, surface, tolerance, V) if surface is not None and guarded.any() else None
-    e = np.unique(np.sort(hexes[:, HEX_EDGES].reshape(-1, 2), axis=1), axis=0)
+    e = unique_integer_rows(np.sort(hexes[:, HEX_EDGES].reshape(-1, 2), axis=1))
     degree = np.bincount(e.ravel(), minlength=n).astype(np.float64)
     hv = hexes.ravel()
     hh = np.repeat(np.arange(k), 8)

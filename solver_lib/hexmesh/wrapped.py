@@ -14,6 +14,7 @@ import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 from scipy.spatial import cKDTree
 
+from ..mesh.topology import unique_integer_rows
 from .quality import boundary_quads
 
 __all__ = ["wrapped_pairs", "lift_by_key", "closing_links"]
@@ -112,7 +113,7 @@ def closing_links(links, labels, cell_corners):
         jq = joined[bq]
         q = np.sort(jq, axis=1)
         whole = np.all(q[:, 1:] != q[:, :-1], axis=1)  # a quad the links do not collapse
-        _, group, count = np.unique(q, axis=0, return_inverse=True, return_counts=True)
+        _, group, count = unique_integer_rows(q, return_inverse=True, return_counts=True)
         group = group.reshape(-1)
         # the two sides of a crack face each other: the same quad in opposite cyclic orders
         first = np.argmin(jq, axis=1)

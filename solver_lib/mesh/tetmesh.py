@@ -20,7 +20,7 @@ import scipy.sparse as sp
 
 from ..core.validation import MeshWarning, as_float_array, check_choice
 from .topology import (LOCAL_EDGES, LOCAL_FACES, check_tets, edge_topology, face_edge_topology, face_topology,
-                       mean_edge_length, unique_rows)
+                       mean_edge_length, unique_integer_rows)
 
 __all__ = ["TetMesh", "box_mesh", "flat_tets", "dihedral_angles_deg", "min_dihedral_angles_deg", "LOCAL_FACES",
            "LOCAL_EDGES"]
@@ -313,7 +313,7 @@ class TetMesh:
         bf = self.boundary_faces
         k = len(bf)
         half = np.sort(bf[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2), axis=1)  # (3k, 2)
-        edges, _, inverse, counts = unique_rows(half, self.n_vertices)
+        edges, inverse, counts = unique_integer_rows(half, return_inverse=True, return_counts=True)
         order = np.argsort(inverse, kind="stable")
         starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
         face_of_half = np.repeat(np.arange(k), 3)

@@ -6,7 +6,7 @@ raw ``(vertices, tets)`` arrays share one definition of each.
 
 import numpy as np
 
-__all__ = ["LOCAL_FACES", "LOCAL_EDGES", "unique_rows", "check_tets", "face_topology", "edge_topology",
+__all__ = ["LOCAL_FACES", "LOCAL_EDGES", "unique_integer_rows", "check_tets", "face_topology", "edge_topology",
            "face_edge_topology", "mean_edge_length"]
 
 # Face i is opposite vertex i and outward-oriented for a positively oriented tet.
@@ -14,23 +14,52 @@ LOCAL_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
 LOCAL_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]])
 
 
-def unique_rows(sorted_rows, n_vertices):
-    """np.unique(rows, axis=0, return_index, return_inverse, return_counts) for small int rows.
+def unique_integer_rows(rows, *, return_index=False, return_inverse=False, return_counts=False):
+    """``np.unique(rows, axis=0, ...)`` of an (N, k) integer array, with the same results, about
+    10x faster.
 
-    Rows must already be sorted within each row. Encodes rows as one int64 key when it fits
-    (much faster than the structured ``axis=0`` path).
+    numpy sorts the rows as raw bytes of a structured dtype; here each row becomes one int64 key
+    whose order is the rows' lexicographic order (the columns' offsets from their minima in mixed
+    radix; where the next column would overflow, the partial key is first replaced by its rank),
+    and np.unique sorts those keys. The same order and the same stable sort give the same unique
+    rows, first indices, inverse and counts.
+
+    Parameters
+    ----------
+    rows : (N, k) array of integers (any integer or bool dtype).
+    return_index, return_inverse, return_counts : as in ``np.unique``.
+
+    Returns
+    -------
+    unique : (u, k) rows in lexicographic order, of ``rows``' dtype; then, as asked, index (u,)
+    (first occurrences), inverse (N,) and counts (u,), int64.
     """
-    k = sorted_rows.shape[1]
-    if n_vertices ** k < 2 ** 62:
-        key = np.zeros(len(sorted_rows), dtype=np.int64)
-        for j in range(k):
-            key = key * n_vertices + sorted_rows[:, j]
-        _, index, inverse, counts = np.unique(key, return_index=True, return_inverse=True, return_counts=True)
-    else:
-        _, index, inverse, counts = np.unique(
-            sorted_rows, axis=0, return_index=True, return_inverse=True, return_counts=True
-        )
-    return sorted_rows[index], index, inverse.reshape(-1), counts
+    rows = np.asarray(rows)
+    if rows.ndim != 2 or rows.dtype.kind not in "biu":
+        raise ValueError(f"rows must be a 2-D integer array, got {rows.dtype} {rows.shape}")
+    flags = {"return_index": return_index, "return_inverse": return_inverse, "return_counts": return_counts}
+    lows = [int(c.min()) for c in rows.T] if rows.size else []
+    spans = [int(c.max()) - low + 1 for c, low in zip(rows.T, lows)]
+    if rows.size == 0 or max(spans) > _SPAN_LIMIT or len(rows) > _SPAN_LIMIT:  # no rows, or no key
+        return np.unique(rows, axis=0, **flags)
+    key = rows[:, 0].astype(np.int64) - lows[0]
+    top = spans[0]  # key < top
+    for column, low, span in zip(rows.T[1:], lows[1:], spans[1:]):
+        if top * span >= _KEY_LIMIT:
+            _, key = np.unique(key, return_inverse=True)
+            top = int(key.max()) + 1
+        key = key * span + (column.astype(np.int64) - low)
+        top *= span
+    _, index, inverse, counts = np.unique(key, return_index=True, return_inverse=True, return_counts=True)
+    out = [rows[index]]
+    out += [a for a, asked in ((index, return_index), (inverse.reshape(-1), return_inverse),
+                                (counts, return_counts)) if asked]
+    return out[0] if len(out) == 1 else tuple(out)
+
+
+#: int64 keys stay below this; a column span or a rank up to the second keeps key * span below it
+_KEY_LIMIT = 2 ** 62
+_SPAN_LIMIT = 2 ** 31
 
 
 def check_tets(tets, n_vertices):
@@ -92,7 +121,7 @@ def face_topology(tets, n_vertices):
     """
     tets = np.asarray(tets, dtype=np.int64)
     local = np.sort(tets[:, LOCAL_FACES].reshape(-1, 3), axis=1)  # row 4t+i: face opposite vertex i of tet t
-    faces, _, inverse, counts = unique_rows(local, n_vertices)
+    faces, inverse, counts = unique_integer_rows(local, return_inverse=True, return_counts=True)
     if np.any(counts > 2):
         raise ValueError(f"{int(np.count_nonzero(counts > 2))} faces are shared by more than two tets (non-manifold or overlapping tets)")
     order = np.argsort(inverse, kind="stable")
@@ -108,7 +137,7 @@ def edge_topology(tets, n_vertices):
     """Unique edges of tets: ``edges`` (e, 2) int64 (rows sorted ascending) and ``tet_edges``
     (m, 6) int64, the index into ``edges`` of each tet's local edge ``LOCAL_EDGES[j]``."""
     tets = np.asarray(tets, dtype=np.int64)
-    edges, _, inverse, _ = unique_rows(np.sort(tets[:, LOCAL_EDGES].reshape(-1, 2), axis=1), n_vertices)
+    edges, inverse = unique_integer_rows(np.sort(tets[:, LOCAL_EDGES].reshape(-1, 2), axis=1), return_inverse=True)
     return edges, inverse.reshape(len(tets), 6)
 
 
@@ -119,7 +148,7 @@ def face_edge_topology(faces, n_vertices):
     of a tet mesh the edges are :func:`edge_topology`'s."""
     faces = np.asarray(faces, dtype=np.int64)
     pairs = np.stack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [0, 2]]], axis=1).reshape(-1, 2)
-    edges, _, inverse, _ = unique_rows(pairs, int(n_vertices))
+    edges, inverse = unique_integer_rows(pairs, return_inverse=True)
     return edges, inverse.reshape(-1, 3)
 
 
