@@ -11,6 +11,8 @@ invert), so the tet mesh stays valid; boundary vertices never move, so the domai
 
 import numpy as np
 
+from ..core.vectors import cross
+
 __all__ = ["align_singular_vertices"]
 
 
@@ -39,7 +41,7 @@ def align_singular_vertices(vertices, tets, edges, axes, movable, *, iterations=
 
     def volumes(p):
         q = p[tets]
-        return np.einsum("ij,ij->i", np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]), q[:, 3] - q[:, 0]) / 6.0
+        return np.einsum("ij,ij->i", cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]), q[:, 3] - q[:, 0]) / 6.0
 
     vol0 = volumes(v)
     n = len(v)

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..core.vectors import cross
 from ..mesh.topology import unique_integer_rows
 from .quality import (BOUNDARY_TOLERANCE, HEX_EDGES, boundary_quads, quad_normals, quad_samples, quad_surface_distances,
                       scaled_jacobians)
@@ -58,7 +59,7 @@ def _fit_to_planes(V, quads, idx, nearest, surface_v, surface_t, *, feature_rati
     qn = quad_normals(P)  # outward (HEX_FACES order)
     c, _, tri = closest_points_on_triangles(centre, surface_v, surface_t, normals=qn)
     T = surface_v[surface_t[tri]]
-    normal = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
+    normal = cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
     normal /= np.maximum(np.linalg.norm(normal, axis=1), 1e-300)[:, None]
     nn = normal[:, :, None] * normal[:, None, :]  # (q, 3, 3)
     rhs = np.einsum("qij,qj->qi", nn, c)
@@ -312,7 +313,7 @@ def straddle_surface(vertices, hexes, mesh, *, hex_size, rounds=6, smooth_cos=0.
         samples = quad_samples(V[bq[near_quad]]).reshape(-1, 3)
         closest, _, tri = closest_points_on_triangles(samples, mesh.vertices, mesh.boundary_faces)
         T = mesh.vertices[mesh.boundary_faces[tri]]
-        tn = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
+        tn = cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
         tn /= np.maximum(np.linalg.norm(tn, axis=1), 1e-300)[:, None]
         offset = np.einsum("ij,ij->i", samples - closest, tn).reshape(-1, 9)
         midrange = 0.5 * (offset.max(axis=1) + offset.min(axis=1))

@@ -4,6 +4,8 @@ creases), to query points."""
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..core.vectors import cross
+
 __all__ = ["closest_points_on_triangles", "closest_on_segments"]
 
 
@@ -27,7 +29,7 @@ def closest_points_on_triangles(points, vertices, triangles, *, candidates=16, n
                              T[near, 0], T[near, 1], T[near, 2])
     d = np.linalg.norm(q - points[:, None], axis=-1)
     if normals is not None:
-        tn = np.cross(T[near, 1] - T[near, 0], T[near, 2] - T[near, 0])
+        tn = cross(T[near, 1] - T[near, 0], T[near, 2] - T[near, 0])
         tn /= np.maximum(np.linalg.norm(tn, axis=-1), 1e-300)[..., None]
         aligned = np.einsum("pki,pi->pk", tn, normals) >= min_cos
         aligned |= ~aligned.any(axis=1, keepdims=True)

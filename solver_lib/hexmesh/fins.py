@@ -15,6 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from ..core.vectors import cross
 from ..mesh.topology import unique_integer_rows
 from .quality import HEX_FACES, boundary_quads, quad_normals, scaled_jacobians
 
@@ -190,7 +191,7 @@ def drop_stacked_hexes(vertices, hexes):
         if drop[hx].any():
             continue
         P = V[H[hx[0]][HEX_FACES[rows[0] % 6]]]
-        normal = np.cross(P[2] - P[0], P[3] - P[1])
+        normal = cross(P[2] - P[0], P[3] - P[1])
         side = np.sign((V[H[hx]].mean(axis=1) - P.mean(axis=0)) @ normal)
         for s in (-1.0, 1.0):
             same = hx[side == s]

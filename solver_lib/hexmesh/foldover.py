@@ -32,6 +32,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from ..core.vectors import cross
 from .report import UntangleMapReport
 
 __all__ = ["FoldoverResult", "untangle_map", "map_energy", "THETA"]
@@ -60,7 +61,11 @@ def _chi(D, eps):
 def _cofactor(J):
     """(m, 3, 3) cofactor matrices, ``d det J / d J``."""
     c0, c1, c2 = J[:, :, 0], J[:, :, 1], J[:, :, 2]
-    return np.stack([np.cross(c1, c2), np.cross(c2, c0), np.cross(c0, c1)], axis=2)
+    cof = np.empty(J.shape, dtype=J.dtype)
+    cross(c1, c2, out=cof[:, :, 0])
+    cross(c2, c0, out=cof[:, :, 1])
+    cross(c0, c1, out=cof[:, :, 2])
+    return cof
 
 
 def map_energy(J, weights, eps, *, theta=THETA, gradient=True):

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..core.vectors import cross
 from ..mesh.topology import unique_integer_rows
 
 __all__ = ["HEX_CORNER_OFFSETS", "HEX_FACES", "HEX_EDGES", "scaled_jacobians", "quality_stats", "hex_edge_valences",
@@ -37,7 +38,7 @@ def scaled_jacobians(vertices, hexes):
     """
     p = np.asarray(vertices, dtype=np.float64)[np.asarray(hexes, dtype=np.int64)]  # (m, 8, 3)
     e = p[:, _CORNER_NEIGHBOURS] - p[:, :, None, :]  # (m, 8, 3, 3)
-    det = np.einsum("mci,mci->mc", e[:, :, 0], np.cross(e[:, :, 1], e[:, :, 2]))
+    det = np.einsum("mci,mci->mc", e[:, :, 0], cross(e[:, :, 1], e[:, :, 2]))
     norms = np.linalg.norm(e, axis=-1).prod(axis=-1)
     return np.divide(det, norms, out=np.zeros_like(det), where=norms > 0)
 
@@ -122,12 +123,12 @@ def point_triangle_distances(points, a, b, c):
     """Exact Euclidean distance from each point (k, 3) to its triangle (a, b, c each (k, 3)): the
     distance to the plane where the point projects inside, else to the nearest edge."""
     points, a, b, c = (np.asarray(x, dtype=np.float64) for x in (points, a, b, c))
-    n = np.cross(b - a, c - a)
+    n = cross(b - a, c - a)
     nn = np.einsum("ij,ij->i", n, n)
     d = points - a
     # barycentric coordinates of the projection (Cramer on the triangle's plane)
-    u = np.einsum("ij,ij->i", np.cross(d, c - a), n)  # weight of b times nn
-    v = np.einsum("ij,ij->i", np.cross(b - a, d), n)  # weight of c times nn
+    u = np.einsum("ij,ij->i", cross(d, c - a), n)  # weight of b times nn
+    v = np.einsum("ij,ij->i", cross(b - a, d), n)  # weight of c times nn
     inside = (nn > 0) & (u >= 0) & (v >= 0) & (u + v <= nn)
     edge = np.minimum(np.minimum(_segment_distances(points, a, b), _segment_distances(points, b, c)),
                       _segment_distances(points, c, a))
@@ -195,7 +196,7 @@ def quad_samples(P):
 def quad_normals(P):
     """(q, 3) unit normals of quads P (q, 4, 3), from the cross product of their diagonals
     (outward for boundary quads in :data:`HEX_FACES` order)."""
-    qn = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
+    qn = cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
     qn /= np.maximum(np.linalg.norm(qn, axis=1), 1e-300)[:, None]
     return qn
 

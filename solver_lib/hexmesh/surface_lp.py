@@ -21,6 +21,7 @@ import numpy as np
 from scipy.optimize import linprog
 from scipy.sparse import coo_matrix, hstack, vstack
 
+from ..core.vectors import cross
 from .closest import closest_points_on_triangles
 from .quality import (BOUNDARY_TOLERANCE, boundary_quads, quad_samples, quad_surface_distances, scaled_jacobians)
 
@@ -34,7 +35,7 @@ def _signed_offsets(samples, sv, st):
     """(s,) signed distance along the closest triangle's outward normal, and the normals (s, 3)."""
     closest, _, tri = closest_points_on_triangles(samples, sv, st)
     T = sv[st[tri]]
-    n = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
+    n = cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
     n /= np.maximum(np.linalg.norm(n, axis=1), 1e-300)[:, None]
     return np.einsum("ij,ij->i", samples - closest, n), n
 

@@ -24,6 +24,7 @@ import numpy as np
 
 from scipy.spatial import cKDTree
 
+from ..core.vectors import cross
 from ..mesh.topology import unique_integer_rows
 from .quality import (HEX_EDGES, HEX_FACES, boundary_quads, quad_samples, quad_surface_distances, scaled_jacobians,
                       surface_distances)
@@ -55,13 +56,13 @@ def on_surface(points, vertices, triangles, *, tol, candidates=16):
     near = near.reshape(len(points), k)
     a, b, c = T[near, 0], T[near, 1], T[near, 2]  # (p, k, 3)
     e1, e2, d = b - a, c - a, points[:, None, :] - a
-    normal = np.cross(e1, e2)
+    normal = cross(e1, e2)
     area2 = np.linalg.norm(normal, axis=-1)
     normal = normal / np.maximum(area2, 1e-300)[..., None]
     height = np.abs(np.einsum("pki,pki->pk", d, normal))
     # barycentric coordinates of the projection, scaled by edge lengths into distances
-    w1 = np.einsum("pki,pki->pk", np.cross(d, e2), normal) / np.maximum(area2, 1e-300)
-    w2 = np.einsum("pki,pki->pk", np.cross(e1, d), normal) / np.maximum(area2, 1e-300)
+    w1 = np.einsum("pki,pki->pk", cross(d, e2), normal) / np.maximum(area2, 1e-300)
+    w2 = np.einsum("pki,pki->pk", cross(e1, d), normal) / np.maximum(area2, 1e-300)
     slack = tol / np.maximum(np.linalg.norm(np.stack([e1, e2, c - b]), axis=-1).min(axis=0), 1e-300)
     inside = (w1 >= -slack) & (w2 >= -slack) & (1 - w1 - w2 >= -slack)
     return np.any(inside & (height <= tol) & (area2 > 0), axis=1)
