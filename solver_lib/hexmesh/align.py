@@ -39,12 +39,23 @@ def align_singular_vertices(vertices, tets, edges, axes, movable, *, iterations=
     if len(edges) == 0:
         return v
 
-    def volumes(p):
-        q = p[tets]
+    n = len(v)
+    # only the tets of the edges' movable vertices can change volume: theirs are measured again
+    # (per tet the same sums as over all tets), the others' test is decided once
+    may_move = np.zeros(n, dtype=bool)
+    may_move[edges.ravel()] = True
+    may_move &= np.asarray(movable, dtype=bool)
+    near = np.flatnonzero(may_move[tets].any(axis=1))
+
+    def volumes(p, rows):
+        q = p[tets[rows]]
         return np.einsum("ij,ij->i", cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]), q[:, 3] - q[:, 0]) / 6.0
 
-    vol0 = volumes(v)
-    n = len(v)
+    vol0 = volumes(v, slice(None))
+    far_bad = np.ones(len(tets), dtype=bool)
+    far_bad[near] = False
+    far_bad = np.flatnonzero(far_bad & (vol0 < min_volume_ratio * vol0))
+    limit_near = min_volume_ratio * vol0[near]
     a = np.asarray(axes, dtype=np.float64)
     for _ in range(iterations):
         target = np.zeros((n, 3))
@@ -62,8 +73,8 @@ def align_singular_vertices(vertices, tets, edges, axes, movable, *, iterations=
         new[moving] += step * (target[moving] / count[moving, None] - v[moving])
         # undo the moves of vertices of tets that would shrink too much, until none does
         for _ in range(10):
-            bad_tets = volumes(new) < min_volume_ratio * vol0
-            if not bad_tets.any():
+            bad_tets = np.concatenate([near[volumes(new, near) < limit_near], far_bad])
+            if len(bad_tets) == 0:
                 break
             bad = np.zeros(n, dtype=bool)
             bad[tets[bad_tets].ravel()] = True
