@@ -49,33 +49,45 @@ def closest_on_segments(points, a, b):
 
 
 def _closest_on_triangle(p, a, b, c):
-    """Closest point to p on triangle abc, all (..., 3) (Ericson, Real-Time Collision Detection
-    5.1.5, by Voronoi region; degenerate triangles fall back to their edges)."""
+    """Closest point to p on triangle abc, all (..., 3) arrays that broadcast together (Ericson,
+    Real-Time Collision Detection 5.1.5, by Voronoi region; degenerate triangles fall back to their
+    edges). Computed component-major, (3, ...) contiguous: numpy's loops over (..., 3) arrays run
+    three elements at a time, 1.5x slower."""
+    shape = np.broadcast_shapes(p.shape, a.shape, b.shape, c.shape)
+    p, a, b, c = (np.ascontiguousarray(np.moveaxis(np.broadcast_to(x, shape), -1, 0)) for x in (p, a, b, c))
+    return np.ascontiguousarray(np.moveaxis(_closest_component_major(p, a, b, c), 0, -1))
+
+
+def _dot(u, v):
+    """Dot products of component-major (3, ...) arrays, summed as np.einsum sums three products
+    ((0 + 2) + 1), so the distances keep the bits of the (..., 3) einsum this replaced."""
+    return (u[0] * v[0] + u[2] * v[2]) + u[1] * v[1]
+
+
+def _closest_component_major(p, a, b, c):
+    """:func:`_closest_on_triangle` of component-major (3, ...) arrays of one shape."""
     ab, ac, ap = b - a, c - a, p - a
-
-    def dot(u, v):
-        return np.einsum("...i,...i->...", u, v)
-
-    d1, d2 = dot(ab, ap), dot(ac, ap)
+    d1, d2 = _dot(ab, ap), _dot(ac, ap)
     bp, cp = p - b, p - c
-    d3, d4 = dot(ab, bp), dot(ac, bp)
-    d5, d6 = dot(ab, cp), dot(ac, cp)
+    d3, d4 = _dot(ab, bp), _dot(ac, bp)
+    d5, d6 = _dot(ab, cp), _dot(ac, cp)
     va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
     denom = va + vb + vc
     with np.errstate(divide="ignore", invalid="ignore"):
         v = np.where(denom != 0, vb / denom, 0.0)
         w = np.where(denom != 0, vc / denom, 0.0)
-        out = a + v[..., None] * ab + w[..., None] * ac  # interior
+        out = a + v * ab + w * ac  # interior
         # edges
         t_ab = np.clip(np.where(d1 - d3 != 0, d1 / (d1 - d3), 0.0), 0, 1)
         t_ac = np.clip(np.where(d2 - d6 != 0, d2 / (d2 - d6), 0.0), 0, 1)
         t_bc = np.clip(np.where((d4 - d3) + (d5 - d6) != 0, (d4 - d3) / ((d4 - d3) + (d5 - d6)), 0.0), 0, 1)
     on_ab, on_ac = (vc <= 0) & (d1 >= 0) & (d3 <= 0), (vb <= 0) & (d2 >= 0) & (d6 <= 0)
     on_bc = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
-    out = np.where(on_bc[..., None], b + t_bc[..., None] * (c - b), out)
-    out = np.where(on_ac[..., None], a + t_ac[..., None] * ac, out)
-    out = np.where(on_ab[..., None], a + t_ab[..., None] * ab, out)
-    out = np.where(((d6 >= 0) & (d5 <= d6))[..., None], c, out)
-    out = np.where(((d3 >= 0) & (d4 <= d3))[..., None], b, out)
-    out = np.where(((d1 <= 0) & (d2 <= 0))[..., None], a, out)
+    # later regions take precedence
+    np.copyto(out, b + t_bc * (c - b), where=on_bc)
+    np.copyto(out, a + t_ac * ac, where=on_ac)
+    np.copyto(out, a + t_ab * ab, where=on_ab)
+    np.copyto(out, c, where=(d6 >= 0) & (d5 <= d6))
+    np.copyto(out, b, where=(d3 >= 0) & (d4 <= d3))
+    np.copyto(out, a, where=(d1 <= 0) & (d2 <= 0))
     return out

@@ -290,7 +290,7 @@ def _slab_solve(V0, hexes, bq, h, sv, st, move, near, *, slack, rounds, iteratio
     # the vertices each edge-vector derivative goes to, + for the neighbour, - for the corner
     grad_to = np.concatenate([nbr_v.reshape(-1), np.repeat(H.reshape(-1), 3)])
 
-    def energy(z, V, base, B, eps, pen, cand):
+    def energy(z, V, base, B, eps, pen, triangles):
         W = V.copy()
         W[idx] = base + np.einsum("pij,pj->pi", B, z.reshape(-1, 3))
         J = (W[nbr_v] - W[corner_v]).reshape(-1, 3, 3).transpose(0, 2, 1) / h  # columns: the edges
@@ -301,7 +301,7 @@ def _slab_solve(V0, hexes, bq, h, sv, st, move, near, *, slack, rounds, iteratio
         grad = np.stack([np.bincount(grad_to, weights=np.concatenate([G[:, c], -G[:, c]]), minlength=n)
                          for c in range(3)], axis=1)
         if penalty is not None:
-            Ek, Gk = penalty(W, cand)
+            Ek, Gk = penalty(W, triangles)
             E, grad = E + Ek, grad + Gk
         # leaving the surface costs about one corner's ideal energy at the slab's edge: the
         # vertices leave it where a hex needs it, not to shrink the hexes
@@ -317,13 +317,13 @@ def _slab_solve(V0, hexes, bq, h, sv, st, move, near, *, slack, rounds, iteratio
         bounds = [(-l, l) if b else (None, None) for l, b in zip(lim.ravel(), bounded.ravel())]
         pen = np.where(bounded, 1.0 / (r * r), 0.0).ravel() if r > 0 else np.zeros(bounded.size)
         # each sample's candidate closest triangles, for this round (the moves of one are short)
-        cand = None if penalty is None else penalty.candidates(V)
+        triangles = None if penalty is None else penalty.candidates(V)
         options = {"maxiter": iterations}
         if budget is not None:
             options["maxfun"] = min(_MAXFUN, budget.evaluations(len(idx)))
             if options["maxfun"] == 0:
                 break
-        res = minimize(energy, z0.ravel(), args=(V, base, B, eps, pen, cand), jac=True, method="L-BFGS-B",
+        res = minimize(energy, z0.ravel(), args=(V, base, B, eps, pen, triangles), jac=True, method="L-BFGS-B",
                        bounds=bounds, options=options)
         if budget is not None:
             budget.spend(res.nfev, len(idx))
@@ -371,17 +371,22 @@ class _KeepPenalty:
         return np.einsum("pk,pki->pi", self.sample_weights, W[self.quads[self.of]])
 
     def candidates(self, W):
-        """(p, k) the triangles whose centroids are nearest each sample: the ones
-        :meth:`__call__` measures the distance to (fixed for one solve: its moves are short)."""
-        return self.tree.query(self.samples(W), k=self.k)[1].reshape(-1, self.k)
+        """The triangles whose centroids are nearest each sample, the ones :meth:`__call__`
+        measures the distance to (fixed for one solve: its moves are short): their three corners,
+        component-major (3, p, k) arrays each, gathered once per solve."""
+        cand = self.tree.query(self.samples(W), k=self.k)[1].reshape(-1, self.k)
+        T = self.T[cand]  # (p, k, 3, 3)
+        return tuple(np.ascontiguousarray(np.moveaxis(T[:, :, i], -1, 0)) for i in range(3))
 
-    def __call__(self, W, cand):
-        """(penalty float, its gradient (n, 3)) at vertices W, the distances to the triangles cand."""
-        from .closest import _closest_on_triangle
+    def __call__(self, W, corners):
+        """(penalty float, its gradient (n, 3)) at vertices W, the distances to the triangles of
+        :meth:`candidates`' ``corners``."""
+        from .closest import _closest_component_major
 
         S = self.samples(W)
-        T = self.T[cand]  # (p, k, 3, 3)
-        q = _closest_on_triangle(np.broadcast_to(S[:, None], cand.shape + (3,)), T[:, :, 0], T[:, :, 1], T[:, :, 2])
+        a, b, c = corners
+        q = _closest_component_major(np.broadcast_to(S.T[:, :, None], a.shape), a, b, c)
+        q = np.ascontiguousarray(np.moveaxis(q, 0, -1))  # (p, k, 3)
         dd = np.linalg.norm(q - S[:, None], axis=-1)
         rows = np.arange(len(S))
         best = np.argmin(dd, axis=1)
