@@ -40,12 +40,14 @@ def align_singular_vertices(vertices, tets, edges, axes, movable, *, iterations=
         return v
 
     n = len(v)
-    # only the tets of the edges' movable vertices can change volume: theirs are measured again
-    # (per tet the same sums as over all tets), the others' test is decided once
-    may_move = np.zeros(n, dtype=bool)
-    may_move[edges.ravel()] = True
-    may_move &= np.asarray(movable, dtype=bool)
-    near = np.flatnonzero(may_move[tets].any(axis=1))
+    # the edges' movable ends move, towards the mean over their edges
+    count = np.bincount(edges.ravel(), minlength=n).astype(np.float64)
+    moving = (count > 0) & movable
+    if not moving.any():
+        return v
+    # only their tets can change volume: those are measured again (per tet the same sums as over
+    # all tets), the others' test is decided once
+    near = np.flatnonzero(moving[tets].any(axis=1))
 
     def volumes(p, rows):
         q = p[tets[rows]]
@@ -59,16 +61,10 @@ def align_singular_vertices(vertices, tets, edges, axes, movable, *, iterations=
     a = np.asarray(axes, dtype=np.float64)
     for _ in range(iterations):
         target = np.zeros((n, 3))
-        count = np.zeros(n)
         for me, other in ((0, 1), (1, 0)):
             i, j = edges[:, me], edges[:, other]
             d = v[i] - v[j]
-            proj = v[j] + np.einsum("e,ei->ei", np.einsum("ei,ei->e", d, a), a)
-            np.add.at(target, i, proj)
-            np.add.at(count, i, 1.0)
-        moving = (count > 0) & movable
-        if not moving.any():
-            break
+            np.add.at(target, i, v[j] + np.einsum("e,ei->ei", np.einsum("ei,ei->e", d, a), a))
         new = v.copy()
         new[moving] += step * (target[moving] / count[moving, None] - v[moving])
         # undo the moves of vertices of tets that would shrink too much, until none does
