@@ -90,7 +90,6 @@ def test_without_a_valid_attempt_the_best_by_inverted_then_off_wins(box, monkeyp
     f = HEX_RETRY_FACTORS
     forced = {H: (3, 1), H * f[0]: (1, 9), H * f[1]: (1, 4), H * f[2]: (1, 4), H * f[3]: (2, 0)}
     _judge_fails_at(monkeypatch, forced)
-    monkeypatch.setattr(mesher, "RETRY_TIME_FACTOR", np.inf)
     r = hex_mesh(mesh, rotations, hex_size=H)
     rep = r.report
     assert len(rep.attempts) == 1 + len(f) and not any(a.valid for a in rep.attempts)
@@ -99,20 +98,32 @@ def test_without_a_valid_attempt_the_best_by_inverted_then_off_wins(box, monkeyp
     assert _same_mesh(r, hex_mesh(mesh, rotations, hex_size=H * f[1], retries=0))
 
 
-def test_retries_stop_at_the_count_and_the_time_guard(box, monkeypatch):
+def test_retries_stop_at_the_count_and_never_at_the_clock(box, monkeypatch):
     mesh, rotations = box
     _judge_fails_at(monkeypatch, {H * f: (1, 1) for f in (1.0, *HEX_RETRY_FACTORS)})
-    monkeypatch.setattr(mesher, "RETRY_TIME_FACTOR", np.inf)
     assert len(hex_mesh(mesh, rotations, hex_size=H, retries=2).report.attempts) == 3
     assert len(hex_mesh(mesh, rotations, hex_size=H, retries=0).report.attempts) == 1
-    monkeypatch.setattr(mesher, "RETRY_TIME_FACTOR", 0.0)  # the first attempt already took longer
-    assert len(hex_mesh(mesh, rotations, hex_size=H).report.attempts) == 1
+    steady = hex_mesh(mesh, rotations, hex_size=H)
+    # a clock on which every retry's stages take 1000 times the first attempt's: a loaded machine
+    # must not change which attempts run, nor the mesh returned
+    calls, real = [0], mesher.time.perf_counter
+
+    def slow_retries():
+        calls[0] += 1
+        return real() + (1000.0 * calls[0] if calls[0] > 2 * len(mesher.STAGE_NAMES) else 0.0)
+
+    monkeypatch.setattr(mesher.time, "perf_counter", slow_retries)
+    loaded = hex_mesh(mesh, rotations, hex_size=H)
+    monkeypatch.undo()
+    assert loaded.report.attempts[1].seconds > 1000 * max(loaded.report.attempts[0].seconds, 1e-3)
+    assert [a.factor for a in loaded.report.attempts] == [a.factor for a in steady.report.attempts]
+    assert len(steady.report.attempts) == 1 + len(HEX_RETRY_FACTORS)
+    assert loaded.report.chosen_attempt == steady.report.chosen_attempt and _same_mesh(loaded, steady)
 
 
 def test_sizes_the_budget_refuses_are_left_out(box, monkeypatch):
     mesh, rotations = box
     _judge_fails_at(monkeypatch, {H * f: (1, 1) for f in (1.0, *HEX_RETRY_FACTORS)})
-    monkeypatch.setattr(mesher, "RETRY_TIME_FACTOR", np.inf)
     cap = int(np.rint(1.0 / H ** 3))  # the asked size's estimate: smaller sizes make more hexes
     r = hex_mesh(mesh, rotations, hex_size=H, max_hexes=cap)
     assert [a.factor for a in r.report.attempts] == [1.0] + [f for f in HEX_RETRY_FACTORS if f >= 1]
@@ -176,7 +187,6 @@ def test_the_cli_flag_reaches_the_mesher_and_the_report_file_lists_the_attempts(
     npz = tmp_path / "field.npz"
     np.savez(npz, vertices=mesh.vertices, tets=mesh.tets, rotations=rotations)
     _judge_fails_at(monkeypatch, {H * f: (1, 1) for f in (1.0, *HEX_RETRY_FACTORS)})
-    monkeypatch.setattr(mesher, "RETRY_TIME_FACTOR", np.inf)
     report = tmp_path / "report.json"
     status = cli.main(["hexmesh", str(npz), "--hex-size", str(H), "--hex-retries", "2", "--out",
                        str(tmp_path / "h.vtk"), "--report", str(report), "--quiet"])
@@ -188,7 +198,6 @@ def test_the_cli_flag_reaches_the_mesher_and_the_report_file_lists_the_attempts(
 
 def test_only_a_near_miss_or_an_empty_mesh_is_retried(box, monkeypatch):
     mesh, rotations = box
-    monkeypatch.setattr(mesher, "RETRY_TIME_FACTOR", np.inf)
     monkeypatch.setattr(mesher, "RETRY_NEAR_MISS", 0.05)  # 3 of the box's 64 hexes
     _judge_fails_at(monkeypatch, {H * f: (1, 2) for f in (1.0, *HEX_RETRY_FACTORS)})
     assert len(hex_mesh(mesh, rotations, hex_size=H).report.attempts) == 1 + len(HEX_RETRY_FACTORS)

@@ -17,9 +17,9 @@ typed report (:mod:`.report`).
 A verdict that is not valid can hang on a knife edge: where the grid's planes cut a rim decides
 whether a boundary quad lands on the surface. So when the first attempt (at the asked hex size)
 is a near miss (:data:`RETRY_NEAR_MISS`), :func:`hex_mesh` runs the stages again at the sizes of
-:data:`options.HEX_RETRY_FACTORS` (at most ``retries`` of them, while the attempts' seconds stay
-under :data:`RETRY_TIME_FACTOR` times the first's) and keeps the first valid attempt, else the
-best (:func:`_rank`).
+:data:`options.HEX_RETRY_FACTORS` (at most ``retries`` of them) and keeps the first valid
+attempt, else the best (:func:`_rank`). Which attempts run depends only on the verdicts, never on
+the clock, so one field always gives one hex mesh.
 """
 
 import time
@@ -55,13 +55,9 @@ from .tet_frames import (EDGE_TYPE_NAMES, GROUP, classify_edges, edge_holonomy, 
 from .untangle import boundary_quad_vertices, on_surface, untangle_hexes
 from .untangle_slab import split_pinches, untangle_hexes_slab
 
-__all__ = ["HexMeshResult", "hex_mesh", "default_hex_size", "STAGES", "STAGE_NAMES", "Stage", "RETRY_TIME_FACTOR",
-           "RETRY_NEAR_MISS", "SPLIT_MAX_INVERTED"]
+__all__ = ["HexMeshResult", "hex_mesh", "default_hex_size", "STAGES", "STAGE_NAMES", "Stage", "RETRY_NEAR_MISS",
+           "SPLIT_MAX_INVERTED"]
 
-#: no further attempt at another hex size starts once the attempts so far took more than this many
-#: times the seconds of the first (the parts box_hole and cylinder_fillet are valid only at their
-#: fifth size, after 4.5 and 3.1 times: docs/hexmesh.md, "Retries at other hex sizes")
-RETRY_TIME_FACTOR = 6.0
 #: only a near miss is retried: a first attempt with no cells, or with at most this share of its
 #: hex count in inverted hexes plus boundary quads off the surface (HexMe n14u, 1.6 %: valid at
 #: 1.08 h). Retries at 4-8 % other sizes never rescued a mesh with more (n01u, n08u, n10u: 5-10 %,
@@ -445,8 +441,7 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
         valid but a near miss (no cells, or inverted hexes plus boundary quads off the surface at
         most :data:`RETRY_NEAR_MISS` of its hexes), run the stages again at up to this many of the
         sizes ``hex_size *`` :data:`options.HEX_RETRY_FACTORS` (in that order; sizes the budget
-        refuses are left out; none starts once the attempts took more than
-        :data:`RETRY_TIME_FACTOR` times the first's seconds) and return the first valid attempt,
+        refuses are left out) and return the first valid attempt,
         else the best (valid, then fewer inverted hexes, then fewer boundary quads off the surface).
         ``report.attempts`` lists every attempt's verdict, ``report.chosen_attempt`` the one
         returned. A valid first attempt is returned as it is. ``report.features`` says how the
@@ -474,10 +469,8 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
                     fit_boundary=fit_boundary, solver=solver, check=check)
     run, report = _attempt(mesh, rotations, hex_size=hex_size, progress=progress, **settings)
     attempts, chosen = [_attempt_report(report, 1.0)], 0
-    first_seconds = attempts[0].seconds
     for factor in HEX_RETRY_FACTORS[:retries]:
-        if (attempts[chosen].valid or not _near_miss(attempts[0])
-                or sum(a.seconds for a in attempts) > RETRY_TIME_FACTOR * first_seconds):
+        if attempts[chosen].valid or not _near_miss(attempts[0]):
             break
         size = hex_size * factor
         if not _fits(mesh, size, max_hexes=max_hexes, max_memory_bytes=max_memory_bytes):
