@@ -233,6 +233,20 @@ def test_a_corner_whose_walk_a_flat_tet_blocks_is_found_from_the_neighbouring_ce
     assert blocked >= 4  # most flat tets block a walk of the inner cell (the old code skipped it)
 
 
+def test_a_map_whose_every_cell_is_lost_gives_no_cells_and_says_why():
+    # a cube's map folded through itself: two cells are found, and every corner walk of both is
+    # blocked by a flipped tet (this indexed an empty vertex list: the paper's genus3 mesh crashed)
+    mesh = box_mesh(1)
+    R, t = identity_transitions(mesh)
+    uv = np.array([[1.7, 2.4, 2.1], [1.7, 2.4, 0.1], [1.7, 0.4, 2.1], [1.7, 0.4, 0.1],
+                   [1.72, 0.36, 0.04], [1.72, 0.36, 2.08], [1.72, 2.4, 0.04], [-0.3, 0.4, 0.1]])
+    det = np.linalg.det(uv[mesh.tets][:, 1:] - uv[mesh.tets][:, :1])
+    assert np.any(det < 0) and np.any(det > 0)
+    ext = extract_hexes(mesh, uv[mesh.tets], R, t, hex_size=0.5)
+    assert ext.hexes.shape == (0, 8) and len(ext.vertices) == 0
+    assert ext.skipped == {"walk through a flipped tet": 2}
+
+
 def test_copies_of_a_grid_point_are_one_vertex_and_corners_of_one_cell_never_are():
     h = 1.0
     p = np.array([[0.0, 0.0, 0.0],   # cell 0, in the domain, lattice point A

@@ -315,8 +315,11 @@ def extract_hexes(mesh, corner_uv, face_R, face_t, *, hex_size=None, outside_mer
         cell_t, cell_c = cell_t[~lost], cell_c[~lost]
         corner_world, outside, blocked = corner_world[keep], outside[keep], blocked[keep]
         old, lost_corners = np.unique(vlabels[keep]), vlabels.reshape(-1, 8)[lost]
-        at = np.minimum(np.searchsorted(old, lost_corners), len(old) - 1)
-        lost_corners = np.where((old[at] == lost_corners) & found[lost_corners], at, -1)
+        if len(old):
+            at = np.minimum(np.searchsorted(old, lost_corners), len(old) - 1)
+            lost_corners = np.where((old[at] == lost_corners) & found[lost_corners], at, -1)
+        else:  # every cell lost: no vertex is left for their corners
+            lost_corners = np.full_like(lost_corners, -1)
         _, vlabels = np.unique(vlabels[keep], return_inverse=True)
         vlabels = vlabels.reshape(-1)
     hexes = vlabels.reshape(-1, 8)
