@@ -138,6 +138,29 @@ def test_elimination_spans_exactly_the_solutions(seed):
     assert np.all(E.x0[E.free] == 0)
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_elimination_of_integer_rows_whose_redundant_rows_cancel_only_to_rounding(seed):
+    # the merged map's rows hold 2s, and pivots of 3 make thirds: a row implied by the others then
+    # reduces to rounding noise, which must count as empty (solving for it added a constraint the
+    # system does not have, and folded the paper's genus3 map)
+    rng = np.random.default_rng(seed)
+    n, r = 40, 30
+    M = np.zeros((r, n))
+    for i in range(r):
+        cols = rng.choice(n, size=rng.integers(2, 6), replace=False)
+        M[i, cols] = rng.choice([-1.0, 1.0, 2.0, 3.0], size=len(cols))
+    implied = [rng.choice([-2.0, -1.0, 1.0, 3.0], size=3) @ M[rng.choice(r, size=3, replace=False)]
+               for _ in range(r // 2)]
+    M = np.vstack([M, implied])[rng.permutation(r + r // 2)]
+    x = rng.standard_normal(n)
+    E = eliminate_constraints(sp.csr_matrix(M), M @ x)
+    rank = np.linalg.matrix_rank(M)
+    assert E.Z.shape == (n, n - rank) and len(E.inconsistent) == 0 and E.redundant == len(M) - rank
+    np.testing.assert_allclose(M @ E.Z.toarray(), 0, atol=1e-12)
+    # every solution, the one we started from included, is some x0 + Z z
+    np.testing.assert_allclose(E.Z @ x[E.free] + E.x0, x, atol=1e-10)
+
+
 def test_elimination_reports_inconsistent_rows():
     M = sp.csr_matrix(np.array([[1.0, -1, 0], [0, 1, -1], [1, 0, -1], [0, 0, 1]]))
     E = eliminate_constraints(M, np.array([1.0, 1.0, 3.0, 5.0]))  # row 2 says 3, rows 0 + 1 say 2

@@ -219,14 +219,18 @@ def eliminate_constraints(M, d, *, tol=1e-12, check=None, check_every=2000):
     so far; a row left empty is redundant (or inconsistent, if its right side is not zero), else
     it is solved for its entry of largest magnitude (ties: the variable in the fewest rows of M,
     which keeps the fill low), and that expression is substituted into every earlier one.
-    Exact for the signed 0/1 rows of the seamless map, whose reductions cancel exactly.
+    "Empty" is measured against the terms the row was formed from, not against what is left of
+    it: the seamless map's rows are small integers, but pivots of 2 or 3 make thirds, and a
+    redundant row then cancels to rounding noise (1e-17). Solving for such noise would add a
+    constraint the system does not have (it folded the paper's genus3 map).
 
     Parameters
     ----------
     M : (r, n) sparse
     d : (r,)
-    tol : entries below ``tol`` times the row's largest entry are cancellation and dropped; a
-        right side below ``tol`` times ``max(1, |d|_inf)`` counts as zero
+    tol : entries of a reduced row below ``tol`` times the largest term that went into it (its
+        own entries and the substituted products) are cancellation and dropped; a right side
+        below ``tol`` times ``max(1, |d|_inf)`` counts as zero
     check : optional callable(), called every ``check_every`` rows (may raise to cancel)
 
     Returns
@@ -246,18 +250,19 @@ def eliminate_constraints(M, d, *, tol=1e-12, check=None, check_every=2000):
     for i in range(M.shape[0]):
         if check is not None and i % check_every == 0:
             check()
-        row, c = {}, float(d[i])
+        row, c, scale = {}, float(d[i]), 0.0
         for k in range(indptr[i], indptr[i + 1]):
             v, a = indices[k], data[k]
             e = expr.get(v)
             if e is None:
                 row[v] = row.get(v, 0.0) + a
+                scale = max(scale, abs(a))
             else:
                 c -= a * const[v]
                 for w, b in e.items():
                     row[w] = row.get(w, 0.0) + a * b
-        big = max((abs(a) for a in row.values()), default=0.0)
-        row = {w: a for w, a in row.items() if abs(a) > tol * big}
+                    scale = max(scale, abs(a * b))
+        row = {w: a for w, a in row.items() if abs(a) > tol * scale}
         if not row:
             if abs(c) > rhs_tol:
                 inconsistent.append(i)
