@@ -111,3 +111,36 @@ def test_axes_do_not_depend_on_the_world_orientation():
     axis, free = boundary_axes(wedge, np.arange(k), np.broadcast_to(np.eye(3), (k, 3, 3)), hex_size=0.25)
     axis_r, free_r = boundary_axes(turned, np.arange(k), np.broadcast_to(R, (k, 3, 3)), hex_size=0.25)
     assert np.array_equal(axis, axis_r) and np.array_equal(free, free_r)
+
+
+@pytest.mark.parametrize("folded", ["with", "without"])
+def test_the_crease_rule_is_kept_only_where_its_map_folds_no_more(monkeypatch, folded):
+    # a box whose boundary axes one side of the choice spoils (the faces of x hold y and those of
+    # y hold x, a mirror the map can only meet by folding): build_problem keeps the axes whose
+    # continuous map flips fewer tets, and says so
+    from solver_lib.hexmesh import mesher
+
+    box = box_mesh(3)
+    run = mesher._Run(box, _constant_frames(box), hex_size=1 / 3, batch_fraction=0.5, straighten=True,
+                      align=True, free_singular_ends=True, untangle=True)
+    for name in ("frames", "cut"):
+        mesher.STAGES[name].run(run)
+    true_axes = parametrization.boundary_axes
+
+    def spoilt(mesh, faces, frames, *, hex_size, min_alignment):
+        axis, free = true_axes(mesh, faces, frames, hex_size=hex_size, min_alignment=min_alignment)
+        if (min_alignment > 0) == (folded == "with"):
+            axis = np.array([1, 0, 2])[axis]
+        return axis, free
+
+    monkeypatch.setattr(parametrization, "boundary_axes", spoilt)
+    P = parametrization.build_problem(box, run.combed, run.cut, hex_size=1 / 3)
+    rule = P.crease_rule
+    assert rule["faces"] > 0 and rule["kept"] == (folded == "without")
+    assert min(rule["flipped_with"], rule["flipped_without"]) == 0 < max(rule["flipped_with"], rule["flipped_without"])
+    x = P.solve().x
+    assert np.count_nonzero(np.linalg.det(P.jacobians(x)) <= 0) == 0
+    monkeypatch.setattr(parametrization, "boundary_axes", true_axes)
+    plain = parametrization.build_problem(box, run.combed, run.cut, hex_size=1 / 3)
+    assert plain.crease_rule is None  # the rule changes no axis of a box: one problem, no solve
+    assert (P.C != plain.C).nnz == 0 and np.array_equal(P.d, plain.d)

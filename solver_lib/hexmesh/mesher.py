@@ -163,6 +163,7 @@ def _parametrization(run):
     run.continuous = run.problem.solve(probes=2, solver=run.solver, check=run.check)
     det = np.linalg.det(run.problem.jacobians(run.continuous.x))
     tangential = run.problem.tangential_planes or {"faces": 0, "kept": False}
+    crease = run.problem.crease_rule or {"faces": 0, "kept": True}
     return ParametrizationReport(unknowns=int(run.problem.A.shape[1]),
                                  reduced_unknowns=int(run.problem.basis.shape[1]),
                                  constraints=int(run.problem.C.shape[0]), integer_forms=int(run.problem.forms.shape[0]),
@@ -170,7 +171,8 @@ def _parametrization(run):
                                  flipped_tets=int(np.count_nonzero(det <= 0)),
                                  boundary_vertices_freed=0 if free is None else int(free.sum()),
                                  tangential_end_faces=tangential["faces"],
-                                 tangential_planes_kept=tangential["faces"] if tangential["kept"] else 0)
+                                 tangential_planes_kept=tangential["faces"] if tangential["kept"] else 0,
+                                 crease_rule_faces=crease["faces"], crease_rule_kept=crease["kept"])
 
 
 def _rounding(run):

@@ -36,7 +36,7 @@ import scipy.sparse.linalg as spla
 from ..core.linear_solvers import least_squares_residual
 from ..mesh.fem import barycentric_gradients
 from . import map_solver
-from .crease_axes import boundary_axes
+from .crease_axes import MIN_CHANGED_ALIGNMENT, boundary_axes
 from .curve_ends import FLIP_DET, TANGENTIAL_FLIP_SLACK, tangential_end_faces
 from .tet_frames import GROUP
 
@@ -107,6 +107,8 @@ class SeamlessProblem:
     basis: sp.csr_matrix = None
     #: what build_problem(tangential_ends="auto") decided (None: no tangential curve ends)
     tangential_planes: dict = None
+    #: what :func:`_assemble_axes` decided (None: the crease rule changes no boundary axis)
+    crease_rule: dict = None
     _reduced: tuple = field(default=None, repr=False)
     _iterative: object = field(default=None, repr=False)
 
@@ -304,28 +306,49 @@ def build_problem(mesh, frames, cut, *, hex_size, singular_edges=None, tet_weigh
         kept_bf = bf[tangential_end_faces(mesh, frames, bf, singular_edges, free_boundary_vertices,
                                            min_boundary_alignment)]
     common = dict(hex_size=hex_size, singular_edges=singular_edges, tet_weights=tet_weights,
-                  free_boundary_vertices=free_boundary_vertices, min_boundary_alignment=min_boundary_alignment)
+                  free_boundary_vertices=free_boundary_vertices, min_boundary_alignment=min_boundary_alignment,
+                  solver=solver, check=check)
     if not len(kept_bf):
-        return _assemble(mesh, frames, cut, kept_bf=kept_bf, **common)
+        return _assemble_axes(mesh, frames, cut, kept_bf=kept_bf, **common)
     if tangential_ends == "keep":
-        kept = _assemble(mesh, frames, cut, kept_bf=kept_bf, **common)
+        kept = _assemble_axes(mesh, frames, cut, kept_bf=kept_bf, **common)
         kept.tangential_planes = {"faces": int(len(kept_bf)), "kept": True}
         return kept
     # auto: a tangential touch admits no integer-grid map either way (Liu and Bommes 2023); the
     # plane is kept where the map it gives is not folded more than the one without it
-    freed = _assemble(mesh, frames, cut, kept_bf=kept_bf[:0], **common)
-    kept = _assemble(mesh, frames, cut, kept_bf=kept_bf, **common)
-    flips = [int(np.count_nonzero(np.linalg.det(hex_size * p.jacobians(p.solve(solver=solver, check=check).x))
-                                  < -FLIP_DET))
-             for p in (freed, kept)]
+    freed = _assemble_axes(mesh, frames, cut, kept_bf=kept_bf[:0], **common)
+    kept = _assemble_axes(mesh, frames, cut, kept_bf=kept_bf, **common)
+    flips = [_flipped(p, hex_size, solver, check) for p in (freed, kept)]
     choice = kept if flips[1] <= TANGENTIAL_FLIP_SLACK * flips[0] + 2 else freed
     choice.tangential_planes = {"faces": int(len(kept_bf)), "kept": choice is kept,
                                 "flipped_freed": flips[0], "flipped_kept": flips[1]}
     return choice
 
 
+def _flipped(problem, hex_size, solver, check):
+    """Tets the continuous map of ``problem`` strictly flips (``det(h J) < -FLIP_DET``)."""
+    x = problem.solve(solver=solver, check=check).x
+    return int(np.count_nonzero(np.linalg.det(hex_size * problem.jacobians(x)) < -FLIP_DET))
+
+
+def _assemble_axes(mesh, frames, cut, *, solver, check, **assemble):
+    """:func:`_assemble` with the boundary axes of the crease rule (:data:`crease_axes.MIN_CHANGED_ALIGNMENT`)
+    or without it, whichever continuous map flips fewer tets (ties: with it). The rule opens HexMe's
+    transition prism (flipped tets 4 731 -> 30) but folds the paper's genus3 (596 -> 5 425). Where
+    both give the same axes (every other cached mesh), nothing more is assembled or solved."""
+    ruled = _assemble(mesh, frames, cut, crease_alignment=MIN_CHANGED_ALIGNMENT, **assemble)
+    if ruled.crease_rule is None:
+        return ruled
+    free = _assemble(mesh, frames, cut, crease_alignment=0.0, **assemble)
+    flips = [_flipped(p, assemble["hex_size"], solver, check) for p in (ruled, free)]
+    chosen = free if flips[1] < flips[0] else ruled
+    chosen.crease_rule = {"faces": ruled.crease_rule["faces"], "kept": chosen is ruled,
+                          "flipped_with": flips[0], "flipped_without": flips[1]}
+    return chosen
+
+
 def _assemble(mesh, frames, cut, *, hex_size, singular_edges, tet_weights, free_boundary_vertices,
-              min_boundary_alignment, kept_bf):
+              min_boundary_alignment, kept_bf, crease_alignment):
     """:func:`build_problem` with the boundary faces ``kept_bf`` (indices into ``mesh.faces``,
     touching free vertices) holding their nearest axis's plane after all."""
     tets, faces, face_tets = mesh.tets, mesh.faces, mesh.face_tets
@@ -394,8 +417,12 @@ def _assemble(mesh, frames, cut, *, hex_size, singular_edges, tet_weights, free_
     alignment = np.abs(np.einsum("fji,fj->fi", frames[tb], normals))
     aligned = alignment.max(axis=1) >= min_boundary_alignment
     bf, tb, alignment = bf[aligned], tb[aligned], alignment[aligned]
-    axis, free = boundary_axes(mesh, np.searchsorted(mesh.boundary_face_indices, bf), frames[tb],
-                               hex_size=hex_size)
+    local = np.searchsorted(mesh.boundary_face_indices, bf)
+    axis, free = boundary_axes(mesh, local, frames[tb], hex_size=hex_size, min_alignment=crease_alignment)
+    changed = 0
+    if crease_alignment > 0:  # the faces whose axis or freedom the rule changes
+        axis0, free0 = boundary_axes(mesh, local, frames[tb], hex_size=hex_size, min_alignment=0.0)
+        changed = int(np.count_nonzero((axis0 != axis) | (free0 != free)))
     bf, tb, axis = bf[~free], tb[~free], axis[~free]
     if len(kept_bf):  # the planes of faces around the ends of curves that touch the surface
         tk = face_tets[kept_bf, 0]
@@ -418,7 +445,7 @@ def _assemble(mesh, frames, cut, *, hex_size, singular_edges, tet_weights, free_
     forms = sp.csr_matrix((np.concatenate(fval), (np.concatenate(frow), np.concatenate(fcol))), shape=(n_f[0], nvar))
     forms.sum_duplicates()
     forms.eliminate_zeros()
-    C = _drop_empty_rows(C)
+    C = C[np.diff(C.indptr) > 0]  # the rows that hold an entry
     d = np.zeros(C.shape[0])
     basis = identification_basis(C, d)
     # forms equal on every feasible x (e.g. a boundary patch's plane, repeated on each face) are
@@ -434,6 +461,7 @@ def _assemble(mesh, frames, cut, *, hex_size, singular_edges, tet_weights, free_
         A=A, b=b, C=C, d=d, forms=forms[keep_f], form_kind=np.concatenate(fkind)[keep_f],
         groups=groups, n_groups=n_groups, grads=grads, cut_faces=cf,
         cut_groups=np.stack([ga, gb], axis=1), cut_rotation=R, basis=basis,
+        crease_rule={"faces": changed} if changed else None,
     )
 
 
@@ -466,8 +494,3 @@ def identification_basis(C, d):
     graph = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _, labels = csgraph.connected_components(graph, directed=False)
     return sp.csr_matrix((np.ones(n), (np.arange(n), labels)), shape=(n, labels.max() + 1 if n else 0))
-
-
-def _drop_empty_rows(M):
-    """The rows of the CSR matrix M that hold an entry."""
-    return M[np.diff(M.indptr) > 0]

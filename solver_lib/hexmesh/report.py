@@ -45,7 +45,9 @@ class ParametrizationReport:
     """The continuous seamless map: system sizes, least-squares residual, solver iterations, the
     tets whose map Jacobian has det <= 0 (``flipped_tets``), and the boundary faces at the ends of
     singular curves that run along the surface (``tangential_end_faces``) with how many of them
-    kept their planes (``tangential_planes_kept``: all or none, whichever map folds less)."""
+    kept their planes (``tangential_planes_kept``: all or none, whichever map folds less); the
+    boundary faces whose axis the crease rule changes (``crease_rule_faces``, 0 where it changes
+    none) and whether the rule was kept (``crease_rule_kept``: the map with it folds no more)."""
 
     unknowns: int
     reduced_unknowns: int
@@ -57,6 +59,8 @@ class ParametrizationReport:
     boundary_vertices_freed: int
     tangential_end_faces: int = 0
     tangential_planes_kept: int = 0
+    crease_rule_faces: int = 0
+    crease_rule_kept: bool = True
 
 
 @dataclass(frozen=True)
