@@ -333,9 +333,10 @@ def _flipped(problem, hex_size, solver, check):
 
 def _assemble_axes(mesh, frames, cut, *, solver, check, **assemble):
     """:func:`_assemble` with the boundary axes of the crease rule (:data:`crease_axes.MIN_CHANGED_ALIGNMENT`)
-    or without it, whichever continuous map flips fewer tets (ties: with it). The rule opens HexMe's
-    transition prism (flipped tets 4 731 -> 30) but folds the paper's genus3 (596 -> 5 425). Where
-    both give the same axes (every other cached mesh), nothing more is assembled or solved."""
+    or without it, whichever continuous map strictly flips fewer tets (ties: with it). The rule
+    opens HexMe's transition prism (27 such tets with it, 4 661 without) but folds the paper's
+    genus3 (5 274 with it, 569 without). Where both give the same axes (every other HexMe simple or
+    nasty mesh and generated mesh), nothing more is assembled or solved."""
     ruled = _assemble(mesh, frames, cut, crease_alignment=MIN_CHANGED_ALIGNMENT, **assemble)
     if ruled.crease_rule is None:
         return ruled
