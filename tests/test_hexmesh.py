@@ -422,6 +422,35 @@ def test_solve_hex_out_rejects_bad_options_before_work(tmp_path, capsys):
     assert [p.name for p in tmp_path.iterdir()] == ["box.mesh"]
 
 
+class _FieldSolved(Exception):
+    pass
+
+
+def test_solve_hex_out_refuses_what_the_mesh_cannot_take_before_the_field(tmp_path, capsys, monkeypatch):
+    from solver_lib.commands.cli import main
+    from solver_lib.hexmesh import budget
+
+    source = tmp_path / "box.mesh"
+    _write_tet_mesh(source, box_mesh(2))
+
+    def field(*args, **kwargs):
+        raise _FieldSolved
+
+    monkeypatch.setattr(pipeline, "solve", field)
+    monkeypatch.setattr(budget, "available_memory_bytes", lambda: 2 ** 30)
+
+    def run(size):
+        return main(["solve", str(source), "--out", str(tmp_path / "field.npz"), "--quiet",
+                     "--hex-out", str(tmp_path / "h.vtk"), "--hex-size", size])
+
+    for size, message in [("0.001", "too small for a domain of diagonal 1.73"),  # 1 732 along it
+                          ("0.01", "would not fit in memory: about 1,000,000 hexes")]:  # 1 GiB available
+        assert run(size) == 2 and message in capsys.readouterr().err
+    with pytest.raises(_FieldSolved):  # 37k hexes fit in 1 GiB: the request passes, the field is next
+        run("0.03")
+    assert [p.name for p in tmp_path.iterdir()] == ["box.mesh"]
+
+
 def _hex_grid(n):
     """(vertices, hexes) of an n x n x n grid of unit cubes, VTK order."""
     idx = np.arange((n + 1) ** 3).reshape(n + 1, n + 1, n + 1)

@@ -146,6 +146,8 @@ def _solve(args):
         seconds["tetrahedralize"] = time.perf_counter() - t0
     else:
         mesh = tet_mesh(vertices, cells)
+    if args.hex_out:  # a hex request the mesh cannot take is refused before the field is solved
+        hex_kwargs = hexmesh_command.checked_hex_request(mesh, args)
     try:
         result = pipeline.solve(mesh, progress=progress, **options.solve_kwargs())
     except MemoryError as exc:
@@ -155,7 +157,6 @@ def _solve(args):
     streamlines = _streamlines(result) if args.streamlines_obj else None
     hexes = None
     if args.hex_out:
-        hex_kwargs = hexmesh_command.hex_options(args).kwargs("hex")
         hexes = hexmesh_command.hex_mesh_of_field(mesh, result.rotations, **hex_kwargs,
                                                   progress=hexmesh_command.stage_printer(args.quiet))
     summary = pipeline.summary(result)

@@ -23,7 +23,7 @@ from .arguments import add_hex_options, hex_options
 
 __all__ = ["add_parser", "run", "format_report", "add_solve_options", "check_solve_options",
            "hex_mesh_of_field", "stage_printer", "format_verdict", "no_cells_message", "EXIT_NOT_VALID",
-           "hex_options"]
+           "hex_options", "checked_hex_request"]
 
 #: exit status of ``hexmesh`` for a mesh the judge finds not valid
 EXIT_NOT_VALID = 4
@@ -53,6 +53,17 @@ def check_solve_options(args):
     if given and args.hex_out is None:
         raise ValueError(f"{', '.join(given)} needs --hex-out (the hex mesh it sizes)")
     hex_options(args)
+
+
+def checked_hex_request(mesh, args):
+    """The mesher's keyword options of ``args`` (``HexOptions.kwargs("hex")``) for the TetMesh
+    ``mesh``, after the checks the mesher makes before any work (``budget.check_request``: the hex
+    size against the domain, the hex count and memory); ValueError with the estimate otherwise."""
+    from ..hexmesh.budget import check_request
+
+    options = hex_options(args).kwargs("hex")
+    check_request(mesh, options["hex_size"])
+    return options
 
 
 def hex_mesh_of_field(mesh, rotations, *, progress=None, allow_empty=False, **options):

@@ -7,21 +7,28 @@ the extraction's per-tet cell search) plus the hexes; the coefficients are a fit
 resident memory of :func:`mesher.hex_mesh` with the iterative solver on compact balls
 (``scripts/bench_scaling.py``, docs/benchmarks/hex_scaling.md), with a margin. The direct
 reference solver (``solver="direct"``) needs far more (sparse LU fill) and is not budgeted.
+
+:func:`check_request` is every check a hex request passes before any work (the hex size against
+the domain, then the budget), so a command can make them before it solves the field.
 """
 
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["HexBudget", "estimate", "check_budget", "available_memory_bytes", "MEMORY_BASE_BYTES",
-           "MEMORY_BYTES_PER_TET", "MEMORY_BYTES_PER_HEX"]
+from ..options import HexOptions
+
+__all__ = ["HexBudget", "estimate", "check_budget", "check_request", "default_hex_size", "available_memory_bytes",
+           "MEMORY_BASE_BYTES", "MEMORY_BYTES_PER_TET", "MEMORY_BYTES_PER_HEX"]
 
 #: peak memory model of the hex stage with the iterative solver: the process's peak resident memory
-#: was 160, 212, 402 and 703 MB on balls of 10k, 35k, 83k and 162k tets (3.9 kB per tet beyond
-#: ~100 MB, docs/benchmarks/hex_scaling.md); the per-hex term covers extraction at small hex sizes
+#: was 160, 212, 402 and 703 MB on balls of 10k, 35k, 83k and 162k tets at the default hex size
+#: (3.9 kB per tet beyond ~100 MB, docs/benchmarks/hex_scaling.md). At small hex sizes the hexes
+#: decide: 7.1 kB per hex on balls of 10k and 48k tets with 40k-600k hexes (the extraction, the
+#: boundary fit and the untangling; scripts/bench_hex_budget.py), given a margin here
 MEMORY_BASE_BYTES = 120 * 2 ** 20
 MEMORY_BYTES_PER_TET = 4000
-MEMORY_BYTES_PER_HEX = 4000
+MEMORY_BYTES_PER_HEX = 9000
 
 
 @dataclass(frozen=True)
@@ -37,6 +44,11 @@ class HexBudget:
     def describe(self):
         return (f"about {self.hexes:,} hexes at hex size {self.hex_size:.4g} from {self.tets:,} tets, "
                 f"about {self.memory_bytes / 2 ** 30:.2f} GiB")
+
+
+def default_hex_size(mesh):
+    """Mean edge length of the tet mesh."""
+    return mesh.mean_edge_length
 
 
 def estimate(mesh, hex_size):
@@ -81,3 +93,14 @@ def check_budget(mesh, hex_size, *, max_hexes=None, max_memory_bytes=None):
         raise ValueError(f"the hex mesh would not fit in memory: {budget.describe()}, above the "
                          f"{limit / 2 ** 30:.2f} GiB available: choose a larger hex size or a coarser tet mesh")
     return budget
+
+
+def check_request(mesh, hex_size=None, *, max_hexes=None, max_memory_bytes=None):
+    """The :class:`HexBudget` of hex meshing the TetMesh ``mesh`` at ``hex_size`` (None: the
+    :func:`default_hex_size`), after the checks :func:`mesher.hex_mesh` makes before any work:
+    ValueError when the size is bad for the domain (``HexOptions.validate``) or the run does not
+    fit (:func:`check_budget`). The budget's ``hex_size`` is the size the mesher will use."""
+    if hex_size is None:
+        hex_size = default_hex_size(mesh)
+    hex_size = float(HexOptions(hex_size=hex_size).validate(diagonal=mesh.bbox_diagonal).hex_size)
+    return check_budget(mesh, hex_size, max_hexes=max_hexes, max_memory_bytes=max_memory_bytes)

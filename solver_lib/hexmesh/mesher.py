@@ -31,9 +31,9 @@ import numpy as np
 from ..core.cube_symmetry import AXIS as _AXIS
 from ..core.rotations import check_rotations
 from ..mesh.tetmesh import TetMesh
-from ..options import DEFAULT_HEX_RETRIES, HEX_RETRY_FACTORS, HexOptions
+from ..options import DEFAULT_HEX_RETRIES, HEX_RETRY_FACTORS
 from . import cut as cut_mod
-from .budget import check_budget
+from .budget import check_request, default_hex_size
 from .align import align_singular_vertices
 from .boundary_fit import fit_boundary, pull_quads_to_surface, straddle_surface
 from .closest import closest_points_on_triangles
@@ -90,11 +90,6 @@ class HexMeshResult:
     report: HexMeshReport
     stage_seconds: dict
     cell_flags: dict = None
-
-
-def default_hex_size(mesh):
-    """Mean edge length of the tet mesh."""
-    return mesh.mean_edge_length
 
 
 class _Run:
@@ -390,8 +385,7 @@ def _rank(attempt):
 def _fits(mesh, hex_size, *, max_hexes, max_memory_bytes):
     """Whether a retry at ``hex_size`` passes the checks the asked size passed."""
     try:
-        HexOptions(hex_size=hex_size).validate(diagonal=mesh.bbox_diagonal)
-        check_budget(mesh, hex_size, max_hexes=max_hexes, max_memory_bytes=max_memory_bytes)
+        check_request(mesh, hex_size, max_hexes=max_hexes, max_memory_bytes=max_memory_bytes)
     except ValueError:
         return False
     return True
@@ -456,16 +450,13 @@ def hex_mesh(mesh, rotations, *, hex_size=None, batch_fraction=0.5, straighten=T
     rotations = check_rotations(rotations, "rotations")
     if rotations.shape != (mesh.n_vertices, 3, 3):
         raise ValueError(f"rotations must have shape ({mesh.n_vertices}, 3, 3), got {rotations.shape}")
-    if hex_size is None:
-        hex_size = default_hex_size(mesh)
-    hex_size = float(HexOptions(hex_size=hex_size).validate(diagonal=mesh.bbox_diagonal).hex_size)
     if not 0 < batch_fraction <= 1:
         raise ValueError(f"batch_fraction must be in (0, 1], got {batch_fraction}")
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
     if isinstance(retries, bool) or not isinstance(retries, (int, np.integer)) or not 0 <= retries <= len(HEX_RETRY_FACTORS):
         raise ValueError(f"retries must be an integer in 0..{len(HEX_RETRY_FACTORS)}, got {retries!r}")
-    check_budget(mesh, hex_size, max_hexes=max_hexes, max_memory_bytes=max_memory_bytes)
+    hex_size = check_request(mesh, hex_size, max_hexes=max_hexes, max_memory_bytes=max_memory_bytes).hex_size
     settings = dict(batch_fraction=batch_fraction, straighten=straighten, align=align,
                     free_singular_ends=free_singular_ends, untangle=untangle, untangle_map=untangle_map,
                     fit_boundary=fit_boundary, solver=solver, check=check)
