@@ -6,7 +6,8 @@ memory is that run's, with one BLAS thread as in every process of the product. P
 stage seconds, mMBO iterations and seconds per iteration, the energy and peak memory; then the
 fitted log-log slopes of time against vertices (whole solve and per mMBO iteration), and, where
 the exact diffusion solver (``linear_solver="direct"``: sparse LU of the interior block per time
-step) was also run, its energy and time. Writes scaling.png and the rows as scaling.json into
+step) was also run, its energy and time. Writes scaling.png (with --hex: the field and the hex stage side
+by side, seconds and peak memory) and the rows as scaling.json (hex_scaling.json) into
 --out (``--out docs/figures`` refreshes docs/figures/scaling.png).
 The machine's speed is measured before and after the runs (``_common.machine_yardstick``: ms per
 fixed CG-like step), so figures of different hours can be compared.
@@ -157,22 +158,37 @@ def slope(rows, key):
 
 
 def plot(rows, path):
+    """Log-log figure of the rows: the field's (``variety`` rows) and, where there are any, the hex
+    stage's (``--hex`` rows) seconds and peak memory against vertices, and seconds per mMBO iteration."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    field_rows = [r for r in rows if "variety" in r]
+    hex_rows = [r for r in rows if "variety" not in r]
+    panels = ("seconds", "peak MB", "seconds per mMBO iteration") if hex_rows else \
+        ("mmbo+rtr solve (s)", "seconds per mMBO iteration")
+    fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 4))
     for variety, marker in (("octahedral", "o"), ("odeco", "s")):
         for solver, style in (("iterative", "-"), ("direct", ":")):
-            sel = [r for r in rows if r["variety"] == variety and r["linear_solver"] == solver]
+            sel = sorted((r for r in field_rows if r["variety"] == variety and r["linear_solver"] == solver),
+                         key=lambda r: r["vertices"])
             if not sel:
                 continue
             n = [r["vertices"] for r in sel]
-            label = f"{variety}, {solver}"
+            label = f"field, {variety}, {solver}" if hex_rows else f"{variety}, {solver}"
             axes[0].plot(n, [r["seconds"] for r in sel], marker + style, label=label)
-            axes[1].plot(n, [r["mmbo_seconds_per_iteration"] for r in sel], marker + style, label=label)
-    for ax, title in zip(axes, ("mmbo+rtr solve (s)", "seconds per mMBO iteration")):
+            axes[-1].plot(n, [r["mmbo_seconds_per_iteration"] for r in sel], marker + style, label=label)
+            if hex_rows:
+                axes[1].plot(n, [r["peak_rss_mb"] for r in sel], marker + style, label=label)
+    for solver, style in (("iterative", "-"), ("direct", ":")):
+        sel = sorted((r for r in hex_rows if r["solver"] == solver), key=lambda r: r["vertices"])
+        if sel:
+            n = [r["vertices"] for r in sel]
+            axes[0].plot(n, [r["seconds"] for r in sel], "^" + style, label=f"hex stage, {solver} map")
+            axes[1].plot(n, [r["peak_rss_mb"] for r in sel], "^" + style, label=f"hex stage, {solver} map")
+    for ax, title in zip(axes, panels):
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("vertices (compact ball)")
@@ -194,7 +210,7 @@ def main(argv=None):
                     help="also run the exact (direct) diffusion solver up to this many vertices")
     _common.add_out(ap, __file__)
     ap.add_argument("--plot", type=Path, nargs="+", default=None, metavar="JSON",
-                    help="only plot the rows of scaling.json files (one plot for all)")
+                    help="only plot the rows of scaling.json and hex_scaling.json files (one plot for all)")
     ap.add_argument("--hex", action="store_true", help="also hex mesh the octahedral field of every size")
     ap.add_argument("--hex-reference-max", type=int, default=0,
                     help="also hex mesh with the exact direct map solver up to this many vertices")
@@ -280,7 +296,7 @@ def main(argv=None):
             args.hex_md.parent.mkdir(parents=True, exist_ok=True)
             args.hex_md.write_text("\n".join(head + lines) + "\n")
     scratch.cleanup()
-    plot(rows, png)
+    plot(rows + hex_rows, png)
     (args.out / "scaling.json").write_text(json.dumps(rows, indent=1))
     print(f"wrote {png} and {args.out / 'scaling.json'}")
 
