@@ -427,6 +427,7 @@ class _FieldSolved(Exception):
 
 
 def test_solve_hex_out_refuses_what_the_mesh_cannot_take_before_the_field(tmp_path, capsys, monkeypatch):
+    from solver_lib.commands import cli
     from solver_lib.commands.cli import main
     from solver_lib.hexmesh import budget
 
@@ -448,7 +449,17 @@ def test_solve_hex_out_refuses_what_the_mesh_cannot_take_before_the_field(tmp_pa
         assert run(size) == 2 and message in capsys.readouterr().err
     with pytest.raises(_FieldSolved):  # 37k hexes fit in 1 GiB: the request passes, the field is next
         run("0.03")
-    assert [p.name for p in tmp_path.iterdir()] == ["box.mesh"]
+    # a surface's extent is checked before fTetWild runs
+    surface = tmp_path / "box.obj"
+    import meshio
+
+    cube = box_mesh(2)
+    meshio.Mesh(cube.vertices, [("triangle", cube.boundary_faces)]).write(surface)
+    monkeypatch.setattr(cli, "tetrahedralize", field)
+    assert main(["solve", str(surface), "--out", str(tmp_path / "field.npz"), "--quiet",
+                 "--hex-out", str(tmp_path / "h.vtk"), "--hex-size", "0.001"]) == 2
+    assert "too small for a domain of diagonal 1.73" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["box.mesh", "box.obj"]
 
 
 def _hex_grid(n):

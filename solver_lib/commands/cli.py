@@ -139,6 +139,8 @@ def _solve(args):
     vertices, cells, kind = mesh_io.read_input(args.input)
     seconds = {"load": time.perf_counter() - t0}
     if kind == "surface":
+        if args.hex_out:
+            hexmesh_command.check_hex_size_against(vertices, args)
         if progress is not None:
             progress("tetrahedralize", 0, None, None)
         t0 = time.perf_counter()

@@ -17,13 +17,15 @@ import json
 import os
 import sys
 
+import numpy as np
+
 from ..fieldio import HEX_MESH_SUFFIXES, load_field, write_hex_mesh
 from ..options import HexOptions
 from .arguments import add_hex_options, hex_options
 
 __all__ = ["add_parser", "run", "format_report", "add_solve_options", "check_solve_options",
            "hex_mesh_of_field", "stage_printer", "format_verdict", "no_cells_message", "EXIT_NOT_VALID",
-           "hex_options", "checked_hex_request"]
+           "hex_options", "checked_hex_request", "check_hex_size_against"]
 
 #: exit status of ``hexmesh`` for a mesh the judge finds not valid
 EXIT_NOT_VALID = 4
@@ -64,6 +66,12 @@ def checked_hex_request(mesh, args):
     options = hex_options(args).kwargs("hex")
     check_request(mesh, options["hex_size"])
     return options
+
+
+def check_hex_size_against(vertices, args):
+    """ValueError when ``args``' hex size is too small for the extent of ``vertices`` (m, 3): a
+    surface's, checked before it is tetrahedralized (the budget needs the tets)."""
+    hex_options(args).validate(diagonal=float(np.linalg.norm(np.ptp(np.asarray(vertices, dtype=float), axis=0))))
 
 
 def hex_mesh_of_field(mesh, rotations, *, progress=None, allow_empty=False, **options):
