@@ -8,7 +8,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from solver_lib.mesh import fem
-from solver_lib.core.linear_solvers import Pencil, amg_solve, eliminate_constraints, least_squares_residual, pcg
+from solver_lib.core.linear_solvers import (Pencil, amg_solve, eliminate_constraints, least_squares_residual, pcg,
+                                         sparse_product)
 from solver_lib.mesh.generation import ball_divisions_for, ball_mesh, dihedral_angles
 
 
@@ -159,6 +160,50 @@ def test_elimination_of_integer_rows_whose_redundant_rows_cancel_only_to_roundin
     np.testing.assert_allclose(M @ E.Z.toarray(), 0, atol=1e-12)
     # every solution, the one we started from included, is some x0 + Z z
     np.testing.assert_allclose(E.Z @ x[E.free] + E.x0, x, atol=1e-10)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_forms_fixed_by_the_constraints_vanish_on_their_solutions(seed):
+    # the rounding fixes forms over the solutions x0 + Z z of the map's constraints; a form the
+    # constraints fix is zero on Z, but forms @ Z holds 1e-17s where Z's thirds cancel, and the
+    # elimination solved for them (hilbert: 65 of 2 711 form rows then "inconsistent" and missed
+    # by up to 10 while the system was consistent)
+    rng = np.random.default_rng(seed)
+    n, r = 40, 25
+    C = np.zeros((r, n))
+    for i in range(r):
+        cols = rng.choice(n, size=rng.integers(2, 6), replace=False)
+        C[i, cols] = rng.choice([-1.0, 1.0, 2.0, 3.0], size=len(cols))
+    x = rng.standard_normal(n)
+    base = eliminate_constraints(sp.csr_matrix(C), C @ x)
+    fixed_by_c = [rng.choice([-2.0, -1.0, 1.0, 3.0], size=3) @ C[rng.choice(r, size=3, replace=False)]
+                  for _ in range(8)]
+    free = np.zeros((8, n))
+    for i in range(8):
+        free[i, rng.choice(n, size=3, replace=False)] = rng.choice([-1.0, 1.0], size=3)
+    F = sp.csr_matrix(np.vstack([fixed_by_c, free])[rng.permutation(16)])
+    P = sparse_product(F, base.Z)
+    raw = (F @ base.Z).toarray()
+    # the same product, less entries that are noise against the terms they were summed from
+    dropped = (P.toarray() == 0) & (raw != 0)
+    np.testing.assert_array_equal(P.toarray()[~dropped], raw[~dropped])
+    assert np.all(np.abs(raw[dropped]) <= 1e-12 * (abs(F) @ abs(base.Z)).toarray()[dropped])
+    E = eliminate_constraints(P, F @ x - F @ base.x0)
+    rank = np.linalg.matrix_rank(np.vstack([C, F.toarray()]))
+    assert len(E.inconsistent) == 0 and E.Z.shape[1] == n - rank
+    # every solution of both, the one we started from included, is some x0 + Z z
+    np.testing.assert_allclose(base.Z @ (E.Z @ x[base.free][E.free] + E.x0) + base.x0, x, atol=1e-10)
+
+
+def test_sparse_product_keeps_every_entry_that_is_not_cancellation():
+    rng = np.random.default_rng(1)
+    A = sp.random(30, 20, density=0.2, random_state=rng, format="csr")
+    B = sp.random(20, 25, density=0.2, random_state=rng, format="csr")
+    np.testing.assert_array_equal(sparse_product(A, B).toarray(), (A @ B).toarray())
+    A, B = sp.csr_matrix([[1.0, 1.0, -1.0]]), sp.csr_matrix([[0.1], [0.2], [0.3]])
+    assert (A @ B).toarray()[0, 0] != 0  # 0.1 + 0.2 - 0.3 is 0 only in exact arithmetic
+    P = sparse_product(A, B)
+    assert P.nnz == 0 and P.shape == (1, 1)
 
 
 def test_elimination_reports_inconsistent_rows():

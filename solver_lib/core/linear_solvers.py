@@ -21,6 +21,8 @@ For equality-constrained least squares (the seamless map of the hex mesher):
   elimination (each row solved for one variable, substituted everywhere), so the energy restricted
   to the constraints is an unconstrained SPD system in z; redundant rows drop out, inconsistent
   rows are reported; :func:`least_squares_residual` is the exact residual of inconsistent ones.
+  :func:`sparse_product` forms the constraints restricted to an elimination's solutions without
+  the entries that cancelled to rounding noise, which the elimination would otherwise solve for.
 * :func:`amg_solve` solves an SPD system by CG with an aggregation AMG preconditioner (pyamg),
   warm-started, calling a cancellation hook between iterations.
 
@@ -37,7 +39,8 @@ import scipy.linalg
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-__all__ = ["Pencil", "VCycle", "pcg", "Elimination", "eliminate_constraints", "least_squares_residual", "amg_solve"]
+__all__ = ["Pencil", "VCycle", "pcg", "Elimination", "eliminate_constraints", "least_squares_residual",
+           "sparse_product", "amg_solve"]
 #: coarsest AMG level solved by a dense Cholesky factorization
 MAX_COARSE = 400
 #: Jacobi sweeps before and after each coarse correction
@@ -306,6 +309,30 @@ def eliminate_constraints(M, d, *, tol=1e-12, check=None, check_every=2000):
     x0[eliminated] = np.fromiter((const[v] for v in eliminated), dtype=np.float64, count=len(eliminated))
     return Elimination(Z=Z, x0=x0, free=free, inconsistent=np.asarray(inconsistent, dtype=np.int64),
                        redundant=redundant)
+
+
+def sparse_product(A, B, *, tol=1e-12):
+    """``A @ B`` (csr) without its entries that are rounding noise: those with
+    ``|(A B)_ij| <= tol (|A| |B|)_ij``, the sum they cancelled from.
+
+    A row of integer constraints restricted to an elimination's solutions (``A = forms``,
+    ``B = Z``, whose entries hold thirds and halves) can vanish exactly, yet come out as 1e-17s.
+    Eliminated on its own, such a row looks like a constraint (its entries are small only
+    against the terms that formed them, which :func:`eliminate_constraints` cannot see), and
+    solving for it adds a constraint the system does not have.
+
+    A : (m, k) sparse; B : (k, n) sparse. Returns (m, n) csr.
+    """
+    A, B = sp.csr_matrix(A), sp.csr_matrix(B)
+    P = (A @ B).tocsr()
+    P.sum_duplicates()
+    if P.nnz:
+        terms = (abs(A) @ abs(B)).tocsr()
+        rows = np.repeat(np.arange(P.shape[0]), np.diff(P.indptr))
+        scale = np.asarray(terms[rows, P.indices]).ravel()
+        P.data[np.abs(P.data) <= tol * scale] = 0.0
+        P.eliminate_zeros()
+    return P
 
 
 def least_squares_residual(M, d):

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from ..core.linear_solvers import amg_solve, eliminate_constraints
+from ..core.linear_solvers import amg_solve, eliminate_constraints, sparse_product
 
 __all__ = ["IterativeState", "solve_iterative"]
 
@@ -87,7 +87,7 @@ def solve_iterative(problem, state, forms, values, *, start=None, check=None):
     extra = None
     if forms is not None and forms.shape[0]:
         Lr = (forms @ problem.basis).tocsr()
-        extra = eliminate_constraints((Lr @ Z).tocsr(), np.asarray(values, float) - Lr @ y0, check=check)
+        extra = eliminate_constraints(sparse_product(Lr, Z), np.asarray(values, float) - Lr @ y0, check=check)
         y0 = Z @ extra.x0 + y0
         Z = (Z @ extra.Z).tocsr()
         free = free[extra.free]

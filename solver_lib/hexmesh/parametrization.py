@@ -33,7 +33,7 @@ import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
 
-from ..core.linear_solvers import least_squares_residual
+from ..core.linear_solvers import least_squares_residual, sparse_product
 from ..mesh.fem import barycentric_gradients
 from . import map_solver
 from .crease_axes import MIN_CHANGED_ALIGNMENT, boundary_axes
@@ -211,8 +211,8 @@ class SeamlessProblem:
             values = np.asarray(values, float)
             form_residual = np.abs(forms @ flat - values)
             if extra is not None and len(extra.inconsistent):
-                form_residual = np.abs(least_squares_residual(forms @ B @ self._iterative.base.Z,
-                                                                         values - forms @ B @ self._iterative.base.x0))
+                form_residual = np.abs(least_squares_residual(sparse_product(forms @ B, self._iterative.base.Z),
+                                                              values - forms @ B @ self._iterative.base.x0))
             residual = max(residual, float(form_residual.max()) if len(form_residual) else 0.0)
         feasible = residual <= tol
 
