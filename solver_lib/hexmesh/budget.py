@@ -4,8 +4,9 @@ and the hex size, and the refusal of a run that would not fit.
 The hex count is the domain's volume over the hex volume ``h^3`` (the map's integer grid has unit
 cells of edge h). The memory follows the tets (the map's sparse systems, the per-tet frames and
 the extraction's per-tet cell search) plus the hexes; the coefficients are a fit to the peak
-resident memory of :func:`mesher.hex_mesh` with the iterative solver on compact balls
-(``scripts/bench_scaling.py``, docs/benchmarks/hex_scaling.md), with a margin. The direct
+resident memory of :func:`mesher.hex_mesh` with the iterative solver on compact balls, at the
+default hex size and at small ones (``scripts/bench_scaling.py``, ``scripts/bench_hex_budget.py``,
+docs/benchmarks/hex_scaling.md), with a margin. The direct
 reference solver (``solver="direct"``) needs far more (sparse LU fill) and is not budgeted.
 
 :func:`check_request` is every check a hex request passes before any work (the hex size against
