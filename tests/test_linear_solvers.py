@@ -139,6 +139,21 @@ def test_elimination_spans_exactly_the_solutions(seed):
     assert np.all(E.x0[E.free] == 0)
 
 
+def _integer_rows(rng, n, r):
+    """(r, n) rows of 2-5 entries in {-1, 1, 2, 3}, as the merged map's constraints hold."""
+    M = np.zeros((r, n))
+    for i in range(r):
+        cols = rng.choice(n, size=rng.integers(2, 6), replace=False)
+        M[i, cols] = rng.choice([-1.0, 1.0, 2.0, 3.0], size=len(cols))
+    return M
+
+
+def _implied_rows(rng, M, k):
+    """(k, n) integer combinations of three rows of M each: rows M already implies."""
+    return np.array([rng.choice([-2.0, -1.0, 1.0, 3.0], size=3) @ M[rng.choice(len(M), size=3, replace=False)]
+                     for _ in range(k)])
+
+
 @pytest.mark.parametrize("seed", range(6))
 def test_elimination_of_integer_rows_whose_redundant_rows_cancel_only_to_rounding(seed):
     # the merged map's rows hold 2s, and pivots of 3 make thirds: a row implied by the others then
@@ -146,13 +161,8 @@ def test_elimination_of_integer_rows_whose_redundant_rows_cancel_only_to_roundin
     # system does not have, and folded the paper's genus3 map)
     rng = np.random.default_rng(seed)
     n, r = 40, 30
-    M = np.zeros((r, n))
-    for i in range(r):
-        cols = rng.choice(n, size=rng.integers(2, 6), replace=False)
-        M[i, cols] = rng.choice([-1.0, 1.0, 2.0, 3.0], size=len(cols))
-    implied = [rng.choice([-2.0, -1.0, 1.0, 3.0], size=3) @ M[rng.choice(r, size=3, replace=False)]
-               for _ in range(r // 2)]
-    M = np.vstack([M, implied])[rng.permutation(r + r // 2)]
+    M = _integer_rows(rng, n, r)
+    M = np.vstack([M, _implied_rows(rng, M, r // 2)])[rng.permutation(r + r // 2)]
     x = rng.standard_normal(n)
     E = eliminate_constraints(sp.csr_matrix(M), M @ x)
     rank = np.linalg.matrix_rank(M)
@@ -169,15 +179,11 @@ def test_forms_fixed_by_the_constraints_vanish_on_their_solutions(seed):
     # elimination solved for them (hilbert: 65 of 2 711 form rows then "inconsistent" and missed
     # by up to 10 while the system was consistent)
     rng = np.random.default_rng(seed)
-    n, r = 40, 25
-    C = np.zeros((r, n))
-    for i in range(r):
-        cols = rng.choice(n, size=rng.integers(2, 6), replace=False)
-        C[i, cols] = rng.choice([-1.0, 1.0, 2.0, 3.0], size=len(cols))
+    n = 40
+    C = _integer_rows(rng, n, 25)
     x = rng.standard_normal(n)
     base = eliminate_constraints(sp.csr_matrix(C), C @ x)
-    fixed_by_c = [rng.choice([-2.0, -1.0, 1.0, 3.0], size=3) @ C[rng.choice(r, size=3, replace=False)]
-                  for _ in range(8)]
+    fixed_by_c = _implied_rows(rng, C, 8)
     free = np.zeros((8, n))
     for i in range(8):
         free[i, rng.choice(n, size=3, replace=False)] = rng.choice([-1.0, 1.0], size=3)
